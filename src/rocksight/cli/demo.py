@@ -1,0 +1,1 @@
+"""rocksight demo command (being written)."""

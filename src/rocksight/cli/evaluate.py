@@ -1,0 +1,1 @@
+"""rocksight evaluate command (being written)."""

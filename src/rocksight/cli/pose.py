@@ -1,0 +1,1 @@
+"""rocksight pose command (being written)."""

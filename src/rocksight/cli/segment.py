@@ -1,0 +1,1 @@
+"""rocksight segment command (being written)."""

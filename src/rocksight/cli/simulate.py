@@ -1,0 +1,1 @@
+"""rocksight simulate command (being written)."""

@@ -1,0 +1,185 @@
+"""Every threshold rocksight uses, with its default, unit and a one-line doc.
+
+``load_config(None)`` gives the defaults; ``load_config(path)`` overlays a TOML
+file on them. ``configs/default.toml`` is ``to_toml(RocksightConfig())``, and a
+test keeps the two equal. Angles are degrees here (and only here); components
+take radians.
+
+Ownership while the package is being built: each section's class is edited
+only by whoever owns that component (see the module docstrings).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rocksight.errors import InputError
+
+
+def param(default: Any, unit: str, doc: str) -> Any:
+    """A config field: its default, its unit ('' if none) and a one-line doc."""
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: type(default)(default), metadata={"unit": unit, "doc": doc})
+    return field(default=default, metadata={"unit": unit, "doc": doc})
+
+
+@dataclass
+class SegmentationConfig:
+    """Multimodal rock segmentation (paper §2.2, DESIGN §6.2)."""
+
+    radius: float = param(0.0, "m", "neighbourhood radius r for features and growth; 0 = auto from point spacing")
+    radius_spacing_factor: float = param(3.0, "", "auto radius = this x median nearest-neighbour spacing")
+    density_percentile: float = param(50.0, "%", "seed density threshold T_rho as a percentile of the cloud's densities")
+    roughness_percentile: float = param(50.0, "%", "seed roughness threshold T_sigma as a percentile of the cloud's roughness")
+    density_threshold: float = param(0.0, "points", "fixed T_rho; 0 = statistical (percentile)")
+    roughness_threshold: float = param(0.0, "", "fixed T_sigma; 0 = statistical (percentile)")
+    color_min: list = param([0.0, 0.0, 0.0], "chromaticity", "lower corner of the rock colour range [C_min] in r/(r+g+b), g/.., b/..")
+    color_max: list = param([1.0, 1.0, 1.0], "chromaticity", "upper corner of the rock colour range [C_max]")
+    seeds_per_round: int = param(5, "", "K: seeds taken per round (the K densest candidates)")
+    seed_separation: float = param(0.3, "m", "minimum distance between seeds of one round")
+    rounds: int = param(0, "", "seeding rounds; 1 = the paper, 0 = until no seed candidate remains")
+    max_distance: float = param(0.0, "m", "epsilon_d: growth distance; 0 = the neighbourhood radius")
+    max_color_difference: float = param(0.06, "chromaticity L1", "epsilon_c: L1 chromaticity difference between neighbours")
+    max_normal_angle: float = param(20.0, "deg", "epsilon_theta: normal angle between neighbours")
+    min_cluster_size: int = param(100, "points", "clusters smaller than this are dropped")
+    merge_distance: float = param(0.10, "m", "clusters closer than this are merged")
+
+
+@dataclass
+class BaselineConfig:
+    """Classic region growing (PCL RegionGrowing semantics), table 1's baseline."""
+
+    neighbours: int = param(30, "points", "K nearest neighbours for normals and growth")
+    smoothness_angle: float = param(3.0, "deg", "normal angle between neighbours")
+    curvature_threshold: float = param(1.0, "", "a point with curvature below this continues the growth")
+    min_cluster_size: int = param(50, "points", "segments smaller than this are not rock")
+
+
+@dataclass
+class SamplingConfig:
+    """Sampling-pose generation (paper §2.3, DESIGN §6.3)."""
+
+    curvature_radius: float = param(0.03, "m", "neighbourhood radius for the PCA curvature kappa (2.15-2.16)")
+    top_fraction: float = param(0.10, "", "share of a cluster's points, by curvature, kept as candidates")
+    footprint_radius: float = param(0.015, "m", "sampler contact footprint: radius of the RANSAC ROI")
+    ransac_threshold: float = param(0.002, "m", "RANSAC inlier distance tau (2.18)")
+    ransac_iterations: int = param(200, "", "RANSAC hypotheses")
+    min_inlier_ratio: float = param(0.6, "", "below this the surface is too rough for the sampler")
+    standoff: float = param(0.10, "m", "stand-off pose distance back along the normal")
+    filter_window: int = param(5, "frames", "N: sliding-mean window of the temporal filter (2.17)")
+    filter_beta: float = param(0.8, "", "beta: EMA weight of the stable point (2.17)")
+    filter_delta: float = param(0.05, "m", "delta: jump threshold of the temporal filter")
+    filter_relock_frames: int = param(3, "frames", "a jump that persists this many frames re-locks")
+    max_candidates: int = param(10, "", "candidates tried per cluster before the next cluster")
+    cluster_policy: str = param("nearest", "", "which cluster first: nearest (to the arm base) or largest")
+
+
+@dataclass
+class ArmConfig:
+    """The 7-DOF arm: its URDF, mounting and sampler tool."""
+
+    urdf: str = param("", "", "path to the arm URDF; empty = the bundled Franka Panda description")
+    ee_frame: str = param("", "", "end-effector frame in the URDF; empty = the bundled arm's flange")
+    T_robot_base: list = param([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]], "m", "arm base pose on the robot body (4x4)")
+    tool_offset: list = param([0.0, 0.0, 0.20], "m", "sampler tip in the end-effector frame")
+    ik_restarts: int = param(8, "", "seeded random restarts of the IK solver")
+    ik_seed: int = param(0, "", "seed of the IK restarts (deterministic)")
+    ik_tolerance: float = param(1e-4, "m", "IK position tolerance (rotation tolerance: this / 0.1 m, in rad)")
+
+
+@dataclass
+class RocksightConfig:
+    segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    arm: ArmConfig = field(default_factory=ArmConfig)
+
+
+def _overlay(obj: Any, values: dict, where: str, source: str) -> None:
+    known = {f.name: f for f in dataclasses.fields(obj)}
+    for key, value in values.items():
+        if key not in known:
+            raise InputError(f"unknown config key {where}{key}", source)
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            if not isinstance(value, dict):
+                raise InputError(f"config key {where}{key} must be a table", source)
+            _overlay(current, value, f"{where}{key}.", source)
+            continue
+        setattr(obj, key, _coerce(current, value, f"{where}{key}", source))
+
+
+def _coerce(current: Any, value: Any, name: str, source: str) -> Any:
+    if isinstance(current, bool):
+        ok = isinstance(value, bool)
+    elif isinstance(current, int):
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    elif isinstance(current, float):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        value = float(value) if ok else value
+    elif isinstance(current, str):
+        ok = isinstance(value, str)
+    elif isinstance(current, list):
+        ok = isinstance(value, list)
+    else:
+        ok = True
+    if not ok:
+        raise InputError(f"config key {name} must be {type(current).__name__}, got {value!r}", source)
+    return value
+
+
+def load_config(path: str | Path | None = None) -> RocksightConfig:
+    """The defaults, overlaid with the TOML file at ``path`` if given."""
+    config = RocksightConfig()
+    if path is None:
+        return config
+    path = Path(path)
+    try:
+        values = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("config file not found", path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read config: {exc}", path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML: {exc}", path) from None
+    _overlay(config, values, "", str(path))
+    return config
+
+
+def config_to_dict(config: Any) -> dict:
+    return dataclasses.asdict(config)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return str(value)
+
+
+def to_toml(config: RocksightConfig) -> str:
+    """The configuration as TOML, each key with its doc and unit as a comment."""
+    lines = ["# rocksight configuration: every threshold, its unit and what it does.",
+             "# Generated by `rocksight config`; load with --config FILE (any subset of keys).", ""]
+    for section in dataclasses.fields(config):
+        sub = getattr(config, section.name)
+        lines.append(f"[{section.name}]")
+        doc = (type(sub).__doc__ or "").strip().splitlines()
+        if doc:
+            lines.append(f"# {doc[0]}")
+        for f in dataclasses.fields(sub):
+            unit = f.metadata.get("unit", "")
+            lines.append(f"# {f.metadata.get('doc', '')}" + (f" [{unit}]" if unit else ""))
+            lines.append(f"{f.name} = {_toml_value(getattr(sub, f.name))}")
+        lines.append("")
+    return "\n".join(lines)
