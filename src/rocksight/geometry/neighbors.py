@@ -1,0 +1,159 @@
+"""Neighbourhoods on a KD-tree: radius graphs as symmetric sparse matrices, k-NN helpers.
+
+The radius graph is the backbone of the segmenter: features (2.8-2.10) are sums
+over it and region growth (2.12-2.14) is a connected-components pass over a
+filtered copy of its edges. It is built once per cloud from
+``cKDTree.query_pairs`` (each unordered pair once, no self pairs), which is the
+fastest way scipy offers to enumerate all pairs within a radius.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True, eq=False)
+class RadiusGraph:
+    """All point pairs closer than ``radius``.
+
+    Attributes
+    ----------
+    radius : float, metres (the cloud's units)
+    pairs : (M, 2) int32
+        Each unordered pair ``i < j`` once; no self pairs.
+    n_points : int
+    """
+
+    radius: float
+    pairs: np.ndarray
+    n_points: int
+
+    @property
+    def adjacency(self) -> sparse.csr_matrix:
+        """(N, N) symmetric CSR matrix, 1.0 on every neighbour pair, 0 on the diagonal."""
+        return adjacency_from_pairs(self.pairs, self.n_points)
+
+    def degree(self) -> np.ndarray:
+        """(N,) int64: neighbours of each point within the radius, itself excluded."""
+        n = self.n_points
+        return np.bincount(self.pairs[:, 0], minlength=n) + np.bincount(self.pairs[:, 1], minlength=n)
+
+
+def check_points(xyz: np.ndarray) -> np.ndarray:
+    """``xyz`` as a C-contiguous (N, 3) float64 array with finite values, or ValueError."""
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"points must have shape (N, 3), got {xyz.shape}")
+    if not np.isfinite(xyz).all():
+        raise ValueError("points contain non-finite coordinates; drop them first (ColoredCloud.finite)")
+    return xyz
+
+
+def radius_pairs(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None) -> np.ndarray:
+    """(M, 2) int32: every unordered pair ``i < j`` with ``|p_i - p_j| <= radius``.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, finite
+    radius : float, > 0, same units as ``xyz``
+    tree : cKDTree of ``xyz``, optional (built if absent)
+    """
+    xyz = check_points(xyz)
+    if not radius > 0:
+        raise ValueError(f"radius must be > 0, got {radius}")
+    if len(xyz) < 2:
+        return np.empty((0, 2), dtype=np.int32)
+    tree = cKDTree(xyz) if tree is None else tree
+    pairs = tree.query_pairs(float(radius), output_type="ndarray")
+    # int32 halves the memory of the largest array of the pipeline (1.6 M points: ~25 M pairs).
+    return pairs.astype(np.int32 if len(xyz) < 2**31 else np.int64, copy=False)
+
+
+def radius_graph(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None) -> RadiusGraph:
+    """The radius graph of ``xyz``: see :class:`RadiusGraph`."""
+    xyz = check_points(xyz)
+    return RadiusGraph(radius=float(radius), pairs=radius_pairs(xyz, radius, tree=tree), n_points=len(xyz))
+
+
+def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray | None = None) -> sparse.csr_matrix:
+    """(N, N) symmetric CSR matrix with ``weights`` (default 1.0) on both ``(i, j)`` and ``(j, i)``.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int, unordered pairs, each once, no self pairs
+    n_points : int
+    weights : (M,) float, optional
+    """
+    pairs = np.asarray(pairs)
+    m = len(pairs)
+    data = np.ones(2 * m, dtype=np.float64) if weights is None else np.concatenate([weights, weights]).astype(np.float64)
+    rows = np.concatenate([pairs[:, 0], pairs[:, 1]]) if m else np.empty(0, dtype=np.int32)
+    cols = np.concatenate([pairs[:, 1], pairs[:, 0]]) if m else np.empty(0, dtype=np.int32)
+    return sparse.csr_matrix((data, (rows, cols)), shape=(n_points, n_points))
+
+
+def knn(xyz: np.ndarray, k: int, *, tree: cKDTree | None = None, query: np.ndarray | None = None,
+        include_self: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` nearest neighbours of each query point.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, finite
+    k : int, >= 1 (clipped to the number of available points)
+    query : (Q, 3) float64, optional; default ``xyz`` itself
+    include_self : bool
+        When querying ``xyz`` itself, whether each point counts as its own
+        first neighbour (PCL's convention is yes).
+
+    Returns
+    -------
+    distances : (Q, k') float64
+    indices : (Q, k') int64, with ``k' = min(k, available)``
+    """
+    xyz = check_points(xyz)
+    tree = cKDTree(xyz) if tree is None else tree
+    self_query = query is None
+    query = xyz if query is None else check_points(query)
+    extra = 0 if (include_self or not self_query) else 1
+    kk = int(min(max(k, 1) + extra, len(xyz)))
+    if kk == 0 or len(query) == 0:
+        return np.empty((len(query), 0)), np.empty((len(query), 0), dtype=np.int64)
+    dist, idx = tree.query(query, k=kk)
+    dist = np.asarray(dist, dtype=np.float64).reshape(len(query), kk)
+    idx = np.asarray(idx, dtype=np.int64).reshape(len(query), kk)
+    if extra:
+        dist, idx = dist[:, 1:], idx[:, 1:]
+    return dist, idx
+
+
+def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, sample: int = 20000,
+                   tree: cKDTree | None = None) -> float:
+    """Median distance from a point to its nearest other point (the cloud's typical spacing).
+
+    Duplicated points (distance 0) are ignored, so a map that stores points
+    twice does not report a zero spacing. Returns 0.0 for fewer than two
+    distinct points.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, finite
+    rng : numpy.random.Generator, optional
+        Picks the ``sample`` query points when N is larger (default seed 0, so
+        the result is deterministic).
+    """
+    xyz = check_points(xyz)
+    if len(xyz) < 2:
+        return 0.0
+    tree = cKDTree(xyz) if tree is None else tree
+    rng = np.random.default_rng(0) if rng is None else rng
+    query = xyz if len(xyz) <= sample else xyz[rng.choice(len(xyz), sample, replace=False)]
+    dist, _ = tree.query(query, k=min(4, len(xyz)))
+    dist = np.asarray(dist).reshape(len(query), -1)[:, 1:]
+    # First neighbour at a non-zero distance (duplicates skipped, up to 3 deep).
+    positive = np.where(dist > 0, dist, np.inf).min(axis=1)
+    positive = positive[np.isfinite(positive)]
+    return float(np.median(positive)) if len(positive) else 0.0

@@ -1,0 +1,216 @@
+"""Pipelines: they own reading, timing, evaluation and writing around the
+algorithm objects, as a flat list of private steps in ``run()``."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rocksight.cloud import ColoredCloud
+from rocksight.config import RocksightConfig, config_to_dict, load_config
+from rocksight.errors import InputError
+
+METHODS = ("multimodal", "region-growing")
+
+
+def warn(message: str) -> None:
+    """A warning for the user: one line on stderr."""
+    print(f"rocksight: warning: {message}", file=sys.stderr)
+
+
+def make_segmenter(config: RocksightConfig, method: str = "multimodal"):
+    """The segmenter named by ``method``, built from the config."""
+    if method == "multimodal":
+        from rocksight.segmentation import RockSegmenter
+
+        return RockSegmenter.from_config(config.segmentation)
+    if method == "region-growing":
+        from rocksight.segmentation import RegionGrowingBaseline
+
+        return RegionGrowingBaseline.from_config(config.baseline)
+    raise InputError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
+
+
+def segmented_cloud(cloud: ColoredCloud, result) -> ColoredCloud:
+    """The input cloud with ``label`` and ``cluster`` attributes set from a result."""
+    return cloud.with_attributes(
+        label=np.asarray(result.label, dtype=np.uint8), cluster=np.asarray(result.cluster, dtype=np.int32)
+    )
+
+
+def segmentation_summary(cloud: ColoredCloud, result, *, method: str, config: RocksightConfig,
+                         source: str | None = None, timings: dict | None = None) -> dict:
+    """The JSON summary of one segmentation run."""
+    label = np.asarray(result.label)
+    section = config.segmentation if method == "multimodal" else config.baseline
+    return {
+        "input": source,
+        "method": method,
+        "points": len(cloud),
+        "finite_points": int(np.count_nonzero(cloud.finite)),
+        "has_color": cloud.has_color,
+        "rock_points": int(np.count_nonzero(label)),
+        "rock_share": float(np.count_nonzero(label) / max(len(label), 1)),
+        "clusters": list(result.clusters),
+        "thresholds": dict(result.thresholds),
+        "timings_s": {**dict(result.timings), **(timings or {})},
+        "warnings": list(result.warnings),
+        "config": config_to_dict(section),
+    }
+
+
+@dataclass
+class SegmentPipeline:
+    """``rocksight segment``: read -> segment -> write PLY (+ summary JSON)."""
+
+    cloud_path: Path
+    output_path: Path
+    config_path: Path | None = None
+    method: str = "multimodal"
+    center: tuple[float, float, float] | None = None
+    radius: float | None = None
+    summary_path: Path | None = None
+    timings: dict = field(default_factory=dict)
+
+    def run(self) -> dict:
+        self._check_arguments()
+        self.config = load_config(self.config_path)
+        self._read()
+        self._segment()
+        self._write()
+        return self.summary
+
+    def _check_arguments(self) -> None:
+        if self.method not in METHODS:
+            raise InputError(f"unknown --method {self.method!r}: choose one of {', '.join(METHODS)}")
+        if (self.center is None) != (self.radius is None):
+            raise InputError("--center and --radius go together")
+        if self.radius is not None and not (np.isfinite(self.radius) and self.radius > 0):
+            raise InputError(f"--radius must be a positive number of metres, got {self.radius}")
+        if self.center is not None and not np.all(np.isfinite(self.center)):
+            raise InputError("--center must be three finite numbers")
+        if self.output_path.suffix.lower() != ".ply":
+            raise InputError("output must be a .ply file", self.output_path)
+        if self.summary_path is not None and self.summary_path.suffix.lower() != ".json":
+            raise InputError("summary must be a .json file", self.summary_path)
+        for path in (self.output_path, self.summary_path):
+            if path is not None and not path.resolve().parent.is_dir():
+                raise InputError("output folder does not exist", path.parent)
+
+    def _read(self) -> None:
+        from rocksight.io import read_cloud
+
+        start = time.perf_counter()
+        self.cloud = read_cloud(self.cloud_path)
+        self.timings["read"] = time.perf_counter() - start
+
+    def _segment(self) -> None:
+        segmenter = make_segmenter(self.config, self.method)
+        start = time.perf_counter()
+        self.result = segmenter.segment(self.cloud, center=self.center, radius=self.radius)
+        self.timings["segment"] = time.perf_counter() - start
+        for message in self.result.warnings:  # e.g. "no colour: segmented by geometry alone"
+            warn(f"{self.cloud_path}: {message}")
+
+    def _write(self) -> None:
+        from rocksight.io import write_cloud
+        from rocksight.io.atomic import write_json_atomic
+
+        start = time.perf_counter()
+        write_cloud(self.output_path, segmented_cloud(self.cloud, self.result))
+        self.timings["write"] = time.perf_counter() - start
+        self.summary = segmentation_summary(
+            self.cloud, self.result, method=self.method, config=self.config,
+            source=str(self.cloud_path), timings=self.timings,
+        )
+        if self.summary_path is not None:
+            write_json_atomic(self.summary_path, self.summary)
+        s = self.summary
+        print(f"{s['points']} points, {s['rock_points']} rock ({100 * s['rock_share']:.1f} %) "
+              f"in {len(s['clusters'])} clusters -> {self.output_path}")
+
+
+@dataclass
+class DemoPipeline:
+    """``rocksight demo``: simulate a field scene -> segment it -> score it ->
+    plan a sampling pose -> write the PLY, summary, pose and a fig.-7 figure."""
+
+    output_dir: Path
+    preset: str = "S1"
+    seed: int = 0
+    config_path: Path | None = None
+    timings: dict = field(default_factory=dict)
+
+    def run(self) -> dict:
+        self.config = load_config(self.config_path)
+        self._prepare_output()
+        self._simulate()
+        self._segment()
+        self._evaluate()
+        self._plan_pose()
+        self._write()
+        self._report()
+        return self.summary
+
+    def _prepare_output(self) -> None:
+        if self.output_dir.exists() and not self.output_dir.is_dir():
+            raise InputError("output exists and is not a folder", self.output_dir)
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+
+    def _simulate(self) -> None:
+        from rocksight.simulation import simulate_scene
+
+        start = time.perf_counter()
+        self.scene = simulate_scene(self.preset, seed=self.seed)
+        self.timings["simulate"] = time.perf_counter() - start
+
+    def _segment(self) -> None:
+        start = time.perf_counter()
+        self.result = make_segmenter(self.config).segment(self.scene.cloud)
+        self.timings["segment"] = time.perf_counter() - start
+
+    def _evaluate(self) -> None:
+        from rocksight.evaluation.metrics import segmentation_scores
+
+        self.scores = segmentation_scores(self.result.label, self.scene.label)
+
+    def _plan_pose(self) -> None:
+        self.pose = None
+
+    def _write(self) -> None:
+        from rocksight.io import write_cloud
+        from rocksight.io.atomic import write_json_atomic
+        from rocksight.report.figures import segmentation_figure
+
+        out = self.output_dir
+        self.paths = {"cloud": out / "segmented.ply", "summary": out / "summary.json", "figure": out / "figure.png"}
+        write_cloud(self.paths["cloud"], segmented_cloud(self.scene.cloud, self.result).with_attributes(
+            truth=self.scene.label))
+        self.summary = segmentation_summary(self.scene.cloud, self.result, method="multimodal", config=self.config,
+                                            source=f"simulated {self.preset} seed {self.seed}", timings=self.timings)
+        self.summary["scores"] = self.scores.as_dict()
+        if self.pose is not None:
+            self.paths["pose"] = out / "pose.json"
+            write_json_atomic(self.paths["pose"], self.pose)
+        write_json_atomic(self.paths["summary"], self.summary)
+        s = self.scores
+        segmentation_figure(
+            self.paths["figure"], self.scene.cloud.xyz, self.scene.cloud.rgb, self.result.label, self.scene.label,
+            title=f"{self.preset} seed {self.seed}: accuracy {100 * s.accuracy:.2f} %, rock IoU {s.rock_iou:.3f}",
+            pose=self._figure_pose(),
+        )
+
+    def _figure_pose(self) -> dict | None:
+        return None
+
+    def _report(self) -> None:
+        s = self.scores
+        print(f"simulated {self.preset} (seed {self.seed}): {s.points} points, {s.true_rock} rock")
+        print(f"segmented in {self.timings['segment']:.2f} s: accuracy {100 * s.accuracy:.2f} %, "
+              f"rock IoU {s.rock_iou:.3f}, precision {s.precision:.3f}, recall {s.recall:.3f}")
+        for name, path in self.paths.items():
+            print(f"  {name:8s} {path}")

@@ -1,0 +1,161 @@
+"""Procedural rock meshes: an icosphere displaced by multi-octave noise, cut by
+random planes into angular facets, optionally cracked, then stretched to the
+requested bounding-box size.
+
+The displacement is purely radial on a unit icosphere, so the surface stays
+star-shaped around the centre: the mesh is watertight, consistently wound
+(outward normals) and free of self-intersections whatever the noise draws.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import trimesh
+
+__all__ = ["rock_mesh", "spherical_noise"]
+
+
+@functools.lru_cache(maxsize=8)
+def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
+    vertices = np.asarray(sphere.vertices, dtype=np.float64)
+    vertices /= np.linalg.norm(vertices, axis=1, keepdims=True)
+    vertices.setflags(write=False)
+    faces = np.asarray(sphere.faces, dtype=np.int64)
+    faces.setflags(write=False)
+    return vertices, faces
+
+
+def _random_unit_vectors(rng: np.random.Generator, n: int) -> np.ndarray:
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def spherical_noise(
+    rng: np.random.Generator,
+    directions: np.ndarray,
+    *,
+    octaves: int = 4,
+    base_frequency: float = 1.5,
+    lacunarity: float = 2.0,
+    gain: float = 0.5,
+    waves_per_octave: int = 6,
+) -> np.ndarray:
+    """Smooth band-limited noise on a set of points (fractal sum of random plane waves).
+
+    Each octave is a sum of ``waves_per_octave`` sinusoids ``sin(f * d.u + phi)``
+    with random unit directions ``u`` and phases; octave ``k`` has frequency
+    ``base_frequency * lacunarity**k`` and amplitude ``gain**k``. Summing several
+    random waves per octave gives an isotropic, non-repeating field.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    directions : (N, 3) float64
+        Points at which to evaluate (unit directions for a sphere; any points
+        work, the field is defined in 3-D).
+    octaves, base_frequency, lacunarity, gain, waves_per_octave
+        Fractal parameters; frequencies are in radians per unit of
+        ``directions``.
+
+    Returns
+    -------
+    (N,) float64
+        Noise with zero mean and roughly unit standard deviation.
+    """
+    directions = np.asarray(directions, dtype=np.float64)
+    total = np.zeros(len(directions))
+    norm = 0.0
+    for k in range(octaves):
+        freq = base_frequency * lacunarity**k
+        amp = gain**k
+        u = _random_unit_vectors(rng, waves_per_octave)
+        phase = rng.uniform(0.0, 2.0 * np.pi, size=waves_per_octave)
+        jitter = rng.uniform(0.7, 1.4, size=waves_per_octave)
+        total += amp * np.sin(freq * jitter * (directions @ u.T) + phase).sum(axis=1)
+        norm += amp**2 * waves_per_octave * 0.5
+    return total / np.sqrt(norm)
+
+
+def rock_mesh(
+    rng: np.random.Generator,
+    size: float | tuple[float, float, float],
+    *,
+    roughness: float = 0.02,
+    subdivisions: int = 5,
+    facets: int | None = None,
+    cracks: int | None = None,
+) -> trimesh.Trimesh:
+    """A watertight procedural rock, centred at the origin.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of every random draw: the same generator state gives the same rock.
+    size : float or (3,) floats, metres
+        Bounding-box extents along x, y, z after shaping (a float gives a
+        roughly equant rock of that diameter). Use e.g. ``(1.2, 0.8, 0.5)`` for a
+        flattened, elongated block.
+    roughness : float
+        Relative amplitude of the small-scale weathering bumps: their standard
+        deviation is ``roughness`` times the mean radius (0.02 = 2 %).
+    subdivisions : int
+        Icosphere subdivision level (5 gives 10,242 vertices / 20,480 faces).
+    facets : int or None
+        Number of flat cleavage/joint planes cut into the rock (None: random, 0-6).
+    cracks : int or None
+        Number of narrow grooves along random great circles (None: random, 0-2).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Watertight mesh in metres; the bounding box is centred at the origin and
+        its extents equal ``size``.
+    """
+    if np.ndim(size) == 0:
+        extents = np.full(3, float(size))
+    else:
+        extents = np.asarray(size, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(extents)) or np.any(extents <= 0):
+        raise ValueError(f"rock size must be positive and finite, got {size!r}")
+    if roughness < 0:
+        raise ValueError(f"roughness must be >= 0, got {roughness}")
+    if subdivisions < 1:
+        raise ValueError(f"subdivisions must be >= 1, got {subdivisions}")
+
+    directions, faces = _unit_icosphere(int(subdivisions))
+
+    # Large-scale shape: low-frequency lumps (a boulder is not a sphere).
+    radius = 1.0 + 0.18 * spherical_noise(rng, directions, octaves=2, base_frequency=1.2)
+    # Angular facets: pull everything beyond a random plane back onto it.
+    n_facets = int(rng.integers(0, 7)) if facets is None else int(facets)
+    if n_facets:
+        normals = _random_unit_vectors(rng, n_facets)
+        offsets = rng.uniform(0.62, 0.92, size=n_facets)
+        cos = directions @ normals.T  # (V, F)
+        with np.errstate(divide="ignore"):
+            limit = np.where(cos > 1e-6, offsets / np.maximum(cos, 1e-6), np.inf)
+        radius = np.minimum(radius, limit.min(axis=1))
+    # Cracks: narrow grooves along great circles.
+    n_cracks = int(rng.integers(0, 3)) if cracks is None else int(cracks)
+    for _ in range(n_cracks):
+        axis = _random_unit_vectors(rng, 1)[0]
+        width = rng.uniform(0.015, 0.04)
+        depth = rng.uniform(0.02, 0.06)
+        along = spherical_noise(rng, directions, octaves=2, base_frequency=2.0)
+        offset = 0.04 * along  # a wandering, not perfectly straight, crack
+        radius = radius - depth * np.exp(-(((directions @ axis) - offset) ** 2) / (2 * width**2))
+    # Small-scale weathering bumps.
+    if roughness > 0:
+        bumps = spherical_noise(
+            rng, directions, octaves=3, base_frequency=9.0, gain=0.55, waves_per_octave=8
+        )
+        radius = radius * (1.0 + roughness * bumps)
+    radius = np.maximum(radius, 0.25)
+
+    vertices = directions * radius[:, None]
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    vertices = (vertices - 0.5 * (lo + hi)) * (extents / (hi - lo))
+    return trimesh.Trimesh(vertices=vertices, faces=np.array(faces), process=False)
