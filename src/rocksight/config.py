@@ -33,7 +33,7 @@ class SegmentationConfig:
     """Multimodal rock segmentation (paper §2.2, DESIGN §6.2)."""
 
     radius: float = param(0.0, "m", "neighbourhood radius r for features and growth; 0 = auto from point spacing")
-    radius_spacing_factor: float = param(3.0, "", "auto radius = this x median nearest-neighbour spacing")
+    radius_neighbours: int = param(30, "points", "auto radius = median distance to this-th nearest neighbour")
     density_percentile: float = param(50.0, "%", "seed density threshold T_rho as a percentile of the cloud's densities")
     roughness_percentile: float = param(50.0, "%", "seed roughness threshold T_sigma as a percentile of the cloud's roughness")
     density_threshold: float = param(0.0, "points", "fixed T_rho; 0 = statistical (percentile)")
@@ -66,30 +66,36 @@ class SamplingConfig:
 
     curvature_radius: float = param(0.03, "m", "neighbourhood radius for the PCA curvature kappa (2.15-2.16)")
     top_fraction: float = param(0.10, "", "share of a cluster's points, by curvature, kept as candidates")
+    min_cluster_points: int = param(30, "points", "rock clusters with fewer points are skipped")
     footprint_radius: float = param(0.015, "m", "sampler contact footprint: radius of the RANSAC ROI")
-    ransac_threshold: float = param(0.002, "m", "RANSAC inlier distance tau (2.18)")
+    min_roi_points: int = param(12, "points", "fewest ROI points for a plane; the ROI grows (up to 2x) to reach it")
+    ransac_threshold: float = param(0.004, "m", "RANSAC inlier distance tau (2.18): the sampler's flatness tolerance")
     ransac_iterations: int = param(200, "", "RANSAC hypotheses")
-    min_inlier_ratio: float = param(0.6, "", "below this the surface is too rough for the sampler")
+    min_inlier_ratio: float = param(0.6, "", "below this share of ROI inliers the surface is too rough for the sampler")
     standoff: float = param(0.10, "m", "stand-off pose distance back along the normal")
+    candidate_spacing: float = param(0.03, "m", "candidates tried after the first are at least this far apart")
+    max_candidates: int = param(10, "", "candidates tried per cluster before the next cluster")
+    cluster_policy: str = param("nearest", "", "which cluster first: nearest (centroid to the arm base), largest, or input (cluster id order)")
     filter_window: int = param(5, "frames", "N: sliding-mean window of the temporal filter (2.17)")
     filter_beta: float = param(0.8, "", "beta: EMA weight of the stable point (2.17)")
     filter_delta: float = param(0.05, "m", "delta: jump threshold of the temporal filter")
-    filter_relock_frames: int = param(3, "frames", "a jump that persists this many frames re-locks")
-    max_candidates: int = param(10, "", "candidates tried per cluster before the next cluster")
-    cluster_policy: str = param("nearest", "", "which cluster first: nearest (to the arm base) or largest")
+    filter_relock_frames: int = param(3, "frames", "a jump that persists this many frames re-locks the filter")
+    seed: int = param(0, "", "seed of the RANSAC generator (deterministic plans)")
 
 
 @dataclass
 class ArmConfig:
-    """The 7-DOF arm: its URDF, mounting and sampler tool."""
+    """The 7-DOF arm: its URDF, mounting, hand-eye calibration and sampler tool."""
 
     urdf: str = param("", "", "path to the arm URDF; empty = the bundled Franka Panda description")
-    ee_frame: str = param("", "", "end-effector frame in the URDF; empty = the bundled arm's flange")
+    ee_frame: str = param("", "", "end-effector frame in the URDF; empty = the URDF's last frame (Panda: panda_link8, the flange)")
     T_robot_base: list = param([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]], "m", "arm base pose on the robot body (4x4)")
-    tool_offset: list = param([0.0, 0.0, 0.20], "m", "sampler tip in the end-effector frame")
-    ik_restarts: int = param(8, "", "seeded random restarts of the IK solver")
+    T_base_cam: list = param([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]], "m", "hand-eye calibration used when --hand-eye is absent (4x4); identity = camera frame at the arm base")
+    tool_offset: list = param([0.0, 0.0, 0.20], "m", "sampler tip in the end-effector frame (translation; tool z = flange z)")
+    ik_restarts: int = param(12, "", "seeded random restarts of the IK solver")
     ik_seed: int = param(0, "", "seed of the IK restarts (deterministic)")
     ik_tolerance: float = param(1e-4, "m", "IK position tolerance (rotation tolerance: this / 0.1 m, in rad)")
+    ik_max_iterations: int = param(150, "", "IK iterations per attempt")
 
 
 @dataclass

@@ -157,3 +157,30 @@ def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, s
     positive = np.where(dist > 0, dist, np.inf).min(axis=1)
     positive = positive[np.isfinite(positive)]
     return float(np.median(positive)) if len(positive) else 0.0
+
+
+def kth_neighbor_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator | None = None, sample: int = 20000,
+                          tree: cKDTree | None = None) -> float:
+    """Median distance from a point to its ``k``-th nearest other point.
+
+    The radius at which a typical point has ``k`` neighbours: a scale that
+    follows the cloud's sampling whatever its units, pattern (grid, random,
+    scan lines) or density. Duplicated points count as neighbours. 0.0 for
+    fewer than two points.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, finite
+    k : int, >= 1 (clipped to N - 1)
+    rng : numpy.random.Generator, optional (default seed 0: deterministic)
+    sample : int, query points used when N is larger
+    """
+    xyz = check_points(xyz)
+    if len(xyz) < 2:
+        return 0.0
+    k = int(min(max(k, 1), len(xyz) - 1))
+    tree = cKDTree(xyz) if tree is None else tree
+    rng = np.random.default_rng(0) if rng is None else rng
+    query = xyz if len(xyz) <= sample else xyz[rng.choice(len(xyz), sample, replace=False)]
+    dist, _ = tree.query(query, k=[k + 1])
+    return float(np.median(np.asarray(dist).ravel()))

@@ -1,0 +1,129 @@
+"""Sampling-point candidates of one rock cluster (paper 2.15-2.16).
+
+High-curvature spots (edges, ridges, bumps) break more easily under an
+impact, so the candidates are the top ``top_fraction`` of the cluster by PCA
+curvature kappa = lambda_min / (lambda1 + lambda2 + lambda3); the initial
+sampling point is the candidate nearest the cluster centroid (a central spot,
+away from the silhouette where depth is least reliable), and the others follow
+by distance to the centroid, thinned so two tried candidates are never closer
+than ``spacing`` (ten neighbours of one failed spot would all fail alike).
+
+Curvature is evaluated on a voxel grid of the cluster (voxel = radius / 4):
+kappa over a 3 cm neighbourhood does not change at a 7.5 mm scale, and a
+100k-point close-range cluster becomes a few thousand voxel centroids. Each
+candidate is then the measured point nearest its voxel centroid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rocksight.geometry.features import covariance_features
+
+__all__ = ["Candidates", "curvature", "voxel_centroids", "rank_candidates"]
+
+
+@dataclass(frozen=True, eq=False)
+class Candidates:
+    """Ranked candidates of one cluster.
+
+    Attributes
+    ----------
+    index : (K,) int64
+        Indices into the cluster's points, best first.
+    kappa : (K,) float64
+        Their curvature (2.16).
+    centroid : (3,) float64
+        Cluster centroid, metres.
+    threshold : float
+        kappa at the top-fraction cut.
+    """
+
+    index: np.ndarray
+    kappa: np.ndarray
+    centroid: np.ndarray
+    threshold: float
+
+
+def voxel_centroids(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids of the occupied voxels and each point's voxel.
+
+    Returns
+    -------
+    centroids : (V, 3) float64
+    inverse : (N,) int64, voxel of each point
+    """
+    ijk = np.floor((xyz - xyz.min(axis=0)) / voxel).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    _, inverse = np.unique(key, return_inverse=True)
+    inverse = inverse.ravel()
+    counts = np.bincount(inverse).astype(np.float64)
+    centroids = np.column_stack([np.bincount(inverse, weights=xyz[:, k]) for k in range(3)]) / counts[:, None]
+    return centroids, inverse
+
+
+def curvature(xyz: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """PCA curvature kappa (2.16) at voxel centroids of ``xyz``.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, metres
+    radius : float, metres
+        Neighbourhood radius of the covariance (2.15).
+
+    Returns
+    -------
+    centroids : (V, 3) float64
+    kappa : (V,) float64, in [0, 1/3]; 0 where a neighbourhood has fewer than 3 centroids
+    inverse : (N,) int64, voxel of each point
+    """
+    centroids, inverse = voxel_centroids(xyz, radius / 4.0)
+    features = covariance_features(centroids, radius)
+    kappa = np.where(features.valid, features.roughness, 0.0)
+    return centroids, kappa, inverse
+
+
+def rank_candidates(
+    xyz: np.ndarray,
+    *,
+    radius: float,
+    top_fraction: float,
+    spacing: float,
+    max_candidates: int,
+) -> Candidates:
+    """The cluster's candidates, best first (see the module docstring).
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, the cluster's points, metres
+    radius : float, curvature radius, metres
+    top_fraction : float in (0, 1]
+    spacing : float, metres, least distance between two returned candidates
+    max_candidates : int
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    centroid = xyz.mean(axis=0)
+    centres, kappa, inverse = curvature(xyz, radius)
+    k_top = max(1, int(np.ceil(top_fraction * len(centres))))
+    order = np.argsort(-kappa, kind="stable")[:k_top]
+    threshold = float(kappa[order[-1]])
+    # The candidate nearest the centroid first, the rest by distance to it.
+    dist = np.linalg.norm(centres[order] - centroid, axis=1)
+    order = order[np.argsort(dist, kind="stable")]
+    kept: list[int] = []
+    for j in order:
+        if len(kept) >= max_candidates:
+            break
+        if kept and np.min(np.linalg.norm(centres[kept] - centres[j], axis=1)) < spacing:
+            continue
+        kept.append(int(j))
+    kept_arr = np.asarray(kept, dtype=np.int64)
+    # Snap each voxel centroid to the nearest measured point of its voxel.
+    index = np.empty(len(kept_arr), dtype=np.int64)
+    for k, j in enumerate(kept_arr):
+        members = np.flatnonzero(inverse == j)
+        index[k] = members[np.argmin(((xyz[members] - centres[j]) ** 2).sum(axis=1))]
+    return Candidates(index=index, kappa=kappa[kept_arr], centroid=centroid, threshold=threshold)

@@ -1,0 +1,372 @@
+"""SamplingPlanner: from rock clusters to a reachable sampling pose (paper §2.3, DESIGN §6.3).
+
+Frames: the cloud is in the camera frame ``C``, or in a map/world frame when
+``T_world_cam`` (the camera's pose in the cloud's frame) is given; the arm base
+``B`` is reached with the hand-eye transform ``T_base_cam``. Identity
+``T_base_cam`` (the default) means the camera frame *is* the arm base frame:
+right for a cloud already expressed in the base frame, wrong for a raw camera
+cloud of a real rig (pass the calibration then).
+
+Cluster order (the documented policy, ``cluster_policy``):
+
+- ``nearest`` (default): clusters by the distance of their centroid to the
+  arm's shoulder (the centre of its work radius), nearest first: the rock the
+  arm reaches most comfortably, with the least motion;
+- ``largest``: most points first (the most prominent, best-measured rock);
+- ``input``: ascending cluster id.
+
+Stand-off then strike: the arm first goes to the stand-off pose (the strike
+orientation, ``standoff`` metres back along the normal), solved from the arm's
+home configuration; the strike pose is then solved seeded from the stand-off
+joints, so both lie on the same IK branch and the final straight move along
+the normal is a small joint-space motion, not a reconfiguration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rocksight.cloud import ColoredCloud
+from rocksight.errors import InputError
+from rocksight.geometry.transforms import check_transform, invert, rotate_vectors, transform_points
+from rocksight.sampling.arm import Arm
+from rocksight.sampling.candidates import rank_candidates
+from rocksight.sampling.frames import standoff_transform, target_transform
+from rocksight.sampling.surface import surface_at
+from rocksight.sampling.temporal import TemporalFilter
+
+__all__ = ["SamplingPlanner", "SamplingPlan", "CandidateReport", "REASONS"]
+
+#: Why a candidate can be rejected.
+REASONS = {
+    "too_few_points": "too few points under the sampler's footprint for a plane",
+    "too_rough": "surface too rough for the sampler: RANSAC inlier ratio too low",
+    "out_of_work_radius": "beyond the arm's work radius",
+    "no_ik_solution": "no inverse-kinematics solution",
+    "joint_limit": "inverse kinematics only solvable outside the joint limits",
+}
+
+
+@dataclass(frozen=True)
+class CandidateReport:
+    """One candidate the planner tried, and what became of it."""
+
+    cluster: int
+    rank: int  # 0 = the cluster's initial sampling point
+    index: int  # point index in the input cloud
+    point_cam: tuple[float, float, float]
+    kappa: float
+    accepted: bool
+    reason: str  # "" when accepted, else a key of REASONS
+    pose: str = ""  # "standoff" or "strike" for kinematic rejections
+    detail: str = ""
+
+    def as_dict(self) -> dict:
+        return {
+            "cluster": self.cluster, "rank": self.rank, "index": self.index,
+            "point_cam": list(self.point_cam), "kappa": self.kappa, "accepted": self.accepted,
+            "reason": self.reason, "pose": self.pose, "detail": self.detail,
+        }
+
+
+def _vec(v) -> list | None:
+    return None if v is None else [float(x) for x in np.asarray(v).ravel()]
+
+
+def _mat(T) -> list | None:
+    return None if T is None else [[float(x) for x in row] for row in np.asarray(T)]
+
+
+@dataclass(frozen=True, eq=False)
+class SamplingPlan:
+    """The planner's answer. Vectors are (3,) float64 (None when there is no surface point).
+
+    ``status`` is "ok" (a reachable pose), "unreachable" (a surface point was
+    found but no candidate passed the kinematic check: the geometry of the
+    best one is reported, ``reachable`` is False), "no_surface" (clusters, but
+    no candidate with a usable plane) or "no_rock" (no rock cluster).
+    """
+
+    status: str
+    message: str
+    reachable: bool
+    cluster: int | None = None
+    index: int | None = None
+    point_cam: np.ndarray | None = None
+    normal_cam: np.ndarray | None = None
+    approach_cam: np.ndarray | None = None
+    point_base: np.ndarray | None = None
+    normal_base: np.ndarray | None = None
+    approach_base: np.ndarray | None = None
+    T_target: np.ndarray | None = None
+    T_standoff: np.ndarray | None = None
+    joints: np.ndarray | None = None
+    joints_standoff: np.ndarray | None = None
+    joint_names: tuple[str, ...] = ()
+    inlier_ratio: float | None = None
+    roi_points: int | None = None
+    candidates_tried: tuple[CandidateReport, ...] = field(default_factory=tuple)
+    T_base_cam: np.ndarray = field(default_factory=lambda: np.eye(4))
+    T_world_cam: np.ndarray | None = None
+
+    def as_dict(self, config: dict | None = None) -> dict:
+        """The POSE.json fields of DESIGN §4 (plus diagnostics)."""
+        out = {
+            "status": self.status,
+            "message": self.message,
+            "point_cam": _vec(self.point_cam),
+            "normal_cam": _vec(self.normal_cam),
+            "approach_cam": _vec(self.approach_cam),
+            "point_base": _vec(self.point_base),
+            "normal_base": _vec(self.normal_base),
+            "approach_base": _vec(self.approach_base),
+            "T_target": _mat(self.T_target),
+            "T_standoff": _mat(self.T_standoff),
+            "reachable": bool(self.reachable),
+            "joints": _vec(self.joints),
+            "joints_standoff": _vec(self.joints_standoff),
+            "joint_names": list(self.joint_names),
+            "cluster": self.cluster,
+            "point_index": self.index,
+            "inlier_ratio": self.inlier_ratio,
+            "roi_points": self.roi_points,
+            "candidates_tried": [c.as_dict() for c in self.candidates_tried],
+            "T_base_cam": _mat(self.T_base_cam),
+            "T_world_cam": _mat(self.T_world_cam),
+        }
+        if config is not None:
+            out["config"] = config
+        return out
+
+
+class SamplingPlanner:
+    """Sampling point, normal, T_target and joints from a segmented cloud.
+
+    Parameters
+    ----------
+    arm : Arm or None
+        The arm; None = the bundled Panda with default settings.
+    curvature_radius, top_fraction, min_cluster_points, footprint_radius,
+    min_roi_points, ransac_threshold, ransac_iterations, min_inlier_ratio,
+    standoff, candidate_spacing, max_candidates, cluster_policy, seed
+        See ``SamplingConfig`` (lengths in metres).
+    """
+
+    def __init__(
+        self,
+        arm: Arm | None = None,
+        *,
+        curvature_radius: float = 0.03,
+        top_fraction: float = 0.10,
+        min_cluster_points: int = 30,
+        footprint_radius: float = 0.015,
+        min_roi_points: int = 12,
+        ransac_threshold: float = 0.004,
+        ransac_iterations: int = 200,
+        min_inlier_ratio: float = 0.6,
+        standoff: float = 0.10,
+        candidate_spacing: float = 0.03,
+        max_candidates: int = 10,
+        cluster_policy: str = "nearest",
+        seed: int = 0,
+    ):
+        if cluster_policy not in ("nearest", "largest", "input"):
+            raise InputError(f"cluster_policy must be nearest, largest or input, got {cluster_policy!r}")
+        if not 0.0 < top_fraction <= 1.0:
+            raise InputError(f"top_fraction must be in (0, 1], got {top_fraction}")
+        for name, value in (("curvature_radius", curvature_radius), ("footprint_radius", footprint_radius),
+                            ("ransac_threshold", ransac_threshold)):
+            if not value > 0:
+                raise InputError(f"{name} must be > 0, got {value}")
+        self.arm = arm if arm is not None else Arm()
+        self.curvature_radius = float(curvature_radius)
+        self.top_fraction = float(top_fraction)
+        self.min_cluster_points = int(min_cluster_points)
+        self.footprint_radius = float(footprint_radius)
+        self.min_roi_points = int(min_roi_points)
+        self.ransac_threshold = float(ransac_threshold)
+        self.ransac_iterations = int(ransac_iterations)
+        self.min_inlier_ratio = float(min_inlier_ratio)
+        self.standoff = float(standoff)
+        self.candidate_spacing = float(candidate_spacing)
+        self.max_candidates = max(1, int(max_candidates))
+        self.cluster_policy = cluster_policy
+        self.seed = int(seed)
+
+    @classmethod
+    def from_config(cls, cfg, arm: Arm | None = None) -> SamplingPlanner:
+        """From a ``RocksightConfig`` (its ``sampling`` and ``arm`` sections) or a ``SamplingConfig``."""
+        sampling = getattr(cfg, "sampling", cfg)
+        if arm is None:
+            arm = Arm.from_config(cfg.arm) if hasattr(cfg, "arm") else Arm()
+        return cls(
+            arm,
+            curvature_radius=sampling.curvature_radius,
+            top_fraction=sampling.top_fraction,
+            min_cluster_points=sampling.min_cluster_points,
+            footprint_radius=sampling.footprint_radius,
+            min_roi_points=sampling.min_roi_points,
+            ransac_threshold=sampling.ransac_threshold,
+            ransac_iterations=sampling.ransac_iterations,
+            min_inlier_ratio=sampling.min_inlier_ratio,
+            standoff=sampling.standoff,
+            candidate_spacing=sampling.candidate_spacing,
+            max_candidates=sampling.max_candidates,
+            cluster_policy=sampling.cluster_policy,
+            seed=sampling.seed,
+        )
+
+    # -- the method -------------------------------------------------------------------
+
+    def plan(
+        self,
+        cloud: ColoredCloud | np.ndarray,
+        cluster_ids: np.ndarray,
+        *,
+        T_base_cam: np.ndarray | None = None,
+        T_world_cam: np.ndarray | None = None,
+        temporal: TemporalFilter | None = None,
+    ) -> SamplingPlan:
+        """Plan the sampling pose.
+
+        Parameters
+        ----------
+        cloud : ColoredCloud or (N, 3) float64, metres
+            In the camera frame, or in the frame of ``T_world_cam``.
+        cluster_ids : (N,) int
+            Rock cluster of each point, -1 for non-rock.
+        T_base_cam : (4, 4), optional
+            Hand-eye calibration (camera into arm base); identity when None.
+        T_world_cam : (4, 4), optional
+            Camera pose in the cloud's frame; None = the cloud is in the camera frame.
+        temporal : TemporalFilter, optional
+            For a stream of frames: the initial sampling point of the first
+            cluster (in the cloud's frame) goes through this filter and the
+            stable point replaces it. Fallback candidates are not filtered.
+        """
+        xyz = cloud.xyz if isinstance(cloud, ColoredCloud) else np.asarray(cloud, dtype=np.float64)
+        ids = np.asarray(cluster_ids).ravel()
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise InputError(f"cloud must be (N, 3), got {xyz.shape}")
+        if len(ids) != len(xyz):
+            raise InputError(f"cluster_ids has {len(ids)} entries, cloud has {len(xyz)} points")
+        T_base_cam = np.eye(4) if T_base_cam is None else _transform(T_base_cam, "T_base_cam")
+        T_world_cam = None if T_world_cam is None else _transform(T_world_cam, "T_world_cam")
+        # Frames: cloud -> camera -> base; the sensor centre in the cloud frame for view rays.
+        T_cam_cloud = np.eye(4) if T_world_cam is None else invert(T_world_cam)
+        T_base_cloud = T_base_cam @ T_cam_cloud
+        camera_centre = np.zeros(3) if T_world_cam is None else T_world_cam[:3, 3].copy()
+        frames = dict(T_base_cam=T_base_cam, T_world_cam=T_world_cam, joint_names=tuple(self.arm.joint_names))
+
+        # 1. Rock clusters, in the policy's order.
+        order = self._cluster_order(xyz, ids, T_base_cloud)
+        if not order:
+            return SamplingPlan("no_rock", "no rock cluster in the cloud", False, **frames)
+
+        reports: list[CandidateReport] = []
+        fallback = None  # the best surface point when nothing is reachable
+        rng = np.random.default_rng(self.seed)
+        for k, (cluster, members) in enumerate(order):
+            pts = xyz[members]
+            # 2. Candidates: top curvature, nearest the centroid first (2.15-2.16).
+            cands = rank_candidates(pts, radius=self.curvature_radius, top_fraction=self.top_fraction,
+                                    spacing=self.candidate_spacing, max_candidates=self.max_candidates)
+            for rank, (j, kappa) in enumerate(zip(cands.index, cands.kappa)):
+                centre = pts[j]
+                # 3. Temporal filter of the initial sampling point (2.17).
+                if temporal is not None and k == 0 and rank == 0:
+                    centre = temporal.update(centre)
+                report = dict(cluster=int(cluster), rank=rank, index=int(members[j]),
+                              point_cam=tuple(float(v) for v in transform_points(T_cam_cloud, centre)),
+                              kappa=float(kappa))
+                # 4. The plane under the sampler's footprint, normal towards the sensor (2.18-2.20).
+                patch = surface_at(pts, centre, camera_centre, footprint_radius=self.footprint_radius,
+                                   threshold=self.ransac_threshold, iterations=self.ransac_iterations,
+                                   min_inlier_ratio=self.min_inlier_ratio, min_points=self.min_roi_points,
+                                   rng=rng)
+                if not patch.ok:
+                    reports.append(CandidateReport(**report, accepted=False, reason=patch.reason, detail=patch.detail))
+                    continue
+                # 5. Into the arm base; tool frame, T_target and stand-off (2.21).
+                geometry = self._geometry(patch, T_cam_cloud, T_base_cam)
+                if fallback is None:
+                    fallback = (cluster, int(members[j]), patch, geometry)
+                # 6. Kinematic correction: work radius, then stand-off IK, then strike IK.
+                ok, reason, pose, detail, q_standoff, q_strike = self._reach(geometry["T_standoff"], geometry["T_target"])
+                reports.append(CandidateReport(**report, accepted=ok, reason=reason, pose=pose, detail=detail))
+                if ok:
+                    return SamplingPlan("ok", f"reachable sampling point on cluster {cluster}", True,
+                                        cluster=int(cluster), index=int(members[j]), joints=q_strike,
+                                        joints_standoff=q_standoff, inlier_ratio=patch.inlier_ratio,
+                                        roi_points=patch.roi_points, candidates_tried=tuple(reports),
+                                        **geometry, **frames)
+        if fallback is None:
+            return SamplingPlan("no_surface", "rock found, but no candidate has a surface the sampler can strike",
+                                False, candidates_tried=tuple(reports), **frames)
+        cluster, index, patch, geometry = fallback
+        return SamplingPlan("unreachable", "rock found, but no candidate is reachable by the arm; "
+                            "the first candidate with a usable surface is reported", False,
+                            cluster=int(cluster), index=index, inlier_ratio=patch.inlier_ratio,
+                            roi_points=patch.roi_points, candidates_tried=tuple(reports), **geometry, **frames)
+
+    # -- steps ------------------------------------------------------------------------
+
+    def _cluster_order(self, xyz, ids, T_base_cloud) -> list[tuple[int, np.ndarray]]:
+        finite = np.isfinite(xyz).all(axis=1)
+        rock = (ids >= 0) & finite
+        if not rock.any():
+            return []
+        members_sorted = np.flatnonzero(rock)
+        members_sorted = members_sorted[np.argsort(ids[members_sorted], kind="stable")]
+        labels, starts, counts = np.unique(ids[members_sorted], return_index=True, return_counts=True)
+        groups = [(int(c), members_sorted[s:s + n]) for c, s, n in zip(labels, starts, counts)
+                  if n >= self.min_cluster_points]
+        if self.cluster_policy == "largest":
+            groups.sort(key=lambda g: (-len(g[1]), g[0]))
+        elif self.cluster_policy == "nearest":
+            centre, _ = self.arm.work_radius
+            dist = [float(np.linalg.norm(transform_points(T_base_cloud, xyz[m].mean(axis=0)) - centre)) for _, m in groups]
+            groups = [g for _, g in sorted(zip(dist, groups), key=lambda t: (t[0], t[1][0]))]
+        return groups
+
+    def _geometry(self, patch, T_cam_cloud, T_base_cam) -> dict:
+        point_cam = transform_points(T_cam_cloud, patch.point)
+        normal_cam = rotate_vectors(T_cam_cloud, patch.normal)
+        normal_cam = normal_cam / np.linalg.norm(normal_cam)
+        point_base = transform_points(T_base_cam, point_cam)
+        normal_base = rotate_vectors(T_base_cam, normal_cam)
+        normal_base = normal_base / np.linalg.norm(normal_base)
+        T_target = target_transform(point_base, -normal_base)
+        return dict(point_cam=point_cam, normal_cam=normal_cam, approach_cam=-normal_cam,
+                    point_base=point_base, normal_base=normal_base, approach_base=-normal_base,
+                    T_target=T_target, T_standoff=standoff_transform(T_target, self.standoff))
+
+    def _reach(self, T_standoff, T_target):
+        arm = self.arm
+        centre, radius = arm.work_radius
+        for pose, T in (("strike", T_target), ("standoff", T_standoff)):
+            dist = float(np.linalg.norm(T[:3, 3] - centre))
+            if dist > radius:
+                return (False, "out_of_work_radius", pose,
+                        f"tool tip {dist:.3f} m from the arm's shoulder, work radius {radius:.3f} m", None, None)
+        first = arm.ik(T_standoff)
+        if not first.success:
+            return False, first.reason, "standoff", _ik_detail(first), None, None
+        second = arm.ik(T_target, q_seed=first.q)
+        if not second.success:
+            return False, second.reason, "strike", _ik_detail(second), first.q, None
+        return True, "", "", f"IK: {first.iterations}+{second.iterations} iterations", first.q, second.q
+
+
+def _ik_detail(result) -> str:
+    return (f"best attempt {result.position_error * 1000:.1f} mm / {np.degrees(result.rotation_error):.2f} deg "
+            f"from the pose after {result.restarts + 1} attempts")
+
+
+def _transform(T, name: str) -> np.ndarray:
+    try:
+        return check_transform(T, name)
+    except ValueError as exc:
+        raise InputError(str(exc)) from None

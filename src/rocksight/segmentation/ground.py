@@ -1,0 +1,144 @@
+"""Height above the support surface: the protrusion prior (beyond the paper, documented in DESIGN §6.2 notes).
+
+Why: in a field scene the rocks' local density, roughness and even colour can
+all match the soil's (range noise of 1-3 cm swamps weathering roughness;
+soils, hard crusts and bark are often rock-coloured), so growth through
+neighbour-to-neighbour criteria percolates from a rock into the ground along
+gradual transitions (dirt-stained rock feet, blurred PCA normals at the
+contact). What does not change with lithology, light or colour is that a rock
+stands out of the ground surface. We estimate that surface robustly and use
+the height above it (``h``) to cut the growth graph at the ground line.
+
+The surface is a lower envelope on a regular grid, smoothed by normalised
+Gaussian convolution with cells that stick out of the current estimate
+excluded, coarse to fine (a simplified progressive-morphology / cloth fit).
+"up" is +z (the world frame G of DESIGN §3 is gravity-aligned, z up) unless
+the cloud's dominant normal direction says otherwise (a camera-frame cloud),
+in which case that direction is used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+
+@dataclass(frozen=True, eq=False)
+class GroundModel:
+    """Support surface estimate.
+
+    Attributes
+    ----------
+    up : (3,) float64, unit
+    height : (N,) float64, metres: each point's height above the surface along ``up``
+    noise : float, metres: robust spread of ground points about the surface (1 sigma)
+    cell : float, metres: grid cell size
+    """
+
+    up: np.ndarray
+    height: np.ndarray
+    noise: float
+    cell: float
+
+
+def up_direction(normals: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """(3,) unit: +z, unless the dominant normal axis of the cloud is more than 45 deg away from it.
+
+    The dominant axis is the top eigenvector of mean(n n^T) (the ground's
+    normal in a scene that is mostly ground). Its sign is chosen towards +z,
+    or, when nearly horizontal, towards the coordinate origin side is unknown
+    and +z's sign convention (n_z >= 0) of the features is kept.
+    """
+    if len(normals) == 0:
+        return np.array([0.0, 0.0, 1.0])
+    w = np.ones(len(normals)) if weights is None else weights
+    m = np.einsum("n,ni,nj->ij", w, normals, normals) / max(w.sum(), 1e-12)
+    values, vectors = np.linalg.eigh(m)
+    axis = vectors[:, -1]
+    if abs(axis[2]) >= np.cos(np.radians(45.0)):
+        return np.array([0.0, 0.0, 1.0])
+    return axis if axis[2] >= 0 else -axis
+
+
+def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float) -> np.ndarray:
+    """Normalised Gaussian convolution of ``values`` over the ``valid`` cells (fills the others)."""
+    w = ndimage.gaussian_filter(valid.astype(np.float64), sigma_cells, mode="nearest")
+    v = ndimage.gaussian_filter(np.where(valid, values, 0.0), sigma_cells, mode="nearest")
+    out = np.divide(v, w, out=np.full(values.shape, np.nan), where=w > 1e-6)
+    if np.isnan(out).any():  # far from any valid cell: nearest valid value
+        idx = ndimage.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
+        out = out[tuple(idx)]
+    return out
+
+
+def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float,
+                 max_cells: int = 4_000_000) -> GroundModel:
+    """Height of every point above a robust estimate of the support surface.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, metres
+    normals : (N, 3) float64, unit (for the up direction)
+    cell : float, metres: grid cell (about twice the neighbourhood radius)
+    window : float, metres: wider than the largest rock (the opening's window);
+        objects wider than this (large flat outcrops) can be taken into the surface.
+    """
+    up = up_direction(normals)
+    # an orthonormal frame (e1, e2, up)
+    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    centred = xyz - xyz.mean(axis=0)
+    u, v, z = centred @ e1, centred @ e2, centred @ up
+    span = max(np.ptp(u), np.ptp(v), cell)
+    cell = max(cell, span / np.sqrt(max_cells))
+    iu = np.floor((u - u.min()) / cell).astype(np.int64)
+    iv = np.floor((v - v.min()) / cell).astype(np.int64)
+    nu, nv = int(iu.max()) + 1, int(iv.max()) + 1
+    flat = iv * nu + iu
+    # per-cell low (10th percentile) and median height
+    order = np.lexsort((z, flat))
+    fs, zs = flat[order], z[order]
+    starts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
+    counts = np.diff(np.r_[starts, len(fs)])
+    cells = fs[starts]
+    low = zs[starts + np.floor(0.1 * (counts - 1)).astype(np.int64)]
+    mid = zs[starts + np.floor(0.5 * (counts - 1)).astype(np.int64)]
+    grid_low = np.full(nu * nv, np.nan)
+    grid_low[cells] = low
+    grid_low = grid_low.reshape(nv, nu)
+    occupied = np.isfinite(grid_low)
+    # noise scale: spread of heights inside a cell (median over cells, mostly ground ones)
+    enough = counts >= 5
+    spread = float(np.median((mid - low)[enough])) / 1.28 if enough.any() else 0.0
+    tol = max(3.0 * spread, 0.25 * cell)
+    # 1. morphological opening of the cell lows with a window wider than any rock: an envelope
+    #    that passes under the rocks (too low on convex terrain, fixed by step 2)
+    k = max(int(np.ceil(window / cell)) | 1, 3)
+    big = np.nanmax(grid_low) + 1.0 if occupied.any() else 1.0
+    opened = ndimage.maximum_filter(ndimage.minimum_filter(np.where(occupied, grid_low, big), size=k), size=k)
+    valid = occupied & (grid_low <= opened + tol)
+    # 2. smooth surface through the cells that look like ground, re-admitting cells within tol of it
+    sigma = max(0.15 * window / cell, 1.0)
+    surface = _smooth(grid_low, valid, sigma)
+    for _ in range(6):
+        valid = occupied & (grid_low <= surface + tol)
+        surface = _smooth(grid_low, valid, sigma)
+    # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
+    fu = (u - u.min()) / cell - 0.5
+    fv = (v - v.min()) / cell - 0.5
+    i0 = np.clip(np.floor(fu).astype(np.int64), 0, max(nu - 2, 0))
+    j0 = np.clip(np.floor(fv).astype(np.int64), 0, max(nv - 2, 0))
+    au = np.clip(fu - i0, 0, 1) if nu > 1 else np.zeros_like(fu)
+    av = np.clip(fv - j0, 0, 1) if nv > 1 else np.zeros_like(fv)
+    i1 = np.minimum(i0 + 1, nu - 1)
+    j1 = np.minimum(j0 + 1, nv - 1)
+    s = (surface[j0, i0] * (1 - au) * (1 - av) + surface[j0, i1] * au * (1 - av)
+         + surface[j1, i0] * (1 - au) * av + surface[j1, i1] * au * av)
+    # the surface follows the cells' low percentile: shift it to the ground points' median
+    height = z - s - 1.28 * spread
+    below = height[height < 0]
+    noise = float(np.sqrt(np.mean(below**2))) if below.size else spread
+    return GroundModel(up=up, height=height, noise=noise, cell=float(cell))

@@ -1,0 +1,144 @@
+"""Region growth under the geometry-texture-space criteria (paper 2.12-2.14, DESIGN §6.2.4).
+
+A neighbour p_t joins the region of the point p_s it is reached from when
+
+- ``|p_s - p_t| <= eps_d``                      (2.12, spatial continuity),
+- ``|C_s - C_t|_1 <= eps_c``                    (2.13, lithological consistency),
+- ``angle(n_s, n_t) <= eps_theta``              (2.14, structural continuity),
+
+and every joined point becomes a growth front. The test only involves the two
+adjacent points and is symmetric, so the grown region of a seed is exactly its
+connected component in the graph of neighbour pairs passing all three tests:
+``grow_regions`` computes that with one vectorised edge filter and
+``scipy.sparse.csgraph.connected_components``; ``grow_regions_bfs`` is the
+plain breadth-first reference the tests compare it against.
+
+PCA normals have no sign, so the angle of (2.14) is taken between the
+unoriented directions: ``|n_s . n_t| >= cos(eps_theta)``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+
+def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, *,
+                 max_distance: float, max_color_difference: float, max_normal_angle: float,
+                 chunk: int = 4_000_000) -> np.ndarray:
+    """(M,) bool: which neighbour pairs pass the three growth criteria (2.12-2.14).
+
+    Parameters
+    ----------
+    pairs : (M, 2) int, candidate neighbour pairs (e.g. the radius graph)
+    xyz : (N, 3) float64, metres
+    color : (N, 3) float64 chromaticity, or None to skip the colour test (2.13)
+    normals : (N, 3) float64, unit
+    max_distance : float, metres (eps_d); ``inf`` skips (2.12)
+    max_color_difference : float, L1 chromaticity (eps_c)
+    max_normal_angle : float, radians (eps_theta)
+    chunk : int
+        Pairs processed at a time (bounds the temporary memory on huge clouds).
+    """
+    m = len(pairs)
+    keep = np.zeros(m, dtype=bool)
+    cos_min = float(np.cos(max_normal_angle))
+    d2_max = float(max_distance) ** 2
+    for start in range(0, m, chunk):
+        i = pairs[start:start + chunk, 0]
+        j = pairs[start:start + chunk, 1]
+        ok = np.abs(np.einsum("ij,ij->i", normals[i], normals[j])) >= cos_min  # (2.14)
+        if color is not None:
+            ok &= np.abs(color[i] - color[j]).sum(axis=1) <= max_color_difference  # (2.13)
+        if np.isfinite(d2_max):
+            diff = xyz[i] - xyz[j]
+            ok &= np.einsum("ij,ij->i", diff, diff) <= d2_max  # (2.12)
+        keep[start:start + chunk] = ok
+    return keep
+
+
+def connected_regions(n_points: int, pairs: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
+    """(N,) int32: connected-component id of each point in the graph of the kept pairs."""
+    edges = pairs if keep is None else pairs[keep]
+    graph = sparse.coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])),
+                              shape=(n_points, n_points)).tocsr()
+    _, components = connected_components(graph, directed=False)
+    return components.astype(np.int32)
+
+
+def regions_from_seeds(components: np.ndarray, seeds: np.ndarray) -> np.ndarray:
+    """(N,) int32: region of each point grown from ``seeds`` in order, -1 where none reached.
+
+    A region is numbered by the first seed that reaches it (a later seed that
+    falls in an already grown region adds nothing), exactly as a sequential
+    breadth-first growth would number it.
+    """
+    seeds = np.asarray(seeds, dtype=np.int64)
+    region_of_component = np.full(int(components.max()) + 1 if len(components) else 0, -1, dtype=np.int32)
+    next_id = 0
+    for s in seeds:  # K seeds, not N points
+        c = components[s]
+        if region_of_component[c] < 0:
+            region_of_component[c] = next_id
+            next_id += 1
+    return region_of_component[components] if len(components) else np.zeros(0, np.int32)
+
+
+def grow_regions(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray,
+                 seeds: np.ndarray, *, max_distance: float, max_color_difference: float,
+                 max_normal_angle: float) -> np.ndarray:
+    """(N,) int32: the regions grown from ``seeds`` (see module doc), -1 where not reached.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int, neighbour pairs (the radius graph)
+    xyz, color, normals, max_* : as in :func:`growth_edges`
+    seeds : (S,) int, point indices, in the order they grow
+    """
+    keep = growth_edges(pairs, xyz, color, normals, max_distance=max_distance,
+                        max_color_difference=max_color_difference, max_normal_angle=max_normal_angle)
+    return regions_from_seeds(connected_regions(len(xyz), pairs, keep), seeds)
+
+
+def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, seeds: np.ndarray, *,
+                     radius: float, max_distance: float, max_color_difference: float,
+                     max_normal_angle: float) -> np.ndarray:
+    """Reference: the paper's seeded region growth as a plain breadth-first search.
+
+    Slow (a Python loop over points); for tests only. Neighbours are all
+    points within ``radius`` (a KD-tree ball query per point); a neighbour
+    joins when it passes (2.12-2.14) against the point it is reached from.
+
+    Returns
+    -------
+    (N,) int32 region per point, numbered by seed order, -1 where not reached.
+    """
+    n = len(xyz)
+    tree = cKDTree(xyz)
+    region = np.full(n, -1, dtype=np.int32)
+    cos_min = np.cos(max_normal_angle)
+    next_id = 0
+    for s in np.asarray(seeds, dtype=np.int64):
+        if region[s] >= 0:
+            continue
+        region[s] = next_id
+        front = deque([int(s)])
+        while front:
+            p = front.popleft()
+            for q in tree.query_ball_point(xyz[p], radius):
+                if region[q] >= 0:
+                    continue
+                if np.linalg.norm(xyz[p] - xyz[q]) > max_distance:
+                    continue
+                if color is not None and np.abs(color[p] - color[q]).sum() > max_color_difference:
+                    continue
+                if abs(float(normals[p] @ normals[q])) < cos_min:
+                    continue
+                region[q] = next_id
+                front.append(q)
+        next_id += 1
+    return region

@@ -1,0 +1,227 @@
+"""RockSegmenter: unsupervised multimodal rock segmentation (paper §2.2, fig. 3; DESIGN §6.2)."""
+
+from __future__ import annotations
+
+import math
+import time
+from contextlib import contextmanager
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from rocksight.cloud import ColoredCloud
+from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
+from rocksight.geometry.neighbors import adjacency_from_pairs, kth_neighbor_distance, median_spacing, radius_graph
+from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
+from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
+from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
+from rocksight.segmentation.seeds import in_color_range, seed_rounds, statistical_threshold
+
+# Fewer finite points than this and there is no neighbourhood to speak of.
+_MIN_POINTS = 4
+
+
+class RockSegmenter:
+    """Seeded region growth on geometry + colour, with no training data.
+
+    Parameters
+    ----------
+    radius : float, metres
+        Neighbourhood radius r (2.8); 0 = auto: the median distance to the
+        ``radius_neighbours``-th nearest neighbour.
+    radius_neighbours : int
+        Beyond the paper: the auto radius follows the cloud's own sampling, so
+        a cloud in millimetres, a sparse far-range scan and a dense close-up
+        all get neighbourhoods of about this many points.
+    density_percentile, roughness_percentile : float, percent
+        Statistical T_rho and T_sigma (2.11) as percentiles of the cloud's own
+        density and roughness distributions.
+    density_threshold, roughness_threshold : float
+        Fixed T_rho (points) and T_sigma; 0 = statistical.
+    color_min, color_max : 3 floats, chromaticity
+        The rock colour range [C_min, C_max] of the seeds (see ``DEFAULT_COLOR_*``).
+    seeds_per_round : int
+        K, the densest candidates taken per round (5 in the paper).
+    seed_separation : float, metres
+        Minimum distance between the seeds of a round.
+    rounds : int
+        Seeding rounds; 1 = the paper; 0 = until no seed candidate is left.
+    max_distance : float, metres
+        eps_d (2.12); 0 = the neighbourhood radius.
+    max_color_difference : float, L1 chromaticity
+        eps_c (2.13).
+    max_normal_angle : float, radians
+        eps_theta (2.14).
+    min_cluster_size : int, points
+    merge_distance : float, metres
+    """
+
+    def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
+                 density_percentile: float = 50.0, roughness_percentile: float = 50.0,
+                 density_threshold: float = 0.0, roughness_threshold: float = 0.0,
+                 color_min=(0.0, 0.0, 0.0), color_max=(1.0, 1.0, 1.0),
+                 seeds_per_round: int = 5, seed_separation: float = 0.3, rounds: int = 0,
+                 max_distance: float = 0.0, max_color_difference: float = 0.06,
+                 max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
+                 merge_distance: float = 0.10) -> None:
+        if radius < 0 or radius_neighbours < 3:
+            raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
+        if len(color_min) != 3 or len(color_max) != 3:
+            raise ValueError("color_min and color_max must have 3 values")
+        if seeds_per_round < 1 or rounds < 0:
+            raise ValueError("seeds_per_round must be >= 1 and rounds >= 0")
+        self.radius = float(radius)
+        self.radius_neighbours = int(radius_neighbours)
+        self.density_percentile = float(density_percentile)
+        self.roughness_percentile = float(roughness_percentile)
+        self.density_threshold = float(density_threshold)
+        self.roughness_threshold = float(roughness_threshold)
+        self.color_min = tuple(float(v) for v in color_min)
+        self.color_max = tuple(float(v) for v in color_max)
+        self.seeds_per_round = int(seeds_per_round)
+        self.seed_separation = float(seed_separation)
+        self.rounds = int(rounds)
+        self.max_distance = float(max_distance)
+        self.max_color_difference = float(max_color_difference)
+        self.max_normal_angle = float(max_normal_angle)
+        self.min_cluster_size = int(min_cluster_size)
+        self.merge_distance = float(merge_distance)
+
+    @classmethod
+    def from_config(cls, cfg) -> RockSegmenter:
+        """From a :class:`rocksight.config.SegmentationConfig` (angles there in degrees)."""
+        return cls(
+            radius=cfg.radius, radius_neighbours=cfg.radius_neighbours,
+            density_percentile=cfg.density_percentile, roughness_percentile=cfg.roughness_percentile,
+            density_threshold=cfg.density_threshold, roughness_threshold=cfg.roughness_threshold,
+            color_min=cfg.color_min, color_max=cfg.color_max, seeds_per_round=cfg.seeds_per_round,
+            seed_separation=cfg.seed_separation, rounds=cfg.rounds, max_distance=cfg.max_distance,
+            max_color_difference=cfg.max_color_difference, max_normal_angle=math.radians(cfg.max_normal_angle),
+            min_cluster_size=cfg.min_cluster_size, merge_distance=cfg.merge_distance,
+        )
+
+    # ------------------------------------------------------------------ the method (fig. 3)
+    def segment(self, cloud: ColoredCloud, *, center=None, radius: float | None = None) -> SegmentationResult:
+        """Rock labels and clusters for every point of ``cloud``, in input order.
+
+        Parameters
+        ----------
+        cloud : ColoredCloud
+        center : 3 floats, metres, optional
+            With ``radius``: keep only points within ``radius`` of it (2.7),
+            the arm's work radius around the robot.
+        radius : float, metres, optional
+        """
+        timings: dict[str, float] = {}
+        warnings: list[str] = []
+        th: dict = {}
+        clock = _Clock(timings)
+        with clock("crop"):
+            index = self._work_points(cloud, center, radius, th)  # crop to the work radius (2.7)
+        if index.size < _MIN_POINTS:
+            return empty_result(len(cloud), thresholds=th, timings=timings,
+                                warnings=warnings + [f"only {index.size} usable points: nothing segmented"])
+        xyz = cloud.xyz[index]
+        with clock("features"):
+            feats, pairs, spacing = self._features(xyz, th, warnings)  # rho, n, sigma^2 (2.8-2.10)
+            color = self._color(cloud, index, pairs, warnings)  # chromaticity C (normalised RGB)
+        with clock("seeds"):
+            candidate = self._candidates(feats, color, th)  # S_rock (2.11) within [C_min, C_max]
+        with clock("growth"):
+            components = self._components(xyz, pairs, color, feats, th)  # criteria (2.12-2.14)
+        with clock("rounds"):
+            regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
+        with clock("refinement"):
+            clusters = self._refine(xyz, regions, spacing, th)  # merge < 10 cm, drop small
+        if not (clusters >= 0).any():
+            warnings.append("no rock found")
+        return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
+                                    warnings=warnings, seeds_work=seeds)
+
+    # ------------------------------------------------------------------ steps
+    def _work_points(self, cloud: ColoredCloud, center, radius, th: dict) -> np.ndarray:
+        keep = cloud.finite
+        if center is not None or radius is not None:
+            if center is None or radius is None or not radius > 0:
+                raise ValueError("cropping needs both center (3 values) and radius > 0")
+            c = np.asarray(center, dtype=np.float64).reshape(3)
+            d2 = np.full(len(cloud), np.inf)
+            d2[keep] = ((cloud.xyz[keep] - c) ** 2).sum(axis=1)
+            keep &= d2 <= float(radius) ** 2
+            th["work_center"] = [float(v) for v in c]
+            th["work_radius"] = float(radius)
+        return np.flatnonzero(keep)
+
+    def _features(self, xyz: np.ndarray, th: dict, warnings: list) -> tuple[PointFeatures, np.ndarray, float]:
+        tree = cKDTree(xyz)
+        spacing = median_spacing(xyz, tree=tree)
+        r = self.radius if self.radius > 0 else kth_neighbor_distance(xyz, self.radius_neighbours, tree=tree)
+        if not r > 0:
+            r = 1.0  # all points coincide: any radius gives the same (empty) answer
+        graph = radius_graph(xyz, r, tree=tree)
+        th["spacing"] = spacing
+        th["radius"] = r
+        return covariance_features(xyz, r, graph=graph), graph.pairs, spacing
+
+    def _color(self, cloud: ColoredCloud, index: np.ndarray, pairs: np.ndarray, warnings: list):
+        if cloud.rgb is None:
+            warnings.append("cloud has no colour: segmented by geometry alone (criteria 2.11 colour range "
+                            "and 2.13 skipped)")
+            return None
+        return chromaticity(cloud.rgb[index])
+
+    def _candidates(self, feats: PointFeatures, color, th: dict) -> np.ndarray:
+        t_rho = statistical_threshold(feats.density, self.density_percentile, self.density_threshold)
+        t_sigma = statistical_threshold(feats.roughness, self.roughness_percentile, self.roughness_threshold)
+        candidate = (feats.density >= t_rho) & (feats.roughness >= t_sigma) & feats.valid
+        if color is not None:
+            candidate &= in_color_range(color, self.color_min, self.color_max)
+        th["T_rho"] = t_rho
+        th["T_sigma"] = t_sigma
+        th["color_min"] = list(self.color_min)
+        th["color_max"] = list(self.color_max)
+        th["seed_candidates"] = int(candidate.sum())
+        return candidate
+
+    def _components(self, xyz, pairs, color, feats: PointFeatures, th: dict) -> np.ndarray:
+        eps_d = self.max_distance if self.max_distance > 0 else th["radius"]
+        keep = growth_edges(pairs, xyz, color, feats.normals, max_distance=eps_d if eps_d < th["radius"] else np.inf,
+                            max_color_difference=self.max_color_difference, max_normal_angle=self.max_normal_angle)
+        th["eps_d"] = eps_d
+        th["eps_c"] = self.max_color_difference if color is not None else None
+        th["eps_theta"] = self.max_normal_angle
+        return connected_regions(len(xyz), pairs, keep)
+
+    def _seed_rounds(self, xyz, feats: PointFeatures, candidate, components, spacing, th: dict):
+        # Beyond the paper (DESIGN §6.2.6): rounds of K seeds on what is left.
+        separation = max(self.seed_separation, 2.0 * th["radius"])
+        th["seed_separation"] = separation
+        th["seeds_per_round"] = self.seeds_per_round
+        th["rounds"] = self.rounds
+        seeds, done = seed_rounds(xyz, feats.density, candidate, components, k=self.seeds_per_round,
+                                  separation=separation, rounds=self.rounds)
+        th["rounds_run"] = done
+        regions = regions_from_seeds(components, seeds) if seeds.size else np.full(len(xyz), -1, np.int32)
+        return regions, seeds
+
+    def _refine(self, xyz, regions, spacing, th: dict) -> np.ndarray:
+        merge = max(self.merge_distance, 0.0)
+        th["merge_distance"] = merge
+        th["min_cluster_size"] = self.min_cluster_size
+        merged = merge_close_clusters(xyz, regions, merge, spacing=spacing)
+        return drop_small_clusters(merged, self.min_cluster_size)
+
+
+class _Clock:
+    """Adds the seconds spent in each ``with clock(stage):`` block to ``timings[stage]``."""
+
+    def __init__(self, timings: dict) -> None:
+        self.timings = timings
+
+    @contextmanager
+    def __call__(self, stage: str):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[stage] = self.timings.get(stage, 0.0) + time.perf_counter() - start

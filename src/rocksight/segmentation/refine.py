@@ -1,0 +1,65 @@
+"""Morphological refinement of grown clusters (paper §2.2.2, last paragraph).
+
+Small patches made by sensor noise are dropped; clusters broken apart by
+occlusion (closer than 10 cm) are merged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+
+def drop_small_clusters(cluster: np.ndarray, min_size: int) -> np.ndarray:
+    """(N,) int32: ``cluster`` with every cluster of fewer than ``min_size`` points set to -1."""
+    cluster = np.asarray(cluster, dtype=np.int32).copy()
+    inside = cluster >= 0
+    if not inside.any():
+        return cluster
+    counts = np.bincount(cluster[inside])
+    small = counts < min_size
+    cluster[inside & small[np.where(inside, cluster, 0)]] = -1
+    return cluster
+
+
+def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, *, spacing: float) -> np.ndarray:
+    """(N,) int32: clusters whose closest points are within ``distance`` share one id.
+
+    Exact point-to-point distances over all rock points would need every pair
+    within ``distance`` (hundreds per point at 1 cm spacing). Instead each
+    cluster is thinned to one real point per cell of size ``h = max(spacing,
+    distance / 4)`` and two clusters merge when two of their representatives
+    are within ``distance + h``. Every point is within ``h sqrt(3)`` of its
+    cell's representative, so this is approximate: a few centimetres either
+    way at the paper's 10 cm, which is itself a rule of thumb.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, metres
+    cluster : (N,) int, ids >= 0, -1 for none
+    distance : float, metres; <= 0 disables merging
+    spacing : float, metres, the cloud's typical point spacing
+    """
+    cluster = np.asarray(cluster, dtype=np.int32)
+    inside = np.flatnonzero(cluster >= 0)
+    if distance <= 0 or inside.size == 0:
+        return cluster.copy()
+    k = int(cluster[inside].max()) + 1
+    if k < 2:
+        return cluster.copy()
+    h = max(float(spacing), distance / 4.0, 1e-12)
+    cells = np.floor((xyz[inside] - xyz[inside].min(axis=0)) / h).astype(np.int64)
+    keys = np.column_stack([cells, cluster[inside]])
+    _, first = np.unique(keys, axis=0, return_index=True)
+    reps = inside[first]
+    pairs = cKDTree(xyz[reps]).query_pairs(distance + h, output_type="ndarray")
+    a = cluster[reps[pairs[:, 0]]]
+    b = cluster[reps[pairs[:, 1]]]
+    cross = a != b
+    graph = sparse.coo_matrix((np.ones(int(cross.sum()), dtype=np.int8), (a[cross], b[cross])), shape=(k, k))
+    _, group = connected_components(graph.tocsr(), directed=False)
+    out = cluster.copy()
+    out[inside] = group[cluster[inside]]
+    return out

@@ -1,0 +1,147 @@
+"""SegmentationResult: what every segmenter returns, for every input point in input order."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class SegmentationResult:
+    """Rock / non-rock labels and rock clusters of a cloud.
+
+    Attributes
+    ----------
+    label : (N,) uint8
+        1 rock, 0 non-rock, for every input point in input order (non-finite
+        points and points outside the work radius are 0).
+    cluster : (N,) int32
+        Rock cluster id ``0..K-1`` (compact) for rock points, -1 otherwise.
+    thresholds : dict
+        Every threshold actually used (after auto radius, statistical
+        thresholds and unit scaling), in the cloud's units and radians.
+    clusters : list of dict
+        Per cluster: ``id``, ``points`` (count), ``centroid`` [x, y, z],
+        ``extent`` [dx, dy, dz] (axis-aligned size).
+    timings : dict of str -> float
+        Seconds per stage.
+    warnings : list of str
+        Anything the user should know (no colour, no rock found, suspicious units...).
+    seeds : (S,) int64
+        Input indices of the seeds that grew (in the order they were taken).
+    """
+
+    label: np.ndarray
+    cluster: np.ndarray
+    thresholds: dict = field(default_factory=dict)
+    clusters: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    seeds: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    @property
+    def n_clusters(self) -> int:
+        return len(self.clusters)
+
+    def summary(self) -> dict:
+        """JSON-ready summary (no per-point arrays)."""
+        return {
+            "points": int(self.label.size),
+            "rock_points": int(np.count_nonzero(self.label)),
+            "clusters": self.clusters,
+            "thresholds": self.thresholds,
+            "timings": self.timings,
+            "warnings": list(self.warnings),
+            "seeds": [int(s) for s in self.seeds],
+        }
+
+
+def compact_cluster_ids(cluster: np.ndarray) -> np.ndarray:
+    """(N,) int32: ids renumbered 0..K-1 by decreasing size (ties: first point), -1 kept.
+
+    Parameters
+    ----------
+    cluster : (N,) int, any non-negative ids for clustered points, negative for none
+    """
+    cluster = np.asarray(cluster)
+    out = np.full(cluster.shape, -1, dtype=np.int32)
+    inside = cluster >= 0
+    if not inside.any():
+        return out
+    ids, first, inverse, counts = np.unique(cluster[inside], return_index=True, return_inverse=True,
+                                            return_counts=True)
+    order = np.lexsort((first, -counts))  # biggest first, then by first occurrence
+    rank = np.empty(len(ids), dtype=np.int32)
+    rank[order] = np.arange(len(ids), dtype=np.int32)
+    out[inside] = rank[inverse]
+    return out
+
+
+def cluster_summaries(xyz: np.ndarray, cluster: np.ndarray) -> list[dict]:
+    """Per compact cluster id: id, point count, centroid and axis-aligned extent (metres).
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64
+    cluster : (N,) int32, compact ids 0..K-1, -1 for none
+    """
+    inside = cluster >= 0
+    if not inside.any():
+        return []
+    k = int(cluster.max()) + 1
+    c = cluster[inside]
+    p = xyz[inside]
+    counts = np.bincount(c, minlength=k)
+    centroid = np.column_stack([np.bincount(c, weights=p[:, a], minlength=k) for a in range(3)]) / counts[:, None]
+    lo = np.full((k, 3), np.inf)
+    hi = np.full((k, 3), -np.inf)
+    np.minimum.at(lo, c, p)
+    np.maximum.at(hi, c, p)
+    return [
+        {"id": i, "points": int(counts[i]), "centroid": [float(v) for v in centroid[i]],
+         "extent": [float(v) for v in hi[i] - lo[i]]}
+        for i in range(k)
+    ]
+
+
+def empty_result(n: int, *, thresholds: dict | None = None, timings: dict | None = None,
+                 warnings: list | None = None) -> SegmentationResult:
+    """All points non-rock."""
+    return SegmentationResult(
+        label=np.zeros(n, dtype=np.uint8),
+        cluster=np.full(n, -1, dtype=np.int32),
+        thresholds=dict(thresholds or {}),
+        clusters=[],
+        timings=dict(timings or {}),
+        warnings=list(warnings or []),
+    )
+
+
+def result_from_clusters(n_input: int, index: np.ndarray, xyz_work: np.ndarray, cluster_work: np.ndarray, *,
+                         thresholds: dict, timings: dict, warnings: list,
+                         seeds_work: np.ndarray | None = None) -> SegmentationResult:
+    """Scatter per-work-point clusters back to every input point, in input order.
+
+    Parameters
+    ----------
+    n_input : int, points in the input cloud
+    index : (W,) int64, input index of each work point (finite, inside the crop)
+    xyz_work : (W, 3) float64
+    cluster_work : (W,) int, cluster id per work point, -1 for none (any ids)
+    seeds_work : (S,) int, seeds as work-point indices
+    """
+    compact = compact_cluster_ids(cluster_work)
+    cluster = np.full(n_input, -1, dtype=np.int32)
+    cluster[index] = compact
+    label = (cluster >= 0).astype(np.uint8)
+    seeds = np.zeros(0, np.int64) if seeds_work is None else np.asarray(index)[np.asarray(seeds_work, dtype=np.int64)]
+    return SegmentationResult(
+        label=label,
+        cluster=cluster,
+        thresholds=dict(thresholds),
+        clusters=cluster_summaries(xyz_work, compact),
+        timings=dict(timings),
+        warnings=list(warnings),
+        seeds=seeds.astype(np.int64),
+    )

@@ -1,0 +1,144 @@
+"""Adaptive seed selection from physical priors (paper 2.11, DESIGN §6.2.3).
+
+A seed candidate is dense (rho >= T_rho: filters vegetation and stray
+returns), rough (sigma^2 >= T_sigma: filters flat hard ground) and has a colour
+in the rock range [C_min, C_max]; the K densest candidates, spread apart, are
+the seeds of a round.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def statistical_threshold(values: np.ndarray, percentile: float, fixed: float = 0.0) -> float:
+    """``fixed`` if > 0, else the ``percentile`` of the finite ``values`` (0.0 for no values)."""
+    if fixed > 0:
+        return float(fixed)
+    values = np.asarray(values, dtype=np.float64)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return 0.0
+    return float(np.percentile(values, percentile))
+
+
+def in_color_range(color: np.ndarray | None, color_min, color_max) -> np.ndarray:
+    """(N,) bool: chromaticity inside the box [C_min, C_max]; all True without colour.
+
+    Parameters
+    ----------
+    color : (N, 3) float64 chromaticity or None
+    color_min, color_max : 3 floats, chromaticity
+    """
+    if color is None:
+        raise ValueError("in_color_range needs colours; test `color is None` before calling")
+    lo = np.asarray(color_min, dtype=np.float64)
+    hi = np.asarray(color_max, dtype=np.float64)
+    return np.all((color >= lo) & (color <= hi), axis=1)
+
+
+def spread_seeds(candidates: np.ndarray, xyz: np.ndarray, score: np.ndarray, k: int, separation: float) -> np.ndarray:
+    """Up to ``k`` candidates with the highest ``score``, each at least ``separation`` from the others.
+
+    Greedy: take the best remaining candidate, discard every candidate within
+    ``separation`` of it, repeat. Ties in ``score`` go to the lower index, so
+    the choice is deterministic.
+
+    Parameters
+    ----------
+    candidates : (C,) int64, point indices
+    xyz : (N, 3) float64, metres
+    score : (N,) float, higher is better (the density rho in the paper)
+    k : int
+    separation : float, metres
+
+    Returns
+    -------
+    (<=k,) int64 point indices, best first.
+    """
+    candidates = np.asarray(candidates, dtype=np.int64)
+    if candidates.size == 0 or k <= 0:
+        return np.zeros(0, dtype=np.int64)
+    order = candidates[np.lexsort((candidates, -np.asarray(score)[candidates]))]
+    pts = xyz[order]
+    alive = np.ones(len(order), dtype=bool)
+    chosen: list[int] = []
+    sep2 = float(separation) ** 2
+    pos = 0
+    while len(chosen) < k:
+        remaining = np.flatnonzero(alive[pos:])
+        if remaining.size == 0:
+            break
+        pos += int(remaining[0])
+        chosen.append(int(order[pos]))
+        d = pts - pts[pos]
+        alive &= np.einsum("ij,ij->i", d, d) >= sep2
+        alive[pos] = False
+    return np.asarray(chosen, dtype=np.int64)
+
+
+def seed_rounds(xyz: np.ndarray, score: np.ndarray, candidate: np.ndarray, components: np.ndarray, *, k: int,
+                separation: float, rounds: int) -> tuple[np.ndarray, int]:
+    """Seeds of successive rounds: each round takes up to ``k`` spread seeds among the candidates left.
+
+    A round is :func:`spread_seeds` on the candidates not yet reached; every
+    candidate in the grown region of a seed (its component in the growth
+    graph) is then used up. ``rounds = 1`` is the paper; ``rounds = 0`` runs
+    until no candidate is left, which grows every component holding a
+    candidate.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64
+    score : (N,) float, seed priority (density rho)
+    candidate : (N,) bool, S_rock within the colour range
+    components : (N,) int, growth component of each point
+    k, separation, rounds : see RockSegmenter
+
+    Returns
+    -------
+    seeds : (S,) int64, point indices in the order taken
+    rounds_run : int
+    """
+    cand = np.flatnonzero(candidate)
+    if cand.size == 0:
+        return np.zeros(0, dtype=np.int64), 0
+    cand = cand[np.lexsort((cand, -np.asarray(score)[cand]))]  # best first, ties by index
+    comp = np.asarray(components)[cand]
+    # Candidates grouped by component, so a grown region is used up in O(its size).
+    by_comp = np.argsort(comp, kind="stable")
+    comp_sorted = comp[by_comp]
+    alive = np.ones(cand.size, dtype=bool)
+    sep2 = float(separation) ** 2
+    seeds: list[int] = []
+    done = 0
+    head = 0  # every candidate before head is used up
+    block = 256
+    while rounds == 0 or done < rounds:
+        while head < cand.size and not alive[head]:
+            head += 1
+        if head >= cand.size:
+            break
+        chosen: list[int] = []  # positions in cand
+        pos = head
+        while len(chosen) < k and pos < cand.size:
+            window = np.flatnonzero(alive[pos:pos + block]) + pos
+            if window.size == 0:
+                pos += block
+                continue
+            if chosen:
+                d = xyz[cand[window]][:, None, :] - xyz[cand[chosen]][None, :, :]
+                far = (np.einsum("ijk,ijk->ij", d, d) >= sep2).all(axis=1)
+                window = window[far]
+                if window.size == 0:
+                    pos += block
+                    continue
+            chosen.append(int(window[0]))
+            pos = int(window[0]) + 1
+        for c in chosen:
+            seeds.append(int(cand[c]))
+        for c in {int(comp[c]) for c in chosen}:
+            lo, hi = np.searchsorted(comp_sorted, [c, c + 1])
+            alive[by_comp[lo:hi]] = False
+        done += 1
+    return np.asarray(seeds, dtype=np.int64), done

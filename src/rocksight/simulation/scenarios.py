@@ -1,0 +1,220 @@
+"""Simulated field scenes with ground truth: the data sets of table 1.
+
+``simulate_scene(spec, seed)`` builds a scene (geometry, classes, albedo),
+scans it with a LiDAR from several robot poses, merges and subsamples the
+returns into a map, colours each point as the camera of its viewpoint sees
+it, and returns the cloud (xyz + rgb only) with per-point truth.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rocksight.cloud import ColoredCloud
+from rocksight.simulation.lidar import LidarReturns, Viewpoint, plan_viewpoints_xy, scan
+from rocksight.simulation.raycast import RayCaster
+from rocksight.simulation.scenes import CLASSES, FieldScene, Semantic, build_scene
+from rocksight.simulation.shading import Lighting, Shading, draw_lighting, shade_points
+from rocksight.simulation.spec import SceneSpec, preset_spec
+from rocksight.simulation import _random as rnd
+
+__all__ = ["SceneDetails", "SimulatedScene", "simulate_scene", "simulate_scene_with_details", "write_scene"]
+
+GENERATOR = "rocksight.simulation/1"
+
+
+@dataclass(frozen=True, eq=False)
+class SimulatedScene:
+    """A simulated coloured map with per-point ground truth.
+
+    Attributes
+    ----------
+    cloud : ColoredCloud
+        ``xyz`` (N, 3) float64 metres (with range noise), ``rgb`` (N, 3) uint8;
+        no normals, no truth attributes.
+    label : (N,) uint8, 1 rock, 0 everything else
+    semantic : (N,) uint8, class ids of ``classes``
+    instance : (N,) int32, rock instance id, -1 for non-rock
+    classes : dict int -> str
+    meta : dict, JSON-ready: spec, seed, sun, viewpoints, exposures, counts
+    """
+
+    cloud: ColoredCloud
+    label: np.ndarray
+    semantic: np.ndarray
+    instance: np.ndarray
+    classes: dict[int, str]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.cloud)
+
+
+@dataclass(frozen=True, eq=False)
+class SceneDetails:
+    """Everything behind a SimulatedScene (for tests, figures and benchmarks)."""
+
+    spec: SceneSpec
+    scene: FieldScene
+    viewpoints: list[Viewpoint]
+    lighting: Lighting
+    returns: LidarReturns  # the kept (subsampled) returns, in cloud order
+    shading: Shading
+    timings: dict[str, float]
+
+
+def _resolve(spec_or_preset: SceneSpec | str) -> SceneSpec:
+    if isinstance(spec_or_preset, SceneSpec):
+        return spec_or_preset
+    if isinstance(spec_or_preset, str):
+        return preset_spec(spec_or_preset)
+    raise TypeError(f"expected a SceneSpec or a preset name, got {type(spec_or_preset).__name__}")
+
+
+def simulate_scene(spec_or_preset: SceneSpec | str, seed: int) -> SimulatedScene:
+    """Simulate one field scene.
+
+    Parameters
+    ----------
+    spec_or_preset : SceneSpec or str
+        A spec, or a preset name from ``PRESETS`` ("S1", "S2", "S3", "low_sun", ...).
+    seed : int
+        Same seed and spec -> identical arrays.
+
+    Returns
+    -------
+    SimulatedScene
+    """
+    return simulate_scene_with_details(spec_or_preset, seed)[0]
+
+
+def simulate_scene_with_details(spec_or_preset: SceneSpec | str, seed: int) -> tuple[SimulatedScene, SceneDetails]:
+    """:func:`simulate_scene`, also returning the geometry, returns and shading terms."""
+    spec = _resolve(spec_or_preset)
+    seed = int(seed)
+    # independent streams per stage: a change in one stage leaves the others' draws alone
+    rng_layout, rng_lidar, rng_light, rng_shade = (
+        np.random.default_rng(s) for s in np.random.SeedSequence([seed, 0x5EED]).spawn(4)
+    )
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal t
+        now = time.perf_counter()
+        timings[name] = now - t
+        t = now
+
+    # robot stand points, then the scene around them
+    xy, yaw, pitch = plan_viewpoints_xy(rng_layout, spec)
+    scene = build_scene(rng_layout, spec, keep_clear_xy=xy)
+    z = scene.terrain.height(xy) + rnd.uniform(rng_layout, spec.lidar_height, size=len(xy))
+    viewpoints = [Viewpoint((float(p[0]), float(p[1]), float(h)), float(a), float(b))
+                  for p, h, a, b in zip(xy, z, yaw, pitch)]
+    lap("build_scene")
+
+    caster = RayCaster(scene.vertices, scene.faces)
+    n_target = int(np.ceil(spec.n_points * (1.0 + 2.0 * spec.density_equalization)))
+    all_returns = scan(rng_lidar, caster, viewpoints, pattern=spec.scan_pattern, n_target=n_target,
+                       range_noise=spec.range_noise, min_range=spec.min_range, max_range=spec.max_range,
+                       wander=spec.view_wander)
+    lap("lidar")
+
+    # the accumulated map, subsampled to the target count (scan order kept)
+    m = len(all_returns)
+    if m > spec.n_points:
+        keep = subsample_map(rng_lidar, all_returns.xyz, spec.n_points, spec.density_equalization)
+        returns = all_returns.subset(keep)
+    else:
+        returns = all_returns
+    lap("subsample")
+
+    lighting = draw_lighting(rng_light, spec, len(viewpoints))
+    shading = shade_points(rng_shade, scene, caster, returns.xyz_true, returns.face, returns.uv,
+                           returns.direction, returns.view, lighting)
+    lap("shading")
+
+    semantic = scene.face_semantic[returns.face].astype(np.uint8)
+    instance = scene.face_instance[returns.face].astype(np.int32)
+    label = (semantic == Semantic.ROCK).astype(np.uint8)
+    cloud = ColoredCloud(xyz=returns.xyz, rgb=shading.rgb)
+    counts = {CLASSES[c]: int(np.count_nonzero(semantic == c)) for c in CLASSES}
+    n = len(cloud)
+    meta = {
+        "generator": GENERATOR,
+        "preset": spec.name,
+        "seed": seed,
+        "spec": spec.to_dict(),
+        "n_points": n,
+        "n_points_before_subsampling": int(m),
+        "classes": {str(k): v for k, v in CLASSES.items()},
+        "counts": counts,
+        "shares": {k: (v / n if n else 0.0) for k, v in counts.items()},
+        "rock_share": float(label.mean()) if n else 0.0,
+        "rock_instances_seen": int(len(np.unique(instance[instance >= 0]))),
+        "sun": lighting.to_dict(),
+        "viewpoints": [
+            {**vp.to_dict(), "n_rays": int(returns.n_rays[i]), "n_points": int(np.count_nonzero(returns.view == i)),
+             "exposure_ev": float(lighting.exposure_ev[i]), "exposure_gain": float(shading.exposure[i]),
+             "white_balance": list(lighting.white_balance[i])}
+            for i, vp in enumerate(viewpoints)
+        ],
+        "exposures": [float(g) for g in shading.exposure],
+        "range_noise": spec.range_noise,
+        "scene": {**scene.info, "n_faces": scene.n_faces, "rocks": scene.rocks},
+    }
+    lap("assemble")
+    result = SimulatedScene(cloud=cloud, label=label, semantic=semantic, instance=instance,
+                            classes=dict(CLASSES), meta=meta)
+    details = SceneDetails(spec, scene, viewpoints, lighting, returns, shading, timings)
+    return result, details
+
+
+def subsample_map(rng: np.random.Generator, xyz: np.ndarray, n: int, equalization: float,
+                  voxel: float = 0.1) -> np.ndarray:
+    """Indices (sorted) of ``n`` of the points, drawn without replacement with
+    weight ``count_in_voxel ** -equalization``: 0 keeps the sensor's density
+    profile, 1 flattens density over ``voxel``-sized cells (as a map voxel
+    filter would). Efraimidis-Spirakis weighted sampling, vectorised.
+    """
+    m = len(xyz)
+    if n >= m:
+        return np.arange(m)
+    u = rng.uniform(size=m)
+    if equalization > 0:
+        cells = np.floor(xyz / voxel).astype(np.int64)
+        _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
+        weight = counts[inverse.ravel()].astype(np.float64) ** -equalization
+        key = np.log(np.maximum(u, 1e-300)) / weight
+    else:
+        key = u
+    return np.sort(np.argpartition(-key, n - 1)[:n])
+
+
+def write_scene(scene: SimulatedScene, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``cloud.ply`` (x y z red green blue), ``truth.npz`` (label, semantic,
+    instance) and ``scene.json`` (meta) into ``out_dir``, each atomically.
+
+    The folder is created if needed. Returns the paths written.
+    """
+    from rocksight.errors import InputError
+    from rocksight.io import write_cloud
+    from rocksight.io.atomic import atomic_path, write_json_atomic
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise InputError(f"cannot create output folder: {error.strerror}", out) from None
+    paths = {"cloud": out / "cloud.ply", "truth": out / "truth.npz", "meta": out / "scene.json"}
+    write_cloud(paths["cloud"], ColoredCloud(xyz=scene.cloud.xyz, rgb=scene.cloud.rgb))
+    with atomic_path(paths["truth"]) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, label=scene.label, semantic=scene.semantic, instance=scene.instance)
+    write_json_atomic(paths["meta"], scene.meta)
+    return paths

@@ -1,0 +1,751 @@
+"""Field-scene geometry: one triangle mesh whose faces carry a semantic class,
+a rock instance id, a material code and per-vertex albedo.
+
+Parts (paper §3.1: bare blocks, vegetation, unevenly sized gravel, uneven
+terrain; §2.2: hard soil that looks like rock, rock-coloured trunks, tree
+shadows):
+
+- terrain: a heightfield with low-frequency relief and small clods (soil);
+- hard soil: flat, raised, hard-packed crusts with desiccation cracks, laid
+  over the terrain, coloured close to the rocks;
+- rocks: loose blocks and large, deeply buried outcrops (procedural meshes,
+  several lithologies), partly buried, dirt-stained at the ground line;
+- gravel: mounds of many small angular stones of rock colours on a bed of
+  fines, plus loose stones scattered over the area (not a sampling target);
+- vegetation: grass tufts (thin bent blades), shrubs (clouds of small
+  leaves), tree crowns (clumped leaves that cast dappled shadow);
+- tree trunks and branches: tubes with bark furrows, bark coloured close to
+  the rocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from rocksight.simulation import _random as rnd
+from rocksight.simulation.materials import (
+    LITHOLOGIES,
+    Material,
+    blend_chromaticity,
+    draw_soil_color,
+    lithology_color,
+    rock_albedo,
+)
+from rocksight.simulation.noise import NoiseField, smoothstep
+from rocksight.simulation.rocks import rock_mesh
+from rocksight.simulation.spec import SceneSpec
+
+__all__ = ["CLASSES", "FieldScene", "Heightfield", "Semantic", "build_scene"]
+
+
+class Semantic:
+    """Semantic class ids (``label`` = 1 exactly for ROCK)."""
+
+    SOIL = 0
+    ROCK = 1
+    HARD_SOIL = 2
+    VEGETATION = 3
+    TRUNK = 4
+    GRAVEL = 5
+
+
+CLASSES: dict[int, str] = {
+    Semantic.SOIL: "soil",
+    Semantic.ROCK: "rock",
+    Semantic.HARD_SOIL: "hard_soil",
+    Semantic.VEGETATION: "vegetation",
+    Semantic.TRUNK: "trunk",
+    Semantic.GRAVEL: "gravel",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Heightfield:
+    """A regular grid of heights ``z[i, j]`` at ``(x0 + j*res, y0 + i*res)``."""
+
+    x0: float
+    y0: float
+    resolution: float
+    z: np.ndarray  # (ny, nx) float64, metres
+
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        """Bilinear height at (N, 2) points (clamped to the grid); (N,) metres."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        ny, nx = self.z.shape
+        fx = np.clip((xy[:, 0] - self.x0) / self.resolution, 0.0, nx - 1.000001)
+        fy = np.clip((xy[:, 1] - self.y0) / self.resolution, 0.0, ny - 1.000001)
+        j, i = fx.astype(np.int64), fy.astype(np.int64)
+        tx, ty = fx - j, fy - i
+        z = self.z
+        return (
+            z[i, j] * (1 - tx) * (1 - ty)
+            + z[i, j + 1] * tx * (1 - ty)
+            + z[i + 1, j] * (1 - tx) * ty
+            + z[i + 1, j + 1] * tx * ty
+        )
+
+    def grid_points(self) -> np.ndarray:
+        ny, nx = self.z.shape
+        x = self.x0 + self.resolution * np.arange(nx)
+        y = self.y0 + self.resolution * np.arange(ny)
+        gx, gy = np.meshgrid(x, y)
+        return np.column_stack([gx.ravel(), gy.ravel(), self.z.ravel()])
+
+
+def _grid_faces(ny: int, nx: int) -> np.ndarray:
+    """Two up-facing triangles per cell of an (ny, nx) vertex grid (row-major, x fastest)."""
+    idx = np.arange(ny * nx).reshape(ny, nx)
+    a = idx[:-1, :-1].ravel()
+    b = idx[:-1, 1:].ravel()
+    c = idx[1:, 1:].ravel()
+    d = idx[1:, :-1].ravel()
+    return np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+
+
+def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    tri = vertices[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted
+    vn = np.zeros_like(vertices)
+    for k in range(3):
+        for c in range(3):
+            vn[:, c] += np.bincount(faces[:, k], weights=fn[:, c], minlength=len(vertices))
+    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-12)
+
+
+def _face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    tri = vertices[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    return fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-20)
+
+
+@dataclass(frozen=True, eq=False)
+class FieldScene:
+    """A field scene as one triangle mesh with per-face truth.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64, metres, world frame (z up)
+    faces : (F, 3) int64
+    vertex_albedo : (V, 3) float32, linear reflectance
+    face_semantic : (F,) uint8, ids of :data:`CLASSES`
+    face_instance : (F,) int32, rock instance id, -1 for non-rock
+    face_material : (F,) uint8, :class:`~rocksight.simulation.materials.Material` codes
+    face_normals : (F, 3) float64, unit (outward for solids, up for terrain)
+    terrain : Heightfield of the soil surface
+    rocks : list of dict per rock instance (id, lithology, center, size, outcrop)
+    info : dict of drawn scene parameters (colours, counts)
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    vertex_albedo: np.ndarray
+    face_semantic: np.ndarray
+    face_instance: np.ndarray
+    face_material: np.ndarray
+    face_normals: np.ndarray
+    terrain: Heightfield
+    rocks: list = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.faces)
+
+    def faces_of(self, semantic: int) -> np.ndarray:
+        return np.flatnonzero(self.face_semantic == semantic)
+
+
+class _Parts:
+    """Accumulates mesh parts and concatenates them once."""
+
+    def __init__(self) -> None:
+        self.vertices: list[np.ndarray] = []
+        self.faces: list[np.ndarray] = []
+        self.albedo: list[np.ndarray] = []
+        self.semantic: list[np.ndarray] = []
+        self.instance: list[np.ndarray] = []
+        self.material: list[np.ndarray] = []
+        self.n_vertices = 0
+
+    def add(self, vertices, faces, albedo, semantic, material, instance=-1) -> None:
+        vertices = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+        faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        if len(faces) == 0:
+            return
+        albedo = np.broadcast_to(np.asarray(albedo, dtype=np.float32), vertices.shape)
+        nf = len(faces)
+        self.vertices.append(vertices)
+        self.faces.append(faces + self.n_vertices)
+        self.albedo.append(np.clip(albedo, 0.005, 0.98).astype(np.float32))
+        self.semantic.append(np.broadcast_to(np.asarray(semantic, np.uint8), (nf,)))
+        self.material.append(np.broadcast_to(np.asarray(material, np.uint8), (nf,)))
+        self.instance.append(np.broadcast_to(np.asarray(instance, np.int32), (nf,)))
+        self.n_vertices += len(vertices)
+
+    def build(self, terrain, rocks, info) -> FieldScene:
+        vertices = np.concatenate(self.vertices)
+        faces = np.concatenate(self.faces)
+        return FieldScene(
+            vertices=vertices,
+            faces=faces,
+            vertex_albedo=np.concatenate(self.albedo),
+            face_semantic=np.concatenate(self.semantic),
+            face_instance=np.concatenate(self.instance),
+            face_material=np.concatenate(self.material),
+            face_normals=_face_normals(vertices, faces),
+            terrain=terrain,
+            rocks=rocks,
+            info=info,
+        )
+
+
+@dataclass
+class _Layout:
+    """Footprints placed so far (x, y, radius), to keep objects apart."""
+
+    rocks: list = field(default_factory=list)
+    patches: list = field(default_factory=list)
+    piles: list = field(default_factory=list)
+    trunks: list = field(default_factory=list)
+    keep_clear: list = field(default_factory=list)  # robot stand points
+
+    @staticmethod
+    def _clear(items, x, y, r, factor) -> bool:
+        return all(np.hypot(x - a, y - b) >= factor * (r + c) for a, b, c in items)
+
+
+# --------------------------------------------------------------------------- parts
+
+
+def _terrain(rng: np.random.Generator, spec: SceneSpec) -> Heightfield:
+    ex, ey = spec.extent
+    res = spec.terrain_resolution
+    nx, ny = int(np.ceil(ex / res)) + 1, int(np.ceil(ey / res)) + 1
+    hf = Heightfield(-ex / 2, -ey / 2, res, np.zeros((ny, nx)))
+    pts = hf.grid_points()[:, :2]
+    relief = rnd.uniform(rng, spec.terrain_relief)
+    wavelength = rnd.uniform(rng, spec.terrain_wavelength)
+    slope = rnd.uniform(rng, spec.terrain_slope)
+    direction = rng.uniform(0, 2 * np.pi)
+    z = relief * NoiseField.random(rng, wavelength, dim=2, octaves=3, gain=0.45)(pts)
+    z += slope * (pts @ np.array([np.cos(direction), np.sin(direction)]))
+    z += rnd.uniform(rng, spec.soil_roughness) * NoiseField.random(rng, 0.25, dim=2, octaves=2)(pts)
+    return Heightfield(hf.x0, hf.y0, res, z.reshape(ny, nx))
+
+
+def _soil_albedo(rng, points: np.ndarray, soil: np.ndarray) -> np.ndarray:
+    moisture = NoiseField.random(rng, rnd.uniform(rng, (1.0, 3.0)), dim=2, octaves=3)(points)
+    patchy = NoiseField.random(rng, 0.3, dim=2, octaves=2)(points)
+    wet = smoothstep(0.6, 1.6, moisture)  # a few darker damp patches
+    color = soil * np.exp(0.10 * patchy)[:, None] * (1 - 0.35 * wet)[:, None]
+    litter = smoothstep(1.0, 2.0, NoiseField.random(rng, 0.8, dim=2, octaves=2)(points))
+    return color * (1 - 0.4 * litter[:, None]) + 0.4 * litter[:, None] * np.array([0.22, 0.17, 0.11])
+
+
+def _overlay_grid(terrain: Heightfield, cx: float, cy: float, half: float, res: float):
+    n = int(np.ceil(2 * half / res)) + 1
+    x = cx - half + res * np.arange(n)
+    y = cy - half + res * np.arange(n)
+    gx, gy = np.meshgrid(x, y)
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    return n, xy, terrain.height(xy)
+
+
+def _blob_radius(rng, radius: float, xy: np.ndarray, center, wobble: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance of ``xy`` from ``center`` and the blob's (noisy) radius in that direction."""
+    d = xy - np.asarray(center)
+    r = np.hypot(d[:, 0], d[:, 1])
+    theta = np.arctan2(d[:, 1], d[:, 0])
+    circle = np.column_stack([np.cos(theta), np.sin(theta)])
+    edge = radius * (1 + wobble * NoiseField.random(rng, 2.5, dim=2, octaves=2)(circle))
+    return r, edge
+
+
+def _keep_faces(faces: np.ndarray, keep_vertex: np.ndarray) -> np.ndarray:
+    return faces[keep_vertex[faces].any(axis=1)]
+
+
+def _hard_soil_patch(rng, parts: _Parts, terrain: Heightfield, center, size, color) -> None:
+    radius = size / 2
+    res = 0.025
+    n, xy, ground = _overlay_grid(terrain, center[0], center[1], 1.25 * radius, res)
+    r, edge = _blob_radius(rng, radius, xy, center, 0.25)
+    edge_width = rng.uniform(0.03, 0.1)
+    mask = smoothstep(edge, edge - edge_width, r)
+    inside = r < edge
+    # plate: best plane through the terrain under the patch, raised, slightly rough
+    a = np.column_stack([xy[inside] - center, np.ones(inside.sum())])
+    coef = np.linalg.lstsq(a, ground[inside], rcond=None)[0]
+    plate = np.column_stack([xy - center, np.ones(len(xy))]) @ coef + rng.uniform(0.015, 0.06)
+    plate += rng.uniform(0.002, 0.006) * NoiseField.random(rng, 0.1, dim=2, octaves=2)(xy)
+    # desiccation cracks: grooves along the edges of a Voronoi tessellation
+    crack = np.zeros(len(xy))
+    if rng.uniform() < 0.75:
+        spacing = rng.uniform(0.15, 0.45)
+        m = int(np.ceil(2.5 * radius / spacing)) + 1
+        g = (np.arange(m) - (m - 1) / 2) * spacing
+        seeds = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2) + center
+        seeds += rng.uniform(-0.4, 0.4, size=seeds.shape) * spacing
+        d, _ = cKDTree(seeds).query(xy, k=2)
+        gap = 0.5 * (d[:, 1] - d[:, 0])
+        crack = smoothstep(rng.uniform(0.008, 0.02), 0.0, gap) * rng.uniform(0.01, 0.03)
+    z = (1 - mask) * (ground - 0.03) + mask * (plate - crack)
+    faces = _keep_faces(_grid_faces(n, n), mask > 0.02)
+    tone = np.exp(0.08 * NoiseField.random(rng, 0.4, dim=2, octaves=3)(xy))
+    albedo = color * tone[:, None] * (1 - 12.0 * crack)[:, None].clip(0.5, 1)
+    parts.add(np.column_stack([xy, z]), faces, albedo, Semantic.HARD_SOIL, Material.HARD_SOIL)
+
+
+def _stones(rng, centers: np.ndarray, sizes: np.ndarray, colors: np.ndarray):
+    """Angular stones: jittered icosahedra, randomly stretched and rotated.
+
+    Returns vertices (S*12, 3), faces (S*20, 3), per-vertex albedo (S*12, 3).
+    """
+    import trimesh
+
+    ico = trimesh.creation.icosahedron()
+    base_v = np.asarray(ico.vertices) / np.linalg.norm(ico.vertices[0])
+    base_f = np.asarray(ico.faces)
+    s = len(centers)
+    v = base_v[None] * rng.uniform(0.75, 1.2, size=(s, len(base_v), 1))
+    stretch = np.column_stack([np.ones(s), rng.uniform(0.6, 1.0, s), rng.uniform(0.35, 0.8, s)])
+    v = v * (0.5 * sizes[:, None] * stretch)[:, None, :]
+    rot = rnd.random_rotations(rng, s)
+    v = np.einsum("sij,svj->svi", rot, v) + centers[:, None, :]
+    faces = (base_f[None] + (np.arange(s) * len(base_v))[:, None, None]).reshape(-1, 3)
+    albedo = np.repeat(colors, len(base_v), axis=0) * np.exp(rng.normal(0, 0.05, size=(s * len(base_v), 1)))
+    return v.reshape(-1, 3), faces, albedo
+
+
+def _stone_colors(rng, n: int, lithologies: list[str], soil: np.ndarray) -> np.ndarray:
+    names = list(LITHOLOGIES)
+    local = rng.uniform(size=n) < 0.7
+    pick = np.where(local, rng.choice(lithologies, size=n), rng.choice(names, size=n))
+    colors = np.empty((n, 3))
+    for name in set(pick.tolist()):
+        sel = np.flatnonzero(pick == name)
+        base = np.asarray(LITHOLOGIES[name].albedo)
+        jitter = LITHOLOGIES[name].jitter
+        colors[sel] = base * np.exp(rng.normal(0, jitter, size=(len(sel), 1)))
+    dust = rng.uniform(0.1, 0.5, size=(n, 1))
+    return (1 - dust) * colors + dust * soil
+
+
+def _gravel_pile(rng, parts, terrain, center, radius, height, spec, lithologies, soil) -> None:
+    res = 0.03
+    n, xy, ground = _overlay_grid(terrain, center[0], center[1], 1.25 * radius, res)
+    r, edge = _blob_radius(rng, radius, xy, center, 0.2)
+    dome = np.clip(1 - (r / edge) ** 2, 0, 1) ** 1.2
+    bed = ground + height * dome + 0.008 * NoiseField.random(rng, 0.15, dim=2)(xy) - 0.02 * (dome <= 0)
+    faces = _keep_faces(_grid_faces(n, n), dome > 0)
+    fines = blend_chromaticity(soil, np.mean([LITHOLOGIES[x].albedo for x in lithologies], axis=0), 0.4)
+    parts.add(np.column_stack([xy, bed]), faces, 0.75 * fines, Semantic.GRAVEL, Material.GRAVEL_BED)
+    # stones on the bed, cover ~ one layer
+    mean_area = 0.35 * np.prod(spec.gravel_size)
+    count = int(min(2500, 1.1 * np.pi * radius**2 / mean_area))
+    theta = rng.uniform(0, 2 * np.pi, count)
+    rr = np.sqrt(rng.uniform(0, 1, count))
+    sxy = np.asarray(center) + np.column_stack([np.cos(theta), np.sin(theta)]) * (rr * radius)[:, None]
+    _, edge_s = _blob_radius(rng, radius, sxy, center, 0.0)
+    dome_s = np.clip(1 - (rr * radius / edge_s) ** 2, 0, 1) ** 1.2
+    sizes = rnd.loguniform(rng, spec.gravel_size, count)
+    sz = terrain.height(sxy) + height * dome_s - rng.uniform(0.1, 0.35, count) * sizes
+    colors = _stone_colors(rng, count, lithologies, soil)
+    v, f, alb = _stones(rng, np.column_stack([sxy, sz]), sizes, colors)
+    parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
+
+
+def _rock(rng, parts, terrain, instance, center_xy, size, roughness, burial, tilt, lithology,
+          lichen, soil, outcrop) -> dict:
+    longest = max(size)
+    subdivisions = 5 if longest > 0.9 else (4 if longest > 0.35 else 3)
+    facets = int(rng.integers(2, 9)) if outcrop else None
+    mesh = rock_mesh(rng, size, roughness=roughness, subdivisions=subdivisions, facets=facets)
+    local = np.asarray(mesh.vertices)
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    tilt_axis = np.array([np.cos(a := rng.uniform(0, 2 * np.pi)), np.sin(a), 0.0])
+    rot = rnd.rot_z(rng.uniform(0, 2 * np.pi)) @ rnd.rot_axis(tilt_axis, rng.uniform(0, tilt))
+    v = local @ rot.T
+    h = np.ptp(v[:, 2])
+    low = v[:, 2] < v[:, 2].min() + 0.3 * h
+    ground = terrain.height(v[low, :2] + center_xy)
+    z0 = ground.min() - v[:, 2].min() - burial * h
+    v = v + np.array([center_xy[0], center_xy[1], z0])
+    above = v[:, 2] - terrain.height(v[:, :2])
+    base = lithology_color(rng, lithology)
+    albedo = rock_albedo(rng, local, _vertex_normals(v, faces), lithology, base, lichen_cover=lichen,
+                         height_above_ground=above, soil_color=soil)
+    parts.add(v, faces, albedo, Semantic.ROCK, Material.ROCK, instance)
+    return {"id": instance, "lithology": lithology, "center": [float(center_xy[0]), float(center_xy[1]),
+            float(z0)], "size": [float(s) for s in size], "outcrop": bool(outcrop),
+            "base_albedo": base.tolist()}
+
+
+def _place(rng, layout: _Layout, spec: SceneSpec, radius: float, near: list | None, cluster: float,
+           margin: float = 0.3, tries: int = 60, disc: float | None = None):
+    ex, ey = spec.extent
+    for _ in range(tries):
+        if near and rng.uniform() < cluster:
+            x0, y0, r0 = near[int(rng.integers(len(near)))]
+            a = rng.uniform(0, 2 * np.pi)
+            d = (r0 + radius) * rng.uniform(0.75, 1.15)
+            x, y = x0 + d * np.cos(a), y0 + d * np.sin(a)
+        elif disc is not None:
+            a = rng.uniform(0, 2 * np.pi)
+            d = disc * np.sqrt(rng.uniform())
+            x, y = d * np.cos(a), d * np.sin(a)
+        else:
+            x = rng.uniform(-ex / 2 + margin, ex / 2 - margin)
+            y = rng.uniform(-ey / 2 + margin, ey / 2 - margin)
+        if abs(x) > ex / 2 - 0.1 or abs(y) > ey / 2 - 0.1:
+            continue
+        if not (layout._clear(layout.rocks, x, y, radius, 0.6)
+                and layout._clear(layout.keep_clear, x, y, radius, 1.0)
+                and layout._clear(layout.trunks, x, y, radius, 1.0)
+                and layout._clear(layout.patches, x, y, radius, 0.75)
+                and layout._clear(layout.piles, x, y, radius, 0.7)):
+            continue
+        return x, y
+    return None
+
+
+def _blades(rng, terrain, tufts_xy: np.ndarray, heights: np.ndarray, colors: np.ndarray):
+    """Grass tufts: bent, tapering blades, 3 triangles each."""
+    counts = rng.integers(6, 20, size=len(tufts_xy))
+    tuft = np.repeat(np.arange(len(tufts_xy)), counts)
+    n = len(tuft)
+    spread = rng.uniform(0.02, 0.06, len(tufts_xy))[tuft]
+    a = rng.uniform(0, 2 * np.pi, n)
+    rr = spread * np.sqrt(rng.uniform(0, 1, n))
+    base = tufts_xy[tuft] + np.column_stack([np.cos(a), np.sin(a)]) * rr[:, None]
+    z = terrain.height(base) - 0.01
+    az = a + rng.normal(0, 0.5, n)
+    lean = rng.uniform(0.0, 0.8, n)
+    length = heights[tuft] * rng.uniform(0.5, 1.0, n)
+    width = rng.uniform(0.003, 0.007, n)
+
+    def direction(tilt):
+        return np.column_stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)])
+
+    p0 = np.column_stack([base, z])
+    p1 = p0 + direction(lean) * (0.5 * length)[:, None]
+    p2 = p1 + direction(lean + rng.uniform(0.2, 0.7, n)) * (0.5 * length)[:, None]
+    side = np.column_stack([-np.sin(az), np.cos(az), np.zeros(n)])
+    verts = np.stack([p0 - side * width[:, None], p0 + side * width[:, None],
+                      p1 - side * 0.7 * width[:, None], p1 + side * 0.7 * width[:, None], p2], axis=1)
+    local = np.array([[0, 1, 3], [0, 3, 2], [2, 3, 4]])
+    faces = (local[None] + 5 * np.arange(n)[:, None, None]).reshape(-1, 3)
+    blade_color = colors[tuft] * np.exp(rng.normal(0, 0.12, size=(n, 1)))
+    tip = np.array([1.0, 1.0, 1.0, 1.0, 1.25])[None, :, None]
+    albedo = blade_color[:, None, :] * tip
+    return verts.reshape(-1, 3), faces, albedo.reshape(-1, 3)
+
+
+def _leaves(rng, centers: np.ndarray, sizes: np.ndarray, colors: np.ndarray):
+    """Small randomly oriented triangles (leaves or leaf clusters) of side ``sizes``."""
+    n = len(centers)
+    normal = rnd.unit_vectors(rng, n)
+    ref = np.where(np.abs(normal[:, 2:3]) < 0.9, np.array([[0, 0, 1.0]]), np.array([[1.0, 0, 0]]))
+    a = np.cross(normal, ref)
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b = np.cross(normal, a)
+    r = (sizes / np.sqrt(3))[:, None]
+    verts = np.stack([centers + r * a, centers + r * (-0.5 * a + 0.866 * b), centers + r * (-0.5 * a - 0.866 * b)],
+                     axis=1)
+    faces = np.arange(3 * n).reshape(n, 3)
+    albedo = np.repeat(colors * np.exp(rng.normal(0, 0.12, size=(n, 1))), 3, axis=0)
+    return verts.reshape(-1, 3), faces, albedo
+
+
+_GREENS = np.array([[0.07, 0.16, 0.04], [0.10, 0.20, 0.06], [0.14, 0.22, 0.07], [0.09, 0.14, 0.06]])
+_STRAW = np.array([[0.42, 0.37, 0.20], [0.50, 0.44, 0.27], [0.33, 0.30, 0.18]])
+_BARK = np.array([[0.26, 0.22, 0.18], [0.30, 0.28, 0.25], [0.20, 0.17, 0.14]])
+
+
+def _tube(centers: np.ndarray, radii: np.ndarray):
+    """A tube through ring centres (K, 3) with radii (K, M) per angle; outward normals, open ends."""
+    k, m = radii.shape
+    t = np.gradient(centers, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    ref = np.where(np.abs(t[:, 2:3]) < 0.9, np.array([[0, 0, 1.0]]), np.array([[1.0, 0, 0]]))
+    u = np.cross(t, ref)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = np.cross(t, u)
+    theta = 2 * np.pi * np.arange(m) / m
+    ring = np.cos(theta)[None, :, None] * u[:, None, :] + np.sin(theta)[None, :, None] * w[:, None, :]
+    verts = centers[:, None, :] + radii[:, :, None] * ring
+    idx = np.arange(k * m).reshape(k, m)
+    a, b = idx[:-1], np.roll(idx, -1, axis=1)[:-1]
+    c, d = np.roll(idx, -1, axis=1)[1:], idx[1:]
+    faces = np.concatenate([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
+                            np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
+    return verts.reshape(-1, 3), faces, theta
+
+
+def _tree(rng, parts, terrain, spec, x, y, bark_color, leaf_color) -> dict:
+    r0 = rnd.uniform(rng, spec.trunk_radius)
+    crown_base = rnd.uniform(rng, spec.canopy_height)
+    crown_r = rnd.uniform(rng, spec.canopy_radius)
+    ground = float(terrain.height(np.array([[x, y]]))[0])
+    top = crown_base + 0.6 * crown_r * 0.6
+    nz = max(int(top / 0.05), 8)
+    s = np.linspace(-0.15, top, nz)
+    lean = rng.normal(0, 0.04, 2)
+    centers = np.column_stack([x + lean[0] * np.clip(s, 0, None) ** 1.2, y + lean[1] * np.clip(s, 0, None) ** 1.2,
+                               ground + s])
+    m = 28
+    theta = 2 * np.pi * np.arange(m) / m
+    ridges = int(rng.integers(8, 17))
+    wobble = NoiseField.random(rng, 0.5, dim=2, octaves=2)(np.column_stack([s, np.zeros(nz)]))
+    furrow = np.abs(np.sin(0.5 * ridges * theta[None, :] + 1.2 * wobble[:, None])) ** 0.6
+    depth = rng.uniform(0.03, 0.08)
+    taper = (1 - 0.25 * np.clip(s, 0, None) / top) * (1 + 0.35 * np.exp(-np.clip(s, 0, None) / 0.25))
+    knots = NoiseField.random(rng, 0.3, octaves=2)(
+        np.column_stack([np.repeat(s, m), np.tile(np.cos(theta), nz), np.tile(np.sin(theta), nz)]) * [1, 0.3, 0.3]
+    ).reshape(nz, m)
+    radii = r0 * taper[:, None] * (1 - depth * (1 - furrow)) * (1 + 0.015 * knots)
+    v, f, _ = _tube(centers, radii)
+    streak = NoiseField.random(rng, 0.4, dim=2, octaves=3)(np.column_stack([np.tile(theta * 3, nz),
+                                                                              np.repeat(s * 0.15, m)]))
+    albedo = bark_color * ((0.65 + 0.35 * furrow).ravel() * np.exp(0.12 * streak))[:, None]
+    moss_side = rng.uniform(0, 2 * np.pi)
+    moss = smoothstep(0.2, 0.8, np.cos(np.tile(theta, nz) - moss_side)) * np.exp(-np.repeat(s, m).clip(0) / 0.8)
+    albedo = albedo * (1 - 0.5 * moss[:, None]) + 0.5 * moss[:, None] * np.array([0.22, 0.26, 0.16])
+    parts.add(v, f, albedo, Semantic.TRUNK, Material.BARK)
+    # a few branches into the crown
+    top_c = centers[-1]
+    crown_c = top_c + np.array([0, 0, 0.35 * crown_r])
+    for _ in range(int(rng.integers(3, 6))):
+        start = centers[int(rng.integers(int(0.75 * nz), nz))]
+        a = rng.uniform(0, 2 * np.pi)
+        end = crown_c + np.array([np.cos(a), np.sin(a), rng.uniform(-0.1, 0.4)]) * 0.7 * crown_r
+        path = start + np.linspace(0, 1, 6)[:, None] * (end - start)
+        rb = r0 * rng.uniform(0.2, 0.4) * np.linspace(1, 0.3, 6)
+        bv, bf, _ = _tube(path, np.repeat(rb[:, None], 8, axis=1))
+        parts.add(bv, bf, bark_color * 0.85, Semantic.TRUNK, Material.BARK)
+    # crown: clumped leaf clusters; density sets the vertical gap fraction
+    radii_c = np.array([crown_r, crown_r * rng.uniform(0.8, 1.2), crown_r * rng.uniform(0.45, 0.75)])
+    density = rnd.uniform(rng, spec.canopy_density)
+    lai = -2.0 * np.log(1.0 - density) * 1.6  # clumping lets more light through than a random layer
+    leaf = rng.uniform(0.06, 0.14)
+    n_leaves = int(min(14000, lai * np.pi * radii_c[0] * radii_c[1] / (0.433 * leaf**2)))
+    n_clumps = int(rng.integers(25, 60))
+    clump_dir = rnd.unit_vectors(rng, n_clumps) * rng.uniform(0, 1, (n_clumps, 1)) ** (1 / 3)
+    clumps = crown_c + clump_dir * radii_c
+    which = rng.integers(0, n_clumps, n_leaves)
+    pos = clumps[which] + rng.normal(0, 1, (n_leaves, 3)) * (0.12 * crown_r)
+    rel = (pos - crown_c) / radii_c
+    out = np.linalg.norm(rel, axis=1) > 1.05
+    pos[out] = crown_c + rel[out] / np.linalg.norm(rel[out], axis=1, keepdims=True) * 1.05 * radii_c
+    colors = leaf_color * np.exp(rng.normal(0, 0.1, (n_leaves, 3)) * [0.3, 0.2, 0.3])
+    lv, lf, la = _leaves(rng, pos, np.full(n_leaves, leaf) * rng.uniform(0.6, 1.3, n_leaves), colors)
+    parts.add(lv, lf, la, Semantic.VEGETATION, Material.LEAF)
+    return {"x": float(x), "y": float(y), "trunk_radius": float(r0), "crown_base": float(crown_base),
+            "crown_radius": float(crown_r), "canopy_density": float(density), "leaves": n_leaves}
+
+
+# --------------------------------------------------------------------------- builder
+
+
+def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.ndarray | None = None) -> FieldScene:
+    """Draw the geometry, classes and albedo of one field scene.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Every random draw comes from it (same state -> same scene).
+    spec : SceneSpec
+    keep_clear_xy : (K, 2) float64, metres, optional
+        Places where the robot stands: no rock, tree or gravel pile is put there.
+
+    Returns
+    -------
+    FieldScene
+    """
+    parts = _Parts()
+    layout = _Layout()
+    ex, ey = spec.extent
+    if keep_clear_xy is not None:
+        layout.keep_clear = [(float(x), float(y), 0.45) for x, y in np.asarray(keep_clear_xy).reshape(-1, 2)]
+
+    # scene-wide draws: lithologies present, colours
+    n_lith = min(rnd.integers(rng, spec.lithologies_per_scene), len(spec.lithologies)) or 1
+    lithologies = [str(x) for x in rng.choice(spec.lithologies, size=n_lith, replace=False)]
+    lith_weights = rng.dirichlet(np.full(n_lith, 2.0))
+    rock_ref = np.asarray(LITHOLOGIES[lithologies[int(np.argmax(lith_weights))]].albedo)
+    if spec.soil_color is not None:
+        soil = blend_chromaticity(np.asarray(spec.soil_color), rock_ref, rnd.uniform(rng, spec.soil_rock_similarity))
+    else:
+        soil = draw_soil_color(rng, rock_ref, rnd.uniform(rng, spec.soil_rock_similarity))
+
+    # terrain (soil)
+    terrain = _terrain(rng, spec)
+    tv = terrain.grid_points()
+    parts.add(tv, _grid_faces(*terrain.z.shape), _soil_albedo(rng, tv[:, :2], soil), Semantic.SOIL, Material.SOIL)
+
+    # trees: trunks first (everything else keeps clear of them)
+    trees = []
+    for _ in range(rnd.integers(rng, spec.n_trees)):
+        for _try in range(30):
+            if rng.uniform() < spec.trees_inside:
+                x, y = rng.uniform(-ex / 2 + 0.5, ex / 2 - 0.5), rng.uniform(-ey / 2 + 0.5, ey / 2 - 0.5)
+            else:  # at the edge of the area, crown reaching in
+                side = rng.integers(4)
+                t = rng.uniform(-0.5, 0.5)
+                inset = rng.uniform(0.3, 0.8)
+                x, y = [(t * ex, ey / 2 - inset), (t * ex, -ey / 2 + inset),
+                        (ex / 2 - inset, t * ey), (-ex / 2 + inset, t * ey)][side]
+            if layout._clear(layout.keep_clear, x, y, 0.6, 1.0) and layout._clear(layout.trunks, x, y, 1.0, 1.0):
+                break
+        else:
+            continue
+        bark = _BARK[rng.integers(len(_BARK))] * np.exp(rng.normal(0, 0.1))
+        w = rnd.uniform(rng, spec.trunk_rock_similarity)
+        bark = (1 - w) * bark + w * lithology_color(rng, lithologies[int(rng.integers(n_lith))])
+        leaf_color = _GREENS[rng.integers(len(_GREENS))] * np.exp(rng.normal(0, 0.1))
+        info = _tree(rng, parts, terrain, spec, x, y, bark, leaf_color)
+        layout.trunks.append((x, y, 2.0 * info["trunk_radius"] + 0.1))
+        trees.append(info)
+
+    # hard-soil patches
+    hard_soil = []
+    for _ in range(rnd.integers(rng, spec.n_hard_soil)):
+        size = rnd.uniform(rng, spec.hard_soil_size)
+        pos = _place(rng, layout, spec, size / 2, None, 0.0, margin=size / 2)
+        if pos is None:
+            continue
+        w = rnd.uniform(rng, spec.hard_soil_rock_similarity)
+        ref = lithology_color(rng, lithologies[int(rng.integers(n_lith))])
+        color = (1 - w) * soil * rng.uniform(1.0, 1.25) + w * ref
+        _hard_soil_patch(rng, parts, terrain, pos, size, color)
+        layout.patches.append((pos[0], pos[1], size / 2))
+        hard_soil.append({"x": pos[0], "y": pos[1], "size": float(size), "rock_similarity": float(w)})
+
+    # gravel piles
+    piles = []
+    for _ in range(rnd.integers(rng, spec.n_gravel_piles)):
+        radius = rnd.uniform(rng, spec.gravel_pile_radius)
+        pos = _place(rng, layout, spec, radius, None, 0.0, margin=radius)
+        if pos is None:
+            continue
+        height = rnd.uniform(rng, spec.gravel_pile_height)
+        _gravel_pile(rng, parts, terrain, pos, radius, height, spec, lithologies, soil)
+        layout.piles.append((pos[0], pos[1], radius))
+        piles.append({"x": pos[0], "y": pos[1], "radius": float(radius), "height": float(height)})
+
+    # rocks: outcrops then loose blocks
+    rocks = []
+    lichen_range = spec.lichen_cover
+    field_r = spec.rock_field_radius or 0.42 * min(ex, ey)
+    cover = rnd.uniform(rng, spec.rock_cover) * np.pi * field_r**2
+    n_outcrops = rnd.integers(rng, spec.n_outcrops)
+    covered, n_blocks, failures = 0.0, 0, 0
+    k = 0
+    while failures < 8:
+        outcrop = k < n_outcrops
+        k += 1
+        if not outcrop and (n_blocks >= spec.n_rocks[1] or (covered >= cover and n_blocks >= spec.n_rocks[0])):
+            break
+        if outcrop:
+            longest = rnd.uniform(rng, spec.outcrop_size)
+            size = (longest, longest * rng.uniform(0.35, 0.7), min(1.2, longest * rng.uniform(0.25, 0.45)))
+            burial = rng.uniform(0.35, 0.6)
+            tilt = np.deg2rad(8.0)
+        else:
+            longest = float(rnd.loguniform(rng, spec.rock_size))
+            size = (longest, longest * rnd.uniform(rng, spec.rock_aspect),
+                    longest * rnd.uniform(rng, spec.rock_flatness))
+            burial = rnd.uniform(rng, spec.rock_burial)
+            tilt = np.deg2rad(spec.rock_tilt_deg)
+        radius = 0.5 * 0.5 * (size[0] + size[1])
+        pos = _place(rng, layout, spec, radius, layout.rocks, spec.rock_clustering, margin=radius,
+                     disc=field_r)
+        if pos is None:
+            failures += 1
+            continue
+        lith = lithologies[int(rng.choice(n_lith, p=lith_weights))]
+        rocks.append(_rock(rng, parts, terrain, len(rocks), np.asarray(pos), size,
+                           rnd.uniform(rng, spec.rock_roughness), burial, tilt, lith,
+                           rnd.uniform(rng, lichen_range), soil, outcrop))
+        layout.rocks.append((pos[0], pos[1], radius))
+        covered += np.pi / 4 * size[0] * size[1] * (1.0 - 0.5 * burial if outcrop else 1.0)
+        n_blocks += not outcrop
+
+    # loose gravel scattered over the soil
+    area = ex * ey
+    n_scatter = int(rnd.uniform(rng, spec.scattered_gravel) * area)
+    if n_scatter:
+        xy = np.column_stack([rng.uniform(-ex / 2, ex / 2, n_scatter), rng.uniform(-ey / 2, ey / 2, n_scatter)])
+        xy = xy[_outside(xy, layout.rocks, 0.9)]
+        sizes = rnd.loguniform(rng, (0.012, 0.05), len(xy))
+        z = terrain.height(xy) - rng.uniform(0.2, 0.5, len(xy)) * sizes
+        v, f, alb = _stones(rng, np.column_stack([xy, z]), sizes, _stone_colors(rng, len(xy), lithologies, soil))
+        parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
+
+    # grass tufts: scattered, and crowded along rock bases
+    n_tufts = int(rnd.uniform(rng, spec.grass_density) * area)
+    tufts = np.empty((0, 2))
+    if n_tufts:
+        xy = np.column_stack([rng.uniform(-ex / 2, ex / 2, n_tufts), rng.uniform(-ey / 2, ey / 2, n_tufts)])
+        if layout.rocks:
+            near = rng.uniform(size=n_tufts) < 0.3
+            pick = np.asarray(layout.rocks)[rng.integers(len(layout.rocks), size=near.sum())]
+            a = rng.uniform(0, 2 * np.pi, near.sum())
+            d = pick[:, 2] * rng.uniform(0.85, 1.2, near.sum())
+            xy[near] = pick[:, :2] + np.column_stack([np.cos(a), np.sin(a)]) * d[:, None]
+        xy = xy[_outside(xy, layout.rocks, 0.75) & (np.abs(xy) < [ex / 2, ey / 2]).all(axis=1)]
+        dry = rng.uniform(size=len(xy)) < rnd.uniform(rng, spec.dry_grass)
+        colors = np.where(dry[:, None], _STRAW[rng.integers(len(_STRAW), size=len(xy))],
+                          _GREENS[rng.integers(len(_GREENS), size=len(xy))])
+        heights = rng.uniform(0.06, 0.35, len(xy))
+        v, f, alb = _blades(rng, terrain, xy, heights, colors)
+        parts.add(v, f, alb, Semantic.VEGETATION, Material.GRASS)
+        tufts = xy
+
+    # shrubs
+    shrubs = []
+    for _ in range(rnd.integers(rng, spec.n_shrubs)):
+        size = rnd.uniform(rng, spec.shrub_size)
+        pos = _place(rng, layout, spec, 0.4 * size, None, 0.0, margin=0.3)
+        if pos is None:
+            continue
+        radii = 0.5 * size * np.array([1.0, rng.uniform(0.7, 1.0), rng.uniform(0.5, 0.9)])
+        ground = float(terrain.height(np.asarray([pos]))[0])
+        center = np.array([pos[0], pos[1], ground + 0.8 * radii[2]])
+        n_leaves = int(min(3000, 1400 * (size / 0.8) ** 2))
+        p = rnd.unit_vectors(rng, n_leaves) * rng.uniform(0, 1, (n_leaves, 1)) ** 0.3 * radii + center
+        p[:, 2] = np.maximum(p[:, 2], terrain.height(p[:, :2]) + 0.01)
+        base = _GREENS[rng.integers(len(_GREENS))] * np.exp(rng.normal(0, 0.1))
+        dead = rng.uniform(size=(n_leaves, 1)) < rng.uniform(0, 0.3)
+        colors = np.where(dead, _STRAW[0] * 0.8, base)
+        lv, lf, la = _leaves(rng, p, rng.uniform(0.02, 0.05, n_leaves), colors)
+        parts.add(lv, lf, la, Semantic.VEGETATION, Material.LEAF)
+        layout.rocks.append((pos[0], pos[1], 0.4 * size))  # keep later objects off the shrub
+        shrubs.append({"x": pos[0], "y": pos[1], "size": float(size)})
+
+    info = {
+        "lithologies": lithologies,
+        "lithology_weights": lith_weights.tolist(),
+        "soil_albedo": soil.tolist(),
+        "n_rocks": len(rocks),
+        "n_outcrops": sum(r["outcrop"] for r in rocks),
+        "hard_soil": hard_soil,
+        "gravel_piles": piles,
+        "trees": trees,
+        "shrubs": shrubs,
+        "grass_tufts": int(len(tufts)),
+        "scattered_stones": n_scatter,
+    }
+    return parts.build(terrain, rocks, info)
+
+
+def _outside(xy: np.ndarray, discs: list, factor: float) -> np.ndarray:
+    """(N,) bool: points farther than ``factor * r`` from every disc (x, y, r)."""
+    if not discs or len(xy) == 0:
+        return np.ones(len(xy), bool)
+    d = np.asarray(discs)
+    dist = np.hypot(xy[:, None, 0] - d[None, :, 0], xy[:, None, 1] - d[None, :, 1])
+    return ~(dist < factor * d[None, :, 2]).any(axis=1)

@@ -1,0 +1,234 @@
+"""Point colours as the robot's camera records them.
+
+radiance = albedo x (sun x cos(incidence) x sun visibility + sky x sky visibility + bounce)
+
+- albedo: mesh vertex albedo interpolated at the hit, times per-point grain;
+- sun visibility: a shadow ray from the point towards a direction drawn in
+  the solar disc (soft edges), so rocks, trunks and clumped crowns cast
+  sharp, dappled shadows;
+- sky visibility: a few cosine-weighted rays per point, smoothed over
+  neighbouring points (crevices and ground under crowns get less sky);
+- camera: per viewpoint auto exposure (from what that viewpoint sees) with
+  an EV jitter and bias, white-balance gains, sRGB-like tone curve, read and
+  shot noise, clipping to uint8 (saturates under strong sun).
+
+Every point takes the exposure and white balance of the viewpoint that saw it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from rocksight.simulation.materials import SPECKLE, TWO_SIDED
+from rocksight.simulation.raycast import RayCaster
+from rocksight.simulation.scenes import FieldScene
+
+__all__ = ["Lighting", "Shading", "draw_lighting", "shade_points", "sun_direction"]
+
+SUN_ANGULAR_RADIUS = np.deg2rad(0.27)
+
+
+def sun_direction(elevation: float, azimuth: float) -> np.ndarray:
+    """Unit vector towards the sun (radians; azimuth from +x towards +y)."""
+    ce = np.cos(elevation)
+    return np.array([ce * np.cos(azimuth), ce * np.sin(azimuth), np.sin(elevation)])
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """Drawn light and camera parameters of one scene.
+
+    sun_irradiance, sky_irradiance are relative (clear midday sun ~1.0);
+    colours are linear RGB multipliers; exposure is per viewpoint (linear
+    gain after auto exposure), white_balance (K, 3) per-viewpoint gains.
+    """
+
+    sun_elevation: float  # rad
+    sun_azimuth: float  # rad
+    sun_irradiance: float
+    sky_irradiance: float
+    sun_color: tuple[float, float, float]
+    sky_color: tuple[float, float, float]
+    overcast: float
+    exposure_ev: tuple[float, ...]  # per viewpoint EV offset from auto exposure (bias + jitter)
+    white_balance: tuple[tuple[float, float, float], ...]
+    sensor_noise: float
+
+    @property
+    def sun(self) -> np.ndarray:
+        return sun_direction(self.sun_elevation, self.sun_azimuth)
+
+    def to_dict(self) -> dict:
+        return {
+            "sun_elevation_deg": float(np.rad2deg(self.sun_elevation)),
+            "sun_azimuth_deg": float(np.rad2deg(self.sun_azimuth)),
+            "sun_direction": self.sun.tolist(),
+            "sun_irradiance": self.sun_irradiance,
+            "sky_irradiance": self.sky_irradiance,
+            "sun_color": list(self.sun_color),
+            "sky_color": list(self.sky_color),
+            "overcast": self.overcast,
+        }
+
+
+def draw_lighting(rng: np.random.Generator, spec, n_views: int) -> Lighting:
+    """Sun, sky and per-viewpoint camera settings for a scene."""
+    from rocksight.simulation import _random as rnd
+
+    elevation = np.deg2rad(rnd.uniform(rng, spec.sun_elevation_deg))
+    azimuth = np.deg2rad(rnd.uniform(rng, spec.sun_azimuth_deg))
+    overcast = float(rnd.uniform(rng, spec.overcast))
+    # a low sun is redder and weaker (longer air path); the sky is bluish
+    warm = np.exp(-3.0 * max(np.sin(elevation), 0.05))
+    sun_color = np.array([1.0, 1.0 - 0.25 * warm, 1.0 - 0.55 * warm])
+    sun_color /= sun_color.mean()
+    sun = (1.0 - overcast) * (0.55 + 0.45 * np.sin(elevation) ** 0.5)
+    sky = 0.18 + 0.55 * overcast
+    sky_color = (1 - overcast) * np.array([0.85, 0.97, 1.18]) + overcast * np.array([0.97, 1.0, 1.03])
+    sky_color /= sky_color.mean()
+    bias = rnd.uniform(rng, spec.exposure_bias_ev)
+    ev = bias + rng.normal(0.0, spec.exposure_spread_ev, size=n_views)
+    wb = np.exp(rng.normal(0.0, spec.white_balance_spread, size=(n_views, 3)))
+    wb /= np.exp(np.log(wb).mean(axis=1, keepdims=True))
+    return Lighting(float(elevation), float(azimuth), float(sun), float(sky), tuple(sun_color.tolist()),
+                    tuple(sky_color.tolist()), overcast, tuple(ev.tolist()), tuple(map(tuple, wb.tolist())),
+                    float(spec.sensor_noise))
+
+
+@dataclass(frozen=True, eq=False)
+class Shading:
+    """Colours and the intermediate terms (kept for tests and figures).
+
+    rgb : (N, 3) uint8; albedo : (N, 3) linear; sun_visible : (N,) float (0..1,
+    includes the cosine); in_shadow : (N,) bool (cast shadow, facing the sun);
+    sky_visible : (N,) float; radiance : (N, 3) linear; exposure : (K,) linear
+    gain per viewpoint (auto exposure x EV).
+    """
+
+    rgb: np.ndarray
+    albedo: np.ndarray
+    cos_sun: np.ndarray
+    in_shadow: np.ndarray
+    sky_visible: np.ndarray
+    radiance: np.ndarray
+    exposure: np.ndarray
+
+
+def _orthonormal_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ref = np.where(np.abs(n[:, 2:3]) < 0.9, np.array([[0, 0, 1.0]]), np.array([[1.0, 0, 0]]))
+    a = np.cross(n, ref)
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    return a, np.cross(n, a)
+
+
+def shade_points(
+    rng: np.random.Generator,
+    scene: FieldScene,
+    caster: RayCaster,
+    points: np.ndarray,
+    face: np.ndarray,
+    uv: np.ndarray,
+    direction: np.ndarray,
+    view: np.ndarray,
+    lighting: Lighting,
+    *,
+    sky_rays: int = 3,
+    sky_smoothing: int = 8,
+) -> Shading:
+    """Colour surface points as the camera of the viewpoint that saw each one.
+
+    Parameters
+    ----------
+    points : (N, 3) float64, metres, true surface points (on the mesh)
+    face : (N,) int, face hit; uv : (N, 2) barycentric coordinates
+    direction : (N, 3) unit view rays (sensor -> point)
+    view : (N,) int, viewpoint index (selects exposure and white balance)
+    sky_rays : rays per point for sky visibility (0: fully open sky)
+    sky_smoothing : neighbours averaged for sky visibility
+    """
+    n = len(points)
+    # albedo at the hit, plus per-point grain
+    tri = scene.faces[face]
+    w = np.column_stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]])
+    albedo = np.einsum("nk,nkc->nc", w, scene.vertex_albedo[tri].astype(np.float64))
+    material = scene.face_material[face]
+    grain = SPECKLE[material]
+    albedo *= np.exp(grain[:, None] * rng.normal(size=(n, 1)) + 0.25 * grain[:, None] * rng.normal(size=(n, 3)))
+
+    # normals facing the viewer for thin two-sided parts
+    normal = scene.face_normals[face].copy()
+    facing = np.einsum("nc,nc->n", normal, direction)
+    flip = (facing > 0) & TWO_SIDED[material]
+    normal[flip] *= -1.0
+    two_sided = TWO_SIDED[material]
+
+    # direct sun: cosine and a shadow ray to a point of the solar disc
+    sun = lighting.sun
+    cos_sun = normal @ sun
+    translucent = np.where(two_sided & (cos_sun < 0), -0.35 * cos_sun, 0.0)
+    cos_eff = np.where(cos_sun > 0, cos_sun, translucent)
+    lit_candidate = cos_eff > 0
+    sun_vis = np.zeros(n)
+    in_shadow = np.zeros(n, bool)
+    if lighting.sun_irradiance > 0 and lit_candidate.any():
+        idx = np.flatnonzero(lit_candidate)
+        a, b = _orthonormal_basis(np.broadcast_to(sun, (len(idx), 3)).copy())
+        rr = SUN_ANGULAR_RADIUS * np.sqrt(rng.uniform(size=len(idx)))
+        th = rng.uniform(0, 2 * np.pi, len(idx))
+        d = sun + (rr * np.cos(th))[:, None] * a + (rr * np.sin(th))[:, None] * b
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        side = np.sign(normal[idx] @ sun)[:, None]
+        origin = points[idx] + normal[idx] * side * 2e-3 + d * 1e-3
+        blocked = caster.occluded(origin, d, max_distance=100.0)
+        sun_vis[idx] = np.where(blocked, 0.0, cos_eff[idx])
+        in_shadow[idx] = blocked & (cos_sun[idx] > 0)
+
+    # sky: cosine-weighted hemisphere rays about the normal, smoothed over neighbours
+    if sky_rays > 0:
+        sky_vis = np.zeros(n)
+        a, b = _orthonormal_basis(normal)
+        for _ in range(sky_rays):
+            r = np.sqrt(rng.uniform(size=n))
+            th = rng.uniform(0, 2 * np.pi, n)
+            d = (r * np.cos(th))[:, None] * a + (r * np.sin(th))[:, None] * b + np.sqrt(1 - r**2)[:, None] * normal
+            up = d[:, 2] > 0.02
+            origin = points + normal * 2e-3
+            open_sky = ~caster.occluded(origin, d, max_distance=30.0) & up
+            # downward rays see the ground: a dim bounce rather than sky
+            sky_vis += np.where(open_sky, 1.0, np.where(up, 0.0, 0.3))
+        sky_vis /= sky_rays
+        if sky_smoothing > 1 and n > sky_smoothing:
+            _, nb = cKDTree(points).query(points, k=sky_smoothing)
+            sky_vis = sky_vis[nb].mean(axis=1)
+    else:
+        sky_vis = np.ones(n)
+    sky_vis = np.clip(sky_vis * (0.55 + 0.45 * np.clip(normal[:, 2], 0, 1)), 0.0, 1.0)  # horizon is dimmer
+
+    sun_rgb = np.asarray(lighting.sun_color) * lighting.sun_irradiance
+    sky_rgb = np.asarray(lighting.sky_color) * lighting.sky_irradiance
+    bounce = 0.04 * (lighting.sun_irradiance * np.sin(lighting.sun_elevation) + lighting.sky_irradiance)
+    irradiance = sun_vis[:, None] * sun_rgb + sky_vis[:, None] * sky_rgb + bounce
+    radiance = albedo * irradiance
+
+    # camera per viewpoint: auto exposure on what it sees, EV offset, white balance
+    k = len(lighting.exposure_ev)
+    exposure = np.ones(k)
+    rgb = np.empty((n, 3))
+    for v in range(k):
+        sel = view == v
+        if not sel.any():
+            exposure[v] = 2.0 ** lighting.exposure_ev[v] / 0.25
+            continue
+        luminance = radiance[sel] @ np.array([0.2126, 0.7152, 0.0722])
+        key = 0.16 / max(float(np.median(luminance)), 1e-6)  # median maps to ~0.16 linear (~110 DN)
+        exposure[v] = key * 2.0 ** lighting.exposure_ev[v]
+        rgb[sel] = radiance[sel] * exposure[v] * np.asarray(lighting.white_balance[v])
+    signal = 255.0 * np.clip(rgb, 0.0, None) ** (1 / 2.2)
+    if lighting.sensor_noise > 0:
+        sigma = lighting.sensor_noise * np.sqrt(1.5**2 + 0.06 * signal)
+        signal = signal + sigma * rng.normal(size=signal.shape)
+    rgb8 = np.clip(np.rint(signal), 0, 255).astype(np.uint8)
+    return Shading(rgb8, albedo, cos_sun, in_shadow, sky_vis, radiance, exposure)

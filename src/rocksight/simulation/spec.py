@@ -1,0 +1,286 @@
+"""SceneSpec: every knob of a simulated field scene, and the named presets.
+
+Most knobs are ranges ``(lo, hi)``: each scene draws its own value from the
+range with the scene's generator, so one preset yields a family of scenes
+that differ a lot from seed to seed (layout, counts, sizes, colours, light).
+A scalar given for a range knob means a fixed value.
+
+Presets
+-------
+S1, S2, S3
+    The paper's three field clouds (§3.1, table 1): ~100k points each of a
+    rock-and-gravel test area; S1 midday sun and close views, S2 low evening
+    sun with long shadows and farther views, S3 partly overcast, dappled
+    light under trees and oblique views.
+low_sun, soil_like_rock, heavy_vegetation, noisy
+    Hard conditions for sweeps, each S1 with one thing made worse: a strong
+    sun a few degrees above the horizon; soil (and hard soil) chromaticity
+    close to the rocks'; dense grass, shrubs and trees; 3 cm range noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["LITHOLOGY_NAMES", "PRESETS", "SceneSpec", "preset_spec"]
+
+LITHOLOGY_NAMES = ("granite", "sandstone", "basalt", "limestone", "schist")
+SCAN_PATTERNS = ("rosette", "spinning")
+VIEW_LAYOUTS = ("around", "along")
+
+Range = tuple[float, float]
+IntRange = tuple[int, int]
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """Parameters of a simulated field scene (units in the field comments).
+
+    Range knobs are ``(lo, hi)`` and drawn per scene; a scalar means fixed.
+    """
+
+    name: str = "custom"
+    # --- layout and terrain -------------------------------------------------
+    extent: tuple[float, float] = (9.0, 9.0)  # m, terrain size along x, y (centred at 0)
+    terrain_resolution: float = 0.06  # m, terrain grid spacing
+    terrain_relief: Range = (0.06, 0.25)  # m, std of the low-frequency relief
+    terrain_wavelength: Range = (2.5, 6.0)  # m, coarsest relief wavelength
+    terrain_slope: Range = (0.0, 0.08)  # overall gradient (rise/run)
+    soil_roughness: Range = (0.003, 0.012)  # m, small clod relief
+    # --- rocks (class rock) ------------------------------------------------
+    rock_cover: Range = (0.22, 0.38)  # fraction of the rock field covered by block footprints
+    rock_field_radius: float | None = None  # m, blocks lie within it (None: 0.42 x min extent)
+    n_rocks: IntRange = (8, 60)  # loose blocks: at least / at most (cover decides in between)
+    rock_size: Range = (0.25, 1.3)  # m, longest axis, log-uniform
+    rock_aspect: Range = (0.45, 1.0)  # middle / longest axis
+    rock_flatness: Range = (0.3, 0.85)  # shortest (vertical) / longest axis
+    rock_burial: Range = (0.08, 0.4)  # buried fraction of the height
+    rock_roughness: Range = (0.008, 0.04)  # relative amplitude of weathering bumps
+    rock_tilt_deg: float = 20.0  # deg, max tilt of a block
+    rock_clustering: float = 0.35  # probability a block lies next to another
+    n_outcrops: IntRange = (0, 2)  # large, deeply buried bedrock exposures
+    outcrop_size: Range = (1.8, 4.0)  # m, longest axis
+    lithologies: tuple[str, ...] = LITHOLOGY_NAMES  # lithologies a scene draws from
+    lithologies_per_scene: IntRange = (1, 3)
+    lichen_cover: Range = (0.0, 0.25)  # fraction of a rock's upper surface
+    # --- soil and hard soil --------------------------------------------------
+    soil_color: tuple[float, float, float] | None = None  # linear albedo; None: drawn
+    soil_rock_similarity: Range = (0.0, 0.4)  # 0: own chromaticity, 1: the rocks'
+    n_hard_soil: IntRange = (1, 4)  # flat hard-packed patches
+    hard_soil_size: Range = (0.8, 2.4)  # m, diameter
+    hard_soil_rock_similarity: Range = (0.5, 0.85)  # colour blend soil -> rock
+    # --- vegetation -----------------------------------------------------------
+    grass_density: Range = (0.5, 2.0)  # tufts per m^2
+    dry_grass: Range = (0.0, 0.6)  # fraction of straw-coloured tufts
+    n_shrubs: IntRange = (1, 5)
+    shrub_size: Range = (0.4, 1.2)  # m, diameter
+    # --- trees ------------------------------------------------------------------
+    n_trees: IntRange = (0, 2)
+    trunk_radius: Range = (0.08, 0.25)  # m
+    canopy_height: Range = (2.0, 3.5)  # m, crown base above ground
+    canopy_radius: Range = (1.2, 2.5)  # m
+    canopy_density: Range = (0.5, 0.8)  # fraction of vertical sun blocked by a crown
+    trunk_rock_similarity: Range = (0.5, 0.9)  # bark colour blend -> rock colour
+    trees_inside: float = 0.4  # probability a tree stands inside the area (else at its edge)
+    # --- gravel (class gravel, not a sampling target) ---------------------------
+    n_gravel_piles: IntRange = (1, 3)
+    gravel_pile_radius: Range = (0.4, 1.2)  # m
+    gravel_pile_height: Range = (0.08, 0.35)  # m
+    gravel_size: Range = (0.015, 0.09)  # m, stone size, log-uniform
+    scattered_gravel: Range = (0.0, 6.0)  # loose stones per m^2 over the area
+    # --- light and camera -----------------------------------------------------
+    sun_elevation_deg: Range = (45.0, 70.0)
+    sun_azimuth_deg: Range = (0.0, 360.0)
+    overcast: Range = (0.0, 0.2)  # 0 clear, 1 no direct sun
+    exposure_bias_ev: Range = (0.0, 0.0)  # EV added to auto exposure (>0 saturates)
+    exposure_spread_ev: float = 0.3  # EV, std of the per-viewpoint exposure jitter
+    white_balance_spread: float = 0.04  # std of log per-channel gains per viewpoint
+    sensor_noise: float = 1.0  # scale of read + shot noise (0: none)
+    # --- LiDAR and viewpoints -------------------------------------------------
+    scan_pattern: str = "rosette"  # "rosette" (Livox Avia-like) or "spinning"
+    n_viewpoints: IntRange = (4, 6)
+    view_layout: str = "around"  # "around" the area or "along" one side
+    view_distance: Range = (2.0, 4.0)  # m, horizontal distance from the area centre
+    lidar_height: Range = (0.5, 0.8)  # m above ground
+    view_pitch_deg: Range = (-30.0, -15.0)  # deg, negative looks down
+    view_yaw_jitter_deg: float = 20.0  # deg, heading error from the area centre
+    view_yaw_offset_deg: float = 0.0  # deg, systematic oblique heading (sign drawn)
+    view_wander: float = 0.3  # m, robot motion while scanning from one viewpoint (smears the pattern)
+    range_noise: float = 0.01  # m, 1-sigma along the ray
+    min_range: float = 0.3  # m
+    max_range: float = 15.0  # m
+    n_points: int = 100_000  # points in the merged, subsampled map
+    density_equalization: float = 0.6  # 0: uniform subsampling, 1: uniform spatial density
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.type in ("Range", "IntRange"):
+                value = _as_range(f.name, value, integer=f.type == "IntRange")
+                object.__setattr__(self, f.name, value)
+        object.__setattr__(self, "extent", _as_range("extent", self.extent, ordered=False))
+        object.__setattr__(self, "lithologies", tuple(str(x) for x in self.lithologies))
+        if self.soil_color is not None:
+            color = tuple(float(c) for c in self.soil_color)
+            if len(color) != 3 or not all(0.0 < c <= 1.0 for c in color):
+                raise ValueError(f"soil_color must be 3 albedos in (0, 1], got {self.soil_color!r}")
+            object.__setattr__(self, "soil_color", color)
+        self._check()
+
+    def _check(self) -> None:
+        unknown = [x for x in self.lithologies if x not in LITHOLOGY_NAMES]
+        if unknown or not self.lithologies:
+            raise ValueError(f"lithologies must be a non-empty subset of {LITHOLOGY_NAMES}, got {unknown}")
+        if self.scan_pattern not in SCAN_PATTERNS:
+            raise ValueError(f"scan_pattern must be one of {SCAN_PATTERNS}, got {self.scan_pattern!r}")
+        if self.view_layout not in VIEW_LAYOUTS:
+            raise ValueError(f"view_layout must be one of {VIEW_LAYOUTS}, got {self.view_layout!r}")
+        if min(self.extent) <= 0 or self.terrain_resolution <= 0:
+            raise ValueError("extent and terrain_resolution must be positive")
+        if self.n_points < 1:
+            raise ValueError(f"n_points must be >= 1, got {self.n_points}")
+        if self.range_noise < 0 or self.range_noise > 0.2:
+            raise ValueError(f"range_noise must be in [0, 0.2] m, got {self.range_noise}")
+        if not 0 < self.min_range < self.max_range:
+            raise ValueError("need 0 < min_range < max_range")
+        if not 0 <= self.density_equalization <= 1:
+            raise ValueError(f"density_equalization must be in [0, 1], got {self.density_equalization}")
+        if self.view_wander < 0:
+            raise ValueError("view_wander must be >= 0")
+        if self.rock_field_radius is not None and self.rock_field_radius <= 0:
+            raise ValueError("rock_field_radius must be positive")
+        if self.n_viewpoints[0] < 1:
+            raise ValueError("need at least one viewpoint")
+        if self.rock_size[0] <= 0 or self.gravel_size[0] <= 0 or self.outcrop_size[0] <= 0:
+            raise ValueError("sizes must be positive")
+        for name in ("soil_rock_similarity", "hard_soil_rock_similarity", "trunk_rock_similarity",
+                     "overcast", "canopy_density", "dry_grass", "lichen_cover", "rock_burial"):
+            lo, hi = getattr(self, name)
+            if lo < 0 or hi > 1:
+                raise ValueError(f"{name} must lie in [0, 1], got {(lo, hi)}")
+        if self.canopy_density[1] >= 1:
+            raise ValueError("canopy_density must be < 1")
+
+    def replace(self, **changes: Any) -> SceneSpec:
+        """A copy with some knobs changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict (tuples become lists)."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SceneSpec:
+        """Inverse of :meth:`to_dict`; unknown keys raise ValueError."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown SceneSpec keys: {unknown}")
+        return cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()})
+
+
+def _as_range(name: str, value: Any, *, integer: bool = False, ordered: bool = True) -> tuple:
+    if np.ndim(value) == 0:
+        value = (value, value)
+    value = tuple(value)
+    if len(value) != 2:
+        raise ValueError(f"{name} must be a scalar or a (lo, hi) pair, got {value!r}")
+    if integer:
+        if any(int(v) != v for v in value):
+            raise ValueError(f"{name} must be integers, got {value!r}")
+        value = (int(value[0]), int(value[1]))
+        if value[0] < 0:
+            raise ValueError(f"{name} must be >= 0, got {value!r}")
+    else:
+        value = (float(value[0]), float(value[1]))
+    if not all(np.isfinite(value)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if ordered and value[0] > value[1]:
+        raise ValueError(f"{name} must be (lo, hi) with lo <= hi, got {value!r}")
+    return value
+
+
+# --------------------------------------------------------------------------- presets
+
+_S1 = SceneSpec(
+    name="S1",
+    extent=(8.0, 8.0),
+    rock_size=(0.25, 1.3),
+    rock_cover=(0.32, 0.48),
+    n_outcrops=(0, 2),
+    sun_elevation_deg=(55.0, 72.0),
+    overcast=(0.0, 0.15),
+    exposure_bias_ev=(0.0, 0.4),
+    n_viewpoints=(5, 7),
+    view_distance=(1.8, 3.2),
+    view_pitch_deg=(-38.0, -22.0),
+    n_trees=(0, 1),
+    n_points=96_788,
+)
+
+_S2 = SceneSpec(
+    name="S2",
+    extent=(13.0, 13.0),
+    rock_size=(0.3, 1.5),
+    rock_cover=(0.2, 0.32),
+    n_outcrops=(1, 3),
+    outcrop_size=(2.0, 4.5),
+    sun_elevation_deg=(10.0, 22.0),
+    overcast=(0.0, 0.1),
+    exposure_bias_ev=(-0.2, 0.3),
+    n_viewpoints=(4, 6),
+    view_distance=(4.5, 6.5),
+    view_pitch_deg=(-16.0, -6.0),
+    n_gravel_piles=(2, 4),
+    n_hard_soil=(2, 5),
+    n_trees=(0, 2),
+    grass_density=(0.3, 1.2),
+    max_range=20.0,
+    n_points=92_376,
+)
+
+_S3 = SceneSpec(
+    name="S3",
+    extent=(10.0, 10.0),
+    rock_size=(0.25, 1.3),
+    rock_cover=(0.24, 0.36),
+    sun_elevation_deg=(35.0, 55.0),
+    overcast=(0.25, 0.55),
+    n_trees=(2, 4),
+    trees_inside=0.7,
+    canopy_radius=(1.6, 2.8),
+    canopy_density=(0.55, 0.85),
+    n_viewpoints=(4, 6),
+    view_layout="along",
+    view_distance=(2.5, 4.0),
+    view_pitch_deg=(-24.0, -10.0),
+    view_yaw_jitter_deg=12.0,
+    view_yaw_offset_deg=35.0,
+    n_points=101_540,
+)
+
+_HARD = {
+    "low_sun": _S1.replace(name="low_sun", sun_elevation_deg=(5.0, 12.0), overcast=(0.0, 0.0),
+                           exposure_bias_ev=(0.2, 0.6)),
+    "soil_like_rock": _S1.replace(name="soil_like_rock", soil_rock_similarity=(0.85, 1.0),
+                                  hard_soil_rock_similarity=(0.85, 1.0), n_hard_soil=(2, 5)),
+    "heavy_vegetation": _S1.replace(name="heavy_vegetation", grass_density=(4.0, 7.0), n_shrubs=(6, 12),
+                                    n_trees=(1, 3), dry_grass=(0.2, 0.8)),
+    "noisy": _S1.replace(name="noisy", range_noise=0.03),
+}
+
+_PRESETS: dict[str, SceneSpec] = {"S1": _S1, "S2": _S2, "S3": _S3, **_HARD}
+
+PRESETS: list[str] = list(_PRESETS)
+
+
+def preset_spec(name: str) -> SceneSpec:
+    """The SceneSpec of a named preset (``PRESETS`` lists the names)."""
+    try:
+        return _PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown scene preset {name!r}; known: {', '.join(PRESETS)}") from None

@@ -1,0 +1,69 @@
+import json
+
+import numpy as np
+
+from rocksight.cli import main
+from rocksight.config import RocksightConfig, load_config, to_toml
+from rocksight.io import read_cloud, read_labels, write_cloud
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_config_prints_the_resolved_configuration(tmp_path, capsys):
+    code, out, _ = run(["config"], capsys)
+    assert code == 0 and out == to_toml(RocksightConfig())
+    user = tmp_path / "u.toml"
+    user.write_text("[segmentation]\nrounds = 1\n")
+    code, out, _ = run(["config", "--config", user], capsys)
+    printed = tmp_path / "printed.toml"
+    printed.write_text(out)
+    assert load_config(printed).segmentation.rounds == 1
+
+
+def test_bad_config_is_exit_2(tmp_path, capsys):
+    user = tmp_path / "u.toml"
+    user.write_text("[segmentation]\nnot_a_key = 1\n")
+    code, _, err = run(["config", "--config", user], capsys)
+    assert code == 2 and "not_a_key" in err and "u.toml" in err
+
+
+def test_evaluate_segmentation_scores_a_prediction(tmp_path, boulders, capsys):
+    cloud, truth = boulders
+    pred = truth.copy()
+    pred[: len(pred) // 10] = 1 - pred[: len(pred) // 10]  # 10 % of the points flipped
+    write_cloud(tmp_path / "pred.ply", cloud.with_attributes(label=pred))
+    np.savez(tmp_path / "truth.npz", label=truth)
+    code, out, err = run(["evaluate", "segmentation", tmp_path / "pred.ply", "--truth", tmp_path / "truth.npz",
+                          "--json", tmp_path / "s.json"], capsys)
+    assert code == 0, err
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert abs(s["accuracy"] - 0.9) < 1e-9
+    assert "accuracy 90.00 %" in out
+
+
+def test_evaluate_segmentation_count_mismatch(tmp_path, boulders, capsys):
+    cloud, truth = boulders
+    write_cloud(tmp_path / "pred.ply", cloud.with_attributes(label=truth))
+    np.savez(tmp_path / "truth.npz", label=truth[:-5])
+    code, _, err = run(["evaluate", "segmentation", tmp_path / "pred.ply", "--truth", tmp_path / "truth.npz"], capsys)
+    assert code == 2 and "truth.npz" in err
+
+
+def test_simulate_scene_writes_cloud_and_truth(tmp_path, capsys):
+    out = tmp_path / "scene"
+    code, stdout, err = run(["simulate", "scene", "--preset", "S1", "--seed", "1", "--points", "20000", "-o", out], capsys)
+    assert code == 0, err
+    cloud = read_cloud(out / "cloud.ply")
+    label = read_labels(out / "truth.npz", n_points=len(cloud))
+    assert abs(len(cloud) - 20000) <= 200 and cloud.has_color
+    assert 0.05 < label.mean() < 0.8
+    assert json.loads((out / "scene.json").read_text())["seed"] == 1
+
+
+def test_simulate_unknown_preset(tmp_path, capsys):
+    code, _, err = run(["simulate", "scene", "--preset", "S9", "-o", tmp_path / "x"], capsys)
+    assert code == 2 and "S9" in err and not (tmp_path / "x").exists()

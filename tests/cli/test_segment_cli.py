@@ -1,0 +1,133 @@
+import json
+
+import numpy as np
+import pytest
+
+from rocksight.cli import main
+from rocksight.cloud import ColoredCloud
+from rocksight.evaluation.metrics import segmentation_scores
+from rocksight.io import read_cloud, write_cloud
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_segment_writes_every_point_in_order(tmp_path, boulders, capsys):
+    cloud, truth = boulders
+    src, out, summary = tmp_path / "in.ply", tmp_path / "out.ply", tmp_path / "s.json"
+    write_cloud(src, cloud.with_attributes(intensity=np.arange(len(cloud), dtype=np.float32)))
+    code, stdout, err = run(["segment", src, "-o", out, "--summary", summary], capsys)
+    assert code == 0, err
+    seg = read_cloud(out)
+    assert len(seg) == len(cloud)
+    np.testing.assert_allclose(seg.xyz, cloud.xyz, atol=1e-6)
+    np.testing.assert_array_equal(seg.rgb, cloud.rgb)
+    np.testing.assert_array_equal(seg.attributes["intensity"], np.arange(len(cloud)))  # input properties kept
+    label, cluster = seg.attributes["label"], seg.attributes["cluster"]
+    assert label.dtype == np.uint8 and cluster.dtype == np.int32
+    assert np.all((cluster >= 0) == (label == 1))
+    scores = segmentation_scores(label, truth)
+    assert scores.rock_iou > 0.8 and scores.accuracy > 0.9
+    s = json.loads(summary.read_text())
+    assert s["points"] == len(cloud) and s["rock_points"] == int(label.sum())
+    assert len(s["clusters"]) == len(np.unique(cluster[cluster >= 0]))
+    assert "segment" in s["timings_s"] and s["thresholds"]
+    assert "rock" in stdout
+
+
+def test_segment_keeps_nan_points_in_place(tmp_path, boulders, capsys):
+    cloud, _ = boulders
+    xyz = cloud.xyz.copy()
+    xyz[::97] = np.nan
+    src, out = tmp_path / "nan.ply", tmp_path / "out.ply"
+    write_cloud(src, ColoredCloud(xyz, cloud.rgb))
+    code, _, err = run(["segment", src, "-o", out], capsys)
+    assert code == 0, err
+    seg = read_cloud(out)
+    assert len(seg) == len(cloud)
+    bad = ~np.isfinite(seg.xyz).all(axis=1)
+    np.testing.assert_array_equal(bad, ~np.isfinite(xyz).all(axis=1))
+    assert np.all(seg.attributes["label"][bad] == 0) and np.all(seg.attributes["cluster"][bad] == -1)
+    assert seg.attributes["label"][~bad].sum() > 0
+
+
+def test_colourless_cloud_is_segmented_by_geometry_with_a_warning(tmp_path, boulders, capsys):
+    cloud, truth = boulders
+    src, out = tmp_path / "grey.npz", tmp_path / "out.ply"
+    write_cloud(src, ColoredCloud(cloud.xyz))
+    code, _, err = run(["segment", src, "-o", out], capsys)
+    assert code == 0
+    assert "warning" in err and "colour" in err
+    seg = read_cloud(out)
+    assert segmentation_scores(seg.attributes["label"], truth).rock_iou > 0.6
+
+
+def test_crop_to_work_radius(tmp_path, boulders, capsys):
+    cloud, _ = boulders
+    src, out = tmp_path / "in.ply", tmp_path / "out.ply"
+    write_cloud(src, cloud)
+    code, _, err = run(["segment", src, "-o", out, "--center", -1.0, -0.8, 0.0, "--radius", 0.8], capsys)
+    assert code == 0, err
+    seg = read_cloud(out)
+    far = np.linalg.norm(seg.xyz - [-1.0, -0.8, 0.0], axis=1) > 0.8
+    assert len(seg) == len(cloud) and seg.attributes["label"][far].sum() == 0
+    assert seg.attributes["label"][~far].sum() > 1000
+
+
+def test_region_growing_baseline_runs_through_the_cli(tmp_path, boulders, capsys):
+    cloud, _ = boulders
+    src, out = tmp_path / "in.ply", tmp_path / "out.ply"
+    write_cloud(src, cloud)
+    code, _, err = run(["segment", src, "-o", out, "--method", "region-growing"], capsys)
+    assert code == 0, err
+    assert len(read_cloud(out)) == len(cloud)
+
+
+def _one_error_line(code, err):
+    assert code == 2
+    lines = [line for line in err.strip().splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err
+    return lines[0]
+
+
+@pytest.mark.parametrize("content, problem", [
+    (b"", ""),
+    (b"ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\nproperty float y\nproperty float z\nend_header\n\x00\x01", ""),
+    (b"this is not a point cloud\x00\xff", ""),
+])
+def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, content, problem):
+    src, out = tmp_path / "bad.ply", tmp_path / "out.ply"
+    src.write_bytes(content)
+    code, _, err = run(["segment", src, "-o", out], capsys)
+    line = _one_error_line(code, err)
+    assert "bad.ply" in line
+    assert not out.exists() and list(tmp_path.iterdir()) == [src]
+
+
+def test_missing_file_and_bad_arguments(tmp_path, boulders, capsys):
+    code, _, err = run(["segment", tmp_path / "none.ply", "-o", tmp_path / "o.ply"], capsys)
+    assert "none.ply" in _one_error_line(code, err)
+    src = tmp_path / "in.ply"
+    write_cloud(src, boulders[0])
+    code, _, err = run(["segment", src, "-o", tmp_path / "o.ply", "--radius", 1.0], capsys)
+    assert "--center" in _one_error_line(code, err)
+    code, _, err = run(["segment", src, "-o", tmp_path / "o.ply", "--method", "magic"], capsys)
+    assert "magic" in _one_error_line(code, err)
+    code, _, err = run(["segment", src, "-o", tmp_path / "nodir" / "o.ply"], capsys)
+    assert "does not exist" in _one_error_line(code, err)
+    assert not (tmp_path / "o.ply").exists()
+
+
+def test_cloud_with_no_rock_is_a_normal_outcome(tmp_path, capsys):
+    rng = np.random.default_rng(3)
+    xyz = np.column_stack([rng.uniform(-2, 2, (8000, 2)), 0.002 * rng.standard_normal(8000)])
+    rgb = np.clip(rng.normal([150, 110, 70], 5, (8000, 3)), 0, 255).astype(np.uint8)
+    src, out = tmp_path / "flat.ply", tmp_path / "out.ply"
+    write_cloud(src, ColoredCloud(xyz, rgb))
+    code, stdout, err = run(["segment", src, "-o", out], capsys)
+    assert code == 0, err
+    seg = read_cloud(out)
+    assert seg.attributes["label"].sum() < 0.02 * len(seg)

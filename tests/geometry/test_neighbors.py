@@ -1,0 +1,59 @@
+"""Radius graph and k-NN helpers against brute force."""
+
+import numpy as np
+import pytest
+from scipy.spatial.distance import cdist
+
+from rocksight.geometry.neighbors import (kth_neighbor_distance, knn, median_spacing, radius_graph,
+                                          radius_pairs)
+
+
+def test_radius_graph_matches_brute_force_and_is_symmetric():
+    xyz = np.random.default_rng(0).uniform(0, 1, (400, 3))
+    r = 0.15
+    g = radius_graph(xyz, r)
+    d = cdist(xyz, xyz)
+    expected = {(i, j) for i, j in zip(*np.nonzero(np.triu(d <= r, k=1)))}
+    got = {(int(i), int(j)) for i, j in g.pairs}
+    assert got == expected
+    a = g.adjacency
+    assert (a != a.T).nnz == 0 and a.diagonal().sum() == 0
+    np.testing.assert_array_equal(g.degree(), (d <= r).sum(axis=1) - 1)
+    np.testing.assert_array_equal(np.asarray(a.sum(axis=1)).ravel(), g.degree())
+
+
+def test_radius_pairs_edge_cases():
+    assert radius_pairs(np.zeros((0, 3)), 0.1).shape == (0, 2)
+    assert radius_pairs(np.zeros((1, 3)), 0.1).shape == (0, 2)
+    with pytest.raises(ValueError):
+        radius_pairs(np.zeros((3, 3)), 0.0)
+    with pytest.raises(ValueError):
+        radius_pairs(np.array([[0.0, np.nan, 0.0]]), 0.1)
+
+
+def test_knn_matches_brute_force():
+    xyz = np.random.default_rng(1).uniform(0, 1, (300, 3))
+    dist, idx = knn(xyz, 5)
+    d = cdist(xyz, xyz)
+    np.testing.assert_allclose(dist, np.sort(d, axis=1)[:, :5])
+    assert np.all(idx[:, 0] == np.arange(300))
+    dist2, idx2 = knn(xyz, 5, include_self=False)
+    np.testing.assert_allclose(dist2, np.sort(d, axis=1)[:, 1:6])
+    dist3, _ = knn(xyz[:2], 10)
+    assert dist3.shape == (2, 2)
+
+
+def test_spacing_follows_the_grid_and_the_units():
+    h = 0.02
+    u = np.arange(50) * h
+    x, y = np.meshgrid(u, u)
+    xyz = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    assert median_spacing(xyz) == pytest.approx(h)
+    # duplicated points do not make the spacing zero
+    assert median_spacing(np.concatenate([xyz, xyz])) == pytest.approx(h)
+    # the same cloud in millimetres: spacing and k-th neighbour radius scale by 1000
+    assert median_spacing(xyz * 1000) == pytest.approx(h * 1000)
+    assert kth_neighbor_distance(xyz * 1000, 8) == pytest.approx(1000 * kth_neighbor_distance(xyz, 8))
+    # the 8th neighbour on a square grid is at distance h*sqrt(2) (4 at h, 4 at h sqrt 2)
+    assert kth_neighbor_distance(xyz, 8) == pytest.approx(h * np.sqrt(2))
+    assert median_spacing(np.zeros((1, 3))) == 0.0
