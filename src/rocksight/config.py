@@ -48,6 +48,9 @@ class SegmentationConfig:
     max_normal_angle: float = param(20.0, "deg", "epsilon_theta: normal angle between neighbours")
     min_cluster_size: int = param(100, "points", "clusters smaller than this are dropped")
     merge_distance: float = param(0.10, "m", "clusters closer than this are merged")
+    support_surface: bool = param(True, "", "beyond the paper: largest smooth component = ground; keep only clusters protruding from it")
+    min_protrusion: float = param(0.0, "m", "a rock's 90th-percentile height above the ground; 0 = auto (4 x ground noise, >= radius)")
+    min_top_fraction: float = param(0.1, "", "share of a rock cluster's normals within 45 deg of up (rejects trunks, walls of leaves)")
 
 
 @dataclass
@@ -66,6 +69,7 @@ class SamplingConfig:
 
     curvature_radius: float = param(0.03, "m", "neighbourhood radius for the PCA curvature kappa (2.15-2.16)")
     top_fraction: float = param(0.10, "", "share of a cluster's points, by curvature, kept as candidates")
+    convex_only: bool = param(True, "", "keep only convex candidates (protrusions, edges), not grooves, when there are any")
     min_cluster_points: int = param(30, "points", "rock clusters with fewer points are skipped")
     footprint_radius: float = param(0.015, "m", "sampler contact footprint: radius of the RANSAC ROI")
     min_roi_points: int = param(12, "points", "fewest ROI points for a plane; the ROI grows (up to 2x) to reach it")

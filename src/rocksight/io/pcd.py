@@ -27,10 +27,12 @@ from rocksight.io._common import (
     attribute_columns,
     coordinate_dtype,
     find_triplet,
+    float_format,
     make_cloud,
     native,
     one_line,
     rgb_from_channels,
+    write_rows,
 )
 
 _PACKED_COLOR = ("rgb", "rgba")
@@ -240,7 +242,7 @@ def write_pcd(path: Path, cloud: ColoredCloud, *, binary: bool = True, compress:
         pc.save(path, encoding=Encoding.BINARY_COMPRESSED if compress else Encoding.BINARY)
         return
     # pypcd4 prints floats as %.10f, which loses small values: print them exactly instead
-    formats = ["%d" if a.dtype.kind in "iu" else ("%.9g" if a.dtype.itemsize == 4 else "%.17g") for a in arrays]
+    formats = [float_format(a) for a in arrays]
     with open(path, "w", encoding="ascii", newline="\n") as f:
         f.write(pc.metadata.compose_header(data=Encoding.ASCII))
-        np.savetxt(f, pc.pc_data, fmt=formats, delimiter=" ")
+        write_rows(f, pc.pc_data, formats)

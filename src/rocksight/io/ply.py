@@ -6,8 +6,8 @@ stopping there: faces and other elements after the vertices are never read, so
 a large mesh costs no more than its vertices. Layouts this fast path does not
 handle (a list property in the vertex element, or a list element stored before
 the vertices in a binary file) fall back to plyfile, which reads everything.
-Writing uses plyfile (binary) or plyfile's header plus one ``np.savetxt``
-(ASCII; plyfile's own ASCII writer formats row by row).
+Writing uses plyfile (binary) or plyfile's header plus ``write_rows`` (ASCII;
+plyfile's own ASCII writer calls ``np.savetxt`` once per row).
 """
 
 from __future__ import annotations
@@ -25,10 +25,12 @@ from rocksight.io._common import (
     attribute_columns,
     coordinate_dtype,
     find_triplet,
+    float_format,
     make_cloud,
     native,
     one_line,
     rgb_from_channels,
+    write_rows,
 )
 
 _PLY_TYPES = {
@@ -240,10 +242,7 @@ def write_ply(path: Path, cloud: ColoredCloud, *, binary: bool = True) -> None:
     if binary:
         ply.write(str(path))
         return
-    formats = []
-    for _, values in fields:
-        kind = values.dtype.kind
-        formats.append("%d" if kind in "iu" else ("%.9g" if values.dtype.itemsize == 4 else "%.17g"))
+    formats = [float_format(values) for _, values in fields]
     with open(path, "w", encoding="ascii", newline="\n") as f:
         f.write(ply.header + "\n")
-        np.savetxt(f, table, fmt=formats, delimiter=" ")
+        write_rows(f, table, formats)

@@ -2,9 +2,9 @@
 
 One point per line, values separated by whitespace, commas or semicolons (taken
 from the first data line). Lines before the first all-numeric line are header
-lines and are skipped; lines starting with ``#`` or ``//`` are comments
-anywhere. If the last header line has one name per column (``x y z r g b``,
-CloudCompare's ``//X,Y,Z,R,G,B,Nx,Ny,Nz,...``) the columns are taken by name:
+lines and are skipped (``#`` and ``//`` lines among them); after that, lines
+starting with ``#`` are comments. If the last header line has one name per
+column (``x y z r g b``, CloudCompare's ``//X,Y,Z,R,G,B,Nx,Ny,Nz,...``) the columns are taken by name:
 ``x y z``, colour ``red green blue`` / ``r g b``, normals ``nx ny nz`` /
 ``normal_x ...``, any other column an attribute of that name. Without names:
 columns 0-2 are x y z; columns 3-5, then 6-8, are normals when (for 90 % of
@@ -29,13 +29,15 @@ from rocksight.io._common import (
     XYZ_NAMES,
     attribute_columns,
     find_triplet,
+    float_format,
     make_cloud,
     one_line,
     rgb_from_channels,
+    write_rows,
 )
 
 _MAX_HEADER_LINES = 200
-_COMMENTS = ("#", "//")
+_COMMENTS = ("#", "//")  # header/comment prefixes; in the data only "#" (numpy's fast path)
 _SPLIT = re.compile(r"[,;\s]+")
 
 
@@ -83,7 +85,7 @@ def load_table(path: Path) -> tuple[np.ndarray, list[str] | None]:
             path,
             dtype=np.float64,
             delimiter=delimiter,
-            comments=list(_COMMENTS),
+            comments="#",
             skiprows=header_lines,
             ndmin=2,
             encoding="utf-8-sig",
@@ -194,20 +196,11 @@ def write_text(path: Path, cloud: ColoredCloud, *, delimiter: str = " ") -> None
     for name, values in attribute_columns(cloud, path, "text", names):
         names.append(name)
         columns.append(values)
-    formats = [_format(c) for c in columns]
+    formats = [float_format(c) for c in columns]
     table = np.empty(len(cloud), dtype=[(f"f{j}", c.dtype) for j, c in enumerate(columns)])
     for j, c in enumerate(columns):
         table[f"f{j}"] = c
     header = delimiter.join(names) if delimiter == "," else "# " + delimiter.join(names)
     with open(path, "w", encoding="utf-8", newline="\n") as f:
         f.write(header + "\n")
-        np.savetxt(f, table, fmt=formats, delimiter=delimiter)
-
-
-def _format(values: np.ndarray) -> str:
-    if values.dtype.kind in "iub":
-        return "%d"
-    as_f64 = values.astype(np.float64)
-    finite = np.isfinite(as_f64)
-    exact32 = np.all(as_f64[finite].astype(np.float32).astype(np.float64) == as_f64[finite])
-    return "%.9g" if exact32 else "%.17g"
+        write_rows(f, table, formats, delimiter)

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight.geometry.features import covariance_features
+from rocksight.geometry.neighbors import radius_graph
 
 __all__ = ["Candidates", "curvature", "voxel_centroids", "rank_candidates"]
 
@@ -65,25 +66,37 @@ def voxel_centroids(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarr
     return centroids, inverse
 
 
-def curvature(xyz: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """PCA curvature kappa (2.16) at voxel centroids of ``xyz``.
+def curvature(xyz: np.ndarray, radius: float, viewpoint: np.ndarray | None = None):
+    """PCA curvature kappa (2.16) and convexity at voxel centroids of ``xyz``.
 
     Parameters
     ----------
     xyz : (N, 3) float64, metres
     radius : float, metres
         Neighbourhood radius of the covariance (2.15).
+    viewpoint : (3,) float64, optional
+        Sensor position; orients the PCA normals outward (towards it) for the
+        convexity sign. Default: the origin (a camera-frame cloud).
 
     Returns
     -------
     centroids : (V, 3) float64
     kappa : (V,) float64, in [0, 1/3]; 0 where a neighbourhood has fewer than 3 centroids
+    convexity : (V,) float64, metres
+        Height of each centroid above the mean of its neighbourhood along the
+        outward normal: > 0 on a protrusion, < 0 in a groove or hollow.
     inverse : (N,) int64, voxel of each point
     """
     centroids, inverse = voxel_centroids(xyz, radius / 4.0)
-    features = covariance_features(centroids, radius)
+    graph = radius_graph(centroids, radius)
+    features = covariance_features(centroids, radius, graph=graph)
     kappa = np.where(features.valid, features.roughness, 0.0)
-    return centroids, kappa, inverse
+    view = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)
+    normals = features.normals * np.sign(np.einsum("ij,ij->i", features.normals, view - centroids))[:, None]
+    adjacency = graph.adjacency
+    mean = (adjacency @ centroids + centroids) / (np.asarray(adjacency.sum(axis=1)).ravel() + 1.0)[:, None]
+    convexity = np.einsum("ij,ij->i", centroids - mean, normals)
+    return centroids, kappa, convexity, inverse
 
 
 def rank_candidates(
@@ -93,6 +106,8 @@ def rank_candidates(
     top_fraction: float,
     spacing: float,
     max_candidates: int,
+    viewpoint: np.ndarray | None = None,
+    convex_only: bool = True,
 ) -> Candidates:
     """The cluster's candidates, best first (see the module docstring).
 
@@ -106,9 +121,12 @@ def rank_candidates(
     """
     xyz = np.asarray(xyz, dtype=np.float64)
     centroid = xyz.mean(axis=0)
-    centres, kappa, inverse = curvature(xyz, radius)
+    centres, kappa, convexity, inverse = curvature(xyz, radius, viewpoint)
     k_top = max(1, int(np.ceil(top_fraction * len(centres))))
     order = np.argsort(-kappa, kind="stable")[:k_top]
+    if convex_only and np.any(convexity[order] > 0):
+        # Protrusions, not grooves: the paper's "棱角与凸起" (edges and bumps).
+        order = order[convexity[order] > 0]
     threshold = float(kappa[order[-1]])
     # The candidate nearest the centroid first, the rest by distance to it.
     dist = np.linalg.norm(centres[order] - centroid, axis=1)

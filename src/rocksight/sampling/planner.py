@@ -150,7 +150,7 @@ class SamplingPlanner:
         The arm; None = the bundled Panda with default settings.
     curvature_radius, top_fraction, min_cluster_points, footprint_radius,
     min_roi_points, ransac_threshold, ransac_iterations, min_inlier_ratio,
-    standoff, candidate_spacing, max_candidates, cluster_policy, seed
+    standoff, candidate_spacing, max_candidates, cluster_policy, convex_only, seed
         See ``SamplingConfig`` (lengths in metres).
     """
 
@@ -170,6 +170,7 @@ class SamplingPlanner:
         candidate_spacing: float = 0.03,
         max_candidates: int = 10,
         cluster_policy: str = "nearest",
+        convex_only: bool = True,
         seed: int = 0,
     ):
         if cluster_policy not in ("nearest", "largest", "input"):
@@ -193,6 +194,7 @@ class SamplingPlanner:
         self.candidate_spacing = float(candidate_spacing)
         self.max_candidates = max(1, int(max_candidates))
         self.cluster_policy = cluster_policy
+        self.convex_only = bool(convex_only)
         self.seed = int(seed)
 
     @classmethod
@@ -215,6 +217,7 @@ class SamplingPlanner:
             candidate_spacing=sampling.candidate_spacing,
             max_candidates=sampling.max_candidates,
             cluster_policy=sampling.cluster_policy,
+            convex_only=sampling.convex_only,
             seed=sampling.seed,
         )
 
@@ -272,7 +275,8 @@ class SamplingPlanner:
             pts = xyz[members]
             # 2. Candidates: top curvature, nearest the centroid first (2.15-2.16).
             cands = rank_candidates(pts, radius=self.curvature_radius, top_fraction=self.top_fraction,
-                                    spacing=self.candidate_spacing, max_candidates=self.max_candidates)
+                                    spacing=self.candidate_spacing, max_candidates=self.max_candidates,
+                                    viewpoint=camera_centre, convex_only=self.convex_only)
             for rank, (j, kappa) in enumerate(zip(cands.index, cands.kappa)):
                 centre = pts[j]
                 # 3. Temporal filter of the initial sampling point (2.17).

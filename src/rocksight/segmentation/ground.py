@@ -123,7 +123,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # 2. smooth surface through the cells that look like ground, re-admitting cells within tol of it
     sigma = max(0.15 * window / cell, 1.0)
     surface = _smooth(grid_low, valid, sigma)
-    for _ in range(6):
+    for _ in range(20):
         valid = occupied & (grid_low <= surface + tol)
         surface = _smooth(grid_low, valid, sigma)
     # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
@@ -142,3 +142,56 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     below = height[height < 0]
     noise = float(np.sqrt(np.mean(below**2))) if below.size else spread
     return GroundModel(up=up, height=height, noise=noise, cell=float(cell))
+
+
+def height_above_points(xyz: np.ndarray, support: np.ndarray, up: np.ndarray, *, cell: float,
+                        max_cells: int = 4_000_000) -> np.ndarray:
+    """(N,) float64, metres: height of every point above the surface through the ``support`` points.
+
+    The surface is the per-cell median height of the support points on a grid
+    of ``cell`` (perpendicular to ``up``), holes filled by normalised Gaussian
+    smoothing and then nearest valid cell, bilinearly interpolated.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, metres
+    support : (N,) bool, points known to lie on the ground
+    up : (3,) unit
+    cell : float, metres
+    """
+    up = np.asarray(up, dtype=np.float64)
+    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    centred = xyz - xyz.mean(axis=0)
+    u, v, z = centred @ e1, centred @ e2, centred @ up
+    if not support.any():
+        return z - np.median(z)
+    span = max(np.ptp(u), np.ptp(v), cell)
+    cell = max(cell, span / np.sqrt(max_cells))
+    u0, v0 = u.min(), v.min()
+    iu = np.floor((u - u0) / cell).astype(np.int64)
+    iv = np.floor((v - v0) / cell).astype(np.int64)
+    nu, nv = int(iu.max()) + 1, int(iv.max()) + 1
+    flat = (iv * nu + iu)[support]
+    zs_ = z[support]
+    order = np.lexsort((zs_, flat))
+    fs, zs = flat[order], zs_[order]
+    starts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
+    counts = np.diff(np.r_[starts, len(fs)])
+    grid = np.full(nu * nv, np.nan)
+    grid[fs[starts]] = zs[starts + (counts - 1) // 2]
+    grid = grid.reshape(nv, nu)
+    valid = np.isfinite(grid)
+    surface = np.where(valid, grid, _smooth(grid, valid, 1.5))
+    fu = (u - u0) / cell - 0.5
+    fv = (v - v0) / cell - 0.5
+    i0 = np.clip(np.floor(fu).astype(np.int64), 0, max(nu - 2, 0))
+    j0 = np.clip(np.floor(fv).astype(np.int64), 0, max(nv - 2, 0))
+    au = np.clip(fu - i0, 0, 1) if nu > 1 else np.zeros_like(fu)
+    av = np.clip(fv - j0, 0, 1) if nv > 1 else np.zeros_like(fv)
+    i1 = np.minimum(i0 + 1, nu - 1)
+    j1 = np.minimum(j0 + 1, nv - 1)
+    s = (surface[j0, i0] * (1 - au) * (1 - av) + surface[j0, i1] * au * (1 - av)
+         + surface[j1, i0] * (1 - au) * av + surface[j1, i1] * au * av)
+    return z - s

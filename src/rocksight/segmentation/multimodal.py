@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
 from rocksight.geometry.neighbors import adjacency_from_pairs, kth_neighbor_distance, median_spacing, radius_graph
+from rocksight.segmentation.ground import height_above_points, up_direction
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
 from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
 from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
@@ -54,6 +55,17 @@ class RockSegmenter:
         eps_theta (2.14).
     min_cluster_size : int, points
     merge_distance : float, metres
+    support_surface : bool
+        Beyond the paper (see ``segmentation.ground``): take the largest
+        growth component (and components lying flat on it) as the support
+        surface, measure every point's height above it, and keep as rock only
+        what protrudes from it. False = the paper's method alone.
+    min_protrusion : float, metres
+        A rock cluster's 90th-percentile height above the support surface must
+        reach this; 0 = auto, max(4 x the ground's noise, the radius).
+    min_top_fraction : float
+        Share of a rock cluster's points whose normal is within 45 deg of up
+        (a rock has a top; a trunk or a wall of leaves has not).
     """
 
     def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
@@ -63,7 +75,8 @@ class RockSegmenter:
                  seeds_per_round: int = 5, seed_separation: float = 0.3, rounds: int = 0,
                  max_distance: float = 0.0, max_color_difference: float = 0.06,
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
-                 merge_distance: float = 0.10) -> None:
+                 merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
+                 min_top_fraction: float = 0.1) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -86,6 +99,9 @@ class RockSegmenter:
         self.max_normal_angle = float(max_normal_angle)
         self.min_cluster_size = int(min_cluster_size)
         self.merge_distance = float(merge_distance)
+        self.support_surface = bool(support_surface)
+        self.min_protrusion = float(min_protrusion)
+        self.min_top_fraction = float(min_top_fraction)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -98,6 +114,8 @@ class RockSegmenter:
             seed_separation=cfg.seed_separation, rounds=cfg.rounds, max_distance=cfg.max_distance,
             max_color_difference=cfg.max_color_difference, max_normal_angle=math.radians(cfg.max_normal_angle),
             min_cluster_size=cfg.min_cluster_size, merge_distance=cfg.merge_distance,
+            support_surface=cfg.support_surface, min_protrusion=cfg.min_protrusion,
+            min_top_fraction=cfg.min_top_fraction,
         )
 
     # ------------------------------------------------------------------ the method (fig. 3)
@@ -125,14 +143,18 @@ class RockSegmenter:
         with clock("features"):
             feats, pairs, spacing = self._features(xyz, th, warnings)  # rho, n, sigma^2 (2.8-2.10)
             color = self._color(cloud, index, pairs, warnings)  # chromaticity C (normalised RGB)
-        with clock("seeds"):
-            candidate = self._candidates(feats, color, th)  # S_rock (2.11) within [C_min, C_max]
         with clock("growth"):
             components = self._components(xyz, pairs, color, feats, th)  # criteria (2.12-2.14)
+        with clock("support"):
+            height, support = self._support(xyz, feats, components, th)  # beyond the paper: ground + protrusion
+        with clock("seeds"):
+            candidate = self._candidates(feats, color, th) & ~support  # S_rock (2.11) within [C_min, C_max]
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
+            regions = self._keep_protruding(regions, height, feats, th, top=False)  # beyond the paper
             clusters = self._refine(xyz, regions, spacing, th)  # merge < 10 cm, drop small
+            clusters = self._keep_protruding(clusters, height, feats, th, top=True)  # beyond the paper
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
@@ -204,12 +226,78 @@ class RockSegmenter:
         regions = regions_from_seeds(components, seeds) if seeds.size else np.full(len(xyz), -1, np.int32)
         return regions, seeds
 
+    def _support(self, xyz, feats: PointFeatures, components, th: dict):
+        """Height above the support surface and the support points (all False / zeros when disabled)."""
+        n = len(xyz)
+        if not self.support_surface:
+            return np.zeros(n), np.zeros(n, dtype=bool)
+        up = up_direction(feats.normals)
+        sizes = np.bincount(components)
+        support = components == int(np.argmax(sizes))  # the largest smooth surface: the ground
+        cell = 2.0 * th["radius"]
+        height = height_above_points(xyz, support, up, cell=cell)
+        noise = _robust_sigma(height[support])
+        # other components lying on that surface (ground broken up by vegetation, colour, cracks)
+        big = sizes >= max(self.min_cluster_size, 1)
+        med = _component_percentile(height, components, 0.5, len(sizes))
+        top = _component_percentile(height, components, 0.9, len(sizes))
+        protrusion = self.min_protrusion if self.min_protrusion > 0 else max(4.0 * noise, th["radius"])
+        flat = big & (np.abs(med) <= 2.0 * noise + 0.25 * protrusion) & (top < protrusion)
+        support |= flat[components]
+        height = height_above_points(xyz, support, up, cell=cell)
+        noise = _robust_sigma(height[support])
+        th["up"] = [float(x) for x in up]
+        th["ground_noise"] = noise
+        th["support_points"] = int(support.sum())
+        th["min_protrusion"] = self.min_protrusion if self.min_protrusion > 0 else max(4.0 * noise, th["radius"])
+        return height, support
+
+    def _keep_protruding(self, clusters, height, feats: PointFeatures, th: dict, *, top: bool) -> np.ndarray:
+        """Clusters that stand out of the support surface and have a top (beyond the paper)."""
+        if not self.support_surface or not (clusters >= 0).any():
+            return clusters
+        k = int(clusters.max()) + 1
+        inside = clusters >= 0
+        c = clusters[inside]
+        high = _component_percentile(height[inside], c, 0.9, k)
+        up = np.asarray(th["up"])
+        facing_up = np.abs(feats.normals[inside] @ up) >= np.cos(np.radians(45.0))
+        top_fraction = np.bincount(c, weights=facing_up, minlength=k) / np.maximum(np.bincount(c, minlength=k), 1)
+        keep = high >= th["min_protrusion"]
+        if top:
+            keep &= top_fraction >= self.min_top_fraction
+            th["min_top_fraction"] = self.min_top_fraction
+        key = "clusters_rejected" if top else "regions_rejected"
+        th[key] = int((~keep & (np.bincount(c, minlength=k) > 0)).sum())
+        out = clusters.copy()
+        out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
+        return out
+
     def _refine(self, xyz, regions, spacing, th: dict) -> np.ndarray:
         merge = max(self.merge_distance, 0.0)
         th["merge_distance"] = merge
         th["min_cluster_size"] = self.min_cluster_size
         merged = merge_close_clusters(xyz, regions, merge, spacing=spacing)
         return drop_small_clusters(merged, self.min_cluster_size)
+
+
+def _robust_sigma(values: np.ndarray) -> float:
+    """1.4826 x median absolute deviation (0.0 for no values)."""
+    if values.size == 0:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(values - np.median(values))))
+
+
+def _component_percentile(values: np.ndarray, labels: np.ndarray, q: float, k: int) -> np.ndarray:
+    """(k,) the ``q`` quantile (0..1, lower) of ``values`` within each label 0..k-1 (nan where empty)."""
+    order = np.lexsort((values, labels))
+    ls, vs = labels[order], values[order]
+    starts = np.searchsorted(ls, np.arange(k))
+    counts = np.bincount(labels, minlength=k)
+    out = np.full(k, np.nan)
+    has = counts > 0
+    out[has] = vs[starts[has] + np.floor(q * (counts[has] - 1)).astype(np.int64)]
+    return out
 
 
 class _Clock:

@@ -58,8 +58,17 @@ class NoiseField:
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         """Evaluate at ``points`` ((N, D) metres); returns (N,) float64, ~zero mean, unit std."""
-        points = np.asarray(points, dtype=np.float64)[:, : self.directions.shape[1]]
-        return np.sin(points @ self.directions.T + self.phases) @ self.amplitudes
+        # float32 sines are ~10x faster (SIMD) and ample for texture and relief;
+        # broadcasting instead of a BLAS product keeps it fast on busy cores
+        dim = self.directions.shape[1]
+        p = np.asarray(points, dtype=np.float32)
+        arg = np.empty((len(p), len(self.phases)), dtype=np.float32)
+        arg[:] = self.phases.astype(np.float32)
+        dirs = self.directions.astype(np.float32)
+        for k in range(dim):
+            arg += p[:, k : k + 1] * dirs[:, k]
+        np.sin(arg, out=arg)
+        return np.einsum("nw,w->n", arg, self.amplitudes.astype(np.float32)).astype(np.float64)
 
 
 def smoothstep(edge0: float, edge1: float, x: np.ndarray) -> np.ndarray:

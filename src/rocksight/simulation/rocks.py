@@ -65,8 +65,8 @@ def spherical_noise(
     (N,) float64
         Noise with zero mean and roughly unit standard deviation.
     """
-    directions = np.asarray(directions, dtype=np.float64)
-    total = np.zeros(len(directions))
+    d = np.asarray(directions, dtype=np.float32)
+    total = np.zeros(len(d), dtype=np.float32)
     norm = 0.0
     for k in range(octaves):
         freq = base_frequency * lacunarity**k
@@ -74,9 +74,15 @@ def spherical_noise(
         u = _random_unit_vectors(rng, waves_per_octave)
         phase = rng.uniform(0.0, 2.0 * np.pi, size=waves_per_octave)
         jitter = rng.uniform(0.7, 1.4, size=waves_per_octave)
-        total += amp * np.sin(freq * jitter * (directions @ u.T) + phase).sum(axis=1)
+        w = (freq * jitter)[:, None] * u  # (W, 3) wave vectors
+        # broadcast sums and float32 sines: no BLAS call, SIMD sin (fast on busy cores)
+        arg = np.empty((len(d), waves_per_octave), dtype=np.float32)
+        arg[:] = phase.astype(np.float32)
+        for c in range(3):
+            arg += d[:, c : c + 1] * w[:, c].astype(np.float32)
+        total += np.float32(amp) * np.sin(arg).sum(axis=1)
         norm += amp**2 * waves_per_octave * 0.5
-    return total / np.sqrt(norm)
+    return total.astype(np.float64) / np.sqrt(norm)
 
 
 def rock_mesh(

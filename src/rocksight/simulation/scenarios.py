@@ -188,8 +188,11 @@ def subsample_map(rng: np.random.Generator, xyz: np.ndarray, n: int, equalizatio
     u = rng.uniform(size=m)
     if equalization > 0:
         cells = np.floor(xyz / voxel).astype(np.int64)
-        _, inverse, counts = np.unique(cells, axis=0, return_inverse=True, return_counts=True)
-        weight = counts[inverse.ravel()].astype(np.float64) ** -equalization
+        cells -= cells.min(axis=0)
+        span = cells.max(axis=0) + 1
+        key1d = (cells[:, 0] * span[1] + cells[:, 1]) * span[2] + cells[:, 2]
+        _, inverse, counts = np.unique(key1d, return_inverse=True, return_counts=True)
+        weight = counts[inverse].astype(np.float64) ** -equalization
         key = np.log(np.maximum(u, 1e-300)) / weight
     else:
         key = u

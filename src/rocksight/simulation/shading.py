@@ -167,7 +167,7 @@ def shade_points(
 
     # direct sun: cosine and a shadow ray to a point of the solar disc
     sun = lighting.sun
-    cos_sun = normal @ sun
+    cos_sun = np.einsum("nc,c->n", normal, sun)
     translucent = np.where(two_sided & (cos_sun < 0), -0.35 * cos_sun, 0.0)
     cos_eff = np.where(cos_sun > 0, cos_sun, translucent)
     lit_candidate = cos_eff > 0
@@ -180,7 +180,7 @@ def shade_points(
         th = rng.uniform(0, 2 * np.pi, len(idx))
         d = sun + (rr * np.cos(th))[:, None] * a + (rr * np.sin(th))[:, None] * b
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        side = np.sign(normal[idx] @ sun)[:, None]
+        side = np.sign(cos_sun[idx])[:, None]
         origin = points[idx] + normal[idx] * side * 2e-3 + d * 1e-3
         blocked = caster.occluded(origin, d, max_distance=100.0)
         sun_vis[idx] = np.where(blocked, 0.0, cos_eff[idx])
@@ -222,7 +222,7 @@ def shade_points(
         if not sel.any():
             exposure[v] = 2.0 ** lighting.exposure_ev[v] / 0.25
             continue
-        luminance = radiance[sel] @ np.array([0.2126, 0.7152, 0.0722])
+        luminance = np.einsum("nc,c->n", radiance[sel], np.array([0.2126, 0.7152, 0.0722]))
         key = 0.16 / max(float(np.median(luminance)), 1e-6)  # median maps to ~0.16 linear (~110 DN)
         exposure[v] = key * 2.0 ** lighting.exposure_ev[v]
         rgb[sel] = radiance[sel] * exposure[v] * np.asarray(lighting.white_balance[v])
