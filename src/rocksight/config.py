@@ -39,7 +39,7 @@ class SegmentationConfig:
     density_threshold: float = param(0.0, "points", "fixed T_rho; 0 = statistical (percentile)")
     roughness_threshold: float = param(0.0, "", "fixed T_sigma; 0 = statistical (percentile)")
     color_min: list = param([0.0, 0.0, 0.0], "chromaticity", "lower corner of the rock colour range [C_min] in r/(r+g+b), g/.., b/..")
-    color_max: list = param([1.0, 1.0, 1.0], "chromaticity", "upper corner of the rock colour range [C_max]")
+    color_max: list = param([0.6, 0.38, 0.45], "chromaticity", "upper corner of the rock colour range [C_max] (broad: excludes only vegetation green and saturated red/blue)")
     seeds_per_round: int = param(5, "", "K: seeds taken per round (the K densest candidates)")
     seed_separation: float = param(0.3, "m", "minimum distance between seeds of one round")
     rounds: int = param(0, "", "seeding rounds; 1 = the paper, 0 = until no seed candidate remains")
@@ -50,6 +50,9 @@ class SegmentationConfig:
     merge_distance: float = param(0.10, "m", "clusters closer than this are merged")
     support_surface: bool = param(True, "", "beyond the paper: largest smooth component = ground; keep only clusters protruding from it")
     min_protrusion: float = param(0.0, "m", "a rock's 90th-percentile height above the ground; 0 = auto (4 x ground noise, >= radius)")
+    ground_window: float = param(0.15, "m", "smoothing scale (Gaussian sigma) of the estimated ground surface")
+    support_sigmas: float = param(2.5, "", "points less than this many ground-noise sigmas above the ground are ground")
+    foot_hops: int = param(0, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
     min_top_fraction: float = param(0.1, "", "share of a rock cluster's normals within 45 deg of up (rejects trunks, walls of leaves)")
 
 

@@ -41,8 +41,9 @@ def test_evaluate_segmentation_scores_a_prediction(tmp_path, boulders, capsys):
                           "--json", tmp_path / "s.json"], capsys)
     assert code == 0, err
     s = json.loads((tmp_path / "s.json").read_text())
-    assert abs(s["accuracy"] - 0.9) < 1e-9
-    assert "accuracy 90.00 %" in out
+    expected = 1 - (len(pred) // 10) / len(pred)
+    assert abs(s["accuracy"] - expected) < 1e-12
+    assert f"accuracy {100 * expected:.2f} %" in out
 
 
 def test_evaluate_segmentation_count_mismatch(tmp_path, boulders, capsys):

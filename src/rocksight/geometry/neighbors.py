@@ -130,7 +130,7 @@ def knn(xyz: np.ndarray, k: int, *, tree: cKDTree | None = None, query: np.ndarr
     return dist, idx
 
 
-def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, sample: int = 20000,
+def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, sample: int = 5000,
                    tree: cKDTree | None = None) -> float:
     """Median distance from a point to its nearest other point (the cloud's typical spacing).
 
@@ -159,7 +159,7 @@ def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, s
     return float(np.median(positive)) if len(positive) else 0.0
 
 
-def kth_neighbor_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator | None = None, sample: int = 20000,
+def kth_neighbor_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator | None = None, sample: int = 5000,
                           tree: cKDTree | None = None) -> float:
     """Median distance from a point to its ``k``-th nearest other point.
 

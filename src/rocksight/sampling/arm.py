@@ -182,7 +182,7 @@ class Arm:
             cfg.urdf or None,
             ee_frame=cfg.ee_frame or None,
             tool_offset=cfg.tool_offset,
-            T_robot_base=_as_transform(cfg.T_robot_base, "arm.T_robot_base"),
+            T_robot_base=transform_from_config(cfg.T_robot_base, "arm.T_robot_base"),
             ik_restarts=cfg.ik_restarts,
             ik_seed=cfg.ik_seed,
             ik_tolerance=cfg.ik_tolerance,
@@ -286,6 +286,7 @@ class Arm:
         span = np.maximum(self._sample_hi - self._sample_lo, 1e-6)
         dp = dr = np.inf
         it = 0
+        best, since = np.inf, 0
         for it in range(1, self.ik_max_iterations + 1):
             pin.forwardKinematics(model, data, q)
             oMf = pin.updateFramePlacement(model, data, fid)
@@ -295,6 +296,14 @@ class Arm:
             dr = float(np.linalg.norm(err[3:]))
             if dp <= tol_p and dr <= tol_r:
                 break
+            # Give up on an attempt that has stopped improving (a limit or a singularity).
+            score = dp + 0.1 * dr
+            if score < 0.9 * best:
+                best, since = score, 0
+            else:
+                since += 1
+                if since >= 25:
+                    break
             J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
             J = pin.Jlog6(iMd.inverse()) @ J
             # Damping grows with the error: fast far away, Gauss-Newton close in.
@@ -327,10 +336,10 @@ class Arm:
         # (damped) null space. Near convergence the pull fades out, where the
         # damped projector would leak into the task.
         JJt = J @ J.T + lam * eye6
-        v = J.T @ np.linalg.solve(JJt, err)
         if gain > 0:
-            v += gain * (posture - J.T @ np.linalg.solve(JJt, J @ posture))
-        return v
+            x = np.linalg.solve(JJt, np.column_stack([err, J @ posture]))
+            return J.T @ x[:, 0] + gain * (posture - J.T @ x[:, 1])
+        return J.T @ np.linalg.solve(JJt, err)
 
     def _reach_bound(self) -> tuple[np.ndarray, float]:
         pin = self._pin
@@ -346,7 +355,7 @@ class Arm:
         return centre, radius
 
 
-def _as_transform(value, name: str) -> np.ndarray:
+def transform_from_config(value, name: str) -> np.ndarray:
     try:
         return check_transform(np.asarray(value, dtype=np.float64), name)
     except ValueError as exc:

@@ -257,14 +257,16 @@ class SamplingPlanner:
             raise InputError(f"cluster_ids has {len(ids)} entries, cloud has {len(xyz)} points")
         T_base_cam = np.eye(4) if T_base_cam is None else _transform(T_base_cam, "T_base_cam")
         T_world_cam = None if T_world_cam is None else _transform(T_world_cam, "T_world_cam")
-        # Frames: cloud -> camera -> base; the sensor centre in the cloud frame for view rays.
+        # Frames: everything is computed in the camera frame (view rays from the origin;
+        # the result does not depend on the frame the cloud came in).
         T_cam_cloud = np.eye(4) if T_world_cam is None else invert(T_world_cam)
-        T_base_cloud = T_base_cam @ T_cam_cloud
-        camera_centre = np.zeros(3) if T_world_cam is None else T_world_cam[:3, 3].copy()
+        if T_world_cam is not None:
+            xyz = transform_points(T_cam_cloud, xyz)
+        camera_centre = np.zeros(3)
         frames = dict(T_base_cam=T_base_cam, T_world_cam=T_world_cam, joint_names=tuple(self.arm.joint_names))
 
         # 1. Rock clusters, in the policy's order.
-        order = self._cluster_order(xyz, ids, T_base_cloud)
+        order = self._cluster_order(xyz, ids, T_base_cam)
         if not order:
             return SamplingPlan("no_rock", "no rock cluster in the cloud", False, **frames)
 
@@ -280,11 +282,12 @@ class SamplingPlanner:
             for rank, (j, kappa) in enumerate(zip(cands.index, cands.kappa)):
                 centre = pts[j]
                 # 3. Temporal filter of the initial sampling point (2.17).
+                #    It runs in the cloud's frame (the map frame for a walking robot).
                 if temporal is not None and k == 0 and rank == 0:
-                    centre = temporal.update(centre)
+                    T_cloud_cam = invert(T_cam_cloud)
+                    centre = transform_points(T_cam_cloud, temporal.update(transform_points(T_cloud_cam, centre)))
                 report = dict(cluster=int(cluster), rank=rank, index=int(members[j]),
-                              point_cam=tuple(float(v) for v in transform_points(T_cam_cloud, centre)),
-                              kappa=float(kappa))
+                              point_cam=tuple(float(v) for v in centre), kappa=float(kappa))
                 # 4. The plane under the sampler's footprint, normal towards the sensor (2.18-2.20).
                 patch = surface_at(pts, centre, camera_centre, footprint_radius=self.footprint_radius,
                                    threshold=self.ransac_threshold, iterations=self.ransac_iterations,
@@ -294,7 +297,7 @@ class SamplingPlanner:
                     reports.append(CandidateReport(**report, accepted=False, reason=patch.reason, detail=patch.detail))
                     continue
                 # 5. Into the arm base; tool frame, T_target and stand-off (2.21).
-                geometry = self._geometry(patch, T_cam_cloud, T_base_cam)
+                geometry = self._geometry(patch, T_base_cam)
                 if fallback is None:
                     fallback = (cluster, int(members[j]), patch, geometry)
                 # 6. Kinematic correction: work radius, then stand-off IK, then strike IK.
@@ -317,7 +320,7 @@ class SamplingPlanner:
 
     # -- steps ------------------------------------------------------------------------
 
-    def _cluster_order(self, xyz, ids, T_base_cloud) -> list[tuple[int, np.ndarray]]:
+    def _cluster_order(self, xyz, ids, T_base_cam) -> list[tuple[int, np.ndarray]]:
         finite = np.isfinite(xyz).all(axis=1)
         rock = (ids >= 0) & finite
         if not rock.any():
@@ -331,14 +334,13 @@ class SamplingPlanner:
             groups.sort(key=lambda g: (-len(g[1]), g[0]))
         elif self.cluster_policy == "nearest":
             centre, _ = self.arm.work_radius
-            dist = [float(np.linalg.norm(transform_points(T_base_cloud, xyz[m].mean(axis=0)) - centre)) for _, m in groups]
+            dist = [float(np.linalg.norm(transform_points(T_base_cam, xyz[m].mean(axis=0)) - centre)) for _, m in groups]
             groups = [g for _, g in sorted(zip(dist, groups), key=lambda t: (t[0], t[1][0]))]
         return groups
 
-    def _geometry(self, patch, T_cam_cloud, T_base_cam) -> dict:
-        point_cam = transform_points(T_cam_cloud, patch.point)
-        normal_cam = rotate_vectors(T_cam_cloud, patch.normal)
-        normal_cam = normal_cam / np.linalg.norm(normal_cam)
+    def _geometry(self, patch, T_base_cam) -> dict:
+        point_cam = patch.point
+        normal_cam = patch.normal / np.linalg.norm(patch.normal)
         point_base = transform_points(T_base_cam, point_cam)
         normal_base = rotate_vectors(T_base_cam, normal_cam)
         normal_base = normal_base / np.linalg.norm(normal_base)

@@ -61,6 +61,9 @@ def surface_at(
     min_inlier_ratio: float,
     min_points: int,
     rng: np.random.Generator,
+    max_view_angle: float = np.radians(75.0),
+    rim_width: float | None = None,
+    rim_iterations: int = 2,
 ) -> SurfacePatch:
     """Fit the plane under the sampler at ``center``.
 
@@ -79,6 +82,7 @@ def surface_at(
     rng : numpy.random.Generator
     """
     center = np.asarray(center, dtype=np.float64)
+    rim_width = 0.15 * footprint_radius if rim_width is None else float(rim_width)
     camera_centre = np.asarray(camera_centre, dtype=np.float64)
     nan3 = np.full(3, np.nan)
     d2 = np.einsum("ij,ij->i", xyz - center, xyz - center)
@@ -104,14 +108,114 @@ def surface_at(
         normal = -normal  # outward: from the rock towards the sensor
     elif ray_len == 0 and normal[2] > 0:
         normal = -normal
-    # The view ray through the candidate meets the fitted plane here.
-    point = center - plane.distance(center[None, :])[0] * plane.normal
-    if ray_len > 0:
-        u = ray / ray_len
-        cos = float(normal @ u)
-        if abs(cos) > 0.2:
-            t = -(normal @ camera_centre + plane.offset * np.sign(normal @ plane.normal)) / cos
-            hit = camera_centre + t * u
-            if np.linalg.norm(hit - center) <= radius:
-                point = hit
+    offset = -float(normal @ plane.centroid)
+    u = ray / ray_len if ray_len > 0 else -normal
+    cos_view = float(-(normal @ u))
+    if cos_view < np.cos(max_view_angle):
+        return SurfacePatch(False, "grazing_view", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+                            f"surface seen at {np.degrees(np.arccos(np.clip(cos_view, -1, 1))):.0f} deg from its normal "
+                            f"(max {np.degrees(max_view_angle):.0f})")
+    # The view ray through the candidate meets the fitted plane here; re-centre the footprint on it.
+    point = _ray_plane(camera_centre, u, normal, offset, fallback=center)
+    inl = xyz[roi][plane.inliers]
+    if np.linalg.norm(point - center) > 0.5 * radius:
+        point = center - (normal @ center + offset) * normal
+    # The footprint's mean normal from its rim (divergence theorem), and the surface height at the centre.
+    d = np.linalg.norm(xyz - point, axis=1)
+    near = xyz[d <= radius + RIM_OUTER * radius]
+    far = np.abs((near - point) @ normal) <= 0.5 * radius
+    near = near[far]
+    point = _height_at_centre(near, point, normal, u, radius)
+    for _ in range(rim_iterations):
+        mean_normal = _rim_normal(near, point, normal, radius, rim_width)
+        if mean_normal is None:
+            break
+        normal = mean_normal
+    del inl
     return SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms)
+
+
+RIM_OUTER = 0.15
+
+
+def _ray_plane(origin, u, normal, offset, fallback):
+    cos = float(normal @ u)
+    if abs(cos) < 1e-6:
+        return np.asarray(fallback, dtype=np.float64)
+    t = -(normal @ origin + offset) / cos
+    return origin + t * u
+
+
+def _frame(normal):
+    ref = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    a = ref - (ref @ normal) * normal
+    a /= np.linalg.norm(a)
+    return a, np.cross(normal, a)
+
+
+def _height_at_centre(points, point, normal, u, radius):
+    """Move ``point`` along the view ray ``u`` onto a quadratic height field fitted to ``points``."""
+    if len(points) < 12:
+        return point
+    a, b = _frame(normal)
+    q = points - point
+    x, y, h = q @ a, q @ b, q @ normal
+    A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+    coef, *_ = np.linalg.lstsq(A, h, rcond=None)
+    cos = float(normal @ u)
+    if abs(cos) < 0.2 or abs(coef[0]) > 0.5 * radius:
+        return point
+    return point + (coef[0] / cos) * u
+
+
+RIM_RADIAL_HARMONICS = 1
+RIM_RADIAL_ORDER = 1
+
+
+def _rim_normal(points, point, normal, radius, width, harmonics=3, min_points=24, max_gap=np.radians(70)):
+    """Mean unit normal of the surface inside the ball B(point, radius), or None.
+
+    By the divergence theorem the area integral of the normal over a surface
+    patch is the vector area of its boundary, 1/2 of the loop integral of
+    x cross dx: the footprint's mean normal depends only on its rim, the curve
+    where the surface leaves the ball. The rim's height above the tangent plane
+    is fitted as a short Fourier series in the azimuth to the points of the
+    shell |x - point| = radius +- width (heights scaled onto the sphere), and
+    the loop integral is summed over that curve. A least-squares plane over the
+    whole footprint is a different average (it weighs the interior by the
+    lever arm) and differs from the mean normal by degrees on a curved or
+    creased patch; the rim formula does not.
+    Returns None (caller keeps the plane normal) when the shell has too few
+    points or an azimuth gap wider than ``max_gap``.
+    """
+    a, b = _frame(normal)
+    q = points - point
+    d = np.linalg.norm(q, axis=1)
+    shell = np.abs(d - radius) <= width
+    if shell.sum() < min_points:
+        return None
+    q, d = q[shell], d[shell]
+    x, y, h = q @ a, q @ b, q @ normal
+    phi = np.arctan2(y, x)
+    gaps = np.diff(np.sort(phi), append=np.sort(phi)[0] + 2 * np.pi)
+    if gaps.max() > max_gap:
+        return None
+    # Rim height h(phi) as a Fourier series, plus a first-order term in (d - R)
+    # so a shell of some width is extrapolated onto the sphere without bias.
+    k = np.arange(1, harmonics + 1)
+    F = np.column_stack([np.ones_like(phi), np.cos(np.outer(phi, k)), np.sin(np.outer(phi, k))])
+    e = (d - radius) / radius
+    k2 = np.arange(1, RIM_RADIAL_HARMONICS + 1)
+    basis = np.column_stack([np.ones_like(phi), np.cos(np.outer(phi, k2)), np.sin(np.outer(phi, k2))])
+    G = np.hstack([(e ** p)[:, None] * basis for p in range(1, RIM_RADIAL_ORDER + 1)])
+    coef, *_ = np.linalg.lstsq(np.hstack([F, G]), h, rcond=None)
+    t = np.linspace(-np.pi, np.pi, 361)[:-1]
+    B = np.column_stack([np.ones_like(t), np.cos(np.outer(t, k)), np.sin(np.outer(t, k))])
+    ht = np.clip(B @ coef[: F.shape[1]], -0.9 * radius, 0.9 * radius)
+    rho = np.sqrt(radius * radius - ht * ht)
+    curve = np.column_stack([rho * np.cos(t), rho * np.sin(t), ht])
+    area = 0.5 * np.cross(curve, np.roll(curve, -1, axis=0)).sum(axis=0)
+    if not np.all(np.isfinite(area)) or area[2] <= 0:
+        return None
+    n_local = area / np.linalg.norm(area)
+    return n_local[0] * a + n_local[1] * b + n_local[2] * normal

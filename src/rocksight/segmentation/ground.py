@@ -73,7 +73,7 @@ def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float) -> np.nda
     return out
 
 
-def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float,
+def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float, iterations: int = 200,
                  max_cells: int = 4_000_000) -> GroundModel:
     """Height of every point above a robust estimate of the support surface.
 
@@ -82,8 +82,11 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     xyz : (N, 3) float64, metres
     normals : (N, 3) float64, unit (for the up direction)
     cell : float, metres: grid cell (about twice the neighbourhood radius)
-    window : float, metres: wider than the largest rock (the opening's window);
-        objects wider than this (large flat outcrops) can be taken into the surface.
+    window : float, metres: smoothing scale (Gaussian sigma) of the surface;
+        terrain relief shorter than this is cut, objects many times wider can
+        be taken into the surface.
+    iterations : int, most peeling iterations (each peels about one cell off an object's rim;
+        stops earlier when nothing changes)
     """
     up = up_direction(normals)
     # an orthonormal frame (e1, e2, up)
@@ -113,18 +116,17 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # noise scale: spread of heights inside a cell (median over cells, mostly ground ones)
     enough = counts >= 5
     spread = float(np.median((mid - low)[enough])) / 1.28 if enough.any() else 0.0
-    tol = max(3.0 * spread, 0.25 * cell)
-    # 1. morphological opening of the cell lows with a window wider than any rock: an envelope
-    #    that passes under the rocks (too low on convex terrain, fixed by step 2)
-    k = max(int(np.ceil(window / cell)) | 1, 3)
-    big = np.nanmax(grid_low) + 1.0 if occupied.any() else 1.0
-    opened = ndimage.maximum_filter(ndimage.minimum_filter(np.where(occupied, grid_low, big), size=k), size=k)
-    valid = occupied & (grid_low <= opened + tol)
-    # 2. smooth surface through the cells that look like ground, re-admitting cells within tol of it
-    sigma = max(0.15 * window / cell, 1.0)
+    tol = max(3.0 * spread, 1e-6 * cell)
+    # robust smooth lower surface: smooth the cell lows, leave out cells sticking out of the fit
+    # (rocks, shrubs, trunks are peeled off from their edges inwards), repeat
+    sigma = max(window / cell, 1.0)
+    valid = occupied.copy()
     surface = _smooth(grid_low, valid, sigma)
-    for _ in range(20):
-        valid = occupied & (grid_low <= surface + tol)
+    for _ in range(iterations):
+        new_valid = occupied & (grid_low <= surface + tol)
+        if np.array_equal(new_valid, valid):
+            break
+        valid = new_valid
         surface = _smooth(grid_low, valid, sigma)
     # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
     fu = (u - u.min()) / cell - 0.5
@@ -145,12 +147,17 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
 
 
 def height_above_points(xyz: np.ndarray, support: np.ndarray, up: np.ndarray, *, cell: float,
+                        smoothing: float = 0.0, tolerance: float = np.inf, iterations: int = 8,
                         max_cells: int = 4_000_000) -> np.ndarray:
     """(N,) float64, metres: height of every point above the surface through the ``support`` points.
 
     The surface is the per-cell median height of the support points on a grid
     of ``cell`` (perpendicular to ``up``), holes filled by normalised Gaussian
-    smoothing and then nearest valid cell, bilinearly interpolated.
+    smoothing and then nearest valid cell, bilinearly interpolated. With
+    ``smoothing`` > 0 it is a robust smooth fit instead: Gaussian smoothing
+    (sigma = ``smoothing`` metres) of the cells, repeatedly leaving out the
+    cells more than ``tolerance`` above the current fit (a flat rock top that
+    the support growth ran onto is peeled off from its edges inwards).
 
     Parameters
     ----------
@@ -183,7 +190,15 @@ def height_above_points(xyz: np.ndarray, support: np.ndarray, up: np.ndarray, *,
     grid[fs[starts]] = zs[starts + (counts - 1) // 2]
     grid = grid.reshape(nv, nu)
     valid = np.isfinite(grid)
-    surface = np.where(valid, grid, _smooth(grid, valid, 1.5))
+    if smoothing > 0:
+        sigma = max(smoothing / cell, 1.0)
+        occupied = valid.copy()
+        surface = _smooth(grid, valid, sigma)
+        for _ in range(iterations):
+            valid = occupied & (grid <= surface + tolerance)
+            surface = _smooth(grid, valid, sigma)
+    else:
+        surface = np.where(valid, grid, _smooth(grid, valid, 1.5))
     fu = (u - u0) / cell - 0.5
     fv = (v - v0) / cell - 0.5
     i0 = np.clip(np.floor(fu).astype(np.int64), 0, max(nu - 2, 0))

@@ -29,7 +29,7 @@ from scipy.spatial import cKDTree
 
 def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, *,
                  max_distance: float, max_color_difference: float, max_normal_angle: float,
-                 chunk: int = 4_000_000) -> np.ndarray:
+                 active: np.ndarray | None = None, chunk: int = 4_000_000) -> np.ndarray:
     """(M,) bool: which neighbour pairs pass the three growth criteria (2.12-2.14).
 
     Parameters
@@ -41,6 +41,9 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     max_distance : float, metres (eps_d); ``inf`` skips (2.12)
     max_color_difference : float, L1 chromaticity (eps_c)
     max_normal_angle : float, radians (eps_theta)
+    active : (N,) bool, optional
+        Only points marked True take part in the growth (e.g. everything but
+        the support surface); pairs touching another point never pass.
     chunk : int
         Pairs processed at a time (bounds the temporary memory on huge clouds).
     """
@@ -48,15 +51,26 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     keep = np.zeros(m, dtype=bool)
     cos_min = float(np.cos(max_normal_angle))
     d2_max = float(max_distance) ** 2
+    # One gather per endpoint instead of one per quantity (the cost is memory traffic).
+    per_point = [np.asarray(normals, dtype=np.float64)]
+    use_color = color is not None and np.isfinite(max_color_difference)
+    if use_color:
+        per_point.append(np.asarray(color, dtype=np.float64))
+    table = np.ascontiguousarray(np.hstack(per_point))
     for start in range(0, m, chunk):
         i = pairs[start:start + chunk, 0]
         j = pairs[start:start + chunk, 1]
-        ok = np.abs(np.einsum("ij,ij->i", normals[i], normals[j])) >= cos_min  # (2.14)
-        if color is not None:
-            ok &= np.abs(color[i] - color[j]).sum(axis=1) <= max_color_difference  # (2.13)
+        a, b = table[i], table[j]
+        # explicit sums (not einsum) so the BFS reference evaluates the very same float expression
+        ok = np.abs(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]) >= cos_min  # (2.14)
+        if use_color:
+            ok &= (np.abs(a[:, 3] - b[:, 3]) + np.abs(a[:, 4] - b[:, 4])
+                   + np.abs(a[:, 5] - b[:, 5])) <= max_color_difference  # (2.13)
+        if active is not None:
+            ok &= active[i] & active[j]
         if np.isfinite(d2_max):
             diff = xyz[i] - xyz[j]
-            ok &= np.einsum("ij,ij->i", diff, diff) <= d2_max  # (2.12)
+            ok &= (diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] + diff[:, 2] * diff[:, 2]) <= d2_max  # (2.12)
         keep[start:start + chunk] = ok
     return keep
 
@@ -90,7 +104,7 @@ def regions_from_seeds(components: np.ndarray, seeds: np.ndarray) -> np.ndarray:
 
 def grow_regions(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray,
                  seeds: np.ndarray, *, max_distance: float, max_color_difference: float,
-                 max_normal_angle: float) -> np.ndarray:
+                 max_normal_angle: float, active: np.ndarray | None = None) -> np.ndarray:
     """(N,) int32: the regions grown from ``seeds`` (see module doc), -1 where not reached.
 
     Parameters
@@ -100,13 +114,17 @@ def grow_regions(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     seeds : (S,) int, point indices, in the order they grow
     """
     keep = growth_edges(pairs, xyz, color, normals, max_distance=max_distance,
-                        max_color_difference=max_color_difference, max_normal_angle=max_normal_angle)
+                        max_color_difference=max_color_difference, max_normal_angle=max_normal_angle,
+                        active=active)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    if active is not None:
+        seeds = seeds[active[seeds]]
     return regions_from_seeds(connected_regions(len(xyz), pairs, keep), seeds)
 
 
 def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, seeds: np.ndarray, *,
                      radius: float, max_distance: float, max_color_difference: float,
-                     max_normal_angle: float) -> np.ndarray:
+                     max_normal_angle: float, active: np.ndarray | None = None) -> np.ndarray:
     """Reference: the paper's seeded region growth as a plain breadth-first search.
 
     Slow (a Python loop over points); for tests only. Neighbours are all
@@ -123,20 +141,25 @@ def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndar
     cos_min = np.cos(max_normal_angle)
     next_id = 0
     for s in np.asarray(seeds, dtype=np.int64):
-        if region[s] >= 0:
+        if region[s] >= 0 or (active is not None and not active[s]):
             continue
         region[s] = next_id
         front = deque([int(s)])
         while front:
             p = front.popleft()
             for q in tree.query_ball_point(xyz[p], radius):
-                if region[q] >= 0:
+                if region[q] >= 0 or (active is not None and not active[q]):
                     continue
-                if np.linalg.norm(xyz[p] - xyz[q]) > max_distance:
-                    continue
-                if color is not None and np.abs(color[p] - color[q]).sum() > max_color_difference:
-                    continue
-                if abs(float(normals[p] @ normals[q])) < cos_min:
+                if np.isfinite(max_distance):
+                    dx, dy, dz = (float(v) for v in xyz[p] - xyz[q])
+                    if dx * dx + dy * dy + dz * dz > float(max_distance) ** 2:  # (2.12)
+                        continue
+                if color is not None and np.isfinite(max_color_difference):
+                    cp, cq = color[p], color[q]
+                    if (abs(cp[0] - cq[0]) + abs(cp[1] - cq[1]) + abs(cp[2] - cq[2])) > max_color_difference:  # (2.13)
+                        continue
+                n_p, n_q = normals[p], normals[q]
+                if abs(n_p[0] * n_q[0] + n_p[1] * n_q[1] + n_p[2] * n_q[2]) < cos_min:  # (2.14)
                     continue
                 region[q] = next_id
                 front.append(q)

@@ -12,11 +12,22 @@ from scipy.spatial import cKDTree
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
 from rocksight.geometry.neighbors import adjacency_from_pairs, kth_neighbor_distance, median_spacing, radius_graph
-from rocksight.segmentation.ground import height_above_points, up_direction
+from rocksight.segmentation.ground import ground_model
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
 from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
 from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
 from rocksight.segmentation.seeds import in_color_range, seed_rounds, statistical_threshold
+
+# The rock colour range [C_min, C_max] of (2.11), in chromaticity r/(r+g+b), g/.., b/...
+# The paper uses a prior "typical rock spectral interval"; lithologies vary too much
+# (grey granite, red sandstone, dark basalt, pale limestone, greenish schist, lichen)
+# for a narrow box to be safe on scenes we have not seen, so the default is broad: it only
+# excludes what no bare rock looks like -- vegetation green (g > 0.38: leaves and grass sit
+# at 0.40-0.45, greenish schist or lichen below 0.37 once tone-mapped) and saturated
+# red or blue (r > 0.6, b > 0.45: flags, equipment, tarps, sky reflections). Shading does
+# not move chromaticity, so the box needs no light-dependent margin.
+DEFAULT_COLOR_MIN = (0.0, 0.0, 0.0)
+DEFAULT_COLOR_MAX = (0.6, 0.38, 0.45)
 
 # Fewer finite points than this and there is no neighbourhood to speak of.
 _MIN_POINTS = 4
@@ -63,6 +74,14 @@ class RockSegmenter:
     min_protrusion : float, metres
         A rock cluster's 90th-percentile height above the support surface must
         reach this; 0 = auto, max(4 x the ground's noise, the radius).
+    ground_window : float, metres
+        Smoothing scale of the support surface (``segmentation.ground``).
+    support_sigmas : float
+        Points less than this many ground-noise sigmas above the surface are
+        the support.
+    foot_hops : int
+        Neighbour hops an accepted rock may grow back into the support band
+        (its foot); 0 = none.
     min_top_fraction : float
         Share of a rock cluster's points whose normal is within 45 deg of up
         (a rock has a top; a trunk or a wall of leaves has not).
@@ -71,12 +90,12 @@ class RockSegmenter:
     def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
                  density_percentile: float = 50.0, roughness_percentile: float = 50.0,
                  density_threshold: float = 0.0, roughness_threshold: float = 0.0,
-                 color_min=(0.0, 0.0, 0.0), color_max=(1.0, 1.0, 1.0),
+                 color_min=DEFAULT_COLOR_MIN, color_max=DEFAULT_COLOR_MAX,
                  seeds_per_round: int = 5, seed_separation: float = 0.3, rounds: int = 0,
                  max_distance: float = 0.0, max_color_difference: float = 0.06,
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
-                 min_top_fraction: float = 0.1) -> None:
+                 min_top_fraction: float = 0.1, ground_window: float = 0.15, support_sigmas: float = 2.5, foot_hops: int = 0) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -102,6 +121,9 @@ class RockSegmenter:
         self.support_surface = bool(support_surface)
         self.min_protrusion = float(min_protrusion)
         self.min_top_fraction = float(min_top_fraction)
+        self.ground_window = float(ground_window)
+        self.support_sigmas = float(support_sigmas)
+        self.foot_hops = int(foot_hops)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -115,7 +137,8 @@ class RockSegmenter:
             max_color_difference=cfg.max_color_difference, max_normal_angle=math.radians(cfg.max_normal_angle),
             min_cluster_size=cfg.min_cluster_size, merge_distance=cfg.merge_distance,
             support_surface=cfg.support_surface, min_protrusion=cfg.min_protrusion,
-            min_top_fraction=cfg.min_top_fraction,
+            min_top_fraction=cfg.min_top_fraction, ground_window=cfg.ground_window,
+            support_sigmas=cfg.support_sigmas, foot_hops=cfg.foot_hops,
         )
 
     # ------------------------------------------------------------------ the method (fig. 3)
@@ -143,18 +166,19 @@ class RockSegmenter:
         with clock("features"):
             feats, pairs, spacing = self._features(xyz, th, warnings)  # rho, n, sigma^2 (2.8-2.10)
             color = self._color(cloud, index, pairs, warnings)  # chromaticity C (normalised RGB)
-        with clock("growth"):
-            components = self._components(xyz, pairs, color, feats, th)  # criteria (2.12-2.14)
         with clock("support"):
-            height, support = self._support(xyz, feats, components, th)  # beyond the paper: ground + protrusion
+            height, support = self._support(xyz, pairs, feats, th)  # beyond the paper: ground surface + height
         with clock("seeds"):
-            candidate = self._candidates(feats, color, th) & ~support  # S_rock (2.11) within [C_min, C_max]
+            candidate = self._candidates(feats, color, height, support, th)  # S_rock (2.11), colour in range
+        with clock("growth"):
+            components = self._components(xyz, pairs, color, feats, ~support, th)  # criteria (2.12-2.14)
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
             regions = self._keep_protruding(regions, height, feats, th, top=False)  # beyond the paper
             clusters = self._refine(xyz, regions, spacing, th)  # merge < 10 cm, drop small
             clusters = self._keep_protruding(clusters, height, feats, th, top=True)  # beyond the paper
+            clusters = self._recover_feet(clusters, pairs, xyz, color, feats, height, support, th)  # beyond the paper
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
@@ -192,10 +216,12 @@ class RockSegmenter:
             return None
         return chromaticity(cloud.rgb[index])
 
-    def _candidates(self, feats: PointFeatures, color, th: dict) -> np.ndarray:
+    def _candidates(self, feats: PointFeatures, color, height, support, th: dict) -> np.ndarray:
         t_rho = statistical_threshold(feats.density, self.density_percentile, self.density_threshold)
         t_sigma = statistical_threshold(feats.roughness, self.roughness_percentile, self.roughness_threshold)
         candidate = (feats.density >= t_rho) & (feats.roughness >= t_sigma) & feats.valid
+        if self.support_surface:  # seeds stand out of the ground (beyond the paper)
+            candidate &= ~support & (height >= 0.5 * th["min_protrusion"])
         if color is not None:
             candidate &= in_color_range(color, self.color_min, self.color_max)
         th["T_rho"] = t_rho
@@ -205,10 +231,11 @@ class RockSegmenter:
         th["seed_candidates"] = int(candidate.sum())
         return candidate
 
-    def _components(self, xyz, pairs, color, feats: PointFeatures, th: dict) -> np.ndarray:
+    def _components(self, xyz, pairs, color, feats: PointFeatures, active, th: dict) -> np.ndarray:
         eps_d = self.max_distance if self.max_distance > 0 else th["radius"]
         keep = growth_edges(pairs, xyz, color, feats.normals, max_distance=eps_d if eps_d < th["radius"] else np.inf,
-                            max_color_difference=self.max_color_difference, max_normal_angle=self.max_normal_angle)
+                            max_color_difference=self.max_color_difference, max_normal_angle=self.max_normal_angle,
+                            active=active if self.support_surface else None)
         th["eps_d"] = eps_d
         th["eps_c"] = self.max_color_difference if color is not None else None
         th["eps_theta"] = self.max_normal_angle
@@ -226,31 +253,27 @@ class RockSegmenter:
         regions = regions_from_seeds(components, seeds) if seeds.size else np.full(len(xyz), -1, np.int32)
         return regions, seeds
 
-    def _support(self, xyz, feats: PointFeatures, components, th: dict):
-        """Height above the support surface and the support points (all False / zeros when disabled)."""
+    def _support(self, xyz, pairs, feats: PointFeatures, th: dict):
+        """Height above the support surface and the support (ground-level) points; zeros / none when disabled.
+
+        See ``segmentation.ground``: a robust smooth lower surface through the
+        cloud; points within ``2.5 sigma`` of it (sigma: the ground's own
+        spread) are the support and take no part in seeding or growth.
+        """
         n = len(xyz)
         if not self.support_surface:
+            th["min_protrusion"] = 0.0
             return np.zeros(n), np.zeros(n, dtype=bool)
-        up = up_direction(feats.normals)
-        sizes = np.bincount(components)
-        support = components == int(np.argmax(sizes))  # the largest smooth surface: the ground
-        cell = 2.0 * th["radius"]
-        height = height_above_points(xyz, support, up, cell=cell)
-        noise = _robust_sigma(height[support])
-        # other components lying on that surface (ground broken up by vegetation, colour, cracks)
-        big = sizes >= max(self.min_cluster_size, 1)
-        med = _component_percentile(height, components, 0.5, len(sizes))
-        top = _component_percentile(height, components, 0.9, len(sizes))
+        model = ground_model(xyz, feats.normals, cell=2.0 * th["radius"], window=self.ground_window)
+        noise = max(model.noise, 1e-3 * th["radius"])
+        support = model.height <= self.support_sigmas * noise
         protrusion = self.min_protrusion if self.min_protrusion > 0 else max(4.0 * noise, th["radius"])
-        flat = big & (np.abs(med) <= 2.0 * noise + 0.25 * protrusion) & (top < protrusion)
-        support |= flat[components]
-        height = height_above_points(xyz, support, up, cell=cell)
-        noise = _robust_sigma(height[support])
-        th["up"] = [float(x) for x in up]
+        th["up"] = [float(x) for x in model.up]
         th["ground_noise"] = noise
+        th["ground_window"] = self.ground_window
         th["support_points"] = int(support.sum())
-        th["min_protrusion"] = self.min_protrusion if self.min_protrusion > 0 else max(4.0 * noise, th["radius"])
-        return height, support
+        th["min_protrusion"] = protrusion
+        return model.height, support
 
     def _keep_protruding(self, clusters, height, feats: PointFeatures, th: dict, *, top: bool) -> np.ndarray:
         """Clusters that stand out of the support surface and have a top (beyond the paper)."""
@@ -271,6 +294,41 @@ class RockSegmenter:
         th[key] = int((~keep & (np.bincount(c, minlength=k) > 0)).sum())
         out = clusters.copy()
         out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
+        return out
+
+    def _recover_feet(self, clusters, pairs, xyz, color, feats: PointFeatures, height, support, th: dict):
+        """Let accepted rocks grow back a few hops into the support band (their feet), beyond the paper.
+
+        The support band (points within a few noise sigmas of the ground) also
+        holds the lowest part of every rock. Each accepted cluster grows
+        ``foot_hops`` neighbour hops into support points that are above the
+        ground's median (h >= 0) through pairs passing the same criteria
+        (2.12-2.14); the hop limit bounds the leak into soil of rock colour.
+        """
+        if not self.support_surface or self.foot_hops <= 0 or not (clusters >= 0).any():
+            th["foot_hops"] = 0
+            return clusters
+        eps_d = th["eps_d"]
+        keep = growth_edges(pairs, xyz, color, feats.normals, max_distance=eps_d if eps_d < th["radius"] else np.inf,
+                            max_color_difference=self.max_color_difference, max_normal_angle=self.max_normal_angle)
+        edges = pairs[keep]
+        allowed = support & (height >= 0.0)
+        out = clusters.copy()
+        for _ in range(self.foot_hops):
+            grown = False
+            for a, b in ((edges[:, 0], edges[:, 1]), (edges[:, 1], edges[:, 0])):
+                take = (out[a] >= 0) & (out[b] < 0) & allowed[b]
+                if take.any():
+                    # deterministic: a target reached from several rock points takes the largest id
+                    target = np.full(len(out), -1, dtype=np.int32)
+                    np.maximum.at(target, b[take], out[a[take]])
+                    newly = target >= 0
+                    out[newly] = target[newly]
+                    grown = True
+            if not grown:
+                break
+        th["foot_hops"] = self.foot_hops
+        th["foot_points"] = int(((out >= 0) & (clusters < 0)).sum())
         return out
 
     def _refine(self, xyz, regions, spacing, th: dict) -> np.ndarray:

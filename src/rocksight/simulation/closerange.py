@@ -155,6 +155,7 @@ def simulate_closerange_view(
     size: float | None = None,
     roughness: float | None = None,
     sensor: DepthSensor | None = None,
+    crop_to_rock: bool = True,
 ) -> CloseRangeView:
     """One rock on soil seen by the depth sensor from about ``distance`` metres.
 
@@ -169,6 +170,9 @@ def simulate_closerange_view(
     roughness : float, optional
         ``rock_mesh`` weathering roughness (default: uniform 0.015-0.03).
     sensor : DepthSensor, optional
+    crop_to_rock : bool
+        Cast only the pixels of the rock's image window (with a soil margin),
+        not the whole frame.
     """
     sensor = sensor or DepthSensor()
     size = float(rng.uniform(0.25, 0.45)) if size is None else float(size)
@@ -199,6 +203,15 @@ def simulate_closerange_view(
     face_class = np.concatenate([np.full(len(soil_c.faces), SOIL, np.uint8), np.full(len(rock_c.faces), ROCK, np.uint8)])
 
     directions = sensor.ray_directions()
+    if crop_to_rock:
+        # Only the pixels around the rock's image (plus a 15 % margin of soil): 3-4x fewer rays.
+        v = rock_c.vertices
+        uv = v[:, :2] / v[:, 2:3] * sensor.fx
+        lo, hi = uv.min(axis=0), uv.max(axis=0)
+        margin = 0.15 * (hi - lo)
+        duv = directions[:, :2] / directions[:, 2:3] * sensor.fx
+        window = np.all((duv >= lo - margin) & (duv <= hi + margin), axis=1)
+        directions = directions[window]
     hits, faces = _cast(scene, np.zeros(3), directions)
     ok = faces >= 0
     r = np.linalg.norm(hits, axis=1)

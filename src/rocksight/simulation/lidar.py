@@ -76,7 +76,7 @@ def plan_viewpoints_xy(rng: np.random.Generator, spec: SceneSpec) -> tuple[np.nd
         t = np.linspace(-half, half, k) + rng.normal(0, 0.2, k)
         xy = -normal * dist[:, None] + tangent * t[:, None]
     # aim at a point near the centre, plus heading jitter and a systematic oblique offset
-    target = rng.normal(0, 0.12 * min(spec.extent), size=(k, 2))
+    target = rng.normal(0, 0.06 * min(spec.extent), size=(k, 2))
     to_target = target - xy
     yaw = np.arctan2(to_target[:, 1], to_target[:, 0])
     yaw += np.deg2rad(rng.normal(0, spec.view_yaw_jitter_deg, k))
@@ -128,6 +128,7 @@ class LidarReturns:
     direction : (N, 3) float64, unit ray direction (world)
     range_true : (N,) float64, metres
     view : (N,) int32, index of the viewpoint that saw the point
+    camera_center : (N, 3) float64, metres, where the rig's camera was when the point was scanned
     n_rays : (K,) int64, rays cast per viewpoint
     """
 
@@ -138,6 +139,7 @@ class LidarReturns:
     direction: np.ndarray
     range_true: np.ndarray
     view: np.ndarray
+    camera_center: np.ndarray
     n_rays: np.ndarray
 
     def __len__(self) -> int:
@@ -145,7 +147,8 @@ class LidarReturns:
 
     def subset(self, index: np.ndarray) -> LidarReturns:
         return LidarReturns(self.xyz[index], self.xyz_true[index], self.face[index], self.uv[index],
-                            self.direction[index], self.range_true[index], self.view[index], self.n_rays)
+                            self.direction[index], self.range_true[index], self.view[index],
+                            self.camera_center[index], self.n_rays)
 
 
 def scan(
@@ -159,6 +162,7 @@ def scan(
     min_range: float,
     max_range: float,
     wander: float = 0.0,
+    camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
     n_sub: int = 8,
     max_rounds: int = 6,
 ) -> LidarReturns:
@@ -170,6 +174,8 @@ def scan(
     from one viewpoint the robot moves a little (``wander`` metres across,
     a few degrees of heading and pitch): ``n_sub`` poses around the nominal
     one share its rays, which smears the scan pattern as in an accumulated map.
+    ``camera_offset`` (metres, sensor frame) places the rig's camera for each
+    return (``LidarReturns.camera_center``).
     """
     k = len(viewpoints)
     sub_origin, sub_rot = [], []
@@ -182,6 +188,8 @@ def scan(
         sub_origin.append(np.asarray(vp.position) + offs)
         sub_rot.append(np.stack([Viewpoint(vp.position, vp.yaw + a, vp.pitch + b).R_world_lidar
                                  for a, b in jitter]))
+    sub_camera = [o + np.einsum("sij,j->si", r, np.asarray(camera_offset, dtype=np.float64))
+                  for o, r in zip(sub_origin, sub_rot)]
     chunks: list[tuple] = []
     n_rays = np.zeros(k, dtype=np.int64)
     have = 0
@@ -201,7 +209,7 @@ def scan(
             true = origin[ok] + d * r[:, None]
             noisy_r = r + rng.normal(0.0, range_noise, size=len(r)) if range_noise > 0 else r
             chunks.append((origin[ok] + d * noisy_r[:, None], true, hits.face[ok], hits.uv[ok], d, r,
-                           np.full(len(r), i, dtype=np.int32)))
+                           np.full(len(r), i, dtype=np.int32), sub_camera[i][sub[ok]]))
             have += len(r)
         if have >= n_target:
             break
@@ -210,7 +218,7 @@ def scan(
     if not chunks:
         empty = np.zeros((0, 3))
         return LidarReturns(empty, empty, np.zeros(0, np.int64), np.zeros((0, 2)), empty, np.zeros(0),
-                            np.zeros(0, np.int32), n_rays)
+                            np.zeros(0, np.int32), empty, n_rays)
     cols = [np.concatenate(c) for c in zip(*chunks)]
     # scan order: viewpoint by viewpoint (a map accumulated along the walk)
     order = np.argsort(cols[6], kind="stable")

@@ -117,10 +117,14 @@ def blend_chromaticity(color: np.ndarray, target: np.ndarray, weight: float) -> 
     return chroma * brightness
 
 
-def lithology_color(rng: np.random.Generator, name: str) -> np.ndarray:
-    """A rock's base albedo: the lithology's colour with per-rock brightness and hue jitter."""
+def lithology_color(rng: np.random.Generator, name: str, tint: np.ndarray | None = None) -> np.ndarray:
+    """A rock's base albedo: the lithology's colour with per-rock brightness and hue jitter.
+
+    ``tint`` (3,) multiplies the lithology colour first: a scene-wide staining or
+    dust coat, so one lithology does not look the same at every site.
+    """
     lith = LITHOLOGIES[name]
-    base = np.asarray(lith.albedo)
+    base = np.asarray(lith.albedo) * (1.0 if tint is None else np.asarray(tint))
     gain = np.exp(rng.normal(0.0, lith.jitter))
     hue = np.exp(rng.normal(0.0, 0.35 * lith.jitter, size=3))
     return np.clip(base * gain * hue, 0.02, 0.9)

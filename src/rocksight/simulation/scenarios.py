@@ -1,9 +1,20 @@
 """Simulated field scenes with ground truth: the data sets of table 1.
 
-``simulate_scene(spec, seed)`` builds a scene (geometry, classes, albedo),
-scans it with a LiDAR from several robot poses, merges and subsamples the
-returns into a map, colours each point as the camera of its viewpoint sees
-it, and returns the cloud (xyz + rgb only) with per-point truth.
+``simulate_scene(spec, seed)`` runs, in order:
+
+1. plan the robot's stand points (viewpoints) and build the scene around
+   them (geometry, per-face class / rock instance / albedo);
+2. scan it with the LiDAR from every viewpoint (first hits, range noise,
+   a little robot motion per viewpoint) until the map holds enough returns;
+3. subsample the merged map to ``n_points`` (density partly equalised, as a
+   map voxel filter would);
+4. colour every point from the rig's camera (offset from the LiDAR, small
+   calibration error: colour bleeds across depth edges) with sun, cast and
+   canopy shadows, sky light, per-viewpoint exposure and white balance, noise;
+5. return the cloud (xyz + rgb only) with per-point truth and a JSON-ready meta.
+
+Same spec and seed give identical arrays; each stage draws from its own
+stream spawned from the seed.
 """
 
 from __future__ import annotations
@@ -65,6 +76,7 @@ class SceneDetails:
     lighting: Lighting
     returns: LidarReturns  # the kept (subsampled) returns, in cloud order
     shading: Shading
+    colour: CameraSamples  # where each point's colour was taken from
     timings: dict[str, float]
 
 
@@ -89,6 +101,8 @@ def simulate_scene(spec_or_preset: SceneSpec | str, seed: int) -> SimulatedScene
     Returns
     -------
     SimulatedScene
+        Exactly ``spec.n_points`` points unless the viewpoints see fewer
+        surfaces than that (then every return; ``meta["n_points"]`` says).
     """
     return simulate_scene_with_details(spec_or_preset, seed)[0]
 
@@ -122,7 +136,7 @@ def simulate_scene_with_details(spec_or_preset: SceneSpec | str, seed: int) -> t
     n_target = int(np.ceil(spec.n_points * (1.0 + 2.0 * spec.density_equalization)))
     all_returns = scan(rng_lidar, caster, viewpoints, pattern=spec.scan_pattern, n_target=n_target,
                        range_noise=spec.range_noise, min_range=spec.min_range, max_range=spec.max_range,
-                       wander=spec.view_wander)
+                       wander=spec.view_wander, camera_offset=spec.camera_offset)
     lap("lidar")
 
     # the accumulated map, subsampled to the target count (scan order kept)
@@ -135,14 +149,18 @@ def simulate_scene_with_details(spec_or_preset: SceneSpec | str, seed: int) -> t
     lap("subsample")
 
     lighting = draw_lighting(rng_light, spec, len(viewpoints))
-    shading = shade_points(rng_shade, scene, caster, returns.xyz_true, returns.face, returns.uv,
-                           returns.direction, returns.view, lighting)
+    colour = camera_samples(rng_light, caster, returns, len(viewpoints), np.deg2rad(spec.calibration_error_deg))
+    shading = shade_points(rng_shade, scene, caster, colour.points, colour.face, colour.uv,
+                           colour.direction, returns.view, lighting)
     lap("shading")
 
     semantic = scene.face_semantic[returns.face].astype(np.uint8)
+    bleed = float(np.mean(scene.face_semantic[colour.face] != semantic)) if len(semantic) else 0.0
     instance = scene.face_instance[returns.face].astype(np.int32)
     label = (semantic == Semantic.ROCK).astype(np.uint8)
-    cloud = ColoredCloud(xyz=returns.xyz, rgb=shading.rgb)
+    # coordinates rounded to float32 precision (< 1 um here), so the cloud written to
+    # PLY (float32 x y z) reads back bit-identical
+    cloud = ColoredCloud(xyz=returns.xyz.astype(np.float32).astype(np.float64), rgb=shading.rgb)
     counts = {CLASSES[c]: int(np.count_nonzero(semantic == c)) for c in CLASSES}
     n = len(cloud)
     meta = {
@@ -166,13 +184,64 @@ def simulate_scene_with_details(spec_or_preset: SceneSpec | str, seed: int) -> t
         ],
         "exposures": [float(g) for g in shading.exposure],
         "range_noise": spec.range_noise,
+        "colour_from_other_class": bleed,
         "scene": {**scene.info, "n_faces": scene.n_faces, "rocks": scene.rocks},
     }
     lap("assemble")
     result = SimulatedScene(cloud=cloud, label=label, semantic=semantic, instance=instance,
                             classes=dict(CLASSES), meta=meta)
-    details = SceneDetails(spec, scene, viewpoints, lighting, returns, shading, timings)
+    details = SceneDetails(spec, scene, viewpoints, lighting, returns, shading, colour, timings)
     return result, details
+
+
+@dataclass(frozen=True, eq=False)
+class CameraSamples:
+    """Where the camera's pixel for each map point actually looks.
+
+    points : (N, 3) surface point seen; face : (N,) its face; uv : (N, 2);
+    direction : (N, 3) unit camera ray; displaced : (N,) bool, the camera sees another surface
+    (depth along its ray differs from the point's by more than 2 cm).
+    """
+
+    points: np.ndarray
+    face: np.ndarray
+    uv: np.ndarray
+    direction: np.ndarray
+    displaced: np.ndarray
+
+
+def camera_samples(rng: np.random.Generator, caster: RayCaster, returns: LidarReturns, n_views: int,
+                   calibration_error: float) -> CameraSamples:
+    """Colour each map point from the camera, not from the LiDAR's line of sight.
+
+    The camera sits ``camera_offset`` from the LiDAR and its extrinsic
+    calibration is off by a small rotation per viewpoint (std
+    ``calibration_error`` rad). The camera ray to each point therefore can end
+    on a foreground object (parallax) or slip past an edge onto the
+    background: colour bleeds across depth edges, as in real coloured maps.
+    Rays that hit nothing (sky) keep the point's own surface.
+    """
+    n = len(returns)
+    errors = []
+    for _ in range(n_views):
+        axis = rng.normal(size=3)
+        errors.append(rnd.rot_axis(axis, rng.normal(0.0, calibration_error)) if calibration_error > 0 else np.eye(3))
+    rot = np.stack(errors)[returns.view] if n else np.zeros((0, 3, 3))
+    vec = returns.xyz_true - returns.camera_center
+    dist = np.linalg.norm(vec, axis=1)
+    ok = dist > 1e-6
+    d = np.where(ok[:, None], vec / np.maximum(dist, 1e-12)[:, None], returns.direction)
+    d = np.einsum("nij,nj->ni", rot, d)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    hits = caster.first_hits(returns.camera_center, d, max_distance=dist + 1.0)
+    use = hits.hit & ok
+    points = np.where(use[:, None], returns.camera_center + d * np.where(use, hits.distance, 0.0)[:, None],
+                      returns.xyz_true)
+    face = np.where(use, hits.face, returns.face)
+    uv = np.where(use[:, None], hits.uv, returns.uv)
+    direction = np.where(use[:, None], d, returns.direction)
+    displaced = use & (np.abs(np.where(use, hits.distance, 0.0) - dist) > 0.02)
+    return CameraSamples(points, face, uv, direction, displaced)
 
 
 def subsample_map(rng: np.random.Generator, xyz: np.ndarray, n: int, equalization: float,

@@ -72,20 +72,23 @@ class Heightfield:
     z: np.ndarray  # (ny, nx) float64, metres
 
     def height(self, xy: np.ndarray) -> np.ndarray:
-        """Bilinear height at (N, 2) points (clamped to the grid); (N,) metres."""
+        """Height of the triangulated surface at (N, 2) points (clamped to the grid); (N,) metres.
+
+        Interpolates on the same two triangles per cell as :meth:`faces`, so it is
+        exactly the mesh's height.
+        """
         xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
         ny, nx = self.z.shape
-        fx = np.clip((xy[:, 0] - self.x0) / self.resolution, 0.0, nx - 1.000001)
-        fy = np.clip((xy[:, 1] - self.y0) / self.resolution, 0.0, ny - 1.000001)
-        j, i = fx.astype(np.int64), fy.astype(np.int64)
+        fx = np.clip((xy[:, 0] - self.x0) / self.resolution, 0.0, nx - 1.0)
+        fy = np.clip((xy[:, 1] - self.y0) / self.resolution, 0.0, ny - 1.0)
+        j = np.minimum(fx.astype(np.int64), nx - 2)
+        i = np.minimum(fy.astype(np.int64), ny - 2)
         tx, ty = fx - j, fy - i
         z = self.z
-        return (
-            z[i, j] * (1 - tx) * (1 - ty)
-            + z[i, j + 1] * tx * (1 - ty)
-            + z[i + 1, j] * (1 - tx) * ty
-            + z[i + 1, j + 1] * tx * ty
-        )
+        z00, z01, z10, z11 = z[i, j], z[i, j + 1], z[i + 1, j], z[i + 1, j + 1]
+        lower = z00 + tx * (z01 - z00) + ty * (z11 - z01)  # triangle (00, 01, 11): tx >= ty
+        upper = z00 + ty * (z10 - z00) + tx * (z11 - z10)  # triangle (00, 11, 10): ty > tx
+        return np.where(tx >= ty, lower, upper)
 
     def grid_points(self) -> np.ndarray:
         ny, nx = self.z.shape
@@ -93,6 +96,10 @@ class Heightfield:
         y = self.y0 + self.resolution * np.arange(ny)
         gx, gy = np.meshgrid(x, y)
         return np.column_stack([gx.ravel(), gy.ravel(), self.z.ravel()])
+
+    def faces(self) -> np.ndarray:
+        """(F, 3) up-facing triangles over :meth:`grid_points`."""
+        return _grid_faces(*self.z.shape)
 
 
 def _grid_faces(ny: int, nx: int) -> np.ndarray:
@@ -320,7 +327,7 @@ def _stones(rng, centers: np.ndarray, sizes: np.ndarray, colors: np.ndarray):
     return v.reshape(-1, 3), faces, albedo
 
 
-def _stone_colors(rng, n: int, lithologies: list[str], soil: np.ndarray) -> np.ndarray:
+def _stone_colors(rng, n: int, lithologies: list[str], soil: np.ndarray, tint: np.ndarray) -> np.ndarray:
     names = list(LITHOLOGIES)
     local = rng.uniform(size=n) < 0.7
     pick = np.where(local, rng.choice(lithologies, size=n), rng.choice(names, size=n))
@@ -329,13 +336,13 @@ def _stone_colors(rng, n: int, lithologies: list[str], soil: np.ndarray) -> np.n
         sel = np.flatnonzero(pick == name)
         base = np.asarray(LITHOLOGIES[name].albedo)
         jitter = LITHOLOGIES[name].jitter
-        colors[sel] = base * np.exp(rng.normal(0, jitter, size=(len(sel), 1)))
+        colors[sel] = base * tint * np.exp(rng.normal(0, jitter, size=(len(sel), 1)))
     dust = rng.uniform(0.1, 0.5, size=(n, 1))
     return (1 - dust) * colors + dust * soil
 
 
-def _gravel_pile(rng, parts, terrain, center, radius, height, spec, lithologies, soil) -> None:
-    res = 0.03
+def _gravel_pile(rng, parts, terrain, center, radius, height, spec, lithologies, soil, tint) -> None:
+    res = 0.04
     n, xy, ground = _overlay_grid(terrain, center[0], center[1], 1.25 * radius, res)
     r, edge = _blob_radius(rng, radius, xy, center, 0.2)
     dome = np.clip(1 - (r / edge) ** 2, 0, 1) ** 1.2
@@ -345,7 +352,7 @@ def _gravel_pile(rng, parts, terrain, center, radius, height, spec, lithologies,
     parts.add(np.column_stack([xy, bed]), faces, 0.75 * fines, Semantic.GRAVEL, Material.GRAVEL_BED)
     # stones on the bed, cover ~ one layer
     mean_area = 0.35 * np.prod(spec.gravel_size)
-    count = int(min(2500, 1.1 * np.pi * radius**2 / mean_area))
+    count = int(min(1500, 1.1 * np.pi * radius**2 / mean_area))
     theta = rng.uniform(0, 2 * np.pi, count)
     rr = np.sqrt(rng.uniform(0, 1, count))
     sxy = np.asarray(center) + np.column_stack([np.cos(theta), np.sin(theta)]) * (rr * radius)[:, None]
@@ -353,15 +360,16 @@ def _gravel_pile(rng, parts, terrain, center, radius, height, spec, lithologies,
     dome_s = np.clip(1 - (rr * radius / edge_s) ** 2, 0, 1) ** 1.2
     sizes = rnd.loguniform(rng, spec.gravel_size, count)
     sz = terrain.height(sxy) + height * dome_s - rng.uniform(0.1, 0.35, count) * sizes
-    colors = _stone_colors(rng, count, lithologies, soil)
+    colors = _stone_colors(rng, count, lithologies, soil, tint)
     v, f, alb = _stones(rng, np.column_stack([sxy, sz]), sizes, colors)
     parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
 
 
 def _rock(rng, parts, terrain, instance, center_xy, size, roughness, burial, tilt, lithology,
-          lichen, soil, outcrop) -> dict:
-    longest = max(size)
-    subdivisions = 5 if longest > 0.9 else (4 if longest > 0.35 else 3)
+          lichen, soil, outcrop, tint) -> dict:
+    # icosphere edge ~ 1.05 r / 2**s: aim at ~4.5 cm facets (finer than the LiDAR spacing on rock)
+    radius = 0.5 * float(np.mean(sorted(size)[1:]))
+    subdivisions = int(np.clip(np.ceil(np.log2(1.05 * radius / 0.045)), 2, 5))
     facets = int(rng.integers(2, 9)) if outcrop else None
     mesh = rock_mesh(rng, size, roughness=roughness, subdivisions=subdivisions, facets=facets)
     local = np.asarray(mesh.vertices)
@@ -375,7 +383,7 @@ def _rock(rng, parts, terrain, instance, center_xy, size, roughness, burial, til
     z0 = ground.min() - v[:, 2].min() - burial * h
     v = v + np.array([center_xy[0], center_xy[1], z0])
     above = v[:, 2] - terrain.height(v[:, :2])
-    base = lithology_color(rng, lithology)
+    base = lithology_color(rng, lithology, tint)
     albedo = rock_albedo(rng, local, _vertex_normals(v, faces), lithology, base, lichen_cover=lichen,
                          height_above_ground=above, soil_color=soil)
     parts.add(v, faces, albedo, Semantic.ROCK, Material.ROCK, instance)
@@ -425,7 +433,7 @@ def _blades(rng, terrain, tufts_xy: np.ndarray, heights: np.ndarray, colors: np.
     az = a + rng.normal(0, 0.5, n)
     lean = rng.uniform(0.0, 0.8, n)
     length = heights[tuft] * rng.uniform(0.5, 1.0, n)
-    width = rng.uniform(0.003, 0.007, n)
+    width = rng.uniform(0.003, 0.008, n)  # half-width at the base
 
     def direction(tilt):
         return np.column_stack([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)])
@@ -575,7 +583,9 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     n_lith = min(rnd.integers(rng, spec.lithologies_per_scene), len(spec.lithologies)) or 1
     lithologies = [str(x) for x in rng.choice(spec.lithologies, size=n_lith, replace=False)]
     lith_weights = rng.dirichlet(np.full(n_lith, 2.0))
-    rock_ref = np.asarray(LITHOLOGIES[lithologies[int(np.argmax(lith_weights))]].albedo)
+    # scene-wide staining / dust coat of the rocks: brightness and a colour cast
+    tint = np.exp(rng.normal(0.0, 0.06, 3) + rng.normal(0.0, 0.1))
+    rock_ref = np.asarray(LITHOLOGIES[lithologies[int(np.argmax(lith_weights))]].albedo) * tint
     if spec.soil_color is not None:
         soil = blend_chromaticity(np.asarray(spec.soil_color), rock_ref, rnd.uniform(rng, spec.soil_rock_similarity))
     else:
@@ -584,7 +594,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     # terrain (soil)
     terrain = _terrain(rng, spec)
     tv = terrain.grid_points()
-    parts.add(tv, _grid_faces(*terrain.z.shape), _soil_albedo(rng, tv[:, :2], soil), Semantic.SOIL, Material.SOIL)
+    parts.add(tv, terrain.faces(), _soil_albedo(rng, tv[:, :2], soil), Semantic.SOIL, Material.SOIL)
 
     # trees: trunks first (everything else keeps clear of them)
     trees = []
@@ -604,21 +614,22 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
             continue
         bark = _BARK[rng.integers(len(_BARK))] * np.exp(rng.normal(0, 0.1))
         w = rnd.uniform(rng, spec.trunk_rock_similarity)
-        bark = (1 - w) * bark + w * lithology_color(rng, lithologies[int(rng.integers(n_lith))])
+        bark = (1 - w) * bark + w * lithology_color(rng, lithologies[int(rng.integers(n_lith))], tint)
         leaf_color = _GREENS[rng.integers(len(_GREENS))] * np.exp(rng.normal(0, 0.1))
         info = _tree(rng, parts, terrain, spec, x, y, bark, leaf_color)
         layout.trunks.append((x, y, 2.0 * info["trunk_radius"] + 0.1))
         trees.append(info)
 
-    # hard-soil patches
+    # hard-soil patches and gravel piles lie among the rocks, in the rock field
+    field_r = spec.rock_field_radius or 0.42 * min(ex, ey)
     hard_soil = []
     for _ in range(rnd.integers(rng, spec.n_hard_soil)):
         size = rnd.uniform(rng, spec.hard_soil_size)
-        pos = _place(rng, layout, spec, size / 2, None, 0.0, margin=size / 2)
+        pos = _place(rng, layout, spec, size / 2, None, 0.0, margin=size / 2, disc=1.15 * field_r)
         if pos is None:
             continue
         w = rnd.uniform(rng, spec.hard_soil_rock_similarity)
-        ref = lithology_color(rng, lithologies[int(rng.integers(n_lith))])
+        ref = lithology_color(rng, lithologies[int(rng.integers(n_lith))], tint)
         color = (1 - w) * soil * rng.uniform(1.0, 1.25) + w * ref
         _hard_soil_patch(rng, parts, terrain, pos, size, color)
         layout.patches.append((pos[0], pos[1], size / 2))
@@ -628,23 +639,22 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     piles = []
     for _ in range(rnd.integers(rng, spec.n_gravel_piles)):
         radius = rnd.uniform(rng, spec.gravel_pile_radius)
-        pos = _place(rng, layout, spec, radius, None, 0.0, margin=radius)
+        pos = _place(rng, layout, spec, radius, None, 0.0, margin=radius, disc=1.15 * field_r)
         if pos is None:
             continue
         height = rnd.uniform(rng, spec.gravel_pile_height)
-        _gravel_pile(rng, parts, terrain, pos, radius, height, spec, lithologies, soil)
+        _gravel_pile(rng, parts, terrain, pos, radius, height, spec, lithologies, soil, tint)
         layout.piles.append((pos[0], pos[1], radius))
         piles.append({"x": pos[0], "y": pos[1], "radius": float(radius), "height": float(height)})
 
     # rocks: outcrops then loose blocks
     rocks = []
     lichen_range = spec.lichen_cover
-    field_r = spec.rock_field_radius or 0.42 * min(ex, ey)
     cover = rnd.uniform(rng, spec.rock_cover) * np.pi * field_r**2
     n_outcrops = rnd.integers(rng, spec.n_outcrops)
     covered, n_blocks, failures = 0.0, 0, 0
     k = 0
-    while failures < 8:
+    while failures < 25:
         outcrop = k < n_outcrops
         k += 1
         if not outcrop and (n_blocks >= spec.n_rocks[1] or (covered >= cover and n_blocks >= spec.n_rocks[0])):
@@ -669,7 +679,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         lith = lithologies[int(rng.choice(n_lith, p=lith_weights))]
         rocks.append(_rock(rng, parts, terrain, len(rocks), np.asarray(pos), size,
                            rnd.uniform(rng, spec.rock_roughness), burial, tilt, lith,
-                           rnd.uniform(rng, lichen_range), soil, outcrop))
+                           rnd.uniform(rng, lichen_range), soil, outcrop, tint))
         layout.rocks.append((pos[0], pos[1], radius))
         covered += np.pi / 4 * size[0] * size[1] * (1.0 - 0.5 * burial if outcrop else 1.0)
         n_blocks += not outcrop
@@ -682,28 +692,39 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         xy = xy[_outside(xy, layout.rocks, 0.9)]
         sizes = rnd.loguniform(rng, (0.012, 0.05), len(xy))
         z = terrain.height(xy) - rng.uniform(0.2, 0.5, len(xy)) * sizes
-        v, f, alb = _stones(rng, np.column_stack([xy, z]), sizes, _stone_colors(rng, len(xy), lithologies, soil))
+        v, f, alb = _stones(rng, np.column_stack([xy, z]), sizes, _stone_colors(rng, len(xy), lithologies, soil, tint))
         parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
 
-    # grass tufts: scattered, and crowded along rock bases
+    # grass tufts: scattered, crowded along rock bases, and dense meadow patches
     n_tufts = int(rnd.uniform(rng, spec.grass_density) * area)
-    tufts = np.empty((0, 2))
-    if n_tufts:
-        xy = np.column_stack([rng.uniform(-ex / 2, ex / 2, n_tufts), rng.uniform(-ey / 2, ey / 2, n_tufts)])
-        if layout.rocks:
-            near = rng.uniform(size=n_tufts) < 0.3
-            pick = np.asarray(layout.rocks)[rng.integers(len(layout.rocks), size=near.sum())]
-            a = rng.uniform(0, 2 * np.pi, near.sum())
-            d = pick[:, 2] * rng.uniform(0.85, 1.2, near.sum())
-            xy[near] = pick[:, :2] + np.column_stack([np.cos(a), np.sin(a)]) * d[:, None]
-        xy = xy[_outside(xy, layout.rocks, 0.75) & (np.abs(xy) < [ex / 2, ey / 2]).all(axis=1)]
+    xy = np.column_stack([rng.uniform(-ex / 2, ex / 2, n_tufts), rng.uniform(-ey / 2, ey / 2, n_tufts)])
+    if layout.rocks and n_tufts:
+        near = rng.uniform(size=n_tufts) < 0.3
+        pick = np.asarray(layout.rocks)[rng.integers(len(layout.rocks), size=near.sum())]
+        a = rng.uniform(0, 2 * np.pi, near.sum())
+        d = pick[:, 2] * rng.uniform(0.85, 1.2, near.sum())
+        xy[near] = pick[:, :2] + np.column_stack([np.cos(a), np.sin(a)]) * d[:, None]
+    meadow_area = rnd.uniform(rng, spec.meadow_cover) * area
+    meadows = []
+    while meadow_area > 0 and len(meadows) < 40:
+        r = rng.uniform(0.4, 1.2)
+        c = rng.uniform(-0.5, 0.5, 2) * [ex, ey]
+        k = int(np.pi * r**2 * rng.uniform(25, 45))
+        a = rng.uniform(0, 2 * np.pi, k)
+        rr = r * np.sqrt(rng.uniform(0, 1, k)) * (1 + 0.3 * np.sin(3 * a + rng.uniform(0, 6)))
+        xy = np.vstack([xy, c + np.column_stack([np.cos(a), np.sin(a)]) * rr[:, None]])
+        meadows.append({"x": float(c[0]), "y": float(c[1]), "radius": float(r)})
+        meadow_area -= np.pi * r**2
+    xy = xy[_outside(xy, layout.rocks, 0.75) & _outside(xy, layout.keep_clear, 0.5)
+            & (np.abs(xy) < [ex / 2, ey / 2]).all(axis=1)]
+    tufts = xy
+    if len(xy):
         dry = rng.uniform(size=len(xy)) < rnd.uniform(rng, spec.dry_grass)
         colors = np.where(dry[:, None], _STRAW[rng.integers(len(_STRAW), size=len(xy))],
                           _GREENS[rng.integers(len(_GREENS), size=len(xy))])
         heights = rng.uniform(0.06, 0.35, len(xy))
         v, f, alb = _blades(rng, terrain, xy, heights, colors)
         parts.add(v, f, alb, Semantic.VEGETATION, Material.GRASS)
-        tufts = xy
 
     # shrubs
     shrubs = []
@@ -730,6 +751,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         "lithologies": lithologies,
         "lithology_weights": lith_weights.tolist(),
         "soil_albedo": soil.tolist(),
+        "rock_tint": tint.tolist(),
         "n_rocks": len(rocks),
         "n_outcrops": sum(r["outcrop"] for r in rocks),
         "hard_soil": hard_soil,
@@ -737,6 +759,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         "trees": trees,
         "shrubs": shrubs,
         "grass_tufts": int(len(tufts)),
+        "meadows": meadows,
         "scattered_stones": n_scatter,
     }
     return parts.build(terrain, rocks, info)

@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from rocksight.simulation.materials import SPECKLE, TWO_SIDED
 from rocksight.simulation.raycast import RayCaster
@@ -91,7 +90,8 @@ def draw_lighting(rng: np.random.Generator, spec, n_views: int) -> Lighting:
     sky_color /= sky_color.mean()
     bias = rnd.uniform(rng, spec.exposure_bias_ev)
     ev = bias + rng.normal(0.0, spec.exposure_spread_ev, size=n_views)
-    wb = np.exp(rng.normal(0.0, spec.white_balance_spread, size=(n_views, 3)))
+    cast = rng.normal(0.0, 0.04, size=3)  # the camera's auto white balance is off by a scene-wide cast
+    wb = np.exp(cast + rng.normal(0.0, spec.white_balance_spread, size=(n_views, 3)))
     wb /= np.exp(np.log(wb).mean(axis=1, keepdims=True))
     return Lighting(float(elevation), float(azimuth), float(sun), float(sky), tuple(sun_color.tolist()),
                     tuple(sky_color.tolist()), overcast, tuple(ev.tolist()), tuple(map(tuple, wb.tolist())),
@@ -117,6 +117,20 @@ class Shading:
     exposure: np.ndarray
 
 
+def _voxel_mean(points: np.ndarray, values: np.ndarray, cell: float) -> np.ndarray:
+    """Each value replaced by the mean over its ``cell``-sized voxel, averaged over two
+    voxel grids offset by half a cell (softens the cell borders)."""
+    out = np.zeros_like(values)
+    for shift in (0.0, 0.5):
+        idx = np.floor(points / cell + shift).astype(np.int64)
+        idx -= idx.min(axis=0)
+        span = idx.max(axis=0) + 1
+        key = (idx[:, 0] * span[1] + idx[:, 1]) * span[2] + idx[:, 2]
+        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+        out += np.bincount(inverse, weights=values)[inverse] / counts[inverse]
+    return out / 2
+
+
 def _orthonormal_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ref = np.where(np.abs(n[:, 2:3]) < 0.9, np.array([[0, 0, 1.0]]), np.array([[1.0, 0, 0]]))
     a = np.cross(n, ref)
@@ -136,7 +150,7 @@ def shade_points(
     lighting: Lighting,
     *,
     sky_rays: int = 3,
-    sky_smoothing: int = 8,
+    sky_smoothing: float = 0.08,
 ) -> Shading:
     """Colour surface points as the camera of the viewpoint that saw each one.
 
@@ -147,7 +161,7 @@ def shade_points(
     direction : (N, 3) unit view rays (sensor -> point)
     view : (N,) int, viewpoint index (selects exposure and white balance)
     sky_rays : rays per point for sky visibility (0: fully open sky)
-    sky_smoothing : neighbours averaged for sky visibility
+    sky_smoothing : metres, cell size over which sky visibility is averaged (0: none)
     """
     n = len(points)
     # albedo at the hit, plus per-point grain
@@ -200,9 +214,8 @@ def shade_points(
             # downward rays see the ground: a dim bounce rather than sky
             sky_vis += np.where(open_sky, 1.0, np.where(up, 0.0, 0.3))
         sky_vis /= sky_rays
-        if sky_smoothing > 1 and n > sky_smoothing:
-            _, nb = cKDTree(points).query(points, k=sky_smoothing)
-            sky_vis = sky_vis[nb].mean(axis=1)
+        if sky_smoothing > 0:
+            sky_vis = _voxel_mean(points, sky_vis, sky_smoothing)
     else:
         sky_vis = np.ones(n)
     sky_vis = np.clip(sky_vis * (0.55 + 0.45 * np.clip(normal[:, 2], 0, 1)), 0.0, 1.0)  # horizon is dimmer

@@ -46,10 +46,10 @@ class SceneSpec:
     name: str = "custom"
     # --- layout and terrain -------------------------------------------------
     extent: tuple[float, float] = (9.0, 9.0)  # m, terrain size along x, y (centred at 0)
-    terrain_resolution: float = 0.06  # m, terrain grid spacing
-    terrain_relief: Range = (0.06, 0.25)  # m, std of the low-frequency relief
+    terrain_resolution: float = 0.07  # m, terrain grid spacing
+    terrain_relief: Range = (0.03, 0.14)  # m, std of the low-frequency relief
     terrain_wavelength: Range = (2.5, 6.0)  # m, coarsest relief wavelength
-    terrain_slope: Range = (0.0, 0.08)  # overall gradient (rise/run)
+    terrain_slope: Range = (0.0, 0.06)  # overall gradient (rise/run)
     soil_roughness: Range = (0.003, 0.012)  # m, small clod relief
     # --- rocks (class rock) ------------------------------------------------
     rock_cover: Range = (0.22, 0.38)  # fraction of the rock field covered by block footprints
@@ -70,13 +70,14 @@ class SceneSpec:
     # --- soil and hard soil --------------------------------------------------
     soil_color: tuple[float, float, float] | None = None  # linear albedo; None: drawn
     soil_rock_similarity: Range = (0.0, 0.4)  # 0: own chromaticity, 1: the rocks'
-    n_hard_soil: IntRange = (1, 4)  # flat hard-packed patches
-    hard_soil_size: Range = (0.8, 2.4)  # m, diameter
+    n_hard_soil: IntRange = (1, 3)  # flat hard-packed patches
+    hard_soil_size: Range = (0.6, 2.0)  # m, diameter
     hard_soil_rock_similarity: Range = (0.5, 0.85)  # colour blend soil -> rock
     # --- vegetation -----------------------------------------------------------
-    grass_density: Range = (0.5, 2.0)  # tufts per m^2
+    grass_density: Range = (1.0, 4.0)  # tufts per m^2
+    meadow_cover: Range = (0.0, 0.08)  # fraction of the area in dense grass patches
     dry_grass: Range = (0.0, 0.6)  # fraction of straw-coloured tufts
-    n_shrubs: IntRange = (1, 5)
+    n_shrubs: IntRange = (2, 6)
     shrub_size: Range = (0.4, 1.2)  # m, diameter
     # --- trees ------------------------------------------------------------------
     n_trees: IntRange = (0, 2)
@@ -90,7 +91,7 @@ class SceneSpec:
     n_gravel_piles: IntRange = (1, 3)
     gravel_pile_radius: Range = (0.4, 1.2)  # m
     gravel_pile_height: Range = (0.08, 0.35)  # m
-    gravel_size: Range = (0.015, 0.09)  # m, stone size, log-uniform
+    gravel_size: Range = (0.02, 0.1)  # m, stone size, log-uniform
     scattered_gravel: Range = (0.0, 6.0)  # loose stones per m^2 over the area
     # --- light and camera -----------------------------------------------------
     sun_elevation_deg: Range = (45.0, 70.0)
@@ -100,6 +101,8 @@ class SceneSpec:
     exposure_spread_ev: float = 0.3  # EV, std of the per-viewpoint exposure jitter
     white_balance_spread: float = 0.04  # std of log per-channel gains per viewpoint
     sensor_noise: float = 1.0  # scale of read + shot noise (0: none)
+    camera_offset: tuple[float, float, float] = (0.05, 0.0, 0.08)  # m, camera in the LiDAR frame
+    calibration_error_deg: float = 0.25  # deg, std of the per-viewpoint camera pointing error
     # --- LiDAR and viewpoints -------------------------------------------------
     scan_pattern: str = "rosette"  # "rosette" (Livox Avia-like) or "spinning"
     n_viewpoints: IntRange = (4, 6)
@@ -149,6 +152,9 @@ class SceneSpec:
             raise ValueError("need 0 < min_range < max_range")
         if not 0 <= self.density_equalization <= 1:
             raise ValueError(f"density_equalization must be in [0, 1], got {self.density_equalization}")
+        object.__setattr__(self, "camera_offset", tuple(float(c) for c in self.camera_offset))
+        if len(self.camera_offset) != 3 or self.calibration_error_deg < 0:
+            raise ValueError("camera_offset must be 3 numbers and calibration_error_deg >= 0")
         if self.view_wander < 0:
             raise ValueError("view_wander must be >= 0")
         if self.rock_field_radius is not None and self.rock_field_radius <= 0:
@@ -157,7 +163,7 @@ class SceneSpec:
             raise ValueError("need at least one viewpoint")
         if self.rock_size[0] <= 0 or self.gravel_size[0] <= 0 or self.outcrop_size[0] <= 0:
             raise ValueError("sizes must be positive")
-        for name in ("soil_rock_similarity", "hard_soil_rock_similarity", "trunk_rock_similarity",
+        for name in ("meadow_cover", "soil_rock_similarity", "hard_soil_rock_similarity", "trunk_rock_similarity",
                      "overcast", "canopy_density", "dry_grass", "lichen_cover", "rock_burial"):
             lo, hi = getattr(self, name)
             if lo < 0 or hi > 1:
@@ -210,7 +216,7 @@ _S1 = SceneSpec(
     name="S1",
     extent=(8.0, 8.0),
     rock_size=(0.25, 1.3),
-    rock_cover=(0.32, 0.48),
+    rock_cover=(0.36, 0.52),
     n_outcrops=(0, 2),
     sun_elevation_deg=(55.0, 72.0),
     overcast=(0.0, 0.15),
@@ -225,8 +231,9 @@ _S1 = SceneSpec(
 _S2 = SceneSpec(
     name="S2",
     extent=(13.0, 13.0),
+    terrain_resolution=0.09,
     rock_size=(0.3, 1.5),
-    rock_cover=(0.2, 0.32),
+    rock_cover=(0.24, 0.36),
     n_outcrops=(1, 3),
     outcrop_size=(2.0, 4.5),
     sun_elevation_deg=(10.0, 22.0),
@@ -247,19 +254,19 @@ _S3 = SceneSpec(
     name="S3",
     extent=(10.0, 10.0),
     rock_size=(0.25, 1.3),
-    rock_cover=(0.24, 0.36),
+    rock_cover=(0.34, 0.48),
     sun_elevation_deg=(35.0, 55.0),
     overcast=(0.25, 0.55),
     n_trees=(2, 4),
     trees_inside=0.7,
     canopy_radius=(1.6, 2.8),
     canopy_density=(0.55, 0.85),
-    n_viewpoints=(4, 6),
+    n_viewpoints=(6, 9),
     view_layout="along",
     view_distance=(2.5, 4.0),
     view_pitch_deg=(-24.0, -10.0),
-    view_yaw_jitter_deg=12.0,
-    view_yaw_offset_deg=35.0,
+    view_yaw_jitter_deg=8.0,
+    view_yaw_offset_deg=22.0,
     n_points=101_540,
 )
 
@@ -269,6 +276,7 @@ _HARD = {
     "soil_like_rock": _S1.replace(name="soil_like_rock", soil_rock_similarity=(0.85, 1.0),
                                   hard_soil_rock_similarity=(0.85, 1.0), n_hard_soil=(2, 5)),
     "heavy_vegetation": _S1.replace(name="heavy_vegetation", grass_density=(4.0, 7.0), n_shrubs=(6, 12),
+                                    meadow_cover=(0.15, 0.3),
                                     n_trees=(1, 3), dry_grass=(0.2, 0.8)),
     "noisy": _S1.replace(name="noisy", range_noise=0.03),
 }

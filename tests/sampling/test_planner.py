@@ -1,0 +1,152 @@
+import numpy as np
+import pytest
+
+from rocksight.cloud import ColoredCloud
+from rocksight.errors import InputError
+from rocksight.geometry.transforms import invert, look_at, transform_points
+from rocksight.sampling import REASONS, SamplingPlanner, TemporalFilter
+from rocksight.sampling.arm import Arm
+
+# Camera 0.6 m up on the arm base, looking forward and down at the work area.
+T_BASE_CAM = look_at([0.0, 0.0, 0.6], [0.6, 0.0, 0.05])
+
+
+def _boulder(rng, centre_base, radius, n=20000, noise=0.001):
+    """Visible cap of a bumpy sphere (base-frame centre), returned in the camera frame."""
+    v = rng.normal(size=(4 * n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    eye = T_BASE_CAM[:3, 3]
+    bumps = 1.0 + 0.04 * np.sin(9 * v[:, 0]) * np.cos(7 * v[:, 1])
+    p = centre_base + radius * bumps[:, None] * v
+    visible = np.einsum("ij,ij->i", v, eye - p) > 0
+    p = p[visible][:n] + rng.normal(0, noise, (min(n, visible.sum()), 3))
+    return transform_points(invert(T_BASE_CAM), p)
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return Arm()
+
+
+@pytest.fixture(scope="module")
+def scene():
+    rng = np.random.default_rng(0)
+    near = _boulder(rng, np.array([0.55, 0.05, 0.05]), 0.12)
+    far = _boulder(rng, np.array([2.5, 0.0, 0.2]), 0.25, n=30000)
+    ground = transform_points(invert(T_BASE_CAM), np.column_stack(
+        [rng.uniform(0.2, 1.2, 5000), rng.uniform(-0.5, 0.5, 5000), np.full(5000, -0.1)]))
+    xyz = np.vstack([near, far, ground])
+    ids = np.concatenate([np.zeros(len(near), int), np.ones(len(far), int), -np.ones(len(ground), int)])
+    return xyz, ids
+
+
+def test_plan_gives_a_reachable_consistent_pose(scene, arm):
+    xyz, ids = scene
+    planner = SamplingPlanner(arm)
+    plan = planner.plan(ColoredCloud(xyz), ids, T_base_cam=T_BASE_CAM)
+    assert plan.status == "ok" and plan.reachable and plan.cluster == 0
+    T = plan.T_target
+    R = T[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+    assert abs(np.linalg.det(R) - 1) < 1e-9
+    np.testing.assert_allclose(T[:3, 2], plan.approach_base, atol=1e-9)
+    np.testing.assert_allclose(T[:3, 3], plan.point_base, atol=1e-9)
+    np.testing.assert_allclose(plan.approach_cam, -plan.normal_cam, atol=0)
+    np.testing.assert_allclose(transform_points(T_BASE_CAM, plan.point_cam), plan.point_base, atol=1e-9)
+    np.testing.assert_allclose(T_BASE_CAM[:3, :3] @ plan.normal_cam, plan.normal_base, atol=1e-9)
+    # Outward: towards the camera.
+    assert plan.normal_cam @ (-plan.point_cam) > 0
+    # On the boulder: within its radius (+ bumps) of the centre, normal roughly radial.
+    centre = np.array([0.55, 0.05, 0.05])
+    radial = (plan.point_base - centre) / np.linalg.norm(plan.point_base - centre)
+    assert 0.10 < np.linalg.norm(plan.point_base - centre) < 0.135
+    assert np.degrees(np.arccos(radial @ plan.normal_base)) < 15
+    # The joints put the tool on T_target, and the stand-off joints on T_standoff, within limits.
+    assert arm.within_limits(plan.joints) and arm.within_limits(plan.joints_standoff)
+    for q, target in ((plan.joints, plan.T_target), (plan.joints_standoff, plan.T_standoff)):
+        dp, dr = arm.pose_error(q, target)
+        assert dp < 1e-4 and dr < 1e-3
+    np.testing.assert_allclose(plan.T_standoff[:3, 3], plan.point_base + 0.1 * plan.normal_base, atol=1e-12)
+    d = plan.as_dict(config={"k": 1})
+    for key in ("point_cam", "normal_cam", "approach_cam", "point_base", "normal_base", "T_target", "reachable",
+                "joints", "cluster", "candidates_tried", "config"):
+        assert key in d
+    assert d["candidates_tried"][-1]["accepted"] is True
+
+
+def test_same_answer_for_a_cloud_in_a_map_frame(scene, arm):
+    xyz, ids = scene
+    planner = SamplingPlanner(arm)
+    cam = planner.plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    T_world_cam = look_at([3.0, -2.0, 1.5], [0.0, 0.0, 0.0])
+    world = planner.plan(transform_points(T_world_cam, xyz), ids, T_base_cam=T_BASE_CAM, T_world_cam=T_world_cam)
+    np.testing.assert_allclose(world.point_cam, cam.point_cam, atol=1e-6)
+    np.testing.assert_allclose(world.normal_cam, cam.normal_cam, atol=1e-6)
+    np.testing.assert_allclose(world.T_target, cam.T_target, atol=1e-6)
+
+
+def test_unreachable_cluster_falls_back_to_the_next(scene, arm):
+    xyz, ids = scene
+    # "largest" tries the big far boulder (2.5 m away) first: every candidate is out of reach.
+    plan = SamplingPlanner(arm, cluster_policy="largest", max_candidates=4).plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    assert plan.status == "ok" and plan.cluster == 0
+    rejected = [c for c in plan.candidates_tried if c.cluster == 1]
+    assert len(rejected) == 4
+    assert all(c.reason == "out_of_work_radius" and not c.accepted for c in rejected)
+    assert set(c.reason for c in plan.candidates_tried) <= set(REASONS) | {""}
+
+
+def test_only_unreachable_rock_reports_geometry_without_joints(scene, arm):
+    xyz, ids = scene
+    far = ids == 1
+    plan = SamplingPlanner(arm, max_candidates=3).plan(xyz[far], ids[far], T_base_cam=T_BASE_CAM)
+    assert plan.status == "unreachable" and not plan.reachable and plan.joints is None
+    assert plan.point_base is not None and plan.cluster == 1
+    assert len(plan.candidates_tried) == 3
+    np.testing.assert_allclose(plan.T_target[:3, 3], plan.point_base, atol=1e-9)
+
+
+def test_ik_failure_falls_back_to_the_next_candidate(scene, arm):
+    xyz, ids = scene
+    # Identity hand-eye: the boulder is 0.5-0.7 m straight "above" the base, approached from above:
+    # inside the work radius but not reachable with the tool pointing up.
+    plan = SamplingPlanner(arm, max_candidates=3).plan(xyz[ids == 0], ids[ids == 0])
+    assert plan.candidates_tried
+    assert all(c.reason in REASONS for c in plan.candidates_tried if not c.accepted)
+    kinematic = [c for c in plan.candidates_tried if c.reason in ("no_ik_solution", "joint_limit")]
+    assert kinematic and all(c.pose in ("standoff", "strike") for c in kinematic)
+    if not plan.reachable:
+        assert plan.status == "unreachable" and len(plan.candidates_tried) == 3
+
+
+def test_no_rock_and_too_rough():
+    arm = Arm()
+    rng = np.random.default_rng(3)
+    xyz = rng.uniform(-0.05, 0.05, (20000, 3)) + [0, 0, 0.7]
+    plan = SamplingPlanner(arm).plan(xyz, -np.ones(len(xyz), int))
+    assert plan.status == "no_rock" and not plan.reachable and plan.point_cam is None
+    assert plan.as_dict()["T_target"] is None
+    # A volumetric blob has no surface: every candidate is too rough for the sampler.
+    plan = SamplingPlanner(arm, max_candidates=3).plan(xyz, np.zeros(len(xyz), int))
+    assert plan.status == "no_surface"
+    assert [c.reason for c in plan.candidates_tried] == ["too_rough"] * len(plan.candidates_tried)
+    assert plan.candidates_tried
+
+
+def test_temporal_filter_in_the_loop(scene, arm):
+    xyz, ids = scene
+    planner = SamplingPlanner(arm)
+    f = TemporalFilter()
+    first = planner.plan(xyz, ids, T_base_cam=T_BASE_CAM, temporal=f)
+    again = planner.plan(xyz, ids, T_base_cam=T_BASE_CAM, temporal=f)
+    np.testing.assert_allclose(again.point_cam, first.point_cam, atol=1e-9)
+    assert f.stable is not None
+
+
+def test_input_validation(arm):
+    with pytest.raises(InputError):
+        SamplingPlanner(arm, cluster_policy="random")
+    with pytest.raises(InputError):
+        SamplingPlanner(arm).plan(np.zeros((5, 3)), np.zeros(4, int))
+    with pytest.raises(InputError):
+        SamplingPlanner(arm).plan(np.zeros((5, 3)), np.zeros(5, int), T_base_cam=2 * np.eye(4))
