@@ -2,12 +2,14 @@
 
     /tmp/venv/bin/python benchmarks/holdout/evaluate.py [--seeds 8] [--first-seed 0]
         [--methods multimodal region-growing] [--save DIR] [--figure [DIR]]
+        [--condition NAME] [--set KNOB=VALUE ...] [--config C.toml]
 
 Seed i runs under condition ``CONDITIONS[i % len(CONDITIONS)]``. Printed: one row
 per seed and method (accuracy = the paper's A, rock IoU, precision, recall,
 time), the means per method, where the false rock comes from (per semantic
 class: the share of that class labelled rock and its share of all false rock)
-and which rocks are missed (recall by rock size, kind and surface state).
+and which rocks are missed (recall by rock size, kind, surface state, lithology
+and distance from the robot path), then the large rocks the first method missed.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ CONDITIONS = [
     ("harsh-mixed", dict(sun_elevation=25, shadow_strength=0.9, soil_rock_similarity=0.7, vegetation=1.5,
                          range_noise=0.02, drift=0.8, exposure_variation=1.8, cloud_cover=0.4)),
 ]
+PATH_BINS = [(0.0, 1.0, "<1 m"), (1.0, 2.0, "1-2 m"), (2.0, np.inf, ">2 m")]
 SIZE_BINS = [(0.0, 0.2, "<0.2 m"), (0.2, 0.5, "0.2-0.5 m"), (0.5, 1.0, "0.5-1 m"), (1.0, np.inf, ">1 m")]
 
 
@@ -76,6 +79,11 @@ def error_breakdown(scene, predicted: np.ndarray) -> dict:
         if info["kind"] in ("boulder", "slab") and info.get("visible_height_m", 1) < 0.1:
             groups.setdefault("state <10 cm high", []).append((int(m.sum()), hit))
         groups.setdefault(f"lith {info['lithology']}", []).append((int(m.sum()), hit))
+        # distance from the robot path: the map gets sparser with it
+        dpath = float(np.min(np.linalg.norm(scene.path[:, :2] - scene.cloud.xyz[m, :2].mean(0), axis=1)))
+        for lo, hi, name in PATH_BINS:
+            if lo <= dpath < hi:
+                groups.setdefault(f"path dist {name}", []).append((int(m.sum()), hit))
         found = hit / m.sum() > 0.5
         groups.setdefault("rocks found (count, >50 %)", []).append((1, int(found)))
         if size >= 0.4 and hit / m.sum() < 0.25:
@@ -120,7 +128,10 @@ def main(argv=None) -> int:
     parser.add_argument("--save", type=Path, default=None, help="write scene PLYs (truth, semantic, predictions)")
     parser.add_argument("--figure", type=Path, nargs="?", const=Path("holdout-figures"), default=None,
                         help="write top-down PNGs into this folder (default ./holdout-figures)")
-    parser.add_argument("--condition", default=None, help="run every seed under this one condition")
+    parser.add_argument("--condition", default=None, choices=[c for c, _ in CONDITIONS],
+                        help="run every seed under this one condition")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KNOB=VALUE",
+                        help="override a generator knob on top of the condition (repeatable), e.g. range_noise=0.03")
     args = parser.parse_args(argv)
 
     from _machine import describe_machine
@@ -137,6 +148,10 @@ def main(argv=None) -> int:
         if folder is not None:
             folder.mkdir(parents=True, exist_ok=True)
     conditions = dict(CONDITIONS)
+    overrides = {}
+    for item in args.overrides:
+        key, _, value = item.partition("=")
+        overrides[key] = None if value == "None" else float(value)
     rows = []
     missed_rows = []
     totals = {m: {"leak": {}, "fp_total": 0, "groups": {}} for m in args.methods}
@@ -146,6 +161,7 @@ def main(argv=None) -> int:
     for i in range(args.seeds):
         seed = args.first_seed + i
         name, knobs = (args.condition, conditions[args.condition]) if args.condition else CONDITIONS[i % len(CONDITIONS)]
+        knobs = {**knobs, **overrides}
         t0 = time.perf_counter()
         scene = generate_scene(seed, **knobs)
         t_gen = time.perf_counter() - t0

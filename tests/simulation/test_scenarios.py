@@ -192,3 +192,26 @@ def test_camera_parallax_bleeds_colour_only_at_depth_edges(small):
     assert det0.colour.displaced.mean() < 0.002
     np.testing.assert_allclose(det0.colour.points[~det0.colour.displaced],
                                det0.returns.xyz_true[~det0.colour.displaced], atol=1e-4)
+
+
+_HASH_SCRIPT = """
+import hashlib
+from rocksight.simulation import preset_spec, simulate_scene
+spec = preset_spec("S1").replace(extent=(4.0, 4.0), n_points=3000, n_viewpoints=(2, 2))
+s = simulate_scene(spec, 21)
+print(hashlib.sha1(s.cloud.xyz.tobytes() + s.cloud.rgb.tobytes() + s.semantic.tobytes()
+                   + s.instance.tobytes()).hexdigest())
+"""
+
+
+def test_deterministic_across_processes_and_hash_seeds():
+    import os
+    import subprocess
+    import sys
+
+    # str hashing differs between processes: no draw may depend on set or dict-of-str order
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    out = subprocess.run([sys.executable, "-c", _HASH_SCRIPT], env=env, capture_output=True, text=True, check=True)
+    here = {}
+    exec(compile(_HASH_SCRIPT.replace("print(", "here['digest'] = ("), "<hash>", "exec"), {"here": here})
+    assert out.stdout.strip() == here["digest"]

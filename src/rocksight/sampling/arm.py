@@ -19,6 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
 from rocksight.errors import InputError
 from rocksight.geometry.transforms import check_transform
@@ -336,10 +337,15 @@ class Arm:
         # (damped) null space. Near convergence the pull fades out, where the
         # damped projector would leak into the task.
         JJt = J @ J.T + lam * eye6
+        # JJ^T + lambda I is symmetric positive definite: one LAPACK Cholesky solve
+        # (dposv) for both right-hand sides, far less overhead than numpy.linalg.solve.
+        _, x, info = _dposv(JJt, np.column_stack([err, J @ posture]))
+        if info != 0:
+            x = np.linalg.lstsq(JJt, np.column_stack([err, J @ posture]), rcond=None)[0]
+        v = J.T @ x[:, 0]
         if gain > 0:
-            x = np.linalg.solve(JJt, np.column_stack([err, J @ posture]))
-            return J.T @ x[:, 0] + gain * (posture - J.T @ x[:, 1])
-        return J.T @ np.linalg.solve(JJt, err)
+            v += gain * (posture - J.T @ x[:, 1])
+        return v
 
     def _reach_bound(self) -> tuple[np.ndarray, float]:
         pin = self._pin

@@ -8,8 +8,8 @@ away from the silhouette where depth is least reliable), and the others follow
 by distance to the centroid, thinned so two tried candidates are never closer
 than ``spacing`` (ten neighbours of one failed spot would all fail alike).
 
-Curvature is evaluated on a voxel grid of the cluster (voxel = radius / 4):
-kappa over a 3 cm neighbourhood does not change at a 7.5 mm scale, and a
+Curvature is evaluated on a voxel grid of the cluster (voxel = radius / 3):
+kappa over a 3 cm neighbourhood barely changes at a 1 cm scale, and a
 100k-point close-range cluster becomes a few thousand voxel centroids. Each
 candidate is then the measured point nearest its voxel centroid.
 """
@@ -87,15 +87,19 @@ def curvature(xyz: np.ndarray, radius: float, viewpoint: np.ndarray | None = Non
         outward normal: > 0 on a protrusion, < 0 in a groove or hollow.
     inverse : (N,) int64, voxel of each point
     """
-    centroids, inverse = voxel_centroids(xyz, radius / 4.0)
+    centroids, inverse = voxel_centroids(xyz, radius / 3.0)
     graph = radius_graph(centroids, radius)
     features = covariance_features(centroids, radius, graph=graph)
     kappa = np.where(features.valid, features.roughness, 0.0)
     view = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)
     normals = features.normals * np.sign(np.einsum("ij,ij->i", features.normals, view - centroids))[:, None]
-    adjacency = graph.adjacency
-    mean = (adjacency @ centroids + centroids) / (np.asarray(adjacency.sum(axis=1)).ravel() + 1.0)[:, None]
-    convexity = np.einsum("ij,ij->i", centroids - mean, normals)
+    # Neighbourhood means from the same pairs (bincount: no second sparse matrix).
+    i, j = graph.pairs[:, 0], graph.pairs[:, 1]
+    n = len(centroids)
+    local = centroids - centroids.mean(axis=0)
+    sums = local + np.column_stack([np.bincount(i, local[j, k], n) + np.bincount(j, local[i, k], n) for k in range(3)])
+    mean = sums / features.density[:, None]
+    convexity = np.einsum("ij,ij->i", local - mean, normals)
     return centroids, kappa, convexity, inverse
 
 

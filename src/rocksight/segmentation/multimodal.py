@@ -207,6 +207,10 @@ class RockSegmenter:
         graph = radius_graph(xyz, r, tree=tree)
         th["spacing"] = spacing
         th["radius"] = r
+        if spacing > 0.5 or (0 < spacing < 1e-4):
+            warnings.append(f"median point spacing is {spacing:.3g}: if the cloud is not in metres, convert it; the "
+                            "metric thresholds (merge_distance, seed_separation, ground_window) are floored at "
+                            "multiples of the radius, the others assume metres")
         return covariance_features(xyz, r, graph=graph), graph.pairs, spacing
 
     def _color(self, cloud: ColoredCloud, index: np.ndarray, pairs: np.ndarray, warnings: list):
@@ -264,13 +268,14 @@ class RockSegmenter:
         if not self.support_surface:
             th["min_protrusion"] = 0.0
             return np.zeros(n), np.zeros(n, dtype=bool)
-        model = ground_model(xyz, feats.normals, cell=2.0 * th["radius"], window=self.ground_window)
+        window = max(self.ground_window, 2.0 * th["radius"])  # floor: follows the cloud's scale
+        model = ground_model(xyz, feats.normals, cell=2.0 * th["radius"], window=window)
         noise = max(model.noise, 1e-3 * th["radius"])
         support = model.height <= self.support_sigmas * noise
         protrusion = self.min_protrusion if self.min_protrusion > 0 else max(4.0 * noise, th["radius"])
         th["up"] = [float(x) for x in model.up]
         th["ground_noise"] = noise
-        th["ground_window"] = self.ground_window
+        th["ground_window"] = window
         th["support_points"] = int(support.sum())
         th["min_protrusion"] = protrusion
         return model.height, support
@@ -332,7 +337,7 @@ class RockSegmenter:
         return out
 
     def _refine(self, xyz, regions, spacing, th: dict) -> np.ndarray:
-        merge = max(self.merge_distance, 0.0)
+        merge = max(self.merge_distance, th["radius"]) if self.merge_distance > 0 else 0.0
         th["merge_distance"] = merge
         th["min_cluster_size"] = self.min_cluster_size
         merged = merge_close_clusters(xyz, regions, merge, spacing=spacing)

@@ -81,7 +81,8 @@ def seed_rounds(xyz: np.ndarray, score: np.ndarray, candidate: np.ndarray, compo
                 separation: float, rounds: int) -> tuple[np.ndarray, int]:
     """Seeds of successive rounds: each round takes up to ``k`` spread seeds among the candidates left.
 
-    A round is :func:`spread_seeds` on the candidates not yet reached; every
+    A round is :func:`spread_seeds` on the candidates not yet reached (also
+    skipping candidates in a region a seed of the round already grows); every
     candidate in the grown region of a seed (its component in the growth
     graph) is then used up. ``rounds = 1`` is the paper; ``rounds = 0`` runs
     until no candidate is left, which grows every component holding a
@@ -127,8 +128,10 @@ def seed_rounds(xyz: np.ndarray, score: np.ndarray, candidate: np.ndarray, compo
                 pos += block
                 continue
             if chosen:
+                # spread: far from this round's seeds, and not in a region one of them already grows
                 d = xyz[cand[window]][:, None, :] - xyz[cand[chosen]][None, :, :]
                 far = (np.einsum("ijk,ijk->ij", d, d) >= sep2).all(axis=1)
+                far &= ~np.isin(comp[window], comp[chosen])
                 window = window[far]
                 if window.size == 0:
                     pos += block

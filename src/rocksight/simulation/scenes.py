@@ -332,7 +332,7 @@ def _stone_colors(rng, n: int, lithologies: list[str], soil: np.ndarray, tint: n
     local = rng.uniform(size=n) < 0.7
     pick = np.where(local, rng.choice(lithologies, size=n), rng.choice(names, size=n))
     colors = np.empty((n, 3))
-    for name in set(pick.tolist()):
+    for name in sorted(set(pick.tolist())):
         sel = np.flatnonzero(pick == name)
         base = np.asarray(LITHOLOGIES[name].albedo)
         jitter = LITHOLOGIES[name].jitter

@@ -1,0 +1,144 @@
+"""RockSegmenter: contract (every point, input order, edge cases) and accuracy on simulated scenes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rocksight.cloud import ColoredCloud
+from rocksight.config import SegmentationConfig
+from rocksight.evaluation.metrics import segmentation_scores
+from rocksight.segmentation import RockSegmenter, SegmentationResult
+
+from .synthetic import field_scene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return field_scene(np.random.default_rng(7), size=4.0, spacing=0.02, n_rocks=4, grass_tufts=8)
+
+
+def _check_contract(result: SegmentationResult, n: int):
+    assert result.label.shape == (n,) and result.label.dtype == np.uint8
+    assert result.cluster.shape == (n,) and result.cluster.dtype == np.int32
+    np.testing.assert_array_equal(result.label == 1, result.cluster >= 0)
+    ids = np.unique(result.cluster[result.cluster >= 0])
+    np.testing.assert_array_equal(ids, np.arange(len(ids)))  # compact 0..K-1
+    assert len(result.clusters) == len(ids)
+    for c in result.clusters:
+        assert c["points"] == int(np.sum(result.cluster == c["id"]))
+
+
+def test_synthetic_field_scene_is_segmented(scene):
+    cloud, label, semantic = scene
+    result = RockSegmenter().segment(cloud)
+    _check_contract(result, len(cloud))
+    s = segmentation_scores(result.label, label)
+    assert s.accuracy >= 0.95 and s.rock_iou >= 0.80  # measured 0.98 / 0.92 (seed 7)
+    # vegetation (green) and the trunk (no top) are not rock
+    assert np.mean(result.label[semantic == 2]) < 0.05
+    assert np.mean(result.label[semantic == 3]) < 0.10
+    for key in ("radius", "T_rho", "T_sigma", "color_min", "color_max", "eps_d", "eps_c", "eps_theta",
+                "min_protrusion", "merge_distance"):
+        assert key in result.thresholds
+    assert set(result.timings) >= {"features", "seeds", "growth", "refinement"}
+
+
+def test_nan_points_are_kept_in_order(scene):
+    cloud, label, _ = scene
+    base = RockSegmenter().segment(cloud)
+    xyz = cloud.xyz.copy()
+    bad = np.random.default_rng(0).choice(len(xyz), 500, replace=False)
+    xyz[bad] = np.nan
+    xyz[bad[:10], 1] = np.inf
+    result = RockSegmenter().segment(ColoredCloud(xyz, cloud.rgb))
+    _check_contract(result, len(cloud))
+    assert np.all(result.label[bad] == 0) and np.all(result.cluster[bad] == -1)
+    keep = np.setdiff1d(np.arange(len(xyz)), bad)
+    agree = np.mean(result.label[keep] == base.label[keep])
+    assert agree > 0.98
+
+
+def test_permutation_gives_the_same_labels(scene):
+    cloud, _, _ = scene
+    base = RockSegmenter().segment(cloud)
+    order = np.random.default_rng(1).permutation(len(cloud))
+    perm = RockSegmenter().segment(cloud.subset(order))
+    assert np.mean(perm.label == base.label[order]) > 0.98
+
+
+def test_colourless_cloud_uses_geometry_with_a_warning(scene):
+    cloud, label, _ = scene
+    result = RockSegmenter().segment(ColoredCloud(cloud.xyz))
+    _check_contract(result, len(cloud))
+    assert any("no colour" in w for w in result.warnings)
+    assert result.thresholds["eps_c"] is None
+    s = segmentation_scores(result.label, label)
+    assert s.rock_iou >= 0.6  # geometry alone: measured 0.85
+
+
+def test_empty_tiny_and_rockless_clouds():
+    seg = RockSegmenter()
+    for n in (0, 1, 3):
+        xyz = np.random.default_rng(n).uniform(0, 1, (n, 3))
+        result = seg.segment(ColoredCloud(xyz, np.full((n, 3), 120, np.uint8)))
+        _check_contract(result, n)
+        assert result.label.sum() == 0 and result.warnings
+    # all non-finite
+    result = seg.segment(ColoredCloud(np.full((5, 3), np.nan)))
+    _check_contract(result, 5)
+    # a flat noisy plain with no rock on it
+    rng = np.random.default_rng(3)
+    xyz = np.column_stack([rng.uniform(0, 5, (40000, 2)), 0.003 * rng.normal(size=40000)])
+    rgb = np.clip(rng.normal([140, 100, 60], 6, (40000, 3)), 0, 255).astype(np.uint8)
+    result = seg.segment(ColoredCloud(xyz, rgb))
+    _check_contract(result, len(xyz))
+    assert result.label.mean() < 0.01
+    # all points at one spot
+    result = seg.segment(ColoredCloud(np.zeros((50, 3)), np.full((50, 3), 100, np.uint8)))
+    _check_contract(result, 50)
+
+
+def test_crop_to_work_radius(scene):
+    cloud, _, _ = scene
+    center, radius = np.array([0.5, -0.5, 0.0]), 1.2
+    result = RockSegmenter().segment(cloud, center=center, radius=radius)
+    _check_contract(result, len(cloud))
+    outside = np.linalg.norm(cloud.xyz - center, axis=1) > radius
+    assert outside.any() and np.all(result.label[outside] == 0)
+    with pytest.raises(ValueError):
+        RockSegmenter().segment(cloud, center=center)
+
+
+def test_units_millimetres_warn_and_do_not_break(scene):
+    cloud, label, _ = scene
+    result = RockSegmenter().segment(ColoredCloud(cloud.xyz * 1000.0, cloud.rgb))
+    _check_contract(result, len(cloud))
+    assert any("not in metres" in w for w in result.warnings)
+
+
+def test_from_config_and_paper_mode(scene):
+    cloud, label, _ = scene
+    cfg = SegmentationConfig()
+    seg = RockSegmenter.from_config(cfg)
+    assert seg.max_normal_angle == pytest.approx(math.radians(cfg.max_normal_angle))
+    # the plain paper method: one round of K = 5 seeds, fixed thresholds, no support surface
+    paper = RockSegmenter(rounds=1, support_surface=False, density_threshold=5, roughness_threshold=1e-4)
+    result = paper.segment(cloud)
+    _check_contract(result, len(cloud))
+    assert len(result.seeds) <= 5 and result.thresholds["rounds_run"] == 1
+    assert result.thresholds["T_rho"] == 5 and result.thresholds["T_sigma"] == 1e-4
+
+
+# --- simulated scenes: bounds are the measured values minus a margin -----------------------------
+
+@pytest.mark.parametrize("preset, seed, min_acc, min_iou", [
+    ("S1", 1, 0.90, 0.75),  # measured 0.934 / 0.805
+    ("S1", 3, 0.90, 0.74),  # measured 0.934 / 0.791
+])
+def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
+    scene = simulated(preset, seed)
+    result = RockSegmenter().segment(scene.cloud)
+    _check_contract(result, len(scene.cloud))
+    s = segmentation_scores(result.label, scene.label)
+    assert s.accuracy >= min_acc and s.rock_iou >= min_iou

@@ -1,0 +1,55 @@
+"""Seed selection (2.11) and refinement (drop small, merge close)."""
+
+import numpy as np
+
+from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
+from rocksight.segmentation.result import compact_cluster_ids
+from rocksight.segmentation.seeds import seed_rounds, spread_seeds, statistical_threshold
+
+
+def test_seeds_are_the_densest_and_spread_out():
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform(0, 4, (3000, 3))
+    score = rng.uniform(size=3000)
+    score[:50] += 10  # a dense knot: 50 top candidates within 5 cm of each other
+    xyz[:50] = 2.0 + rng.normal(0, 0.02, (50, 3))
+    seeds = spread_seeds(np.arange(3000), xyz, score, 5, 0.5)
+    assert len(seeds) == 5
+    assert seeds[0] == int(np.argmax(score))
+    d = np.linalg.norm(xyz[seeds][:, None] - xyz[seeds][None], axis=2)
+    assert d[np.triu_indices(5, 1)].min() >= 0.5
+    assert np.sum(seeds < 50) == 1  # one seed in the knot, not five
+
+
+def test_seed_rounds_use_up_grown_components():
+    xyz = np.column_stack([np.arange(10.0), np.zeros(10), np.zeros(10)])
+    components = np.array([0, 0, 0, 1, 1, 2, 2, 2, 3, 4])
+    score = np.arange(10.0)
+    candidate = np.ones(10, bool)
+    candidate[9] = False
+    seeds, rounds = seed_rounds(xyz, score, candidate, components, k=2, separation=0.5, rounds=0)
+    assert set(components[seeds]) == {0, 1, 2, 3}  # every component with a candidate grown
+    assert len(seeds) == 4 and rounds == 2  # one seed per region: 8, 7 then 4, 2
+    one, r1 = seed_rounds(xyz, score, candidate, components, k=2, separation=0.5, rounds=1)
+    np.testing.assert_array_equal(one, [8, 7])  # densest first: the paper's single round
+    assert r1 == 1
+
+
+def test_statistical_threshold():
+    assert statistical_threshold(np.arange(101.0), 30) == 30.0
+    assert statistical_threshold(np.arange(101.0), 30, fixed=7.0) == 7.0
+    assert statistical_threshold(np.array([np.nan, 1.0]), 50) == 1.0
+    assert statistical_threshold(np.zeros(0), 50) == 0.0
+
+
+def test_drop_small_and_merge_close():
+    line = np.column_stack([np.arange(0, 1, 0.01), np.zeros(100), np.zeros(100)])
+    cluster = np.repeat([0, 1, 2, 3], 25)
+    xyz = line.copy()
+    xyz[50:] += [0.05, 0, 0]  # gap of 6 cm between clusters 1 and 2
+    xyz[75:] += [0.3, 0, 0]  # gap of 31 cm before cluster 3
+    merged = merge_close_clusters(xyz, cluster, 0.10, spacing=0.01)
+    assert len(set(merged[:75])) == 1 and merged[80] != merged[0]
+    small = drop_small_clusters(np.r_[np.zeros(10, int), np.ones(3, int), -np.ones(2, int)], 5)
+    np.testing.assert_array_equal(small, np.r_[np.zeros(10, int), -np.ones(5, int)])
+    np.testing.assert_array_equal(compact_cluster_ids(np.array([7, 7, -1, 3, 7, 3, 9])), [0, 0, -1, 1, 0, 1, 2])
