@@ -3,8 +3,8 @@
     python benchmarks/bench_sampling.py [--repeats 9] [--views 3] [--ik 200]
 
 Prints the machine, then per simulated close-range view (0.7 m, the table-2
-sensor, subsampled to exactly 100k points with the ground-truth rock mask as the
-segmentation): the candidates tried, status and median wall time of
+sensor, the 100k pixels around the rock at full density, with the ground-truth
+rock mask as the segmentation): the candidates tried, status and median wall time of
 ``SamplingPlanner.plan`` (curvature, candidates, RANSAC + rim normal, frames,
 work-radius check, stand-off IK, strike IK); then the median and 90th
 percentile of single IK solves of the bundled Panda, for targets drawn as the FK
@@ -51,9 +51,11 @@ def main() -> None:
     planner = SamplingPlanner(arm)
     plan_ms, plans = [], []
     for seed in range(args.views):
-        view = simulate_closerange_view(np.random.default_rng(seed))
-        rng = np.random.default_rng(seed)
-        keep = np.sort(rng.choice(len(view.cloud), size=min(100_000, len(view.cloud)), replace=False))
+        view = simulate_closerange_view(np.random.default_rng(seed), crop_to_rock=False)  # full frame: > 100k points
+        # The 100k pixels nearest the rock's direction: a window of the frame at full density.
+        rock_dir = view.cloud.xyz[view.cloud.attributes["cluster"] >= 0].mean(axis=0)
+        rays = view.cloud.xyz / np.linalg.norm(view.cloud.xyz, axis=1, keepdims=True)
+        keep = np.sort(np.argsort(-(rays @ (rock_dir / np.linalg.norm(rock_dir))))[:100_000])
         cloud = ColoredCloud(view.cloud.xyz[keep], view.cloud.rgb[keep])
         clusters = view.cloud.attributes["cluster"][keep]
         T_base_cam = rig_T_base_cam(view)

@@ -5,7 +5,7 @@
 Clouds of every size are tiles of simulated S1 scenes (seeds 0, 1, ...), shifted side
 by side, so the density and the content stay those of a real field map; the smaller
 sizes are crops of one scene. Printed: the machine, then per size the median wall time
-of ``RockSegmenter.segment`` over ``--repeat`` runs, its per-stage times, and the peak
+of ``RockSegmenter.segment`` over ``--repeat`` runs (one run above 200k points), its per-stage times, and the peak
 traced memory (tracemalloc: numpy buffers included) of one run.
 """
 
@@ -64,7 +64,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+",
                         default=[25_000, 50_000, 100_000, 200_000, 400_000, 800_000, 1_600_000])
-    parser.add_argument("--repeat", type=int, default=3, help="runs per size (median reported)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per size up to 200k points (median reported)")
     parser.add_argument("--baseline", action="store_true", help="also time the region-growing baseline")
     args = parser.parse_args()
     print(f"machine: {_machine()}")
@@ -74,7 +74,7 @@ def main() -> None:
     for n in args.sizes:
         cloud = _tiles(n)
         runs, timings = [], []
-        for _ in range(max(args.repeat, 1)):
+        for _ in range(max(args.repeat, 1) if n <= 200_000 else 1):
             t0 = time.perf_counter()
             result = segmenter.segment(cloud)
             runs.append(time.perf_counter() - t0)

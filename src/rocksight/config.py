@@ -52,7 +52,7 @@ class SegmentationConfig:
     min_protrusion: float = param(0.0, "m", "a rock's 90th-percentile height above the ground; 0 = auto (4 x ground noise, >= radius)")
     ground_window: float = param(0.15, "m", "smoothing scale (Gaussian sigma) of the estimated ground surface")
     support_sigmas: float = param(2.5, "", "points less than this many ground-noise sigmas above the ground are ground")
-    foot_hops: int = param(0, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
+    foot_hops: int = param(3, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
     min_top_fraction: float = param(0.1, "", "share of a rock cluster's normals within 45 deg of up (rejects trunks, walls of leaves)")
 
 
@@ -79,6 +79,10 @@ class SamplingConfig:
     ransac_threshold: float = param(0.004, "m", "RANSAC inlier distance tau (2.18): the sampler's flatness tolerance")
     ransac_iterations: int = param(200, "", "RANSAC hypotheses")
     min_inlier_ratio: float = param(0.6, "", "below this share of ROI inliers the surface is too rough for the sampler")
+    max_view_angle: float = param(75.0, "deg", "candidates seen more obliquely than this (normal vs view ray) are rejected")
+    min_on_rock: float = param(0.9, "", "least share of the cloud's points in the footprint that must belong to the rock")
+    max_normal_uncertainty: float = param(1.0, "deg", "reject a footprint whose mean normal's standard error exceeds this (0 = off; relaxed when no candidate passes)")
+    max_footprint_bend: float = param(8.0, "deg", "reject a footprint whose plane and mean normal differ by more (an edge under the sampler; 0 = off; relaxed when no candidate passes)")
     standoff: float = param(0.10, "m", "stand-off pose distance back along the normal")
     candidate_spacing: float = param(0.03, "m", "candidates tried after the first are at least this far apart")
     max_candidates: int = param(10, "", "candidates tried per cluster before the next cluster")

@@ -88,7 +88,8 @@ def test_same_answer_for_a_cloud_in_a_map_frame(scene, arm):
 def test_unreachable_cluster_falls_back_to_the_next(scene, arm):
     xyz, ids = scene
     # "largest" tries the big far boulder (2.5 m away) first: every candidate is out of reach.
-    plan = SamplingPlanner(arm, cluster_policy="largest", max_candidates=4).plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    plan = SamplingPlanner(arm, cluster_policy="largest", max_candidates=4,
+                           max_normal_uncertainty=None).plan(xyz, ids, T_base_cam=T_BASE_CAM)
     assert plan.status == "ok" and plan.cluster == 0
     rejected = [c for c in plan.candidates_tried if c.cluster == 1]
     assert len(rejected) == 4
@@ -99,7 +100,8 @@ def test_unreachable_cluster_falls_back_to_the_next(scene, arm):
 def test_only_unreachable_rock_reports_geometry_without_joints(scene, arm):
     xyz, ids = scene
     far = ids == 1
-    plan = SamplingPlanner(arm, max_candidates=3).plan(xyz[far], ids[far], T_base_cam=T_BASE_CAM)
+    plan = SamplingPlanner(arm, max_candidates=3, max_normal_uncertainty=None).plan(
+        xyz[far], ids[far], T_base_cam=T_BASE_CAM)
     assert plan.status == "unreachable" and not plan.reachable and plan.joints is None
     assert plan.point_base is not None and plan.cluster == 1
     assert len(plan.candidates_tried) == 3
@@ -150,3 +152,25 @@ def test_input_validation(arm):
         SamplingPlanner(arm).plan(np.zeros((5, 3)), np.zeros(4, int))
     with pytest.raises(InputError):
         SamplingPlanner(arm).plan(np.zeros((5, 3)), np.zeros(5, int), T_base_cam=2 * np.eye(4))
+
+
+def test_config_and_keyword_defaults_agree(arm):
+    from rocksight.config import RocksightConfig
+
+    a = SamplingPlanner(arm)
+    b = SamplingPlanner.from_config(RocksightConfig(), arm=arm)
+    for name in ("curvature_radius", "top_fraction", "footprint_radius", "ransac_threshold", "ransac_iterations",
+                 "min_inlier_ratio", "standoff", "max_candidates", "cluster_policy", "min_on_rock", "max_view_angle", "max_normal_se", "max_bend",
+                 "convex_only", "candidate_spacing", "min_roi_points", "min_cluster_points", "seed"):
+        assert getattr(a, name) == getattr(b, name), name
+
+
+def test_normal_uncertainty_gate_is_relaxed_when_nothing_passes(scene, arm):
+    xyz, ids = scene
+    far = ids == 1  # 2.7 m from the camera: sparse, its footprint normals are uncertain
+    strict = SamplingPlanner(arm, max_candidates=3, max_normal_uncertainty=0.01, max_footprint_bend=None)
+    plan = strict.plan(xyz[far], ids[far], T_base_cam=T_BASE_CAM)
+    first = plan.candidates_tried[:3]
+    assert [c.reason for c in first] == ["normal_uncertain"] * 3
+    assert plan.status == "unreachable" and "relaxed" in plan.message
+    assert plan.point_base is not None

@@ -40,7 +40,7 @@ def test_components_equal_bfs_on_a_field_scene():
 
 
 def test_components_equal_bfs_on_a_simulated_scene(simulated):
-    scene = simulated("S1", 1)
+    scene = simulated("S1", 0)
     cloud, _ = _crop(scene.cloud, scene.label, half=0.6)
     xyz, r, feats, color, pairs = _setup(cloud)
     seeds = np.random.default_rng(1).choice(len(xyz), 25, replace=False)

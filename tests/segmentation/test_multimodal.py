@@ -133,8 +133,8 @@ def test_from_config_and_paper_mode(scene):
 # --- simulated scenes: bounds are the measured values minus a margin -----------------------------
 
 @pytest.mark.parametrize("preset, seed, min_acc, min_iou", [
-    ("S1", 1, 0.90, 0.75),  # measured 0.934 / 0.805
-    ("S1", 3, 0.90, 0.74),  # measured 0.934 / 0.791
+    ("S1", 0, 0.91, 0.76),  # measured 0.939 / 0.807
+    ("S2", 0, 0.89, 0.73),  # measured 0.922 / 0.782
 ])
 def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
     scene = simulated(preset, seed)

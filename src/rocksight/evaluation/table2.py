@@ -5,7 +5,7 @@ sensor of ``rocksight.simulation.closerange`` (its noise model is stated
 there). The planner runs on the cloud exactly as ``rocksight pose`` would
 (clusters from the ground-truth rock mask by default, the paper's experiment
 hand-picks points on a known rock; or from the segmenter with
-``segment=True``), with an arm base placed on the ground 0.45 m from the rock
+``segment=True``), with an arm base placed on the ground 0.6 m from the rock
 so the kinematic check is a real one. For the chosen point:
 
 - position error (3.2): distance from the predicted point to the true surface

@@ -14,6 +14,7 @@ No collision or visual geometry is loaded (the bundled URDF has none), so no
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -289,12 +290,13 @@ class Arm:
         it = 0
         best, since = np.inf, 0
         for it in range(1, self.ik_max_iterations + 1):
-            pin.forwardKinematics(model, data, q)
+            pin.computeJointJacobians(model, data, q)  # forward kinematics + joint Jacobians
             oMf = pin.updateFramePlacement(model, data, fid)
             iMd = oMf.actInv(oMdes)
             err = pin.log6(iMd).vector  # twist taking the tool to the target, tool (LOCAL) frame
-            dp = float(np.linalg.norm(oMf.translation - oMdes.translation))
-            dr = float(np.linalg.norm(err[3:]))
+            dt = oMf.translation - oMdes.translation
+            dp = math.sqrt(float(dt @ dt))
+            dr = math.sqrt(float(err[3:] @ err[3:]))
             if dp <= tol_p and dr <= tol_r:
                 break
             # Give up on an attempt that has stopped improving (a limit or a singularity).
@@ -303,9 +305,9 @@ class Arm:
                 best, since = score, 0
             else:
                 since += 1
-                if since >= 25:
+                if since >= 15:
                     break
-            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL)
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
             J = pin.Jlog6(iMd.inverse()) @ J
             # Damping grows with the error: fast far away, Gauss-Newton close in.
             size = min(1.0, dp + 0.1 * dr)

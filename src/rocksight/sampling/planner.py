@@ -24,7 +24,7 @@ the normal is a small joint-space motion, not a reconfiguration.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -43,6 +43,11 @@ __all__ = ["SamplingPlanner", "SamplingPlan", "CandidateReport", "REASONS"]
 REASONS = {
     "too_few_points": "too few points under the sampler's footprint for a plane",
     "too_rough": "surface too rough for the sampler: RANSAC inlier ratio too low",
+    "grazing_view": "surface seen too obliquely for a reliable depth",
+    "off_rock": "the sampler's footprint is partly off the rock (soil or another rock under it)",
+    "partial_footprint": "the footprint is not seen all round (occluded or at the rock's edge)",
+    "normal_uncertain": "the footprint's mean normal is too uncertain (noise or relief under the sampler)",
+    "creased_footprint": "an edge or a strong bend under the sampler: its plane and mean normal disagree",
     "out_of_work_radius": "beyond the arm's work radius",
     "no_ik_solution": "no inverse-kinematics solution",
     "joint_limit": "inverse kinematics only solvable outside the joint limits",
@@ -150,8 +155,9 @@ class SamplingPlanner:
         The arm; None = the bundled Panda with default settings.
     curvature_radius, top_fraction, min_cluster_points, footprint_radius,
     min_roi_points, ransac_threshold, ransac_iterations, min_inlier_ratio,
-    standoff, candidate_spacing, max_candidates, cluster_policy, convex_only, seed
-        See ``SamplingConfig`` (lengths in metres).
+    standoff, candidate_spacing, max_candidates, cluster_policy, convex_only,
+    max_view_angle, min_on_rock, max_normal_uncertainty, max_footprint_bend, seed
+        See ``SamplingConfig`` (lengths in metres, angles in degrees).
     """
 
     def __init__(
@@ -171,6 +177,10 @@ class SamplingPlanner:
         max_candidates: int = 10,
         cluster_policy: str = "nearest",
         convex_only: bool = True,
+        max_view_angle: float = 75.0,
+        min_on_rock: float = 0.9,
+        max_normal_uncertainty: float | None = 1.0,
+        max_footprint_bend: float | None = 8.0,
         seed: int = 0,
     ):
         if cluster_policy not in ("nearest", "largest", "input"):
@@ -195,6 +205,12 @@ class SamplingPlanner:
         self.max_candidates = max(1, int(max_candidates))
         self.cluster_policy = cluster_policy
         self.convex_only = bool(convex_only)
+        self.max_view_angle = float(np.radians(max_view_angle))
+        self.min_on_rock = float(min_on_rock)
+        self.max_normal_se = (None if max_normal_uncertainty is None or max_normal_uncertainty <= 0
+                              else float(np.radians(max_normal_uncertainty)))
+        self.max_bend = (None if max_footprint_bend is None or max_footprint_bend <= 0
+                         else float(np.radians(max_footprint_bend)))
         self.seed = int(seed)
 
     @classmethod
@@ -218,6 +234,10 @@ class SamplingPlanner:
             max_candidates=sampling.max_candidates,
             cluster_policy=sampling.cluster_policy,
             convex_only=sampling.convex_only,
+            max_view_angle=sampling.max_view_angle,
+            min_on_rock=sampling.min_on_rock,
+            max_normal_uncertainty=sampling.max_normal_uncertainty,
+            max_footprint_bend=sampling.max_footprint_bend,
             seed=sampling.seed,
         )
 
@@ -265,16 +285,38 @@ class SamplingPlanner:
         camera_centre = np.zeros(3)
         frames = dict(T_base_cam=T_base_cam, T_world_cam=T_world_cam, joint_names=tuple(self.arm.joint_names))
 
+        finite = np.isfinite(xyz).all(axis=1)
         # 1. Rock clusters, in the policy's order.
         order = self._cluster_order(xyz, ids, T_base_cam)
         if not order:
             return SamplingPlan("no_rock", "no rock cluster in the cloud", False, **frames)
 
+        search = dict(xyz=xyz, order=order, finite=finite, camera_centre=camera_centre, T_cam_cloud=T_cam_cloud,
+                      T_base_cam=T_base_cam, frames=frames)
+        plan = self._search(**search, temporal=temporal, gates=True)
+        if (plan.status == "no_surface" and (self.max_normal_se is not None or self.max_bend is not None)
+                and any(c.reason in ("normal_uncertain", "creased_footprint") for c in plan.candidates_tried)):
+            # A noisier sensor, or a more angular rock, than the gates were set for:
+            # search again without them rather than give no pose at all (the first
+            # search stays in the report).
+            second = self._search(**search, temporal=None, gates=False)
+            plan = replace(second, message=second.message + " (normal-uncertainty and crease gates relaxed: "
+                           "no candidate passed them)",
+                           candidates_tried=plan.candidates_tried + second.candidates_tried)
+        return plan
+
+    def _search(self, *, xyz, order, finite, camera_centre, T_cam_cloud, T_base_cam, frames, temporal,
+                gates: bool) -> SamplingPlan:
+        """Candidates of each cluster in order, until one passes every check."""
         reports: list[CandidateReport] = []
         fallback = None  # the best surface point when nothing is reachable
         rng = np.random.default_rng(self.seed)
         for k, (cluster, members) in enumerate(order):
             pts = xyz[members]
+            others = np.ones(len(xyz), dtype=bool)
+            others[members] = False
+            others &= finite
+            background = xyz[others]
             # 2. Candidates: top curvature, nearest the centroid first (2.15-2.16).
             cands = rank_candidates(pts, radius=self.curvature_radius, top_fraction=self.top_fraction,
                                     spacing=self.candidate_spacing, max_candidates=self.max_candidates,
@@ -292,7 +334,10 @@ class SamplingPlanner:
                 patch = surface_at(pts, centre, camera_centre, footprint_radius=self.footprint_radius,
                                    threshold=self.ransac_threshold, iterations=self.ransac_iterations,
                                    min_inlier_ratio=self.min_inlier_ratio, min_points=self.min_roi_points,
-                                   rng=rng)
+                                   rng=rng, max_view_angle=self.max_view_angle, background=background,
+                                   min_on_rock=self.min_on_rock,
+                                   max_normal_se=self.max_normal_se if gates else None,
+                                   max_bend=self.max_bend if gates else None)
                 if not patch.ok:
                     reports.append(CandidateReport(**report, accepted=False, reason=patch.reason, detail=patch.detail))
                     continue

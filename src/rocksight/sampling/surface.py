@@ -1,14 +1,29 @@
 """The surface the sampler's tip meets: RANSAC plane in the footprint ROI (paper 2.18-2.20).
 
-The ROI is a ball of the sampler's contact-footprint radius around the
-candidate (the normal that matters is the one under the tip, not a wider
-average); it grows, up to twice the footprint, only when it holds fewer than
-``min_points`` points (a sparse LiDAR-like cloud). The plane's normal is
-oriented towards the sensor with the view ray (camera centre - point), which is
-right anywhere in the image, unlike the optical axis Z_cam of (2.20). The
-sampling point is where the view ray through the candidate meets the fitted
-plane: the plane averages the depth noise of the whole footprint, and "where
-the ray meets the surface" is what a depth sensor measures.
+1. ROI: a ball of the sampler's contact-footprint radius around the candidate
+   (the normal that matters is the one under the tip, not a wider average); it
+   grows, up to twice the footprint, only when it holds fewer than
+   ``min_points`` points (a sparse LiDAR-like cloud).
+2. RANSAC plane (2.18-2.19), refined by least squares on its inliers; a low
+   inlier ratio means the surface is too rough for the sampler.
+3. Normal oriented towards the sensor with the view ray (camera centre -
+   point), right anywhere in the image, unlike the optical axis Z_cam of (2.20).
+   A surface seen too obliquely is rejected (depth unreliable).
+4. The sampling point is where the view ray through the candidate meets the
+   surface: first the plane, then a quadratic height field fitted to the
+   footprint (the plane sags below a bump's apex); the footprint is re-centred
+   there. A footprint with other cloud points in it (soil, another rock) is
+   off the rock and rejected.
+5. The normal is the footprint's *mean* normal, from its rim: by the
+   divergence theorem the area integral of the normal over a patch equals the
+   vector area of its boundary, so it is fitted on the rim where the surface
+   leaves the ball (see ``_rim_normal``). A least-squares plane is a different
+   average that differs from the mean normal by degrees on the curved, edged
+   spots that high-curvature candidates are. A footprint whose rim is not seen
+   all round is rejected as partial; one whose plane and mean normal differ by
+   more than ``max_bend`` straddles an edge (the sampler cannot seat, and the
+   normal changes by degrees per millimetre there); one whose mean normal has
+   a standard error above ``max_normal_se`` is too uncertain.
 """
 
 from __future__ import annotations
@@ -30,7 +45,8 @@ class SurfacePatch:
     ----------
     ok : bool
     reason : str
-        "" when ok, else "too_few_points" or "too_rough".
+        "" when ok, else "too_few_points", "too_rough", "grazing_view", "off_rock", "partial_footprint"
+        "creased_footprint" or "normal_uncertain".
     point : (3,) float64, metres, cloud frame (NaN when not ok)
     normal : (3,) float64, unit, outward (towards the sensor)
     roi_radius : float, metres
@@ -48,6 +64,7 @@ class SurfacePatch:
     inlier_ratio: float
     rms: float
     detail: str = ""
+    normal_se: float = float("nan")  # rad, standard error of the rim normal (NaN: plane normal kept)
 
 
 def surface_at(
@@ -64,6 +81,10 @@ def surface_at(
     max_view_angle: float = np.radians(75.0),
     rim_width: float | None = None,
     rim_iterations: int = 2,
+    background: np.ndarray | None = None,
+    min_on_rock: float = 0.9,
+    max_normal_se: float | None = None,
+    max_bend: float | None = None,
 ) -> SurfacePatch:
     """Fit the plane under the sampler at ``center``.
 
@@ -117,25 +138,45 @@ def surface_at(
                             f"(max {np.degrees(max_view_angle):.0f})")
     # The view ray through the candidate meets the fitted plane here; re-centre the footprint on it.
     point = _ray_plane(camera_centre, u, normal, offset, fallback=center)
-    inl = xyz[roi][plane.inliers]
     if np.linalg.norm(point - center) > 0.5 * radius:
         point = center - (normal @ center + offset) * normal
+    # The footprint must lie on the rock: other points of the cloud inside it
+    # mean its edge (soil, a neighbouring rock) is under the sampler.
+    if background is not None and len(background):
+        n_off = int(np.count_nonzero(np.einsum("ij,ij->i", background - point, background - point) <= radius * radius))
+        on = n_roi / (n_roi + n_off)
+        if on < min_on_rock:
+            return SurfacePatch(False, "off_rock", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+                                f"only {100 * on:.0f} % of the footprint's points are on this rock "
+                                f"(need {100 * min_on_rock:.0f} %)")
     # The footprint's mean normal from its rim (divergence theorem), and the surface height at the centre.
     d = np.linalg.norm(xyz - point, axis=1)
-    near = xyz[d <= radius + RIM_OUTER * radius]
-    far = np.abs((near - point) @ normal) <= 0.5 * radius
-    near = near[far]
-    point = _height_at_centre(near, point, normal, u, radius)
+    near = xyz[d <= 1.4 * radius]
+    near = near[np.abs((near - point) @ normal) <= 0.5 * radius]
+    local = near[np.linalg.norm(near - point, axis=1) <= 1.15 * radius]
+    point = _height_at_centre(local, point, normal, u, radius)
+    normal_se = float("nan")
+    plane_normal = normal
     for _ in range(rim_iterations):
-        mean_normal = _rim_normal(near, point, normal, radius, rim_width)
-        if mean_normal is None:
+        mean_normal, why = _rim_normal(near, point, normal, radius, rim_width)
+        if not isinstance(why, str):
+            normal_se, why = why, ""
+        if why == "gap":
+            return SurfacePatch(False, "partial_footprint", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+                                "the footprint is not seen all round (occluded, or at the edge of the rock)")
+        if mean_normal is None:  # a sparse cloud: keep the plane's normal
             break
         normal = mean_normal
-    del inl
-    return SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms)
-
-
-RIM_OUTER = 0.15
+    bend = float(np.arccos(np.clip(normal @ plane_normal, -1.0, 1.0)))
+    if max_bend is not None and bend > max_bend:
+        return SurfacePatch(False, "creased_footprint", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+                            f"the footprint's plane and mean normal differ by {np.degrees(bend):.1f} deg "
+                            f"(max {np.degrees(max_bend):.1f}): an edge or a strong bend under the sampler", normal_se)
+    if max_normal_se is not None and normal_se > max_normal_se:
+        return SurfacePatch(False, "normal_uncertain", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+                            f"footprint normal standard error {np.degrees(normal_se):.2f} deg > "
+                            f"{np.degrees(max_normal_se):.2f} deg", normal_se)
+    return SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se)
 
 
 def _ray_plane(origin, u, normal, offset, fallback):
@@ -168,6 +209,7 @@ def _height_at_centre(points, point, normal, u, radius):
     return point + (coef[0] / cos) * u
 
 
+RIM_TARGET_POINTS = 80
 RIM_RADIAL_HARMONICS = 1
 RIM_RADIAL_ORDER = 1
 
@@ -185,21 +227,28 @@ def _rim_normal(points, point, normal, radius, width, harmonics=3, min_points=24
     whole footprint is a different average (it weighs the interior by the
     lever arm) and differs from the mean normal by degrees on a curved or
     creased patch; the rim formula does not.
-    Returns None (caller keeps the plane normal) when the shell has too few
-    points or an azimuth gap wider than ``max_gap``.
+    Returns (normal, standard error of its tilt in rad) on success, else
+    (None, why): why is "sparse" (too few
+    shell points: the caller keeps the plane normal), "gap" (an azimuth gap
+    wider than ``max_gap``: the footprint is not seen all round) or "degenerate".
     """
     a, b = _frame(normal)
     q = points - point
     d = np.linalg.norm(q, axis=1)
     shell = np.abs(d - radius) <= width
+    if 0 < shell.sum() < RIM_TARGET_POINTS:
+        # A sparse cloud: widen the shell (up to 0.4 R; the radial terms below
+        # carry the heights onto the sphere) rather than fit a handful of points.
+        width = min(0.4 * radius, width * RIM_TARGET_POINTS / shell.sum())
+        shell = np.abs(d - radius) <= width
     if shell.sum() < min_points:
-        return None
+        return None, "sparse"
     q, d = q[shell], d[shell]
     x, y, h = q @ a, q @ b, q @ normal
     phi = np.arctan2(y, x)
     gaps = np.diff(np.sort(phi), append=np.sort(phi)[0] + 2 * np.pi)
     if gaps.max() > max_gap:
-        return None
+        return None, "gap"
     # Rim height h(phi) as a Fourier series, plus a first-order term in (d - R)
     # so a shell of some width is extrapolated onto the sphere without bias.
     k = np.arange(1, harmonics + 1)
@@ -208,7 +257,12 @@ def _rim_normal(points, point, normal, radius, width, harmonics=3, min_points=24
     k2 = np.arange(1, RIM_RADIAL_HARMONICS + 1)
     basis = np.column_stack([np.ones_like(phi), np.cos(np.outer(phi, k2)), np.sin(np.outer(phi, k2))])
     G = np.hstack([(e ** p)[:, None] * basis for p in range(1, RIM_RADIAL_ORDER + 1)])
-    coef, *_ = np.linalg.lstsq(np.hstack([F, G]), h, rcond=None)
+    M = np.hstack([F, G])
+    coef, *_ = np.linalg.lstsq(M, h, rcond=None)
+    # Standard error of the rim's tilt (first harmonic), rad: noise and unmodelled relief.
+    resid = h - M @ coef
+    cov = (resid @ resid / max(1, len(h) - M.shape[1])) * np.linalg.pinv(M.T @ M)
+    tilt_se = float(np.sqrt(cov[1, 1] + cov[1 + harmonics, 1 + harmonics]) / radius)
     t = np.linspace(-np.pi, np.pi, 361)[:-1]
     B = np.column_stack([np.ones_like(t), np.cos(np.outer(t, k)), np.sin(np.outer(t, k))])
     ht = np.clip(B @ coef[: F.shape[1]], -0.9 * radius, 0.9 * radius)
@@ -216,6 +270,6 @@ def _rim_normal(points, point, normal, radius, width, harmonics=3, min_points=24
     curve = np.column_stack([rho * np.cos(t), rho * np.sin(t), ht])
     area = 0.5 * np.cross(curve, np.roll(curve, -1, axis=0)).sum(axis=0)
     if not np.all(np.isfinite(area)) or area[2] <= 0:
-        return None
+        return None, "degenerate"
     n_local = area / np.linalg.norm(area)
-    return n_local[0] * a + n_local[1] * b + n_local[2] * normal
+    return n_local[0] * a + n_local[1] * b + n_local[2] * normal, tilt_se

@@ -9,9 +9,12 @@ contact). What does not change with lithology, light or colour is that a rock
 stands out of the ground surface. We estimate that surface robustly and use
 the height above it (``h``) to cut the growth graph at the ground line.
 
-The surface is a lower envelope on a regular grid, smoothed by normalised
-Gaussian convolution with cells that stick out of the current estimate
-excluded, coarse to fine (a simplified progressive-morphology / cloth fit).
+The surface is fitted to the per-cell low (10th percentile) heights on a
+regular grid by normalised Gaussian convolution, repeatedly leaving out the
+cells that stick out of the current fit by more than 3 noise sigmas: rocks,
+shrubs and trunks are peeled off from their rims inwards until nothing
+changes (an iterative robust lower-surface fit, in the family of
+progressive-morphology and cloth filters).
 "up" is +z (the world frame G of DESIGN §3 is gravity-aligned, z up) unless
 the cloud's dominant normal direction says otherwise (a camera-frame cloud),
 in which case that direction is used.
@@ -43,31 +46,38 @@ class GroundModel:
     cell: float
 
 
-def up_direction(normals: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
+                 centroid: np.ndarray | None = None) -> np.ndarray:
     """(3,) unit: +z, unless the dominant normal axis of the cloud is more than 45 deg away from it.
 
     The dominant axis is the top eigenvector of mean(n n^T) (the ground's
-    normal in a scene that is mostly ground). Its sign is chosen towards +z,
-    or, when nearly horizontal, towards the coordinate origin side is unknown
-    and +z's sign convention (n_z >= 0) of the features is kept.
+    normal in a scene that is mostly ground). When it is far from z the cloud
+    is not gravity-aligned -- typically a camera-frame cloud, whose sensor
+    sits at the origin above the ground -- so the sign is chosen to point from
+    the cloud's ``centroid`` towards the origin (or towards +z if no centroid
+    is given).
     """
     if len(normals) == 0:
         return np.array([0.0, 0.0, 1.0])
     w = np.ones(len(normals)) if weights is None else weights
     m = np.einsum("n,ni,nj->ij", w, normals, normals) / max(w.sum(), 1e-12)
-    values, vectors = np.linalg.eigh(m)
+    _, vectors = np.linalg.eigh(m)
     axis = vectors[:, -1]
     if abs(axis[2]) >= np.cos(np.radians(45.0)):
         return np.array([0.0, 0.0, 1.0])
-    return axis if axis[2] >= 0 else -axis
+    towards = -np.asarray(centroid, dtype=np.float64) if centroid is not None else np.array([0.0, 0.0, 1.0])
+    return axis if axis @ towards >= 0 else -axis
 
 
-def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float) -> np.ndarray:
-    """Normalised Gaussian convolution of ``values`` over the ``valid`` cells (fills the others)."""
+def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float, fill: bool = True) -> np.ndarray:
+    """Normalised Gaussian convolution of ``values`` over the ``valid`` cells (fills the others).
+
+    Cells too far from any valid cell get the nearest value when ``fill``, NaN otherwise.
+    """
     w = ndimage.gaussian_filter(valid.astype(np.float64), sigma_cells, mode="nearest")
     v = ndimage.gaussian_filter(np.where(valid, values, 0.0), sigma_cells, mode="nearest")
     out = np.divide(v, w, out=np.full(values.shape, np.nan), where=w > 1e-6)
-    if np.isnan(out).any():  # far from any valid cell: nearest valid value
+    if fill and np.isnan(out).any():  # far from any valid cell: nearest valid value
         idx = ndimage.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
         out = out[tuple(idx)]
     return out
@@ -88,7 +98,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     iterations : int, most peeling iterations (each peels about one cell off an object's rim;
         stops earlier when nothing changes)
     """
-    up = up_direction(normals)
+    up = up_direction(normals, centroid=xyz.mean(axis=0))
     # an orthonormal frame (e1, e2, up)
     e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
@@ -121,13 +131,14 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # (rocks, shrubs, trunks are peeled off from their edges inwards), repeat
     sigma = max(window / cell, 1.0)
     valid = occupied.copy()
-    surface = _smooth(grid_low, valid, sigma)
+    surface = _smooth(grid_low, valid, sigma, fill=False)
     for _ in range(iterations):
-        new_valid = occupied & (grid_low <= surface + tol)
+        new_valid = occupied & (grid_low <= surface + tol)  # NaN (far from any ground) compares False
         if np.array_equal(new_valid, valid):
             break
         valid = new_valid
-        surface = _smooth(grid_low, valid, sigma)
+        surface = _smooth(grid_low, valid, sigma, fill=False)
+    surface = _smooth(grid_low, valid, sigma)
     # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
     fu = (u - u.min()) / cell - 0.5
     fv = (v - v.min()) / cell - 0.5
@@ -145,68 +156,3 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     noise = float(np.sqrt(np.mean(below**2))) if below.size else spread
     return GroundModel(up=up, height=height, noise=noise, cell=float(cell))
 
-
-def height_above_points(xyz: np.ndarray, support: np.ndarray, up: np.ndarray, *, cell: float,
-                        smoothing: float = 0.0, tolerance: float = np.inf, iterations: int = 8,
-                        max_cells: int = 4_000_000) -> np.ndarray:
-    """(N,) float64, metres: height of every point above the surface through the ``support`` points.
-
-    The surface is the per-cell median height of the support points on a grid
-    of ``cell`` (perpendicular to ``up``), holes filled by normalised Gaussian
-    smoothing and then nearest valid cell, bilinearly interpolated. With
-    ``smoothing`` > 0 it is a robust smooth fit instead: Gaussian smoothing
-    (sigma = ``smoothing`` metres) of the cells, repeatedly leaving out the
-    cells more than ``tolerance`` above the current fit (a flat rock top that
-    the support growth ran onto is peeled off from its edges inwards).
-
-    Parameters
-    ----------
-    xyz : (N, 3) float64, metres
-    support : (N,) bool, points known to lie on the ground
-    up : (3,) unit
-    cell : float, metres
-    """
-    up = np.asarray(up, dtype=np.float64)
-    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(up, e1)
-    centred = xyz - xyz.mean(axis=0)
-    u, v, z = centred @ e1, centred @ e2, centred @ up
-    if not support.any():
-        return z - np.median(z)
-    span = max(np.ptp(u), np.ptp(v), cell)
-    cell = max(cell, span / np.sqrt(max_cells))
-    u0, v0 = u.min(), v.min()
-    iu = np.floor((u - u0) / cell).astype(np.int64)
-    iv = np.floor((v - v0) / cell).astype(np.int64)
-    nu, nv = int(iu.max()) + 1, int(iv.max()) + 1
-    flat = (iv * nu + iu)[support]
-    zs_ = z[support]
-    order = np.lexsort((zs_, flat))
-    fs, zs = flat[order], zs_[order]
-    starts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
-    counts = np.diff(np.r_[starts, len(fs)])
-    grid = np.full(nu * nv, np.nan)
-    grid[fs[starts]] = zs[starts + (counts - 1) // 2]
-    grid = grid.reshape(nv, nu)
-    valid = np.isfinite(grid)
-    if smoothing > 0:
-        sigma = max(smoothing / cell, 1.0)
-        occupied = valid.copy()
-        surface = _smooth(grid, valid, sigma)
-        for _ in range(iterations):
-            valid = occupied & (grid <= surface + tolerance)
-            surface = _smooth(grid, valid, sigma)
-    else:
-        surface = np.where(valid, grid, _smooth(grid, valid, 1.5))
-    fu = (u - u0) / cell - 0.5
-    fv = (v - v0) / cell - 0.5
-    i0 = np.clip(np.floor(fu).astype(np.int64), 0, max(nu - 2, 0))
-    j0 = np.clip(np.floor(fv).astype(np.int64), 0, max(nv - 2, 0))
-    au = np.clip(fu - i0, 0, 1) if nu > 1 else np.zeros_like(fu)
-    av = np.clip(fv - j0, 0, 1) if nv > 1 else np.zeros_like(fv)
-    i1 = np.minimum(i0 + 1, nu - 1)
-    j1 = np.minimum(j0 + 1, nv - 1)
-    s = (surface[j0, i0] * (1 - au) * (1 - av) + surface[j0, i1] * au * (1 - av)
-         + surface[j1, i0] * (1 - au) * av + surface[j1, i1] * au * av)
-    return z - s

@@ -29,7 +29,7 @@ from scipy.spatial import cKDTree
 
 def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, *,
                  max_distance: float, max_color_difference: float, max_normal_angle: float,
-                 active: np.ndarray | None = None, chunk: int = 4_000_000) -> np.ndarray:
+                 active: np.ndarray | None = None, chunk: int = 1_000_000) -> np.ndarray:
     """(M,) bool: which neighbour pairs pass the three growth criteria (2.12-2.14).
 
     Parameters

@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
-from rocksight.geometry.neighbors import adjacency_from_pairs, kth_neighbor_distance, median_spacing, radius_graph
+from rocksight.geometry.neighbors import kth_neighbor_distance, median_spacing, radius_graph
 from rocksight.segmentation.ground import ground_model
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
 from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
@@ -95,7 +95,7 @@ class RockSegmenter:
                  max_distance: float = 0.0, max_color_difference: float = 0.06,
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
-                 min_top_fraction: float = 0.1, ground_window: float = 0.15, support_sigmas: float = 2.5, foot_hops: int = 0) -> None:
+                 min_top_fraction: float = 0.1, ground_window: float = 0.15, support_sigmas: float = 2.5, foot_hops: int = 3) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -171,14 +171,14 @@ class RockSegmenter:
         with clock("seeds"):
             candidate = self._candidates(feats, color, height, support, th)  # S_rock (2.11), colour in range
         with clock("growth"):
-            components = self._components(xyz, pairs, color, feats, ~support, th)  # criteria (2.12-2.14)
+            components, passing = self._components(xyz, pairs, color, feats, ~support, th)  # criteria (2.12-2.14)
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
             regions = self._keep_protruding(regions, height, feats, th, top=False)  # beyond the paper
             clusters = self._refine(xyz, regions, spacing, th)  # merge < 10 cm, drop small
             clusters = self._keep_protruding(clusters, height, feats, th, top=True)  # beyond the paper
-            clusters = self._recover_feet(clusters, pairs, xyz, color, feats, height, support, th)  # beyond the paper
+            clusters = self._recover_feet(clusters, pairs[passing], color, height, support, th)  # beyond the paper
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
@@ -235,15 +235,18 @@ class RockSegmenter:
         th["seed_candidates"] = int(candidate.sum())
         return candidate
 
-    def _components(self, xyz, pairs, color, feats: PointFeatures, active, th: dict) -> np.ndarray:
+    def _components(self, xyz, pairs, color, feats: PointFeatures, active, th: dict):
+        """Growth components over the active points, and the (M,) mask of pairs passing (2.12-2.14)."""
         eps_d = self.max_distance if self.max_distance > 0 else th["radius"]
-        keep = growth_edges(pairs, xyz, color, feats.normals, max_distance=eps_d if eps_d < th["radius"] else np.inf,
-                            max_color_difference=self.max_color_difference, max_normal_angle=self.max_normal_angle,
-                            active=active if self.support_surface else None)
+        passing = growth_edges(pairs, xyz, color, feats.normals,
+                               max_distance=eps_d if eps_d < th["radius"] else np.inf,
+                               max_color_difference=self.max_color_difference,
+                               max_normal_angle=self.max_normal_angle)
         th["eps_d"] = eps_d
         th["eps_c"] = self.max_color_difference if color is not None else None
         th["eps_theta"] = self.max_normal_angle
-        return connected_regions(len(xyz), pairs, keep)
+        keep = passing & active[pairs[:, 0]] & active[pairs[:, 1]] if self.support_surface else passing
+        return connected_regions(len(xyz), pairs, keep), passing
 
     def _seed_rounds(self, xyz, feats: PointFeatures, candidate, components, spacing, th: dict):
         # Beyond the paper (DESIGN §6.2.6): rounds of K seeds on what is left.
@@ -301,37 +304,38 @@ class RockSegmenter:
         out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
         return out
 
-    def _recover_feet(self, clusters, pairs, xyz, color, feats: PointFeatures, height, support, th: dict):
+    def _recover_feet(self, clusters, edges, color, height, support, th: dict):
         """Let accepted rocks grow back a few hops into the support band (their feet), beyond the paper.
 
         The support band (points within a few noise sigmas of the ground) also
         holds the lowest part of every rock. Each accepted cluster grows
         ``foot_hops`` neighbour hops into support points that are above the
         ground's median (h >= 0) through pairs passing the same criteria
-        (2.12-2.14); the hop limit bounds the leak into soil of rock colour.
+        (2.12-2.14) (``edges``); the hop limit bounds the leak into soil of
+        rock colour. Skipped for a colourless cloud (geometry alone cannot
+        stop the leak).
         """
-        if not self.support_surface or self.foot_hops <= 0 or not (clusters >= 0).any():
+        if not self.support_surface or self.foot_hops <= 0 or color is None or not (clusters >= 0).any():
             th["foot_hops"] = 0
             return clusters
-        eps_d = th["eps_d"]
-        keep = growth_edges(pairs, xyz, color, feats.normals, max_distance=eps_d if eps_d < th["radius"] else np.inf,
-                            max_color_difference=self.max_color_difference, max_normal_angle=self.max_normal_angle)
-        edges = pairs[keep]
         allowed = support & (height >= 0.0)
+        reach = (clusters >= 0) | allowed
+        # only pairs between rock/foot candidates with at least one foot candidate can matter
+        edges = edges[reach[edges[:, 0]] & reach[edges[:, 1]] & (allowed[edges[:, 0]] | allowed[edges[:, 1]])]
+        src = np.concatenate([edges[:, 0], edges[:, 1]])
+        dst = np.concatenate([edges[:, 1], edges[:, 0]])
+        into = allowed[dst]
+        src, dst = src[into], dst[into]
         out = clusters.copy()
         for _ in range(self.foot_hops):
-            grown = False
-            for a, b in ((edges[:, 0], edges[:, 1]), (edges[:, 1], edges[:, 0])):
-                take = (out[a] >= 0) & (out[b] < 0) & allowed[b]
-                if take.any():
-                    # deterministic: a target reached from several rock points takes the largest id
-                    target = np.full(len(out), -1, dtype=np.int32)
-                    np.maximum.at(target, b[take], out[a[take]])
-                    newly = target >= 0
-                    out[newly] = target[newly]
-                    grown = True
-            if not grown:
+            take = (out[src] >= 0) & (out[dst] < 0)
+            if not take.any():
                 break
+            # deterministic: a foot point reached from several rocks joins the largest id
+            target = np.full(len(out), -1, dtype=np.int32)
+            np.maximum.at(target, dst[take], out[src[take]])
+            newly = target >= 0
+            out[newly] = target[newly]
         th["foot_hops"] = self.foot_hops
         th["foot_points"] = int(((out >= 0) & (clusters < 0)).sum())
         return out

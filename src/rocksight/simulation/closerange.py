@@ -107,13 +107,35 @@ class CloseRangeView:
         hit, face = self.cast((d / np.linalg.norm(d))[None, :])
         return hit[0], bool(face[0] >= 0 and self.face_class[face[0]] == ROCK)
 
-    def truth_normal(self, point: np.ndarray, radius: float) -> np.ndarray:
-        """Area-weighted mean of the rock's face normals within ``radius`` of a surface point (unit, outward)."""
-        centres = self.rock.triangles_center
-        near = np.linalg.norm(centres - np.asarray(point), axis=1) <= radius
-        if not near.any():
-            near[np.argmin(np.linalg.norm(centres - point, axis=1))] = True
-        n = (self.rock.face_normals[near] * self.rock.area_faces[near, None]).sum(axis=0)
+    def truth_normal(self, point: np.ndarray, radius: float, subdivisions: int = 8) -> np.ndarray:
+        """Area-weighted mean of the rock's surface normal inside the ball B(point, radius) (unit, outward).
+
+        Faces near the ball's surface are split into ``subdivisions**2``
+        sub-triangles and only the parts inside the ball count, so the mean is
+        that of the surface actually inside the footprint (to ~0.05 deg), not
+        of whole faces whose centres happen to fall inside.
+        """
+        point = np.asarray(point, dtype=np.float64)
+        tri = self.rock.triangles
+        edge = float(np.max(np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1)))
+        near = np.flatnonzero(np.linalg.norm(self.rock.triangles_center - point, axis=1) <= radius + edge)
+        if len(near) == 0:
+            near = np.array([np.argmin(np.linalg.norm(self.rock.triangles_center - point, axis=1))])
+        k = int(subdivisions)
+        # Barycentric centroids of the k*k sub-triangles of a triangle (upward and downward ones).
+        i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+        up = (i + j) <= k - 1
+        down = (i + j) <= k - 2
+        bc = np.vstack([np.column_stack([(i[up] + 1 / 3), (j[up] + 1 / 3)]),
+                        np.column_stack([(i[down] + 2 / 3), (j[down] + 2 / 3)])]) / k
+        w = np.column_stack([1 - bc.sum(axis=1), bc])  # (k*k, 3)
+        t = tri[near]
+        centres = np.einsum("sk,fkd->fsd", w, t)  # (F, k*k, 3)
+        inside = np.linalg.norm(centres - point, axis=2) <= radius  # (F, k*k)
+        weight = self.rock.area_faces[near] * inside.sum(axis=1) / (k * k)
+        if weight.sum() <= 0:
+            weight = self.rock.area_faces[near]
+        n = (self.rock.face_normals[near] * weight[:, None]).sum(axis=0)
         return n / np.linalg.norm(n)
 
 
@@ -235,7 +257,7 @@ def simulate_closerange_view(
     return CloseRangeView(cloud, hits, rock_c, scene, face_class, T_world_cam, sensor)
 
 
-def rig_T_base_cam(view: CloseRangeView, *, base_distance: float = 0.45) -> np.ndarray:
+def rig_T_base_cam(view: CloseRangeView, *, base_distance: float = 0.6) -> np.ndarray:
     """A hand-eye transform for the view: the arm base on the ground, ``base_distance`` m from the rock's centre
     (horizontally, on the camera's side), its x axis pointing at the rock. Returns T_base_cam."""
     rock_world = transform_points(view.T_world_cam, view.rock.vertices)
