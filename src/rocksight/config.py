@@ -40,6 +40,8 @@ class SegmentationConfig:
     roughness_threshold: float = param(0.0, "", "fixed T_sigma; 0 = statistical (percentile)")
     color_min: list = param([0.0, 0.0, 0.0], "chromaticity", "lower corner of the rock colour range [C_min] in r/(r+g+b), g/.., b/..")
     color_max: list = param([0.6, 0.38, 0.45], "chromaticity", "upper corner of the rock colour range [C_max] (broad: excludes only vegetation green and saturated red/blue)")
+    relative_density: bool = param(True, "", "beyond the paper: T_rho and the minimum cluster size use density relative to the surroundings (far, sparse rocks); ignored with a fixed density_threshold")
+    density_window: float = param(0.0, "m", "scale of the surroundings for relative_density; 0 = auto (15 x radius)")
     seeds_per_round: int = param(5, "", "K: seeds taken per round (the K densest candidates)")
     seed_separation: float = param(0.3, "m", "minimum distance between seeds of one round")
     rounds: int = param(0, "", "seeding rounds; 1 = the paper, 0 = until no seed candidate remains")
@@ -54,6 +56,7 @@ class SegmentationConfig:
     support_sigmas: float = param(2.5, "", "points less than this many ground-noise sigmas above the ground are ground")
     foot_hops: int = param(3, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
     min_top_fraction: float = param(0.1, "", "share of a rock cluster's normals within 45 deg of up (rejects trunks, walls of leaves)")
+    min_wall_planarity: float = param(0.8, "", "a cluster without a top is kept as an outcrop wall when the top eigenvalue of its mean normal outer product reaches this (1 = plane, trunk ~0.5)")
 
 
 @dataclass
@@ -75,7 +78,8 @@ class SamplingConfig:
     convex_only: bool = param(True, "", "keep only convex candidates (protrusions, edges), not grooves, when there are any")
     min_cluster_points: int = param(30, "points", "rock clusters with fewer points are skipped")
     footprint_radius: float = param(0.015, "m", "sampler contact footprint: radius of the RANSAC ROI")
-    min_roi_points: int = param(12, "points", "fewest ROI points for a plane; the ROI grows (up to 2x) to reach it")
+    min_roi_points: int = param(12, "points", "fewest ROI points for a plane; the ROI grows to reach it")
+    max_roi_growth: float = param(4.0, "", "the ROI grows to at most this x footprint_radius in a sparse (LiDAR map) cloud")
     ransac_threshold: float = param(0.004, "m", "RANSAC inlier distance tau (2.18): the sampler's flatness tolerance")
     ransac_iterations: int = param(200, "", "RANSAC hypotheses")
     min_inlier_ratio: float = param(0.6, "", "below this share of ROI inliers the surface is too rough for the sampler")

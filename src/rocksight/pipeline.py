@@ -179,7 +179,21 @@ class DemoPipeline:
         self.scores = segmentation_scores(self.result.label, self.scene.label)
 
     def _plan_pose(self) -> None:
+        from rocksight.geometry.transforms import invert
+        from rocksight.sampling import SamplingPlanner
+
+        start = time.perf_counter()
+        self.plan = None
         self.pose = None
+        cloud, cluster = self.scene.cloud, self.result.cluster
+        if np.any(cluster >= 0):
+            robot = np.asarray(self.scene.meta["viewpoints"][0]["position"], dtype=float)
+            T_world_cam, T_world_base = demo_rig(cloud.xyz, cluster, robot)
+            self.plan = SamplingPlanner.from_config(self.config).plan(
+                cloud, cluster, T_base_cam=invert(T_world_base) @ T_world_cam, T_world_cam=T_world_cam)
+            self.pose = self.plan.as_dict(config={"sampling": config_to_dict(self.config.sampling),
+                                                  "arm": config_to_dict(self.config.arm)})
+        self.timings["plan_pose"] = time.perf_counter() - start
 
     def _write(self) -> None:
         from rocksight.io import write_cloud
@@ -193,6 +207,9 @@ class DemoPipeline:
         self.summary = segmentation_summary(self.scene.cloud, self.result, method="multimodal", config=self.config,
                                             source=f"simulated {self.preset} seed {self.seed}", timings=self.timings)
         self.summary["scores"] = self.scores.as_dict()
+        if self.plan is not None and self.plan.index is not None:
+            self.summary["pose"] = {"status": self.plan.status, "cluster": self.plan.cluster,
+                                    "on_true_rock": bool(self.scene.label[self.plan.index])}
         if self.pose is not None:
             self.paths["pose"] = out / "pose.json"
             write_json_atomic(self.paths["pose"], self.pose)
@@ -205,12 +222,68 @@ class DemoPipeline:
         )
 
     def _figure_pose(self) -> dict | None:
-        return None
+        if self.plan is None or self.plan.point_cam is None:
+            return None
+        T = np.asarray(self.plan.T_world_cam)
+        return {"point": T[:3, :3] @ np.asarray(self.plan.point_cam) + T[:3, 3],
+                "normal": T[:3, :3] @ np.asarray(self.plan.normal_cam)}
 
     def _report(self) -> None:
         s = self.scores
         print(f"simulated {self.preset} (seed {self.seed}): {s.points} points, {s.true_rock} rock")
         print(f"segmented in {self.timings['segment']:.2f} s: accuracy {100 * s.accuracy:.2f} %, "
               f"rock IoU {s.rock_iou:.3f}, precision {s.precision:.3f}, recall {s.recall:.3f}")
+        print(self._pose_line())
         for name, path in self.paths.items():
             print(f"  {name:8s} {path}")
+
+    def _pose_line(self) -> str:
+        plan = self.plan
+        if plan is None:
+            return "sampling pose: no rock found, nothing to sample"
+        if plan.point_cam is None:
+            return f"sampling pose: none ({plan.status}: {plan.message})"
+        p, n = np.asarray(plan.point_base), np.asarray(plan.normal_base)
+        on_rock = "on true rock" if self.scene.label[plan.index] else "NOT on true rock"
+        joints = "unreachable" if plan.joints is None else "joints [" + ", ".join(f"{q:+.3f}" for q in plan.joints) + "] rad"
+        return (f"sampling pose ({plan.status}, cluster {plan.cluster}, {len(plan.candidates_tried)} candidates tried, {on_rock}): "
+                f"point_base [{p[0]:+.3f}, {p[1]:+.3f}, {p[2]:+.3f}] m, normal_base [{n[0]:+.3f}, {n[1]:+.3f}, "
+                f"{n[2]:+.3f}], {joints}")
+
+
+def demo_rig(xyz: np.ndarray, cluster: np.ndarray, robot: np.ndarray, *, base_distance: float = 0.6,
+             base_height: float = 0.35) -> tuple[np.ndarray, np.ndarray]:
+    """Where the demo's robot stands to sample: ``(T_world_cam, T_world_base)``.
+
+    The robot walks from ``robot`` (its first viewpoint) to the largest rock
+    cluster the arm can reach over and stops with its arm base ``base_distance`` m from the cluster's
+    centre (horizontally, on its side of the rock), ``base_height`` m above the
+    rock's foot, x axis towards the rock; the camera sits 0.25 m above and 0.1 m
+    ahead of the arm base, looking at the rock's centre.
+    """
+    from rocksight.geometry.transforms import look_at
+
+    # The target: the largest rock the arm can reach over (horizontal radius
+    # under 0.6 m), else the largest rock.
+    ids, counts = np.unique(cluster[cluster >= 0], return_counts=True)
+    best, best_count = None, -1
+    for cid, count in zip(ids, counts):
+        members = xyz[cluster == cid]
+        spread = np.linalg.norm(members[:, :2] - members[:, :2].mean(axis=0), axis=1)
+        fits = float(np.percentile(spread, 90)) <= 0.6
+        key = (fits, count)
+        if best is None or key > best_count:
+            best, best_count = cid, key
+    members = xyz[cluster == best]
+    centre = members.mean(axis=0)
+    foot = float(np.percentile(members[:, 2], 5))
+    toward = robot[:2] - centre[:2]
+    toward = toward / np.linalg.norm(toward) if np.linalg.norm(toward) > 1e-6 else np.array([1.0, 0.0])
+    x = np.array([-toward[0], -toward[1], 0.0])
+    z = np.array([0.0, 0.0, 1.0])
+    T_world_base = np.eye(4)
+    T_world_base[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T_world_base[:3, 3] = [centre[0] + base_distance * toward[0], centre[1] + base_distance * toward[1],
+                           foot + base_height]
+    eye = T_world_base[:3, 3] + 0.1 * x + [0.0, 0.0, 0.25]
+    return look_at(eye, centre), T_world_base

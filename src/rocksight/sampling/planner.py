@@ -154,7 +154,7 @@ class SamplingPlanner:
     arm : Arm or None
         The arm; None = the bundled Panda with default settings.
     curvature_radius, top_fraction, min_cluster_points, footprint_radius,
-    min_roi_points, ransac_threshold, ransac_iterations, min_inlier_ratio,
+    min_roi_points, max_roi_growth, ransac_threshold, ransac_iterations, min_inlier_ratio,
     standoff, candidate_spacing, max_candidates, cluster_policy, convex_only,
     max_view_angle, min_on_rock, max_normal_uncertainty, max_footprint_bend, seed
         See ``SamplingConfig`` (lengths in metres, angles in degrees).
@@ -169,6 +169,7 @@ class SamplingPlanner:
         min_cluster_points: int = 30,
         footprint_radius: float = 0.015,
         min_roi_points: int = 12,
+        max_roi_growth: float = 4.0,
         ransac_threshold: float = 0.004,
         ransac_iterations: int = 200,
         min_inlier_ratio: float = 0.6,
@@ -197,6 +198,7 @@ class SamplingPlanner:
         self.min_cluster_points = int(min_cluster_points)
         self.footprint_radius = float(footprint_radius)
         self.min_roi_points = int(min_roi_points)
+        self.max_roi_growth = max(1.0, float(max_roi_growth))
         self.ransac_threshold = float(ransac_threshold)
         self.ransac_iterations = int(ransac_iterations)
         self.min_inlier_ratio = float(min_inlier_ratio)
@@ -226,6 +228,7 @@ class SamplingPlanner:
             min_cluster_points=sampling.min_cluster_points,
             footprint_radius=sampling.footprint_radius,
             min_roi_points=sampling.min_roi_points,
+            max_roi_growth=sampling.max_roi_growth,
             ransac_threshold=sampling.ransac_threshold,
             ransac_iterations=sampling.ransac_iterations,
             min_inlier_ratio=sampling.min_inlier_ratio,
@@ -334,6 +337,7 @@ class SamplingPlanner:
                 patch = surface_at(pts, centre, camera_centre, footprint_radius=self.footprint_radius,
                                    threshold=self.ransac_threshold, iterations=self.ransac_iterations,
                                    min_inlier_ratio=self.min_inlier_ratio, min_points=self.min_roi_points,
+                                   max_roi_growth=self.max_roi_growth,
                                    rng=rng, max_view_angle=self.max_view_angle, background=background,
                                    min_on_rock=self.min_on_rock,
                                    max_normal_se=self.max_normal_se if gates else None,

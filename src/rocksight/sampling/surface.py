@@ -2,8 +2,9 @@
 
 1. ROI: a ball of the sampler's contact-footprint radius around the candidate
    (the normal that matters is the one under the tip, not a wider average); it
-   grows, up to twice the footprint, only when it holds fewer than
-   ``min_points`` points (a sparse LiDAR-like cloud).
+   grows, up to ``max_roi_growth`` times the footprint, only when it holds
+   fewer than ``min_points`` points (a sparse LiDAR-like map); the radius used
+   is reported.
 2. RANSAC plane (2.18-2.19), refined by least squares on its inliers; a low
    inlier ratio means the surface is too rough for the sampler.
 3. Normal oriented towards the sensor with the view ray (camera centre -
@@ -85,6 +86,7 @@ def surface_at(
     min_on_rock: float = 0.9,
     max_normal_se: float | None = None,
     max_bend: float | None = None,
+    max_roi_growth: float = 2.0,
 ) -> SurfacePatch:
     """Fit the plane under the sampler at ``center``.
 
@@ -111,7 +113,7 @@ def surface_at(
     roi = d2 <= radius * radius
     if roi.sum() < min_points and len(d2) >= min_points:
         needed = float(np.sqrt(np.partition(d2, min_points - 1)[min_points - 1]))
-        radius = min(max(radius, needed), 2.0 * footprint_radius)
+        radius = min(max(radius, needed), max_roi_growth * footprint_radius)
         roi = d2 <= radius * radius
     n_roi = int(roi.sum())
     if n_roi < max(3, min_points):

@@ -152,7 +152,9 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
          + surface[j1, i0] * (1 - au) * av + surface[j1, i1] * au * av)
     # the surface follows the cells' low percentile: shift it to the ground points' median
     height = z - s - 1.28 * spread
-    below = height[height < 0]
-    noise = float(np.sqrt(np.mean(below**2))) if below.size else spread
+    # noise: the ground's spread below the surface, robustly (half-normal: median |h| = 0.674 sigma), so
+    # points far under the surface (under canopies, behind trunks, multipath) do not inflate it
+    below = -height[height < 0]
+    noise = float(np.median(below) / 0.6745) if below.size else spread
     return GroundModel(up=up, height=height, noise=noise, cell=float(cell))
 

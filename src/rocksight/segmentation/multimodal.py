@@ -16,7 +16,8 @@ from rocksight.segmentation.ground import ground_model
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
 from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
 from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
-from rocksight.segmentation.seeds import in_color_range, seed_rounds, statistical_threshold
+from rocksight.segmentation.seeds import (in_color_range, local_reference_density, seed_rounds,
+                                          statistical_threshold)
 
 # The rock colour range [C_min, C_max] of (2.11), in chromaticity r/(r+g+b), g/.., b/...
 # The paper uses a prior "typical rock spectral interval"; lithologies vary too much
@@ -52,6 +53,15 @@ class RockSegmenter:
         Fixed T_rho (points) and T_sigma; 0 = statistical.
     color_min, color_max : 3 floats, chromaticity
         The rock colour range [C_min, C_max] of the seeds (see ``DEFAULT_COLOR_*``).
+    relative_density : bool
+        Beyond the paper: the seed density test (2.11) and the minimum
+        cluster size use the density relative to the point's surroundings
+        (``segmentation.seeds.local_reference_density``), so far, sparsely
+        sampled rocks are judged like near ones. Ignored (raw rho) when
+        ``density_threshold`` is fixed.
+    density_window : float, metres
+        Scale of the surroundings for ``relative_density``; 0 = auto,
+        15 x the neighbourhood radius (about 1 m at the usual 5-7 cm).
     seeds_per_round : int
         K, the densest candidates taken per round (5 in the paper).
     seed_separation : float, metres
@@ -84,18 +94,24 @@ class RockSegmenter:
         (its foot); 0 = none.
     min_top_fraction : float
         Share of a rock cluster's points whose normal is within 45 deg of up
-        (a rock has a top; a trunk or a wall of leaves has not).
+        (a rock has a top; a trunk or a wall of leaves has not), unless the
+        cluster is planar enough to be an outcrop wall (``min_wall_planarity``).
+    min_wall_planarity : float
+        Beyond the paper: a cluster with no top is still kept when the top
+        eigenvalue of its mean normal outer product reaches this (1 = a
+        plane; a cylinder such as a trunk gives about 0.5).
     """
 
     def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
                  density_percentile: float = 50.0, roughness_percentile: float = 50.0,
                  density_threshold: float = 0.0, roughness_threshold: float = 0.0,
                  color_min=DEFAULT_COLOR_MIN, color_max=DEFAULT_COLOR_MAX,
+                 relative_density: bool = True, density_window: float = 0.0,
                  seeds_per_round: int = 5, seed_separation: float = 0.3, rounds: int = 0,
                  max_distance: float = 0.0, max_color_difference: float = 0.06,
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
-                 min_top_fraction: float = 0.1, ground_window: float = 0.15, support_sigmas: float = 2.5, foot_hops: int = 3) -> None:
+                 min_top_fraction: float = 0.1, min_wall_planarity: float = 0.8, ground_window: float = 0.15, support_sigmas: float = 2.5, foot_hops: int = 3) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -110,6 +126,8 @@ class RockSegmenter:
         self.roughness_threshold = float(roughness_threshold)
         self.color_min = tuple(float(v) for v in color_min)
         self.color_max = tuple(float(v) for v in color_max)
+        self.relative_density = bool(relative_density)
+        self.density_window = float(density_window)
         self.seeds_per_round = int(seeds_per_round)
         self.seed_separation = float(seed_separation)
         self.rounds = int(rounds)
@@ -121,6 +139,7 @@ class RockSegmenter:
         self.support_surface = bool(support_surface)
         self.min_protrusion = float(min_protrusion)
         self.min_top_fraction = float(min_top_fraction)
+        self.min_wall_planarity = float(min_wall_planarity)
         self.ground_window = float(ground_window)
         self.support_sigmas = float(support_sigmas)
         self.foot_hops = int(foot_hops)
@@ -132,12 +151,13 @@ class RockSegmenter:
             radius=cfg.radius, radius_neighbours=cfg.radius_neighbours,
             density_percentile=cfg.density_percentile, roughness_percentile=cfg.roughness_percentile,
             density_threshold=cfg.density_threshold, roughness_threshold=cfg.roughness_threshold,
-            color_min=cfg.color_min, color_max=cfg.color_max, seeds_per_round=cfg.seeds_per_round,
+            color_min=cfg.color_min, color_max=cfg.color_max,
+            relative_density=cfg.relative_density, density_window=cfg.density_window, seeds_per_round=cfg.seeds_per_round,
             seed_separation=cfg.seed_separation, rounds=cfg.rounds, max_distance=cfg.max_distance,
             max_color_difference=cfg.max_color_difference, max_normal_angle=math.radians(cfg.max_normal_angle),
             min_cluster_size=cfg.min_cluster_size, merge_distance=cfg.merge_distance,
             support_surface=cfg.support_surface, min_protrusion=cfg.min_protrusion,
-            min_top_fraction=cfg.min_top_fraction, ground_window=cfg.ground_window,
+            min_top_fraction=cfg.min_top_fraction, min_wall_planarity=cfg.min_wall_planarity, ground_window=cfg.ground_window,
             support_sigmas=cfg.support_sigmas, foot_hops=cfg.foot_hops,
         )
 
@@ -165,18 +185,19 @@ class RockSegmenter:
         xyz = cloud.xyz[index]
         with clock("features"):
             feats, pairs, spacing = self._features(xyz, th, warnings)  # rho, n, sigma^2 (2.8-2.10)
+            ref = self._reference_density(xyz, feats, th)  # beyond the paper: local reference rho
             color = self._color(cloud, index, pairs, warnings)  # chromaticity C (normalised RGB)
         with clock("support"):
             height, support = self._support(xyz, pairs, feats, th)  # beyond the paper: ground surface + height
         with clock("seeds"):
-            candidate = self._candidates(feats, color, height, support, th)  # S_rock (2.11), colour in range
+            candidate = self._candidates(feats, ref, color, height, support, th)  # S_rock (2.11), colour in range
         with clock("growth"):
             components, passing = self._components(xyz, pairs, color, feats, ~support, th)  # criteria (2.12-2.14)
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
             regions = self._keep_protruding(regions, height, feats, th, top=False)  # beyond the paper
-            clusters = self._refine(xyz, regions, spacing, th)  # merge < 10 cm, drop small
+            clusters = self._refine(xyz, regions, ref, spacing, th)  # merge < 10 cm, drop small
             clusters = self._keep_protruding(clusters, height, feats, th, top=True)  # beyond the paper
             clusters = self._recover_feet(clusters, pairs[passing], color, height, support, th)  # beyond the paper
         if not (clusters >= 0).any():
@@ -220,15 +241,26 @@ class RockSegmenter:
             return None
         return chromaticity(cloud.rgb[index])
 
-    def _candidates(self, feats: PointFeatures, color, height, support, th: dict) -> np.ndarray:
-        t_rho = statistical_threshold(feats.density, self.density_percentile, self.density_threshold)
+    def _reference_density(self, xyz, feats: PointFeatures, th: dict):
+        """(N,) local reference rho, or None for the paper's raw rho (see ``relative_density``)."""
+        if not self.relative_density or self.density_threshold > 0:
+            th["density_window"] = None
+            return None
+        window = self.density_window if self.density_window > 0 else 15.0 * th["radius"]
+        th["density_window"] = window
+        return local_reference_density(xyz, feats.density, window)
+
+    def _candidates(self, feats: PointFeatures, ref, color, height, support, th: dict) -> np.ndarray:
+        rho = feats.density if ref is None else feats.density / ref
+        t_rho = statistical_threshold(rho, self.density_percentile, self.density_threshold)
         t_sigma = statistical_threshold(feats.roughness, self.roughness_percentile, self.roughness_threshold)
-        candidate = (feats.density >= t_rho) & (feats.roughness >= t_sigma) & feats.valid
+        candidate = (rho >= t_rho) & (feats.roughness >= t_sigma) & feats.valid
         if self.support_surface:  # seeds stand out of the ground (beyond the paper)
             candidate &= ~support & (height >= 0.5 * th["min_protrusion"])
         if color is not None:
             candidate &= in_color_range(color, self.color_min, self.color_max)
         th["T_rho"] = t_rho
+        th["T_rho_relative"] = ref is not None
         th["T_sigma"] = t_sigma
         th["color_min"] = list(self.color_min)
         th["color_max"] = list(self.color_max)
@@ -296,8 +328,13 @@ class RockSegmenter:
         top_fraction = np.bincount(c, weights=facing_up, minlength=k) / np.maximum(np.bincount(c, minlength=k), 1)
         keep = high >= th["min_protrusion"]
         if top:
-            keep &= top_fraction >= self.min_top_fraction
+            # a rock has a top -- or is a wall: an outcrop face is planar (one dominant normal direction,
+            # the top eigenvalue of mean(n n^T) near 1), a trunk is a cylinder (normals turn round its
+            # axis: two eigenvalues near 1/2) and a wall of leaves is not rock-coloured
+            planar = _normal_planarity(feats.normals[inside], c, k) >= self.min_wall_planarity
+            keep &= (top_fraction >= self.min_top_fraction) | planar
             th["min_top_fraction"] = self.min_top_fraction
+            th["min_wall_planarity"] = self.min_wall_planarity
         key = "clusters_rejected" if top else "regions_rejected"
         th[key] = int((~keep & (np.bincount(c, minlength=k) > 0)).sum())
         out = clusters.copy()
@@ -340,12 +377,23 @@ class RockSegmenter:
         th["foot_points"] = int(((out >= 0) & (clusters < 0)).sum())
         return out
 
-    def _refine(self, xyz, regions, spacing, th: dict) -> np.ndarray:
+    def _refine(self, xyz, regions, ref, spacing, th: dict) -> np.ndarray:
         merge = max(self.merge_distance, th["radius"]) if self.merge_distance > 0 else 0.0
         th["merge_distance"] = merge
         th["min_cluster_size"] = self.min_cluster_size
         merged = merge_close_clusters(xyz, regions, merge, spacing=spacing)
-        return drop_small_clusters(merged, self.min_cluster_size)
+        # beyond the paper: with relative density, a cluster's size is counted at the local sampling
+        # density (weight = median reference rho / local reference rho), so a far rock is judged by its area
+        weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
+        return drop_small_clusters(merged, self.min_cluster_size, weights)
+
+
+def _normal_planarity(normals: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
+    """(k,) top eigenvalue of mean(n n^T) per label: 1 = all normals parallel (a plane), 1/2 on a cylinder."""
+    outer = np.einsum("ni,nj->nij", normals, normals).reshape(-1, 9)
+    sums = np.stack([np.bincount(labels, weights=outer[:, j], minlength=k) for j in range(9)], axis=1)
+    m = sums.reshape(k, 3, 3) / np.maximum(np.bincount(labels, minlength=k), 1)[:, None, None]
+    return np.linalg.eigvalsh(m)[:, -1]
 
 
 def _robust_sigma(values: np.ndarray) -> float:

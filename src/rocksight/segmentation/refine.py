@@ -12,13 +12,19 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 
-def drop_small_clusters(cluster: np.ndarray, min_size: int) -> np.ndarray:
-    """(N,) int32: ``cluster`` with every cluster of fewer than ``min_size`` points set to -1."""
+def drop_small_clusters(cluster: np.ndarray, min_size: float, weights: np.ndarray | None = None) -> np.ndarray:
+    """(N,) int32: ``cluster`` with every cluster of fewer than ``min_size`` points set to -1.
+
+    With ``weights`` (N,) the size of a cluster is the sum of its points'
+    weights instead of their count (e.g. ``median density / local density``:
+    the number of points the cluster would have at the cloud's median
+    sampling density, so a far, sparsely sampled rock is judged by its area).
+    """
     cluster = np.asarray(cluster, dtype=np.int32).copy()
     inside = cluster >= 0
     if not inside.any():
         return cluster
-    counts = np.bincount(cluster[inside])
+    counts = np.bincount(cluster[inside], weights=None if weights is None else np.asarray(weights)[inside])
     small = counts < min_size
     cluster[inside & small[np.where(inside, cluster, 0)]] = -1
     return cluster

@@ -22,6 +22,42 @@ def statistical_threshold(values: np.ndarray, percentile: float, fixed: float = 
     return float(np.percentile(values, percentile))
 
 
+def local_reference_density(xyz: np.ndarray, density: np.ndarray, window: float) -> np.ndarray:
+    """(N,) float64: the mean density rho of the points around each point, over a ~``window`` scale.
+
+    Beyond the paper: the sampling density of an accumulated LiDAR map falls
+    with range (and rises where several viewpoints overlap), so one global
+    T_rho keeps the near field and drops every far rock. Dividing rho by this
+    reference gives a relative density (1 = as dense as its surroundings)
+    whose threshold means the same near and far: vegetation and stray
+    returns are sparse *relative to their neighbourhood*.
+
+    The reference is the mean rho over a 3-D grid of cells of size ``window``,
+    averaged over two grids shifted by half a cell (so a point near a cell
+    boundary is not judged by one side only).
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, metres
+    density : (N,) int or float, rho of each point
+    window : float, metres, > 0
+    """
+    n = len(xyz)
+    if n == 0:
+        return np.zeros(0)
+    rho = np.asarray(density, dtype=np.float64)
+    lo = xyz.min(axis=0)
+    out = np.zeros(n)
+    for shift in (0.0, 0.5):
+        cells = np.floor((xyz - lo) / window + shift).astype(np.int64)
+        cells -= cells.min(axis=0)
+        dims = cells.max(axis=0) + 1
+        key = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+        out += np.bincount(inverse, weights=rho)[inverse] / counts[inverse]
+    return np.maximum(out / 2.0, 1.0)
+
+
 def in_color_range(color: np.ndarray | None, color_min, color_max) -> np.ndarray:
     """(N,) bool: chromaticity inside the box [C_min, C_max]; all True without colour.
 
