@@ -56,7 +56,7 @@ class SegmentationConfig:
     support_sigmas: float = param(2.5, "", "points less than this many ground-noise sigmas above the ground are ground")
     foot_hops: int = param(3, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
     min_top_fraction: float = param(0.1, "", "share of a rock cluster's normals within 45 deg of up (rejects trunks, walls of leaves)")
-    min_wall_planarity: float = param(0.8, "", "a cluster without a top is kept as an outcrop wall when the top eigenvalue of its mean normal outer product reaches this (1 = plane, trunk ~0.5)")
+    min_wall_planarity: float = param(0.9, "", "a cluster without a top is kept as an outcrop wall when the top eigenvalue of its mean normal outer product reaches this (1 = plane, trunk ~0.5)")
 
 
 @dataclass

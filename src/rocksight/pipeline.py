@@ -287,3 +287,94 @@ def demo_rig(xyz: np.ndarray, cluster: np.ndarray, robot: np.ndarray, *, base_di
                            foot + base_height]
     eye = T_world_base[:3, 3] + 0.1 * x + [0.0, 0.0, 0.25]
     return look_at(eye, centre), T_world_base
+
+
+@dataclass
+class RunPipeline:
+    """``rocksight run``: read a cloud -> segment it -> plan a sampling pose ->
+    write the segmented PLY, the summary, the pose and a top-down figure."""
+
+    cloud_path: Path
+    output_dir: Path
+    config_path: Path | None = None
+    hand_eye_path: Path | None = None
+    camera_pose_path: Path | None = None
+    center: tuple[float, float, float] | None = None
+    radius: float | None = None
+    timings: dict = field(default_factory=dict)
+
+    def run(self) -> dict:
+        self._check_inputs()
+        self._read()
+        self._segment()
+        self._plan_pose()
+        self._write()
+        return self.summary
+
+    def _check_inputs(self) -> None:
+        # Every input is checked before the slow work.
+        from rocksight.geometry.transforms import read_transform
+        from rocksight.sampling.arm import transform_from_config
+
+        self.config = load_config(self.config_path)
+        if (self.center is None) != (self.radius is None):
+            raise InputError("--center and --radius go together")
+        self.T_base_cam = (read_transform(self.hand_eye_path) if self.hand_eye_path
+                           else transform_from_config(self.config.arm.T_base_cam, "arm.T_base_cam"))
+        self.T_world_cam = read_transform(self.camera_pose_path) if self.camera_pose_path else None
+        if self.output_dir.exists() and not self.output_dir.is_dir():
+            raise InputError("output exists and is not a folder", self.output_dir)
+
+    def _read(self) -> None:
+        from rocksight.io import read_cloud
+
+        start = time.perf_counter()
+        self.cloud = read_cloud(self.cloud_path)
+        self.timings["read"] = time.perf_counter() - start
+
+    def _segment(self) -> None:
+        start = time.perf_counter()
+        self.result = make_segmenter(self.config).segment(self.cloud, center=self.center, radius=self.radius)
+        self.timings["segment"] = time.perf_counter() - start
+        for message in self.result.warnings:
+            warn(f"{self.cloud_path}: {message}")
+
+    def _plan_pose(self) -> None:
+        from rocksight.sampling import SamplingPlanner
+
+        start = time.perf_counter()
+        self.plan = SamplingPlanner.from_config(self.config).plan(
+            self.cloud, self.result.cluster, T_base_cam=self.T_base_cam, T_world_cam=self.T_world_cam)
+        self.timings["plan_pose"] = time.perf_counter() - start
+
+    def _write(self) -> None:
+        from rocksight.io import write_cloud
+        from rocksight.io.atomic import write_json_atomic
+        from rocksight.report.figures import segmentation_figure
+
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+        out = self.output_dir
+        paths = {"cloud": out / "segmented.ply", "summary": out / "summary.json", "pose": out / "pose.json",
+                 "figure": out / "figure.png"}
+        write_cloud(paths["cloud"], segmented_cloud(self.cloud, self.result))
+        pose = self.plan.as_dict(config={"sampling": config_to_dict(self.config.sampling),
+                                         "arm": config_to_dict(self.config.arm)})
+        write_json_atomic(paths["pose"], pose)
+        self.summary = segmentation_summary(self.cloud, self.result, method="multimodal", config=self.config,
+                                            source=str(self.cloud_path), timings=self.timings)
+        self.summary["pose"] = {"status": self.plan.status, "message": self.plan.message,
+                                "cluster": self.plan.cluster, "reachable": self.plan.reachable}
+        write_json_atomic(paths["summary"], self.summary)
+        figure_pose = None
+        if self.plan.point_cam is not None:
+            T = np.eye(4) if self.T_world_cam is None else self.T_world_cam
+            figure_pose = {"point": T[:3, :3] @ self.plan.point_cam + T[:3, 3], "normal": T[:3, :3] @ self.plan.normal_cam}
+        segmentation_figure(paths["figure"], self.cloud.xyz, self.cloud.rgb, self.result.label,
+                            title=f"{self.cloud_path.name}: {self.summary['rock_points']} rock points in "
+                                  f"{len(self.summary['clusters'])} clusters; pose: {self.plan.status}",
+                            pose=figure_pose)
+        s = self.summary
+        print(f"{s['points']} points, {s['rock_points']} rock ({100 * s['rock_share']:.1f} %) in "
+              f"{len(s['clusters'])} clusters; sampling pose: {self.plan.status} ({self.plan.message})")
+        for name, path in paths.items():
+            print(f"  {name:8s} {path}")

@@ -111,7 +111,7 @@ class RockSegmenter:
                  max_distance: float = 0.0, max_color_difference: float = 0.06,
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
-                 min_top_fraction: float = 0.1, min_wall_planarity: float = 0.8, ground_window: float = 0.15, support_sigmas: float = 2.5, foot_hops: int = 3) -> None:
+                 min_top_fraction: float = 0.1, min_wall_planarity: float = 0.9, ground_window: float = 0.15, support_sigmas: float = 2.5, foot_hops: int = 3) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
