@@ -131,3 +131,27 @@ def test_cloud_with_no_rock_is_a_normal_outcome(tmp_path, capsys):
     assert code == 0, err
     seg = read_cloud(out)
     assert seg.attributes["label"].sum() < 0.02 * len(seg)
+
+
+def test_huge_coordinates_give_the_same_segmentation(tmp_path, boulders, capsys):
+    # UTM-like offsets: the PLY keeps doubles and the segmenter centres the cloud.
+    cloud, truth = boulders
+    offset = np.array([612_345.0, 5_123_456.0, 250.0])
+    write_cloud(tmp_path / "near.ply", cloud)
+    write_cloud(tmp_path / "far.ply", ColoredCloud(cloud.xyz + offset, cloud.rgb))
+    assert run(["segment", tmp_path / "near.ply", "-o", tmp_path / "near_out.ply"], capsys)[0] == 0
+    assert run(["segment", tmp_path / "far.ply", "-o", tmp_path / "far_out.ply"], capsys)[0] == 0
+    near, far = read_cloud(tmp_path / "near_out.ply"), read_cloud(tmp_path / "far_out.ply")
+    np.testing.assert_allclose(far.xyz - offset, near.xyz, atol=1e-6)
+    agree = np.mean(near.attributes["label"] == far.attributes["label"])
+    assert agree > 0.995
+
+
+def test_a_cloud_in_millimetres_warns_and_still_segments(tmp_path, boulders, capsys):
+    cloud, truth = boulders
+    write_cloud(tmp_path / "mm.ply", ColoredCloud(cloud.xyz * 1000.0, cloud.rgb))
+    code, _, err = run(["segment", tmp_path / "mm.ply", "-o", tmp_path / "out.ply"], capsys)
+    assert code == 0
+    assert "warning" in err and "metres" in err
+    seg = read_cloud(tmp_path / "out.ply")
+    assert segmentation_scores(seg.attributes["label"], truth).rock_iou > 0.8
