@@ -39,3 +39,29 @@ def test_up_points_towards_the_camera_in_a_camera_frame_cloud():
     n = np.tile([0.0, 1.0, 0.0], (100, 1))
     up = up_direction(n, centroid=np.array([0.0, 1.0, 3.0]))
     np.testing.assert_allclose(up, [0.0, -1.0, 0.0])
+
+
+def test_up_in_a_camera_frame_when_a_rock_faces_the_camera():
+    # optical frame, camera pitched 60 deg down: the ground normal is (0, -sin 60, -cos 60); a rock face
+    # filling 60 % of the frame faces the camera (normal -z), so the dominant normal axis is the view axis
+    rng = np.random.default_rng(0)
+    g = np.array([0.0, -np.sin(np.radians(60)), -np.cos(np.radians(60))])
+    normals = np.vstack([np.tile(g, (400, 1)), np.tile([0.0, 0.0, -1.0], (600, 1))])
+    points = np.column_stack([rng.uniform(-0.2, 0.2, (1000, 2)), rng.uniform(0.5, 0.9, 1000)])
+    up = up_direction(normals, points=points)
+    assert up @ g > 0.99
+    # the same normals in a world frame (points around the origin, not all in front of it): +z
+    world = points - points.mean(axis=0)
+    assert not np.allclose(up_direction(normals, points=world), g)
+
+
+def test_noise_ignores_points_far_below_the_surface():
+    rng = np.random.default_rng(1)
+    xyz, block = _sloped_ground_with_block(rng)
+    far_below = rng.random(len(xyz)) < 0.03  # multipath / points under a canopy: 0.3 m under the ground
+    xyz[far_below, 2] -= 0.3
+    model = ground_model(xyz, np.tile([0.0, 0.0, 1.0], (len(xyz), 1)), cell=0.1, window=0.15)
+    ground = ~block & ~far_below
+    assert abs(np.median(model.height[ground])) < 0.01  # the surface is not dragged down (was 0.28 m)
+    assert abs(np.median(model.height[block & ~far_below]) - 0.3) < 0.03
+    assert model.noise < 0.012  # the 5 mm noise, not the outliers (an RMS of h < 0 gives 7.5 cm)

@@ -1,8 +1,8 @@
 """Sweeps of the hard simulated conditions: bounds are the measured value minus a margin.
 
 Measured with the default RockSegmenter on seed 0 of each preset (accuracy / rock IoU):
-low_sun 0.938 / 0.806, soil_like_rock 0.924 / 0.850, heavy_vegetation 0.937 / 0.803,
-noisy (3 cm range noise) 0.896 / 0.655. The classic region-growing baseline scores
+low_sun 0.965 / 0.887, soil_like_rock 0.936 / 0.873, heavy_vegetation 0.946 / 0.828,
+noisy (3 cm range noise) 0.901 / 0.671. The classic region-growing baseline scores
 0.46-0.72 / 0.06-0.22 on the same scenes.
 """
 
@@ -14,10 +14,10 @@ from rocksight.segmentation import RegionGrowingBaseline, RockSegmenter
 
 
 @pytest.mark.parametrize("preset, min_acc, min_iou", [
-    ("low_sun", 0.91, 0.76),
-    ("soil_like_rock", 0.89, 0.80),
-    ("heavy_vegetation", 0.91, 0.76),
-    ("noisy", 0.86, 0.60),
+    ("low_sun", 0.94, 0.85),
+    ("soil_like_rock", 0.91, 0.84),
+    ("heavy_vegetation", 0.92, 0.79),
+    ("noisy", 0.87, 0.63),
 ])
 def test_hard_condition_bounds(simulated, preset, min_acc, min_iou):
     scene = simulated(preset, 0)

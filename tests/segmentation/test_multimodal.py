@@ -133,8 +133,8 @@ def test_from_config_and_paper_mode(scene):
 # --- simulated scenes: bounds are the measured values minus a margin -----------------------------
 
 @pytest.mark.parametrize("preset, seed, min_acc, min_iou", [
-    ("S1", 0, 0.91, 0.76),  # measured 0.939 / 0.807
-    ("S2", 0, 0.89, 0.73),  # measured 0.922 / 0.782
+    ("S1", 0, 0.94, 0.86),  # measured 0.966 / 0.891
+    ("S2", 0, 0.91, 0.79),  # measured 0.937 / 0.820
 ])
 def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
     scene = simulated(preset, seed)
@@ -142,3 +142,26 @@ def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
     _check_contract(result, len(scene.cloud))
     s = segmentation_scores(result.label, scene.label)
     assert s.accuracy >= min_acc and s.rock_iou >= min_iou
+
+
+def test_outcrop_wall_without_a_top_is_kept_and_a_trunk_is_not():
+    from rocksight.segmentation.multimodal import _normal_planarity
+
+    rng = np.random.default_rng(0)
+    wall = np.tile([1.0, 0.0, 0.0], (500, 1)) + rng.normal(0, 0.05, (500, 3))  # a vertical rock face
+    theta = rng.uniform(0, np.pi, 500)  # the visible half of a trunk: normals turn round z
+    trunk = np.column_stack([np.cos(theta), np.sin(theta), np.zeros(500)])
+    normals = np.vstack([wall, trunk])
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    planarity = _normal_planarity(normals, np.r_[np.zeros(500, int), np.ones(500, int)], 2)
+    assert planarity[0] > 0.95 and planarity[1] < 0.8
+    assert RockSegmenter().min_wall_planarity < planarity[0] and planarity[1] < RockSegmenter().min_wall_planarity
+
+
+def test_close_range_camera_frame_view_gets_its_rock():
+    closerange = pytest.importorskip("rocksight.simulation.closerange")
+    view = closerange.simulate_closerange_view(np.random.default_rng(0))
+    truth = view.cloud.attributes["label"]
+    result = RockSegmenter().segment(ColoredCloud(view.cloud.xyz, view.cloud.rgb))
+    s = segmentation_scores(result.label, truth)
+    assert s.accuracy >= 0.95 and s.rock_iou >= 0.92  # measured 0.982 / 0.964 (seed 0)

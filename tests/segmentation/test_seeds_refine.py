@@ -53,3 +53,25 @@ def test_drop_small_and_merge_close():
     small = drop_small_clusters(np.r_[np.zeros(10, int), np.ones(3, int), -np.ones(2, int)], 5)
     np.testing.assert_array_equal(small, np.r_[np.zeros(10, int), -np.ones(5, int)])
     np.testing.assert_array_equal(compact_cluster_ids(np.array([7, 7, -1, 3, 7, 3, 9])), [0, 0, -1, 1, 0, 1, 2])
+
+
+def test_local_reference_density_makes_density_relative():
+    from rocksight.segmentation.seeds import local_reference_density
+
+    # two patches, one sampled 4x denser than the other: relative density ~1 in both
+    rng = np.random.default_rng(0)
+    xyz = np.vstack([np.column_stack([rng.uniform(0, 2, (8000, 2)), np.zeros(8000)]),
+                     np.column_stack([rng.uniform(5, 7, (2000, 2)), np.zeros(2000)])])
+    density = np.r_[np.full(8000, 40.0), np.full(2000, 10.0)]
+    density[:100] = 5.0  # sparse returns inside the dense patch
+    ref = local_reference_density(xyz, density, window=1.0)
+    rel = density / ref
+    assert abs(np.median(rel[100:8000]) - 1) < 0.05 and abs(np.median(rel[8000:]) - 1) < 0.05
+    assert np.all(rel[:100] < 0.2)
+
+
+def test_drop_small_clusters_with_weights():
+    cluster = np.r_[np.zeros(10, int), np.ones(3, int)]
+    weights = np.r_[np.full(10, 0.4), np.full(3, 2.0)]  # 10 dense points = 4, 3 sparse points = 6
+    out = drop_small_clusters(cluster, 5, weights)
+    np.testing.assert_array_equal(out, np.r_[np.full(10, -1), np.ones(3, int)])

@@ -47,39 +47,16 @@ def evaluate_table1_command(
     Example: rocksight evaluate table1 --seed 0 --json table1.json
     """
     from rich.console import Console
-    from rich.table import Table
 
     from rocksight.config import load_config
-    from rocksight.evaluation.table1 import PAPER_TABLE1, run_table1, table1_as_dict
+    from rocksight.evaluation.table1 import format_table1, run_table1, table1_as_dict
     from rocksight.io.atomic import write_json_atomic
 
-    console = Console()
+    console = Console(stderr=True)
     with console.status("running table 1") as status:
         rows = run_table1(load_config(config), seed=seed, ablations=ablations,
                           on_step=lambda msg: status.update(msg))
 
-    table = Table(title=f"Table 1: segmentation accuracy, simulated S1-S3 (seed {seed})")
-    for col in ("set", "points", "rock %", "region growing\nacc % / IoU", "paper RG\nacc %",
-                "multimodal\nacc % / IoU", "paper ours\nacc %", "P / R / F1", "time s"):
-        table.add_column(col, justify="right")
-    for r in rows:
-        rg, mm = r.scores["region growing"], r.scores["multimodal"]
-        paper = PAPER_TABLE1[r.preset]
-        table.add_row(
-            r.preset, str(r.points), f"{100 * r.true_rock / r.points:.1f}",
-            f"{100 * rg['accuracy']:.2f} / {rg['rock_iou']:.3f}", f"{paper['region_growing']:.2f}",
-            f"{100 * mm['accuracy']:.2f} / {mm['rock_iou']:.3f}", f"{paper['multimodal']:.2f}",
-            f"{mm['precision']:.3f} / {mm['recall']:.3f} / {mm['f1']:.3f}", f"{r.seconds['multimodal']:.2f}",
-        )
-    console.print(table)
-    if ablations:
-        ab = Table(title="Ablations of the multimodal method: acc % / rock IoU")
-        names = [n for n in rows[0].scores if n != "region growing"]
-        ab.add_column("set")
-        for n in names:
-            ab.add_column(n, justify="right")
-        for r in rows:
-            ab.add_row(r.preset, *[f"{100 * r.scores[n]['accuracy']:.2f} / {r.scores[n]['rock_iou']:.3f}" for n in names])
-        console.print(ab)
+    print(format_table1(rows))
     if json_out is not None:
         write_json_atomic(json_out, table1_as_dict(rows))

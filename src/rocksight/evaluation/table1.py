@@ -27,8 +27,10 @@ def _geometry_only(config: RocksightConfig, cloud: ColoredCloud):
 
 
 def _colour_only(config: RocksightConfig, cloud: ColoredCloud):
-    # Growth ignores normals and seeds ignore roughness: colour and distance only.
-    seg = dataclasses.replace(config.segmentation, max_normal_angle=180.0, use_roughness=False)
+    # Growth ignores normals, seeds ignore roughness (any positive value passes),
+    # no ground-surface prior: colour and distance only.
+    seg = dataclasses.replace(config.segmentation, max_normal_angle=180.0, roughness_threshold=1e-12,
+                              support_surface=False)
     return dataclasses.replace(config, segmentation=seg), cloud
 
 
@@ -37,10 +39,17 @@ def _one_round(config: RocksightConfig, cloud: ColoredCloud):
     return dataclasses.replace(config, segmentation=dataclasses.replace(config.segmentation, rounds=1)), cloud
 
 
+def _plain_paper(config: RocksightConfig, cloud: ColoredCloud):
+    # The paper's method as written: one round of K seeds, no ground-surface prior.
+    seg = dataclasses.replace(config.segmentation, rounds=1, support_surface=False)
+    return dataclasses.replace(config, segmentation=seg), cloud
+
+
 ABLATIONS: dict[str, Callable] = {
     "geometry only": _geometry_only,
     "colour only": _colour_only,
     "one seeding round": _one_round,
+    "plain paper": _plain_paper,
 }
 
 
@@ -86,3 +95,34 @@ def run_table1(config: RocksightConfig | None = None, *, presets=("S1", "S2", "S
 
 def table1_as_dict(rows: list[Table1Row]) -> dict:
     return {"rows": [dataclasses.asdict(r) for r in rows], "paper": PAPER_TABLE1}
+
+
+def format_table1(rows: list[Table1Row]) -> str:
+    """Table 1 as plain text: our rerun beside the paper's figures, then the ablations."""
+    seed = rows[0].seed if rows else 0
+    lines = [f"Table 1: segmentation accuracy A (3.1) on simulated S1-S3 (seed {seed}), paper's figures beside",
+             f"{'set':4s}{'points':>8s}{'rock %':>8s} | {'RG acc %':>8s}{'RG IoU':>7s}{'paper RG':>9s} | "
+             f"{'ours acc %':>10s}{'IoU':>7s}{'P':>7s}{'R':>7s}{'F1':>7s}{'paper':>7s}{'time s':>8s}"]
+    for r in rows:
+        rg, mm = r.scores["region growing"], r.scores["multimodal"]
+        paper = PAPER_TABLE1.get(r.preset, {})
+        lines.append(
+            f"{r.preset:4s}{r.points:8d}{100 * r.true_rock / r.points:8.1f} | {100 * rg['accuracy']:8.2f}"
+            f"{rg['rock_iou']:7.3f}{paper.get('region_growing', float('nan')):9.2f} | {100 * mm['accuracy']:10.2f}"
+            f"{mm['rock_iou']:7.3f}{mm['precision']:7.3f}{mm['recall']:7.3f}{mm['f1']:7.3f}"
+            f"{paper.get('multimodal', float('nan')):7.2f}{r.seconds['multimodal']:8.2f}")
+    if len(rows) > 1:
+        mean = {m: sum(r.scores[m][k] for r in rows) / len(rows) for m in ("region growing", "multimodal")
+                for k in ("accuracy",)}
+        iou = {m: sum(r.scores[m]["rock_iou"] for r in rows) / len(rows) for m in ("region growing", "multimodal")}
+        lines.append(f"{'mean':4s}{'':16s} | {100 * mean['region growing']:8.2f}{iou['region growing']:7.3f}"
+                     f"{'':9s} | {100 * mean['multimodal']:10.2f}{iou['multimodal']:7.3f}")
+    names = [n for n in (rows[0].scores if rows else {}) if n not in ("region growing", "multimodal")]
+    if names:
+        lines += ["", "Ablations of the multimodal method: accuracy % / rock IoU",
+                  f"{'set':4s}" + "".join(f"{n:>20s}" for n in ["multimodal", *names])]
+        for r in rows:
+            lines.append(f"{r.preset:4s}" + "".join(
+                f"{100 * r.scores[n]['accuracy']:13.2f} / {r.scores[n]['rock_iou']:.3f}"[-20:].rjust(20)
+                for n in ["multimodal", *names]))
+    return "\n".join(lines)

@@ -65,7 +65,8 @@ class SurfacePatch:
     inlier_ratio: float
     rms: float
     detail: str = ""
-    normal_se: float = float("nan")  # rad, standard error of the rim normal (NaN: plane normal kept)
+    normal_se: float = float("nan")  # rad, standard error of the footprint normal (NaN: plane normal kept)
+    fit_scale: float = float("nan")  # m, radius of the fit the normal came from (see ``_select_scale``)
 
 
 def surface_at(
@@ -169,7 +170,10 @@ def surface_at(
         if mean_normal is None:  # a sparse cloud: keep the plane's normal
             break
         normal = mean_normal
-    bend = float(np.arccos(np.clip(normal @ plane_normal, -1.0, 1.0)))
+    rim = normal
+    # 6. Lower-variance estimates of the same mean normal, at the scale the data support.
+    normal, normal_se, scale = _select_scale(xyz, point, normal, normal_se, footprint_radius, radius)
+    bend = float(np.arccos(np.clip(rim @ plane_normal, -1.0, 1.0)))
     if max_bend is not None and bend > max_bend:
         return SurfacePatch(False, "creased_footprint", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
                             f"the footprint's plane and mean normal differ by {np.degrees(bend):.1f} deg "
@@ -178,7 +182,109 @@ def surface_at(
         return SurfacePatch(False, "normal_uncertain", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
                             f"footprint normal standard error {np.degrees(normal_se):.2f} deg > "
                             f"{np.degrees(max_normal_se):.2f} deg", normal_se)
-    return SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se)
+    return SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se,
+                        fit_scale=scale)
+
+
+SCALES = (1.0, 1.4, 2.0)  # fit radii, x the footprint radius
+CONSISTENCY = 2.0  # Lepski's constant: an estimate within this many standard errors agrees
+GRID = 15
+
+
+def _trimmed_quadratic(q, a, b, normal, rounds=2):
+    """Least-squares height field h = c0 + c1 x + c2 y + c3 x^2 + c4 xy + c5 y^2 of the offsets ``q`` (M, 3).
+
+    Points whose residual exceeds 3 robust sigmas (1.4826 MAD) are dropped and
+    the fit repeated: flying pixels and the odd soil point do not tilt it.
+    Returns (coef (6,), covariance (6, 6), robust sigma of the residuals, points kept) or None.
+    """
+    x, y, h = q @ a, q @ b, q @ normal
+    A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+    keep = np.ones(len(h), dtype=bool)
+    for _ in range(rounds + 1):
+        if keep.sum() < 12:
+            return None
+        coef, *_ = np.linalg.lstsq(A[keep], h[keep], rcond=None)
+        r = h - A @ coef
+        sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
+        new = np.abs(r) <= max(3.0 * sigma, 1e-6)
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    if keep.sum() < 12:
+        return None
+    Ak = A[keep]
+    r = h[keep] - Ak @ coef
+    var = float(r @ r) / max(1, keep.sum() - 6)
+    cov = var * np.linalg.pinv(Ak.T @ Ak)
+    return coef, cov, np.sqrt(var), int(keep.sum())
+
+
+def _quadratic_mean_normal(points, point, normal, footprint, fit_radius):
+    """Mean normal over the footprint ball from a quadratic fitted within ``fit_radius``: (normal, se) or None.
+
+    n dA = (-h_x, -h_y, 1) dx dy on a height field, so the area integral of the
+    normal over the footprint is the sum of (-h_x, -h_y, 1) over the part of
+    the tangent-plane disc whose surface lies in the ball; it is linear in the
+    coefficients, so its standard error follows from their covariance.
+    """
+    q = points - point
+    q = q[np.einsum("ij,ij->i", q, q) <= fit_radius * fit_radius]
+    if len(q) < 20:
+        return None
+    a, b = _frame(normal)
+    fit = _trimmed_quadratic(q, a, b, normal)
+    if fit is None:
+        return None
+    c, cov, _, _ = fit
+    g = np.linspace(-footprint, footprint, GRID)
+    gx, gy = (v.ravel() for v in np.meshgrid(g, g))
+    hh = c[0] + c[1] * gx + c[2] * gy + c[3] * gx * gx + c[4] * gx * gy + c[5] * gy * gy
+    cell = gx * gx + gy * gy + hh * hh <= footprint * footprint
+    if cell.sum() < 9:
+        return None
+    gx, gy = gx[cell], gy[cell]
+    m = float(cell.sum())
+    Jx = np.array([0.0, m, 0.0, 2 * gx.sum(), gy.sum(), 0.0]) / m  # mean h_x = Jx . c
+    Jy = np.array([0.0, 0.0, m, 0.0, gx.sum(), 2 * gy.sum()]) / m
+    tx, ty = float(Jx @ c), float(Jy @ c)
+    se = float(np.sqrt(max(0.0, Jx @ cov @ Jx + Jy @ cov @ Jy)))
+    n = -tx * a - ty * b + normal
+    return n / np.linalg.norm(n), se
+
+
+def _select_scale(xyz, point, normal, normal_se, footprint, radius):
+    """The footprint's mean normal at the largest fit scale the data support (Lepski's rule).
+
+    Candidates, by decreasing variance: the rim normal (exact for any surface,
+    but from the rim's points only; its standard error ``normal_se``), then
+    quadratic height fields fitted within 1, 1.4 and 2 footprint radii and
+    integrated over the footprint. A larger fit averages more points (lower
+    standard error, estimated from its own residuals) but bends less with the
+    surface (a curvature bias); the largest scale whose estimate agrees with
+    every smaller-scale one within ``CONSISTENCY`` of that one's standard error
+    is kept, so the scale follows the noise and the relief of the data, not a
+    constant. Returns (normal, standard error in rad (NaN if unknown), fit radius in m).
+    """
+    base_r = max(footprint, radius)
+    chain = []
+    if np.isfinite(normal_se):
+        chain.append((normal, normal_se, footprint))
+    near = xyz[np.einsum("ij,ij->i", xyz - point, xyz - point) <= (SCALES[-1] * base_r) ** 2]
+    for s in SCALES:
+        est = _quadratic_mean_normal(near, point, normal, footprint, s * base_r)
+        if est is not None:
+            chain.append((est[0], est[1], s * base_r))
+    if not chain:
+        return normal, normal_se, float(radius)
+    best = chain[0]
+    for k in range(1, len(chain)):
+        n_k = chain[k][0]
+        if not all(np.arccos(np.clip(n_k @ n_j, -1, 1)) <= CONSISTENCY * max(se_j, 1e-4) for n_j, se_j, _ in chain[:k]):
+            break
+        if chain[k][1] < best[1] or not np.isfinite(best[1]):
+            best = chain[k]
+    return best[0], best[1], float(best[2])
 
 
 def _ray_plane(origin, u, normal, offset, fallback):

@@ -14,7 +14,8 @@ regular grid by normalised Gaussian convolution, repeatedly leaving out the
 cells that stick out of the current fit by more than 3 noise sigmas: rocks,
 shrubs and trunks are peeled off from their rims inwards until nothing
 changes (an iterative robust lower-surface fit, in the family of
-progressive-morphology and cloth filters).
+progressive-morphology and cloth filters). Cells far below the fit (stray
+returns under the ground) are left out as well.
 "up" is +z (the world frame G of DESIGN §3 is gravity-aligned, z up) unless
 the cloud's dominant normal direction says otherwise (a camera-frame cloud),
 in which case that direction is used.
@@ -47,7 +48,7 @@ class GroundModel:
 
 
 def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
-                 centroid: np.ndarray | None = None) -> np.ndarray:
+                 centroid: np.ndarray | None = None, points: np.ndarray | None = None) -> np.ndarray:
     """(3,) unit: +z, unless the dominant normal axis of the cloud is more than 45 deg away from it.
 
     The dominant axis is the top eigenvector of mean(n n^T) (the ground's
@@ -55,11 +56,28 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
     is not gravity-aligned -- typically a camera-frame cloud, whose sensor
     sits at the origin above the ground -- so the sign is chosen to point from
     the cloud's ``centroid`` towards the origin (or towards +z if no centroid
-    is given).
+    is given). With ``points`` (N, 3), a cloud that looks like a camera
+    (optical: z forward, y down) frame -- every point in front of the
+    origin -- takes "up" from the normals near the image vertical (see the
+    code), oriented towards -y.
     """
     if len(normals) == 0:
         return np.array([0.0, 0.0, 1.0])
     w = np.ones(len(normals)) if weights is None else weights
+    if points is not None and len(points) == len(normals):
+        # A camera (optical) frame: every point in front of the origin (z > 0, inside a 60 deg cone), and
+        # a good share of normals near the image's vertical (y down). There the dominant normal axis can be
+        # the view axis (a rock filling a close-range frame faces the camera), so "up" is taken from the
+        # normals near -y alone: the ground's (and rock tops') normal, tilted by the camera's pitch.
+        p = np.asarray(points, dtype=np.float64)
+        dist = np.linalg.norm(p, axis=1)
+        in_front = np.mean(p[:, 2] >= np.cos(np.radians(60.0)) * dist) >= 0.99
+        vertical = np.abs(normals[:, 1]) >= np.cos(np.radians(60.0))
+        if in_front and np.mean(vertical) >= 0.2:
+            wv = w * vertical
+            mv = np.einsum("n,ni,nj->ij", wv, normals, normals) / max(wv.sum(), 1e-12)
+            axis = np.linalg.eigh(mv)[1][:, -1]
+            return axis if axis[1] <= 0 else -axis
     m = np.einsum("n,ni,nj->ij", w, normals, normals) / max(w.sum(), 1e-12)
     _, vectors = np.linalg.eigh(m)
     axis = vectors[:, -1]
@@ -98,7 +116,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     iterations : int, most peeling iterations (each peels about one cell off an object's rim;
         stops earlier when nothing changes)
     """
-    up = up_direction(normals, centroid=xyz.mean(axis=0))
+    up = up_direction(normals, centroid=xyz.mean(axis=0), points=xyz)
     # an orthonormal frame (e1, e2, up)
     e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
@@ -133,7 +151,9 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     valid = occupied.copy()
     surface = _smooth(grid_low, valid, sigma, fill=False)
     for _ in range(iterations):
-        new_valid = occupied & (grid_low <= surface + tol)  # NaN (far from any ground) compares False
+        # NaN (far from any ground) compares False; cells far *below* the fit (a few returns under the
+        # ground: multipath, misregistration) are left out too, with a wider margin (3 tol)
+        new_valid = occupied & (grid_low <= surface + tol) & (grid_low >= surface - 3.0 * tol)
         if np.array_equal(new_valid, valid):
             break
         valid = new_valid
