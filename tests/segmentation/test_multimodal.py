@@ -133,8 +133,8 @@ def test_from_config_and_paper_mode(scene):
 # --- simulated scenes: bounds are the measured values minus a margin -----------------------------
 
 @pytest.mark.parametrize("preset, seed, min_acc, min_iou", [
-    ("S1", 0, 0.94, 0.86),  # measured 0.966 / 0.891
-    ("S2", 0, 0.91, 0.79),  # measured 0.937 / 0.820
+    ("S1", 0, 0.94, 0.86),  # measured 0.966 / 0.890
+    ("S2", 0, 0.91, 0.79),  # measured 0.936 / 0.817
 ])
 def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
     scene = simulated(preset, seed)

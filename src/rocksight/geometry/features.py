@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocksight.geometry.neighbors import RadiusGraph, adjacency_from_pairs, check_points, radius_graph
+from rocksight.geometry.neighbors import RadiusGraph, check_points, half_adjacency, radius_graph
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,9 +86,9 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
     centred = xyz - xyz.mean(axis=0)
     x, y, z = centred.T
     moments = np.column_stack([x, y, z, x * x, y * y, z * z, x * y, x * z, y * z])
-    adjacency = adjacency_from_pairs(graph.pairs, n)
+    upper = half_adjacency(graph.pairs, n)  # A = U + U^T
     # Sums over N_i including p_i itself (A + I) @ moments.
-    sums = adjacency @ moments + moments
+    sums = upper @ moments + upper.T @ moments + moments
     density = graph.degree() + 1
     mean = sums / density[:, None]
     mx, my, mz = mean[:, 0], mean[:, 1], mean[:, 2]

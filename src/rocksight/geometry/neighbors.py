@@ -24,7 +24,9 @@ class RadiusGraph:
     ----------
     radius : float, metres (the cloud's units)
     pairs : (M, 2) int32
-        Each unordered pair ``i < j`` once; no self pairs.
+        Each unordered pair ``i < j`` once; no self pairs; grouped by ``i``
+        (ascending), so a CSR matrix of the pairs needs no sort
+        (:func:`half_adjacency`) and gathers along ``i`` read memory in order.
     n_points : int
     """
 
@@ -54,7 +56,7 @@ def check_points(xyz: np.ndarray) -> np.ndarray:
 
 
 def radius_pairs(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None) -> np.ndarray:
-    """(M, 2) int32: every unordered pair ``i < j`` with ``|p_i - p_j| <= radius``.
+    """(M, 2) int32: every unordered pair ``i < j`` with ``|p_i - p_j| <= radius``, grouped by ascending ``i``.
 
     Parameters
     ----------
@@ -70,7 +72,19 @@ def radius_pairs(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None)
     tree = cKDTree(xyz) if tree is None else tree
     pairs = tree.query_pairs(float(radius), output_type="ndarray")
     # int32 halves the memory of the largest array of the pipeline (1.6 M points: ~25 M pairs).
-    return pairs.astype(np.int32 if len(xyz) < 2**31 else np.int64, copy=False)
+    dtype = np.int32 if len(xyz) < 2**31 else np.int64
+    if len(pairs) == 0:
+        return pairs.astype(dtype).reshape(0, 2)
+    # grouped by i (one unstable sort, cheaper than the sorts every later CSR construction would do);
+    # within a group the order is the tree's, which no result depends on. Column by column: a 1-D
+    # gather is several times faster than a row gather of an (M, 2) array.
+    i = np.ascontiguousarray(pairs[:, 0], dtype=dtype)
+    j = np.ascontiguousarray(pairs[:, 1], dtype=dtype)
+    order = np.argsort(i, kind="quicksort")
+    out = np.empty((2, len(i)), dtype=dtype).T  # column-major: each column contiguous, as every user reads it
+    np.take(i, order, out=out[:, 0])
+    np.take(j, order, out=out[:, 1])
+    return out
 
 
 def radius_graph(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None) -> RadiusGraph:
@@ -94,6 +108,30 @@ def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray |
     rows = np.concatenate([pairs[:, 0], pairs[:, 1]]) if m else np.empty(0, dtype=np.int32)
     cols = np.concatenate([pairs[:, 1], pairs[:, 0]]) if m else np.empty(0, dtype=np.int32)
     return sparse.csr_matrix((data, (rows, cols)), shape=(n_points, n_points))
+
+
+def half_adjacency(pairs: np.ndarray, n_points: int) -> sparse.csr_matrix:
+    """(N, N) CSR matrix with 1.0 at each ``(i, j)`` of ``pairs`` (one triangle; add ``.T`` for both).
+
+    Built directly from the row counts when ``pairs`` are grouped by ascending
+    ``i`` (as :func:`radius_pairs` returns them, and any boolean subset of
+    them), with no sort and no duplicate check; other orders are sorted first.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int, each pair once, no self pairs
+    n_points : int
+    """
+    pairs = np.asarray(pairs)
+    if len(pairs) and not np.all(pairs[1:, 0] >= pairs[:-1, 0]):
+        pairs = pairs[np.argsort(pairs[:, 0], kind="stable")]
+    indptr = np.zeros(n_points + 1, dtype=np.int64)
+    np.cumsum(np.bincount(pairs[:, 0], minlength=n_points), out=indptr[1:])
+    if indptr[-1] < 2**31 - 1:
+        indptr = indptr.astype(np.int32)
+    indices = np.ascontiguousarray(pairs[:, 1], dtype=indptr.dtype)
+    data = np.ones(len(pairs), dtype=np.float64)
+    return sparse.csr_matrix((data, indices, indptr), shape=(n_points, n_points))
 
 
 def knn(xyz: np.ndarray, k: int, *, tree: cKDTree | None = None, query: np.ndarray | None = None,

@@ -15,6 +15,21 @@ Cluster order (the documented policy, ``cluster_policy``):
 - ``largest``: most points first (the most prominent, best-measured rock);
 - ``input``: ascending cluster id.
 
+Search stages (``plan``), each only when the one before found no surface:
+
+1. the paper's candidates (top curvature, nearest the centroid first) with
+   every gate;
+2. seats: up to six points 1.2-2.4 footprint radii around each candidate (one
+   per azimuth sector about the view ray), every gate - the high-curvature
+   candidates of an angular rock are its edges, where the footprint straddles
+   a crease or the rock's silhouette, and the sampler seats next to them;
+3. relaxed: the candidates without the normal-uncertainty and crease gates
+   (a noisier sensor than the gates were set for), ordered by how little they
+   violate them (the larger of normal SE / its gate and bend / its gate): the
+   best-determined footprint first, not merely the first.
+
+Every candidate of every stage is in ``candidates_tried`` with its reason.
+
 Stand-off then strike: the arm first goes to the stand-off pose (the strike
 orientation, ``standoff`` metres back along the normal), solved from the arm's
 home configuration; the strike pose is then solved seeded from the stand-off
@@ -296,24 +311,60 @@ class SamplingPlanner:
 
         search = dict(xyz=xyz, order=order, finite=finite, camera_centre=camera_centre, T_cam_cloud=T_cam_cloud,
                       T_base_cam=T_base_cam, frames=frames)
-        plan = self._search(**search, temporal=temporal, gates=True)
+        # 2-6. The paper's candidates, every gate on.
+        plan = self._search(**search, temporal=temporal, mode="gated")
+        soft = ("normal_uncertain", "creased_footprint", "partial_footprint", "grazing_view")
+        if plan.status == "no_surface" and any(c.reason in soft for c in plan.candidates_tried):
+            # High-curvature candidates of an angular rock sit on its edges, where the
+            # sampler cannot seat and the far facet is hidden: look for a seat next to
+            # each one (a footprint that passes every gate, 1.2-2.4 footprints away).
+            seats = self._search(**search, temporal=None, mode="seats")
+            plan = replace(seats, message=seats.message + " (a seat next to a candidate: no candidate itself "
+                           "passed the gates)", candidates_tried=plan.candidates_tried + seats.candidates_tried)
         if (plan.status == "no_surface" and (self.max_normal_se is not None or self.max_bend is not None)
                 and any(c.reason in ("normal_uncertain", "creased_footprint") for c in plan.candidates_tried)):
             # A noisier sensor, or a more angular rock, than the gates were set for:
-            # search again without them rather than give no pose at all (the first
-            # search stays in the report).
-            second = self._search(**search, temporal=None, gates=False)
+            # search again without them rather than give no pose at all, best-determined
+            # footprint first (the earlier searches stay in the report).
+            second = self._search(**search, temporal=None, mode="relaxed")
             plan = replace(second, message=second.message + " (normal-uncertainty and crease gates relaxed: "
-                           "no candidate passed them)",
+                           "no candidate passed them; the least violating footprint first)",
                            candidates_tried=plan.candidates_tried + second.candidates_tried)
         return plan
 
     def _search(self, *, xyz, order, finite, camera_centre, T_cam_cloud, T_base_cam, frames, temporal,
-                gates: bool) -> SamplingPlan:
-        """Candidates of each cluster in order, until one passes every check."""
+                mode: str) -> SamplingPlan:
+        """Candidates of each cluster in order, until one passes every check.
+
+        ``mode``: "gated" (the candidates, every gate), "seats" (points next to
+        each candidate, every gate) or "relaxed" (the candidates without the
+        normal-uncertainty and crease gates, ordered by how little they violate
+        them).
+        """
         reports: list[CandidateReport] = []
-        fallback = None  # the best surface point when nothing is reachable
+        fallback = []  # the first surface point when nothing is reachable
         rng = np.random.default_rng(self.seed)
+        gates = mode != "relaxed"
+
+        def attempt(report, cluster, members, j, patch):
+            # 5. Into the arm base; tool frame, T_target and stand-off (2.21).
+            geometry = self._geometry(patch, T_base_cam)
+            if not fallback:
+                fallback.append((cluster, int(members[j]), patch, geometry))
+            # 6. Kinematic correction: work radius, then stand-off IK, then strike IK.
+            ok, reason, pose, detail, q_standoff, q_strike = self._reach(geometry["T_standoff"], geometry["T_target"])
+            report = dict(report)
+            seat = report.pop("_seat", "")
+            reports.append(CandidateReport(**report, accepted=ok, reason=reason, pose=pose,
+                                           detail=f"{seat}; {detail}" if seat else detail))
+            if not ok:
+                return None
+            return SamplingPlan("ok", f"reachable sampling point on cluster {cluster}", True,
+                                cluster=int(cluster), index=int(members[j]), joints=q_strike,
+                                joints_standoff=q_standoff, inlier_ratio=patch.inlier_ratio,
+                                roi_points=patch.roi_points, candidates_tried=tuple(reports),
+                                **geometry, **frames)
+
         for k, (cluster, members) in enumerate(order):
             pts = xyz[members]
             others = np.ones(len(xyz), dtype=bool)
@@ -324,6 +375,7 @@ class SamplingPlanner:
             cands = rank_candidates(pts, radius=self.curvature_radius, top_fraction=self.top_fraction,
                                     spacing=self.candidate_spacing, max_candidates=self.max_candidates,
                                     viewpoint=camera_centre, convex_only=self.convex_only)
+            trials = []  # (rank, index into pts, kappa, centre, seat note)
             for rank, (j, kappa) in enumerate(zip(cands.index, cands.kappa)):
                 centre = pts[j]
                 # 3. Temporal filter of the initial sampling point (2.17).
@@ -331,6 +383,13 @@ class SamplingPlanner:
                 if temporal is not None and k == 0 and rank == 0:
                     T_cloud_cam = invert(T_cam_cloud)
                     centre = transform_points(T_cam_cloud, temporal.update(transform_points(T_cloud_cam, centre)))
+                if mode == "seats":
+                    trials += [(rank, int(s), kappa, pts[s], f"seat {100 * np.linalg.norm(pts[s] - centre):.1f} cm "
+                                f"from candidate {rank}") for s in self._seats(pts, centre, camera_centre)]
+                else:
+                    trials.append((rank, int(j), kappa, centre, ""))
+            passed = []
+            for rank, j, kappa, centre, seat in trials:
                 report = dict(cluster=int(cluster), rank=rank, index=int(members[j]),
                               point_cam=tuple(float(v) for v in centre), kappa=float(kappa))
                 # 4. The plane under the sampler's footprint, normal towards the sensor (2.18-2.20).
@@ -343,29 +402,63 @@ class SamplingPlanner:
                                    max_normal_se=self.max_normal_se if gates else None,
                                    max_bend=self.max_bend if gates else None)
                 if not patch.ok:
-                    reports.append(CandidateReport(**report, accepted=False, reason=patch.reason, detail=patch.detail))
+                    reports.append(CandidateReport(**report, accepted=False, reason=patch.reason,
+                                                   detail=(seat + "; " if seat else "") + patch.detail))
                     continue
-                # 5. Into the arm base; tool frame, T_target and stand-off (2.21).
-                geometry = self._geometry(patch, T_base_cam)
-                if fallback is None:
-                    fallback = (cluster, int(members[j]), patch, geometry)
-                # 6. Kinematic correction: work radius, then stand-off IK, then strike IK.
-                ok, reason, pose, detail, q_standoff, q_strike = self._reach(geometry["T_standoff"], geometry["T_target"])
-                reports.append(CandidateReport(**report, accepted=ok, reason=reason, pose=pose, detail=detail))
-                if ok:
-                    return SamplingPlan("ok", f"reachable sampling point on cluster {cluster}", True,
-                                        cluster=int(cluster), index=int(members[j]), joints=q_strike,
-                                        joints_standoff=q_standoff, inlier_ratio=patch.inlier_ratio,
-                                        roi_points=patch.roi_points, candidates_tried=tuple(reports),
-                                        **geometry, **frames)
-        if fallback is None:
+                if seat:
+                    report["_seat"] = seat
+                if mode == "relaxed":
+                    passed.append((self._violation(patch), len(passed), report, j, patch))
+                    continue
+                plan = attempt(report, cluster, members, j, patch)
+                if plan is not None:
+                    return plan
+            # Relaxed: the footprints that violate the soft gates least first.
+            for _, _, report, j, patch in sorted(passed, key=lambda t: (t[0], t[1])):
+                plan = attempt(report, cluster, members, j, patch)
+                if plan is not None:
+                    return plan
+        if not fallback:
             return SamplingPlan("no_surface", "rock found, but no candidate has a surface the sampler can strike",
                                 False, candidates_tried=tuple(reports), **frames)
-        cluster, index, patch, geometry = fallback
+        cluster, index, patch, geometry = fallback[0]
         return SamplingPlan("unreachable", "rock found, but no candidate is reachable by the arm; "
                             "the first candidate with a usable surface is reported", False,
                             cluster=int(cluster), index=index, inlier_ratio=patch.inlier_ratio,
                             roi_points=patch.roi_points, candidates_tried=tuple(reports), **geometry, **frames)
+
+    def _violation(self, patch) -> float:
+        """How far a footprint is outside the soft gates: the larger of (normal SE / its gate, bend / its gate)."""
+        se = patch.normal_se if np.isfinite(patch.normal_se) else np.inf
+        v_se = se / self.max_normal_se if self.max_normal_se is not None else 0.0
+        v_bend = patch.bend / self.max_bend if self.max_bend is not None else 0.0
+        return float(max(v_se, v_bend))
+
+    def _seats(self, pts, centre, camera_centre, sectors: int = 6) -> np.ndarray:
+        """Up to ``sectors`` points of the cluster around ``centre``, 1.2-2.4 footprint radii away, one per
+        azimuth sector about the view ray (the one nearest 1.8 radii in each): where the sampler could seat
+        next to a candidate that sits on an edge."""
+        R = self.footprint_radius
+        q = pts - centre
+        d = np.linalg.norm(q, axis=1)
+        ring = np.flatnonzero((d >= 1.2 * R) & (d <= 2.4 * R))
+        if len(ring) == 0:
+            return ring
+        u = centre - camera_centre
+        u = u / np.linalg.norm(u)
+        ref = np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        a = ref - (ref @ u) * u
+        a /= np.linalg.norm(a)
+        b = np.cross(u, a)
+        phi = np.arctan2(q[ring] @ b, q[ring] @ a)
+        sector = np.minimum(((phi + np.pi) / (2 * np.pi) * sectors).astype(int), sectors - 1)
+        cost = np.abs(d[ring] - 1.8 * R)
+        out = []
+        for s in range(sectors):
+            m = np.flatnonzero(sector == s)
+            if len(m):
+                out.append(ring[m[np.argmin(cost[m])]])
+        return np.asarray(out, dtype=np.int64)
 
     # -- steps ------------------------------------------------------------------------
 

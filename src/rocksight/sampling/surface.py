@@ -25,6 +25,22 @@
    more than ``max_bend`` straddles an edge (the sampler cannot seat, and the
    normal changes by degrees per millimetre there); one whose mean normal has
    a standard error above ``max_normal_se`` is too uncertain.
+6. The fit scale follows the data (``_select_scale``): the rim normal is
+   exact but uses only the rim's points; quadratic height fields fitted within
+   1, 1.4 and 2 footprint radii (flying pixels trimmed at 3 robust sigmas of
+   their residuals) and integrated over the footprint give the same mean
+   normal with more points, i.e. a lower standard error (from the fit's own
+   residuals), but a curvature bias that grows with the scale. Lepski's rule
+   keeps the largest scale whose estimate agrees with every smaller-scale one
+   within 2 of that one's standard errors, so a noisy or sparse sensor on a
+   smooth face gets a wide fit and a creased or curved footprint a narrow one,
+   with no noise level or curvature set by hand. The normal-uncertainty gate
+   uses the standard error of the estimate kept.
+7. Rays through the footprint that see past it (points of other clusters or
+   soil more than 2 tau behind the fitted plane on rays crossing it within the
+   footprint) mean the rock's silhouette or a hole is under the sampler: the
+   footprint is partial, whatever the rim's sampling (a sparse scan has too
+   few rim points for the azimuth-gap test).
 """
 
 from __future__ import annotations
@@ -66,6 +82,7 @@ class SurfacePatch:
     rms: float
     detail: str = ""
     normal_se: float = float("nan")  # rad, standard error of the footprint normal (NaN: plane normal kept)
+    bend: float = float("nan")  # rad, between the RANSAC plane and the footprint's rim normal
     fit_scale: float = float("nan")  # m, radius of the fit the normal came from (see ``_select_scale``)
 
 
@@ -152,6 +169,13 @@ def surface_at(
             return SurfacePatch(False, "off_rock", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
                                 f"only {100 * on:.0f} % of the footprint's points are on this rock "
                                 f"(need {100 * min_on_rock:.0f} %)")
+        # Rays through the footprint that see past it (soil behind the rock's silhouette, a hole):
+        # the footprint is not all there, however few points a sparse scan put on its rim.
+        n_past = _seen_past(background, point, normal, offset, radius, 2.0 * threshold)
+        if n_past > (1.0 - min_on_rock) * (n_roi + n_past):
+            return SurfacePatch(False, "partial_footprint", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+                                f"{100 * n_past / (n_roi + n_past):.0f} % of the rays through the footprint see past "
+                                f"it (the rock's silhouette or a hole is under the sampler)")
     # The footprint's mean normal from its rim (divergence theorem), and the surface height at the centre.
     d = np.linalg.norm(xyz - point, axis=1)
     near = xyz[d <= 1.4 * radius]
@@ -183,7 +207,7 @@ def surface_at(
                             f"footprint normal standard error {np.degrees(normal_se):.2f} deg > "
                             f"{np.degrees(max_normal_se):.2f} deg", normal_se)
     return SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se,
-                        fit_scale=scale)
+                        bend=bend, fit_scale=scale)
 
 
 SCALES = (1.0, 1.4, 2.0)  # fit radii, x the footprint radius
@@ -270,7 +294,7 @@ def _select_scale(xyz, point, normal, normal_se, footprint, radius):
     chain = []
     if np.isfinite(normal_se):
         chain.append((normal, normal_se, footprint))
-    near = xyz[np.einsum("ij,ij->i", xyz - point, xyz - point) <= (SCALES[-1] * base_r) ** 2]
+    near = xyz[np.einsum("ij,ij->i", xyz - point, xyz - point) <= (max(SCALES, default=1.0) * base_r) ** 2]
     for s in SCALES:
         est = _quadratic_mean_normal(near, point, normal, footprint, s * base_r)
         if est is not None:
@@ -285,6 +309,31 @@ def _select_scale(xyz, point, normal, normal_se, footprint, radius):
         if chain[k][1] < best[1] or not np.isfinite(best[1]):
             best = chain[k]
     return best[0], best[1], float(best[2])
+
+
+def _seen_past(background, point, normal, offset, radius, margin):
+    """How many ``background`` points (camera frame: rays from the origin) lie more than ``margin`` behind
+    the plane n . x + offset = 0 on rays that cross it within ``radius`` of ``point``."""
+    if background is None or not len(background):
+        return 0
+    r = float(np.linalg.norm(point))
+    if r <= 0:
+        return 0
+    # Cheap cone around the point's direction first (half-angle generous for an oblique footprint).
+    u = point / r
+    dist = np.linalg.norm(background, axis=1)
+    cos_cone = np.cos(min(np.pi / 3, 4.0 * radius / r))
+    cand = background[(background @ u) >= cos_cone * dist]
+    if not len(cand):
+        return 0
+    d = cand / np.linalg.norm(cand, axis=1, keepdims=True)
+    cos = d @ normal
+    ok = np.abs(cos) > 1e-6
+    t = np.where(ok, -offset / np.where(ok, cos, 1.0), np.inf)  # range at which each ray meets the plane
+    hit = d * t[:, None]
+    inside = ok & (t > 0) & (np.einsum("ij,ij->i", hit - point, hit - point) <= radius * radius)
+    behind = np.linalg.norm(cand, axis=1) > t + margin
+    return int(np.count_nonzero(inside & behind))
 
 
 def _ray_plane(origin, u, normal, offset, fallback):

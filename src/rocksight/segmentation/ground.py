@@ -151,9 +151,11 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     valid = occupied.copy()
     surface = _smooth(grid_low, valid, sigma, fill=False)
     for _ in range(iterations):
-        # NaN (far from any ground) compares False; cells far *below* the fit (a few returns under the
-        # ground: multipath, misregistration) are left out too, with a wider margin (3 tol)
-        new_valid = occupied & (grid_low <= surface + tol) & (grid_low >= surface - 3.0 * tol)
+        # NaN (far from any ground) compares False; isolated cells far *below* the fit (a few returns
+        # under the ground: multipath, misregistration) are left out too -- a real dip spans several cells
+        below = grid_low < surface - 3.0 * tol
+        lonely = below & (ndimage.convolve(below.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") <= 2)
+        new_valid = occupied & (grid_low <= surface + tol) & ~lonely
         if np.array_equal(new_valid, valid):
             break
         valid = new_valid

@@ -22,9 +22,10 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from scipy import sparse
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from rocksight.geometry.neighbors import half_adjacency
 
 
 def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, *,
@@ -49,13 +50,14 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     """
     m = len(pairs)
     keep = np.zeros(m, dtype=bool)
-    cos_min = float(np.cos(max_normal_angle))
+    cos_min, eps_c = _thresholds32(max_normal_angle, max_color_difference)
     d2_max = float(max_distance) ** 2
-    # One gather per endpoint instead of one per quantity (the cost is memory traffic).
-    per_point = [np.asarray(normals, dtype=np.float64)]
+    # One gather per endpoint instead of one per quantity, in float32 (the cost is memory traffic; unit
+    # normals and chromaticities need no more than float32's 7 digits, and the BFS reference uses the same)
+    per_point = [np.asarray(normals, dtype=np.float32)]
     use_color = color is not None and np.isfinite(max_color_difference)
     if use_color:
-        per_point.append(np.asarray(color, dtype=np.float64))
+        per_point.append(np.asarray(color, dtype=np.float32))
     table = np.ascontiguousarray(np.hstack(per_point))
     for start in range(0, m, chunk):
         i = pairs[start:start + chunk, 0]
@@ -65,7 +67,7 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
         ok = np.abs(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]) >= cos_min  # (2.14)
         if use_color:
             ok &= (np.abs(a[:, 3] - b[:, 3]) + np.abs(a[:, 4] - b[:, 4])
-                   + np.abs(a[:, 5] - b[:, 5])) <= max_color_difference  # (2.13)
+                   + np.abs(a[:, 5] - b[:, 5])) <= eps_c  # (2.13)
         if active is not None:
             ok &= active[i] & active[j]
         if np.isfinite(d2_max):
@@ -75,11 +77,16 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     return keep
 
 
+def _thresholds32(max_normal_angle: float, max_color_difference: float) -> tuple[np.float32, np.float32]:
+    """cos(eps_theta) and eps_c as float32, the precision both growth implementations compare in."""
+    eps_c = np.float32(max_color_difference) if np.isfinite(max_color_difference) else np.float32(np.inf)
+    return np.float32(np.cos(max_normal_angle)), eps_c
+
+
 def connected_regions(n_points: int, pairs: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
     """(N,) int32: connected-component id of each point in the graph of the kept pairs."""
     edges = pairs if keep is None else pairs[keep]
-    graph = sparse.coo_matrix((np.ones(len(edges), dtype=np.int8), (edges[:, 0], edges[:, 1])),
-                              shape=(n_points, n_points)).tocsr()
+    graph = half_adjacency(edges, n_points)  # one triangle is enough for an undirected search
     _, components = connected_components(graph, directed=False)
     return components.astype(np.int32)
 
@@ -138,7 +145,9 @@ def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndar
     n = len(xyz)
     tree = cKDTree(xyz)
     region = np.full(n, -1, dtype=np.int32)
-    cos_min = np.cos(max_normal_angle)
+    cos_min, eps_c = _thresholds32(max_normal_angle, max_color_difference)
+    normals = np.asarray(normals, dtype=np.float32)  # the precision of growth_edges
+    color = None if color is None else np.asarray(color, dtype=np.float32)
     next_id = 0
     for s in np.asarray(seeds, dtype=np.int64):
         if region[s] >= 0 or (active is not None and not active[s]):
@@ -156,7 +165,7 @@ def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndar
                         continue
                 if color is not None and np.isfinite(max_color_difference):
                     cp, cq = color[p], color[q]
-                    if (abs(cp[0] - cq[0]) + abs(cp[1] - cq[1]) + abs(cp[2] - cq[2])) > max_color_difference:  # (2.13)
+                    if (abs(cp[0] - cq[0]) + abs(cp[1] - cq[1]) + abs(cp[2] - cq[2])) > eps_c:  # (2.13)
                         continue
                 n_p, n_q = normals[p], normals[q]
                 if abs(n_p[0] * n_q[0] + n_p[1] * n_q[1] + n_p[2] * n_q[2]) < cos_min:  # (2.14)

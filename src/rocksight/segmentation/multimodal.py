@@ -111,7 +111,8 @@ class RockSegmenter:
                  max_distance: float = 0.0, max_color_difference: float = 0.06,
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
-                 min_top_fraction: float = 0.1, min_wall_planarity: float = 0.9, ground_window: float = 0.15, support_sigmas: float = 2.5, foot_hops: int = 3) -> None:
+                 min_top_fraction: float = 0.1, min_wall_planarity: float = 0.9, ground_window: float = 0.15,
+                 support_sigmas: float = 2.5, foot_hops: int = 3) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -152,13 +153,14 @@ class RockSegmenter:
             density_percentile=cfg.density_percentile, roughness_percentile=cfg.roughness_percentile,
             density_threshold=cfg.density_threshold, roughness_threshold=cfg.roughness_threshold,
             color_min=cfg.color_min, color_max=cfg.color_max,
-            relative_density=cfg.relative_density, density_window=cfg.density_window, seeds_per_round=cfg.seeds_per_round,
+            relative_density=cfg.relative_density, density_window=cfg.density_window,
+            seeds_per_round=cfg.seeds_per_round,
             seed_separation=cfg.seed_separation, rounds=cfg.rounds, max_distance=cfg.max_distance,
             max_color_difference=cfg.max_color_difference, max_normal_angle=math.radians(cfg.max_normal_angle),
             min_cluster_size=cfg.min_cluster_size, merge_distance=cfg.merge_distance,
             support_surface=cfg.support_surface, min_protrusion=cfg.min_protrusion,
-            min_top_fraction=cfg.min_top_fraction, min_wall_planarity=cfg.min_wall_planarity, ground_window=cfg.ground_window,
-            support_sigmas=cfg.support_sigmas, foot_hops=cfg.foot_hops,
+            min_top_fraction=cfg.min_top_fraction, min_wall_planarity=cfg.min_wall_planarity,
+            ground_window=cfg.ground_window, support_sigmas=cfg.support_sigmas, foot_hops=cfg.foot_hops,
         )
 
     # ------------------------------------------------------------------ the method (fig. 3)
@@ -199,7 +201,7 @@ class RockSegmenter:
             regions = self._keep_protruding(regions, height, feats, th, top=False)  # beyond the paper
             clusters = self._refine(xyz, regions, ref, spacing, th)  # merge < 10 cm, drop small
             clusters = self._keep_protruding(clusters, height, feats, th, top=True)  # beyond the paper
-            clusters = self._recover_feet(clusters, pairs[passing], color, height, support, th)  # beyond the paper
+            clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th)  # beyond the paper
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
@@ -341,14 +343,14 @@ class RockSegmenter:
         out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
         return out
 
-    def _recover_feet(self, clusters, edges, color, height, support, th: dict):
+    def _recover_feet(self, clusters, pairs, passing, color, height, support, th: dict):
         """Let accepted rocks grow back a few hops into the support band (their feet), beyond the paper.
 
         The support band (points within a few noise sigmas of the ground) also
         holds the lowest part of every rock. Each accepted cluster grows
         ``foot_hops`` neighbour hops into support points that are above the
         ground's median (h >= 0) through pairs passing the same criteria
-        (2.12-2.14) (``edges``); the hop limit bounds the leak into soil of
+        (2.12-2.14) (``pairs[passing]``); the hop limit bounds the leak into soil of
         rock colour. Skipped for a colourless cloud (geometry alone cannot
         stop the leak).
         """
@@ -357,8 +359,9 @@ class RockSegmenter:
             return clusters
         allowed = support & (height >= 0.0)
         reach = (clusters >= 0) | allowed
-        # only pairs between rock/foot candidates with at least one foot candidate can matter
-        edges = edges[reach[edges[:, 0]] & reach[edges[:, 1]] & (allowed[edges[:, 0]] | allowed[edges[:, 1]])]
+        # only passing pairs between rock/foot candidates with at least one foot candidate can matter
+        i, j = pairs[:, 0], pairs[:, 1]
+        edges = pairs[passing & reach[i] & reach[j] & (allowed[i] | allowed[j])]
         src = np.concatenate([edges[:, 0], edges[:, 1]])
         dst = np.concatenate([edges[:, 1], edges[:, 0]])
         into = allowed[dst]

@@ -57,8 +57,10 @@ def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, 
         return cluster.copy()
     h = max(float(spacing), distance / 4.0, 1e-12)
     cells = np.floor((xyz[inside] - xyz[inside].min(axis=0)) / h).astype(np.int64)
-    keys = np.column_stack([cells, cluster[inside]])
-    _, first = np.unique(keys, axis=0, return_index=True)
+    dims = cells.max(axis=0) + 1
+    # one int64 key per (cell, cluster): a 1-D unique is several times faster than unique(axis=0)
+    key = ((cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]) * k + cluster[inside]
+    _, first = np.unique(key, return_index=True)
     reps = inside[first]
     pairs = cKDTree(xyz[reps]).query_pairs(distance + h, output_type="ndarray")
     a = cluster[reps[pairs[:, 0]]]

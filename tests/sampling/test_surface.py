@@ -1,0 +1,127 @@
+"""The footprint surface: scale-selected mean normal, see-through (silhouette) gate, seats next to edges."""
+
+import numpy as np
+import pytest
+
+from rocksight.geometry.transforms import look_at
+from rocksight.sampling import SamplingPlanner
+from rocksight.sampling.arm import Arm
+from rocksight.sampling.surface import _quadratic_mean_normal, _select_scale, surface_at
+
+R = 0.015
+
+
+def _sphere_cap(rng, radius, n, noise, centre=(0.0, 0.0, 0.8)):
+    """Points on the camera-facing cap of a sphere (camera at the origin, optical axis z)."""
+    c = np.asarray(centre)
+    v = rng.normal(size=(4 * n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    v = v[v[:, 2] < -0.5][:n]  # facing the camera
+    p = c + radius * v
+    ray = p / np.linalg.norm(p, axis=1, keepdims=True)
+    return p + rng.normal(0, noise, (len(p), 1)) * ray, c
+
+
+def _angle(a, b):
+    return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_quadratic_mean_normal_on_a_sphere_is_within_its_standard_error(seed):
+    rng = np.random.default_rng(seed)
+    pts, c = _sphere_cap(rng, 0.08, 20000, 0.002)
+    point = c + 0.08 * np.array([0.3, 0.2, -np.sqrt(1 - 0.13)])
+    truth = (point - c) / 0.08  # a sphere's mean normal over a ball centred on it is the radial one
+    n, se = _quadratic_mean_normal(pts, point, truth + [0.05, -0.03, 0.0], R, R)
+    err = np.radians(_angle(n, truth))
+    assert 0 < se < np.radians(3.0)
+    assert err < 4 * se
+
+
+def test_scale_selection_averages_noise_on_a_smooth_surface_and_keeps_the_footprint_at_a_crease():
+    rng = np.random.default_rng(5)
+    # Smooth: a gently curved sphere, sparse and noisy (~100 points under the footprint, 2.5 mm noise).
+    pts, c = _sphere_cap(rng, 0.2, 30000, 0.0025)
+    point = c + 0.2 * np.array([0.0, 0.0, -1.0])
+    truth = np.array([0.0, 0.0, -1.0])
+    errs_small, errs_sel = [], []
+    for k in range(8):
+        sub = pts[rng.random(len(pts)) < 0.5]
+        n1, se1 = _quadratic_mean_normal(sub, point, truth, R, R)
+        n, se, scale = _select_scale(sub, point, truth, float("nan"), R, R)
+        errs_small.append(_angle(n1, truth))
+        errs_sel.append(_angle(n, truth))
+        assert se <= se1 + 1e-12 and scale >= R
+    assert np.mean(errs_sel) < 0.8 * np.mean(errs_small)
+    # A crease: two planes meeting at 30 deg under the footprint; a large fit would average the wrong area.
+    uv = rng.uniform(-0.04, 0.04, (40000, 2))
+    tilt = np.radians(30.0)
+    h = np.where(uv[:, 0] > 0.004, (uv[:, 0] - 0.004) * np.tan(tilt), 0.0)
+    pts = np.column_stack([uv[:, 0], uv[:, 1], 0.8 - h + rng.normal(0, 0.0003, len(h))])
+    point = np.array([0.0, 0.0, 0.8])
+    n, se, scale = _select_scale(pts, point, np.array([0.0, 0.0, -1.0]), float("nan"), R, R)
+    assert scale < 2.0 * R  # the 2R fit disagrees with the footprint-scale one: rejected
+
+
+def _slab(rng, n=60000, noise=0.0008):
+    """A box-shaped rock face seen from 0.7 m: a flat top (z = 0.7) ending at a sharp edge x = 0.04, with soil
+    2 cm further behind. Returns (xyz, ids)."""
+    uv = rng.uniform(-0.1, 0.1, (n, 2))
+    rock = np.column_stack([uv, np.full(n, 0.7)])
+    rock = rock[rock[:, 0] < 0.04]
+    soil = np.column_stack([rng.uniform(0.0, 0.2, (n // 2, 1)), rng.uniform(-0.1, 0.1, (n // 2, 1)),
+                            np.full((n // 2, 1), 0.75)])
+    soil = soil[soil[:, 0] / soil[:, 2] > 0.04 / 0.7]  # only what is not hidden behind the rock
+    xyz = np.vstack([rock, soil])
+    xyz = xyz + rng.normal(0, noise, (len(xyz), 1)) * xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+    ids = np.concatenate([np.zeros(len(rock), int), -np.ones(len(soil), int)])
+    return xyz, ids
+
+
+def test_a_footprint_over_the_silhouette_is_partial_and_one_inside_is_not():
+    rng = np.random.default_rng(2)
+    xyz, ids = _slab(rng)
+    rock, soil = xyz[ids == 0], xyz[ids != 0]
+    kw = dict(footprint_radius=R, threshold=0.004, iterations=100, min_inlier_ratio=0.6, min_points=12,
+              background=soil)
+    edge = surface_at(rock, np.array([0.035, 0.0, 0.7]), np.zeros(3), rng=np.random.default_rng(0), **kw)
+    assert not edge.ok and edge.reason == "partial_footprint"
+    inside = surface_at(rock, np.array([0.0, 0.0, 0.7]), np.zeros(3), rng=np.random.default_rng(0), **kw)
+    assert inside.ok
+    assert _angle(inside.normal, np.array([0.0, 0.0, -1.0])) < 0.5
+    assert abs(inside.point[2] - 0.7) < 0.001
+
+
+def test_a_seat_next_to_an_edge_candidate_when_no_candidate_passes(monkeypatch):
+    # The slab's edge candidate (forced: high-curvature candidates of angular rocks sit on edges) is partial:
+    # the planner must find a seat on the top face next to it, with the top's normal.
+    import rocksight.sampling.planner as planner_module
+    from rocksight.sampling.candidates import Candidates
+
+    rng = np.random.default_rng(4)
+    xyz, ids = _slab(rng)
+    edge = int(np.argmin(np.linalg.norm(xyz - [0.036, 0.0, 0.7], axis=1) + 10 * (ids != 0)))
+
+    def on_the_edge(pts, **kw):
+        j = int(np.argmin(np.linalg.norm(pts - xyz[edge], axis=1)))
+        return Candidates(index=np.array([j]), kappa=np.array([0.1]), centroid=pts.mean(axis=0), threshold=0.1)
+
+    monkeypatch.setattr(planner_module, "rank_candidates", on_the_edge)
+    planner = SamplingPlanner(Arm())
+    T_base_cam = look_at([0.0, 0.0, 0.6], [0.6, 0.0, 0.05])  # the slab ends up ~0.55 m in front of the arm
+    a = planner.plan(xyz, ids, T_base_cam=T_base_cam)
+    b = planner.plan(xyz, ids, T_base_cam=T_base_cam)
+    np.testing.assert_array_equal(a.point_cam, b.point_cam)  # deterministic
+    assert a.candidates_tried[0].reason == "partial_footprint"
+    assert a.status == "ok" and "seat" in a.message and "seat" in a.candidates_tried[-1].detail
+    seats = [c for c in a.candidates_tried if "seat" in c.detail]
+    assert 1 <= len(seats) <= 6
+    for c in seats:  # 1.2-2.4 footprints from the candidate
+        assert 1.2 * R - 1e-9 <= np.linalg.norm(np.array(c.point_cam) - xyz[edge]) <= 2.4 * R + 1e-9
+    # The seat is on the top face, a footprint clear of the edge: the top's normal and height.
+    assert a.point_cam[0] < 0.04 - R
+    assert _angle(a.normal_cam, -a.point_cam / np.linalg.norm(a.point_cam)) < 5.0
+    assert _angle(a.normal_cam, np.array([0.0, 0.0, -1.0])) < 0.5
+    assert abs(a.point_cam[2] - 0.7) < 0.001
+    np.testing.assert_allclose(a.T_target[:3, 3], a.point_base, atol=1e-9)
+    np.testing.assert_allclose(a.T_target[:3, 2], a.approach_base, atol=1e-9)
