@@ -63,8 +63,29 @@ def segmentation_summary(cloud: ColoredCloud, result, *, method: str, config: Ro
     }
 
 
+class _CloudSteps:
+    """The read and segment steps shared by the pipelines that start from a file."""
+
+    method = "multimodal"
+
+    def _read(self) -> None:
+        from rocksight.io import read_cloud
+
+        start = time.perf_counter()
+        self.cloud = read_cloud(self.cloud_path)
+        self.timings["read"] = time.perf_counter() - start
+
+    def _segment(self) -> None:
+        segmenter = make_segmenter(self.config, self.method)
+        start = time.perf_counter()
+        self.result = segmenter.segment(self.cloud, center=self.center, radius=self.radius)
+        self.timings["segment"] = time.perf_counter() - start
+        for message in self.result.warnings:  # e.g. "no colour: segmented by geometry alone"
+            warn(f"{self.cloud_path}: {message}")
+
+
 @dataclass
-class SegmentPipeline:
+class SegmentPipeline(_CloudSteps):
     """``rocksight segment``: read -> segment -> write PLY (+ summary JSON)."""
 
     cloud_path: Path
@@ -100,21 +121,6 @@ class SegmentPipeline:
         for path in (self.output_path, self.summary_path):
             if path is not None and not path.resolve().parent.is_dir():
                 raise InputError("output folder does not exist", path.parent)
-
-    def _read(self) -> None:
-        from rocksight.io import read_cloud
-
-        start = time.perf_counter()
-        self.cloud = read_cloud(self.cloud_path)
-        self.timings["read"] = time.perf_counter() - start
-
-    def _segment(self) -> None:
-        segmenter = make_segmenter(self.config, self.method)
-        start = time.perf_counter()
-        self.result = segmenter.segment(self.cloud, center=self.center, radius=self.radius)
-        self.timings["segment"] = time.perf_counter() - start
-        for message in self.result.warnings:  # e.g. "no colour: segmented by geometry alone"
-            warn(f"{self.cloud_path}: {message}")
 
     def _write(self) -> None:
         from rocksight.io import write_cloud
@@ -290,7 +296,7 @@ def demo_rig(xyz: np.ndarray, cluster: np.ndarray, robot: np.ndarray, *, base_di
 
 
 @dataclass
-class RunPipeline:
+class RunPipeline(_CloudSteps):
     """``rocksight run``: read a cloud -> segment it -> plan a sampling pose ->
     write the segmented PLY, the summary, the pose and a top-down figure."""
 
@@ -324,20 +330,6 @@ class RunPipeline:
         self.T_world_cam = read_transform(self.camera_pose_path) if self.camera_pose_path else None
         if self.output_dir.exists() and not self.output_dir.is_dir():
             raise InputError("output exists and is not a folder", self.output_dir)
-
-    def _read(self) -> None:
-        from rocksight.io import read_cloud
-
-        start = time.perf_counter()
-        self.cloud = read_cloud(self.cloud_path)
-        self.timings["read"] = time.perf_counter() - start
-
-    def _segment(self) -> None:
-        start = time.perf_counter()
-        self.result = make_segmenter(self.config).segment(self.cloud, center=self.center, radius=self.radius)
-        self.timings["segment"] = time.perf_counter() - start
-        for message in self.result.warnings:
-            warn(f"{self.cloud_path}: {message}")
 
     def _plan_pose(self) -> None:
         from rocksight.sampling import SamplingPlanner
