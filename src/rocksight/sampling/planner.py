@@ -309,8 +309,10 @@ class SamplingPlanner:
         if not order:
             return SamplingPlan("no_rock", "no rock cluster in the cloud", False, **frames)
 
+        # A cloud in the camera frame is one view from its origin: rays through a footprint that see past
+        # it reveal a silhouette. A map (T_world_cam given) was seen from many places: no such test.
         search = dict(xyz=xyz, order=order, finite=finite, camera_centre=camera_centre, T_cam_cloud=T_cam_cloud,
-                      T_base_cam=T_base_cam, frames=frames)
+                      T_base_cam=T_base_cam, frames=frames, single_view=T_world_cam is None)
         # 2-6. The paper's candidates, every gate on.
         plan = self._search(**search, temporal=temporal, mode="gated")
         soft = ("normal_uncertain", "creased_footprint", "partial_footprint", "grazing_view")
@@ -333,7 +335,7 @@ class SamplingPlanner:
         return plan
 
     def _search(self, *, xyz, order, finite, camera_centre, T_cam_cloud, T_base_cam, frames, temporal,
-                mode: str) -> SamplingPlan:
+                mode: str, single_view: bool = True) -> SamplingPlan:
         """Candidates of each cluster in order, until one passes every check.
 
         ``mode``: "gated" (the candidates, every gate), "seats" (points next to
@@ -400,7 +402,7 @@ class SamplingPlanner:
                                    rng=rng, max_view_angle=self.max_view_angle, background=background,
                                    min_on_rock=self.min_on_rock,
                                    max_normal_se=self.max_normal_se if gates else None,
-                                   max_bend=self.max_bend if gates else None)
+                                   max_bend=self.max_bend if gates else None, see_through=single_view)
                 if not patch.ok:
                     reports.append(CandidateReport(**report, accepted=False, reason=patch.reason,
                                                    detail=(seat + "; " if seat else "") + patch.detail))

@@ -105,6 +105,7 @@ def surface_at(
     max_normal_se: float | None = None,
     max_bend: float | None = None,
     max_roi_growth: float = 2.0,
+    see_through: bool = True,
 ) -> SurfacePatch:
     """Fit the plane under the sampler at ``center``.
 
@@ -121,6 +122,10 @@ def surface_at(
     min_inlier_ratio : float
     min_points : int
     rng : numpy.random.Generator
+    see_through : bool
+        Apply the see-through (silhouette) test of step 7: right for a single
+        view from ``camera_centre``, not for a map accumulated from many
+        viewpoints (its points were not seen along rays from there).
     """
     center = np.asarray(center, dtype=np.float64)
     rim_width = 0.15 * footprint_radius if rim_width is None else float(rim_width)
@@ -169,13 +174,15 @@ def surface_at(
             return SurfacePatch(False, "off_rock", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
                                 f"only {100 * on:.0f} % of the footprint's points are on this rock "
                                 f"(need {100 * min_on_rock:.0f} %)")
-        # Rays through the footprint that see past it (soil behind the rock's silhouette, a hole):
-        # the footprint is not all there, however few points a sparse scan put on its rim.
-        n_past = _seen_past(background, point, normal, offset, radius, 2.0 * threshold)
-        if n_past > (1.0 - min_on_rock) * (n_roi + n_past):
-            return SurfacePatch(False, "partial_footprint", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
-                                f"{100 * n_past / (n_roi + n_past):.0f} % of the rays through the footprint see past "
-                                f"it (the rock's silhouette or a hole is under the sampler)")
+    # Rays through the footprint that see past it (soil behind the rock's silhouette, a hole):
+    # the footprint is not all there, however few points a sparse scan put on its rim.
+    # (Its own rock counts too: a bulge of the rock hiding part of the footprint.)
+    n_past = (_seen_past(background, point, normal, offset, radius, 2.0 * threshold) +
+              _seen_past(xyz, point, normal, offset, radius, 2.0 * threshold)) if see_through else 0
+    if n_past > (1.0 - min_on_rock) * (n_roi + n_past):
+        return SurfacePatch(False, "partial_footprint", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+                            f"{100 * n_past / (n_roi + n_past):.0f} % of the rays through the footprint see past "
+                            f"it (the rock's silhouette, a hole or an occluding bulge is under the sampler)")
     # The footprint's mean normal from its rim (divergence theorem), and the surface height at the centre.
     d = np.linalg.norm(xyz - point, axis=1)
     near = xyz[d <= 1.4 * radius]

@@ -150,15 +150,22 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     sigma = max(window / cell, 1.0)
     valid = occupied.copy()
     surface = _smooth(grid_low, valid, sigma, fill=False)
+    n_occupied, stalled = int(occupied.sum()), 0
     for _ in range(iterations):
         # NaN (far from any ground) compares False; isolated cells far *below* the fit (a few returns
         # under the ground: multipath, misregistration) are left out too -- a real dip spans several cells
         below = grid_low < surface - 3.0 * tol
         lonely = below & (ndimage.convolve(below.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") <= 2)
         new_valid = occupied & (grid_low <= surface + tol) & ~lonely
-        if np.array_equal(new_valid, valid):
+        changed = int(np.count_nonzero(new_valid != valid))
+        if changed == 0:
             break
         valid = new_valid
+        # stalled: a few cells keep flipping in and out (e.g. along a terrain step) instead of
+        # converging; ten iterations in a row changing under 2 % of the cells is as good as it gets
+        stalled = stalled + 1 if changed <= 0.02 * n_occupied else 0
+        if stalled >= 10:
+            break
         surface = _smooth(grid_low, valid, sigma, fill=False)
     surface = _smooth(grid_low, valid, sigma)
     # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
