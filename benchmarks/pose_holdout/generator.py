@@ -307,7 +307,9 @@ def generate(shape: str, sensor: str, seed: int) -> HoldoutView:
         # Flying pixels: a mix of the near and far depths on about half the edge pixels.
         fly = edge & (rng.random(r.shape) < 0.5)
         t = rng.uniform(0.1, 0.9, r.shape)
-        mixed = rmin + t * (np.where(np.isfinite(rmax), rmax, r) - rmin)
+        far = np.where(np.isfinite(rmax), rmax, r)
+        near_r = np.where(np.isfinite(rmin), rmin, r)
+        mixed = np.where(fly, near_r + t * (np.nan_to_num(far) - near_r), 0.0)
         meas = np.where(fly, mixed + noise, meas)
         # Labelled by the class of the nearer surface (as a mask drawn on the image would).
         near_label = ndimage.maximum_filter(np.where(cls == ROCK, 1, 0).astype(np.uint8), size=3)

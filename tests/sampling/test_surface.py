@@ -125,3 +125,17 @@ def test_a_seat_next_to_an_edge_candidate_when_no_candidate_passes(monkeypatch):
     assert abs(a.point_cam[2] - 0.7) < 0.001
     np.testing.assert_allclose(a.T_target[:3, 3], a.point_base, atol=1e-9)
     np.testing.assert_allclose(a.T_target[:3, 2], a.approach_base, atol=1e-9)
+
+
+def test_the_see_through_test_is_only_for_a_single_view():
+    # Near the slab's edge: partial for a camera-frame view; a map from many viewpoints has no such test.
+    rng = np.random.default_rng(2)
+    xyz, ids = _slab(rng)
+    rock, soil = xyz[ids == 0], xyz[ids != 0]
+    kw = dict(footprint_radius=R, threshold=0.004, iterations=100, min_inlier_ratio=0.6, min_points=12,
+              background=soil)
+    centre = np.array([0.034, 0.0, 0.7])  # the edge 6 mm away
+    view = surface_at(rock, centre, np.zeros(3), rng=np.random.default_rng(0), **kw)
+    assert not view.ok and view.reason == "partial_footprint" and "see past" in view.detail
+    mapped = surface_at(rock, centre, np.zeros(3), rng=np.random.default_rng(0), see_through=False, **kw)
+    assert mapped.ok or "see past" not in mapped.detail

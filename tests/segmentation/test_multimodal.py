@@ -165,3 +165,18 @@ def test_close_range_camera_frame_view_gets_its_rock():
     result = RockSegmenter().segment(ColoredCloud(view.cloud.xyz, view.cloud.rgb))
     s = segmentation_scores(result.label, truth)
     assert s.accuracy >= 0.95 and s.rock_iou >= 0.92  # measured 0.982 / 0.964 (seed 0)
+
+
+def test_relative_density_finds_rocks_in_a_sparsely_sampled_half(scene):
+    # the far half of the field keeps 30 % of its points, as an accumulated map thins with range
+    cloud, label, _ = scene
+    far = cloud.xyz[:, 0] > 0
+    keep = ~far | (np.random.default_rng(0).random(len(cloud)) < 0.3)
+    sparse_cloud, truth, far = cloud.subset(keep), label[keep], far[keep]
+    rel = RockSegmenter().segment(sparse_cloud)
+    raw = RockSegmenter(relative_density=False).segment(sparse_cloud)
+    far_rock = far & (truth == 1)
+    assert rel.label[far_rock].mean() >= 0.78  # measured 0.84 (raw global T_rho: 0.60)
+    assert rel.label[far_rock].mean() > raw.label[far_rock].mean() + 0.15
+    assert rel.label[far & (truth == 0)].mean() < 0.02  # no false rock bought with it (measured 0.000)
+    assert rel.thresholds["T_rho_relative"] and not raw.thresholds["T_rho_relative"]

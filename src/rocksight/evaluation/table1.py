@@ -40,8 +40,9 @@ def _one_round(config: RocksightConfig, cloud: ColoredCloud):
 
 
 def _plain_paper(config: RocksightConfig, cloud: ColoredCloud):
-    # The paper's method as written: one round of K seeds, no ground-surface prior.
-    seg = dataclasses.replace(config.segmentation, rounds=1, support_surface=False)
+    # The paper's method as written: one round of K seeds, global statistical
+    # density threshold, no ground-surface prior.
+    seg = dataclasses.replace(config.segmentation, rounds=1, support_surface=False, relative_density=False)
     return dataclasses.replace(config, segmentation=seg), cloud
 
 

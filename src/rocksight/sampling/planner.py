@@ -316,22 +316,20 @@ class SamplingPlanner:
         # 2-6. The paper's candidates, every gate on.
         plan = self._search(**search, temporal=temporal, mode="gated")
         soft = ("normal_uncertain", "creased_footprint", "partial_footprint", "grazing_view")
-        if plan.status == "no_surface" and any(c.reason in soft for c in plan.candidates_tried):
+        if plan.status != "ok" and any(c.reason in soft for c in plan.candidates_tried):
             # High-curvature candidates of an angular rock sit on its edges, where the
             # sampler cannot seat and the far facet is hidden: look for a seat next to
             # each one (a footprint that passes every gate, 1.2-2.4 footprints away).
-            seats = self._search(**search, temporal=None, mode="seats")
-            plan = replace(seats, message=seats.message + " (a seat next to a candidate: no candidate itself "
-                           "passed the gates)", candidates_tried=plan.candidates_tried + seats.candidates_tried)
-        if (plan.status == "no_surface" and (self.max_normal_se is not None or self.max_bend is not None)
+            plan = _merge(plan, self._search(**search, temporal=None, mode="seats"),
+                          " (a seat next to a candidate: no candidate itself passed the gates)")
+        if (plan.status != "ok" and (self.max_normal_se is not None or self.max_bend is not None)
                 and any(c.reason in ("normal_uncertain", "creased_footprint") for c in plan.candidates_tried)):
             # A noisier sensor, or a more angular rock, than the gates were set for:
             # search again without them rather than give no pose at all, best-determined
             # footprint first (the earlier searches stay in the report).
-            second = self._search(**search, temporal=None, mode="relaxed")
-            plan = replace(second, message=second.message + " (normal-uncertainty and crease gates relaxed: "
-                           "no candidate passed them; the least violating footprint first)",
-                           candidates_tried=plan.candidates_tried + second.candidates_tried)
+            plan = _merge(plan, self._search(**search, temporal=None, mode="relaxed"),
+                          " (normal-uncertainty and crease gates relaxed: no candidate passed them; "
+                          "the least violating footprint first)")
         return plan
 
     def _search(self, *, xyz, order, finite, camera_centre, T_cam_cloud, T_base_cam, frames, temporal,
@@ -508,6 +506,15 @@ class SamplingPlanner:
         if not second.success:
             return False, second.reason, "strike", _ik_detail(second), first.q, None
         return True, "", "", f"IK: {first.iterations}+{second.iterations} iterations", first.q, second.q
+
+
+def _merge(first: SamplingPlan, second: SamplingPlan, note: str) -> SamplingPlan:
+    """A later search stage's answer when it is better (reachable, or a surface where there was none), else the
+    earlier one; the candidates of both stay in the report, in order."""
+    tried = first.candidates_tried + second.candidates_tried
+    if second.status == "ok" or (first.status == "no_surface" and second.status == "unreachable"):
+        return replace(second, message=second.message + note, candidates_tried=tried)
+    return replace(first, candidates_tried=tried)
 
 
 def _ik_detail(result) -> str:

@@ -40,7 +40,9 @@
    soil more than 2 tau behind the fitted plane on rays crossing it within the
    footprint) mean the rock's silhouette or a hole is under the sampler: the
    footprint is partial, whatever the rim's sampling (a sparse scan has too
-   few rim points for the azimuth-gap test).
+   few rim points for the azimuth-gap test). Only for a single view
+   (``see_through``): a map accumulated from many viewpoints was not seen
+   along rays from the camera centre.
 """
 
 from __future__ import annotations

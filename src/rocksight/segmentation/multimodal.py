@@ -93,8 +93,8 @@ class RockSegmenter:
         Neighbour hops an accepted rock may grow back into the support band
         (its foot); 0 = none.
     min_top_fraction : float
-        Share of a rock cluster's upper-half points (by height above the
-        support surface) whose normal is within 45 deg of up
+        Share of a rock cluster's points, and of its upper-half points (by
+        height above the support surface), whose normal is within 45 deg of up
         (a rock has a top; a trunk or a wall of leaves has not), unless the
         cluster is planar enough to be an outcrop wall (``min_wall_planarity``).
     min_wall_planarity : float
@@ -328,11 +328,13 @@ class RockSegmenter:
         high = _component_percentile(height[inside], c, 0.9, k)
         up = np.asarray(th["up"])
         facing_up = np.abs(feats.normals[inside] @ up) >= np.cos(np.radians(45.0))
-        # the top is looked for in the cluster's upper half: a trunk grown together with the soil round
-        # its foot has up-facing normals only at its bottom
+        # a top over the whole cluster and over its upper half: a trunk grown together with the soil
+        # round its foot has up-facing normals only at its bottom
         upper = height[inside] >= _component_percentile(height[inside], c, 0.5, k)[c]
-        top_fraction = (np.bincount(c, weights=facing_up & upper, minlength=k)
-                        / np.maximum(np.bincount(c, weights=upper, minlength=k), 1))
+        count = np.maximum(np.bincount(c, minlength=k), 1)
+        top_fraction = np.minimum(np.bincount(c, weights=facing_up, minlength=k) / count,
+                                  np.bincount(c, weights=facing_up & upper, minlength=k)
+                                  / np.maximum(np.bincount(c, weights=upper, minlength=k), 1))
         keep = high >= th["min_protrusion"]
         if top:
             # a rock has a top -- or is a wall: an outcrop face is planar (one dominant normal direction,
