@@ -92,6 +92,16 @@ class RockSegmenter:
     foot_hops : int
         Neighbour hops an accepted rock may grow back into the support band
         (its foot); 0 = none.
+    reclaim_distance : float, metres
+        Beyond the paper: how far from an accepted rock the local two-class
+        colour model (``_reclaim_by_color``) may reclaim unlabelled points
+        (its foot in the support band, faces that failed the growth
+        criteria); 0 = auto, 3 x the neighbourhood radius; the
+        reclaim is off when ``max_color_overlap`` is 0.
+    max_color_overlap : float
+        Bhattacharyya coefficient (0 = disjoint, 1 = identical) of a rock's
+        colour model and its surrounding soil's above which the rock is left
+        as it is (colour cannot tell them apart there); 0 = reclaim off.
     min_top_fraction : float
         Share of a rock cluster's points, and of its upper-half points (by
         height above the support surface), whose normal is within 45 deg of up
@@ -113,7 +123,8 @@ class RockSegmenter:
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
                  min_top_fraction: float = 0.1, min_wall_planarity: float = 0.9, ground_window: float = 0.15,
-                 support_sigmas: float = 2.5, foot_hops: int = 3) -> None:
+                 support_sigmas: float = 2.5, foot_hops: int = 3, reclaim_distance: float = 0.0,
+                 max_color_overlap: float = 0.5) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -145,6 +156,10 @@ class RockSegmenter:
         self.ground_window = float(ground_window)
         self.support_sigmas = float(support_sigmas)
         self.foot_hops = int(foot_hops)
+        if reclaim_distance < 0 or not 0.0 <= max_color_overlap <= 1.0:
+            raise ValueError("reclaim_distance must be >= 0 and max_color_overlap in [0, 1]")
+        self.reclaim_distance = float(reclaim_distance)
+        self.max_color_overlap = float(max_color_overlap)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -162,6 +177,7 @@ class RockSegmenter:
             support_surface=cfg.support_surface, min_protrusion=cfg.min_protrusion,
             min_top_fraction=cfg.min_top_fraction, min_wall_planarity=cfg.min_wall_planarity,
             ground_window=cfg.ground_window, support_sigmas=cfg.support_sigmas, foot_hops=cfg.foot_hops,
+            reclaim_distance=cfg.reclaim_distance, max_color_overlap=cfg.max_color_overlap,
         )
 
     # ------------------------------------------------------------------ the method (fig. 3)
@@ -203,6 +219,7 @@ class RockSegmenter:
             clusters = self._refine(xyz, regions, ref, spacing, th)  # merge < 10 cm, drop small
             clusters = self._keep_protruding(clusters, height, feats, th, top=True)  # beyond the paper
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th)  # beyond the paper
+            clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)  # beyond the paper
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
@@ -387,6 +404,85 @@ class RockSegmenter:
         th["foot_points"] = int(((out >= 0) & (clusters < 0)).sum())
         return out
 
+    def _reclaim_by_color(self, xyz, clusters, pairs, color, height, support, th: dict) -> np.ndarray:
+        """Reclaim the unlabelled points next to each rock whose colour is the rock's, not its soil's.
+
+        Beyond the paper. Per accepted cluster a local two-class colour model:
+        a Gaussian in chromaticity (r, g) of the cluster's own points above the
+        support band against one of the support-band points in an annulus round
+        its footprint (1.5-3 x its horizontal radius from its centroid, other
+        rocks excluded). Unlabelled points within ``reclaim_distance`` of the
+        cluster whose log-likelihood ratio favours the rock are candidates; the
+        candidates connected to the cluster through the radius graph (through
+        candidates only) join it. A cluster is left as it is when its two models
+        overlap (Bhattacharyya coefficient > ``max_color_overlap``: soil the
+        colour of the rock) or either has too few points; all are, on a
+        colourless cloud.
+        """
+        th["reclaim_distance"] = None
+        th["reclaimed_points"] = 0
+        if (not self.support_surface or self.max_color_overlap <= 0 or color is None
+                or not (clusters >= 0).any()):
+            return clusters
+        up = np.asarray(th["up"], dtype=np.float64)
+        reach = self.reclaim_distance if self.reclaim_distance > 0 else 3.0 * th["radius"]
+        th["reclaim_distance"] = reach
+        k = int(clusters.max()) + 1
+        rock = clusters >= 0
+        free = ~rock
+        # nearest rock point of every free point within reach: the only cluster it may join
+        rock_idx = np.flatnonzero(rock)
+        dist, near = cKDTree(xyz[rock_idx]).query(xyz[free], k=1, distance_upper_bound=reach)
+        owner = np.full(len(xyz), -1, dtype=np.int32)
+        free_idx = np.flatnonzero(free)
+        hit = np.isfinite(dist)
+        owner[free_idx[hit]] = clusters[rock_idx[near[hit]]]
+        # horizontal coordinates in the ground frame
+        a = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        b = np.cross(up, a)
+        plane = np.stack([xyz @ a, xyz @ b], axis=1)
+        chroma = color[:, :2]
+        c = clusters[rock]
+        count = np.bincount(c, minlength=k).astype(np.float64)
+        centre = np.stack([np.bincount(c, weights=plane[rock, d], minlength=k) for d in range(2)], 1)
+        centre /= np.maximum(count, 1)[:, None]
+        radial = np.linalg.norm(plane[rock] - centre[c], axis=1)
+        radius = np.maximum(_component_percentile(radial, c, 0.9, k), th["radius"])
+        # soil of each rock: support points in its annulus, not near any rock (nearest centre decides)
+        soil_idx = np.flatnonzero(support & free)
+        dc, nc = cKDTree(centre).query(plane[soil_idx], k=1)
+        ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
+        ring &= ~np.isfinite(dist[np.searchsorted(free_idx, soil_idx)]) | (owner[soil_idx] < 0)
+        soil_idx, soil_of = soil_idx[ring], nc[ring]
+        top = rock & ~support
+        m_rock, c_rock, n_rock = _gaussians(chroma[top], clusters[top], k)
+        m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
+        ok = (n_rock >= 20) & (n_soil >= 20)
+        ok &= _bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
+        cand = owner >= 0
+        cand[cand] = ok[owner[cand]]
+        ci = np.flatnonzero(cand)
+        o = owner[ci]
+        llr = _log_gauss(chroma[ci], m_rock[o], c_rock[o]) - _log_gauss(chroma[ci], m_soil[o], c_soil[o])
+        cand[ci[llr <= 0.0]] = False
+        # flood from each cluster through candidates of that cluster only
+        i, j = pairs[:, 0], pairs[:, 1]
+        e = pairs[(cand[i] | cand[j]) & ((cand | rock)[i]) & ((cand | rock)[j])]
+        src = np.concatenate([e[:, 0], e[:, 1]])
+        dst = np.concatenate([e[:, 1], e[:, 0]])
+        into = cand[dst]
+        src, dst = src[into], dst[into]
+        out = clusters.copy()
+        while True:
+            take = (out[src] >= 0) & (out[dst] < 0) & (out[src] == owner[dst])
+            if not take.any():
+                break
+            out[dst[take]] = out[src[take]]
+        th["reclaimed_points"] = int(((out >= 0) & (clusters < 0)).sum())
+        th["reclaim_clusters"] = int(ok.sum())
+        return out
+
     def _refine(self, xyz, regions, ref, spacing, th: dict) -> np.ndarray:
         merge = max(self.merge_distance, th["radius"]) if self.merge_distance > 0 else 0.0
         th["merge_distance"] = merge
@@ -404,6 +500,39 @@ def _normal_planarity(normals: np.ndarray, labels: np.ndarray, k: int) -> np.nda
     sums = np.stack([np.bincount(labels, weights=outer[:, j], minlength=k) for j in range(9)], axis=1)
     m = sums.reshape(k, 3, 3) / np.maximum(np.bincount(labels, minlength=k), 1)[:, None, None]
     return np.linalg.eigvalsh(m)[:, -1]
+
+
+def _gaussians(values: np.ndarray, labels: np.ndarray, k: int):
+    """Per label 0..k-1: (k,2) means, (k,2,2) covariances (regularised), (k,) counts of 2-D ``values``."""
+    n = np.bincount(labels, minlength=k).astype(np.float64)
+    w = np.maximum(n, 1.0)
+    mean = np.stack([np.bincount(labels, weights=values[:, d], minlength=k) for d in range(2)], 1) / w[:, None]
+    dv = values - mean[labels]
+    cov = np.empty((k, 2, 2))
+    for p in range(2):
+        for q in range(2):
+            cov[:, p, q] = np.bincount(labels, weights=dv[:, p] * dv[:, q], minlength=k) / w
+    cov += np.eye(2) * 1e-5  # floor: 8-bit quantisation of chromaticity ~ 1/(3 x 255)
+    return mean, cov, n
+
+
+def _log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """(N,) log density of x (N,2) under per-row Gaussians mean (N,2), cov (N,2,2)."""
+    det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
+    d = x - mean
+    maha = (cov[:, 1, 1] * d[:, 0] ** 2 - 2.0 * cov[:, 0, 1] * d[:, 0] * d[:, 1] + cov[:, 0, 0] * d[:, 1] ** 2) / det
+    return -0.5 * (maha + np.log(det))
+
+
+def _bhattacharyya(m1, c1, m2, c2) -> np.ndarray:
+    """(k,) Bhattacharyya coefficient exp(-D_B) of pairs of 2-D Gaussians (1 = identical, 0 = disjoint)."""
+    c = 0.5 * (c1 + c2)
+    det = lambda m: m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]  # noqa: E731
+    dc = det(c)
+    d = m1 - m2
+    maha = (c[:, 1, 1] * d[:, 0] ** 2 - 2.0 * c[:, 0, 1] * d[:, 0] * d[:, 1] + c[:, 0, 0] * d[:, 1] ** 2) / dc
+    db = maha / 8.0 + 0.5 * np.log(dc / np.sqrt(det(c1) * det(c2)))
+    return np.exp(-db)
 
 
 def _robust_sigma(values: np.ndarray) -> float:
