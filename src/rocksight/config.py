@@ -55,7 +55,7 @@ class SegmentationConfig:
     ground_window: float = param(0.15, "m", "smoothing scale (Gaussian sigma) of the estimated ground surface")
     support_sigmas: float = param(2.5, "", "points less than this many ground-noise sigmas above the ground are ground")
     foot_hops: int = param(3, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
-    reclaim_distance: float = param(0.0, "m", "how far from a rock its local rock-vs-soil colour model may reclaim unlabelled points; 0 = auto (3 x radius)")
+    reclaim_distance: float = param(0.0, "m", "how far from a rock its local rock-vs-soil colour model may reclaim ground-band points (its foot); 0 = auto (3 x radius)")
     max_color_overlap: float = param(0.5, "", "rock/soil colour models overlapping more than this (Bhattacharyya coefficient) leave the rock as it is; 0 = colour reclaim off")
     min_top_fraction: float = param(0.1, "", "share of a rock cluster's normals within 45 deg of up (rejects trunks, walls of leaves)")
     min_wall_planarity: float = param(0.9, "", "a cluster without a top is kept as an outcrop wall when the top eigenvalue of its mean normal outer product reaches this (1 = plane, trunk ~0.5)")

@@ -134,7 +134,7 @@ def test_from_config_and_paper_mode(scene):
 
 @pytest.mark.parametrize("preset, seed, min_acc, min_iou", [
     ("S1", 0, 0.94, 0.86),  # measured 0.966 / 0.890
-    ("S2", 0, 0.91, 0.79),  # measured 0.936 / 0.817
+    ("S2", 0, 0.91, 0.79),  # measured 0.936 / 0.818
 ])
 def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
     scene = simulated(preset, seed)
@@ -180,3 +180,23 @@ def test_relative_density_finds_rocks_in_a_sparsely_sampled_half(scene):
     assert rel.label[far_rock].mean() > raw.label[far_rock].mean() + 0.15
     assert rel.label[far & (truth == 0)].mean() < 0.02  # no false rock bought with it (measured 0.000)
     assert rel.thresholds["T_rho_relative"] and not raw.thresholds["T_rho_relative"]
+
+
+@pytest.mark.parametrize("soil_albedo, reclaims", [((140, 100, 60), True), ((125, 120, 112), False)])
+def test_colour_reclaim_takes_back_rock_feet_only_when_colour_separates(soil_albedo, reclaims):
+    # range noise 2 cm: a ~5 cm ground band swallows the lower flanks of the rocks
+    cloud, truth, _ = field_scene(np.random.default_rng(7), size=4.0, spacing=0.02, n_rocks=4, grass_tufts=8,
+                                  soil_albedo=soil_albedo, range_noise=0.02)
+    off = RockSegmenter(max_color_overlap=0.0).segment(cloud)
+    on = RockSegmenter().segment(cloud)
+    _check_contract(on, len(cloud))
+    assert off.thresholds["reclaimed_points"] == 0 and off.thresholds["reclaim_distance"] is None
+    s_off, s_on = segmentation_scores(off.label, truth), segmentation_scores(on.label, truth)
+    gained = (on.label == 1) & (off.label == 0)
+    assert np.all(on.label >= off.label)  # the reclaim only adds
+    if reclaims:  # brown soil, grey rock: measured recall 0.944 -> 0.962, 130 points, all rock
+        assert on.thresholds["reclaimed_points"] == gained.sum() >= 100
+        assert truth[gained].mean() >= 0.95
+        assert s_on.recall >= s_off.recall + 0.012 and s_on.precision >= s_off.precision - 0.005
+    else:  # soil the colour of the rock: the two colour models overlap, every rock is left as it is
+        assert on.thresholds["reclaim_clusters"] == 0 and not gained.any()

@@ -33,6 +33,13 @@ DEFAULT_COLOR_MAX = (0.6, 0.38, 0.45)
 # Fewer finite points than this and there is no neighbourhood to speak of.
 _MIN_POINTS = 4
 
+# Colour reclaim (RockSegmenter._reclaim_by_color). chi^2 quantile, 2 degrees of freedom, 99 %:
+# a colour farther than this (squared Mahalanobis) from a rock's colour model is not that rock's
+# colour. And the log-likelihood ratio rock : soil a reclaimed point needs (2.3 = 10 : 1), so that a
+# colour between the two models (or of a third kind of ground the soil model does not cover) stays soil.
+_CHI2_2DOF_99 = 9.21
+_LLR_MIN = 2.3
+
 
 class RockSegmenter:
     """Seeded region growth on geometry + colour, with no training data.
@@ -94,10 +101,10 @@ class RockSegmenter:
         (its foot); 0 = none.
     reclaim_distance : float, metres
         Beyond the paper: how far from an accepted rock the local two-class
-        colour model (``_reclaim_by_color``) may reclaim unlabelled points
-        (its foot in the support band, faces that failed the growth
-        criteria); 0 = auto, 3 x the neighbourhood radius; the
-        reclaim is off when ``max_color_overlap`` is 0.
+        colour model (``_reclaim_by_color``) may reclaim support-band points
+        (its lower flanks and foot, which take no part in growth); 0 = auto,
+        3 x the neighbourhood radius. The reclaim is off when
+        ``max_color_overlap`` is 0.
     max_color_overlap : float
         Bhattacharyya coefficient (0 = disjoint, 1 = identical) of a rock's
         colour model and its surrounding soil's above which the rock is left
@@ -410,11 +417,15 @@ class RockSegmenter:
         Beyond the paper. Per accepted cluster a local two-class colour model:
         a Gaussian in chromaticity (r, g) of the cluster's own points above the
         support band against one of the support-band points in an annulus round
-        its footprint (1.5-3 x its horizontal radius from its centroid, other
-        rocks excluded). Unlabelled points within ``reclaim_distance`` of the
-        cluster whose log-likelihood ratio favours the rock are candidates; the
-        candidates connected to the cluster through the radius graph (through
-        candidates only) join it. A cluster is left as it is when its two models
+        its footprint (1.5-3 x its 90th-percentile horizontal radius from its
+        centroid, points within reach of a rock excluded). Unlabelled
+        support-band points above the ground's median (h >= 0, as for the feet)
+        of seed colour (``color_min..color_max``) within
+        ``reclaim_distance`` of the cluster (nearest rock point decides which),
+        whose log-likelihood ratio rock : soil exceeds ``_LLR_MIN`` and whose
+        colour lies within the rock's own spread (``_CHI2_2DOF_99``), are
+        candidates; the candidates connected to the cluster through the radius
+        graph (through its candidates only) join it. A cluster is left as it is when its two models
         overlap (Bhattacharyya coefficient > ``max_color_overlap``: soil the
         colour of the rock) or either has too few points; all are, on a
         colourless cloud.
@@ -453,19 +464,22 @@ class RockSegmenter:
         soil_idx = np.flatnonzero(support & free)
         dc, nc = cKDTree(centre).query(plane[soil_idx], k=1)
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
-        ring &= ~np.isfinite(dist[np.searchsorted(free_idx, soil_idx)]) | (owner[soil_idx] < 0)
+        ring &= owner[soil_idx] < 0
         soil_idx, soil_of = soil_idx[ring], nc[ring]
         top = rock & ~support
         m_rock, c_rock, n_rock = _gaussians(chroma[top], clusters[top], k)
         m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
         ok = (n_rock >= 20) & (n_soil >= 20)
         ok &= _bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
-        cand = owner >= 0
+        # candidates: support-band points (what took no part in growth) of seed colour, within reach
+        cand = (owner >= 0) & support & (height >= 0.0) & in_color_range(color, self.color_min, self.color_max)
         cand[cand] = ok[owner[cand]]
         ci = np.flatnonzero(cand)
         o = owner[ci]
-        llr = _log_gauss(chroma[ci], m_rock[o], c_rock[o]) - _log_gauss(chroma[ci], m_soil[o], c_soil[o])
-        cand[ci[llr <= 0.0]] = False
+        log_rock, maha = _log_gauss(chroma[ci], m_rock[o], c_rock[o])
+        llr = log_rock - _log_gauss(chroma[ci], m_soil[o], c_soil[o])[0]
+        # favoured by the rock, and within the rock's own colour spread (chi^2, 2 dof, 99 %)
+        cand[ci[(llr <= _LLR_MIN) | (maha > _CHI2_2DOF_99)]] = False
         # flood from each cluster through candidates of that cluster only
         i, j = pairs[:, 0], pairs[:, 1]
         e = pairs[(cand[i] | cand[j]) & ((cand | rock)[i]) & ((cand | rock)[j])]
@@ -517,11 +531,12 @@ def _gaussians(values: np.ndarray, labels: np.ndarray, k: int):
 
 
 def _log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """(N,) log density of x (N,2) under per-row Gaussians mean (N,2), cov (N,2,2)."""
+    """(N,) log density (up to a constant) of x (N,2) under per-row Gaussians mean (N,2), cov (N,2,2),
+    and (N,) the squared Mahalanobis distance."""
     det = cov[:, 0, 0] * cov[:, 1, 1] - cov[:, 0, 1] * cov[:, 1, 0]
     d = x - mean
     maha = (cov[:, 1, 1] * d[:, 0] ** 2 - 2.0 * cov[:, 0, 1] * d[:, 0] * d[:, 1] + cov[:, 0, 0] * d[:, 1] ** 2) / det
-    return -0.5 * (maha + np.log(det))
+    return -0.5 * (maha + np.log(det)), maha
 
 
 def _bhattacharyya(m1, c1, m2, c2) -> np.ndarray:
