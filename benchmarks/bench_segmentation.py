@@ -1,6 +1,6 @@
 """Speed and memory of the rock segmenter (and the region-growing baseline) versus cloud size.
 
-    /tmp/venv/bin/python benchmarks/bench_segmentation.py [--sizes 25000 50000 ...] [--repeat 3] [--baseline]
+    .venv/bin/python benchmarks/bench_segmentation.py [--sizes 25000 50000 ...] [--repeat 3] [--baseline]
 
 Clouds of every size are tiles of simulated S1 scenes (seeds 0, 1, ...), shifted side
 by side, so the density and the content stay those of a real field map; the smaller

@@ -1,6 +1,6 @@
 """Score the rock segmenters on the independent held-out generator.
 
-    /tmp/venv/bin/python benchmarks/holdout/evaluate.py [--seeds 8] [--first-seed 1000]
+    .venv/bin/python benchmarks/holdout/evaluate.py [--seeds 8] [--first-seed 1000]
         [--methods multimodal region-growing] [--save DIR] [--figure [DIR]]
         [--condition NAME] [--set KNOB=VALUE ...] [--config C.toml]
 

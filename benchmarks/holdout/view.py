@@ -1,6 +1,6 @@
 """Look at a generated scene: RGB top-down, semantic classes, a side view.
 
-    /tmp/venv/bin/python benchmarks/holdout/view.py SEED OUT.png [knob=value ...]
+    .venv/bin/python benchmarks/holdout/view.py SEED OUT.png [knob=value ...]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Score the sampling-pose planner on the held-out close-range generator (see generator.py).
 
-    /tmp/venv/bin/python benchmarks/pose_holdout/evaluate.py [--seeds 2] [--segment] [--shape S] [--sensor S]
+    .venv/bin/python benchmarks/pose_holdout/evaluate.py [--seeds 2] [--segment] [--shape S] [--sensor S]
 
 For every shape x sensor x seed: plan a pose with the default config
 (clusters = ground-truth rock labels, or the segmenter's with --segment), then
