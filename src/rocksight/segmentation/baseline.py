@@ -29,6 +29,7 @@ from scipy.spatial import cKDTree
 
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.neighbors import knn
+from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
 
 
@@ -94,14 +95,7 @@ class RegionGrowingBaseline:
         th = {"neighbours": self.neighbours, "smoothness_angle": self.smoothness_angle,
               "curvature_threshold": self.curvature_threshold, "min_cluster_size": self.min_cluster_size}
         t0 = time.perf_counter()
-        keep = cloud.finite
-        if center is not None or radius is not None:
-            if center is None or radius is None or not radius > 0:
-                raise ValueError("cropping needs both center (3 values) and radius > 0")
-            c = np.asarray(center, dtype=np.float64).reshape(3)
-            d2 = np.full(len(cloud), np.inf)
-            d2[keep] = ((cloud.xyz[keep] - c) ** 2).sum(axis=1)
-            keep &= d2 <= float(radius) ** 2
+        keep = work_mask(cloud, center, radius)
         index = np.flatnonzero(keep)
         if index.size < 3:
             return empty_result(len(cloud), thresholds=th, warnings=[f"only {index.size} usable points"])

@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
 from rocksight.geometry.neighbors import kth_neighbor_distance, median_spacing, radius_graph
+from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.ground import ground_model
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
 from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
@@ -234,14 +235,9 @@ class RockSegmenter:
 
     # ------------------------------------------------------------------ steps
     def _work_points(self, cloud: ColoredCloud, center, radius, th: dict) -> np.ndarray:
-        keep = cloud.finite
-        if center is not None or radius is not None:
-            if center is None or radius is None or not radius > 0:
-                raise ValueError("cropping needs both center (3 values) and radius > 0")
+        keep = work_mask(cloud, center, radius)
+        if center is not None:
             c = np.asarray(center, dtype=np.float64).reshape(3)
-            d2 = np.full(len(cloud), np.inf)
-            d2[keep] = ((cloud.xyz[keep] - c) ** 2).sum(axis=1)
-            keep &= d2 <= float(radius) ** 2
             th["work_center"] = [float(v) for v in c]
             th["work_radius"] = float(radius)
         return np.flatnonzero(keep)
