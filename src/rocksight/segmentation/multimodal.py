@@ -436,8 +436,9 @@ class RockSegmenter:
         th["reclaim_distance"] = reach
         k = int(clusters.max()) + 1
         rock = clusters >= 0
-        free = ~rock
-        # nearest rock point of every free point within reach: the only cluster it may join
+        # Only support-band points can be reclaimed or be soil: the nearest rock
+        # point of each within reach is the only cluster it may join.
+        free = ~rock & support
         rock_idx = np.flatnonzero(rock)
         dist, near = cKDTree(xyz[rock_idx]).query(xyz[free], k=1, distance_upper_bound=reach)
         owner = np.full(len(xyz), -1, dtype=np.int32)
@@ -457,7 +458,7 @@ class RockSegmenter:
         radial = np.linalg.norm(plane[rock] - centre[c], axis=1)
         radius = np.maximum(_component_percentile(radial, c, 0.9, k), th["radius"])
         # soil of each rock: support points in its annulus, not near any rock (nearest centre decides)
-        soil_idx = np.flatnonzero(support & free)
+        soil_idx = np.flatnonzero(free)
         dc, nc = cKDTree(centre).query(plane[soil_idx], k=1)
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
         ring &= owner[soil_idx] < 0
