@@ -42,6 +42,28 @@ def segmented_cloud(cloud: ColoredCloud, result) -> ColoredCloud:
     )
 
 
+def hand_eye(path: Path | None, config: RocksightConfig) -> np.ndarray:
+    """T_base_cam from a 4x4 text file, else the config's ``arm.T_base_cam``."""
+    from rocksight.geometry.transforms import read_transform
+    from rocksight.sampling.arm import transform_from_config
+
+    return read_transform(path) if path else transform_from_config(config.arm.T_base_cam, "arm.T_base_cam")
+
+
+def pose_record(plan, config: RocksightConfig) -> dict:
+    """The POSE.json fields of a plan, with the sampling and arm config used."""
+    return plan.as_dict(config={"sampling": config_to_dict(config.sampling), "arm": config_to_dict(config.arm)})
+
+
+def pose_in_cloud_frame(plan) -> dict | None:
+    """The chosen point and normal in the cloud's frame (for figures), or None."""
+    if plan is None or plan.point_cam is None:
+        return None
+    T = np.eye(4) if plan.T_world_cam is None else np.asarray(plan.T_world_cam)
+    return {"point": T[:3, :3] @ np.asarray(plan.point_cam) + T[:3, 3],
+            "normal": T[:3, :3] @ np.asarray(plan.normal_cam)}
+
+
 def segmentation_summary(cloud: ColoredCloud, result, *, method: str, config: RocksightConfig,
                          source: str | None = None, timings: dict | None = None) -> dict:
     """The JSON summary of one segmentation run."""
@@ -197,8 +219,7 @@ class DemoPipeline:
             T_world_cam, T_world_base = demo_rig(cloud.xyz, cluster, robot)
             self.plan = SamplingPlanner.from_config(self.config).plan(
                 cloud, cluster, T_base_cam=invert(T_world_base) @ T_world_cam, T_world_cam=T_world_cam)
-            self.pose = self.plan.as_dict(config={"sampling": config_to_dict(self.config.sampling),
-                                                  "arm": config_to_dict(self.config.arm)})
+            self.pose = pose_record(self.plan, self.config)
         self.timings["plan_pose"] = time.perf_counter() - start
 
     def _write(self) -> None:
@@ -224,15 +245,8 @@ class DemoPipeline:
         segmentation_figure(
             self.paths["figure"], self.scene.cloud.xyz, self.scene.cloud.rgb, self.result.label, self.scene.label,
             title=f"{self.preset} seed {self.seed}: accuracy {100 * s.accuracy:.2f} %, rock IoU {s.rock_iou:.3f}",
-            pose=self._figure_pose(),
+            pose=pose_in_cloud_frame(self.plan),
         )
-
-    def _figure_pose(self) -> dict | None:
-        if self.plan is None or self.plan.point_cam is None:
-            return None
-        T = np.asarray(self.plan.T_world_cam)
-        return {"point": T[:3, :3] @ np.asarray(self.plan.point_cam) + T[:3, 3],
-                "normal": T[:3, :3] @ np.asarray(self.plan.normal_cam)}
 
     def _report(self) -> None:
         s = self.scores
@@ -320,13 +334,11 @@ class RunPipeline(_CloudSteps):
     def _check_inputs(self) -> None:
         # Every input is checked before the slow work.
         from rocksight.geometry.transforms import read_transform
-        from rocksight.sampling.arm import transform_from_config
 
         self.config = load_config(self.config_path)
         if (self.center is None) != (self.radius is None):
             raise InputError("--center and --radius go together")
-        self.T_base_cam = (read_transform(self.hand_eye_path) if self.hand_eye_path
-                           else transform_from_config(self.config.arm.T_base_cam, "arm.T_base_cam"))
+        self.T_base_cam = hand_eye(self.hand_eye_path, self.config)
         self.T_world_cam = read_transform(self.camera_pose_path) if self.camera_pose_path else None
         if self.output_dir.exists() and not self.output_dir.is_dir():
             raise InputError("output exists and is not a folder", self.output_dir)
@@ -349,22 +361,16 @@ class RunPipeline(_CloudSteps):
         paths = {"cloud": out / "segmented.ply", "summary": out / "summary.json", "pose": out / "pose.json",
                  "figure": out / "figure.png"}
         write_cloud(paths["cloud"], segmented_cloud(self.cloud, self.result))
-        pose = self.plan.as_dict(config={"sampling": config_to_dict(self.config.sampling),
-                                         "arm": config_to_dict(self.config.arm)})
-        write_json_atomic(paths["pose"], pose)
+        write_json_atomic(paths["pose"], pose_record(self.plan, self.config))
         self.summary = segmentation_summary(self.cloud, self.result, method="multimodal", config=self.config,
                                             source=str(self.cloud_path), timings=self.timings)
         self.summary["pose"] = {"status": self.plan.status, "message": self.plan.message,
                                 "cluster": self.plan.cluster, "reachable": self.plan.reachable}
         write_json_atomic(paths["summary"], self.summary)
-        figure_pose = None
-        if self.plan.point_cam is not None:
-            T = np.eye(4) if self.T_world_cam is None else self.T_world_cam
-            figure_pose = {"point": T[:3, :3] @ self.plan.point_cam + T[:3, 3], "normal": T[:3, :3] @ self.plan.normal_cam}
         segmentation_figure(paths["figure"], self.cloud.xyz, self.cloud.rgb, self.result.label,
                             title=f"{self.cloud_path.name}: {self.summary['rock_points']} rock points in "
                                   f"{len(self.summary['clusters'])} clusters; pose: {self.plan.status}",
-                            pose=figure_pose)
+                            pose=pose_in_cloud_frame(self.plan))
         s = self.summary
         print(f"{s['points']} points, {s['rock_points']} rock ({100 * s['rock_share']:.1f} %) in "
               f"{len(s['clusters'])} clusters; sampling pose: {self.plan.status} ({self.plan.message})")

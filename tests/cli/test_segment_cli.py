@@ -93,12 +93,12 @@ def _one_error_line(code, err):
     return lines[0]
 
 
-@pytest.mark.parametrize("content, problem", [
-    (b"", ""),
-    (b"ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\nproperty float y\nproperty float z\nend_header\n\x00\x01", ""),
-    (b"this is not a point cloud\x00\xff", ""),
+@pytest.mark.parametrize("content", [
+    b"",
+    b"ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\nproperty float y\nproperty float z\nend_header\n\x00\x01",
+    b"this is not a point cloud\x00\xff",
 ])
-def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, content, problem):
+def test_bad_input_is_one_line_exit_2_and_no_output(tmp_path, capsys, content):
     src, out = tmp_path / "bad.ply", tmp_path / "out.ply"
     src.write_bytes(content)
     code, _, err = run(["segment", src, "-o", out], capsys)

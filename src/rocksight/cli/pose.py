@@ -34,7 +34,7 @@ def _clusters_from_labels(path: Path, n_points: int):
 def pose_command(
     cloud: Annotated[Path, typer.Argument(help="Input cloud (camera frame unless --camera-pose): .ply .pcd .las .laz .npz .xyz")],
     output: Annotated[Path, typer.Option("--output", "-o", help="POSE.json to write.")],
-    hand_eye: Annotated[Optional[Path], typer.Option("--hand-eye", help="T_base_cam: text file, 4 rows of 4 numbers. "
+    hand_eye_path: Annotated[Optional[Path], typer.Option("--hand-eye", help="T_base_cam: text file, 4 rows of 4 numbers. "
                                                      "Default: arm.T_base_cam of the config (identity: camera frame = arm base frame).")] = None,
     camera_pose: Annotated[Optional[Path], typer.Option("--camera-pose", help="T_world_cam: the camera's pose in the cloud's frame (4x4 text).")] = None,
     labels: Annotated[Optional[Path], typer.Option("--labels", help="Segmented PLY of CLOUD (from `rocksight segment`); skips segmentation.")] = None,
@@ -58,16 +58,16 @@ def pose_command(
 
     import numpy as np
 
-    from rocksight.config import config_to_dict, load_config
+    from rocksight.config import load_config
     from rocksight.geometry.transforms import read_transform
     from rocksight.io import read_cloud
     from rocksight.io.atomic import write_json_atomic
     from rocksight.sampling import SamplingPlanner
-    from rocksight.sampling.arm import transform_from_config
+    from rocksight.pipeline import hand_eye, pose_record
 
     cfg = load_config(config)
     # Check every input before the slow work.
-    T_base_cam = read_transform(hand_eye) if hand_eye else transform_from_config(cfg.arm.T_base_cam, "arm.T_base_cam")
+    T_base_cam = hand_eye(hand_eye_path, cfg)
     T_world_cam = read_transform(camera_pose) if camera_pose else None
     points = read_cloud(cloud)
     planner = SamplingPlanner.from_config(cfg)
@@ -85,10 +85,10 @@ def pose_command(
     plan = planner.plan(points, clusters, T_base_cam=T_base_cam, T_world_cam=T_world_cam)
     t2 = time.perf_counter()
 
-    out = plan.as_dict(config={"sampling": config_to_dict(cfg.sampling), "arm": config_to_dict(cfg.arm)})
+    out = pose_record(plan, cfg)
     out["input"] = {"cloud": str(cloud), "points": len(points), "clusters_from": source,
                     "rock_clusters": int(len(np.unique(clusters[clusters >= 0]))),
-                    "hand_eye": str(hand_eye) if hand_eye else "config arm.T_base_cam",
+                    "hand_eye": str(hand_eye_path) if hand_eye_path else "config arm.T_base_cam",
                     "camera_pose": str(camera_pose) if camera_pose else None,
                     "urdf": str(planner.arm.urdf), "ee_frame": planner.arm.ee_frame}
     out["timings_s"] = {"segmentation": t1 - t0, "planning": t2 - t1}

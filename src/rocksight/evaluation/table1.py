@@ -113,9 +113,11 @@ def format_table1(rows: list[Table1Row]) -> str:
             f"{mm['rock_iou']:7.3f}{mm['precision']:7.3f}{mm['recall']:7.3f}{mm['f1']:7.3f}"
             f"{paper.get('multimodal', float('nan')):7.2f}{r.seconds['multimodal']:8.2f}")
     if len(rows) > 1:
-        mean = {m: sum(r.scores[m][k] for r in rows) / len(rows) for m in ("region growing", "multimodal")
-                for k in ("accuracy",)}
-        iou = {m: sum(r.scores[m]["rock_iou"] for r in rows) / len(rows) for m in ("region growing", "multimodal")}
+        def mean_of(method: str, key: str) -> float:
+            return sum(r.scores[method][key] for r in rows) / len(rows)
+
+        mean = {m: mean_of(m, "accuracy") for m in ("region growing", "multimodal")}
+        iou = {m: mean_of(m, "rock_iou") for m in ("region growing", "multimodal")}
         lines.append(f"{'mean':4s}{'':16s} | {100 * mean['region growing']:8.2f}{iou['region growing']:7.3f}"
                      f"{'':9s} | {100 * mean['multimodal']:10.2f}{iou['multimodal']:7.3f}")
     names = [n for n in (rows[0].scores if rows else {}) if n not in ("region growing", "multimodal")]

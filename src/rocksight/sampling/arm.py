@@ -145,7 +145,7 @@ class Arm:
         self.T_ee_tool = T_ee_tool
         ee = model.frames[ee_id]
         placement = ee.placement * pin.SE3(T_ee_tool[:3, :3], T_ee_tool[:3, 3])
-        frame_type = getattr(pin.FrameType, "OP_FRAME")
+        frame_type = pin.FrameType.OP_FRAME
         try:
             tool = pin.Frame("rocksight_tool", ee.parentJoint, ee_id, placement, frame_type)
         except TypeError:  # older signature: (name, joint, frame, placement, type)

@@ -100,7 +100,6 @@ class RegionGrowingBaseline:
         if index.size < 3:
             return empty_result(len(cloud), thresholds=th, warnings=[f"only {index.size} usable points"])
         xyz = cloud.xyz[index]
-        n = len(xyz)
         _, nb = knn(xyz, self.neighbours, tree=cKDTree(xyz))  # K-NN, self included
         normals, curvature = knn_normals(xyz, nb)  # PCA normal + curvature per point
         timings["features"] = time.perf_counter() - t0
