@@ -59,6 +59,9 @@ class SegmentationConfig:
     max_color_overlap: float = param(0.5, "", "rock/soil colour models overlapping more than this (Bhattacharyya coefficient) leave the rock as it is; 0 = colour reclaim off")
     min_top_fraction: float = param(0.1, "", "share of a rock cluster's normals within 45 deg of up (rejects trunks, walls of leaves)")
     min_wall_planarity: float = param(0.9, "", "a cluster without a top is kept as an outcrop wall when the top eigenvalue of its mean normal outer product reaches this (1 = plane, trunk ~0.5)")
+    min_side_tilt: float = param(0.1, "", "a cluster without a top is still kept when the mean squared up component of its normals (n.up)^2 reaches this (a rock seen from the side: faces lean; an upright trunk ~0)")
+    max_base_height: float = param(0.5, "m", "rocks rest on the ground: a cluster whose 5th-percentile height above the ground exceeds this (canopy, leaves, branches) is not rock")
+    min_steep_fraction: float = param(0.05, "", "loose heaps (gravel, soil mounds) stay below their angle of repose: a cluster with fewer of its normals more than 50 deg from up than this is dropped; 0 = off")
 
 
 @dataclass

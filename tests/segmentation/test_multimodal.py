@@ -133,8 +133,8 @@ def test_from_config_and_paper_mode(scene):
 # --- simulated scenes: bounds are the measured values minus a margin -----------------------------
 
 @pytest.mark.parametrize("preset, seed, min_acc, min_iou", [
-    ("S1", 0, 0.94, 0.86),  # measured 0.966 / 0.890
-    ("S2", 0, 0.91, 0.79),  # measured 0.936 / 0.818
+    ("S1", 0, 0.94, 0.86),  # measured 0.966 / 0.891
+    ("S2", 0, 0.93, 0.82),  # measured 0.950 / 0.853
 ])
 def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
     scene = simulated(preset, seed)
@@ -200,3 +200,55 @@ def test_colour_reclaim_takes_back_rock_feet_only_when_colour_separates(soil_alb
         assert s_on.recall >= s_off.recall + 0.012 and s_on.precision >= s_off.precision - 0.005
     else:  # soil the colour of the rock: the two colour models overlap, every rock is left as it is
         assert on.thresholds["reclaim_clusters"] == 0 and not gained.any()
+
+
+def _gravel_heap(rng, center, radius=0.6, height=0.2, spacing=0.012, albedo=(125, 120, 112)):
+    """A heap of pebbles (dome at ~34 deg at its rim, 1 cm pebble relief), rock-coloured: (xyz, rgb)."""
+    m = int(np.pi * radius**2 / spacing**2)
+    r = radius * np.sqrt(rng.uniform(0, 1, m))
+    a = rng.uniform(0, 2 * np.pi, m)
+    x, y = center[0] + r * np.cos(a), center[1] + r * np.sin(a)
+    pebbles = 0.01 * np.sin(x / 0.015) * np.sin(y / 0.015)
+    z = 0.05 * np.sin(0.8 * x) * np.cos(0.6 * y) + height * (1 - (r / radius) ** 2) + pebbles
+    rgb = np.clip(np.asarray(albedo) * rng.uniform(0.7, 1.1, (m, 1)) + rng.normal(0, 4, (m, 3)), 0, 255)
+    return np.column_stack([x, y, z]), rgb.astype(np.uint8)
+
+
+def test_heaps_below_the_angle_of_repose_are_not_rock():
+    rng = np.random.default_rng(3)
+    cloud, truth, _ = field_scene(rng, size=4.0, n_rocks=3, grass_tufts=0, trunk=False)
+    # a heap where no rock stands (the rocks sit > 1.1 m apart inside the field; pick the emptiest corner)
+    corners = np.array([[-1.3, -1.3], [-1.3, 1.3], [1.3, -1.3], [1.3, 1.3]])
+    rock_xy = cloud.xyz[truth == 1, :2]
+    far = corners[np.argmax([np.min(np.linalg.norm(rock_xy - c, axis=1)) for c in corners])]
+    heap_xyz, heap_rgb = _gravel_heap(rng, far)
+    keep = np.linalg.norm(cloud.xyz[:, :2] - far, axis=1) > 0.6  # the heap replaces the ground under it
+    xyz = np.vstack([cloud.xyz[keep], heap_xyz])
+    rgb = np.vstack([cloud.rgb[keep], heap_rgb])
+    truth = np.r_[truth[keep], np.zeros(len(heap_xyz), np.uint8)]
+    heap = np.r_[np.zeros(keep.sum(), bool), np.ones(len(heap_xyz), bool)]
+    scene = ColoredCloud(xyz, rgb)
+    on = RockSegmenter().segment(scene)
+    off = RockSegmenter(min_steep_fraction=0.0).segment(scene)
+    _check_contract(on, len(scene))
+    s = segmentation_scores(on.label, truth)
+    assert off.label[heap].mean() > 0.5  # without the test the heap is taken for a rock (measured 0.99)
+    assert on.label[heap].mean() < 0.05 and on.thresholds["heaps_rejected"] >= 1  # measured 0.0
+    assert s.recall >= 0.95 and s.precision >= 0.98  # the rocks themselves stay (measured 0.993 / 1.0)
+
+
+def test_side_view_rock_is_kept_and_an_upright_trunk_is_not():
+    rng = np.random.default_rng(1)
+    # normals of a rock seen from the side: faces leaning 20-70 deg from up, towards the viewer (+x)
+    lean = np.radians(rng.uniform(50, 85, 800))
+    az = rng.uniform(-1.2, 1.2, 800)
+    side = np.column_stack([np.sin(lean) * np.cos(az), np.sin(lean) * np.sin(az), np.cos(lean)])
+    theta = rng.uniform(0, np.pi, 800)  # a trunk leaning 10 deg: bark normals 80-100 deg from up
+    trunk = np.column_stack([np.cos(theta), np.sin(theta), np.zeros(800)])
+    tilt = np.radians(10.0)
+    trunk = trunk @ np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]]).T
+    seg = RockSegmenter()
+    up2_side, up2_trunk = np.mean(side[:, 2] ** 2), np.mean(trunk[:, 2] ** 2)
+    top_side = np.mean(side[:, 2] >= np.cos(np.radians(45.0)))
+    assert top_side < seg.min_top_fraction  # no top in view ...
+    assert up2_side >= seg.min_side_tilt > up2_trunk  # ... but its faces lean; the bark does not

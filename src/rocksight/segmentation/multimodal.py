@@ -114,11 +114,30 @@ class RockSegmenter:
         Share of a rock cluster's points, and of its upper-half points (by
         height above the support surface), whose normal is within 45 deg of up
         (a rock has a top; a trunk or a wall of leaves has not), unless the
-        cluster is planar enough to be an outcrop wall (``min_wall_planarity``).
+        cluster is planar enough to be an outcrop wall (``min_wall_planarity``)
+        or its faces lean (``min_side_tilt``). A kept cluster must also hold
+        together as a surface: the median angle between the normals of its
+        neighbour pairs at most eps_theta (or 1.5 x the ground's, under range
+        noise), which grass and twigs are not.
     min_wall_planarity : float
         Beyond the paper: a cluster with no top is still kept when the top
         eigenvalue of its mean normal outer product reaches this (1 = a
         plane; a cylinder such as a trunk gives about 0.5).
+    min_side_tilt : float
+        Beyond the paper: a cluster with no top in view (a rock seen only from
+        the side) is still kept when the mean squared up component of its
+        normals, over the cluster and over its upper half, reaches this; an
+        upright trunk's bark faces sideways (about 0; under 0.1 up to ~25 deg
+        of lean).
+    max_base_height : float, metres
+        Rocks rest on the ground: a cluster whose 5th-percentile height above
+        the support surface exceeds this (a canopy, leaves, a branch) is dropped;
+        floored at 8 x the neighbourhood radius (a cloud not in metres).
+    min_steep_fraction : float
+        Beyond the paper: loose material (gravel heaps, scree, soil mounds)
+        lies at or below its angle of repose (30-40 deg); a cluster (feet
+        included) with fewer than this share of its normals more than 50 deg
+        from up is a heap and is dropped; 0 = off.
     """
 
     def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
@@ -132,7 +151,8 @@ class RockSegmenter:
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
                  min_top_fraction: float = 0.1, min_wall_planarity: float = 0.9, ground_window: float = 0.15,
                  support_sigmas: float = 2.5, foot_hops: int = 3, reclaim_distance: float = 0.0,
-                 max_color_overlap: float = 0.5) -> None:
+                 max_color_overlap: float = 0.5, min_side_tilt: float = 0.1,
+                 max_base_height: float = 0.5, min_steep_fraction: float = 0.05) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -168,6 +188,9 @@ class RockSegmenter:
             raise ValueError("reclaim_distance must be >= 0 and max_color_overlap in [0, 1]")
         self.reclaim_distance = float(reclaim_distance)
         self.max_color_overlap = float(max_color_overlap)
+        self.min_side_tilt = float(min_side_tilt)
+        self.max_base_height = float(max_base_height)
+        self.min_steep_fraction = float(min_steep_fraction)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -186,6 +209,7 @@ class RockSegmenter:
             min_top_fraction=cfg.min_top_fraction, min_wall_planarity=cfg.min_wall_planarity,
             ground_window=cfg.ground_window, support_sigmas=cfg.support_sigmas, foot_hops=cfg.foot_hops,
             reclaim_distance=cfg.reclaim_distance, max_color_overlap=cfg.max_color_overlap,
+            min_side_tilt=cfg.min_side_tilt, max_base_height=cfg.max_base_height,
         )
 
     # ------------------------------------------------------------------ the method (fig. 3)
@@ -225,9 +249,11 @@ class RockSegmenter:
         with clock("refinement"):
             regions = self._keep_protruding(regions, height, feats, th, top=False)  # beyond the paper
             clusters = self._refine(xyz, regions, ref, spacing, th)  # merge < 10 cm, drop small
-            clusters = self._keep_protruding(clusters, height, feats, th, top=True)  # beyond the paper
+            clusters = self._keep_protruding(clusters, height, feats, th, top=True, pairs=pairs,
+                                             support=support)  # beyond the paper
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th)  # beyond the paper
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)  # beyond the paper
+            clusters = self._drop_heaps(clusters, feats, th)  # beyond the paper
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
@@ -338,7 +364,8 @@ class RockSegmenter:
         th["min_protrusion"] = protrusion
         return model.height, support
 
-    def _keep_protruding(self, clusters, height, feats: PointFeatures, th: dict, *, top: bool) -> np.ndarray:
+    def _keep_protruding(self, clusters, height, feats: PointFeatures, th: dict, *, top: bool,
+                         pairs: np.ndarray | None = None, support: np.ndarray | None = None) -> np.ndarray:
         """Clusters that stand out of the support surface and have a top (beyond the paper)."""
         if not self.support_surface or not (clusters >= 0).any():
             return clusters
@@ -352,22 +379,71 @@ class RockSegmenter:
         # round its foot has up-facing normals only at its bottom
         upper = height[inside] >= _component_percentile(height[inside], c, 0.5, k)[c]
         count = np.maximum(np.bincount(c, minlength=k), 1)
+        n_upper = np.maximum(np.bincount(c, weights=upper, minlength=k), 1)
         top_fraction = np.minimum(np.bincount(c, weights=facing_up, minlength=k) / count,
-                                  np.bincount(c, weights=facing_up & upper, minlength=k)
-                                  / np.maximum(np.bincount(c, weights=upper, minlength=k), 1))
+                                  np.bincount(c, weights=facing_up & upper, minlength=k) / n_upper)
         keep = high >= th["min_protrusion"]
         if top:
             # a rock has a top -- or is a wall: an outcrop face is planar (one dominant normal direction,
             # the top eigenvalue of mean(n n^T) near 1), a trunk is a cylinder (normals turn round its
             # axis: two eigenvalues near 1/2) and a wall of leaves is not rock-coloured
             planar = _normal_planarity(feats.normals[inside], c, k) >= self.min_wall_planarity
-            keep &= (top_fraction >= self.min_top_fraction) | planar
+            # a rock seen only from the side has no top in view, but its faces lean (normals at 30-60 deg
+            # from up); a trunk's bark faces sideways (mean (n.up)^2 ~ 0 for an upright trunk, < 0.1 up to
+            # ~25 deg of lean): the mean squared up component, over the cluster and its upper half
+            up2 = (feats.normals[inside] @ up) ** 2
+            tilt = np.minimum(np.bincount(c, weights=up2, minlength=k) / count,
+                              np.bincount(c, weights=up2 * upper, minlength=k) / n_upper)
+            # rocks rest on the ground: a cluster whose lowest part floats well above it (a canopy,
+            # leaves, a branch) is not rock
+            base = _component_percentile(height[inside], c, 0.05, k)
+            keep &= (top_fraction >= self.min_top_fraction) | planar | (tilt >= self.min_side_tilt)
+            base_limit = max(self.max_base_height, 8.0 * th["radius"])  # floor: follows the cloud's scale
+            keep &= base <= base_limit
+            if pairs is not None:
+                # a surface: most neighbour pairs of a rock pass the smoothness criterion (2.14); grass and
+                # twigs hold together through a few chance pairs while most turn more than eps_theta. Range
+                # noise turns the normals of every surface: the limit is at least 1.5 x the ground's own
+                # median turn (its noise floor)
+                a, b = pairs[:, 0], pairs[:, 1]
+                same = (clusters[a] == clusters[b]) & (clusters[a] >= 0)
+                turn = _component_percentile(_pair_turn(feats.normals, pairs[same]), clusters[a[same]], 0.5, k)
+                ground = support[a] & support[b]
+                floor = float(np.median(_pair_turn(feats.normals, pairs[ground]))) if ground.any() else 0.0
+                limit = max(self.max_normal_angle, 1.5 * floor)
+                keep &= ~(turn > limit)  # nan (no pair inside) stays
+                th["max_cluster_turn"] = limit
             th["min_top_fraction"] = self.min_top_fraction
             th["min_wall_planarity"] = self.min_wall_planarity
+            th["min_side_tilt"] = self.min_side_tilt
+            th["max_base_height"] = base_limit
         key = "clusters_rejected" if top else "regions_rejected"
         th[key] = int((~keep & (np.bincount(c, minlength=k) > 0)).sum())
         out = clusters.copy()
         out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
+        return out
+
+    def _drop_heaps(self, clusters, feats: PointFeatures, th: dict) -> np.ndarray:
+        """Drop clusters with no flank steeper than loose material can stand (beyond the paper).
+
+        Loose material -- gravel heaps, scree, soil mounds -- lies at or below
+        its angle of repose (30-40 deg), so its normals stay within about 50
+        deg of up; a rock standing out of the ground shows steeper flanks
+        somewhere (its foot included). A cluster with fewer than
+        ``min_steep_fraction`` of its normals more than 50 deg from up is a heap.
+        """
+        th["min_steep_fraction"] = self.min_steep_fraction
+        if not self.support_surface or self.min_steep_fraction <= 0 or not (clusters >= 0).any():
+            return clusters
+        k = int(clusters.max()) + 1
+        inside = clusters >= 0
+        c = clusters[inside]
+        steep = np.abs(feats.normals[inside] @ np.asarray(th["up"])) < np.cos(np.radians(50.0))
+        share = np.bincount(c, weights=steep, minlength=k) / np.maximum(np.bincount(c, minlength=k), 1)
+        heap = share < self.min_steep_fraction
+        th["heaps_rejected"] = int((heap & (np.bincount(c, minlength=k) > 0)).sum())
+        out = clusters.copy()
+        out[inside] = np.where(heap[c], -1, c)
         return out
 
     def _recover_feet(self, clusters, pairs, passing, color, height, support, th: dict):
@@ -511,6 +587,12 @@ def _normal_planarity(normals: np.ndarray, labels: np.ndarray, k: int) -> np.nda
     sums = np.stack([np.bincount(labels, weights=outer[:, j], minlength=k) for j in range(9)], axis=1)
     m = sums.reshape(k, 3, 3) / np.maximum(np.bincount(labels, minlength=k), 1)[:, None, None]
     return np.linalg.eigvalsh(m)[:, -1]
+
+
+def _pair_turn(normals: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+    """(M,) radians: the angle between the (unoriented) normals of each pair."""
+    cos = np.abs(np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]))
+    return np.arccos(np.clip(cos, 0.0, 1.0))
 
 
 def _gaussians(values: np.ndarray, labels: np.ndarray, k: int):
