@@ -5,36 +5,34 @@
 Clouds of every size are tiles of simulated S1 scenes (seeds 0, 1, ...), shifted side
 by side, so the density and the content stay those of a real field map; the smaller
 sizes are crops of one scene. Printed: the machine, then per size the median wall time
-of ``RockSegmenter.segment`` over ``--repeat`` runs (one run above 200k points), its per-stage times, and the peak
-traced memory (tracemalloc: numpy buffers included) of one run.
+of ``RockSegmenter.segment`` over ``--repeat`` runs (one run above 200k points), the median CPU time of the
+process over the same runs (on a machine shared with other jobs the wall time swings with their load,
+the CPU time much less: compare the two, and the load average printed with the machine), its per-stage times, and
+the peak traced memory (tracemalloc: numpy buffers included) of one run.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import platform
 import resource
+import sys
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
 from rocksight.cloud import ColoredCloud
 from rocksight.segmentation import RegionGrowingBaseline, RockSegmenter
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import describe_machine  # noqa: E402
+
 
 def _machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            names = [line.split(":", 1)[1].strip() for line in f if line.startswith("model name")]
-        cpu = names[0] if names else cpu
-    except OSError:
-        pass
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
-            f"Python {platform.python_version()}, numpy {np.__version__}; load average {load:.1f}")
+    return f"{describe_machine()}; load average {load:.1f}"
 
 
 def _tiles(n_points: int) -> ColoredCloud:
@@ -67,17 +65,19 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs per size up to 200k points (median reported)")
     parser.add_argument("--baseline", action="store_true", help="also time the region-growing baseline")
     args = parser.parse_args()
-    print(f"machine: {_machine()}")
+    print(_machine())
     segmenter = RockSegmenter()
     stages = ["crop", "features", "support", "seeds", "growth", "rounds", "refinement"]
-    print(f"{'points':>9} {'median s':>9} {'s/100k':>7} {'peak MiB':>9}  " + " ".join(f"{s:>10}" for s in stages))
+    print(f"{'points':>9} {'median s':>9} {'cpu s':>7} {'s/100k':>7} {'peak MiB':>9}  "
+          + " ".join(f"{s:>10}" for s in stages))
     for n in args.sizes:
         cloud = _tiles(n)
-        runs, timings = [], []
+        runs, cpu, timings = [], [], []
         for _ in range(max(args.repeat, 1) if n <= 200_000 else 1):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result = segmenter.segment(cloud)
             runs.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
             timings.append(result.timings)
         tracemalloc.start()
         segmenter.segment(cloud)
@@ -85,7 +85,7 @@ def main() -> None:
         tracemalloc.stop()
         med = float(np.median(runs))
         per_stage = {s: float(np.median([t.get(s, 0.0) for t in timings])) for s in stages}
-        print(f"{len(cloud):>9} {med:>9.3f} {med / len(cloud) * 1e5:>7.3f} {peak / 2**20:>9.0f}  "
+        print(f"{len(cloud):>9} {med:>9.3f} {np.median(cpu):>7.3f} {med / len(cloud) * 1e5:>7.3f} {peak / 2**20:>9.0f}  "
               + " ".join(f"{per_stage[s]:>10.3f}" for s in stages), flush=True)
         if args.baseline:
             t0 = time.perf_counter()

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rocksight.geometry.features import chromaticity, covariance_features
+from rocksight.geometry.features import chromaticity, covariance_features, symmetric_eigen3
 from rocksight.geometry.neighbors import radius_graph
 
 
@@ -99,3 +99,26 @@ def test_chromaticity_sums_to_one_and_handles_black():
     np.testing.assert_allclose(c[2], [1 / 3, 1 / 3, 1 / 3])
     # shading invariance: half the brightness, same chromaticity
     np.testing.assert_allclose(chromaticity(np.array([[50.0, 100.0, 150.0]])), chromaticity(np.array([[25, 50, 75]])))
+
+
+def test_closed_form_eigen_matches_eigh_including_degenerate_matrices():
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(2000, 3, 3))
+    cov = a @ a.transpose(0, 2, 1)
+    R = np.stack([_rotation(rng) for _ in range(4)])
+    special = np.stack([np.zeros((3, 3)), np.eye(3), np.diag([1.0, 1.0, 0.0]),  # zero, isotropic, plane
+                        R[0] @ np.diag([1.0, 0.0, 0.0]) @ R[0].T,  # a line: lambda2 = lambda3
+                        R[1] @ np.diag([2.0, 1e-9, 1e-9]) @ R[1].T, R[2] @ np.diag([1.0, 1.0, 1e-6]) @ R[2].T,
+                        np.diag([1e-4, 1e-4, 1e-4]) + 1e-12 * R[3]])
+    special = 0.5 * (special + special.transpose(0, 2, 1))
+    cov = np.concatenate([cov, special])
+    values, v3 = symmetric_eigen3(cov)
+    w = np.linalg.eigh(cov)[0][:, ::-1]
+    scale = np.maximum(w[:, :1], 1e-300)
+    # the trigonometric solution loses half the digits where two eigenvalues coincide (the line)
+    assert np.max(np.abs(values - w) / scale) < 1e-7
+    assert np.median(np.abs(values - w) / scale) < 1e-14
+    np.testing.assert_allclose(np.linalg.norm(v3, axis=1), 1.0, atol=1e-12)
+    # v3 is an eigenvector of the smallest eigenvalue (any one, where it is repeated)
+    residual = np.einsum("nij,nj->ni", cov, v3) - values[:, 2:] * v3
+    assert np.max(np.linalg.norm(residual, axis=1) / scale[:, 0]) < 1e-6

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import cdist
 
-from rocksight.geometry.neighbors import (kth_neighbor_distance, knn, median_spacing, radius_graph,
-                                          radius_pairs)
+from rocksight.geometry.neighbors import (half_adjacency, kth_neighbor_distance, knn, median_spacing, radius_graph,
+                                          near_target_mask, radius_pairs, select_pairs, spacing_and_kth_distance)
 
 
 def test_radius_graph_matches_brute_force_and_is_symmetric():
@@ -57,3 +57,41 @@ def test_spacing_follows_the_grid_and_the_units():
     # the 8th neighbour on a square grid is at distance h*sqrt(2) (4 at h, 4 at h sqrt 2)
     assert kth_neighbor_distance(xyz, 8) == pytest.approx(h * np.sqrt(2))
     assert median_spacing(np.zeros((1, 3))) == 0.0
+
+
+def test_spacing_and_kth_distance_equal_the_two_estimates():
+    rng = np.random.default_rng(4)
+    xyz = rng.uniform(0, 1, (8000, 3)) * [2.0, 2.0, 0.05]  # more points than the sample: subsampled
+    xyz[:50] = xyz[50:100]  # duplicates: skipped by the spacing, counted by the k-th distance
+    for k in (3, 30):
+        spacing, kth = spacing_and_kth_distance(xyz, k)
+        assert spacing == median_spacing(xyz) and kth == kth_neighbor_distance(xyz, k)
+    small = xyz[:3]
+    assert spacing_and_kth_distance(small, 30) == (median_spacing(small), kth_neighbor_distance(small, 30))
+    assert spacing_and_kth_distance(xyz[:1], 5) == (0.0, 0.0)
+
+
+def test_pairs_grouped_by_first_index_and_selection_keeps_order():
+    xyz = np.random.default_rng(5).uniform(0, 1, (3000, 3))
+    pairs = radius_pairs(xyz, 0.08)
+    assert np.all(np.diff(pairs[:, 0]) >= 0) and np.all(pairs[:, 0] < pairs[:, 1])
+    keep = np.random.default_rng(6).random(len(pairs)) < 0.4
+    np.testing.assert_array_equal(select_pairs(pairs, keep), pairs[keep])
+    assert select_pairs(pairs, np.zeros(len(pairs), bool)).shape == (0, 2)
+    # any order of the same pairs gives the same half adjacency
+    shuffled = pairs[np.random.default_rng(7).permutation(len(pairs))]
+    assert (half_adjacency(shuffled, len(xyz)) != half_adjacency(pairs, len(xyz))).nnz == 0
+
+
+def test_near_target_mask_keeps_every_point_in_reach():
+    rng = np.random.default_rng(8)
+    query = rng.uniform(0, 3, (4000, 3))
+    targets = rng.uniform(1, 2, (300, 3)) * [1.0, 1.0, 0.1]
+    for d in (0.05, 0.2):
+        mask = near_target_mask(query, targets, d)
+        dist = cdist(query, targets).min(axis=1)
+        assert np.all(mask[dist <= d])  # never drops a point in reach
+        assert not np.any(mask[dist > 2 * np.sqrt(3) * d])  # and keeps none far beyond
+        assert 0 < mask.sum() < len(query)
+    assert near_target_mask(query[:, :2], targets[:, :2], 0.1).shape == (4000,)  # any dimension
+    assert not near_target_mask(query, targets[:0], 0.1).any()

@@ -6,8 +6,9 @@ roughness sigma^2) and the sampling-pose planner (its curvature kappa of
 name and signature stable.
 
 Everything is vectorised: the neighbourhood sums of x and x x^T are sparse
-matrix products with the radius graph, and the 3x3 eigenproblems are one
-batched ``numpy.linalg.eigh``.
+matrix products with the radius graph, and the 3x3 eigenproblems are solved
+in closed form on the arrays of their 6 distinct entries
+(``numpy.linalg.eigh`` only for the few ill-conditioned ones).
 """
 
 from __future__ import annotations
@@ -83,30 +84,36 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
 
     # Centre on the cloud's centroid first: x x^T of coordinates like 6e5 m
     # would otherwise leave no significant digits for a 1e-4 m^2 covariance.
-    centred = xyz - xyz.mean(axis=0)
+    centred = xyz - [xyz[:, d].mean() for d in range(3)]  # per column: mean(axis=0) of (N, 3) is slow
     x, y, z = centred.T
-    moments = np.column_stack([x, y, z, x * x, y * y, z * z, x * y, x * z, y * z])
+    # x, y, z, the 6 distinct products, and 1 (its neighbourhood sum is the density)
+    moments = np.empty((n, 10))
+    moments[:, :3] = centred
+    np.multiply(x, x, out=moments[:, 3])
+    np.multiply(y, y, out=moments[:, 4])
+    np.multiply(z, z, out=moments[:, 5])
+    np.multiply(x, y, out=moments[:, 6])
+    np.multiply(x, z, out=moments[:, 7])
+    np.multiply(y, z, out=moments[:, 8])
+    moments[:, 9] = 1.0
     upper = half_adjacency(graph.pairs, n)  # A = U + U^T
     # Sums over N_i including p_i itself (A + I) @ moments.
-    sums = upper @ moments + upper.T @ moments + moments
-    density = graph.degree() + 1
-    mean = sums / density[:, None]
+    sums = upper @ moments
+    sums += upper.T @ moments
+    sums += moments
+    count = sums[:, 9]  # exact: a sum of ones
+    density = count.astype(np.int64)
+    mean = sums[:, :9] / count[:, None]
     mx, my, mz = mean[:, 0], mean[:, 1], mean[:, 2]
-    cov = np.empty((n, 3, 3))
-    cov[:, 0, 0] = mean[:, 3] - mx * mx
-    cov[:, 1, 1] = mean[:, 4] - my * my
-    cov[:, 2, 2] = mean[:, 5] - mz * mz
-    cov[:, 0, 1] = cov[:, 1, 0] = mean[:, 6] - mx * my
-    cov[:, 0, 2] = cov[:, 2, 0] = mean[:, 7] - mx * mz
-    cov[:, 1, 2] = cov[:, 2, 1] = mean[:, 8] - my * mz
-    values, normals = symmetric_eigen3(cov)  # lambda1 >= lambda2 >= lambda3, v3
-    values = np.clip(values, 0.0, None)
+    values, normals = _eigen3(mean[:, 3] - mx * mx, mean[:, 4] - my * my, mean[:, 5] - mz * mz,
+                              mean[:, 6] - mx * my, mean[:, 7] - mx * mz, mean[:, 8] - my * mz)
+    np.clip(values, 0.0, None, out=values)  # lambda1 >= lambda2 >= lambda3 >= 0, v3
     normals[normals[:, 2] < 0] *= -1.0
     degenerate = density < 3
     normals[degenerate] = (0.0, 0.0, 1.0)
     total = values.sum(axis=1)
     roughness = np.divide(values[:, 2], total, out=np.zeros(n), where=total > 0)
-    return PointFeatures(float(radius), density.astype(np.int64), normals, values, roughness)
+    return PointFeatures(float(radius), density, normals, values, roughness)
 
 
 def symmetric_eigen3(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -127,8 +134,18 @@ def symmetric_eigen3(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     values : (N, 3) float64, lambda1 >= lambda2 >= lambda3
     v3 : (N, 3) float64, unit
     """
-    a00, a11, a22 = cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2]
-    a01, a02, a12 = cov[:, 0, 1], cov[:, 0, 2], cov[:, 1, 2]
+    cov = np.asarray(cov, dtype=np.float64)
+    return _eigen3(cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2], cov[:, 0, 1], cov[:, 0, 2], cov[:, 1, 2])
+
+
+def _eigen3(a00, a11, a22, a01, a02, a12) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`symmetric_eigen3` of the matrices given by their 6 distinct entries, each (N,) float64.
+
+    Works on the entry arrays directly (no (N, 3, 3) temporaries): the cross
+    products of the rows of ``B = M - lambda3 I`` are, up to sign, the columns
+    of its adjugate, whose 6 distinct entries are 2x2 minors of ``B``.
+    """
+    n = len(a00)
     q = (a00 + a11 + a22) / 3.0
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
     p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12)
@@ -140,20 +157,34 @@ def symmetric_eigen3(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     l1 = q + 2.0 * p * np.cos(phi)
     l3 = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
     l2 = 3.0 * q - l1 - l3
-    values = np.column_stack([l1, l2, l3])
-    # v3 is orthogonal to the rows of M - l3 I: their largest cross product.
-    rows = cov - l3[:, None, None] * np.eye(3)
-    crosses = np.stack([np.cross(rows[:, 0], rows[:, 1]), np.cross(rows[:, 0], rows[:, 2]),
-                        np.cross(rows[:, 1], rows[:, 2])], axis=1)
-    norms2 = np.einsum("nij,nij->ni", crosses, crosses)
-    best = np.argmax(norms2, axis=1)
-    v3 = crosses[np.arange(len(cov)), best]
-    n2 = norms2[np.arange(len(cov)), best]
+    values = np.empty((n, 3))
+    values[:, 0], values[:, 1], values[:, 2] = l1, l2, l3
+    # v3 is orthogonal to the rows r0, r1, r2 of B = M - l3 I: their largest cross product.
+    c0, c1, c2 = a00 - l3, a11 - l3, a22 - l3
+    # r0 x r1, r0 x r2, r1 x r2 (the order ties are broken in), written out
+    x01, y01, z01 = a01 * a12 - a02 * c1, a02 * a01 - c0 * a12, c0 * c1 - a01 * a01
+    x02, y02, z02 = a01 * c2 - a02 * a12, a02 * a02 - c0 * c2, -y01
+    x12, y12, z12 = c1 * c2 - a12 * a12, -x02, x01
+    n01 = x01 * x01 + y01 * y01 + z01 * z01
+    n02 = x02 * x02 + y02 * y02 + z02 * z02
+    n12 = x12 * x12 + y12 * y12 + z12 * z12
+    first = (n01 >= n02) & (n01 >= n12)
+    second = ~first & (n02 >= n12)
+    v3 = np.empty((n, 3))
+    v3[:, 0] = np.where(first, x01, np.where(second, x02, x12))
+    v3[:, 1] = np.where(first, y01, np.where(second, y02, y12))
+    v3[:, 2] = np.where(first, z01, np.where(second, z02, z12))
+    n2 = np.where(first, n01, np.where(second, n02, n12))
     gap = (l2 - l3) * (l1 - l3)  # |cross| ~ (l1 - l3)(l2 - l3) when well conditioned
     ill = ~(n2 > (1e-6 * np.maximum(gap, 0.0)) ** 2) | ~(gap > 1e-12 * np.maximum(l1, 1e-300) ** 2)
-    v3 = v3 / np.sqrt(np.where(n2 > 0, n2, 1.0))[:, None]
+    v3 /= np.sqrt(np.where(n2 > 0, n2, 1.0))[:, None]
     if ill.any():
-        w, v = np.linalg.eigh(cov[ill])
+        cov = np.empty((int(ill.sum()), 3, 3))
+        cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2] = a00[ill], a11[ill], a22[ill]
+        cov[:, 0, 1] = cov[:, 1, 0] = a01[ill]
+        cov[:, 0, 2] = cov[:, 2, 0] = a02[ill]
+        cov[:, 1, 2] = cov[:, 2, 1] = a12[ill]
+        w, v = np.linalg.eigh(cov)
         values[ill] = w[:, ::-1]
         v3[ill] = v[:, :, 0]
     return values, v3

@@ -9,11 +9,57 @@ fastest way scipy offers to enumerate all pairs within a radius.
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import sys
+import types
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
-from scipy.spatial import cKDTree
+
+
+def scipy_submodule(package: str, name: str) -> types.ModuleType:
+    """The compiled scipy module ``package.name`` without running ``package``'s ``__init__``.
+
+    ``import scipy.spatial`` (for ``cKDTree`` alone) and ``import
+    scipy.sparse.csgraph`` (for ``connected_components``) also import
+    scipy.linalg, scipy.special and their array-API docstring rewriting: a few
+    hundred milliseconds of every ``rocksight segment`` process, more than
+    reading and writing the cloud. The extension modules themselves need none
+    of it. If ``package`` is already imported, or this fails for any reason
+    (a scipy whose layout differs), it is an ordinary import. A later
+    ``import package`` runs the real ``__init__``, which finds ``package.name``
+    loaded and uses it (the same classes). For the few microseconds of the
+    import a bare stand-in is ``sys.modules[package]``: another thread
+    importing that very package at that moment would get it (rocksight
+    imports this at module import time, from one thread).
+
+    Parameters
+    ----------
+    package : str, e.g. ``"scipy.spatial"``
+    name : str, e.g. ``"_ckdtree"``
+    """
+    full = f"{package}.{name}"
+    if full in sys.modules or package in sys.modules:
+        return importlib.import_module(full)
+    try:
+        spec = importlib.util.find_spec(package)
+        stub = types.ModuleType(package)  # a bare package: its path, not its __init__
+        stub.__path__ = list(spec.submodule_search_locations)
+        sys.modules[package] = stub
+        try:
+            return importlib.import_module(full)
+        finally:
+            # the real package replaces the stub when someone imports it; it finds `full` done
+            if sys.modules.get(package) is stub:
+                del sys.modules[package]
+    except Exception:  # noqa: BLE001 - any failure: the ordinary (slower) import
+        sys.modules.pop(full, None)
+        return importlib.import_module(full)
+
+
+cKDTree = scipy_submodule("scipy.spatial", "_ckdtree").cKDTree
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +101,16 @@ def check_points(xyz: np.ndarray) -> np.ndarray:
     return xyz
 
 
+def kd_tree(xyz: np.ndarray) -> cKDTree:
+    """A ``cKDTree`` of ``xyz`` (N, 3) built for the queries of this module.
+
+    ``balanced_tree=False`` (split at the midpoint of the spread, not the
+    median) builds about 1.5x faster and answers these queries as fast; the
+    answers do not depend on the tree's shape.
+    """
+    return cKDTree(xyz, balanced_tree=False)
+
+
 def radius_pairs(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None) -> np.ndarray:
     """(M, 2) int32: every unordered pair ``i < j`` with ``|p_i - p_j| <= radius``, grouped by ascending ``i``.
 
@@ -69,28 +125,102 @@ def radius_pairs(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None)
         raise ValueError(f"radius must be > 0, got {radius}")
     if len(xyz) < 2:
         return np.empty((0, 2), dtype=np.int32)
-    tree = cKDTree(xyz) if tree is None else tree
+    tree = kd_tree(xyz) if tree is None else tree
     pairs = tree.query_pairs(float(radius), output_type="ndarray")
     # int32 halves the memory of the largest array of the pipeline (1.6 M points: ~25 M pairs).
     dtype = np.int32 if len(xyz) < 2**31 else np.int64
     if len(pairs) == 0:
         return pairs.astype(dtype).reshape(0, 2)
-    # grouped by i (one unstable sort, cheaper than the sorts every later CSR construction would do);
-    # within a group the order is the tree's, which no result depends on. Column by column: a 1-D
-    # gather is several times faster than a row gather of an (M, 2) array.
-    i = np.ascontiguousarray(pairs[:, 0], dtype=dtype)
-    j = np.ascontiguousarray(pairs[:, 1], dtype=dtype)
-    order = np.argsort(i, kind="quicksort")
-    out = np.empty((2, len(i)), dtype=dtype).T  # column-major: each column contiguous, as every user reads it
-    np.take(i, order, out=out[:, 0])
-    np.take(j, order, out=out[:, 1])
+    indptr, j = _group_by_row(pairs[:, 0], pairs[:, 1], len(xyz), dtype)
+    out = np.empty((2, len(j)), dtype=dtype).T  # column-major: each column contiguous, as every user reads it
+    out[:, 0] = np.repeat(np.arange(len(xyz), dtype=dtype), np.diff(indptr))
+    out[:, 1] = j
     return out
+
+
+def _group_by_row(i: np.ndarray, j: np.ndarray, n_points: int, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """CSR ``indptr`` (N+1,) and the ``j`` (M,) reordered so that their ``i`` ascend (a stable counting sort).
+
+    A counting sort in O(M) (scipy's COO -> CSR conversion), several times
+    faster than ``argsort`` on millions of pairs. Within a row the order stays
+    the input's (the tree's, for query_pairs), which no result depends on.
+    ``has_canonical_format`` is set only to skip the duplicate-summing pass:
+    each pair is there once, so there is nothing to sum.
+    """
+    i = np.ascontiguousarray(i, dtype=dtype)
+    j = np.ascontiguousarray(j, dtype=dtype)
+    coo = sparse.coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)), shape=(n_points, n_points))
+    coo.has_canonical_format = True
+    csr = coo.tocsr()
+    return csr.indptr, csr.indices.astype(dtype, copy=False)
 
 
 def radius_graph(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None) -> RadiusGraph:
     """The radius graph of ``xyz``: see :class:`RadiusGraph`."""
     xyz = check_points(xyz)
     return RadiusGraph(radius=float(radius), pairs=radius_pairs(xyz, radius, tree=tree), n_points=len(xyz))
+
+
+def select_pairs(pairs: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``pairs[keep]`` as a column-major (K, 2) array, several times faster than boolean row indexing.
+
+    Boolean indexing of the rows of an (M, 2) array costs about as much as
+    the gathers that built the mask; one ``flatnonzero`` and a gather per
+    column cost a fraction of it. The order (and so the grouping by ``i``) is
+    kept.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int
+    keep : (M,) bool
+    """
+    pairs = np.asarray(pairs)
+    idx = np.flatnonzero(keep)
+    out = np.empty((2, len(idx)), dtype=pairs.dtype).T
+    np.take(pairs[:, 0], idx, out=out[:, 0])
+    np.take(pairs[:, 1], idx, out=out[:, 1])
+    return out
+
+
+def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) -> np.ndarray:
+    """(Q,) bool: False only where no target can be within ``distance`` of the query point (a grid test).
+
+    A cheap pre-filter for nearest-target queries bounded by ``distance``
+    (``cKDTree.query(..., distance_upper_bound=distance)`` costs about a
+    microsecond per query point even when nothing is in reach): a query point
+    is kept when a target lies in its grid cell of size ``distance`` or in one
+    of the 26 around it, so every point with a target within ``distance`` is
+    kept (and some a little farther, up to ``2 sqrt(3) distance``).
+
+    Parameters
+    ----------
+    query : (Q, D) float64
+    targets : (T, D) float64, same units
+    distance : float, > 0
+    """
+    query = np.asarray(query, dtype=np.float64)
+    targets = np.asarray(targets, dtype=np.float64)
+    if len(query) == 0 or len(targets) == 0:
+        return np.zeros(len(query), dtype=bool)
+    if not distance > 0 or not np.isfinite(distance):
+        return np.ones(len(query), dtype=bool)
+    # (column by column: numpy's min / max along axis 0 of an (N, 3) array is ~10x slower)
+    lo = np.array([min(query[:, d].min(), targets[:, d].min()) for d in range(query.shape[1])])
+    cq = np.floor((query - lo) / distance).astype(np.int64) + 1  # >= 1: the dilation stays >= 0
+    ct = np.floor((targets - lo) / distance).astype(np.int64) + 1
+    dims = np.array([max(cq[:, d].max(), ct[:, d].max()) for d in range(query.shape[1])]) + 2
+    if np.prod(dims.astype(np.float64)) >= 2**62:  # keys would overflow: keep everything
+        return np.ones(len(query), dtype=bool)
+    strides = np.cumprod(np.r_[1, dims[:-1]])
+    occupied = np.unique(ct @ strides)
+    offsets = np.stack(np.meshgrid(*[[-1, 0, 1]] * query.shape[1], indexing="ij"), -1).reshape(-1, query.shape[1])
+    near = (occupied[:, None] + (offsets @ strides)[None, :]).ravel()
+    cells = int(np.prod(dims))
+    if cells <= max(10_000_000, 4 * (len(query) + len(near))):  # a dense grid of cells: no sort
+        grid = np.zeros(cells, dtype=bool)
+        grid[near] = True
+        return grid[cq @ strides]
+    return np.isin(cq @ strides, np.unique(near))
 
 
 def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray | None = None) -> sparse.csr_matrix:
@@ -115,7 +245,8 @@ def half_adjacency(pairs: np.ndarray, n_points: int) -> sparse.csr_matrix:
 
     Built directly from the row counts when ``pairs`` are grouped by ascending
     ``i`` (as :func:`radius_pairs` returns them, and any boolean subset of
-    them), with no sort and no duplicate check; other orders are sorted first.
+    them), with no sort and no duplicate check; other orders are grouped by a
+    counting sort first.
 
     Parameters
     ----------
@@ -124,7 +255,9 @@ def half_adjacency(pairs: np.ndarray, n_points: int) -> sparse.csr_matrix:
     """
     pairs = np.asarray(pairs)
     if len(pairs) and not np.all(pairs[1:, 0] >= pairs[:-1, 0]):
-        pairs = pairs[np.argsort(pairs[:, 0], kind="stable")]
+        dtype = np.int32 if max(n_points, len(pairs)) < 2**31 - 1 else np.int64
+        indptr, indices = _group_by_row(pairs[:, 0], pairs[:, 1], n_points, dtype)
+        return sparse.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n_points, n_points))
     indptr = np.zeros(n_points + 1, dtype=np.int64)
     np.cumsum(np.bincount(pairs[:, 0], minlength=n_points), out=indptr[1:])
     if indptr[-1] < 2**31 - 1:
@@ -153,7 +286,7 @@ def knn(xyz: np.ndarray, k: int, *, tree: cKDTree | None = None, query: np.ndarr
     indices : (Q, k') int64, with ``k' = min(k, available)``
     """
     xyz = check_points(xyz)
-    tree = cKDTree(xyz) if tree is None else tree
+    tree = kd_tree(xyz) if tree is None else tree
     self_query = query is None
     query = xyz if query is None else check_points(query)
     extra = 0 if (include_self or not self_query) else 1
@@ -186,11 +319,21 @@ def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, s
     xyz = check_points(xyz)
     if len(xyz) < 2:
         return 0.0
-    tree = cKDTree(xyz) if tree is None else tree
-    rng = np.random.default_rng(0) if rng is None else rng
-    query = xyz if len(xyz) <= sample else xyz[rng.choice(len(xyz), sample, replace=False)]
+    tree = kd_tree(xyz) if tree is None else tree
+    query = _sample(xyz, rng, sample)
     dist, _ = tree.query(query, k=min(4, len(xyz)))
-    dist = np.asarray(dist).reshape(len(query), -1)[:, 1:]
+    return _spacing_from(np.asarray(dist).reshape(len(query), -1))
+
+
+def _sample(xyz: np.ndarray, rng: np.random.Generator | None, sample: int) -> np.ndarray:
+    """The query points of the scale estimates: all of ``xyz``, or ``sample`` of them drawn by ``rng``."""
+    rng = np.random.default_rng(0) if rng is None else rng
+    return xyz if len(xyz) <= sample else xyz[rng.choice(len(xyz), sample, replace=False)]
+
+
+def _spacing_from(dist: np.ndarray) -> float:
+    """Median spacing from (Q, >= 2) sorted k-NN distances whose first column is the point itself."""
+    dist = dist[:, 1:4]
     # First neighbour at a non-zero distance (duplicates skipped, up to 3 deep).
     positive = np.where(dist > 0, dist, np.inf).min(axis=1)
     positive = positive[np.isfinite(positive)]
@@ -217,8 +360,36 @@ def kth_neighbor_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator |
     if len(xyz) < 2:
         return 0.0
     k = int(min(max(k, 1), len(xyz) - 1))
-    tree = cKDTree(xyz) if tree is None else tree
-    rng = np.random.default_rng(0) if rng is None else rng
-    query = xyz if len(xyz) <= sample else xyz[rng.choice(len(xyz), sample, replace=False)]
-    dist, _ = tree.query(query, k=[k + 1])
+    tree = kd_tree(xyz) if tree is None else tree
+    dist, _ = tree.query(_sample(xyz, rng, sample), k=[k + 1])
     return float(np.median(np.asarray(dist).ravel()))
+
+
+def spacing_and_kth_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator | None = None,
+                             sample: int = 5000, tree: cKDTree | None = None) -> tuple[float, float]:
+    """``(median_spacing(xyz), kth_neighbor_distance(xyz, k))`` from one k-NN query instead of two.
+
+    The same values as the two calls with their default ``rng`` (both draw
+    the same sample with seed 0), for about the cost of the second alone.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, finite
+    k : int, >= 1 (clipped to N - 1)
+    rng : numpy.random.Generator, optional (default seed 0: deterministic)
+    sample : int, query points used when N is larger
+    tree : cKDTree of ``xyz``, optional
+
+    Returns
+    -------
+    spacing, kth_distance : float, the units of ``xyz``
+    """
+    xyz = check_points(xyz)
+    if len(xyz) < 2:
+        return 0.0, 0.0
+    k = int(min(max(k, 1), len(xyz) - 1))
+    tree = kd_tree(xyz) if tree is None else tree
+    query = _sample(xyz, rng, sample)
+    dist, _ = tree.query(query, k=max(k + 1, min(4, len(xyz))))
+    dist = np.asarray(dist).reshape(len(query), -1)
+    return _spacing_from(dist), float(np.median(dist[:, k]))

@@ -24,12 +24,11 @@ import time
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from rocksight.cloud import ColoredCloud
-from rocksight.geometry.neighbors import knn
+from rocksight.geometry.neighbors import cKDTree, knn
 from rocksight.segmentation.crop import work_mask
+from rocksight.segmentation.growing import connected_components
 from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
 
 

@@ -26,7 +26,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+
+from rocksight.geometry.neighbors import scipy_submodule
+
+# scipy.ndimage's filters without the package's scipy.linalg / scipy.special imports (see scipy_submodule)
+_filters = scipy_submodule("scipy.ndimage", "_filters")
+_morphology = scipy_submodule("scipy.ndimage", "_morphology")
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,11 +97,11 @@ def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float, fill: boo
 
     Cells too far from any valid cell get the nearest value when ``fill``, NaN otherwise.
     """
-    w = ndimage.gaussian_filter(valid.astype(np.float64), sigma_cells, mode="nearest")
-    v = ndimage.gaussian_filter(np.where(valid, values, 0.0), sigma_cells, mode="nearest")
+    w = _filters.gaussian_filter(valid.astype(np.float64), sigma_cells, mode="nearest")
+    v = _filters.gaussian_filter(np.where(valid, values, 0.0), sigma_cells, mode="nearest")
     out = np.divide(v, w, out=np.full(values.shape, np.nan), where=w > 1e-6)
     if fill and np.isnan(out).any():  # far from any valid cell: nearest valid value
-        idx = ndimage.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
+        idx = _morphology.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
         out = out[tuple(idx)]
     return out
 
@@ -155,7 +160,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
         # NaN (far from any ground) compares False; isolated cells far *below* the fit (a few returns
         # under the ground: multipath, misregistration) are left out too -- a real dip spans several cells
         below = grid_low < surface - 3.0 * tol
-        lonely = below & (ndimage.convolve(below.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") <= 2)
+        lonely = below & (_filters.convolve(below.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") <= 2)
         new_valid = occupied & (grid_low <= surface + tol) & ~lonely
         changed = int(np.count_nonzero(new_valid != valid))
         if changed == 0:

@@ -22,15 +22,15 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+from rocksight.geometry.neighbors import cKDTree, half_adjacency, scipy_submodule, select_pairs
 
-from rocksight.geometry.neighbors import half_adjacency
+# scipy.sparse.csgraph.connected_components, without the package's scipy.linalg import (see scipy_submodule)
+connected_components = scipy_submodule("scipy.sparse.csgraph", "_traversal").connected_components
 
 
 def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, *,
                  max_distance: float, max_color_difference: float, max_normal_angle: float,
-                 active: np.ndarray | None = None, chunk: int = 1_000_000) -> np.ndarray:
+                 active: np.ndarray | None = None, chunk: int = 32_768) -> np.ndarray:
     """(M,) bool: which neighbour pairs pass the three growth criteria (2.12-2.14).
 
     Parameters
@@ -46,7 +46,8 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
         Only points marked True take part in the growth (e.g. everything but
         the support surface); pairs touching another point never pass.
     chunk : int
-        Pairs processed at a time (bounds the temporary memory on huge clouds).
+        Pairs processed at a time (bounds the temporary memory; a chunk's
+        gathered rows fit in the CPU cache).
     """
     m = len(pairs)
     keep = np.zeros(m, dtype=bool)
@@ -59,19 +60,23 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     if use_color:
         per_point.append(np.asarray(color, dtype=np.float32))
     table = np.ascontiguousarray(np.hstack(per_point))
+    if np.isfinite(d2_max):
+        xyz = np.ascontiguousarray(xyz, dtype=np.float64)
+    # Chunks small enough for the gathered rows to stay in cache; np.take, several times faster than
+    # fancy indexing for row gathers.
     for start in range(0, m, chunk):
         i = pairs[start:start + chunk, 0]
         j = pairs[start:start + chunk, 1]
-        a, b = table[i], table[j]
+        a, b = np.take(table, i, axis=0), np.take(table, j, axis=0)
         # explicit sums (not einsum) so the BFS reference evaluates the very same float expression
         ok = np.abs(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]) >= cos_min  # (2.14)
         if use_color:
             ok &= (np.abs(a[:, 3] - b[:, 3]) + np.abs(a[:, 4] - b[:, 4])
                    + np.abs(a[:, 5] - b[:, 5])) <= eps_c  # (2.13)
         if active is not None:
-            ok &= active[i] & active[j]
+            ok &= np.take(active, i) & np.take(active, j)
         if np.isfinite(d2_max):
-            diff = xyz[i] - xyz[j]
+            diff = np.take(xyz, i, axis=0) - np.take(xyz, j, axis=0)
             ok &= (diff[:, 0] * diff[:, 0] + diff[:, 1] * diff[:, 1] + diff[:, 2] * diff[:, 2]) <= d2_max  # (2.12)
         keep[start:start + chunk] = ok
     return keep
@@ -85,7 +90,7 @@ def _thresholds32(max_normal_angle: float, max_color_difference: float) -> tuple
 
 def connected_regions(n_points: int, pairs: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
     """(N,) int32: connected-component id of each point in the graph of the kept pairs."""
-    edges = pairs if keep is None else pairs[keep]
+    edges = pairs if keep is None else select_pairs(pairs, keep)
     graph = half_adjacency(edges, n_points)  # one triangle is enough for an undirected search
     _, components = connected_components(graph, directed=False)
     return components.astype(np.int32)

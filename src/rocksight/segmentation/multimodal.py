@@ -7,11 +7,11 @@ import time
 from contextlib import contextmanager
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
-from rocksight.geometry.neighbors import kth_neighbor_distance, median_spacing, radius_graph
+from rocksight.geometry.neighbors import (cKDTree, kd_tree, near_target_mask, radius_graph, select_pairs,
+                                          spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.ground import ground_model
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
@@ -269,9 +269,9 @@ class RockSegmenter:
         return np.flatnonzero(keep)
 
     def _features(self, xyz: np.ndarray, th: dict, warnings: list) -> tuple[PointFeatures, np.ndarray, float]:
-        tree = cKDTree(xyz)
-        spacing = median_spacing(xyz, tree=tree)
-        r = self.radius if self.radius > 0 else kth_neighbor_distance(xyz, self.radius_neighbours, tree=tree)
+        tree = kd_tree(xyz)
+        spacing, kth = spacing_and_kth_distance(xyz, self.radius_neighbours, tree=tree)
+        r = self.radius if self.radius > 0 else kth
         if not r > 0:
             r = 1.0  # all points coincide: any radius gives the same (empty) answer
         graph = radius_graph(xyz, r, tree=tree)
@@ -326,7 +326,7 @@ class RockSegmenter:
         th["eps_d"] = eps_d
         th["eps_c"] = self.max_color_difference if color is not None else None
         th["eps_theta"] = self.max_normal_angle
-        keep = passing & active[pairs[:, 0]] & active[pairs[:, 1]] if self.support_surface else passing
+        keep = passing & np.take(active, pairs[:, 0]) & np.take(active, pairs[:, 1]) if self.support_surface else passing
         return connected_regions(len(xyz), pairs, keep), passing
 
     def _seed_rounds(self, xyz, feats: PointFeatures, candidate, components, spacing, th: dict):
@@ -405,13 +405,17 @@ class RockSegmenter:
                 # twigs hold together through a few chance pairs while most turn more than eps_theta. Range
                 # noise turns the normals of every surface: the limit is at least 1.5 x the ground's own
                 # median turn (its noise floor)
-                a, b = pairs[:, 0], pairs[:, 1]
-                same = (clusters[a] == clusters[b]) & (clusters[a] >= 0)
-                turn = _component_percentile(_pair_turn(feats.normals, pairs[same]), clusters[a[same]], 0.5, k)
-                ground = support[a] & support[b]
-                floor = float(np.median(_pair_turn(feats.normals, pairs[ground]))) if ground.any() else 0.0
+                ca, cb = np.take(clusters, pairs[:, 0]), np.take(clusters, pairs[:, 1])
+                same = np.flatnonzero((ca == cb) & (ca >= 0))
+                ground = np.flatnonzero(np.take(support, pairs[:, 0]) & np.take(support, pairs[:, 1]))
+                floor = float(np.median(_pair_turn(feats.normals, pairs, ground))) if ground.size else 0.0
                 limit = max(self.max_normal_angle, 1.5 * floor)
-                keep &= ~(turn > limit)  # nan (no pair inside) stays
+                # a cluster's (lower) median turn exceeds the limit <=> fewer than floor((n - 1) / 2) + 1 of
+                # its n turns are within it: two bincounts instead of a sort of every pair inside a cluster
+                label = ca[same]
+                n = np.bincount(label, minlength=k)
+                n_within = np.bincount(label, weights=_pair_turn(feats.normals, pairs, same) <= limit, minlength=k)
+                keep &= ~((n > 0) & (n_within < np.floor(0.5 * (n - 1)) + 1))  # no pair inside: stays
                 th["max_cluster_turn"] = limit
             th["min_top_fraction"] = self.min_top_fraction
             th["min_wall_planarity"] = self.min_wall_planarity
@@ -463,8 +467,9 @@ class RockSegmenter:
         allowed = support & (height >= 0.0)
         reach = (clusters >= 0) | allowed
         # only passing pairs between rock/foot candidates with at least one foot candidate can matter
-        i, j = pairs[:, 0], pairs[:, 1]
-        edges = pairs[passing & reach[i] & reach[j] & (allowed[i] | allowed[j])]
+        bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
+        bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
+        edges = select_pairs(pairs, passing & (bi & bj & 1).view(bool) & ((bi | bj) & 2).astype(bool))
         src = np.concatenate([edges[:, 0], edges[:, 1]])
         dst = np.concatenate([edges[:, 1], edges[:, 0]])
         into = allowed[dst]
@@ -516,9 +521,10 @@ class RockSegmenter:
         # point of each within reach is the only cluster it may join.
         free = ~rock & support
         rock_idx = np.flatnonzero(rock)
-        dist, near = cKDTree(xyz[rock_idx]).query(xyz[free], k=1, distance_upper_bound=reach)
-        owner = np.full(len(xyz), -1, dtype=np.int32)
         free_idx = np.flatnonzero(free)
+        free_idx = free_idx[near_target_mask(xyz[free_idx], xyz[rock_idx], reach)]  # the others have none in reach
+        dist, near = kd_tree(xyz[rock_idx]).query(xyz[free_idx], k=1, distance_upper_bound=reach)
+        owner = np.full(len(xyz), -1, dtype=np.int32)
         hit = np.isfinite(dist)
         owner[free_idx[hit]] = clusters[rock_idx[near[hit]]]
         # horizontal coordinates in the ground frame
@@ -535,7 +541,9 @@ class RockSegmenter:
         radius = np.maximum(_component_percentile(radial, c, 0.9, k), th["radius"])
         # soil of each rock: support points in its annulus, not near any rock (nearest centre decides)
         soil_idx = np.flatnonzero(free)
-        dc, nc = cKDTree(centre).query(plane[soil_idx], k=1)
+        live = np.flatnonzero(count > 0)  # ids emptied by the earlier steps have no centre
+        dc, nc = cKDTree(centre[live]).query(plane[soil_idx], k=1)
+        nc = live[nc]
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
         ring &= owner[soil_idx] < 0
         soil_idx, soil_of = soil_idx[ring], nc[ring]
@@ -554,8 +562,9 @@ class RockSegmenter:
         # favoured by the rock, and within the rock's own colour spread (chi^2, 2 dof, 99 %)
         cand[ci[(llr <= _LLR_MIN) | (maha > _CHI2_2DOF_99)]] = False
         # flood from each cluster through candidates of that cluster only
-        i, j = pairs[:, 0], pairs[:, 1]
-        e = pairs[(cand[i] | cand[j]) & ((cand | rock)[i]) & ((cand | rock)[j])]
+        bits = cand.view(np.uint8) | ((cand | rock).view(np.uint8) << 1)
+        bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
+        e = select_pairs(pairs, ((bi | bj) & 1).view(bool) & (bi & bj & 2).astype(bool))
         src = np.concatenate([e[:, 0], e[:, 1]])
         dst = np.concatenate([e[:, 1], e[:, 0]])
         into = cand[dst]
@@ -589,9 +598,11 @@ def _normal_planarity(normals: np.ndarray, labels: np.ndarray, k: int) -> np.nda
     return np.linalg.eigvalsh(m)[:, -1]
 
 
-def _pair_turn(normals: np.ndarray, pairs: np.ndarray) -> np.ndarray:
-    """(M,) radians: the angle between the (unoriented) normals of each pair."""
-    cos = np.abs(np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]))
+def _pair_turn(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """(K,) radians: the angle between the (unoriented) normals of the pairs ``pairs[index]``."""
+    a = np.take(normals, np.take(pairs[:, 0], index), axis=0)  # np.take: ~3x faster than fancy row indexing
+    b = np.take(normals, np.take(pairs[:, 1], index), axis=0)
+    cos = np.abs(np.einsum("ij,ij->i", a, b))
     return np.arccos(np.clip(cos, 0.0, 1.0))
 
 
@@ -638,10 +649,12 @@ def _robust_sigma(values: np.ndarray) -> float:
 
 def _component_percentile(values: np.ndarray, labels: np.ndarray, q: float, k: int) -> np.ndarray:
     """(k,) the ``q`` quantile (0..1, lower) of ``values`` within each label 0..k-1 (nan where empty)."""
-    order = np.lexsort((values, labels))
-    ls, vs = labels[order], values[order]
-    starts = np.searchsorted(ls, np.arange(k))
     counts = np.bincount(labels, minlength=k)
+    by_value = np.argsort(values)
+    # stable by label: a radix sort for 16-bit keys, several times faster than lexsort
+    order = by_value[np.argsort(labels[by_value].astype(np.int16 if k < 2**15 else np.int32), kind="stable")]
+    vs = values[order]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     out = np.full(k, np.nan)
     has = counts > 0
     out[has] = vs[starts[has] + np.floor(q * (counts[has] - 1)).astype(np.int64)]

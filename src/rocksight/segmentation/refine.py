@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+
+from rocksight.geometry.neighbors import cKDTree
+from rocksight.segmentation.growing import connected_components
 
 
 def drop_small_clusters(cluster: np.ndarray, min_size: float, weights: np.ndarray | None = None) -> np.ndarray:
