@@ -85,7 +85,7 @@ class SamplingConfig:
     footprint_radius: float = param(0.015, "m", "sampler contact footprint: radius of the RANSAC ROI")
     min_roi_points: int = param(12, "points", "fewest ROI points for a plane; the ROI grows to reach it")
     max_roi_growth: float = param(4.0, "", "the ROI grows to at most this x footprint_radius in a sparse (LiDAR map) cloud")
-    ransac_threshold: float = param(0.004, "m", "RANSAC inlier distance tau (2.18): the sampler's flatness tolerance")
+    ransac_threshold: float = param(0.004, "m", "the sampler's flatness tolerance; the RANSAC inlier distance (2.18) adds 3 sigma of the measured noise to it in quadrature")
     ransac_iterations: int = param(200, "", "RANSAC hypotheses")
     min_inlier_ratio: float = param(0.6, "", "below this share of ROI inliers the surface is too rough for the sampler")
     max_view_angle: float = param(75.0, "deg", "candidates seen more obliquely than this (normal vs view ray) are rejected")
@@ -112,10 +112,11 @@ class ArmConfig:
     T_robot_base: list = param([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]], "m", "arm base pose on the robot body (4x4)")
     T_base_cam: list = param([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]], "m", "hand-eye calibration used when --hand-eye is absent (4x4); identity = camera frame at the arm base")
     tool_offset: list = param([0.0, 0.0, 0.20], "m", "sampler tip in the end-effector frame (translation; tool z = flange z)")
-    ik_restarts: int = param(12, "", "seeded random restarts of the IK solver")
+    ik_restarts: int = param(12, "", "IK restarts after the first attempt, from the seed bank (the in-limit configurations whose tool pose is nearest the target first)")
     ik_seed: int = param(0, "", "seed of the IK restarts (deterministic)")
     ik_tolerance: float = param(1e-4, "m", "IK position tolerance (rotation tolerance: this / 0.1 m, in rad)")
-    ik_max_iterations: int = param(150, "", "IK iterations per attempt")
+    ik_max_iterations: int = param(150, "", "IK iterations of the first attempt at most (restarts: 40 each)")
+    ik_budget: int = param(220, "", "IK iterations of one whole solve, every attempt and the joint-limit diagnosis included: bounds its time")
 
 
 @dataclass

@@ -99,3 +99,59 @@ def test_bad_urdf_and_frame(tmp_path):
         Arm(bad)
     with pytest.raises(InputError, match="end-effector frame"):
         Arm(ee_frame="no_such_frame")
+
+
+def test_ik_work_is_bounded_by_the_budget(arm):
+    # Every solve, successful or not (joint-limit diagnosis included), stays within ik_budget iterations:
+    # the deterministic bound on a single solve's time.
+    rng = np.random.default_rng(3)
+    targets = [arm.fk(q) for q in rng.uniform(arm.lower, arm.upper, (30, 7))]
+    hard = arm.fk(np.array([2.36, -1.72, 0.6, -2.78, 2.16, 3.6, -2.7]))  # joints 2 and 6 near their limits
+    for target in targets + [hard]:
+        res = arm.ik(target)
+        assert res.iterations <= arm.ik_budget
+        assert arm.within_limits(res.q)
+    far = np.eye(4)
+    far[:3, 3] = [1.5, 0.0, 0.3]
+    res = arm.ik(far)
+    assert res.iterations == 0 and res.reason == "no_ik_solution"
+    small = Arm(ik_budget=25)
+    res = small.ik(hard)
+    assert res.iterations <= 25
+
+
+def test_seed_bank_is_deterministic_and_in_limits(arm):
+    qs, pos, rot = arm.seed_bank
+    assert qs.shape == (len(pos), 7) and rot.shape == (len(pos), 9)
+    assert np.all(qs >= arm.lower) and np.all(qs <= arm.upper)
+    np.testing.assert_allclose(arm.fk(qs[5])[:3, 3], pos[5], atol=1e-12)
+    other = Arm()
+    np.testing.assert_array_equal(other.seed_bank[0], qs)
+    # The nearest seeds are sorted by pose distance and mutually separated in joint space.
+    target = arm.fk(qs[17])
+    near = arm._nearest_seeds(target, 5)
+    np.testing.assert_array_equal(near[0], qs[17])
+    gaps = [np.max(np.abs(a - b)) for i, a in enumerate(near) for b in near[i + 1:]]
+    assert min(gaps) >= 0.3
+
+
+def test_restarts_from_the_seed_bank_solve_what_the_home_seed_does_not(arm):
+    # A target far from home on another branch: the first attempt alone fails, the bank restarts solve it.
+    q = np.array([2.04, 1.11, -2.11, -0.47, 0.11, 2.79, -1.34])
+    target = arm.fk(q)
+    assert not arm.ik(target, restarts=0).success
+    res = arm.ik(target)
+    assert res.success and res.restarts >= 1 and arm.within_limits(res.q)
+    dp, dr = arm.pose_error(res.q, target)
+    assert dp <= arm.ik_tolerance and dr <= arm.ik_tolerance / 0.1
+
+
+def test_solutions_keep_room_from_the_joint_limits_when_there_is_some(arm):
+    # Random in-limit targets are solvable with margin; a solution at a limit is kept only as a last resort.
+    from rocksight.sampling.arm import LIMIT_MARGIN
+
+    rng = np.random.default_rng(3)
+    for q in rng.uniform(arm.lower, arm.upper, (30, 7)):
+        res = arm.ik(arm.fk(q))
+        assert res.success
+        assert np.min(np.minimum(res.q - arm.lower, arm.upper - res.q)) >= LIMIT_MARGIN

@@ -139,3 +139,60 @@ def test_the_see_through_test_is_only_for_a_single_view():
     assert not view.ok and view.reason == "partial_footprint" and "see past" in view.detail
     mapped = surface_at(rock, centre, np.zeros(3), rng=np.random.default_rng(0), see_through=False, **kw)
     assert mapped.ok or "see past" not in mapped.detail
+
+
+def _noisy_plane(rng, n, sigma, bump=0.0):
+    """A plane facing the camera at 0.7 m (1.5 mm spacing), white noise ``sigma`` along z, optional smooth relief."""
+    g = np.arange(-0.03, 0.03, 0.0015)
+    x, y = (v.ravel() for v in np.meshgrid(g, g))
+    z = 0.7 + bump * np.cos(2 * np.pi * x / 0.06) + rng.normal(0, sigma, len(x))
+    return np.column_stack([x, y, z])
+
+
+@pytest.mark.parametrize("sigma", [0.0005, 0.002, 0.004])
+def test_noise_scale_measures_the_noise_not_the_relief(sigma):
+    from rocksight.sampling.surface import noise_scale
+
+    rng = np.random.default_rng(int(sigma * 1e5))
+    flat = _noisy_plane(rng, 0, sigma)
+    # 4 mm of smooth relief over the patch (a 6 cm wavelength): the plane residuals are relief, the estimate is not.
+    wavy = _noisy_plane(rng, 0, sigma, bump=0.004)
+    for pts in (flat, wavy):
+        assert noise_scale(pts[np.linalg.norm(pts[:, :2], axis=1) < R]) == pytest.approx(sigma, rel=0.2)
+
+
+def test_a_noisy_sensor_is_not_too_rough_and_a_rough_surface_is():
+    # 4 mm range noise (a LiDAR map) on a flat face: the noise-derived tau keeps it; 4 mm tolerance alone does not.
+    rng = np.random.default_rng(5)
+    pts = _noisy_plane(rng, 0, 0.004)
+    kw = dict(footprint_radius=R, threshold=0.004, iterations=200, min_inlier_ratio=0.6, min_points=12)
+    patch = surface_at(pts, np.array([0.0, 0.0, 0.7]), np.zeros(3), rng=np.random.default_rng(0), **kw)
+    assert patch.ok and _angle(patch.normal, np.array([0.0, 0.0, -1.0])) < 3.0
+    # Grooves 8 mm deep every 12 mm (far above tolerance and noise): rough for the sampler.
+    rough = _noisy_plane(rng, 0, 0.0005)
+    rough[:, 2] += 0.008 * np.sin(2 * np.pi * rough[:, 0] / 0.012)
+    patch = surface_at(rough, np.array([0.0, 0.0, 0.7]), np.zeros(3), rng=np.random.default_rng(0), **kw)
+    assert not patch.ok and patch.reason == "too_rough"
+
+
+def test_adaptive_ransac_finds_the_plane_and_draws_few_hypotheses_when_inliers_dominate():
+    from rocksight.sampling.surface import _adaptive_ransac
+
+    rng = np.random.default_rng(1)
+    pts = _noisy_plane(rng, 0, 0.0005)
+    out = rng.uniform(-0.03, 0.03, (60, 3)) + [0, 0, 0.7]
+    pts = np.vstack([pts, out])
+
+    class Counting:
+        def __init__(self):
+            self.rng, self.drawn = np.random.default_rng(0), 0
+
+        def integers(self, lo, hi, size):
+            self.drawn += size
+            return self.rng.integers(lo, hi, size=size)
+
+    counter = Counting()
+    plane = _adaptive_ransac(pts, 0.002, 200, counter, 0.6)
+    assert _angle(plane.normal, np.array([0.0, 0.0, 1.0])) < 0.5 or _angle(plane.normal, [0.0, 0.0, -1.0]) < 0.5
+    assert plane.inlier_ratio > 0.85
+    assert counter.drawn == 3 * 29  # log(1e-3) / log(1 - 0.6^3) -> 29 triples settle it

@@ -145,7 +145,8 @@ def rank_candidates(
     kept_arr = np.asarray(kept, dtype=np.int64)
     # Snap each voxel centroid to the nearest measured point of its voxel.
     index = np.empty(len(kept_arr), dtype=np.int64)
+    pool = np.flatnonzero(np.isin(inverse, kept_arr))  # one pass over the cloud for all candidates
     for k, j in enumerate(kept_arr):
-        members = np.flatnonzero(inverse == j)
+        members = pool[inverse[pool] == j]
         index[k] = members[np.argmin(((xyz[members] - centres[j]) ** 2).sum(axis=1))]
     return Candidates(index=index, kappa=kappa[kept_arr], centroid=centroid, threshold=threshold)

@@ -30,6 +30,15 @@ Search stages (``plan``), each only when the one before found no surface:
 
 Every candidate of every stage is in ``candidates_tried`` with its reason.
 
+Work is shared between the stages (``_PlanCache``): a cluster's curvature
+candidates and its background (the cloud points that can matter to its
+footprints: the cone of view rays around it in a single view, its grown
+bounding box in a map) are computed once, and each footprint's surface is
+fitted once, the soft gates being applied per stage (``apply_gates``). The
+RANSAC generator of a footprint is seeded with (``seed``, cluster, point
+index), so a footprint's surface does not depend on which candidates were
+tried before it.
+
 Stand-off then strike: the arm first goes to the stand-off pose (the strike
 orientation, ``standoff`` metres back along the normal), solved from the arm's
 home configuration; the strike pose is then solved seeded from the stand-off
@@ -49,7 +58,7 @@ from rocksight.geometry.transforms import check_transform, invert, rotate_vector
 from rocksight.sampling.arm import Arm
 from rocksight.sampling.candidates import rank_candidates
 from rocksight.sampling.frames import standoff_transform, target_transform
-from rocksight.sampling.surface import surface_at
+from rocksight.sampling.surface import apply_gates, surface_at
 from rocksight.sampling.temporal import TemporalFilter
 
 __all__ = ["SamplingPlanner", "SamplingPlan", "CandidateReport", "REASONS"]
@@ -299,7 +308,7 @@ class SamplingPlanner:
         # the result does not depend on the frame the cloud came in).
         T_cam_cloud = np.eye(4) if T_world_cam is None else invert(T_world_cam)
         if T_world_cam is not None:
-            xyz = transform_points(T_cam_cloud, xyz)
+            xyz = _transform_cloud(T_cam_cloud, xyz)
         camera_centre = np.zeros(3)
         frames = dict(T_base_cam=T_base_cam, T_world_cam=T_world_cam, joint_names=tuple(self.arm.joint_names))
 
@@ -311,8 +320,12 @@ class SamplingPlanner:
 
         # A cloud in the camera frame is one view from its origin: rays through a footprint that see past
         # it reveal a silhouette. A map (T_world_cam given) was seen from many places: no such test.
+        # Per-plan cache: a cluster's candidates and background, and each footprint's fit (before the soft
+        # gates), are computed once and shared by the search stages.
+        cache = _PlanCache(xyz=xyz, finite=finite, single_view=T_world_cam is None,
+                           reach=self.max_roi_growth * self.footprint_radius)
         search = dict(xyz=xyz, order=order, finite=finite, camera_centre=camera_centre, T_cam_cloud=T_cam_cloud,
-                      T_base_cam=T_base_cam, frames=frames, single_view=T_world_cam is None)
+                      T_base_cam=T_base_cam, frames=frames, single_view=T_world_cam is None, cache=cache)
         # 2-6. The paper's candidates, every gate on.
         plan = self._search(**search, temporal=temporal, mode="gated")
         soft = ("normal_uncertain", "creased_footprint", "partial_footprint", "grazing_view")
@@ -333,7 +346,7 @@ class SamplingPlanner:
         return plan
 
     def _search(self, *, xyz, order, finite, camera_centre, T_cam_cloud, T_base_cam, frames, temporal,
-                mode: str, single_view: bool = True) -> SamplingPlan:
+                mode: str, single_view: bool = True, cache: _PlanCache | None = None) -> SamplingPlan:
         """Candidates of each cluster in order, until one passes every check.
 
         ``mode``: "gated" (the candidates, every gate), "seats" (points next to
@@ -343,7 +356,9 @@ class SamplingPlanner:
         """
         reports: list[CandidateReport] = []
         fallback = []  # the first surface point when nothing is reachable
-        rng = np.random.default_rng(self.seed)
+        if cache is None:
+            cache = _PlanCache(xyz=xyz, finite=finite, single_view=single_view,
+                               reach=self.max_roi_growth * self.footprint_radius)
         gates = mode != "relaxed"
 
         def attempt(report, cluster, members, j, patch):
@@ -366,15 +381,7 @@ class SamplingPlanner:
                                 **geometry, **frames)
 
         for k, (cluster, members) in enumerate(order):
-            pts = xyz[members]
-            others = np.ones(len(xyz), dtype=bool)
-            others[members] = False
-            others &= finite
-            background = xyz[others]
-            # 2. Candidates: top curvature, nearest the centroid first (2.15-2.16).
-            cands = rank_candidates(pts, radius=self.curvature_radius, top_fraction=self.top_fraction,
-                                    spacing=self.candidate_spacing, max_candidates=self.max_candidates,
-                                    viewpoint=camera_centre, convex_only=self.convex_only)
+            pts, background, cands, pts_range, background_range = cache.cluster(cluster, members, self._rank)
             trials = []  # (rank, index into pts, kappa, centre, seat note)
             for rank, (j, kappa) in enumerate(zip(cands.index, cands.kappa)):
                 centre = pts[j]
@@ -392,15 +399,28 @@ class SamplingPlanner:
             for rank, j, kappa, centre, seat in trials:
                 report = dict(cluster=int(cluster), rank=rank, index=int(members[j]),
                               point_cam=tuple(float(v) for v in centre), kappa=float(kappa))
-                # 4. The plane under the sampler's footprint, normal towards the sensor (2.18-2.20).
-                patch = surface_at(pts, centre, camera_centre, footprint_radius=self.footprint_radius,
-                                   threshold=self.ransac_threshold, iterations=self.ransac_iterations,
-                                   min_inlier_ratio=self.min_inlier_ratio, min_points=self.min_roi_points,
-                                   max_roi_growth=self.max_roi_growth,
-                                   rng=rng, max_view_angle=self.max_view_angle, background=background,
-                                   min_on_rock=self.min_on_rock,
-                                   max_normal_se=self.max_normal_se if gates else None,
-                                   max_bend=self.max_bend if gates else None, see_through=single_view)
+                # 4. The plane under the sampler's footprint, normal towards the sensor (2.18-2.20),
+                #    fitted once per footprint; the soft gates are applied per stage.
+                #    The crease gate goes into the fit (a creased footprint skips the finer normal
+                #    estimate); the relaxed stage refits the footprints it rejected.
+                key = (int(cluster), int(j), np.asarray(centre, dtype=np.float64).tobytes())
+                patch = cache.patches.get(key)
+                if patch is not None and not gates and patch.reason == "creased_footprint":
+                    patch = None
+                if patch is None:
+                    patch = surface_at(pts, centre, camera_centre, footprint_radius=self.footprint_radius,
+                                       threshold=self.ransac_threshold, iterations=self.ransac_iterations,
+                                       min_inlier_ratio=self.min_inlier_ratio, min_points=self.min_roi_points,
+                                       max_roi_growth=self.max_roi_growth,
+                                       rng=np.random.default_rng([self.seed, int(cluster), int(members[j])]),
+                                       max_view_angle=self.max_view_angle, background=background,
+                                       min_on_rock=self.min_on_rock, max_normal_se=None,
+                                       max_bend=self.max_bend if gates else None,
+                                       see_through=single_view, xyz_range=pts_range,
+                                       background_range=background_range)
+                    cache.patches[key] = patch
+                if gates:
+                    patch = apply_gates(patch, max_normal_se=self.max_normal_se, max_bend=self.max_bend)
                 if not patch.ok:
                     reports.append(CandidateReport(**report, accepted=False, reason=patch.reason,
                                                    detail=(seat + "; " if seat else "") + patch.detail))
@@ -426,6 +446,11 @@ class SamplingPlanner:
                             "the first candidate with a usable surface is reported", False,
                             cluster=int(cluster), index=index, inlier_ratio=patch.inlier_ratio,
                             roi_points=patch.roi_points, candidates_tried=tuple(reports), **geometry, **frames)
+
+    def _rank(self, pts):
+        return rank_candidates(pts, radius=self.curvature_radius, top_fraction=self.top_fraction,
+                               spacing=self.candidate_spacing, max_candidates=self.max_candidates,
+                               viewpoint=np.zeros(3), convex_only=self.convex_only)
 
     def _violation(self, patch) -> float:
         """How far a footprint is outside the soft gates: the larger of (normal SE / its gate, bend / its gate)."""
@@ -508,6 +533,66 @@ class SamplingPlanner:
         return True, "", "", f"IK: {first.iterations}+{second.iterations} iterations", first.q, second.q
 
 
+class _PlanCache:
+    """Work shared by the search stages of one ``plan`` call.
+
+    Per cluster: its points, its curvature candidates, and the *background*
+    the footprint tests need: the other points of the cloud that can matter to
+    one of its footprints. In a single view (camera frame) that is the cone of
+    view rays around the cluster widened by the largest footprint's angular
+    size, which holds both the points near a footprint (off-rock test) and the
+    points behind it on rays through it (see-through test); in a map, the
+    cluster's bounding box grown by two largest footprint radii. The tests give
+    the same answers as on the whole cloud, at a cost set by the cluster's
+    neighbourhood instead of the cloud. Per footprint: the fitted patch before
+    the soft gates.
+    """
+
+    def __init__(self, *, xyz: np.ndarray, finite: np.ndarray, single_view: bool, reach: float):
+        self.xyz, self.finite, self.single_view, self.reach = xyz, finite, single_view, float(reach)
+        self.clusters: dict[int, tuple] = {}
+        self.patches: dict[tuple, object] = {}
+        self._range = None
+
+    def cluster(self, cluster: int, members: np.ndarray, rank):
+        """(points (M, 3), background (B, 3), candidates, ranges of both or None) of a cluster."""
+        got = self.clusters.get(int(cluster))
+        if got is None:
+            pts = self.xyz[members]
+            keep = self._background(members, pts)
+            ranges = (self._range[members], self._range[keep]) if self._range is not None else (None, None)
+            got = (pts, self.xyz[keep], rank(pts)) + ranges
+            self.clusters[int(cluster)] = got
+        return got
+
+    def _background(self, members: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Mask (N,) of the cloud's points that make up the cluster's background."""
+        xyz = self.xyz
+        keep = self.finite.copy()
+        keep[members] = False
+        if self.single_view:
+            if self._range is None:
+                self._range = np.where(self.finite, np.linalg.norm(np.where(self.finite[:, None], xyz, 0.0), axis=1),
+                                       0.0)
+            r = self._range
+            rm = r[members]
+            if np.all(rm > 0):
+                u = pts / rm[:, None]
+                c = u.mean(axis=0)
+                c /= np.linalg.norm(c)
+                spread = float(np.arccos(np.clip((u @ c).min(), -1.0, 1.0)))
+                # A footprint point lies within ``reach`` of the cluster; its see-through cone
+                # (``surface._seen_past``) has a half-angle of at most min(60 deg, 4 reach / range).
+                r_min = max(float(rm.min()) - self.reach, 1e-9)
+                half = spread + min(np.pi / 3, 4.0 * self.reach / r_min) + 1e-6
+                if half < np.pi:
+                    keep &= (xyz @ c) >= np.cos(half) * r
+        else:
+            lo, hi = pts.min(axis=0) - 2 * self.reach, pts.max(axis=0) + 2 * self.reach
+            keep &= np.all((xyz >= lo) & (xyz <= hi), axis=1)
+        return keep
+
+
 def _merge(first: SamplingPlan, second: SamplingPlan, note: str) -> SamplingPlan:
     """A later search stage's answer when it is better (reachable, or a surface where there was none), else the
     earlier one; the candidates of both stay in the report, in order."""
@@ -515,6 +600,20 @@ def _merge(first: SamplingPlan, second: SamplingPlan, note: str) -> SamplingPlan
     if second.status == "ok" or (first.status == "no_surface" and second.status == "unreachable"):
         return replace(second, message=second.message + note, candidates_tried=tried)
     return replace(first, candidates_tried=tried)
+
+
+def _transform_cloud(T: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """``transform_points`` for a large (N, 3) cloud, one matrix-vector product per output axis.
+
+    The same numbers; a tall (N, 3) x (3, 3) product goes through a
+    multithreaded BLAS kernel that costs several times more than three
+    (N, 3) x (3,) ones, and far more on a busy machine.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    out = np.empty_like(xyz)
+    for k in range(3):
+        out[:, k] = xyz @ T[k, :3] + T[k, 3]
+    return out
 
 
 def _ik_detail(result) -> str:

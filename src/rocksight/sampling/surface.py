@@ -6,7 +6,13 @@
    fewer than ``min_points`` points (a sparse LiDAR-like map); the radius used
    is reported.
 2. RANSAC plane (2.18-2.19), refined by least squares on its inliers; a low
-   inlier ratio means the surface is too rough for the sampler.
+   inlier ratio means the surface is too rough for the sampler. The inlier
+   distance is the sampler's flatness tolerance ``threshold`` and 3 sigma of
+   the measured noise added in quadrature (``noise_scale``: from differences
+   of neighbouring points, so smooth relief does not count as noise), so a
+   noisier sensor (a LiDAR map) is not called rough for its noise alone, and a
+   footprint whose points scatter over more than its radius has no surface at
+   all. The hypothesis count is the standard adaptive one (``_adaptive_ransac``).
 3. Normal oriented towards the sensor with the view ray (camera centre -
    point), right anywhere in the image, unlike the optical axis Z_cam of (2.20).
    A surface seen too obliquely is rejected (depth unreliable).
@@ -50,10 +56,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from rocksight.geometry.ransac import PlaneFit, fit_plane_ransac
+from rocksight.geometry.ransac import PlaneFit, fit_plane_lsq, fit_plane_ransac
 
-__all__ = ["SurfacePatch", "surface_at"]
+__all__ = ["SurfacePatch", "surface_at", "apply_gates"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,6 +115,8 @@ def surface_at(
     max_bend: float | None = None,
     max_roi_growth: float = 2.0,
     see_through: bool = True,
+    xyz_range: np.ndarray | None = None,
+    background_range: np.ndarray | None = None,
 ) -> SurfacePatch:
     """Fit the plane under the sampler at ``center``.
 
@@ -128,6 +137,9 @@ def surface_at(
         Apply the see-through (silhouette) test of step 7: right for a single
         view from ``camera_centre``, not for a map accumulated from many
         viewpoints (its points were not seen along rays from there).
+    xyz_range, background_range : (N,), (B,) float64, metres, optional
+        ``|xyz - camera_centre|`` and the same for ``background``, when the
+        caller has them (a planner trying many footprints of one cluster).
     """
     center = np.asarray(center, dtype=np.float64)
     rim_width = 0.15 * footprint_radius if rim_width is None else float(rim_width)
@@ -144,11 +156,25 @@ def surface_at(
     if n_roi < max(3, min_points):
         return SurfacePatch(False, "too_few_points", nan3, nan3, radius, n_roi, 0.0, float("nan"),
                             f"{n_roi} points within {radius * 100:.1f} cm (need {min_points})")
-    plane: PlaneFit = fit_plane_ransac(xyz[roi], threshold, iterations=iterations, rng=rng)
+    # Every later step but the see-through test looks within a few footprints of the candidate.
+    reach = LOCAL_REACH * max(radius, float(footprint_radius))
+    nearby = xyz[d2 <= reach * reach]
+    # tau: the sampler's flatness tolerance plus 3 sigma of the measured noise, in quadrature (step 2):
+    # a point is an inlier if tolerated relief and noise together explain its distance to the plane.
+    roi_pts = xyz[roi]
+    noise = noise_scale(roi_pts)
+    tau = float(np.hypot(threshold, 3.0 * noise))
+    if 3.0 * noise > radius:
+        # The noise band is wider than the patch: its points do not define a surface at this scale.
+        return SurfacePatch(False, "too_rough", nan3, nan3, radius, n_roi, 0.0, float("nan"),
+                            f"point scatter {noise * 1000:.1f} mm (1 sigma) in a {radius * 100:.1f} cm footprint: "
+                            f"no surface at the sampler's scale")
+    plane: PlaneFit = _adaptive_ransac(roi_pts, tau, iterations, rng, min_inlier_ratio)
     if plane.inlier_ratio < min_inlier_ratio:
         return SurfacePatch(False, "too_rough", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
                             f"RANSAC inlier ratio {plane.inlier_ratio:.2f} < {min_inlier_ratio:.2f} "
-                            f"at tau = {threshold * 1000:.1f} mm")
+                            f"at tau = {tau * 1000:.1f} mm (flatness tolerance {threshold * 1000:.1f} mm, "
+                            f"noise {noise * 1000:.2f} mm)")
     normal = plane.normal
     ray = center - camera_centre
     ray_len = float(np.linalg.norm(ray))
@@ -179,15 +205,16 @@ def surface_at(
     # Rays through the footprint that see past it (soil behind the rock's silhouette, a hole):
     # the footprint is not all there, however few points a sparse scan put on its rim.
     # (Its own rock counts too: a bulge of the rock hiding part of the footprint.)
-    n_past = (_seen_past(background, point, normal, offset, radius, 2.0 * threshold) +
-              _seen_past(xyz, point, normal, offset, radius, 2.0 * threshold)) if see_through else 0
+    n_past = (_seen_past(background, point, normal, offset, radius, 2.0 * tau, background_range) +
+              _seen_past(xyz, point, normal, offset, radius, 2.0 * tau, xyz_range)) if see_through else 0
     if n_past > (1.0 - min_on_rock) * (n_roi + n_past):
         return SurfacePatch(False, "partial_footprint", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
                             f"{100 * n_past / (n_roi + n_past):.0f} % of the rays through the footprint see past "
                             f"it (the rock's silhouette, a hole or an occluding bulge is under the sampler)")
     # The footprint's mean normal from its rim (divergence theorem), and the surface height at the centre.
-    d = np.linalg.norm(xyz - point, axis=1)
-    near = xyz[d <= 1.4 * radius]
+    pool = nearby if np.linalg.norm(point - center) + 1.4 * radius <= reach else xyz
+    d = np.linalg.norm(pool - point, axis=1)
+    near = pool[d <= 1.4 * radius]
     near = near[np.abs((near - point) @ normal) <= 0.5 * radius]
     local = near[np.linalg.norm(near - point, axis=1) <= 1.15 * radius]
     point = _height_at_centre(local, point, normal, u, radius)
@@ -204,24 +231,120 @@ def surface_at(
             break
         normal = mean_normal
     rim = normal
-    # 6. Lower-variance estimates of the same mean normal, at the scale the data support.
-    normal, normal_se, scale = _select_scale(xyz, point, normal, normal_se, footprint_radius, radius)
     bend = float(np.arccos(np.clip(rim @ plane_normal, -1.0, 1.0)))
+    if max_bend is not None and bend > max_bend:  # creased: no need for the finer estimate below
+        patch = SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se,
+                             bend=bend, fit_scale=float(footprint_radius))
+        return apply_gates(patch, max_normal_se=None, max_bend=max_bend)
+    # 6. Lower-variance estimates of the same mean normal, at the scale the data support.
+    pool = nearby if np.linalg.norm(point - center) + max(SCALES) * max(radius, footprint_radius) <= reach else xyz
+    normal, normal_se, scale = _select_scale(pool, point, normal, normal_se, footprint_radius, radius)
+    patch = SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se,
+                         bend=bend, fit_scale=scale)
+    return apply_gates(patch, max_normal_se=max_normal_se, max_bend=max_bend)
+
+
+def apply_gates(patch: SurfacePatch, *, max_normal_se: float | None, max_bend: float | None) -> SurfacePatch:
+    """The crease and normal-uncertainty gates of ``surface_at`` (step 5) on an accepted patch.
+
+    Returns ``patch`` when it passes (or is already rejected), else the rejected
+    patch with its reason. Kept apart so a caller can fit a footprint once and
+    judge it under several gate settings.
+    """
+    if not patch.ok:
+        return patch
+    nan3 = np.full(3, np.nan)
+    bend, normal_se = patch.bend, patch.normal_se
     if max_bend is not None and bend > max_bend:
-        return SurfacePatch(False, "creased_footprint", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+        return SurfacePatch(False, "creased_footprint", nan3, nan3, patch.roi_radius, patch.roi_points,
+                            patch.inlier_ratio, patch.rms,
                             f"the footprint's plane and mean normal differ by {np.degrees(bend):.1f} deg "
-                            f"(max {np.degrees(max_bend):.1f}): an edge or a strong bend under the sampler", normal_se)
+                            f"(max {np.degrees(max_bend):.1f}): an edge or a strong bend under the sampler", normal_se,
+                            bend=bend, fit_scale=patch.fit_scale)
     if max_normal_se is not None and normal_se > max_normal_se:
-        return SurfacePatch(False, "normal_uncertain", nan3, nan3, radius, n_roi, plane.inlier_ratio, plane.rms,
+        return SurfacePatch(False, "normal_uncertain", nan3, nan3, patch.roi_radius, patch.roi_points,
+                            patch.inlier_ratio, patch.rms,
                             f"footprint normal standard error {np.degrees(normal_se):.2f} deg > "
-                            f"{np.degrees(max_normal_se):.2f} deg", normal_se)
-    return SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se,
-                        bend=bend, fit_scale=scale)
+                            f"{np.degrees(max_normal_se):.2f} deg", normal_se, bend=bend, fit_scale=patch.fit_scale)
+    return patch
+
+
+RANSAC_CONFIDENCE = 0.999  # chance of drawing at least one all-inlier triple
+NOISE_NEIGHBOURS = 6  # in-plane neighbours per point for the noise estimate
+
+
+def _adaptive_ransac(points, tau, iterations, rng, min_inlier_ratio) -> PlaneFit:
+    """RANSAC with the standard adaptive hypothesis count (Hartley & Zisserman, alg. 4.5), at most ``iterations``.
+
+    ``k = log(1 - p) / log(1 - w^3)`` triples hold an all-inlier one with
+    probability p when a share w of the points are inliers. A first round of
+    the count for w = ``min_inlier_ratio`` (the least a usable footprint has)
+    settles every usable footprint; only when it finds fewer inliers than that
+    does the full ``iterations`` run before the footprint is called rough.
+    """
+    w = min(max(float(min_inlier_ratio), 0.05), 0.999)
+    k = int(np.ceil(np.log(1.0 - RANSAC_CONFIDENCE) / np.log(1.0 - w ** 3)))
+    if k >= iterations:
+        return fit_plane_ransac(points, tau, iterations=iterations, rng=rng)
+    plane = fit_plane_ransac(points, tau, iterations=k, rng=rng)
+    if plane.inlier_ratio >= min_inlier_ratio:
+        return plane
+    return fit_plane_ransac(points, tau, iterations=iterations, rng=rng)
+
+
+def noise_scale(points: np.ndarray) -> float:
+    """Robust measurement-noise sigma (metres) of a small surface patch (M, 3), from nearest-neighbour differences.
+
+    The points' residuals from a quadratic height field over their
+    least-squares plane hold relief finer than the quadratic and noise; the
+    difference of the residuals of a point and its nearest neighbour in the
+    plane (a few millimetres away; its six nearest) cancels what is left of the smooth relief
+    and keeps sqrt(2) x the noise, so sigma = 1.4826 MAD / sqrt(2) of those differences (robust to flying
+    pixels). Noise correlated over more than the point spacing (block-matching
+    stereo) looks like relief here, and is treated as relief.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if len(p) < 4:
+        return 0.0
+    n, c = fit_plane_lsq(p)
+    q = p - c
+    a, b = _frame(n)
+    x, y, h = q @ a, q @ b, q @ n
+    if len(p) >= 12:  # curvature out first: a quadratic height field's residuals
+        A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
+        h = h - A @ _lsq(A, h)
+    # Neighbours in the plane, not in space (a 3-D search pairs points of similar height), and the
+    # NOISE_NEIGHBOURS nearest rather than the nearest alone: on a sensor's regular grid the single
+    # nearest is decided by the noise itself and would pick the larger differences.
+    xy = np.column_stack([x, y])
+    k = min(NOISE_NEIGHBOURS, len(p) - 1)
+    _, nn = cKDTree(xy).query(xy, k=k + 1)
+    diff = (h[:, None] - h[nn[:, 1:]]).ravel()
+    return float(1.4826 * np.median(np.abs(diff - np.median(diff))) / np.sqrt(2.0))
 
 
 SCALES = (1.0, 1.4, 2.0)  # fit radii, x the footprint radius
+LOCAL_REACH = 3.0  # x the ROI radius: the neighbourhood the fits use, with room for the re-centred point
 CONSISTENCY = 2.0  # Lepski's constant: an estimate within this many standard errors agrees
 GRID = 15
+
+
+def _lsq(A, h):
+    """Least-squares solution of A c = h (A (M, k), M >> k): normal equations on unit-norm columns.
+
+    The same solution as ``numpy.linalg.lstsq`` for a full-rank design at a
+    fraction of its cost on thousands of rows (the SVD is not needed for a
+    6-column, well-conditioned, column-equilibrated system); falls back to it
+    when the system is (nearly) singular.
+    """
+    scale = np.sqrt(np.einsum("ij,ij->j", A, A))
+    scale[scale == 0] = 1.0
+    As = A / scale
+    N = As.T @ As
+    w = np.linalg.eigvalsh(N)
+    if w[0] <= 1e-10 * w[-1]:  # (nearly) rank-deficient: the SVD's minimum-norm solution
+        return np.linalg.lstsq(A, h, rcond=None)[0]
+    return np.linalg.solve(N, As.T @ h) / scale
 
 
 def _trimmed_quadratic(q, a, b, normal, rounds=2):
@@ -237,7 +360,7 @@ def _trimmed_quadratic(q, a, b, normal, rounds=2):
     for _ in range(rounds + 1):
         if keep.sum() < 12:
             return None
-        coef, *_ = np.linalg.lstsq(A[keep], h[keep], rcond=None)
+        coef = _lsq(A[keep], h[keep])
         r = h - A @ coef
         sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
         new = np.abs(r) <= max(3.0 * sigma, 1e-6)
@@ -320,9 +443,10 @@ def _select_scale(xyz, point, normal, normal_se, footprint, radius):
     return best[0], best[1], float(best[2])
 
 
-def _seen_past(background, point, normal, offset, radius, margin):
+def _seen_past(background, point, normal, offset, radius, margin, dist=None):
     """How many ``background`` points (camera frame: rays from the origin) lie more than ``margin`` behind
-    the plane n . x + offset = 0 on rays that cross it within ``radius`` of ``point``."""
+    the plane n . x + offset = 0 on rays that cross it within ``radius`` of ``point``.
+    ``dist``: their ranges ``|background|`` when known."""
     if background is None or not len(background):
         return 0
     r = float(np.linalg.norm(point))
@@ -330,18 +454,20 @@ def _seen_past(background, point, normal, offset, radius, margin):
         return 0
     # Cheap cone around the point's direction first (half-angle generous for an oblique footprint).
     u = point / r
-    dist = np.linalg.norm(background, axis=1)
+    if dist is None:
+        dist = np.linalg.norm(background, axis=1)
     cos_cone = np.cos(min(np.pi / 3, 4.0 * radius / r))
-    cand = background[(background @ u) >= cos_cone * dist]
+    sel = ((background @ u) >= cos_cone * dist) & (dist > 0)
+    cand, cand_dist = background[sel], dist[sel]
     if not len(cand):
         return 0
-    d = cand / np.linalg.norm(cand, axis=1, keepdims=True)
+    d = cand / cand_dist[:, None]
     cos = d @ normal
     ok = np.abs(cos) > 1e-6
     t = np.where(ok, -offset / np.where(ok, cos, 1.0), np.inf)  # range at which each ray meets the plane
     hit = d * t[:, None]
     inside = ok & (t > 0) & (np.einsum("ij,ij->i", hit - point, hit - point) <= radius * radius)
-    behind = np.linalg.norm(cand, axis=1) > t + margin
+    behind = cand_dist > t + margin
     return int(np.count_nonzero(inside & behind))
 
 
@@ -357,7 +483,8 @@ def _frame(normal):
     ref = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     a = ref - (ref @ normal) * normal
     a /= np.linalg.norm(a)
-    return a, np.cross(normal, a)
+    return a, np.array([normal[1] * a[2] - normal[2] * a[1], normal[2] * a[0] - normal[0] * a[2],
+                        normal[0] * a[1] - normal[1] * a[0]])
 
 
 def _height_at_centre(points, point, normal, u, radius):
@@ -434,7 +561,10 @@ def _rim_normal(points, point, normal, radius, width, harmonics=3, min_points=24
     ht = np.clip(B @ coef[: F.shape[1]], -0.9 * radius, 0.9 * radius)
     rho = np.sqrt(radius * radius - ht * ht)
     curve = np.column_stack([rho * np.cos(t), rho * np.sin(t), ht])
-    area = 0.5 * np.cross(curve, np.roll(curve, -1, axis=0)).sum(axis=0)
+    nxt = np.roll(curve, -1, axis=0)
+    cx, cy, cz = curve.T
+    nx, ny, nz = nxt.T
+    area = 0.5 * np.array([(cy * nz - cz * ny).sum(), (cz * nx - cx * nz).sum(), (cx * ny - cy * nx).sum()])
     if not np.all(np.isfinite(area)) or area[2] <= 0:
         return None, "degenerate"
     n_local = area / np.linalg.norm(area)
