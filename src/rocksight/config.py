@@ -53,7 +53,7 @@ class SegmentationConfig:
     support_surface: bool = param(True, "", "beyond the paper: largest smooth component = ground; keep only clusters protruding from it")
     min_protrusion: float = param(0.0, "m", "a rock's 90th-percentile height above the ground; 0 = auto (4 x ground noise, >= radius)")
     ground_window: float = param(0.15, "m", "smoothing scale (Gaussian sigma) of the estimated ground surface")
-    support_sigmas: float = param(2.5, "", "points less than this many ground-noise sigmas above the ground are ground")
+    support_sigmas: float = param(2.5, "", "points whose neighbourhood mean height is less than this many ground-noise sigmas above the ground are ground")
     foot_hops: int = param(3, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
     reclaim_distance: float = param(0.0, "m", "how far from a rock its local rock-vs-soil colour model may reclaim ground-band points (its foot); 0 = auto (3 x radius)")
     max_color_overlap: float = param(0.5, "", "rock/soil colour models overlapping more than this (Bhattacharyya coefficient) leave the rock as it is; 0 = colour reclaim off")

@@ -345,8 +345,9 @@ class RockSegmenter:
         """Height above the support surface and the support (ground-level) points; zeros / none when disabled.
 
         See ``segmentation.ground``: a robust smooth lower surface through the
-        cloud; points within ``2.5 sigma`` of it (sigma: the ground's own
-        spread) are the support and take no part in seeding or growth.
+        cloud; points whose neighbourhood mean height is within ``2.5 sigma``
+        of it (sigma: the ground's own spread) are the support and take no
+        part in seeding or growth.
         """
         n = len(xyz)
         if not self.support_surface:
@@ -355,7 +356,14 @@ class RockSegmenter:
         window = max(self.ground_window, 2.0 * th["radius"])  # floor: follows the cloud's scale
         model = ground_model(xyz, feats.normals, cell=2.0 * th["radius"], window=window)
         noise = max(model.noise, 1e-3 * th["radius"])
-        support = model.height <= self.support_sigmas * noise
+        # the band test on the neighbourhood mean height (the point and its radius-graph neighbours): single
+        # points scattered above the band by range noise, or a slightly raised crust, do not form bridges
+        # of "protruding" points for growth to follow across the ground
+        h = model.height
+        a, b = pairs[:, 0], pairs[:, 1]
+        degree = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+        total = np.bincount(a, weights=np.take(h, b), minlength=n) + np.bincount(b, weights=np.take(h, a), minlength=n)
+        support = (h + total) / (1 + degree) <= self.support_sigmas * noise
         protrusion = self.min_protrusion if self.min_protrusion > 0 else max(4.0 * noise, th["radius"])
         th["up"] = [float(x) for x in model.up]
         th["ground_noise"] = noise
