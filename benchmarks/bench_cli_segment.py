@@ -23,8 +23,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _machine import describe_machine  # noqa: E402
-
+from _machine import describe_machine
 
 # What `rocksight segment` imports before it reads the cloud (the CLI, the pipeline, the segmenter, the readers).
 _SEGMENT_IMPORTS = ("import rocksight.cli.commands, rocksight.pipeline, rocksight.segmentation, rocksight.io, "

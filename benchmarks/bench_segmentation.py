@@ -27,7 +27,7 @@ from rocksight.cloud import ColoredCloud
 from rocksight.segmentation import RegionGrowingBaseline, RockSegmenter
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _machine import describe_machine  # noqa: E402
+from _machine import describe_machine
 
 
 def _machine() -> str:

@@ -49,6 +49,7 @@ class SegmentationConfig:
     max_color_difference: float = param(0.06, "chromaticity L1", "epsilon_c: L1 chromaticity difference between neighbours")
     max_normal_angle: float = param(20.0, "deg", "epsilon_theta: normal angle between neighbours")
     min_cluster_size: int = param(100, "points", "clusters smaller than this are dropped")
+    min_cluster_area: float = param(0.012, "m^2", "beyond the paper: the size floor as an area at the median point spacing s (a cluster needs min(min_cluster_size, area / s^2) points, at least 20); 0 = min_cluster_size alone")
     merge_distance: float = param(0.10, "m", "clusters closer than this are merged")
     support_surface: bool = param(True, "", "beyond the paper: largest smooth component = ground; keep only clusters protruding from it")
     min_protrusion: float = param(0.0, "m", "a rock's 90th-percentile height above the ground; 0 = auto (4 x ground noise, >= radius)")

@@ -3,7 +3,11 @@
 import numpy as np
 import pytest
 
-from rocksight.geometry.features import chromaticity, covariance_features, symmetric_eigen3
+from rocksight.geometry.features import (
+    chromaticity,
+    covariance_features,
+    symmetric_eigen3,
+)
 from rocksight.geometry.neighbors import radius_graph
 
 

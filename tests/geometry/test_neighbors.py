@@ -4,8 +4,17 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import cdist
 
-from rocksight.geometry.neighbors import (half_adjacency, kth_neighbor_distance, knn, median_spacing, radius_graph,
-                                          near_target_mask, radius_pairs, select_pairs, spacing_and_kth_distance)
+from rocksight.geometry.neighbors import (
+    half_adjacency,
+    knn,
+    kth_neighbor_distance,
+    median_spacing,
+    near_target_mask,
+    radius_graph,
+    radius_pairs,
+    select_pairs,
+    spacing_and_kth_distance,
+)
 
 
 def test_radius_graph_matches_brute_force_and_is_symmetric():

@@ -17,7 +17,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocksight.geometry.neighbors import RadiusGraph, check_points, half_adjacency, radius_graph
+from rocksight.geometry.neighbors import (
+    RadiusGraph,
+    check_points,
+    half_adjacency,
+    radius_graph,
+)
+
+# Points per chunk of the closed-form eigen solver.
+_CHUNK = 8192
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,12 +109,18 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
     sums = upper @ moments
     sums += upper.T @ moments
     sums += moments
+    del moments
     count = sums[:, 9]  # exact: a sum of ones
     density = count.astype(np.int64)
-    mean = sums[:, :9] / count[:, None]
-    mx, my, mz = mean[:, 0], mean[:, 1], mean[:, 2]
-    values, normals = _eigen3(mean[:, 3] - mx * mx, mean[:, 4] - my * my, mean[:, 5] - mz * mz,
-                              mean[:, 6] - mx * my, mean[:, 7] - mx * mz, mean[:, 8] - my * mz)
+    values = np.empty((n, 3))
+    normals = np.empty((n, 3))
+    # In chunks that keep the eigen solver's ~40 temporaries in cache (2x faster, and no 40 x N floats)
+    for s in range(0, n, _CHUNK):
+        mean = sums[s:s + _CHUNK, :9] / count[s:s + _CHUNK, None]
+        mx, my, mz = mean[:, 0], mean[:, 1], mean[:, 2]
+        values[s:s + _CHUNK], normals[s:s + _CHUNK] = _eigen3(
+            mean[:, 3] - mx * mx, mean[:, 4] - my * my, mean[:, 5] - mz * mz,
+            mean[:, 6] - mx * my, mean[:, 7] - mx * mz, mean[:, 8] - my * mz)
     np.clip(values, 0.0, None, out=values)  # lambda1 >= lambda2 >= lambda3 >= 0, v3
     normals[normals[:, 2] < 0] *= -1.0
     degenerate = density < 3

@@ -22,7 +22,13 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from rocksight.geometry.neighbors import cKDTree, half_adjacency, scipy_submodule, select_pairs
+
+from rocksight.geometry.neighbors import (
+    cKDTree,
+    half_adjacency,
+    scipy_submodule,
+    select_pairs,
+)
 
 # scipy.sparse.csgraph.connected_components, without the package's scipy.linalg import (see scipy_submodule)
 connected_components = scipy_submodule("scipy.sparse.csgraph", "_traversal").connected_components

@@ -40,6 +40,9 @@ _MIN_POINTS = 4
 # colour between the two models (or of a third kind of ground the soil model does not cover) stays soil.
 _CHI2_2DOF_99 = 9.21
 _LLR_MIN = 2.3
+# Fewest points a cluster may have whatever the sampling (``min_cluster_area``): below this the
+# per-cluster statistics (protrusion, top, turn, steepness) are noise.
+_MIN_CLUSTER_POINTS = 20
 
 
 class RockSegmenter:
@@ -83,6 +86,11 @@ class RockSegmenter:
     max_normal_angle : float, radians
         eps_theta (2.14).
     min_cluster_size : int, points
+    min_cluster_area : float, square metres
+        Beyond the paper: the size floor as an area at the cloud's median
+        point spacing s: a cluster needs min(min_cluster_size, area / s^2)
+        points (at least 20), so a sparse map keeps the rocks a dense one
+        keeps; 0 = min_cluster_size alone.
     merge_distance : float, metres
     support_surface : bool
         Beyond the paper (see ``segmentation.ground``): take the largest
@@ -152,7 +160,8 @@ class RockSegmenter:
                  min_top_fraction: float = 0.1, min_wall_planarity: float = 0.9, ground_window: float = 0.15,
                  support_sigmas: float = 2.5, foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, min_side_tilt: float = 0.1,
-                 max_base_height: float = 0.5, min_steep_fraction: float = 0.05) -> None:
+                 max_base_height: float = 0.5, min_steep_fraction: float = 0.05,
+                 min_cluster_area: float = 0.012) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -191,6 +200,7 @@ class RockSegmenter:
         self.min_side_tilt = float(min_side_tilt)
         self.max_base_height = float(max_base_height)
         self.min_steep_fraction = float(min_steep_fraction)
+        self.min_cluster_area = float(min_cluster_area)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -590,12 +600,17 @@ class RockSegmenter:
     def _refine(self, xyz, regions, ref, spacing, th: dict) -> np.ndarray:
         merge = max(self.merge_distance, th["radius"]) if self.merge_distance > 0 else 0.0
         th["merge_distance"] = merge
-        th["min_cluster_size"] = self.min_cluster_size
         merged = merge_close_clusters(xyz, regions, merge, spacing=spacing)
         # beyond the paper: with relative density, a cluster's size is counted at the local sampling
         # density (weight = median reference rho / local reference rho), so a far rock is judged by its area
         weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
-        return drop_small_clusters(merged, self.min_cluster_size, weights)
+        # beyond the paper: the size floor is an area, so a sparse map (a 4-5 cm voxel grid) keeps a 0.2 m rock
+        # a dense one would; at most min_cluster_size points, at least _MIN_CLUSTER_POINTS
+        min_size = float(self.min_cluster_size)
+        if self.min_cluster_area > 0 and spacing > 0:
+            min_size = max(float(_MIN_CLUSTER_POINTS), min(min_size, self.min_cluster_area / spacing**2))
+        th["min_cluster_size"] = min_size
+        return drop_small_clusters(merged, min_size, weights)
 
 
 def _normal_planarity(normals: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
@@ -606,12 +621,17 @@ def _normal_planarity(normals: np.ndarray, labels: np.ndarray, k: int) -> np.nda
     return np.linalg.eigvalsh(m)[:, -1]
 
 
-def _pair_turn(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """(K,) radians: the angle between the (unoriented) normals of the pairs ``pairs[index]``."""
-    a = np.take(normals, np.take(pairs[:, 0], index), axis=0)  # np.take: ~3x faster than fancy row indexing
-    b = np.take(normals, np.take(pairs[:, 1], index), axis=0)
-    cos = np.abs(np.einsum("ij,ij->i", a, b))
-    return np.arccos(np.clip(cos, 0.0, 1.0))
+def _pair_turn(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
+    """(K,) radians: the angle between the (unoriented) normals of the pairs ``pairs[index]``.
+
+    In chunks: the gathered (K, 3) normals of 20 M pairs (1.6 M points) would take 1 GB."""
+    out = np.empty(len(index))
+    for start in range(0, len(index), chunk):
+        sel = index[start:start + chunk]
+        a = np.take(normals, np.take(pairs[:, 0], sel), axis=0)  # np.take: ~3x faster than fancy row indexing
+        b = np.take(normals, np.take(pairs[:, 1], sel), axis=0)
+        out[start:start + chunk] = np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", a, b)), 0.0, 1.0))
+    return out
 
 
 def _gaussians(values: np.ndarray, labels: np.ndarray, k: int):
