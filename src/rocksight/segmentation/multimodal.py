@@ -43,6 +43,8 @@ _LLR_MIN = 2.3
 # Fewest points a cluster may have whatever the sampling (``min_cluster_area``): below this the
 # per-cluster statistics (protrusion, top, turn, steepness) are noise.
 _MIN_CLUSTER_POINTS = 20
+# Ground pairs sampled (evenly) for the ground's median normal turn, the noise floor of the surface test.
+_TURN_SAMPLE = 100_000
 
 
 class RockSegmenter:
@@ -426,13 +428,15 @@ class RockSegmenter:
                 ca, cb = np.take(clusters, pairs[:, 0]), np.take(clusters, pairs[:, 1])
                 same = np.flatnonzero((ca == cb) & (ca >= 0))
                 ground = np.flatnonzero(np.take(support, pairs[:, 0]) & np.take(support, pairs[:, 1]))
+                ground = ground[::max(1, ground.size // _TURN_SAMPLE)]  # a median: an even sample does
                 floor = float(np.median(_pair_turn(feats.normals, pairs, ground))) if ground.size else 0.0
                 limit = max(self.max_normal_angle, 1.5 * floor)
                 # a cluster's (lower) median turn exceeds the limit <=> fewer than floor((n - 1) / 2) + 1 of
                 # its n turns are within it: two bincounts instead of a sort of every pair inside a cluster
                 label = ca[same]
                 n = np.bincount(label, minlength=k)
-                n_within = np.bincount(label, weights=_pair_turn(feats.normals, pairs, same) <= limit, minlength=k)
+                within = _pair_cos(feats.normals, pairs, same) >= np.cos(limit)
+                n_within = np.bincount(label, weights=within, minlength=k)
                 keep &= ~((n > 0) & (n_within < np.floor(0.5 * (n - 1)) + 1))  # no pair inside: stays
                 th["max_cluster_turn"] = limit
             th["min_top_fraction"] = self.min_top_fraction
@@ -621,8 +625,8 @@ def _normal_planarity(normals: np.ndarray, labels: np.ndarray, k: int) -> np.nda
     return np.linalg.eigvalsh(m)[:, -1]
 
 
-def _pair_turn(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
-    """(K,) radians: the angle between the (unoriented) normals of the pairs ``pairs[index]``.
+def _pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
+    """(K,) |cos| of the angle between the (unoriented) normals of the pairs ``pairs[index]``.
 
     In chunks: the gathered (K, 3) normals of 20 M pairs (1.6 M points) would take 1 GB."""
     out = np.empty(len(index))
@@ -630,8 +634,13 @@ def _pair_turn(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk:
         sel = index[start:start + chunk]
         a = np.take(normals, np.take(pairs[:, 0], sel), axis=0)  # np.take: ~3x faster than fancy row indexing
         b = np.take(normals, np.take(pairs[:, 1], sel), axis=0)
-        out[start:start + chunk] = np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", a, b)), 0.0, 1.0))
+        out[start:start + chunk] = np.abs(np.einsum("ij,ij->i", a, b))
     return out
+
+
+def _pair_turn(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """(K,) radians: the angle between the (unoriented) normals of the pairs ``pairs[index]``."""
+    return np.arccos(np.clip(_pair_cos(normals, pairs, index), 0.0, 1.0))
 
 
 def _gaussians(values: np.ndarray, labels: np.ndarray, k: int):
