@@ -517,9 +517,11 @@ class RockSegmenter:
         a Gaussian in chromaticity (r, g) of the cluster's own points above the
         support band against one of the support-band points in an annulus round
         its footprint (1.5-3 x its 90th-percentile horizontal radius from its
-        centroid, points within reach of a rock excluded). Unlabelled
-        support-band points above the ground's median (h >= 0, as for the feet)
-        of seed colour (``color_min..color_max``) within
+        centroid, points within reach of a rock excluded). Unlabelled points
+        of seed colour (``color_min..color_max``) no lower than the support
+        band's lower edge (the foot at the burial line, which noise puts half
+        below the ground's median; and fragments above the band that the
+        smoothness criterion cut off) within
         ``reclaim_distance`` of the cluster (nearest rock point decides which),
         whose log-likelihood ratio rock : soil exceeds ``_LLR_MIN`` and whose
         colour lies within the rock's own spread (``_CHI2_2DOF_99``), are
@@ -541,7 +543,7 @@ class RockSegmenter:
         rock = clusters >= 0
         # Only support-band points can be reclaimed or be soil: the nearest rock
         # point of each within reach is the only cluster it may join.
-        free = ~rock & support
+        free = ~rock
         rock_idx = np.flatnonzero(rock)
         free_idx = np.flatnonzero(free)
         free_idx = free_idx[near_target_mask(xyz[free_idx], xyz[rock_idx], reach)]  # the others have none in reach
@@ -562,7 +564,7 @@ class RockSegmenter:
         radial = np.linalg.norm(plane[rock] - centre[c], axis=1)
         radius = np.maximum(_component_percentile(radial, c, 0.9, k), th["radius"])
         # soil of each rock: support points in its annulus, not near any rock (nearest centre decides)
-        soil_idx = np.flatnonzero(free)
+        soil_idx = np.flatnonzero(free & support)
         live = np.flatnonzero(count > 0)  # ids emptied by the earlier steps have no centre
         dc, nc = cKDTree(centre[live]).query(plane[soil_idx], k=1)
         nc = live[nc]
@@ -575,7 +577,11 @@ class RockSegmenter:
         ok = (n_rock >= 20) & (n_soil >= 20)
         ok &= _bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
         # candidates: support-band points (what took no part in growth) of seed colour, within reach
-        cand = (owner >= 0) & support & (height >= 0.0) & in_color_range(color, self.color_min, self.color_max)
+        # candidates: unlabelled points of seed colour within reach -- in the support band down to its lower
+        # edge (the foot at the burial line: noise puts half of it below the ground's median) and above it
+        # (fragments the smoothness criterion cut off)
+        floor = -self.support_sigmas * th["ground_noise"]
+        cand = (owner >= 0) & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
         cand[cand] = ok[owner[cand]]
         ci = np.flatnonzero(cand)
         o = owner[ci]
