@@ -20,7 +20,7 @@ def _shade(albedo, normals, sun, rng, ambient=0.35, noise=4.0):
 
 def field_scene(rng: np.random.Generator, *, size: float = 6.0, spacing: float = 0.012, n_rocks: int = 6,
                 rock_albedo=(125, 120, 112), soil_albedo=(140, 100, 60), range_noise: float = 0.002,
-                grass_tufts: int = 25, trunk: bool = True, sun=(0.3, 0.2, 0.93)):
+                grass_tufts: int = 25, trunk: bool = True, sun=(0.3, 0.2, 0.93), rock_axes=(0.18, 0.45)):
     """A field scene: returns (ColoredCloud, label (N,) uint8 1 = rock, semantic (N,) str codes).
 
     semantic: 0 soil, 1 rock, 2 vegetation, 3 trunk.
@@ -50,7 +50,7 @@ def field_scene(rng: np.random.Generator, *, size: float = 6.0, spacing: float =
             if all(np.linalg.norm(c - o) > 1.1 for o in centers):
                 break
         centers.append(c)
-        axes = rng.uniform(0.18, 0.45, 3)
+        axes = rng.uniform(rock_axes[0], rock_axes[1], 3)
         axes[2] *= rng.uniform(0.6, 1.0)
         rocks.append((c, axes, rng.uniform(0.2, 0.5)))  # centre, semi-axes, burial fraction
 

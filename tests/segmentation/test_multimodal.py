@@ -252,3 +252,37 @@ def test_side_view_rock_is_kept_and_an_upright_trunk_is_not():
     top_side = np.mean(side[:, 2] >= np.cos(np.radians(45.0)))
     assert top_side < seg.min_top_fraction  # no top in view ...
     assert up2_side >= seg.min_side_tilt > up2_trunk  # ... but its faces lean; the bark does not
+
+
+def test_rock_coloured_canopy_floating_above_the_ground_is_not_rock():
+    rng = np.random.default_rng(5)
+    cloud, truth, _ = field_scene(rng, size=4.0, n_rocks=3, grass_tufts=0, trunk=False)
+    # a ball of foliage 2-2.8 m up, rock-grey (what a grey-green crown looks like in shade): a lumpy sphere
+    m = 6000
+    d = rng.normal(size=(m, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    canopy = np.array([1.2, 1.2, 2.4]) + d * (0.4 + 0.02 * np.sin(5 * d[:, :1]))
+    rgb = np.clip(np.asarray((125, 120, 112)) * rng.uniform(0.7, 1.1, (m, 1)), 0, 255).astype(np.uint8)
+    scene = ColoredCloud(np.vstack([cloud.xyz, canopy]), np.vstack([cloud.rgb, rgb]))
+    floating = np.r_[np.zeros(len(cloud), bool), np.ones(m, bool)]
+    on = RockSegmenter().segment(scene)
+    off = RockSegmenter(max_base_height=100.0).segment(scene)
+    assert off.label[floating].mean() > 0.5  # without the test the canopy is taken for a rock
+    assert on.label[floating].mean() < 0.02
+    assert segmentation_scores(on.label[~floating], truth).recall >= 0.95  # the rocks stay
+
+
+def test_the_cluster_size_floor_is_an_area_at_the_point_spacing():
+    # 4 cm spacing (a voxel-filtered map): 100 points would be 0.16 m^2 of surface (a 0.45 m rock), 100 points
+    # at 1.2 cm only 0.014 m^2; the floor follows the area: min(100, 0.012 m^2 / spacing^2), at least 20 points
+    rng = np.random.default_rng(2)
+    sparse, truth, _ = field_scene(rng, size=6.0, spacing=0.04, n_rocks=10, grass_tufts=0, trunk=False,
+                                   rock_axes=(0.17, 0.3))
+    dense, _, _ = field_scene(np.random.default_rng(2), size=3.0, n_rocks=2, grass_tufts=0, trunk=False)
+    s_th = RockSegmenter().segment(sparse).thresholds
+    d_th = RockSegmenter().segment(dense).thresholds
+    assert s_th["min_cluster_size"] == pytest.approx(max(20.0, 0.012 / s_th["spacing"] ** 2))
+    assert 20 <= s_th["min_cluster_size"] < 50 and d_th["min_cluster_size"] == 100
+    assert RockSegmenter(min_cluster_area=0.0).segment(sparse).thresholds["min_cluster_size"] == 100
+    result = RockSegmenter().segment(sparse)
+    assert segmentation_scores(result.label, truth).precision >= 0.95  # measured 1.0 (recall 0.91)
