@@ -386,68 +386,83 @@ class RockSegmenter:
 
     def _keep_protruding(self, clusters, height, feats: PointFeatures, th: dict, *, top: bool,
                          pairs: np.ndarray | None = None, support: np.ndarray | None = None) -> np.ndarray:
-        """Clusters that stand out of the support surface and have a top (beyond the paper)."""
+        """Clusters that stand out of the support surface (beyond the paper); with ``top``, also of rock shape.
+
+        ``top`` needs ``pairs`` and ``support``: see :meth:`_rock_shaped`.
+        """
         if not self.support_surface or not (clusters >= 0).any():
             return clusters
         k = int(clusters.max()) + 1
         inside = clusters >= 0
         c = clusters[inside]
-        high = _component_percentile(height[inside], c, 0.9, k)
-        up = np.asarray(th["up"])
-        facing_up = np.abs(feats.normals[inside] @ up) >= np.cos(np.radians(45.0))
-        # a top over the whole cluster and over its upper half: a trunk grown together with the soil
-        # round its foot has up-facing normals only at its bottom
-        upper = height[inside] >= _component_percentile(height[inside], c, 0.5, k)[c]
-        count = np.maximum(np.bincount(c, minlength=k), 1)
-        n_upper = np.maximum(np.bincount(c, weights=upper, minlength=k), 1)
-        top_fraction = np.minimum(np.bincount(c, weights=facing_up, minlength=k) / count,
-                                  np.bincount(c, weights=facing_up & upper, minlength=k) / n_upper)
-        keep = high >= th["min_protrusion"]
+        keep = _component_percentile(height[inside], c, 0.9, k) >= th["min_protrusion"]
         if top:
-            # a rock has a top -- or is a wall: an outcrop face is planar (one dominant normal direction,
-            # the top eigenvalue of mean(n n^T) near 1), a trunk is a cylinder (normals turn round its
-            # axis: two eigenvalues near 1/2) and a wall of leaves is not rock-coloured
-            planar = _normal_planarity(feats.normals[inside], c, k) >= self.min_wall_planarity
-            # a rock seen only from the side has no top in view, but its faces lean (normals at 30-60 deg
-            # from up); a trunk's bark faces sideways (mean (n.up)^2 ~ 0 for an upright trunk, < 0.1 up to
-            # ~25 deg of lean): the mean squared up component, over the cluster and its upper half
-            up2 = (feats.normals[inside] @ up) ** 2
-            tilt = np.minimum(np.bincount(c, weights=up2, minlength=k) / count,
-                              np.bincount(c, weights=up2 * upper, minlength=k) / n_upper)
-            # rocks rest on the ground: a cluster whose lowest part floats well above it (a canopy,
-            # leaves, a branch) is not rock
-            base = _component_percentile(height[inside], c, 0.05, k)
-            keep &= (top_fraction >= self.min_top_fraction) | planar | (tilt >= self.min_side_tilt)
-            base_limit = max(self.max_base_height, 8.0 * th["radius"])  # floor: follows the cloud's scale
-            keep &= base <= base_limit
-            if pairs is not None:
-                # a surface: most neighbour pairs of a rock pass the smoothness criterion (2.14); grass and
-                # twigs hold together through a few chance pairs while most turn more than eps_theta. Range
-                # noise turns the normals of every surface: the limit is at least 1.5 x the ground's own
-                # median turn (its noise floor)
-                ca, cb = np.take(clusters, pairs[:, 0]), np.take(clusters, pairs[:, 1])
-                same = np.flatnonzero((ca == cb) & (ca >= 0))
-                ground = np.flatnonzero(np.take(support, pairs[:, 0]) & np.take(support, pairs[:, 1]))
-                ground = ground[::max(1, ground.size // _TURN_SAMPLE)]  # a median: an even sample does
-                floor = float(np.median(_pair_turn(feats.normals, pairs, ground))) if ground.size else 0.0
-                limit = max(self.max_normal_angle, 1.5 * floor)
-                # a cluster's (lower) median turn exceeds the limit <=> fewer than floor((n - 1) / 2) + 1 of
-                # its n turns are within it: two bincounts instead of a sort of every pair inside a cluster
-                label = ca[same]
-                n = np.bincount(label, minlength=k)
-                within = _pair_cos(feats.normals, pairs, same) >= np.cos(limit)
-                n_within = np.bincount(label, weights=within, minlength=k)
-                keep &= ~((n > 0) & (n_within < np.floor(0.5 * (n - 1)) + 1))  # no pair inside: stays
-                th["max_cluster_turn"] = limit
-            th["min_top_fraction"] = self.min_top_fraction
-            th["min_wall_planarity"] = self.min_wall_planarity
-            th["min_side_tilt"] = self.min_side_tilt
-            th["max_base_height"] = base_limit
+            keep &= self._rock_shaped(clusters, height, feats, pairs, support, th)
         key = "clusters_rejected" if top else "regions_rejected"
         th[key] = int((~keep & (np.bincount(c, minlength=k) > 0)).sum())
         out = clusters.copy()
         out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
         return out
+
+    def _rock_shaped(self, clusters, height, feats: PointFeatures, pairs, support, th: dict) -> np.ndarray:
+        """(k,) bool per cluster id: has a top (or is a wall, or leans), rests on the ground, is a surface."""
+        k = int(clusters.max()) + 1
+        inside = clusters >= 0
+        c = clusters[inside]
+        normals = feats.normals[inside]
+        up = np.asarray(th["up"])
+        cos_up = normals @ up
+        # over the whole cluster and over its upper half: a trunk grown together with the soil round its
+        # foot has up-facing normals only at its bottom
+        upper = height[inside] >= _component_percentile(height[inside], c, 0.5, k)[c]
+        count = np.maximum(np.bincount(c, minlength=k), 1)
+        n_upper = np.maximum(np.bincount(c, weights=upper, minlength=k), 1)
+
+        def share(weights):  # per cluster: min(mean over the cluster, mean over its upper half)
+            return np.minimum(np.bincount(c, weights=weights, minlength=k) / count,
+                              np.bincount(c, weights=weights * upper, minlength=k) / n_upper)
+
+        # a rock has a top -- or is a wall: an outcrop face is planar (one dominant normal direction, the top
+        # eigenvalue of mean(n n^T) near 1), a trunk is a cylinder (normals turn round its axis: two
+        # eigenvalues near 1/2) and a wall of leaves is not rock-coloured
+        top_fraction = share((np.abs(cos_up) >= np.cos(np.radians(45.0))).astype(np.float64))
+        planar = _normal_planarity(normals, c, k) >= self.min_wall_planarity
+        # a rock seen only from the side has no top in view, but its faces lean (normals at 30-60 deg from
+        # up); a trunk's bark faces sideways (mean (n.up)^2 ~ 0 upright, < 0.1 up to ~25 deg of lean)
+        tilt = share(cos_up**2)
+        keep = (top_fraction >= self.min_top_fraction) | planar | (tilt >= self.min_side_tilt)
+        # rocks rest on the ground: a cluster whose lowest part floats well above it (a canopy, leaves, a
+        # branch) is not rock
+        base_limit = max(self.max_base_height, 8.0 * th["radius"])  # floor: follows the cloud's scale
+        keep &= _component_percentile(height[inside], c, 0.05, k) <= base_limit
+        keep &= self._coherent_surfaces(clusters, feats.normals, pairs, support, k, th)
+        th["min_top_fraction"] = self.min_top_fraction
+        th["min_wall_planarity"] = self.min_wall_planarity
+        th["min_side_tilt"] = self.min_side_tilt
+        th["max_base_height"] = base_limit
+        return keep
+
+    def _coherent_surfaces(self, clusters, normals, pairs, support, k: int, th: dict) -> np.ndarray:
+        """(k,) bool: the cluster's median neighbour normal turn is within the limit (it is a surface).
+
+        Most neighbour pairs of a rock pass the smoothness criterion (2.14); grass and twigs hold
+        together through a few chance pairs while most turn more than eps_theta. Range noise turns
+        the normals of every surface: the limit is at least 1.5 x the ground's own median turn (its
+        noise floor, from an even sample of the support's pairs).
+        """
+        ca, cb = np.take(clusters, pairs[:, 0]), np.take(clusters, pairs[:, 1])
+        same = np.flatnonzero((ca == cb) & (ca >= 0))
+        ground = np.flatnonzero(np.take(support, pairs[:, 0]) & np.take(support, pairs[:, 1]))
+        ground = ground[::max(1, ground.size // _TURN_SAMPLE)]
+        floor = float(np.median(_pair_turn(normals, pairs, ground))) if ground.size else 0.0
+        limit = max(self.max_normal_angle, 1.5 * floor)
+        th["max_cluster_turn"] = limit
+        # a cluster's (lower) median turn exceeds the limit <=> fewer than floor((n - 1) / 2) + 1 of its n
+        # turns are within it: two bincounts instead of a sort of every pair inside a cluster
+        label = ca[same]
+        n = np.bincount(label, minlength=k)
+        n_within = np.bincount(label, weights=_pair_cos(normals, pairs, same) >= np.cos(limit), minlength=k)
+        return ~((n > 0) & (n_within < np.floor(0.5 * (n - 1)) + 1))  # no pair inside: stays
 
     def _drop_heaps(self, clusters, feats: PointFeatures, th: dict) -> np.ndarray:
         """Drop clusters with no flank steeper than loose material can stand (beyond the paper).
