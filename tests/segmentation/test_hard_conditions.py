@@ -1,8 +1,8 @@
 """Sweeps of the hard simulated conditions: bounds are the measured value minus a margin.
 
 Measured with the default RockSegmenter on seed 0 of each preset (accuracy / rock IoU):
-low_sun 0.965 / 0.887, soil_like_rock 0.936 / 0.873, heavy_vegetation 0.946 / 0.828,
-noisy (3 cm range noise) 0.901 / 0.671. The classic region-growing baseline scores
+low_sun 0.966 / 0.889, soil_like_rock 0.941 / 0.884, heavy_vegetation 0.947 / 0.832,
+noisy (3 cm range noise) 0.893 / 0.645. The classic region-growing baseline scores
 0.46-0.72 / 0.06-0.22 on the same scenes.
 """
 
@@ -15,7 +15,7 @@ from rocksight.segmentation import RegionGrowingBaseline, RockSegmenter
 
 @pytest.mark.parametrize("preset, min_acc, min_iou", [
     ("low_sun", 0.94, 0.85),
-    ("soil_like_rock", 0.91, 0.84),
+    ("soil_like_rock", 0.92, 0.85),
     ("heavy_vegetation", 0.92, 0.79),
     ("noisy", 0.87, 0.63),
 ])
