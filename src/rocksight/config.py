@@ -52,7 +52,7 @@ class SegmentationConfig:
     min_cluster_area: float = param(0.012, "m^2", "beyond the paper: the size floor as an area at the median point spacing s (a cluster needs min(min_cluster_size, area / s^2) points, at least 20); 0 = min_cluster_size alone")
     merge_distance: float = param(0.10, "m", "clusters closer than this are merged")
     support_surface: bool = param(True, "", "beyond the paper: largest smooth component = ground; keep only clusters protruding from it")
-    min_protrusion: float = param(0.0, "m", "a rock's 90th-percentile height above the ground; 0 = auto (4 x ground noise, >= radius)")
+    min_protrusion: float = param(0.0, "m", "a rock's 90th-percentile height above the ground; 0 = auto (3 x ground noise, >= radius)")
     ground_window: float = param(0.15, "m", "smoothing scale (Gaussian sigma) of the estimated ground surface")
     support_sigmas: float = param(2.5, "", "points whose neighbourhood mean height is less than this many ground-noise sigmas above the ground are ground")
     foot_hops: int = param(3, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")

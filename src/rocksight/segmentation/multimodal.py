@@ -101,7 +101,8 @@ class RockSegmenter:
         what protrudes from it. False = the paper's method alone.
     min_protrusion : float, metres
         A rock cluster's 90th-percentile height above the support surface must
-        reach this; 0 = auto, max(4 x the ground's noise, the radius).
+        reach this; 0 = auto, max(3 x the ground's noise, the radius): clear of
+        the support band (2.5 sigma) with a margin.
     ground_window : float, metres
         Smoothing scale of the support surface (``segmentation.ground``).
     support_sigmas : float
@@ -376,7 +377,7 @@ class RockSegmenter:
         degree = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
         total = np.bincount(a, weights=np.take(h, b), minlength=n) + np.bincount(b, weights=np.take(h, a), minlength=n)
         support = (h + total) / (1 + degree) <= self.support_sigmas * noise
-        protrusion = self.min_protrusion if self.min_protrusion > 0 else max(4.0 * noise, th["radius"])
+        protrusion = self.min_protrusion if self.min_protrusion > 0 else max(3.0 * noise, th["radius"])
         th["up"] = [float(x) for x in model.up]
         th["ground_noise"] = noise
         th["ground_window"] = window
