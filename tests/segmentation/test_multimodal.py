@@ -134,7 +134,8 @@ def test_from_config_and_paper_mode(scene):
 
 @pytest.mark.parametrize("preset, seed, min_acc, min_iou", [
     ("S1", 0, 0.94, 0.86),  # measured 0.966 / 0.891
-    ("S2", 0, 0.93, 0.82),  # measured 0.950 / 0.853
+    ("S2", 0, 0.93, 0.83),  # measured 0.954 / 0.864
+    ("S3", 0, 0.91, 0.78),  # measured 0.933 / 0.806
 ])
 def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
     scene = simulated(preset, seed)
