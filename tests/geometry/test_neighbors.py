@@ -68,15 +68,20 @@ def test_spacing_follows_the_grid_and_the_units():
     assert median_spacing(np.zeros((1, 3))) == 0.0
 
 
-def test_spacing_and_kth_distance_equal_the_two_estimates():
+def test_spacing_and_kth_distance_against_brute_force():
     rng = np.random.default_rng(4)
-    xyz = rng.uniform(0, 1, (8000, 3)) * [2.0, 2.0, 0.05]  # more points than the sample: subsampled
-    xyz[:50] = xyz[50:100]  # duplicates: skipped by the spacing, counted by the k-th distance
+    xyz = rng.uniform(0, 1, (300, 3)) * [2.0, 2.0, 0.05]  # fewer points than the sample: every point queried
+    xyz[:20] = xyz[20:40]  # duplicates: skipped by the spacing, counted by the k-th distance
+    d = np.linalg.norm(xyz[:, None] - xyz[None], axis=2)
+    np.fill_diagonal(d, np.inf)
+    d.sort(axis=1)  # row i: distances to the other points, ascending
     for k in (3, 30):
         spacing, kth = spacing_and_kth_distance(xyz, k)
-        assert spacing == median_spacing(xyz) and kth == kth_neighbor_distance(xyz, k)
-    small = xyz[:3]
-    assert spacing_and_kth_distance(small, 30) == (median_spacing(small), kth_neighbor_distance(small, 30))
+        assert spacing == pytest.approx(np.median(np.where(d[:, 0] > 0, d[:, 0], d[:, 1])))
+        assert kth == pytest.approx(np.median(d[:, k - 1]))
+    small = xyz[40:43]  # k clipped to N - 1 = 2: the farthest other point
+    ds = np.linalg.norm(small[:, None] - small[None], axis=2)
+    assert spacing_and_kth_distance(small, 30)[1] == pytest.approx(np.median(ds.max(axis=1)))
     assert spacing_and_kth_distance(xyz[:1], 5) == (0.0, 0.0)
 
 

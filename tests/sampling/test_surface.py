@@ -78,15 +78,18 @@ def _slab(rng, n=60000, noise=0.0008):
     return xyz, ids
 
 
-def test_a_footprint_over_the_silhouette_is_partial_and_one_inside_is_not():
-    rng = np.random.default_rng(2)
-    xyz, ids = _slab(rng)
+def _slab_surface_at(centre, **extra):
+    """``surface_at`` on the slab of ``_slab(default_rng(2))`` seen from the origin, the soil as background."""
+    xyz, ids = _slab(np.random.default_rng(2))
     rock, soil = xyz[ids == 0], xyz[ids != 0]
-    kw = dict(footprint_radius=R, threshold=0.004, iterations=100, min_inlier_ratio=0.6, min_points=12,
-              background=soil)
-    edge = surface_at(rock, np.array([0.035, 0.0, 0.7]), np.zeros(3), rng=np.random.default_rng(0), **kw)
+    return surface_at(rock, np.asarray(centre, float), np.zeros(3), rng=np.random.default_rng(0), footprint_radius=R,
+                      threshold=0.004, iterations=100, min_inlier_ratio=0.6, min_points=12, background=soil, **extra)
+
+
+def test_a_footprint_over_the_silhouette_is_partial_and_one_inside_is_not():
+    edge = _slab_surface_at([0.035, 0.0, 0.7])
     assert not edge.ok and edge.reason == "partial_footprint"
-    inside = surface_at(rock, np.array([0.0, 0.0, 0.7]), np.zeros(3), rng=np.random.default_rng(0), **kw)
+    inside = _slab_surface_at([0.0, 0.0, 0.7])
     assert inside.ok
     assert _angle(inside.normal, np.array([0.0, 0.0, -1.0])) < 0.5
     assert abs(inside.point[2] - 0.7) < 0.001
@@ -129,15 +132,10 @@ def test_a_seat_next_to_an_edge_candidate_when_no_candidate_passes(monkeypatch):
 
 def test_the_see_through_test_is_only_for_a_single_view():
     # Near the slab's edge: partial for a camera-frame view; a map from many viewpoints has no such test.
-    rng = np.random.default_rng(2)
-    xyz, ids = _slab(rng)
-    rock, soil = xyz[ids == 0], xyz[ids != 0]
-    kw = dict(footprint_radius=R, threshold=0.004, iterations=100, min_inlier_ratio=0.6, min_points=12,
-              background=soil)
-    centre = np.array([0.034, 0.0, 0.7])  # the edge 6 mm away
-    view = surface_at(rock, centre, np.zeros(3), rng=np.random.default_rng(0), **kw)
+    centre = [0.034, 0.0, 0.7]  # the edge 6 mm away
+    view = _slab_surface_at(centre)
     assert not view.ok and view.reason == "partial_footprint" and "see past" in view.detail
-    mapped = surface_at(rock, centre, np.zeros(3), rng=np.random.default_rng(0), see_through=False, **kw)
+    mapped = _slab_surface_at(centre, see_through=False)
     assert mapped.ok or "see past" not in mapped.detail
 
 

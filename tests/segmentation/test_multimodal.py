@@ -239,8 +239,10 @@ def test_heaps_below_the_angle_of_repose_are_not_rock():
 
 
 def test_side_view_rock_is_kept_and_an_upright_trunk_is_not():
+    from rocksight.geometry.features import PointFeatures
+
     rng = np.random.default_rng(1)
-    # normals of a rock seen from the side: faces leaning 20-70 deg from up, towards the viewer (+x)
+    # normals of a rock seen from the side: faces leaning 50-85 deg from up, towards the viewer (+x)
     lean = np.radians(rng.uniform(50, 85, 800))
     az = rng.uniform(-1.2, 1.2, 800)
     side = np.column_stack([np.sin(lean) * np.cos(az), np.sin(lean) * np.sin(az), np.cos(lean)])
@@ -248,11 +250,19 @@ def test_side_view_rock_is_kept_and_an_upright_trunk_is_not():
     trunk = np.column_stack([np.cos(theta), np.sin(theta), np.zeros(800)])
     tilt = np.radians(10.0)
     trunk = trunk @ np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]]).T
+    normals = np.vstack([side, trunk])
+    clusters = np.repeat([0, 1], 800).astype(np.int32)
+    height = np.tile(np.linspace(0.0, 0.6, 800), 2)  # both stand on the ground
+    n = len(normals)
+    feats = PointFeatures(0.05, np.full(n, 30), normals, np.zeros((n, 3)), np.zeros(n))
+    no_pairs, no_support = np.zeros((0, 2), np.int32), np.zeros(n, bool)
+    th = {"up": [0.0, 0.0, 1.0], "radius": 0.05}
     seg = RockSegmenter()
-    up2_side, up2_trunk = np.mean(side[:, 2] ** 2), np.mean(trunk[:, 2] ** 2)
-    top_side = np.mean(side[:, 2] >= np.cos(np.radians(45.0)))
-    assert top_side < seg.min_top_fraction  # no top in view ...
-    assert up2_side >= seg.min_side_tilt > up2_trunk  # ... but its faces lean; the bark does not
+    keep = seg._rock_shaped(clusters, height, feats, no_pairs, no_support, th)
+    assert np.mean(side[:, 2] >= np.cos(np.radians(45.0))) < seg.min_top_fraction  # no top in view
+    assert keep.tolist() == [True, False]  # its faces lean; the bark does not
+    strict = RockSegmenter(min_side_tilt=1.0)._rock_shaped(clusters, height, feats, no_pairs, no_support, dict(th))
+    assert strict.tolist() == [False, False]  # what keeps it is the tilt
 
 
 def test_rock_coloured_canopy_floating_above_the_ground_is_not_rock():

@@ -46,6 +46,13 @@ def _ground_points(scene, xy):
     return caster, top + down * hits.distance[:, None], hits.face, hits.uv, down
 
 
+def _open_ground(seed, n):
+    """The roofless scene, its generator, and the ray-cast ground points under ``n`` random (x, y)."""
+    scene = _scene(with_roof=False)
+    rng = np.random.default_rng(seed)
+    return (scene, rng, *_ground_points(scene, rng.uniform(-1.5, 1.5, (n, 2))))
+
+
 def test_cast_shadow_darkens_points_under_the_roof():
     scene = _scene(with_roof=True)
     rng = np.random.default_rng(0)
@@ -66,10 +73,7 @@ def test_cast_shadow_darkens_points_under_the_roof():
 
 
 def test_sun_cosine_law_and_no_shadow_without_occluder():
-    scene = _scene(with_roof=False)
-    rng = np.random.default_rng(1)
-    xy = rng.uniform(-1.5, 1.5, (2000, 2))
-    caster, p, face, uv, d = _ground_points(scene, xy)
+    scene, rng, caster, p, face, uv, d = _open_ground(1, 2000)
     view = np.zeros(len(p), int)
     r = {}
     for elev in (90.0, 30.0):
@@ -84,10 +88,7 @@ def test_sun_cosine_law_and_no_shadow_without_occluder():
 
 
 def test_exposure_difference_between_viewpoints_is_measurable():
-    scene = _scene(with_roof=False)
-    rng = np.random.default_rng(2)
-    xy = rng.uniform(-1.5, 1.5, (6000, 2))
-    caster, p, face, uv, d = _ground_points(scene, xy)
+    scene, rng, caster, p, face, uv, d = _open_ground(2, 6000)
     view = np.arange(len(p)) % 2
     sh = shade_points(rng, scene, caster, p, face, uv, d, view, _lighting(ev=(0.0, -1.0)), sky_rays=0)
     m0 = sh.rgb[view == 0].astype(float).mean()
@@ -98,10 +99,7 @@ def test_exposure_difference_between_viewpoints_is_measurable():
 
 
 def test_strong_exposure_saturates_and_noise_is_bounded():
-    scene = _scene(with_roof=False)
-    rng = np.random.default_rng(3)
-    xy = rng.uniform(-1.5, 1.5, (3000, 2))
-    caster, p, face, uv, d = _ground_points(scene, xy)
+    scene, rng, caster, p, face, uv, d = _open_ground(3, 3000)
     view = np.zeros(len(p), int)
     over = shade_points(rng, scene, caster, p, face, uv, d, view, _lighting(ev=(3.0,)), sky_rays=0)
     assert (over.rgb == 255).all(axis=1).mean() > 0.9

@@ -320,13 +320,7 @@ def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, s
         Picks the ``sample`` query points when N is larger (default seed 0, so
         the result is deterministic).
     """
-    xyz = check_points(xyz)
-    if len(xyz) < 2:
-        return 0.0
-    tree = kd_tree(xyz) if tree is None else tree
-    query = _sample(xyz, rng, sample)
-    dist, _ = tree.query(query, k=min(4, len(xyz)))
-    return _spacing_from(np.asarray(dist).reshape(len(query), -1))
+    return spacing_and_kth_distance(xyz, 1, rng=rng, sample=sample, tree=tree)[0]
 
 
 def _sample(xyz: np.ndarray, rng: np.random.Generator | None, sample: int) -> np.ndarray:
@@ -360,21 +354,12 @@ def kth_neighbor_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator |
     rng : numpy.random.Generator, optional (default seed 0: deterministic)
     sample : int, query points used when N is larger
     """
-    xyz = check_points(xyz)
-    if len(xyz) < 2:
-        return 0.0
-    k = int(min(max(k, 1), len(xyz) - 1))
-    tree = kd_tree(xyz) if tree is None else tree
-    dist, _ = tree.query(_sample(xyz, rng, sample), k=[k + 1])
-    return float(np.median(np.asarray(dist).ravel()))
+    return spacing_and_kth_distance(xyz, k, rng=rng, sample=sample, tree=tree)[1]
 
 
 def spacing_and_kth_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator | None = None,
                              sample: int = 5000, tree: cKDTree | None = None) -> tuple[float, float]:
-    """``(median_spacing(xyz), kth_neighbor_distance(xyz, k))`` from one k-NN query instead of two.
-
-    The same values as the two calls with their default ``rng`` (both draw
-    the same sample with seed 0), for about the cost of the second alone.
+    """``(median_spacing(xyz), kth_neighbor_distance(xyz, k))`` from one k-NN query (those two are its halves).
 
     Parameters
     ----------

@@ -78,10 +78,18 @@ def invert(T: np.ndarray) -> np.ndarray:
 
 
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply ``T`` to points: (N, 3) or (3,) -> same shape."""
+    """Apply ``T`` to points: (N, 3) or (3,) -> same shape.
+
+    One matrix-vector product per output axis: a tall (N, 3) x (3, 3) product
+    goes through a multithreaded BLAS kernel that costs several times more on
+    a large cloud (about 50 ms against 6 ms for 100k points on a busy machine).
+    """
     T = np.asarray(T, dtype=np.float64)
     p = np.asarray(points, dtype=np.float64)
-    return p @ T[:3, :3].T + T[:3, 3]
+    out = np.empty(p.shape)
+    for k in range(3):
+        out[..., k] = p @ T[k, :3] + T[k, 3]
+    return out
 
 
 def rotate_vectors(T: np.ndarray, vectors: np.ndarray) -> np.ndarray:

@@ -308,7 +308,7 @@ class SamplingPlanner:
         # the result does not depend on the frame the cloud came in).
         T_cam_cloud = np.eye(4) if T_world_cam is None else invert(T_world_cam)
         if T_world_cam is not None:
-            xyz = _transform_cloud(T_cam_cloud, xyz)
+            xyz = transform_points(T_cam_cloud, xyz)
         camera_centre = np.zeros(3)
         frames = dict(T_base_cam=T_base_cam, T_world_cam=T_world_cam, joint_names=tuple(self.arm.joint_names))
 
@@ -325,7 +325,7 @@ class SamplingPlanner:
         cache = _PlanCache(xyz=xyz, finite=finite, single_view=T_world_cam is None,
                            reach=self.max_roi_growth * self.footprint_radius)
         search = dict(xyz=xyz, order=order, finite=finite, camera_centre=camera_centre, T_cam_cloud=T_cam_cloud,
-                      T_base_cam=T_base_cam, frames=frames, single_view=T_world_cam is None, cache=cache)
+                      T_base_cam=T_base_cam, frames=frames, cache=cache)
         # 2-6. The paper's candidates, every gate on.
         plan = self._search(**search, temporal=temporal, mode="gated")
         soft = ("normal_uncertain", "creased_footprint", "partial_footprint", "grazing_view")
@@ -346,7 +346,7 @@ class SamplingPlanner:
         return plan
 
     def _search(self, *, xyz, order, finite, camera_centre, T_cam_cloud, T_base_cam, frames, temporal,
-                mode: str, single_view: bool = True, cache: _PlanCache | None = None) -> SamplingPlan:
+                mode: str, cache: _PlanCache) -> SamplingPlan:
         """Candidates of each cluster in order, until one passes every check.
 
         ``mode``: "gated" (the candidates, every gate), "seats" (points next to
@@ -356,9 +356,6 @@ class SamplingPlanner:
         """
         reports: list[CandidateReport] = []
         fallback = []  # the first surface point when nothing is reachable
-        if cache is None:
-            cache = _PlanCache(xyz=xyz, finite=finite, single_view=single_view,
-                               reach=self.max_roi_growth * self.footprint_radius)
         gates = mode != "relaxed"
 
         def attempt(report, cluster, members, j, patch):
@@ -416,7 +413,7 @@ class SamplingPlanner:
                                        max_view_angle=self.max_view_angle, background=background,
                                        min_on_rock=self.min_on_rock, max_normal_se=None,
                                        max_bend=self.max_bend if gates else None,
-                                       see_through=single_view, xyz_range=pts_range,
+                                       see_through=cache.single_view, xyz_range=pts_range,
                                        background_range=background_range)
                     cache.patches[key] = patch
                 if gates:
@@ -600,20 +597,6 @@ def _merge(first: SamplingPlan, second: SamplingPlan, note: str) -> SamplingPlan
     if second.status == "ok" or (first.status == "no_surface" and second.status == "unreachable"):
         return replace(second, message=second.message + note, candidates_tried=tried)
     return replace(first, candidates_tried=tried)
-
-
-def _transform_cloud(T: np.ndarray, xyz: np.ndarray) -> np.ndarray:
-    """``transform_points`` for a large (N, 3) cloud, one matrix-vector product per output axis.
-
-    The same numbers; a tall (N, 3) x (3, 3) product goes through a
-    multithreaded BLAS kernel that costs several times more than three
-    (N, 3) x (3,) ones, and far more on a busy machine.
-    """
-    xyz = np.asarray(xyz, dtype=np.float64)
-    out = np.empty_like(xyz)
-    for k in range(3):
-        out[:, k] = xyz @ T[k, :3] + T[k, 3]
-    return out
 
 
 def _ik_detail(result) -> str:

@@ -92,6 +92,13 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
     return axis if axis @ towards >= 0 else -axis
 
 
+def horizontal_axes(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two (3,) unit vectors e1, e2 such that (e1, e2, up) is a right-handed orthonormal frame."""
+    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(up, e1)
+
+
 def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float, fill: bool = True) -> np.ndarray:
     """Normalised Gaussian convolution of ``values`` over the ``valid`` cells (fills the others).
 
@@ -122,10 +129,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
         stops earlier when nothing changes)
     """
     up = up_direction(normals, centroid=xyz.mean(axis=0), points=xyz)
-    # an orthonormal frame (e1, e2, up)
-    e1 = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(up, e1)
+    e1, e2 = horizontal_axes(up)
     centred = xyz - xyz.mean(axis=0)
     u, v, z = centred @ e1, centred @ e2, centred @ up
     span = max(np.ptp(u), np.ptp(v), cell)

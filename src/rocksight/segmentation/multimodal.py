@@ -13,7 +13,7 @@ from rocksight.geometry.features import PointFeatures, chromaticity, covariance_
 from rocksight.geometry.neighbors import (cKDTree, kd_tree, near_target_mask, radius_graph, select_pairs,
                                           spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
-from rocksight.segmentation.ground import ground_model
+from rocksight.segmentation.ground import ground_model, horizontal_axes
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
 from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
 from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
@@ -260,10 +260,10 @@ class RockSegmenter:
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
-            regions = self._keep_protruding(regions, height, feats, th, top=False)  # beyond the paper
+            regions = self._keep_protruding(regions, height, th, key="regions_rejected")  # beyond the paper
             clusters = self._refine(xyz, regions, ref, spacing, th)  # merge < 10 cm, drop small
-            clusters = self._keep_protruding(clusters, height, feats, th, top=True, pairs=pairs,
-                                             support=support)  # beyond the paper
+            shaped = self._rock_shaped(clusters, height, feats, pairs, support, th)  # beyond the paper
+            clusters = self._keep_protruding(clusters, height, th, key="clusters_rejected", also=shaped)
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th)  # beyond the paper
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)  # beyond the paper
             clusters = self._drop_heaps(clusters, feats, th)  # beyond the paper
@@ -372,11 +372,11 @@ class RockSegmenter:
         # the band test on the neighbourhood mean height (the point and its radius-graph neighbours): single
         # points scattered above the band by range noise, or a slightly raised crust, do not form bridges
         # of "protruding" points for growth to follow across the ground
+        # (feats.density counts the point and its neighbours: 1 + its degree in the graph)
         h = model.height
         a, b = pairs[:, 0], pairs[:, 1]
-        degree = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
         total = np.bincount(a, weights=np.take(h, b), minlength=n) + np.bincount(b, weights=np.take(h, a), minlength=n)
-        support = (h + total) / (1 + degree) <= self.support_sigmas * noise
+        support = (h + total) / feats.density <= self.support_sigmas * noise
         protrusion = self.min_protrusion if self.min_protrusion > 0 else max(3.0 * noise, th["radius"])
         th["up"] = [float(x) for x in model.up]
         th["ground_noise"] = noise
@@ -385,11 +385,11 @@ class RockSegmenter:
         th["min_protrusion"] = protrusion
         return model.height, support
 
-    def _keep_protruding(self, clusters, height, feats: PointFeatures, th: dict, *, top: bool,
-                         pairs: np.ndarray | None = None, support: np.ndarray | None = None) -> np.ndarray:
-        """Clusters that stand out of the support surface (beyond the paper); with ``top``, also of rock shape.
+    def _keep_protruding(self, clusters, height, th: dict, *, key: str,
+                         also: np.ndarray | None = None) -> np.ndarray:
+        """Clusters that stand out of the support surface (beyond the paper) and pass ``also`` ((k,) bool), if given.
 
-        ``top`` needs ``pairs`` and ``support``: see :meth:`_rock_shaped`.
+        ``th[key]`` counts the clusters rejected.
         """
         if not self.support_surface or not (clusters >= 0).any():
             return clusters
@@ -397,16 +397,20 @@ class RockSegmenter:
         inside = clusters >= 0
         c = clusters[inside]
         keep = _component_percentile(height[inside], c, 0.9, k) >= th["min_protrusion"]
-        if top:
-            keep &= self._rock_shaped(clusters, height, feats, pairs, support, th)
-        key = "clusters_rejected" if top else "regions_rejected"
+        if also is not None:
+            keep &= also
         th[key] = int((~keep & (np.bincount(c, minlength=k) > 0)).sum())
         out = clusters.copy()
         out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
         return out
 
-    def _rock_shaped(self, clusters, height, feats: PointFeatures, pairs, support, th: dict) -> np.ndarray:
-        """(k,) bool per cluster id: has a top (or is a wall, or leans), rests on the ground, is a surface."""
+    def _rock_shaped(self, clusters, height, feats: PointFeatures, pairs, support, th: dict) -> np.ndarray | None:
+        """(k,) bool per cluster id: has a top (or is a wall, or leans), rests on the ground, is a surface.
+
+        None when there is no cluster or no support surface (nothing to judge against).
+        """
+        if not self.support_surface or not (clusters >= 0).any():
+            return None
         k = int(clusters.max()) + 1
         inside = clusters >= 0
         c = clusters[inside]
@@ -557,8 +561,7 @@ class RockSegmenter:
         th["reclaim_distance"] = reach
         k = int(clusters.max()) + 1
         rock = clusters >= 0
-        # Only support-band points can be reclaimed or be soil: the nearest rock
-        # point of each within reach is the only cluster it may join.
+        # The nearest rock point of an unlabelled point within reach is the only cluster it may join.
         free = ~rock
         rock_idx = np.flatnonzero(rock)
         free_idx = np.flatnonzero(free)
@@ -567,10 +570,7 @@ class RockSegmenter:
         owner = np.full(len(xyz), -1, dtype=np.int32)
         hit = np.isfinite(dist)
         owner[free_idx[hit]] = clusters[rock_idx[near[hit]]]
-        # horizontal coordinates in the ground frame
-        a = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-        a /= np.linalg.norm(a)
-        b = np.cross(up, a)
+        a, b = horizontal_axes(up)  # horizontal coordinates in the ground frame
         plane = np.stack([xyz @ a, xyz @ b], axis=1)
         chroma = color[:, :2]
         c = clusters[rock]
@@ -592,7 +592,6 @@ class RockSegmenter:
         m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
         ok = (n_rock >= 20) & (n_soil >= 20)
         ok &= _bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
-        # candidates: support-band points (what took no part in growth) of seed colour, within reach
         # candidates: unlabelled points of seed colour within reach -- in the support band down to its lower
         # edge (the foot at the burial line: noise puts half of it below the ground's median) and above it
         # (fragments the smoothness criterion cut off)
@@ -697,13 +696,6 @@ def _bhattacharyya(m1, c1, m2, c2) -> np.ndarray:
     maha = (c[:, 1, 1] * d[:, 0] ** 2 - 2.0 * c[:, 0, 1] * d[:, 0] * d[:, 1] + c[:, 0, 0] * d[:, 1] ** 2) / dc
     db = maha / 8.0 + 0.5 * np.log(dc / np.sqrt(det(c1) * det(c2)))
     return np.exp(-db)
-
-
-def _robust_sigma(values: np.ndarray) -> float:
-    """1.4826 x median absolute deviation (0.0 for no values)."""
-    if values.size == 0:
-        return 0.0
-    return float(1.4826 * np.median(np.abs(values - np.median(values))))
 
 
 def _component_percentile(values: np.ndarray, labels: np.ndarray, q: float, k: int) -> np.ndarray:
