@@ -1,4 +1,4 @@
-"""``rocksight evaluate segmentation`` and ``rocksight evaluate table1``."""
+"""``rocksight evaluate``: segmentation, the paper's table 1, trajectories."""
 
 from __future__ import annotations
 
@@ -60,3 +60,44 @@ def evaluate_table1_command(
     print(format_table1(rows))
     if json_out is not None:
         write_json_atomic(json_out, table1_as_dict(rows))
+
+
+@evaluate_app.command("trajectory")
+def evaluate_trajectory_command(
+    estimate: Annotated[Path, typer.Argument(help="Estimated trajectory, TUM format (t x y z qx qy qz qw).")],
+    truth: Annotated[Path, typer.Option(help="Reference trajectory, TUM format (e.g. groundtruth.tum of a simulated sequence).")],
+    align: Annotated[str, typer.Option(help="Alignment before the ATE: se3 (rigid, Umeyama), sim3 (with scale), origin or none.")] = "se3",
+    delta: Annotated[float, typer.Option(help="RPE step between the poses of a pair, in --delta-unit.")] = 1.0,
+    delta_unit: Annotated[str, typer.Option(help="RPE step unit: s (seconds), m (metres travelled) or frames.")] = "s",
+    max_diff: Annotated[float, typer.Option(help="Largest stamp difference (s) for two poses to be associated.")] = 0.01,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="Also write the scores as JSON.")] = None,
+) -> None:
+    """Score a trajectory against a reference: ATE after SE(3) alignment and RPE
+    (the TUM benchmark's definitions, as evo computes them).
+
+    Example: rocksight evaluate trajectory traj.tum --truth seq/groundtruth.tum --delta 1 --delta-unit m
+    """
+    from rocksight.errors import InputError
+    from rocksight.evaluation.trajectory import absolute_trajectory_error, relative_pose_error
+    from rocksight.io.atomic import write_json_atomic
+    from rocksight.io.trajectory import read_tum
+
+    if align not in ("se3", "sim3", "origin", "none"):
+        raise InputError(f"--align must be se3, sim3, origin or none, got {align!r}")
+    if delta_unit not in ("s", "m", "frames"):
+        raise InputError(f"--delta-unit must be s, m or frames, got {delta_unit!r}")
+    if not delta > 0:
+        raise InputError(f"--delta must be positive, got {delta}")
+    est, ref = read_tum(estimate), read_tum(truth)
+    try:
+        ate = absolute_trajectory_error(est, ref, alignment=align, max_diff=max_diff)
+        rpe = relative_pose_error(est, ref, delta=delta, unit=delta_unit, max_diff=max_diff)
+    except ValueError as exc:
+        raise InputError(str(exc), estimate) from None
+    print(f"ATE ({align}, {ate.pairs} poses): RMSE {100 * ate.rmse:.2f} cm  mean {100 * ate.mean:.2f} cm  "
+          f"median {100 * ate.median:.2f} cm  max {100 * ate.max:.2f} cm")
+    print(f"RPE ({rpe.pairs} pairs, {delta:g} {delta_unit}): translation RMSE {100 * rpe.trans_rmse:.2f} cm  "
+          f"rotation RMSE {rpe.rot_rmse_deg:.3f} deg")
+    if json_out is not None:
+        write_json_atomic(json_out, {"estimate": str(estimate), "truth": str(truth), "ate": ate.as_dict(),
+                                     "rpe": rpe.as_dict()})
