@@ -18,6 +18,7 @@ from rocksight.io.sequences.base import (
     register_source,
     source_names,
 )
+from rocksight.io.sequences.calibration import load_calibration, write_calibration
 
 __all__ = [
     "CameraCalibration",
@@ -31,7 +32,9 @@ __all__ = [
     "Sequence",
     "SequenceSource",
     "Trajectory",
+    "load_calibration",
     "open_sequence",
     "register_source",
     "source_names",
+    "write_calibration",
 ]

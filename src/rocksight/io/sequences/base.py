@@ -328,7 +328,11 @@ class SequenceSource:
 _SOURCES: dict[str, SequenceSource] = {}
 
 #: Modules that register the built-in sources, in guessing order.
-_SOURCE_MODULES: tuple[str, ...] = ()
+_SOURCE_MODULES: tuple[str, ...] = (
+    "rocksight.io.sequences.simulated",
+    "rocksight.io.sequences.rosbag",
+    "rocksight.io.sequences.scan_folder",
+)
 
 
 def register_source(source: SequenceSource) -> SequenceSource:

@@ -21,7 +21,8 @@ from rocksight.errors import InputError
 from rocksight.io.atomic import write_text_atomic
 from rocksight.io.sequences.base import CameraCalibration, ImuCalibration, LidarCalibration, RigCalibration
 
-__all__ = ["CALIBRATION_FILE", "calibration_from_dict", "calibration_to_dict", "calibration_yaml", "load_calibration",
+__all__ = ["CALIBRATION_FILE", "calibration_from_dict", "calibration_to_dict", "calibration_yaml", "check_calibration",
+           "load_calibration", "resolve_calibration",
            "write_calibration"]
 
 #: The file name a sequence folder carries its calibration under.
@@ -204,3 +205,40 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def check_calibration(calib: RigCalibration, path: str | Path | None = None) -> RigCalibration:
+    """Raise InputError if a transform of ``calib`` (built in code, not read from a file) is not rigid."""
+    from rocksight.geometry.transforms import is_rigid
+
+    transforms = [("lidar.T_imu_lidar", calib.lidar.T_imu_lidar)]
+    if calib.camera is not None:
+        transforms.append(("camera.T_imu_cam", calib.camera.T_imu_cam))
+    for name, T in transforms:
+        if not is_rigid(T, _ROTATION_TOL):
+            raise InputError(f"calibration {name} is not a rigid transform (rotation not orthonormal with det +1)",
+                             path)
+    return calib
+
+
+def resolve_calibration(calibration: str | Path | RigCalibration | None, search: list[Path],
+                        path: str | Path) -> tuple[RigCalibration, Path | None]:
+    """The calibration a sequence uses, and the file it came from.
+
+    ``calibration`` given (a file or a :class:`RigCalibration`) wins; else the
+    first ``calibration.yaml`` found in the ``search`` folders.
+
+    Raises
+    ------
+    InputError
+        "no calibration: pass --calibration FILE" (naming ``path``) when there is none.
+    """
+    if isinstance(calibration, RigCalibration):
+        return check_calibration(calibration), None
+    if calibration is not None:
+        return load_calibration(calibration), Path(calibration)
+    for folder in search:
+        candidate = folder / CALIBRATION_FILE
+        if candidate.is_file():
+            return load_calibration(candidate), candidate
+    raise InputError("no calibration: pass --calibration FILE (or put a calibration.yaml beside the bag)", path)
