@@ -165,6 +165,12 @@ def _section(name: str, cls: type, raw: dict, path: str | Path | None) -> Any:
 
 
 def _number(value: Any, where: str, path: str | Path | None) -> float:
+    if isinstance(value, str):
+        # YAML 1.1 (PyYAML) reads exponents without a dot, like 1e-3, as text.
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise InputError(f"{where} must be a number, got {value!r}", path)
     number = float(value)
