@@ -37,12 +37,13 @@ class Material:
     BARK = 5
     STONE = 6  # a gravel stone
     GRAVEL_BED = 7  # the fines between gravel stones
+    MOSS = 8  # moss cushions on a rock face
 
 
 #: per-point multiplicative grain (std) by material code
-SPECKLE = np.array([0.06, 0.10, 0.07, 0.10, 0.08, 0.08, 0.06, 0.12])
+SPECKLE = np.array([0.06, 0.10, 0.07, 0.10, 0.08, 0.08, 0.06, 0.12, 0.14])
 #: materials lit from both sides (thin blades and leaves)
-TWO_SIDED = np.array([False, False, False, True, True, False, False, False])
+TWO_SIDED = np.array([False, False, False, True, True, False, False, False, False])
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,9 @@
 """Procedural rock meshes: an icosphere displaced by multi-octave noise, cut by
 random planes into angular facets, optionally cracked, then stretched to the
-requested bounding-box size.
+requested bounding-box size (:func:`rock_mesh`); and jointed blocks, a
+box-like polyhedron bounded by three joint sets, its edges chipped and
+slightly rounded, stretched into a tall block or a tabular slab
+(:func:`jointed_block_mesh`).
 
 The displacement is purely radial on a unit icosphere, so the surface stays
 star-shaped around the centre: the mesh is watertight, consistently wound
@@ -14,7 +17,7 @@ import functools
 import numpy as np
 import trimesh
 
-__all__ = ["rock_mesh", "spherical_noise"]
+__all__ = ["jointed_block_mesh", "rock_mesh", "spherical_noise"]
 
 
 @functools.lru_cache(maxsize=8)
@@ -161,6 +164,93 @@ def rock_mesh(
         radius = radius * (1.0 + roughness * bumps)
     radius = np.maximum(radius, 0.25)
 
+    vertices = directions * radius[:, None]
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    vertices = (vertices - 0.5 * (lo + hi)) * (extents / (hi - lo))
+    return trimesh.Trimesh(vertices=vertices, faces=np.array(faces), process=False)
+
+
+def jointed_block_mesh(
+    rng: np.random.Generator,
+    size: tuple[float, float, float],
+    *,
+    roughness: float = 0.01,
+    subdivisions: int = 5,
+    chips: int | None = None,
+    joint_jitter_deg: float = 4.0,
+    taper_deg: float = 0.0,
+    rounding: float = 0.03,
+) -> trimesh.Trimesh:
+    """A watertight jointed block: flat faces along three joint sets, steep sides, chipped edges.
+
+    The block is the intersection of half-spaces: a top and a bottom bedding
+    plane, two pairs of vertical joint planes (each normal jittered by up to
+    ``joint_jitter_deg``, so the sets are not exactly orthogonal; side normals
+    tilted up by ``taper_deg`` so the block narrows upward) and ``chips``
+    extra planes that cut off edges and corners. It is built, like
+    :func:`rock_mesh`, as a radial surface over a unit icosphere (limit of
+    each plane along each direction, combined by a soft minimum of width
+    ``rounding`` that rounds the edges), so it stays watertight and
+    consistently wound; then stretched so its bounding box is ``size``.
+    Stretching keeps faces flat: ``size = (1.2, 0.9, 0.75)`` is a tall block
+    whose sides stay steep (normals far from up), ``(1.2, 1.0, 0.15)`` a
+    tabular slab with a flat top and short flanks.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    size : (3,) floats, metres
+        Bounding-box extents along x, y, z (z is the block's height).
+    roughness : float
+        Relative amplitude of weathering bumps (std over the mean radius).
+    subdivisions : int
+        Icosphere subdivision level.
+    chips : int or None
+        Corner / edge cuts (None: random, 1-5).
+    joint_jitter_deg, taper_deg : float, degrees
+    rounding : float
+        Width of the soft minimum relative to the block's half-size (0: sharp edges).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Centred on its bounding box, extents equal ``size``.
+    """
+    extents = np.asarray(size, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(extents)) or np.any(extents <= 0):
+        raise ValueError(f"block size must be positive and finite, got {size!r}")
+    if roughness < 0 or rounding < 0 or subdivisions < 1:
+        raise ValueError("roughness and rounding must be >= 0 and subdivisions >= 1")
+    directions, faces = _unit_icosphere(int(subdivisions))
+    # three joint sets: bedding (top, bottom) and two vertical sets, normals jittered
+    jitter = np.deg2rad(joint_jitter_deg)
+    azimuth = rng.uniform(-jitter, jitter, 4) + np.array([0.0, 0.5, 1.0, 1.5]) * np.pi
+    tilt = np.deg2rad(taper_deg) + rng.uniform(-0.5, 0.5, 4) * jitter
+    sides = np.column_stack([np.cos(azimuth) * np.cos(tilt), np.sin(azimuth) * np.cos(tilt), np.sin(tilt)])
+    beds = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]) + rng.uniform(-0.5, 0.5, (2, 3)) * [jitter, jitter, 0]
+    normals = np.vstack([beds, sides])
+    offsets = np.ones(len(normals))
+    n_chips = int(rng.integers(1, 6)) if chips is None else int(chips)
+    if n_chips:
+        # cut across an edge or corner: the normal is a blend of two or three face normals
+        corners = rng.choice([-1.0, 1.0], size=(n_chips, 3)) * (rng.uniform(size=(n_chips, 3)) < 0.8)
+        corners[np.all(corners == 0, axis=1), 0] = 1.0
+        chip_n = corners + rng.normal(0, 0.15, (n_chips, 3))
+        chip_n /= np.linalg.norm(chip_n, axis=1, keepdims=True)
+        reach = np.abs(chip_n).sum(axis=1)  # the box corner's support along the normal
+        normals = np.vstack([normals, chip_n])
+        offsets = np.concatenate([offsets, reach * rng.uniform(0.72, 0.92, n_chips)])
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    cos = directions @ normals.T  # (V, P)
+    limit = np.where(cos > 1e-6, offsets / np.maximum(cos, 1e-6), np.inf)
+    if rounding > 0:
+        lo = limit.min(axis=1, keepdims=True)
+        radius = lo[:, 0] - rounding * np.log(np.exp(-(limit - lo) / rounding).sum(axis=1))
+    else:
+        radius = limit.min(axis=1)
+    if roughness > 0:
+        bumps = spherical_noise(rng, directions, octaves=3, base_frequency=7.0, gain=0.55, waves_per_octave=8)
+        radius = radius * (1.0 + roughness * bumps)
     vertices = directions * radius[:, None]
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     vertices = (vertices - 0.5 * (lo + hi)) * (extents / (hi - lo))

@@ -125,7 +125,10 @@ def simulate_scene_with_details(spec_or_preset: SceneSpec | str, seed: int) -> t
         t = now
 
     # robot stand points, then the scene around them
-    xy, yaw, pitch = plan_viewpoints_xy(rng_layout, spec)
+    if spec.view_layout == "facing":
+        xy, yaw, pitch = plan_facing_viewpoints_xy(rng_layout, spec)
+    else:
+        xy, yaw, pitch = plan_viewpoints_xy(rng_layout, spec)
     scene = build_scene(rng_layout, spec, keep_clear_xy=xy)
     z = scene.terrain.height(xy) + rnd.uniform(rng_layout, spec.lidar_height, size=len(xy))
     viewpoints = [Viewpoint((float(p[0]), float(p[1]), float(h)), float(a), float(b))
@@ -192,6 +195,27 @@ def simulate_scene_with_details(spec_or_preset: SceneSpec | str, seed: int) -> t
                             classes=dict(CLASSES), meta=meta)
     details = SceneDetails(spec, scene, viewpoints, lighting, returns, shading, colour, timings)
     return result, details
+
+
+def plan_facing_viewpoints_xy(rng: np.random.Generator, spec: SceneSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Stand points in front of the cliff band (``view_layout = "facing"``), looking at its face.
+
+    The face's foot line is ``y = spec.cliff_offset``; the robot stands
+    ``view_distance`` in front of it, spread along the middle half of the
+    scene's width, heading +y with ``view_yaw_jitter_deg`` of jitter.
+
+    Returns
+    -------
+    xy : (K, 2) metres; yaw : (K,) rad; pitch : (K,) rad
+    """
+    k = rnd.integers(rng, spec.n_viewpoints)
+    dist = rnd.uniform(rng, spec.view_distance, size=k)
+    half = 0.25 * spec.extent[0]
+    x = np.linspace(-half, half, k) + rng.normal(0, 0.1 * half / max(k, 1), k)
+    xy = np.column_stack([x, spec.cliff_offset - dist])
+    yaw = 0.5 * np.pi + np.deg2rad(rng.normal(0, spec.view_yaw_jitter_deg, k))
+    pitch = np.deg2rad(rnd.uniform(rng, spec.view_pitch_deg, size=k))
+    return xy, yaw, pitch
 
 
 @dataclass(frozen=True, eq=False)

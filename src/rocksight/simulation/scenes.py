@@ -15,7 +15,12 @@ shadows):
 - vegetation: grass tufts (thin bent blades), shrubs (clouds of small
   leaves), tree crowns (clumped leaves that cast dappled shadow);
 - tree trunks and branches: tubes with bark furrows, bark coloured close to
-  the rocks.
+  the rocks;
+- tall jointed blocks and tabular slabs (flat faces, steep sides / flat tops,
+  short flanks) when the spec asks for them;
+- a cliff band (``outcrop.py``): a bedded rock face with ledges carrying soil
+  and grass, moss, a talus apron with fallen blocks, optionally a dry-stone
+  wall and a path along its base.
 """
 
 from __future__ import annotations
@@ -35,7 +40,8 @@ from rocksight.simulation.materials import (
     rock_albedo,
 )
 from rocksight.simulation.noise import NoiseField, smoothstep
-from rocksight.simulation.rocks import rock_mesh
+from rocksight.simulation.outcrop import cliff_face, drystone_wall, talus_apron
+from rocksight.simulation.rocks import jointed_block_mesh, rock_mesh
 from rocksight.simulation.spec import SceneSpec
 
 __all__ = ["CLASSES", "FieldScene", "Heightfield", "Semantic", "build_scene"]
@@ -366,12 +372,19 @@ def _gravel_pile(rng, parts, terrain, center, radius, height, spec, lithologies,
 
 
 def _rock(rng, parts, terrain, instance, center_xy, size, roughness, burial, tilt, lithology,
-          lichen, soil, outcrop, tint) -> dict:
+          lichen, soil, outcrop, tint, kind: str | None = None) -> dict:
+    """One rock instance resting in the terrain. ``kind``: None (a loose block or, with
+    ``outcrop``, a buried bedrock exposure), "block" (tall, jointed) or "slab" (tabular)."""
     # icosphere edge ~ 1.05 r / 2**s: aim at ~4.5 cm facets (finer than the LiDAR spacing on rock)
     radius = 0.5 * float(np.mean(sorted(size)[1:]))
     subdivisions = int(np.clip(np.ceil(np.log2(1.05 * radius / 0.045)), 2, 5))
-    facets = int(rng.integers(2, 9)) if outcrop else None
-    mesh = rock_mesh(rng, size, roughness=roughness, subdivisions=subdivisions, facets=facets)
+    if kind in ("block", "slab"):
+        mesh = jointed_block_mesh(rng, size, roughness=roughness, subdivisions=max(subdivisions, 4),
+                                  taper_deg=rng.uniform(0.0, 8.0) if kind == "block" else 0.0,
+                                  rounding=rng.uniform(0.01, 0.05))
+    else:
+        facets = int(rng.integers(2, 9)) if outcrop else None
+        mesh = rock_mesh(rng, size, roughness=roughness, subdivisions=subdivisions, facets=facets)
     local = np.asarray(mesh.vertices)
     faces = np.asarray(mesh.faces, dtype=np.int64)
     tilt_axis = np.array([np.cos(a := rng.uniform(0, 2 * np.pi)), np.sin(a), 0.0])
@@ -387,9 +400,151 @@ def _rock(rng, parts, terrain, instance, center_xy, size, roughness, burial, til
     albedo = rock_albedo(rng, local, _vertex_normals(v, faces), lithology, base, lichen_cover=lichen,
                          height_above_ground=above, soil_color=soil)
     parts.add(v, faces, albedo, Semantic.ROCK, Material.ROCK, instance)
+    kind = kind or ("outcrop" if outcrop else "loose")
     return {"id": instance, "lithology": lithology, "center": [float(center_xy[0]), float(center_xy[1]),
-            float(z0)], "size": [float(s) for s in size], "outcrop": bool(outcrop),
-            "base_albedo": base.tolist()}
+            float(z0)], "size": [float(s) for s in size], "outcrop": bool(outcrop), "kind": kind,
+            "height_above_ground": float(above.max()), "base_albedo": base.tolist()}
+
+
+class _PointHeights:
+    """``height(xy)``: the z of the nearest of a set of (x, y, z) points (grass on ledges, not on the terrain)."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        self._z = np.asarray(points)[:, 2]
+        self._tree = cKDTree(np.asarray(points)[:, :2])
+
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        return self._z[self._tree.query(np.atleast_2d(xy), k=1)[1]]
+
+
+def _points_on_faces(rng, vertices: np.ndarray, faces: np.ndarray, density: float) -> np.ndarray:
+    """About ``density`` points per m^2 drawn uniformly on the given triangles; (M, 3)."""
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    m = int(density * area.sum())
+    if m == 0:
+        return np.zeros((0, 3))
+    pick = rng.choice(len(faces), size=m, p=area / area.sum())
+    a, b = rng.uniform(size=(2, m))
+    flip = a + b > 1
+    a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
+    t = tri[pick]
+    return t[:, 0] + a[:, None] * (t[:, 1] - t[:, 0]) + b[:, None] * (t[:, 2] - t[:, 0])
+
+
+def _cliff_band(rng, parts: _Parts, layout: _Layout, terrain: Heightfield, spec: SceneSpec, rocks: list,
+                lithology: str, tint: np.ndarray, soil: np.ndarray) -> dict:
+    """The cliff band of ``spec.cliff``: face, ledge grass and shrubs, talus, fallen blocks,
+    dry-stone wall and path; appends its rock instances to ``rocks`` and its footprint to ``layout``."""
+    ex, ey = spec.extent
+    length = min(rnd.uniform(rng, spec.cliff_length), ex - 1.0)
+    height = rnd.uniform(rng, spec.cliff_height)
+    y_foot = spec.cliff_offset
+    foot_xy = np.column_stack([np.linspace(-length / 2, length / 2, 50), np.full(50, y_foot)])
+    base_z = float(np.median(terrain.height(foot_xy)))
+    base = lithology_color(rng, lithology, tint)
+    face = cliff_face(rng, length=length, height=height, y_foot=y_foot, base_z=base_z,
+                      dip_deg=rnd.uniform(rng, spec.cliff_dip_deg), bed_thickness=spec.cliff_bed_thickness,
+                      ledge_fraction=rnd.uniform(rng, spec.cliff_ledge_fraction),
+                      ledge_vegetation=rnd.uniform(rng, spec.cliff_ledge_vegetation),
+                      moss_cover=rnd.uniform(rng, spec.cliff_moss_cover), lithology=lithology,
+                      base_albedo=base, soil_color=soil, lichen_cover=rnd.uniform(rng, spec.lichen_cover))
+    instance = len(rocks)
+    material = np.select([face.face_class == Semantic.ROCK, face.face_class == Semantic.VEGETATION],
+                         [Material.ROCK, Material.MOSS], Material.SOIL).astype(np.uint8)
+    parts.add(face.vertices, face.faces, face.albedo, face.face_class, material,
+              np.where(face.face_class == Semantic.ROCK, instance, -1))
+    rocks.append({"id": instance, "lithology": lithology, "center": [0.0, float(y_foot), base_z],
+                  "size": [float(length), 0.0, float(height)], "outcrop": False, "kind": "cliff",
+                  "height_above_ground": float(height), "base_albedo": base.tolist()})
+
+    # grass tufts on ledge and crest soil, a few small shrubs on the ledges
+    soil_faces = face.faces[face.face_class == Semantic.SOIL]
+    tufts = _points_on_faces(rng, face.vertices, soil_faces, rng.uniform(6.0, 14.0))
+    if len(tufts):
+        dry = rng.uniform(size=len(tufts)) < rnd.uniform(rng, spec.dry_grass)
+        colors = np.where(dry[:, None], _STRAW[rng.integers(len(_STRAW), size=len(tufts))],
+                          _GREENS[rng.integers(len(_GREENS), size=len(tufts))])
+        v, f, alb = _blades(rng, _PointHeights(tufts + [0.0, 0.0, 0.01]), tufts[:, :2],
+                            rng.uniform(0.06, 0.35, len(tufts)), colors)
+        parts.add(v, f, alb, Semantic.VEGETATION, Material.GRASS)
+    ledge_soil = tufts[tufts[:, 2] < base_z + height - 0.05]
+    n_bushes = min(int(rng.integers(0, 5)), len(ledge_soil))
+    for c in ledge_soil[rng.choice(len(ledge_soil), n_bushes, replace=False)] if n_bushes else []:
+        r = rng.uniform(0.15, 0.35)
+        n_leaves = int(600 * (r / 0.25) ** 2)
+        p = c + rnd.unit_vectors(rng, n_leaves) * rng.uniform(0, 1, (n_leaves, 1)) ** 0.3 * [r, r, 0.8 * r]
+        p[:, 2] = np.maximum(p[:, 2], c[2] + 0.01) + 0.6 * r
+        col = _GREENS[rng.integers(len(_GREENS))] * np.exp(rng.normal(0, 0.1))
+        lv, lf, la = _leaves(rng, p, rng.uniform(0.02, 0.05, n_leaves), np.broadcast_to(col, (n_leaves, 3)))
+        parts.add(lv, lf, la, Semantic.VEGETATION, Material.LEAF)
+
+    # talus: scree apron (gravel) with stones finer than 0.15 m, then fallen blocks (rock) at its toe
+    tv, tf, toe, tu, th = talus_apron(rng, face, terrain.height, talus_height=spec.cliff_talus_height)
+    fines = blend_chromaticity(soil, base, 0.5)
+    parts.add(tv, tf, 0.8 * fines, Semantic.GRAVEL, Material.GRAVEL_BED)
+    n_stones = int(min(6000, 40 * len(tf) * 0.06**2 / 0.5))
+    pick = rng.integers(len(tu), size=n_stones)
+    frac = rng.uniform(0, 1, n_stones) ** 0.7
+    su = tu[pick] + rng.uniform(-0.03, 0.03, n_stones)
+    sy = toe[pick] + frac * (y_foot - toe[pick])
+    sizes = rnd.loguniform(rng, (0.03, 0.14), n_stones)
+    sz = np.maximum(base_z + frac * th[pick], terrain.height(np.column_stack([su, sy])))  # on the ramp
+    sz = sz - rng.uniform(0.1, 0.35, n_stones) * sizes
+    colors = _stone_colors(rng, n_stones, [lithology], soil, tint)
+    v, f, alb = _stones(rng, np.column_stack([su, sy, sz]), sizes, colors)
+    parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
+
+    drystone = None
+    if rng.uniform() < spec.cliff_drystone:
+        span = length * rng.uniform(0.4, 0.8)
+        u0 = rng.uniform(-length / 2 + 0.5, length / 2 - 0.5 - span)
+        thickness = rng.uniform(0.4, 0.6)
+        inside = (tu >= u0) & (tu <= u0 + span)
+        y_front = float(toe[inside].min() if inside.any() else toe.min()) - thickness + 0.1
+        wall_h = rng.uniform(0.5, 1.2)
+        dv, df, dalb, n_st = drystone_wall(rng, u_range=(u0, u0 + span), y_front=y_front, ground=terrain.height,
+                                           height=wall_h, thickness=thickness,
+                                           base_albedo=lithology_color(rng, lithology, tint), soil_color=soil)
+        parts.add(dv, df, dalb, Semantic.ROCK, Material.ROCK, len(rocks))
+        rocks.append({"id": len(rocks), "lithology": lithology, "center": [u0 + span / 2, y_front + thickness / 2,
+                      base_z], "size": [span, thickness, wall_h], "outcrop": False, "kind": "drystone",
+                      "height_above_ground": float(wall_h), "base_albedo": base.tolist()})
+        # a path of hard-packed soil along the wall's foot
+        width = rng.uniform(0.8, 1.5)
+        res = 0.05
+        nx_, ny_ = int(np.ceil((span + 1.0) / res)) + 1, int(np.ceil(width / res)) + 1
+        gx, gy = np.meshgrid(np.linspace(u0 - 0.5, u0 + span + 0.5, nx_), np.linspace(y_front - width, y_front, ny_))
+        xy = np.column_stack([gx.ravel(), gy.ravel()])
+        edge = np.minimum(gy.ravel() - (y_front - width), y_front - gy.ravel())
+        z = terrain.height(xy) + np.where(edge < 0.08, -0.02, 0.012) + 0.003 * NoiseField.random(rng, 0.1, dim=2)(xy)
+        color = blend_chromaticity(soil * 1.2, base, 0.7)
+        parts.add(np.column_stack([xy, z]), _grid_faces(ny_, nx_), color, Semantic.HARD_SOIL, Material.HARD_SOIL)
+        drystone = {"u_range": [float(u0), float(u0 + span)], "y_front": y_front, "height": float(wall_h),
+                    "stones": int(n_st), "path_width": float(width)}
+
+    # footprint: nothing else is put on the face, the talus or the wall (discs of 0.8 m, 1 m apart)
+    y_lo = float(toe.min()) - (1.0 if drystone else 0.2)
+    gx, gy = np.meshgrid(np.arange(-length / 2, length / 2 + 0.01, 1.0), np.arange(y_lo + 0.8, ey / 2, 1.0))
+    discs = [(float(x), float(y), 0.8) for x, y in zip(gx.ravel(), gy.ravel())]
+    layout.rocks.extend(discs)
+    layout.trunks.extend(discs)
+    # fallen blocks at the toe (rock: larger than 0.15 m), outside the dry-stone wall
+    fallen = 0
+    for _ in range(rnd.integers(rng, spec.cliff_fallen_blocks)):
+        k = int(rng.integers(len(tu)))
+        if drystone and drystone["u_range"][0] - 0.5 <= tu[k] <= drystone["u_range"][1] + 0.5:
+            continue
+        longest = float(rnd.loguniform(rng, (0.25, 0.9)))
+        size = (longest, longest * rng.uniform(0.5, 0.9), longest * rng.uniform(0.4, 0.8))
+        pos = np.array([tu[k], toe[k] + rng.uniform(-0.2, 0.5) * longest])
+        rocks.append(_rock(rng, parts, terrain, len(rocks), pos, size, rng.uniform(0.01, 0.03),
+                           rng.uniform(0.05, 0.25), np.deg2rad(25.0), lithology, 0.0, soil, False, tint,
+                           kind="block" if rng.uniform() < 0.6 else None))
+        fallen += 1
+    return {**face.info, "y_foot": float(y_foot), "base_z": base_z, "instance": instance,
+            "talus_height_max": float(th.max()), "talus_stones": n_stones, "fallen_blocks": fallen,
+            "drystone": drystone}
 
 
 def _place(rng, layout: _Layout, spec: SceneSpec, radius: float, near: list | None, cluster: float,
@@ -596,6 +751,12 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     tv = terrain.grid_points()
     parts.add(tv, terrain.faces(), _soil_albedo(rng, tv[:, :2], soil), Semantic.SOIL, Material.SOIL)
 
+    rocks: list[dict] = []
+    cliff_info = None
+    if spec.cliff:  # the cliff band first: everything else keeps clear of its footprint
+        cliff_info = _cliff_band(rng, parts, layout, terrain, spec, rocks, lithologies[int(np.argmax(lith_weights))],
+                                 tint, soil)
+
     # trees: trunks first (everything else keeps clear of them)
     trees = []
     for _ in range(rnd.integers(rng, spec.n_trees)):
@@ -647,9 +808,32 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         layout.piles.append((pos[0], pos[1], radius))
         piles.append({"x": pos[0], "y": pos[1], "radius": float(radius), "height": float(height)})
 
-    # rocks: outcrops then loose blocks
-    rocks = []
+    # tall jointed blocks and tabular slabs (none in the paper's presets: no draw then)
     lichen_range = spec.lichen_cover
+    for kind, count in (("block", spec.n_tall_blocks), ("slab", spec.n_slabs)):
+        if count[1] == 0:
+            continue
+        for _ in range(rnd.integers(rng, count)):
+            if kind == "block":
+                width = rnd.uniform(rng, spec.tall_block_width)
+                size = (width, width * rnd.uniform(rng, spec.tall_block_depth),
+                        width * rnd.uniform(rng, spec.tall_block_height))
+                burial, tilt = rng.uniform(0.03, 0.12), np.deg2rad(4.0)
+            else:
+                width = rnd.uniform(rng, spec.slab_width)
+                size = (width, width * rng.uniform(0.6, 1.0), rnd.uniform(rng, spec.slab_thickness))
+                burial, tilt = rng.uniform(0.1, 0.35), np.deg2rad(6.0)
+            radius = 0.25 * (size[0] + size[1])
+            pos = _place(rng, layout, spec, radius, layout.rocks, spec.rock_clustering, margin=radius, disc=field_r)
+            if pos is None:
+                continue
+            lith = lithologies[int(rng.choice(n_lith, p=lith_weights))]
+            rocks.append(_rock(rng, parts, terrain, len(rocks), np.asarray(pos), size,
+                               0.5 * rnd.uniform(rng, spec.rock_roughness), burial, tilt, lith,
+                               rnd.uniform(rng, lichen_range), soil, False, tint, kind=kind))
+            layout.rocks.append((pos[0], pos[1], radius))
+
+    # rocks: outcrops then loose blocks
     cover = rnd.uniform(rng, spec.rock_cover) * np.pi * field_r**2
     n_outcrops = rnd.integers(rng, spec.n_outcrops)
     covered, n_blocks, failures = 0.0, 0, 0
@@ -754,6 +938,9 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         "rock_tint": tint.tolist(),
         "n_rocks": len(rocks),
         "n_outcrops": sum(r["outcrop"] for r in rocks),
+        "n_tall_blocks": sum(r["kind"] == "block" for r in rocks),
+        "n_slabs": sum(r["kind"] == "slab" for r in rocks),
+        "cliff": cliff_info,
         "hard_soil": hard_soil,
         "gravel_piles": piles,
         "trees": trees,

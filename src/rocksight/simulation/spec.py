@@ -16,6 +16,23 @@ low_sun, soil_like_rock, heavy_vegetation, noisy
     Hard conditions for sweeps, each S1 with one thing made worse: a strong
     sun a few degrees above the horizon; soil (and hard soil) chromaticity
     close to the rocks'; dense grass, shrubs and trees; 3 cm range noise.
+blocks
+    Tall angular jointed blocks (0.6-1.4 m wide, height/width 0.4-1.0, flat
+    faces, steep sides) and a few tabular slabs among soil, gravel, shrubs and
+    trees, seen by a LiDAR 0.4-0.6 m above the ground looking nearly level:
+    the blocks' tops are mostly out of view (issue 9's lost boulders).
+slabs
+    Low tabular slabs (0.8-1.6 m across, 0.08-0.25 m thick, flat tops, short
+    flanks) with a few ordinary rocks, gravel heaps and hard-soil crusts.
+low_sensor
+    Mixed rocks (ordinary blocks, tall blocks, slabs) seen from 0.3-0.5 m
+    above the ground, nearly level.
+outcrop
+    A cliff band that fills most of the view: a bedded, jointed rock face
+    2-6 m high and 8-20 m long with ledges (soil, grass, small shrubs),
+    moss on one end, a talus apron with fallen blocks at its foot and, in
+    half of the scenes, a dry-stone wall and a path along the base; seen from
+    3-7 m in front of it (rock share > 50 %).
 """
 
 from __future__ import annotations
@@ -30,7 +47,7 @@ __all__ = ["LITHOLOGY_NAMES", "PRESETS", "SceneSpec", "preset_spec"]
 
 LITHOLOGY_NAMES = ("granite", "sandstone", "basalt", "limestone", "schist")
 SCAN_PATTERNS = ("rosette", "spinning")
-VIEW_LAYOUTS = ("around", "along")
+VIEW_LAYOUTS = ("around", "along", "facing")
 
 Range = tuple[float, float]
 IntRange = tuple[int, int]
@@ -67,6 +84,27 @@ class SceneSpec:
     lithologies: tuple[str, ...] = LITHOLOGY_NAMES  # lithologies a scene draws from
     lithologies_per_scene: IntRange = (1, 3)
     lichen_cover: Range = (0.0, 0.25)  # fraction of a rock's upper surface
+    # --- jointed blocks and slabs (class rock; 0 of each in the paper's presets) ---
+    n_tall_blocks: IntRange = (0, 0)  # tall angular jointed blocks: flat faces, steep sides
+    tall_block_width: Range = (0.6, 1.4)  # m, longest horizontal axis
+    tall_block_depth: Range = (0.5, 1.0)  # other horizontal axis / width
+    tall_block_height: Range = (0.4, 1.0)  # height / width (before burial)
+    n_slabs: IntRange = (0, 0)  # tabular slabs: flat tops, short flanks
+    slab_width: Range = (0.8, 1.6)  # m, longest axis
+    slab_thickness: Range = (0.08, 0.25)  # m
+    # --- cliff band / outcrop wall along the +y side (off in the paper's presets) ---
+    cliff: bool = False  # a long bedded rock face with ledges, talus and moss
+    cliff_offset: float = 3.0  # m, the face's foot line at y = +cliff_offset (the face looks towards -y)
+    cliff_length: Range = (8.0, 20.0)  # m, along x
+    cliff_height: Range = (2.0, 6.0)  # m
+    cliff_dip_deg: Range = (72.0, 88.0)  # deg, steepness of the face's mean plane
+    cliff_bed_thickness: Range = (0.25, 1.0)  # m, bedding
+    cliff_ledge_fraction: Range = (0.3, 0.6)  # share of bedding planes stepped back into a ledge
+    cliff_ledge_vegetation: Range = (0.3, 0.9)  # share of ledge area under soil and grass
+    cliff_moss_cover: Range = (0.02, 0.15)  # share of the face under moss (mostly one end)
+    cliff_talus_height: Range = (0.2, 1.0)  # m, scree apron's height against the face
+    cliff_fallen_blocks: IntRange = (1, 4)  # blocks (> 0.15 m, rock) at the foot
+    cliff_drystone: float = 0.0  # probability of a dry-stone wall (rock) and a path (hard soil) along the base
     # --- soil and hard soil --------------------------------------------------
     soil_color: tuple[float, float, float] | None = None  # linear albedo; None: drawn
     soil_rock_similarity: Range = (0.0, 0.4)  # 0: own chromaticity, 1: the rocks'
@@ -106,7 +144,7 @@ class SceneSpec:
     # --- LiDAR and viewpoints -------------------------------------------------
     scan_pattern: str = "rosette"  # "rosette" (Livox Avia-like) or "spinning"
     n_viewpoints: IntRange = (4, 6)
-    view_layout: str = "around"  # "around" the area or "along" one side
+    view_layout: str = "around"  # "around" the area, "along" one side, or "facing" the cliff
     view_distance: Range = (2.0, 4.0)  # m, horizontal distance from the area centre
     lidar_height: Range = (0.5, 0.8)  # m above ground
     view_pitch_deg: Range = (-30.0, -15.0)  # deg, negative looks down
@@ -170,6 +208,23 @@ class SceneSpec:
                 raise ValueError(f"{name} must lie in [0, 1], got {(lo, hi)}")
         if self.canopy_density[1] >= 1:
             raise ValueError("canopy_density must be < 1")
+        for name in ("cliff_ledge_fraction", "cliff_ledge_vegetation", "cliff_moss_cover", "tall_block_depth"):
+            lo, hi = getattr(self, name)
+            if lo < 0 or hi > 1:
+                raise ValueError(f"{name} must lie in [0, 1], got {(lo, hi)}")
+        if not 0 <= self.cliff_drystone <= 1:
+            raise ValueError(f"cliff_drystone must be a probability, got {self.cliff_drystone}")
+        if min(self.tall_block_width[0], self.tall_block_height[0], self.slab_width[0], self.slab_thickness[0]) <= 0:
+            raise ValueError("block and slab sizes must be positive")
+        if self.cliff:
+            if not 0 < self.cliff_dip_deg[0] <= self.cliff_dip_deg[1] <= 90:
+                raise ValueError(f"cliff_dip_deg must lie in (0, 90], got {self.cliff_dip_deg}")
+            if self.cliff_height[0] <= 0 or self.cliff_length[0] <= 3 or self.cliff_bed_thickness[0] < 0.05:
+                raise ValueError("cliff_height must be > 0, cliff_length > 3 m and cliff_bed_thickness >= 0.05 m")
+            if not 0 < self.cliff_offset < self.extent[1] / 2 - 1.0:
+                raise ValueError("cliff_offset must leave >= 1 m of terrain behind the face")
+        elif self.view_layout == "facing":
+            raise ValueError('view_layout "facing" needs cliff = True')
 
     def replace(self, **changes: Any) -> SceneSpec:
         """A copy with some knobs changed (validated again)."""
@@ -281,7 +336,31 @@ _HARD = {
     "noisy": _S1.replace(name="noisy", range_noise=0.03),
 }
 
-_PRESETS: dict[str, SceneSpec] = {"S1": _S1, "S2": _S2, "S3": _S3, **_HARD}
+# Issue 9: rocks and viewpoints the paper's presets never make (see the module docstring).
+_WIDER = {
+    "blocks": _S1.replace(name="blocks", extent=(10.0, 10.0), n_tall_blocks=(3, 7), n_slabs=(1, 3),
+                          tall_block_width=(0.8, 1.5), tall_block_height=(0.5, 1.0), terrain_slope=(0.0, 0.02),
+                          terrain_relief=(0.02, 0.08),
+                          n_rocks=(3, 20), rock_cover=(0.12, 0.22), n_outcrops=(0, 0), n_trees=(1, 3),
+                          trees_inside=0.6, n_shrubs=(3, 7), lidar_height=(0.4, 0.6), view_distance=(2.6, 3.6),
+                          view_pitch_deg=(-10.0, 0.0), n_viewpoints=(4, 6), scan_pattern="spinning",
+                          n_points=100_000),
+    "slabs": _S1.replace(name="slabs", n_slabs=(4, 8), n_rocks=(2, 15), rock_cover=(0.1, 0.2), n_outcrops=(0, 0),
+                         n_gravel_piles=(2, 3), n_hard_soil=(2, 4), view_pitch_deg=(-25.0, -10.0),
+                         n_points=90_000),
+    "low_sensor": _S1.replace(name="low_sensor", n_tall_blocks=(1, 3), n_slabs=(1, 3), rock_cover=(0.2, 0.35),
+                              lidar_height=(0.3, 0.5), view_pitch_deg=(-12.0, -2.0), n_points=90_000),
+    "outcrop": SceneSpec(name="outcrop", extent=(24.0, 14.0), terrain_resolution=0.1, cliff=True,
+                         cliff_offset=3.5, cliff_length=(14.0, 20.0), cliff_height=(2.5, 6.0),
+                         cliff_drystone=0.5, lithologies=("sandstone", "limestone", "granite"),
+                         lithologies_per_scene=(1, 1), rock_field_radius=2.0, n_rocks=(2, 8),
+                         rock_cover=(0.02, 0.06), n_outcrops=(0, 0), n_gravel_piles=(0, 2), n_hard_soil=(0, 1),
+                         n_shrubs=(2, 6), n_trees=(0, 2), trees_inside=0.3, view_layout="facing",
+                         view_distance=(3.0, 6.0), view_pitch_deg=(4.0, 16.0), view_yaw_jitter_deg=12.0,
+                         lidar_height=(0.5, 0.8), n_viewpoints=(4, 6), max_range=25.0, n_points=120_000),
+}
+
+_PRESETS: dict[str, SceneSpec] = {"S1": _S1, "S2": _S2, "S3": _S3, **_HARD, **_WIDER}
 
 PRESETS: list[str] = list(_PRESETS)
 
