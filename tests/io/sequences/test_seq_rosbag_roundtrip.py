@@ -145,3 +145,24 @@ def test_replacing_a_bag_and_refusing_other_folders(tmp_path, rng):
         write_rosbag2(tmp_path / "photos", messages, rig)
     assert (tmp_path / "photos" / "a.jpg").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bag", "photos"]  # no staging folder left
+
+
+def test_simulated_folder_carries_groundtruth(tmp_path, rng):
+    from rocksight.io.sequences import Trajectory
+    from rocksight.io.sequences.simulated import SimulatedFolderSequence
+    from rocksight.io.trajectory import write_tum
+
+    rig = _rig()
+    messages = _messages(rng, seconds=0.3)
+    folder = tmp_path / "sim"
+    folder.mkdir()
+    write_rosbag2(folder / "bag", messages, rig, storage="mcap")
+    write_calibration(folder / "calibration.yaml", rig)
+    stamps = np.arange(0.0, 3.0, 0.01)
+    T = np.repeat(np.eye(4)[None], len(stamps), axis=0)
+    T[:, 0, 3] = 0.5 * stamps
+    write_tum(folder / "groundtruth.tum", Trajectory(stamps, T))
+    seq = open_sequence(folder)
+    assert isinstance(seq, SimulatedFolderSequence) and seq.name == "sim"
+    assert np.abs(seq.groundtruth.positions[:, 0] - 0.5 * stamps).max() < 1e-9
+    assert len(list(seq)) == len(messages)
