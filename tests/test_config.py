@@ -57,3 +57,55 @@ def test_bad_config_names_file_and_problem(tmp_path, text, problem):
 def test_missing_config_file(tmp_path):
     with pytest.raises(InputError, match="config file not found"):
         load_config(tmp_path / "none.toml")
+
+
+def _non_default(value):
+    """A value of the same type that differs from ``value`` (and stays valid for the components)."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, int):
+        return value + 3
+    if isinstance(value, float):
+        return value * 0.9 if value >= 0.5 else value + 0.05  # never a fixed point; shares stay in [0, 1]
+    if isinstance(value, list):
+        return [_non_default(float(v)) for v in value]
+    raise AssertionError(f"no non-default for {value!r}")
+
+
+@pytest.mark.parametrize("section, component, degrees", [
+    ("segmentation", "rocksight.segmentation.multimodal.RockSegmenter",
+     ("max_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope")),
+    ("baseline", "rocksight.segmentation.baseline.RegionGrowingBaseline", ("smoothness_angle",)),
+    ("gravity", "rocksight.segmentation.gravity.GravityFrame", ()),
+])
+def test_every_key_reaches_its_component(section, component, degrees):
+    # every key of the section set to a non-default value must show up, converted, on the built component:
+    # a key the component ignores (as min_steep_fraction and min_cluster_area once were) fails here
+    import importlib
+    import math
+
+    import numpy as np
+
+    module, name = component.rsplit(".", 1)
+    cls = getattr(importlib.import_module(module), name)
+    cfg = getattr(RocksightConfig(), section)
+    changed = {}
+    for f in dataclasses.fields(cfg):
+        value = getattr(cfg, f.name)
+        if isinstance(value, str):
+            new = {"cloud_frame": "world"}[f.name]
+        else:
+            new = _non_default(value)
+        assert new != value, f.name
+        changed[f.name] = new
+    built = cls.from_config(dataclasses.replace(cfg, **changed))
+    for key, value in changed.items():
+        got = getattr(built, key)
+        want = math.radians(value) if key in degrees else value
+        if isinstance(want, list):
+            want = np.asarray(want, dtype=float)
+            if key == "base_up":
+                want = want / np.linalg.norm(want)
+            np.testing.assert_allclose(np.asarray(got, dtype=float), want, err_msg=key)
+        else:
+            assert got == pytest.approx(want), key

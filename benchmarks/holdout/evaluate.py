@@ -139,7 +139,7 @@ def main(argv=None) -> int:
     from rocksight.cloud import ColoredCloud
     from rocksight.config import load_config
     from rocksight.evaluation.metrics import segmentation_scores
-    from rocksight.pipeline import make_segmenter
+    from rocksight.segmentation.factory import make_segmenter
 
     print(describe_machine())
     config = load_config(args.config)

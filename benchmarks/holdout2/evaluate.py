@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     from rocksight.cloud import ColoredCloud
     from rocksight.config import load_config
     from rocksight.evaluation.metrics import segmentation_scores
-    from rocksight.pipeline import make_segmenter
+    from rocksight.segmentation.factory import make_segmenter
 
     config = load_config(a.config)
     print(describe_machine())

@@ -51,18 +51,31 @@ class SegmentationConfig:
     min_cluster_size: int = param(100, "points", "clusters smaller than this are dropped")
     min_cluster_area: float = param(0.012, "m^2", "beyond the paper: the size floor as an area at the median point spacing s (a cluster needs min(min_cluster_size, area / s^2) points, at least 20); 0 = min_cluster_size alone")
     merge_distance: float = param(0.10, "m", "clusters closer than this are merged")
-    support_surface: bool = param(True, "", "beyond the paper: largest smooth component = ground; keep only clusters protruding from it")
-    min_protrusion: float = param(0.0, "m", "a rock's 90th-percentile height above the ground; 0 = auto (3 x ground noise, >= radius)")
+    support_surface: bool = param(True, "", "beyond the paper: estimate the support surface (the lowest, gravity-facing surface under everything) and keep only clusters that protrude from it and pass the decision")
+    min_protrusion: float = param(0.0, "m", "not_protruding: a rock's 90th-percentile height above the ground; 0 = auto (3 x ground noise, >= radius)")
     ground_window: float = param(0.15, "m", "smoothing scale (Gaussian sigma) of the estimated ground surface")
     support_sigmas: float = param(2.5, "", "points whose neighbourhood mean height is less than this many ground-noise sigmas above the ground are ground")
     foot_hops: int = param(3, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
     reclaim_distance: float = param(0.0, "m", "how far from a rock its local rock-vs-soil colour model may reclaim ground-band points (its foot); 0 = auto (3 x radius)")
     max_color_overlap: float = param(0.5, "", "rock/soil colour models overlapping more than this (Bhattacharyya coefficient) leave the rock as it is; 0 = colour reclaim off")
-    min_top_fraction: float = param(0.1, "", "share of a rock cluster's normals within 45 deg of up (rejects trunks, walls of leaves)")
-    min_wall_planarity: float = param(0.9, "", "a cluster without a top is kept as an outcrop wall when the top eigenvalue of its mean normal outer product reaches this (1 = plane, trunk ~0.5)")
-    min_side_tilt: float = param(0.1, "", "a cluster without a top is still kept when the mean squared up component of its normals (n.up)^2 reaches this (a rock seen from the side: faces lean; an upright trunk ~0)")
-    max_base_height: float = param(0.5, "m", "rocks rest on the ground: a cluster whose 5th-percentile height above the ground exceeds this (canopy, leaves, branches) is not rock")
-    min_steep_fraction: float = param(0.05, "", "loose heaps (gravel, soil mounds) stay below their angle of repose: a cluster with fewer of its normals more than 50 deg from up than this is dropped; 0 = off")
+    max_base_height: float = param(0.5, "m", "floating: rocks rest on the ground; a cluster whose 5th-percentile height above the ground exceeds this (canopy, leaves, branches) is not rock")
+    min_cluster_points: int = param(20, "points", "fewest points of a cluster whatever the sampling (the floor of min_cluster_area)")
+    turn_noise_factor: float = param(1.5, "", "incoherent: a cluster's median neighbour normal turn may reach max(max_normal_angle, this x the ground's median turn) (grass, twigs, foliage exceed it)")
+    max_trunk_tilt: float = param(0.1, "", "trunk: mean (n.up)^2 of a trunk's normals is at most this (bark faces sideways; ~25 deg of lean)")
+    max_trunk_axis_angle: float = param(25.0, "deg", "trunk: the axis its normals turn round is within this of up")
+    max_trunk_width: float = param(0.6, "m", "trunk: horizontal extent at most this (a trunk is narrow; a boulder seen from the side is wide)")
+    min_trunk_slenderness: float = param(2.0, "", "trunk: its height is at least this x its horizontal extent (a trunk continues upward)")
+    steep_angle: float = param(50.0, "deg", "heap: a normal more than this from up is steeper than loose material can stand (angle of repose 30-40 deg)")
+    min_steep_fraction: float = param(0.12, "", "heap: fewer of a cluster's normals than this are steep; 0 = heap test off")
+    heap_min_slope: float = param(15.0, "deg", "heap: and its median slope (normal vs up) is at least this (mostly flank at the angle of repose; a slab or pavement has a flat top)")
+
+
+@dataclass
+class GravityConfig:
+    """Where "up" comes from (DESIGN §6.2 item 7): from the frame whenever it is known, guessed only otherwise."""
+
+    cloud_frame: str = param("auto", "", "the frame of clouds given to segment/run without a pose: world (gravity-aligned, z up: a map) or auto (estimate up from the data)")
+    base_up: list = param([0.0, 0.0, 1.0], "", "gravity's up in the arm base frame (+z for a base level on the body); with --hand-eye, up in the camera frame is R_base_cam^T base_up")
 
 
 @dataclass
@@ -126,6 +139,7 @@ class RocksightConfig:
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     arm: ArmConfig = field(default_factory=ArmConfig)
+    gravity: GravityConfig = field(default_factory=GravityConfig)
 
 
 def _overlay(obj: Any, values: dict, where: str, source: str) -> None:

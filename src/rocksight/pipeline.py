@@ -13,26 +13,12 @@ import numpy as np
 from rocksight.cloud import ColoredCloud
 from rocksight.config import RocksightConfig, config_to_dict, load_config
 from rocksight.errors import InputError
-
-METHODS = ("multimodal", "region-growing")
+from rocksight.segmentation.factory import METHODS, make_segmenter  # noqa: F401  (re-exported for old callers)
 
 
 def warn(message: str) -> None:
     """A warning for the user: one line on stderr."""
     print(f"rocksight: warning: {message}", file=sys.stderr)
-
-
-def make_segmenter(config: RocksightConfig, method: str = "multimodal"):
-    """The segmenter named by ``method``, built from the config."""
-    if method == "multimodal":
-        from rocksight.segmentation import RockSegmenter
-
-        return RockSegmenter.from_config(config.segmentation)
-    if method == "region-growing":
-        from rocksight.segmentation import RegionGrowingBaseline
-
-        return RegionGrowingBaseline.from_config(config.baseline)
-    raise InputError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
 
 
 def segmented_cloud(cloud: ColoredCloud, result) -> ColoredCloud:
@@ -48,6 +34,24 @@ def hand_eye(path: Path | None, config: RocksightConfig) -> np.ndarray:
     from rocksight.sampling.arm import transform_from_config
 
     return read_transform(path) if path else transform_from_config(config.arm.T_base_cam, "arm.T_base_cam")
+
+
+def known_hand_eye(path: Path | None, config: RocksightConfig, T_base_cam: np.ndarray) -> np.ndarray | None:
+    """The hand-eye when it is *known* (a file given, or a config value other than the identity default), else None.
+
+    The identity default says nothing about gravity (it would make the camera's
+    forward axis "up"), so it does not give "up"."""
+    if path is not None or not np.allclose(T_base_cam, np.eye(4)):
+        return T_base_cam
+    return None
+
+
+def gravity_up(config: RocksightConfig, *, T_base_cam=None, T_world_cam=None, world: bool = False):
+    """(up or None, up_source) for a cloud, from what is known of its frame (``segmentation.gravity``)."""
+    from rocksight.segmentation.gravity import GravityFrame
+
+    return GravityFrame.from_config(config.gravity).resolve(T_base_cam=T_base_cam, T_world_cam=T_world_cam,
+                                                            world=world)
 
 
 def pose_record(plan, config: RocksightConfig) -> dict:
@@ -78,6 +82,9 @@ def segmentation_summary(cloud: ColoredCloud, result, *, method: str, config: Ro
         "rock_points": int(np.count_nonzero(label)),
         "rock_share": float(np.count_nonzero(label) / max(len(label), 1)),
         "clusters": list(result.clusters),
+        "up": None if getattr(result, "up", None) is None else [float(v) for v in result.up],
+        "up_source": getattr(result, "up_source", None),
+        "decisions": list(getattr(result, "decisions", [])),
         "thresholds": dict(result.thresholds),
         "timings_s": {**dict(result.timings), **(timings or {})},
         "warnings": list(result.warnings),
@@ -86,9 +93,14 @@ def segmentation_summary(cloud: ColoredCloud, result, *, method: str, config: Ro
 
 
 class _CloudSteps:
-    """The read and segment steps shared by the pipelines that start from a file."""
+    """The read and segment steps shared by the pipelines that start from a file.
+
+    ``self.up`` / ``self.up_source`` (from :func:`gravity_up`) are set by the
+    pipeline's input checks; the segmenter is given them."""
 
     method = "multimodal"
+    up = None
+    up_source = "estimated"
 
     def _read(self) -> None:
         from rocksight.io import read_cloud
@@ -97,10 +109,33 @@ class _CloudSteps:
         self.cloud = read_cloud(self.cloud_path)
         self.timings["read"] = time.perf_counter() - start
 
+    def _load_frames(self) -> None:
+        """Config, hand-eye, camera pose and the "up" they give (every input checked before the slow work)."""
+        from rocksight.geometry.transforms import read_transform
+
+        self.config = load_config(self.config_path)
+        if (self.center is None) != (self.radius is None):
+            raise InputError("--center and --radius go together")
+        self.T_base_cam = hand_eye(self.hand_eye_path, self.config)
+        self.T_world_cam = read_transform(self.camera_pose_path) if self.camera_pose_path else None
+        self.up, self.up_source = gravity_up(
+            self.config, T_base_cam=known_hand_eye(self.hand_eye_path, self.config, self.T_base_cam),
+            T_world_cam=self.T_world_cam)
+
+    def _plan_pose(self) -> None:
+        from rocksight.sampling import SamplingPlanner
+
+        start = time.perf_counter()
+        self.planner = SamplingPlanner.from_config(self.config)
+        clusters = self.clusters if getattr(self, "clusters", None) is not None else self.result.cluster
+        self.plan = self.planner.plan(self.cloud, clusters, T_base_cam=self.T_base_cam, T_world_cam=self.T_world_cam)
+        self.timings["plan_pose"] = time.perf_counter() - start
+
     def _segment(self) -> None:
         segmenter = make_segmenter(self.config, self.method)
         start = time.perf_counter()
-        self.result = segmenter.segment(self.cloud, center=self.center, radius=self.radius)
+        self.result = segmenter.segment(self.cloud, center=self.center, radius=self.radius, up=self.up,
+                                        up_source=self.up_source)
         self.timings["segment"] = time.perf_counter() - start
         for message in self.result.warnings:  # e.g. "no colour: segmented by geometry alone"
             warn(f"{self.cloud_path}: {message}")
@@ -122,6 +157,7 @@ class SegmentPipeline(_CloudSteps):
     def run(self) -> dict:
         self._check_arguments()
         self.config = load_config(self.config_path)
+        self.up, self.up_source = gravity_up(self.config)
         self._read()
         self._segment()
         self._write()
@@ -198,7 +234,9 @@ class DemoPipeline:
 
     def _segment(self) -> None:
         start = time.perf_counter()
-        self.result = make_segmenter(self.config).segment(self.scene.cloud)
+        # a simulated scene is in the gravity-aligned world frame
+        up, source = gravity_up(self.config, world=True)
+        self.result = make_segmenter(self.config).segment(self.scene.cloud, up=up, up_source=source)
         self.timings["segment"] = time.perf_counter() - start
 
     def _evaluate(self) -> None:
@@ -333,23 +371,9 @@ class RunPipeline(_CloudSteps):
 
     def _check_inputs(self) -> None:
         # Every input is checked before the slow work.
-        from rocksight.geometry.transforms import read_transform
-
-        self.config = load_config(self.config_path)
-        if (self.center is None) != (self.radius is None):
-            raise InputError("--center and --radius go together")
-        self.T_base_cam = hand_eye(self.hand_eye_path, self.config)
-        self.T_world_cam = read_transform(self.camera_pose_path) if self.camera_pose_path else None
+        self._load_frames()
         if self.output_dir.exists() and not self.output_dir.is_dir():
             raise InputError("output exists and is not a folder", self.output_dir)
-
-    def _plan_pose(self) -> None:
-        from rocksight.sampling import SamplingPlanner
-
-        start = time.perf_counter()
-        self.plan = SamplingPlanner.from_config(self.config).plan(
-            self.cloud, self.result.cluster, T_base_cam=self.T_base_cam, T_world_cam=self.T_world_cam)
-        self.timings["plan_pose"] = time.perf_counter() - start
 
     def _write(self) -> None:
         from rocksight.io import write_cloud
@@ -376,3 +400,86 @@ class RunPipeline(_CloudSteps):
               f"{len(s['clusters'])} clusters; sampling pose: {self.plan.status} ({self.plan.message})")
         for name, path in paths.items():
             print(f"  {name:8s} {path}")
+
+
+@dataclass
+class PosePipeline(_CloudSteps):
+    """``rocksight pose``: read a cloud -> its rock clusters (a labels file, or the run path's segmentation,
+    with "up" from the hand-eye or camera pose) -> plan a sampling pose -> write POSE.json."""
+
+    cloud_path: Path
+    output_path: Path
+    config_path: Path | None = None
+    hand_eye_path: Path | None = None
+    camera_pose_path: Path | None = None
+    labels_path: Path | None = None
+    center: tuple[float, float, float] | None = None
+    radius: float | None = None
+    timings: dict = field(default_factory=dict)
+
+    def run(self) -> dict:
+        self._check_inputs()
+        self._read()
+        self._clusters()
+        self._plan_pose()
+        self._write()
+        return self.record
+
+    def _check_inputs(self) -> None:
+        self._load_frames()
+        if not self.output_path.resolve().parent.is_dir():
+            raise InputError("output folder does not exist", self.output_path.parent)
+
+    def _clusters(self) -> None:
+        if self.labels_path is not None:
+            start = time.perf_counter()
+            self.clusters = clusters_from_labels(self.labels_path, len(self.cloud))
+            self.timings["segment"] = time.perf_counter() - start
+            self.source = f"labels file {self.labels_path}"
+            self.result = None
+        else:
+            self._segment()
+            self.clusters = self.result.cluster
+            self.source = "rocksight segmenter (multimodal)"
+
+    def _write(self) -> None:
+        from rocksight.io.atomic import write_json_atomic
+
+        plan, clusters = self.plan, self.clusters
+        out = pose_record(plan, self.config)
+        out["input"] = {"cloud": str(self.cloud_path), "points": len(self.cloud), "clusters_from": self.source,
+                        "rock_clusters": int(len(np.unique(clusters[clusters >= 0]))),
+                        "hand_eye": str(self.hand_eye_path) if self.hand_eye_path else "config arm.T_base_cam",
+                        "camera_pose": str(self.camera_pose_path) if self.camera_pose_path else None,
+                        "up": None if self.result is None or self.result.up is None else
+                        [float(v) for v in self.result.up],
+                        "up_source": None if self.result is None else self.result.up_source}
+        planner = self.planner
+        out["input"].update(urdf=str(planner.arm.urdf), ee_frame=planner.arm.ee_frame)
+        out["timings_s"] = {"segmentation": self.timings.get("segment", 0.0),
+                            "planning": self.timings.get("plan_pose", 0.0)}
+        write_json_atomic(self.output_path, out)
+        self.record = out
+        if plan.point_base is not None:
+            p = plan.point_base
+            print(f"{plan.status}: cluster {plan.cluster}, point_base ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m, "
+                  f"reachable={plan.reachable}, {len(plan.candidates_tried)} candidate(s) tried -> {self.output_path}")
+        else:
+            print(f"{plan.status}: {plan.message} -> {self.output_path}")
+
+
+def clusters_from_labels(path: Path, n_points: int) -> np.ndarray:
+    """Rock cluster ids (N,) int64 from a segmented PLY (``cluster``, else ``label`` as one cluster)."""
+    from rocksight.io import read_cloud
+
+    seg = read_cloud(path)
+    if len(seg) != n_points:
+        raise InputError(f"has {len(seg)} points, the cloud has {n_points}: not a segmentation of it", path)
+    attrs = seg.attributes
+    for name in ("cluster", "scalar_cluster"):
+        if name in attrs:
+            return np.asarray(attrs[name]).astype(np.int64).ravel()
+    for name in ("label", "scalar_label", "labels"):
+        if name in attrs:
+            return np.where(np.asarray(attrs[name]).ravel() != 0, 0, -1)
+    raise InputError("no `cluster` or `label` property: not a segmented cloud (see `rocksight segment`)", path)

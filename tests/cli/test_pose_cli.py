@@ -71,10 +71,26 @@ def test_pose_segments_the_cloud_itself(view, capsys):
     assert code == 0, err
     pose = json.loads(out.read_text())
     assert pose["input"]["clusters_from"].startswith("rocksight segmenter")
-    assert pose["status"] in ("ok", "unreachable", "no_surface", "no_rock")
-    if pose["point_cam"] is not None:  # the chosen point is on the boulder
-        p_base = np.array(pose["point_base"])
-        assert abs(np.linalg.norm(p_base - [0.55, 0.05, 0.02]) - 0.12) < 0.02
+    # "up" is the arm base's +z seen from the camera, through the hand-eye (the run path's segmentation)
+    assert pose["input"]["up_source"] == "hand_eye"
+    np.testing.assert_allclose(pose["input"]["up"], T_BASE_CAM[:3, :3].T @ [0, 0, 1], atol=1e-9)
+    assert pose["status"] == "ok" and pose["point_cam"] is not None
+    p_base = np.array(pose["point_base"])  # the chosen point is on the boulder
+    assert abs(np.linalg.norm(p_base - [0.55, 0.05, 0.02]) - 0.12) < 0.02
+
+
+def test_pose_without_a_hand_eye_estimates_up_and_a_camera_pose_gives_world_z(view, capsys):
+    d, n = view
+    out = d / "pose_est.json"
+    code, _, err = run(["pose", d / "view.ply", "-o", out], capsys)
+    assert code == 0, err
+    assert json.loads(out.read_text())["input"]["up_source"] == "estimated"
+    (d / "T_world_cam.txt").write_text(format_transform(np.eye(4)))
+    code, _, err = run(["pose", d / "view.ply", "-o", out, "--camera-pose", d / "T_world_cam.txt",
+                        "--hand-eye", d / "T_base_cam.txt"], capsys)
+    assert code == 0, err
+    record = json.loads(out.read_text())["input"]
+    assert record["up_source"] == "camera_pose" and record["up"] == [0.0, 0.0, 1.0]
 
 
 def test_no_rock_is_a_normal_outcome(tmp_path, capsys):

@@ -36,6 +36,11 @@ def test_segment_writes_every_point_in_order(tmp_path, boulders, capsys):
     assert len(s["clusters"]) == len(np.unique(cluster[cluster >= 0]))
     assert "segment" in s["timings_s"] and s["thresholds"]
     assert "rock" in stdout
+    # "up" and where it came from; the decision table with a reason for every rejected cluster
+    assert s["up_source"] == "estimated" and len(s["up"]) == 3
+    assert s["decisions"] and all((r["reason"] is None) == r["keep"] for r in s["decisions"])
+    kept = sorted(r["cluster"] for r in s["decisions"] if r["keep"])
+    assert kept == list(range(len(s["clusters"])))  # every kept row names its cluster in the output
 
 
 def test_segment_keeps_nan_points_in_place(tmp_path, boulders, capsys):

@@ -122,6 +122,7 @@ def test_from_config_and_paper_mode(scene):
     cfg = SegmentationConfig()
     seg = RockSegmenter.from_config(cfg)
     assert seg.max_normal_angle == pytest.approx(math.radians(cfg.max_normal_angle))
+    assert seg.min_steep_fraction == cfg.min_steep_fraction and seg.min_cluster_area == cfg.min_cluster_area
     # the plain paper method: one round of K = 5 seeds, fixed thresholds, no support surface
     paper = RockSegmenter(rounds=1, support_surface=False, density_threshold=5, roughness_threshold=1e-4)
     result = paper.segment(cloud)
@@ -143,20 +144,6 @@ def test_simulated_scene_bounds(simulated, preset, seed, min_acc, min_iou):
     _check_contract(result, len(scene.cloud))
     s = segmentation_scores(result.label, scene.label)
     assert s.accuracy >= min_acc and s.rock_iou >= min_iou
-
-
-def test_outcrop_wall_without_a_top_is_kept_and_a_trunk_is_not():
-    from rocksight.segmentation.multimodal import _normal_planarity
-
-    rng = np.random.default_rng(0)
-    wall = np.tile([1.0, 0.0, 0.0], (500, 1)) + rng.normal(0, 0.05, (500, 3))  # a vertical rock face
-    theta = rng.uniform(0, np.pi, 500)  # the visible half of a trunk: normals turn round z
-    trunk = np.column_stack([np.cos(theta), np.sin(theta), np.zeros(500)])
-    normals = np.vstack([wall, trunk])
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    planarity = _normal_planarity(normals, np.r_[np.zeros(500, int), np.ones(500, int)], 2)
-    assert planarity[0] > 0.95 and planarity[1] < 0.8
-    assert RockSegmenter().min_wall_planarity < planarity[0] and planarity[1] < RockSegmenter().min_wall_planarity
 
 
 def test_close_range_camera_frame_view_gets_its_rock():
@@ -234,35 +221,8 @@ def test_heaps_below_the_angle_of_repose_are_not_rock():
     _check_contract(on, len(scene))
     s = segmentation_scores(on.label, truth)
     assert off.label[heap].mean() > 0.5  # without the test the heap is taken for a rock (measured 0.99)
-    assert on.label[heap].mean() < 0.05 and on.thresholds["heaps_rejected"] >= 1  # measured 0.0
+    assert on.label[heap].mean() < 0.05 and on.thresholds["rejected_by"]["heap"] >= 1  # measured 0.0
     assert s.recall >= 0.95 and s.precision >= 0.98  # the rocks themselves stay (measured 0.993 / 1.0)
-
-
-def test_side_view_rock_is_kept_and_an_upright_trunk_is_not():
-    from rocksight.geometry.features import PointFeatures
-
-    rng = np.random.default_rng(1)
-    # normals of a rock seen from the side: faces leaning 50-85 deg from up, towards the viewer (+x)
-    lean = np.radians(rng.uniform(50, 85, 800))
-    az = rng.uniform(-1.2, 1.2, 800)
-    side = np.column_stack([np.sin(lean) * np.cos(az), np.sin(lean) * np.sin(az), np.cos(lean)])
-    theta = rng.uniform(0, np.pi, 800)  # a trunk leaning 10 deg: bark normals 80-100 deg from up
-    trunk = np.column_stack([np.cos(theta), np.sin(theta), np.zeros(800)])
-    tilt = np.radians(10.0)
-    trunk = trunk @ np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]]).T
-    normals = np.vstack([side, trunk])
-    clusters = np.repeat([0, 1], 800).astype(np.int32)
-    height = np.tile(np.linspace(0.0, 0.6, 800), 2)  # both stand on the ground
-    n = len(normals)
-    feats = PointFeatures(0.05, np.full(n, 30), normals, np.zeros((n, 3)), np.zeros(n))
-    no_pairs, no_support = np.zeros((0, 2), np.int32), np.zeros(n, bool)
-    th = {"up": [0.0, 0.0, 1.0], "radius": 0.05}
-    seg = RockSegmenter()
-    keep = seg._rock_shaped(clusters, height, feats, no_pairs, no_support, th)
-    assert np.mean(side[:, 2] >= np.cos(np.radians(45.0))) < seg.min_top_fraction  # no top in view
-    assert keep.tolist() == [True, False]  # its faces lean; the bark does not
-    strict = RockSegmenter(min_side_tilt=1.0)._rock_shaped(clusters, height, feats, no_pairs, no_support, dict(th))
-    assert strict.tolist() == [False, False]  # what keeps it is the tilt
 
 
 def test_rock_coloured_canopy_floating_above_the_ground_is_not_rock():

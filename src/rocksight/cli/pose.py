@@ -10,26 +10,6 @@ import typer
 from rocksight.cli import app, evaluate_app
 
 
-def _clusters_from_labels(path: Path, n_points: int):
-    """Rock cluster ids (N,) int32 from a segmented PLY (``cluster``, else ``label`` as one cluster)."""
-    import numpy as np
-
-    from rocksight.errors import InputError
-    from rocksight.io import read_cloud
-
-    seg = read_cloud(path)
-    if len(seg) != n_points:
-        raise InputError(f"has {len(seg)} points, the cloud has {n_points}: not a segmentation of it", path)
-    attrs = seg.attributes
-    for name in ("cluster", "scalar_cluster"):
-        if name in attrs:
-            return np.asarray(attrs[name]).astype(np.int64).ravel()
-    for name in ("label", "scalar_label", "labels"):
-        if name in attrs:
-            return np.where(np.asarray(attrs[name]).ravel() != 0, 0, -1)
-    raise InputError("no `cluster` or `label` property: not a segmented cloud (see `rocksight segment`)", path)
-
-
 @app.command("pose")
 def pose_command(
     cloud: Annotated[Path, typer.Argument(help="Input cloud (camera frame unless --camera-pose): .ply .pcd .las .laz .npz .xyz")],
@@ -43,6 +23,11 @@ def pose_command(
     """Plan where to strike and with what arm pose: sampling point, outward normal,
     T_target in the arm base frame, and the arm's joints (or why not).
 
+    "Up" for the segmentation comes from the frame: with --camera-pose the
+    cloud is in the world frame (+z); with --hand-eye, the arm base's up in the
+    camera frame (config gravity.base_up); otherwise it is estimated. The
+    JSON's input.up_source says which.
+
     "No rock" and "no reachable point" are normal outcomes (exit 0), reported in
     the JSON's `status` and `message`, with every candidate tried and why it was
     rejected.
@@ -54,51 +39,11 @@ def pose_command(
       rocksight pose map.ply -o pose.json --labels map_rocks.ply --camera-pose T_world_cam.txt --hand-eye T_base_cam.txt
     """
     import sys
-    import time
 
-    import numpy as np
+    from rocksight.pipeline import PosePipeline
 
-    from rocksight.config import load_config
-    from rocksight.geometry.transforms import read_transform
-    from rocksight.io import read_cloud
-    from rocksight.io.atomic import write_json_atomic
-    from rocksight.sampling import SamplingPlanner
-    from rocksight.pipeline import hand_eye, pose_record
-
-    cfg = load_config(config)
-    # Check every input before the slow work.
-    T_base_cam = hand_eye(hand_eye_path, cfg)
-    T_world_cam = read_transform(camera_pose) if camera_pose else None
-    points = read_cloud(cloud)
-    planner = SamplingPlanner.from_config(cfg)
-
-    t0 = time.perf_counter()
-    if labels is not None:
-        clusters = _clusters_from_labels(labels, len(points))
-        source = f"labels file {labels}"
-    else:
-        from rocksight.segmentation import RockSegmenter
-
-        clusters = RockSegmenter.from_config(cfg.segmentation).segment(points).cluster
-        source = "rocksight segmenter (multimodal)"
-    t1 = time.perf_counter()
-    plan = planner.plan(points, clusters, T_base_cam=T_base_cam, T_world_cam=T_world_cam)
-    t2 = time.perf_counter()
-
-    out = pose_record(plan, cfg)
-    out["input"] = {"cloud": str(cloud), "points": len(points), "clusters_from": source,
-                    "rock_clusters": int(len(np.unique(clusters[clusters >= 0]))),
-                    "hand_eye": str(hand_eye_path) if hand_eye_path else "config arm.T_base_cam",
-                    "camera_pose": str(camera_pose) if camera_pose else None,
-                    "urdf": str(planner.arm.urdf), "ee_frame": planner.arm.ee_frame}
-    out["timings_s"] = {"segmentation": t1 - t0, "planning": t2 - t1}
-    write_json_atomic(output, out)
-    if plan.point_base is not None:
-        p = plan.point_base
-        print(f"{plan.status}: cluster {plan.cluster}, point_base ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m, "
-              f"reachable={plan.reachable}, {len(plan.candidates_tried)} candidate(s) tried -> {output}")
-    else:
-        print(f"{plan.status}: {plan.message} -> {output}")
+    PosePipeline(cloud_path=cloud, output_path=output, config_path=config, hand_eye_path=hand_eye_path,
+                 camera_pose_path=camera_pose, labels_path=labels).run()
     sys.stdout.flush()
 
 

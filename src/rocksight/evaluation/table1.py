@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from rocksight.cloud import ColoredCloud
 from rocksight.config import RocksightConfig
 from rocksight.evaluation.metrics import segmentation_scores
+from rocksight.segmentation.factory import make_segmenter
 
 # The paper's table 1: total points, region growing and its own method (accuracy, %).
 PAPER_TABLE1 = {
@@ -68,7 +69,6 @@ def run_table1(config: RocksightConfig | None = None, *, presets=("S1", "S2", "S
                ablations: bool = True, on_step: Callable[[str], None] | None = None) -> list[Table1Row]:
     """Simulate each preset, segment it with the baseline, the multimodal method
     and (optionally) its ablations, and score each against the truth."""
-    from rocksight.pipeline import make_segmenter
     from rocksight.simulation import simulate_scene
 
     config = config or RocksightConfig()
@@ -87,7 +87,8 @@ def run_table1(config: RocksightConfig | None = None, *, presets=("S1", "S2", "S
             if on_step:
                 on_step(f"{preset}: {name}")
             start = time.perf_counter()
-            result = make_segmenter(run_config, method).segment(cloud)
+            # a simulated scene is in the gravity-aligned world frame: up = +z
+            result = make_segmenter(run_config, method).segment(cloud, up=(0.0, 0.0, 1.0), up_source="cloud_frame")
             row.seconds[name] = time.perf_counter() - start
             row.scores[name] = segmentation_scores(result.label, scene.label).as_dict()
         rows.append(row)

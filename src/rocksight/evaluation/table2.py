@@ -102,9 +102,12 @@ def run_table2(cases: int = 8, seed: int = 0, *, config=None, segment: bool = Fa
         case_seed = int(seed) + k
         view = simulate_closerange_view(np.random.default_rng(case_seed), distance=distance)
         if segment:
-            from rocksight.segmentation import RockSegmenter
+            from rocksight.segmentation.factory import make_segmenter
+            from rocksight.segmentation.gravity import GravityFrame
 
-            clusters = RockSegmenter.from_config(config.segmentation).segment(view.cloud).cluster
+            # the view is in the camera frame and the hand-eye is known: "up" is the arm base's
+            up, source = GravityFrame.from_config(config.gravity).resolve(T_base_cam=rig_T_base_cam(view))
+            clusters = make_segmenter(config).segment(view.cloud, up=up, up_source=source).cluster
         else:
             clusters = view.cloud.attributes["cluster"]
         plan = planner.plan(view.cloud, clusters, T_base_cam=rig_T_base_cam(view))

@@ -85,11 +85,15 @@ class RegionGrowingBaseline:
     @classmethod
     def from_config(cls, cfg) -> RegionGrowingBaseline:
         """From a :class:`rocksight.config.BaselineConfig` (angle there in degrees)."""
-        return cls(neighbours=cfg.neighbours, smoothness_angle=math.radians(cfg.smoothness_angle),
-                   curvature_threshold=cfg.curvature_threshold, min_cluster_size=cfg.min_cluster_size)
+        from rocksight.segmentation.factory import kwargs_from_config
 
-    def segment(self, cloud: ColoredCloud, *, center=None, radius: float | None = None) -> SegmentationResult:
-        """Rock labels (every segment but the largest) for every input point, in input order."""
+        return cls(**kwargs_from_config(cfg, degrees=("smoothness_angle",)))
+
+    def segment(self, cloud: ColoredCloud, *, center=None, radius: float | None = None, up=None,
+                up_source: str | None = None) -> SegmentationResult:
+        """Rock labels (every segment but the largest) for every input point, in input order.
+
+        ``up`` and ``up_source`` are accepted so every segmenter is called alike; the baseline uses no "up"."""
         timings: dict[str, float] = {}
         th = {"neighbours": self.neighbours, "smoothness_angle": self.smoothness_angle,
               "curvature_threshold": self.curvature_threshold, "min_cluster_size": self.min_cluster_size}

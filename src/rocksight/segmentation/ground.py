@@ -16,9 +16,11 @@ shrubs and trunks are peeled off from their rims inwards until nothing
 changes (an iterative robust lower-surface fit, in the family of
 progressive-morphology and cloth filters). Cells far below the fit (stray
 returns under the ground) are left out as well.
-"up" is +z (the world frame G of DESIGN §3 is gravity-aligned, z up) unless
-the cloud's dominant normal direction says otherwise (a camera-frame cloud),
-in which case that direction is used.
+"Up" is given by the caller whenever the frame is known (DESIGN §6.2 item 7:
+a mapped cloud's +z, the arm base's +z through the hand-eye, the world's +z
+through a camera pose); only otherwise is it guessed from the data
+(:func:`up_direction`: +z unless the cloud's dominant normal direction says
+otherwise).
 """
 
 from __future__ import annotations
@@ -113,8 +115,8 @@ def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float, fill: boo
     return out
 
 
-def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float, iterations: int = 200,
-                 max_cells: int = 4_000_000) -> GroundModel:
+def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float, up: np.ndarray | None = None,
+                 iterations: int = 200, max_cells: int = 4_000_000) -> GroundModel:
     """Height of every point above a robust estimate of the support surface.
 
     Parameters
@@ -125,10 +127,13 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     window : float, metres: smoothing scale (Gaussian sigma) of the surface;
         terrain relief shorter than this is cut, objects many times wider can
         be taken into the surface.
+    up : (3,) float64, unit, optional: gravity's up when known; None = :func:`up_direction` (a guess)
     iterations : int, most peeling iterations (each peels about one cell off an object's rim;
         stops earlier when nothing changes)
     """
-    up = up_direction(normals, centroid=xyz.mean(axis=0), points=xyz)
+    if up is None:
+        up = up_direction(normals, centroid=xyz.mean(axis=0), points=xyz)
+    up = np.asarray(up, dtype=np.float64)
     e1, e2 = horizontal_axes(up)
     centred = xyz - xyz.mean(axis=0)
     u, v, z = centred @ e1, centred @ e2, centred @ up

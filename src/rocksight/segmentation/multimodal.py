@@ -13,10 +13,13 @@ from rocksight.geometry.features import PointFeatures, chromaticity, covariance_
 from rocksight.geometry.neighbors import (cKDTree, kd_tree, near_target_mask, radius_graph, select_pairs,
                                           spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
-from rocksight.segmentation.ground import ground_model, horizontal_axes
+from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
+                                             percentiles, table_rows)
+from rocksight.segmentation.ground import ground_model, horizontal_axes, up_direction
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
 from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
-from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
+from rocksight.segmentation.result import (SegmentationResult, compact_cluster_ids, empty_result,
+                                           result_from_clusters)
 from rocksight.segmentation.seeds import (in_color_range, local_reference_density, seed_rounds,
                                           statistical_threshold)
 
@@ -40,9 +43,8 @@ _MIN_POINTS = 4
 # colour between the two models (or of a third kind of ground the soil model does not cover) stays soil.
 _CHI2_2DOF_99 = 9.21
 _LLR_MIN = 2.3
-# Fewest points a cluster may have whatever the sampling (``min_cluster_area``): below this the
-# per-cluster statistics (protrusion, top, turn, steepness) are noise.
-_MIN_CLUSTER_POINTS = 20
+# The config fields in degrees (the constructor takes radians).
+_DEGREE_FIELDS = ("max_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope")
 # Ground pairs sampled (evenly) for the ground's median normal turn, the noise floor of the surface test.
 _TURN_SAMPLE = 100_000
 
@@ -121,34 +123,28 @@ class RockSegmenter:
         Bhattacharyya coefficient (0 = disjoint, 1 = identical) of a rock's
         colour model and its surrounding soil's above which the rock is left
         as it is (colour cannot tell them apart there); 0 = reclaim off.
-    min_top_fraction : float
-        Share of a rock cluster's points, and of its upper-half points (by
-        height above the support surface), whose normal is within 45 deg of up
-        (a rock has a top; a trunk or a wall of leaves has not), unless the
-        cluster is planar enough to be an outcrop wall (``min_wall_planarity``)
-        or its faces lean (``min_side_tilt``). A kept cluster must also hold
-        together as a surface: the median angle between the normals of its
-        neighbour pairs at most eps_theta (or 1.5 x the ground's, under range
-        noise), which grass and twigs are not.
-    min_wall_planarity : float
-        Beyond the paper: a cluster with no top is still kept when the top
-        eigenvalue of its mean normal outer product reaches this (1 = a
-        plane; a cylinder such as a trunk gives about 0.5).
-    min_side_tilt : float
-        Beyond the paper: a cluster with no top in view (a rock seen only from
-        the side) is still kept when the mean squared up component of its
-        normals, over the cluster and over its upper half, reaches this; an
-        upright trunk's bark faces sideways (about 0; under 0.1 up to ~25 deg
-        of lean).
     max_base_height : float, metres
         Rocks rest on the ground: a cluster whose 5th-percentile height above
         the support surface exceeds this (a canopy, leaves, a branch) is dropped;
         floored at 8 x the neighbourhood radius (a cloud not in metres).
+    min_cluster_points : int, points
+        Fewest points a cluster may have whatever the sampling
+        (``min_cluster_area``): below this the per-cluster statistics are noise.
+    turn_noise_factor : float
+        A kept cluster must hold together as a surface: the median angle
+        between the normals of its neighbour pairs at most eps_theta, or this
+        many times the ground's own median turn under range noise.
+    max_trunk_tilt, max_trunk_axis_angle, max_trunk_width, min_trunk_slenderness : float, -, radians, metres, -
+        A trunk is a narrow vertical cylinder: mean (n . up)^2 at most
+        ``max_trunk_tilt``, the normals' axis within ``max_trunk_axis_angle``
+        of up, horizontal extent at most ``max_trunk_width`` and height at least
+        ``min_trunk_slenderness`` x that extent (see ``segmentation.decision``).
+    steep_angle : float, radians
     min_steep_fraction : float
-        Beyond the paper: loose material (gravel heaps, scree, soil mounds)
-        lies at or below its angle of repose (30-40 deg); a cluster (feet
-        included) with fewer than this share of its normals more than 50 deg
-        from up is a heap and is dropped; 0 = off.
+    heap_min_slope : float, radians
+        A heap stands at its angle of repose: fewer than ``min_steep_fraction``
+        of its normals more than ``steep_angle`` from up, and a median slope of
+        at least ``heap_min_slope`` (mostly flank, no flat top); 0 = off.
     """
 
     def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
@@ -160,11 +156,13 @@ class RockSegmenter:
                  max_distance: float = 0.0, max_color_difference: float = 0.06,
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
-                 min_top_fraction: float = 0.1, min_wall_planarity: float = 0.9, ground_window: float = 0.15,
+                 ground_window: float = 0.15,
                  support_sigmas: float = 2.5, foot_hops: int = 3, reclaim_distance: float = 0.0,
-                 max_color_overlap: float = 0.5, min_side_tilt: float = 0.1,
-                 max_base_height: float = 0.5, min_steep_fraction: float = 0.05,
-                 min_cluster_area: float = 0.012) -> None:
+                 max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
+                 min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_trunk_tilt: float = 0.1,
+                 max_trunk_axis_angle: float = math.radians(25.0), max_trunk_width: float = 0.6,
+                 min_trunk_slenderness: float = 2.0, steep_angle: float = math.radians(50.0),
+                 min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0)) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -191,8 +189,6 @@ class RockSegmenter:
         self.merge_distance = float(merge_distance)
         self.support_surface = bool(support_surface)
         self.min_protrusion = float(min_protrusion)
-        self.min_top_fraction = float(min_top_fraction)
-        self.min_wall_planarity = float(min_wall_planarity)
         self.ground_window = float(ground_window)
         self.support_sigmas = float(support_sigmas)
         self.foot_hops = int(foot_hops)
@@ -200,33 +196,28 @@ class RockSegmenter:
             raise ValueError("reclaim_distance must be >= 0 and max_color_overlap in [0, 1]")
         self.reclaim_distance = float(reclaim_distance)
         self.max_color_overlap = float(max_color_overlap)
-        self.min_side_tilt = float(min_side_tilt)
         self.max_base_height = float(max_base_height)
-        self.min_steep_fraction = float(min_steep_fraction)
         self.min_cluster_area = float(min_cluster_area)
+        self.min_cluster_points = int(min_cluster_points)
+        self.turn_noise_factor = float(turn_noise_factor)
+        self.max_trunk_tilt = float(max_trunk_tilt)
+        self.max_trunk_axis_angle = float(max_trunk_axis_angle)
+        self.max_trunk_width = float(max_trunk_width)
+        self.min_trunk_slenderness = float(min_trunk_slenderness)
+        self.steep_angle = float(steep_angle)
+        self.min_steep_fraction = float(min_steep_fraction)
+        self.heap_min_slope = float(heap_min_slope)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
-        """From a :class:`rocksight.config.SegmentationConfig` (angles there in degrees)."""
-        return cls(
-            radius=cfg.radius, radius_neighbours=cfg.radius_neighbours,
-            density_percentile=cfg.density_percentile, roughness_percentile=cfg.roughness_percentile,
-            density_threshold=cfg.density_threshold, roughness_threshold=cfg.roughness_threshold,
-            color_min=cfg.color_min, color_max=cfg.color_max,
-            relative_density=cfg.relative_density, density_window=cfg.density_window,
-            seeds_per_round=cfg.seeds_per_round,
-            seed_separation=cfg.seed_separation, rounds=cfg.rounds, max_distance=cfg.max_distance,
-            max_color_difference=cfg.max_color_difference, max_normal_angle=math.radians(cfg.max_normal_angle),
-            min_cluster_size=cfg.min_cluster_size, merge_distance=cfg.merge_distance,
-            support_surface=cfg.support_surface, min_protrusion=cfg.min_protrusion,
-            min_top_fraction=cfg.min_top_fraction, min_wall_planarity=cfg.min_wall_planarity,
-            ground_window=cfg.ground_window, support_sigmas=cfg.support_sigmas, foot_hops=cfg.foot_hops,
-            reclaim_distance=cfg.reclaim_distance, max_color_overlap=cfg.max_color_overlap,
-            min_side_tilt=cfg.min_side_tilt, max_base_height=cfg.max_base_height,
-        )
+        """From a :class:`rocksight.config.SegmentationConfig`: every field, by name (angles there in degrees)."""
+        from rocksight.segmentation.factory import kwargs_from_config
+
+        return cls(**kwargs_from_config(cfg, degrees=_DEGREE_FIELDS))
 
     # ------------------------------------------------------------------ the method (fig. 3)
-    def segment(self, cloud: ColoredCloud, *, center=None, radius: float | None = None) -> SegmentationResult:
+    def segment(self, cloud: ColoredCloud, *, center=None, radius: float | None = None, up=None,
+                up_source: str | None = None) -> SegmentationResult:
         """Rock labels and clusters for every point of ``cloud``, in input order.
 
         Parameters
@@ -236,23 +227,37 @@ class RockSegmenter:
             With ``radius``: keep only points within ``radius`` of it (2.7),
             the arm's work radius around the robot.
         radius : float, metres, optional
+        up : 3 floats, optional
+            Gravity's "up" in the cloud's frame, when it is known (a mapped,
+            gravity-aligned cloud: +z; a camera-frame cloud: the arm base's +z
+            through the hand-eye, or the world's +z through the camera pose).
+            None: estimated from the data (``segmentation.ground.up_direction``).
+        up_source : str, optional
+            Where ``up`` comes from, reported in the result (default "given";
+            "estimated" when ``up`` is None).
         """
         timings: dict[str, float] = {}
         warnings: list[str] = []
         th: dict = {}
         clock = _Clock(timings)
+        given_up = _unit_up(up)
+        source = "estimated" if given_up is None else (up_source or "given")
         with clock("crop"):
             index = self._work_points(cloud, center, radius, th)  # crop to the work radius (2.7)
         if index.size < _MIN_POINTS:
             return empty_result(len(cloud), thresholds=th, timings=timings,
-                                warnings=warnings + [f"only {index.size} usable points: nothing segmented"])
+                                warnings=warnings + [f"only {index.size} usable points: nothing segmented"],
+                                up=given_up, up_source=source)
         xyz = cloud.xyz[index]
         with clock("features"):
             feats, pairs, spacing = self._features(xyz, th, warnings)  # rho, n, sigma^2 (2.8-2.10)
             ref = self._reference_density(xyz, feats, th)  # beyond the paper: local reference rho
             color = self._color(cloud, index, pairs, warnings)  # chromaticity C (normalised RGB)
         with clock("support"):
-            height, support = self._support(xyz, pairs, feats, th)  # beyond the paper: ground surface + height
+            up_vec = given_up if given_up is not None else up_direction(
+                feats.normals, centroid=xyz.mean(axis=0), points=xyz)
+            th["up"] = [float(x) for x in up_vec]
+            height, support = self._support(xyz, pairs, feats, up_vec, th)  # beyond the paper: ground + height
         with clock("seeds"):
             candidate = self._candidates(feats, ref, color, height, support, th)  # S_rock (2.11), colour in range
         with clock("growth"):
@@ -260,17 +265,19 @@ class RockSegmenter:
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
-            regions = self._keep_protruding(regions, height, th, key="regions_rejected")  # beyond the paper
             clusters = self._refine(xyz, regions, ref, spacing, th)  # merge < 10 cm, drop small
-            shaped = self._rock_shaped(clusters, height, feats, pairs, support, th)  # beyond the paper
-            clusters = self._keep_protruding(clusters, height, th, key="clusters_rejected", also=shaped)
-            clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th)  # beyond the paper
-            clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)  # beyond the paper
-            clusters = self._drop_heaps(clusters, feats, th)  # beyond the paper
+        with clock("decision"):  # beyond the paper: one feature table, one decision
+            clusters, decisions = self._decide(xyz, clusters, height, feats, pairs, support, color, ref, spacing,
+                                               up_vec, th)
+        with clock("extension"):  # beyond the paper: the accepted rocks' feet and lower flanks
+            clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th)
+            clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
         if not (clusters >= 0).any():
             warnings.append("no rock found")
+        _final_ids(decisions, clusters)
         return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
-                                    warnings=warnings, seeds_work=seeds)
+                                    warnings=warnings, seeds_work=seeds, up=up_vec, up_source=source,
+                                    decisions=decisions)
 
     # ------------------------------------------------------------------ steps
     def _work_points(self, cloud: ColoredCloud, center, radius, th: dict) -> np.ndarray:
@@ -354,7 +361,7 @@ class RockSegmenter:
         regions = regions_from_seeds(components, seeds) if seeds.size else np.full(len(xyz), -1, np.int32)
         return regions, seeds
 
-    def _support(self, xyz, pairs, feats: PointFeatures, th: dict):
+    def _support(self, xyz, pairs, feats: PointFeatures, up, th: dict):
         """Height above the support surface and the support (ground-level) points; zeros / none when disabled.
 
         See ``segmentation.ground``: a robust smooth lower surface through the
@@ -367,7 +374,7 @@ class RockSegmenter:
             th["min_protrusion"] = 0.0
             return np.zeros(n), np.zeros(n, dtype=bool)
         window = max(self.ground_window, 2.0 * th["radius"])  # floor: follows the cloud's scale
-        model = ground_model(xyz, feats.normals, cell=2.0 * th["radius"], window=window)
+        model = ground_model(xyz, feats.normals, up=up, cell=2.0 * th["radius"], window=window)
         noise = max(model.noise, 1e-3 * th["radius"])
         # the band test on the neighbourhood mean height (the point and its radius-graph neighbours): single
         # points scattered above the band by range noise, or a slightly raised crust, do not form bridges
@@ -378,119 +385,64 @@ class RockSegmenter:
         total = np.bincount(a, weights=np.take(h, b), minlength=n) + np.bincount(b, weights=np.take(h, a), minlength=n)
         support = (h + total) / feats.density <= self.support_sigmas * noise
         protrusion = self.min_protrusion if self.min_protrusion > 0 else max(3.0 * noise, th["radius"])
-        th["up"] = [float(x) for x in model.up]
         th["ground_noise"] = noise
         th["ground_window"] = window
         th["support_points"] = int(support.sum())
         th["min_protrusion"] = protrusion
         return model.height, support
 
-    def _keep_protruding(self, clusters, height, th: dict, *, key: str,
-                         also: np.ndarray | None = None) -> np.ndarray:
-        """Clusters that stand out of the support surface (beyond the paper) and pass ``also`` ((k,) bool), if given.
+    def _decide(self, xyz, clusters, height, feats: PointFeatures, pairs, support, color, ref, spacing, up,
+                th: dict):
+        """Clusters kept by ``segmentation.decision.decide`` on their feature table, and the table's rows.
 
-        ``th[key]`` counts the clusters rejected.
+        Without a support surface (the paper's method alone) there is nothing
+        to measure heights against: every cluster is kept, and the table is
+        still reported.
         """
-        if not self.support_surface or not (clusters >= 0).any():
-            return clusters
+        if not (clusters >= 0).any():
+            th["decision"] = None
+            return clusters, []
         k = int(clusters.max()) + 1
+        a, b = horizontal_axes(up)
+        plane = np.stack([xyz @ a, xyz @ b], axis=1)
+        weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
+        table = cluster_table(clusters, height=height, normals=feats.normals, up=up, plane=plane, pairs=pairs,
+                              color=color, weights=weights, spacing=spacing, steep_angle=self.steep_angle)
+        thresholds = self._thresholds(feats.normals, pairs, support, th)
+        if self.support_surface:
+            keep, reason = decide(table, thresholds)
+        else:
+            keep, reason = np.ones(k, dtype=bool), [None] * k
+        th["decision"] = thresholds.as_dict()
+        live = np.flatnonzero(table["points"] > 0)
+        rows = table_rows({n: v[live] for n, v in table.items()}, keep[live], [reason[i] for i in live], ids=live)
+        th["clusters_rejected"] = int((~keep[live]).sum())
+        th["rejected_by"] = {name: sum(r["reason"] == name for r in rows) for name in CRITERIA}
         inside = clusters >= 0
-        c = clusters[inside]
-        keep = _component_percentile(height[inside], c, 0.9, k) >= th["min_protrusion"]
-        if also is not None:
-            keep &= also
-        th[key] = int((~keep & (np.bincount(c, minlength=k) > 0)).sum())
         out = clusters.copy()
         out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
-        return out
+        return out, rows
 
-    def _rock_shaped(self, clusters, height, feats: PointFeatures, pairs, support, th: dict) -> np.ndarray | None:
-        """(k,) bool per cluster id: has a top (or is a wall, or leans), rests on the ground, is a surface.
+    def _thresholds(self, normals, pairs, support, th: dict) -> DecisionThresholds:
+        """The decision's thresholds; the turn limit from the ground's own median normal turn (its noise floor).
 
-        None when there is no cluster or no support surface (nothing to judge against).
+        Range noise turns the normals of every surface: the limit is at least
+        ``turn_noise_factor`` x the ground's median turn, from an even sample of
+        the support's neighbour pairs.
         """
-        if not self.support_surface or not (clusters >= 0).any():
-            return None
-        k = int(clusters.max()) + 1
-        inside = clusters >= 0
-        c = clusters[inside]
-        normals = feats.normals[inside]
-        up = np.asarray(th["up"])
-        cos_up = normals @ up
-        # over the whole cluster and over its upper half: a trunk grown together with the soil round its
-        # foot has up-facing normals only at its bottom
-        upper = height[inside] >= _component_percentile(height[inside], c, 0.5, k)[c]
-        count = np.maximum(np.bincount(c, minlength=k), 1)
-        n_upper = np.maximum(np.bincount(c, weights=upper, minlength=k), 1)
-
-        def share(weights):  # per cluster: min(mean over the cluster, mean over its upper half)
-            return np.minimum(np.bincount(c, weights=weights, minlength=k) / count,
-                              np.bincount(c, weights=weights * upper, minlength=k) / n_upper)
-
-        # a rock has a top -- or is a wall: an outcrop face is planar (one dominant normal direction, the top
-        # eigenvalue of mean(n n^T) near 1), a trunk is a cylinder (normals turn round its axis: two
-        # eigenvalues near 1/2) and a wall of leaves is not rock-coloured
-        top_fraction = share((np.abs(cos_up) >= np.cos(np.radians(45.0))).astype(np.float64))
-        planar = _normal_planarity(normals, c, k) >= self.min_wall_planarity
-        # a rock seen only from the side has no top in view, but its faces lean (normals at 30-60 deg from
-        # up); a trunk's bark faces sideways (mean (n.up)^2 ~ 0 upright, < 0.1 up to ~25 deg of lean)
-        tilt = share(cos_up**2)
-        keep = (top_fraction >= self.min_top_fraction) | planar | (tilt >= self.min_side_tilt)
-        # rocks rest on the ground: a cluster whose lowest part floats well above it (a canopy, leaves, a
-        # branch) is not rock
-        base_limit = max(self.max_base_height, 8.0 * th["radius"])  # floor: follows the cloud's scale
-        keep &= _component_percentile(height[inside], c, 0.05, k) <= base_limit
-        keep &= self._coherent_surfaces(clusters, feats.normals, pairs, support, k, th)
-        th["min_top_fraction"] = self.min_top_fraction
-        th["min_wall_planarity"] = self.min_wall_planarity
-        th["min_side_tilt"] = self.min_side_tilt
-        th["max_base_height"] = base_limit
-        return keep
-
-    def _coherent_surfaces(self, clusters, normals, pairs, support, k: int, th: dict) -> np.ndarray:
-        """(k,) bool: the cluster's median neighbour normal turn is within the limit (it is a surface).
-
-        Most neighbour pairs of a rock pass the smoothness criterion (2.14); grass and twigs hold
-        together through a few chance pairs while most turn more than eps_theta. Range noise turns
-        the normals of every surface: the limit is at least 1.5 x the ground's own median turn (its
-        noise floor, from an even sample of the support's pairs).
-        """
-        ca, cb = np.take(clusters, pairs[:, 0]), np.take(clusters, pairs[:, 1])
-        same = np.flatnonzero((ca == cb) & (ca >= 0))
         ground = np.flatnonzero(np.take(support, pairs[:, 0]) & np.take(support, pairs[:, 1]))
         ground = ground[::max(1, ground.size // _TURN_SAMPLE)]
-        floor = float(np.median(_pair_turn(normals, pairs, ground))) if ground.size else 0.0
-        limit = max(self.max_normal_angle, 1.5 * floor)
+        floor = float(np.median(np.arccos(np.clip(pair_cos(normals, pairs, ground), 0, 1)))) if ground.size else 0.0
+        limit = max(self.max_normal_angle, self.turn_noise_factor * floor)
         th["max_cluster_turn"] = limit
-        # a cluster's (lower) median turn exceeds the limit <=> fewer than floor((n - 1) / 2) + 1 of its n
-        # turns are within it: two bincounts instead of a sort of every pair inside a cluster
-        label = ca[same]
-        n = np.bincount(label, minlength=k)
-        n_within = np.bincount(label, weights=_pair_cos(normals, pairs, same) >= np.cos(limit), minlength=k)
-        return ~((n > 0) & (n_within < np.floor(0.5 * (n - 1)) + 1))  # no pair inside: stays
-
-    def _drop_heaps(self, clusters, feats: PointFeatures, th: dict) -> np.ndarray:
-        """Drop clusters with no flank steeper than loose material can stand (beyond the paper).
-
-        Loose material -- gravel heaps, scree, soil mounds -- lies at or below
-        its angle of repose (30-40 deg), so its normals stay within about 50
-        deg of up; a rock standing out of the ground shows steeper flanks
-        somewhere (its foot included). A cluster with fewer than
-        ``min_steep_fraction`` of its normals more than 50 deg from up is a heap.
-        """
-        th["min_steep_fraction"] = self.min_steep_fraction
-        if not self.support_surface or self.min_steep_fraction <= 0 or not (clusters >= 0).any():
-            return clusters
-        k = int(clusters.max()) + 1
-        inside = clusters >= 0
-        c = clusters[inside]
-        steep = np.abs(feats.normals[inside] @ np.asarray(th["up"])) < np.cos(np.radians(50.0))
-        share = np.bincount(c, weights=steep, minlength=k) / np.maximum(np.bincount(c, minlength=k), 1)
-        heap = share < self.min_steep_fraction
-        th["heaps_rejected"] = int((heap & (np.bincount(c, minlength=k) > 0)).sum())
-        out = clusters.copy()
-        out[inside] = np.where(heap[c], -1, c)
-        return out
+        return DecisionThresholds(
+            min_protrusion=th["min_protrusion"],
+            max_base_height=max(self.max_base_height, 8.0 * th["radius"]),  # floor: follows the cloud's scale
+            turn_limit_deg=math.degrees(limit), ground_turn_deg=math.degrees(floor),
+            max_trunk_tilt=self.max_trunk_tilt, max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
+            max_trunk_width=self.max_trunk_width, min_trunk_slenderness=self.min_trunk_slenderness,
+            min_steep_fraction=self.min_steep_fraction, heap_min_slope=math.degrees(self.heap_min_slope),
+        )
 
     def _recover_feet(self, clusters, pairs, passing, color, height, support, th: dict):
         """Let accepted rocks grow back a few hops into the support band (their feet), beyond the paper.
@@ -630,38 +582,36 @@ class RockSegmenter:
         # density (weight = median reference rho / local reference rho), so a far rock is judged by its area
         weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
         # beyond the paper: the size floor is an area, so a sparse map (a 4-5 cm voxel grid) keeps a 0.2 m rock
-        # a dense one would; at most min_cluster_size points, at least _MIN_CLUSTER_POINTS
+        # a dense one would; at most min_cluster_size points, at least min_cluster_points
         min_size = float(self.min_cluster_size)
         if self.min_cluster_area > 0 and spacing > 0:
-            min_size = max(float(_MIN_CLUSTER_POINTS), min(min_size, self.min_cluster_area / spacing**2))
+            min_size = max(float(self.min_cluster_points), min(min_size, self.min_cluster_area / spacing**2))
         th["min_cluster_size"] = min_size
         return drop_small_clusters(merged, min_size, weights)
 
 
-def _normal_planarity(normals: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
-    """(k,) top eigenvalue of mean(n n^T) per label: 1 = all normals parallel (a plane), 1/2 on a cylinder."""
-    outer = np.einsum("ni,nj->nij", normals, normals).reshape(-1, 9)
-    sums = np.stack([np.bincount(labels, weights=outer[:, j], minlength=k) for j in range(9)], axis=1)
-    m = sums.reshape(k, 3, 3) / np.maximum(np.bincount(labels, minlength=k), 1)[:, None, None]
-    return np.linalg.eigvalsh(m)[:, -1]
+def _unit_up(up) -> np.ndarray | None:
+    """(3,) unit float64 from 3 numbers, or None; a zero or non-finite vector is an error."""
+    if up is None:
+        return None
+    v = np.asarray(up, dtype=np.float64).reshape(3)
+    norm = float(np.linalg.norm(v))
+    if not (np.all(np.isfinite(v)) and norm > 0):
+        raise ValueError(f"up must be 3 finite numbers, not all zero; got {up!r}")
+    return v / norm
 
 
-def _pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
-    """(K,) |cos| of the angle between the (unoriented) normals of the pairs ``pairs[index]``.
-
-    In chunks: the gathered (K, 3) normals of 20 M pairs (1.6 M points) would take 1 GB."""
-    out = np.empty(len(index))
-    for start in range(0, len(index), chunk):
-        sel = index[start:start + chunk]
-        a = np.take(normals, np.take(pairs[:, 0], sel), axis=0)  # np.take: ~3x faster than fancy row indexing
-        b = np.take(normals, np.take(pairs[:, 1], sel), axis=0)
-        out[start:start + chunk] = np.abs(np.einsum("ij,ij->i", a, b))
-    return out
-
-
-def _pair_turn(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """(K,) radians: the angle between the (unoriented) normals of the pairs ``pairs[index]``."""
-    return np.arccos(np.clip(_pair_cos(normals, pairs, index), 0.0, 1.0))
+def _final_ids(rows: list, clusters: np.ndarray) -> None:
+    """Add to each decision row the id its cluster has in the result (``cluster``, None if rejected)."""
+    compact = compact_cluster_ids(clusters)
+    inside = clusters >= 0
+    mapping = {}
+    if inside.any():
+        ids = np.full(int(clusters.max()) + 1, -1)
+        ids[clusters[inside]] = compact[inside]
+        mapping = {i: int(v) for i, v in enumerate(ids) if v >= 0}
+    for row in rows:
+        row["cluster"] = mapping.get(row["id"]) if row["keep"] else None
 
 
 def _gaussians(values: np.ndarray, labels: np.ndarray, k: int):
@@ -700,16 +650,7 @@ def _bhattacharyya(m1, c1, m2, c2) -> np.ndarray:
 
 def _component_percentile(values: np.ndarray, labels: np.ndarray, q: float, k: int) -> np.ndarray:
     """(k,) the ``q`` quantile (0..1, lower) of ``values`` within each label 0..k-1 (nan where empty)."""
-    counts = np.bincount(labels, minlength=k)
-    by_value = np.argsort(values)
-    # stable by label: a radix sort for 16-bit keys, several times faster than lexsort
-    order = by_value[np.argsort(labels[by_value].astype(np.int16 if k < 2**15 else np.int32), kind="stable")]
-    vs = values[order]
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    out = np.full(k, np.nan)
-    has = counts > 0
-    out[has] = vs[starts[has] + np.floor(q * (counts[has] - 1)).astype(np.int64)]
-    return out
+    return percentiles(values, labels, (q,), k)[0]
 
 
 class _Clock:

@@ -30,6 +30,16 @@ class SegmentationResult:
         Anything the user should know (no colour, no rock found, suspicious units...).
     seeds : (S,) int64
         Input indices of the seeds that grew (in the order they were taken).
+    up : (3,) float64 or None
+        Gravity's up in the cloud's frame, as used (None: the method uses none).
+    up_source : str or None
+        Where ``up`` came from: "cloud_frame" | "hand_eye" | "camera_pose" |
+        "estimated" (or "given" by a caller that did not say).
+    decisions : list of dict
+        The per-cluster feature table of the grown clusters
+        (``segmentation.decision``): one row per cluster with its features,
+        ``keep``, the ``reason`` it was rejected (None if kept) and the
+        ``cluster`` id it has in this result (None if rejected).
     """
 
     label: np.ndarray
@@ -39,6 +49,9 @@ class SegmentationResult:
     timings: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     seeds: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    up: np.ndarray | None = None
+    up_source: str | None = None
+    decisions: list = field(default_factory=list)
 
     @property
     def n_clusters(self) -> int:
@@ -54,6 +67,9 @@ class SegmentationResult:
             "timings": self.timings,
             "warnings": list(self.warnings),
             "seeds": [int(s) for s in self.seeds],
+            "up": None if self.up is None else [float(v) for v in self.up],
+            "up_source": self.up_source,
+            "decisions": list(self.decisions),
         }
 
 
@@ -106,7 +122,7 @@ def cluster_summaries(xyz: np.ndarray, cluster: np.ndarray) -> list[dict]:
 
 
 def empty_result(n: int, *, thresholds: dict | None = None, timings: dict | None = None,
-                 warnings: list | None = None) -> SegmentationResult:
+                 warnings: list | None = None, up=None, up_source: str | None = None) -> SegmentationResult:
     """All points non-rock."""
     return SegmentationResult(
         label=np.zeros(n, dtype=np.uint8),
@@ -115,12 +131,15 @@ def empty_result(n: int, *, thresholds: dict | None = None, timings: dict | None
         clusters=[],
         timings=dict(timings or {}),
         warnings=list(warnings or []),
+        up=None if up is None else np.asarray(up, dtype=np.float64),
+        up_source=up_source,
     )
 
 
 def result_from_clusters(n_input: int, index: np.ndarray, xyz_work: np.ndarray, cluster_work: np.ndarray, *,
                          thresholds: dict, timings: dict, warnings: list,
-                         seeds_work: np.ndarray | None = None) -> SegmentationResult:
+                         seeds_work: np.ndarray | None = None, up=None, up_source: str | None = None,
+                         decisions: list | None = None) -> SegmentationResult:
     """Scatter per-work-point clusters back to every input point, in input order.
 
     Parameters
@@ -144,4 +163,7 @@ def result_from_clusters(n_input: int, index: np.ndarray, xyz_work: np.ndarray, 
         timings=dict(timings),
         warnings=list(warnings),
         seeds=seeds.astype(np.int64),
+        up=None if up is None else np.asarray(up, dtype=np.float64),
+        up_source=up_source,
+        decisions=list(decisions or []),
     )

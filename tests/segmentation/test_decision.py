@@ -1,0 +1,98 @@
+"""The decision over the per-cluster feature table: each criterion on hand-made tables (one row that must
+pass it, one that must fail it), and the table measured on made-up clusters."""
+
+import numpy as np
+import pytest
+
+from rocksight.segmentation.decision import (COLUMNS, CRITERIA, DecisionThresholds, cluster_table, decide,
+                                             failing, table_rows)
+
+T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=20.0, ground_turn_deg=6.0,
+                       max_trunk_tilt=0.1, max_trunk_axis_angle=25.0, max_trunk_width=0.6,
+                       min_trunk_slenderness=2.0, min_steep_fraction=0.12, heap_min_slope=15.0)
+
+# a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
+BOULDER = dict(points=2000.0, area=0.8, h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
+               tilt2_mean=0.45, top_share=0.4, steep_share=0.45, slope_median_deg=48.0, normal_eig1=0.5,
+               normal_eig2=0.3, normal_eig3=0.2, normal_axis_up_deg=30.0, cylinder_axis_up_deg=60.0,
+               turn_median_deg=8.0, chroma_r=0.34, chroma_g=0.33, chroma_spread=0.01)
+
+
+def table(*rows):
+    assert all(set(r) == set(COLUMNS) for r in rows)
+    return {name: np.array([float(r[name]) for r in rows]) for name in COLUMNS}
+
+
+def variant(**changes):
+    return {**BOULDER, **changes}
+
+
+# criterion -> (a row that passes it, a row that fails it); each differs from the boulder only where it matters
+CASES = {
+    "not_protruding": (variant(h90=0.07), variant(h90=0.04)),  # a flat patch of rock-coloured soil
+    "floating": (variant(h05=0.45), variant(h05=2.0, h50=2.3, h90=2.6)),  # a canopy 2 m up
+    "incoherent": (variant(turn_median_deg=19.0), variant(turn_median_deg=35.0)),  # grass, twigs
+    # an upright trunk: bark normals horizontal, axis vertical, 0.35 m wide, 2 m tall ...
+    "trunk": (variant(tilt2_mean=0.02, cylinder_axis_up_deg=3.0, width=1.2, height_extent=0.7),  # ... a tall
+              # boulder seen only from the side has the same normals, but is wider than tall
+              variant(tilt2_mean=0.02, cylinder_axis_up_deg=3.0, width=0.35, height_extent=2.0)),
+    # a gravel heap at its angle of repose: no steep flank, mostly flank (median slope 30 deg) ...
+    "heap": (variant(steep_share=0.03, slope_median_deg=6.0, tilt2_mean=0.97),  # ... a slab: flat top, short flanks
+             variant(steep_share=0.03, slope_median_deg=30.0, tilt2_mean=0.75)),
+}
+
+
+@pytest.mark.parametrize("criterion", CRITERIA)
+def test_each_criterion_passes_one_row_and_fails_the_other(criterion):
+    good, bad = CASES[criterion]
+    t = table(BOULDER, good, bad)
+    fails = failing(t, T)
+    assert fails[criterion].tolist() == [False, False, True]
+    for other in CRITERIA:  # the rows differ only in what this criterion tests
+        if other != criterion:
+            assert not fails[other].any(), other
+    keep, reason = decide(t, T)
+    assert keep.tolist() == [True, True, False] and reason == [None, None, criterion]
+
+
+def test_the_first_failing_criterion_is_the_reason_and_rows_are_json_ready():
+    t = table(variant(h90=0.01, turn_median_deg=40.0), BOULDER)
+    keep, reason = decide(t, T)
+    assert reason == ["not_protruding", None]
+    rows = table_rows(t, keep, reason, ids=np.array([4, 7]))
+    assert [r["id"] for r in rows] == [4, 7] and rows[0]["keep"] is False and rows[1]["reason"] is None
+    assert set(rows[0]) == set(COLUMNS) | {"id", "keep", "reason"}
+
+
+def test_heap_test_off_and_unmeasured_turn_never_fails():
+    off = DecisionThresholds(**{**T.as_dict(), "min_steep_fraction": 0.0})
+    heap = CASES["heap"][1]
+    assert decide(table(heap), off)[0].tolist() == [True]
+    assert decide(table(variant(turn_median_deg=np.nan)), T)[0].tolist() == [True]
+
+
+def test_table_measures_a_cylinder_and_a_dome():
+    rng = np.random.default_rng(0)
+    # a vertical trunk: 0.3 m wide (visible half), 2 m tall, normals horizontal
+    theta = rng.uniform(-np.pi / 2, np.pi / 2, 3000)
+    z = rng.uniform(0, 2, 3000)
+    trunk = np.column_stack([0.15 * np.cos(theta), 0.15 * np.sin(theta), z])
+    trunk_n = np.column_stack([np.cos(theta), np.sin(theta), np.zeros(3000)])
+    # a dome: a spherical cap of radius 0.5 m, slopes 0-40 deg (a heap's envelope)
+    v = rng.normal(size=(3000, 3))
+    v[:, 2] = np.abs(v[:, 2])
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    v = v[v[:, 2] >= np.cos(np.radians(40.0))][:1500]
+    dome = 0.5 * v + [3.0, 0.0, -0.25]
+    xyz = np.vstack([trunk, dome])
+    normals = np.vstack([trunk_n, v])
+    clusters = np.r_[np.zeros(3000, int), np.ones(len(v), int)]
+    height = xyz[:, 2] - np.r_[np.zeros(3000), np.full(len(v), 0.0)]
+    t = cluster_table(clusters, height=height, normals=normals, up=np.array([0.0, 0.0, 1.0]), plane=xyz[:, :2],
+                      pairs=np.zeros((0, 2), np.int64), color=None, weights=None, spacing=0.01,
+                      steep_angle=np.radians(50.0))
+    assert t["tilt2_mean"][0] < 1e-12 and t["cylinder_axis_up_deg"][0] < 1.0
+    assert 0.25 < t["width"][0] < 0.32 and 1.7 < t["height_extent"][0] < 1.95
+    assert t["steep_share"][1] == 0 and 25 < t["slope_median_deg"][1] < 31  # median cos 0.883: 28 deg
+    assert np.isnan(t["turn_median_deg"]).all() and np.isnan(t["chroma_r"]).all()  # no pairs, no colour
+    assert t["points"].tolist() == [3000, len(v)] and t["area"][0] == pytest.approx(0.3)

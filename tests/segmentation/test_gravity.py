@@ -1,0 +1,47 @@
+"""Where "up" comes from: camera pose > hand-eye > a gravity-aligned cloud frame > estimated."""
+
+import numpy as np
+import pytest
+
+from rocksight.config import GravityConfig
+from rocksight.geometry.transforms import look_at
+from rocksight.segmentation import RockSegmenter
+from rocksight.segmentation.gravity import GravityFrame
+
+from .synthetic import field_scene
+
+
+def test_each_source_and_its_precedence():
+    T_base_cam = look_at([0.0, 0.0, 0.6], [0.6, 0.0, 0.0])  # camera 0.6 m up looking down 45 deg
+    g = GravityFrame()
+    up, source = g.resolve(T_base_cam=T_base_cam)
+    # base +z in the camera frame: R^T z; the optical axis (+z cam) points 45 deg below the horizon
+    assert source == "hand_eye"
+    np.testing.assert_allclose(up, T_base_cam[:3, :3].T @ [0, 0, 1], atol=1e-12)
+    assert up @ [0, 0, 1] == pytest.approx(np.cos(np.radians(135.0)))
+    assert g.resolve(T_base_cam=T_base_cam, T_world_cam=np.eye(4)) == (pytest.approx([0, 0, 1]), "camera_pose")
+    assert g.resolve() == (None, "estimated")
+    up, source = g.resolve(world=True)
+    assert source == "cloud_frame" and up.tolist() == [0, 0, 1]
+    assert GravityFrame(cloud_frame="world").resolve()[1] == "cloud_frame"
+    # a base tilted on the body: its up is the config's base_up
+    tilted = GravityFrame.from_config(GravityConfig(base_up=[0.0, 0.1, 1.0]))
+    np.testing.assert_allclose(tilted.resolve(T_base_cam=np.eye(4))[0], np.array([0, 0.1, 1.0]) / np.sqrt(1.01))
+    with pytest.raises(ValueError):
+        GravityFrame(cloud_frame="camera")
+
+
+def test_segment_uses_the_given_up_and_reports_its_source():
+    rng = np.random.default_rng(4)
+    cloud, truth, _ = field_scene(rng, size=3.0, n_rocks=3, grass_tufts=0, trunk=False)
+    est = RockSegmenter().segment(cloud)
+    given = RockSegmenter().segment(cloud, up=(0, 0, 2.0), up_source="cloud_frame")
+    assert est.up_source == "estimated" and given.up_source == "cloud_frame"
+    np.testing.assert_allclose(given.up, [0, 0, 1])
+    assert given.summary()["up_source"] == "cloud_frame" and given.thresholds["up"] == [0.0, 0.0, 1.0]
+    np.testing.assert_array_equal(est.label, given.label)  # the estimate finds +z on a level field
+    # told a wrong up (the field seen as a wall), the same cloud gives another answer: up is really used
+    wrong = RockSegmenter().segment(cloud, up=(1.0, 0.0, 0.0))
+    assert wrong.up_source == "given" and np.mean(wrong.label == est.label) < 0.99
+    with pytest.raises(ValueError):
+        RockSegmenter().segment(cloud, up=(0, 0, 0))
