@@ -1,0 +1,87 @@
+"""Odometry on simulated sequences, side by side: rocksight's mapper (when
+built) and the LiDAR-only baselines a Python user would reach for (KISS-ICP
+defaults with deskew; scan-to-local-map GICP with small_gicp).
+
+    .venv/bin/python benchmarks/bench_odometry.py                       # short + flat, seed 0
+    .venv/bin/python benchmarks/bench_odometry.py --presets traverse --seeds 0 1 --cache /tmp/seqs
+    .venv/bin/python benchmarks/bench_odometry.py --sequence DIR        # any sequence open_sequence reads
+
+Prints the machine, then per sequence and method: ATE RMSE (SE(3)-aligned),
+RPE over 1 m, processing time and real-time factor. Needs the baselines
+extra: pip install -e '.[baselines]'.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from _machine import describe_machine  # noqa: E402
+
+
+def _simulated(preset: str, seed: int, cache: Path) -> Path:
+    out = cache / f"{preset}-{seed}"
+    if not (out / "groundtruth.tum").exists():
+        rocksight = Path(sys.executable).with_name("rocksight")
+        subprocess.run([str(rocksight), "simulate", "sequence", "--preset", preset, "--seed", str(seed),
+                        "-o", str(out)], check=True)
+    return out
+
+
+def _score(name: str, est, truth, info: dict, duration: float) -> str:
+    from rocksight.evaluation.trajectory import absolute_trajectory_error, relative_pose_error
+
+    try:
+        ate = absolute_trajectory_error(est, truth, max_diff=0.02)
+        rpe = relative_pose_error(est, truth, delta=1.0, unit="m", max_diff=0.02)
+        scores = f"ATE {100 * ate.rmse:8.2f} cm   RPE/1m {100 * rpe.trans_rmse:6.2f} cm {rpe.rot_rmse_deg:6.3f} deg"
+    except ValueError as exc:
+        scores = f"not scored: {exc}"
+    rtf = duration / info["seconds"] if info["seconds"] > 0 else float("inf")
+    return f"  {name:<22} {scores}   {info['seconds']:7.1f} s  ({rtf:5.2f}x real time, {info['scans']} scans)"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", nargs="+", default=["short", "flat"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0])
+    parser.add_argument("--sequence", type=Path, nargs="*", default=[], help="score these sequence folders instead")
+    parser.add_argument("--cache", type=Path, default=Path("/tmp/rocksight-sequences"))
+    parser.add_argument("--methods", nargs="+", default=["kiss-icp", "gicp"])
+    args = parser.parse_args()
+
+    import baselines
+
+    from rocksight.io.sequences import open_sequence
+
+    print(describe_machine())
+    folders = list(args.sequence)
+    if not folders:
+        args.cache.mkdir(parents=True, exist_ok=True)
+        folders = [_simulated(p, s, args.cache) for p in args.presets for s in args.seeds]
+    for folder in folders:
+        sequence = open_sequence(folder)
+        truth = sequence.groundtruth
+        if truth is None:
+            print(f"{folder}: no ground truth, skipped")
+            continue
+        duration = float(truth.stamps[-1] - truth.stamps[0])
+        print(f"{folder}  ({duration:.1f} s)")
+        T_imu_lidar = sequence.calibration.lidar.T_imu_lidar
+        for method in args.methods:
+            if method == "kiss-icp":
+                lidar, info = baselines.kiss_icp_odometry(sequence)
+            elif method == "gicp":
+                lidar, info = baselines.gicp_odometry(sequence)
+            else:
+                raise SystemExit(f"unknown method {method!r}")
+            print(_score(method, baselines.body_trajectory(lidar, T_imu_lidar), truth, info, duration))
+
+
+if __name__ == "__main__":
+    main()
