@@ -68,6 +68,7 @@ class SegmentationConfig:
     steep_angle: float = param(50.0, "deg", "heap: a normal more than this from up is steeper than loose material can stand (angle of repose 30-40 deg)")
     min_steep_fraction: float = param(0.12, "", "heap: fewer of a cluster's normals than this are steep; 0 = heap test off")
     heap_min_slope: float = param(15.0, "deg", "heap: and its median slope (normal vs up) is at least this (mostly flank at the angle of repose; a slab or pavement has a flat top)")
+    heap_max_base_ratio: float = param(0.5, "", "heap: and it spreads down to the ground: its 5th-percentile height is at most this x its 90th (a rock top above cut-off flanks is not)")
 
 
 @dataclass
@@ -134,11 +135,42 @@ class ArmConfig:
 
 
 @dataclass
+class MappingConfig:
+    """LiDAR-inertial odometry and the voxel-plane map (paper §2.1, DESIGN §6.1)."""
+
+    root_voxel_size: float = param(0.5, "m", "edge of the hashed root voxels of the plane map")
+    max_levels: int = param(3, "", "octree levels including the root (3: size, size/2, size/4)")
+    min_points: int = param(5, "points", "points a voxel needs before it fits a plane")
+    max_points: int = param(50, "points", "points after which a voxel's plane is frozen and its points freed")
+    max_thickness: float = param(0.05, "m", "a voxel holds a plane when its points' RMS distance to it is at most this (and none is beyond this + 3 sigma)")
+    max_normal_sigma: float = param(6.0, "deg", "and when its normal's standard deviation is at most this (thin slivers keep collecting)")
+    map_radius: float = param(50.0, "m", "voxels farther than this from the robot are dropped (bounded memory)")
+    downsample: float = param(0.25, "m", "voxel edge of the scan's downsampling for the update and the map")
+    min_range: float = param(0.3, "m", "returns nearer than this are dropped (the robot's own body)")
+    max_range: float = param(60.0, "m", "returns farther than this are dropped")
+    bearing_noise: float = param(0.1, "deg", "1-sigma beam direction noise (the range noise is the calibration's lidar.range_noise)")
+    gate_sigmas: float = param(3.0, "", "point-to-plane association gate in innovation sigmas")
+    max_iterations: int = param(5, "", "ESIKF iterations (re-matching) per scan at most")
+    rotation_tolerance: float = param(0.01, "deg", "ESIKF converged when a step rotates less than this ...")
+    position_tolerance: float = param(1.5e-4, "m", "... and moves less than this")
+    min_information: float = param(1000.0, "1/m^2", "pose directions with less LiDAR information keep their IMU prior (rotations as displacements at the scan's lever arm)")
+    min_information_ratio: float = param(1e-3, "", "pose directions with less than this times the strongest direction's information keep their IMU prior")
+    min_matches: int = param(50, "points", "a scan with fewer matched points does not update the state (IMU-only frame)")
+    init_duration: float = param(0.5, "s", "still IMU data needed before the first scan (gravity direction, gyro bias)")
+    init_attitude_sigma: float = param(1.0, "deg", "initial roll/pitch standard deviation")
+    init_velocity_sigma: float = param(0.05, "m/s", "initial velocity standard deviation")
+    init_gyro_bias_sigma: float = param(0.005, "rad/s", "initial gyro bias standard deviation")
+    init_accel_bias_sigma: float = param(0.05, "m/s^2", "initial accelerometer bias standard deviation")
+    init_gravity_sigma: float = param(0.02, "m/s^2", "initial gravity standard deviation per axis")
+
+
+@dataclass
 class RocksightConfig:
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     baseline: BaselineConfig = field(default_factory=BaselineConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     arm: ArmConfig = field(default_factory=ArmConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
     gravity: GravityConfig = field(default_factory=GravityConfig)
 
 
