@@ -7,7 +7,7 @@ import pytest
 from _seqbags import image_msg, imu_msg, pointcloud2, random_scan, ros2_store, write_ros2
 
 from rocksight.errors import InputError
-from rocksight.io.sequences import LidarScan, RigCalibration, open_sequence
+from rocksight.io.sequences import CameraCalibration, LidarScan, RigCalibration, open_sequence
 from rocksight.io.sequences.rosbag import write_rosbag2
 
 PC2 = "sensor_msgs/msg/PointCloud2"
@@ -84,7 +84,9 @@ def test_unsupported_image_encoding(tmp_path, rng):
              ("/cam", "sensor_msgs/msg/Image", 50,
               image_msg(store, 40, rng.integers(0, 255, (4, 4), dtype=np.uint8), "bayer_rggb8"))]
     bag = write_ros2(tmp_path / "bag", store, items)
-    message = _error(bag, calibration=RIG)
+    assert len(list(open_sequence(bag, calibration=RIG))) == 1  # no camera calibrated: images not read
+    rig = RigCalibration(camera=CameraCalibration())
+    message = _error(bag, calibration=rig)
     assert "topic /cam message 0: unsupported image encoding 'bayer_rggb8'" in message
 
 

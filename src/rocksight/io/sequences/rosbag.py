@@ -194,6 +194,9 @@ class _Encoder:
         t_ns = None if offsets is None else np.rint(offsets * _NS).astype(np.uint32)
         intensity = np.zeros(len(scan), np.float32) if scan.intensity is None else scan.intensity
         if self.lidar_format == "livox":
+            if stamp_ns < 0:
+                raise ValueError(f"a Livox timebase cannot be negative (scan at {scan.stamp} s, LiDAR time offset "
+                                 f"{self.calibration.lidar.time_offset} s): start the sequence later")
             refl = intensity.astype(np.float64)
             if len(refl) and refl.max() <= 1.0:
                 refl = refl * 255.0
@@ -310,7 +313,8 @@ class RosbagSequence:
         looks for ``calibration.yaml`` in the bag's folder, then its parent
     lidar_topic, imu_topic, camera_topic : override the calibration's topics;
         with neither, each is auto-detected by message type (exactly one
-        candidate topic, else an error naming them)
+        candidate topic, else an error naming them). Images are read only
+        when the calibration has a ``camera`` section.
     reorder_window : s of log time the reorder buffer spans (bounds memory;
         must exceed the spread of sensor latencies)
 
@@ -347,6 +351,8 @@ class RosbagSequence:
             self.topics = {}
             for sensor, types, required in (("lidar", LIDAR_TYPES, True), ("imu", IMU_TYPES, False),
                                             ("camera", CAMERA_TYPES, False)):
+                if sensor == "camera" and cam is None:
+                    continue  # no camera in the calibration (no intrinsics): images are not read
                 topic = self._choose_topic(sensor, types, wanted[sensor], available, required)
                 if topic is not None:
                     self.topics[sensor] = topic
@@ -388,8 +394,6 @@ class RosbagSequence:
         listing = ", ".join(f"{t} ({m})" for t, m in sorted(available.items())) or "none"
         if wanted:
             if wanted not in available:
-                if not required and sensor == "camera" and self.calibration.camera is None:
-                    return None
                 raise InputError(f"{sensor} topic {wanted} is not in the bag; its topics: {listing}", self.path)
             if available[wanted] not in types:
                 raise InputError(f"{sensor} topic {wanted} has type {available[wanted]}, expected one of "
@@ -505,12 +509,15 @@ def _pointcloud2_scan(msg: Any, stamp_ns: int, topic: str, time_offset: float) -
                           msg.data, bool(msg.is_bigendian))
     if not all(k in arrays and arrays[k].ndim == 1 for k in ("x", "y", "z")):
         raise CloudFormatError(f"PointCloud2 has no x, y, z fields (fields: {', '.join(arrays) or 'none'})")
-    xyz = np.column_stack([arrays["x"], arrays["y"], arrays["z"]]).astype(np.float64)
-    # No return: NaN/inf in organised clouds, or an all-zero point.
-    valid = np.isfinite(xyz).all(axis=1) & (xyz != 0.0).any(axis=1)
+    x, y, z = arrays["x"], arrays["y"], arrays["z"]
+    # No return: NaN/inf in organised clouds, or an all-zero point. One pass over
+    # |p|^2 (float64, so no overflow): NaN fails both tests, inf the second.
+    r2 = np.square(x, dtype=np.float64) + np.square(y, dtype=np.float64) + np.square(z, dtype=np.float64)
+    valid = (r2 > 0.0) & (r2 < np.inf)
     keep = None if valid.all() else valid
     pick = (lambda a: a) if keep is None else (lambda a: a[keep])
-    xyz = pick(xyz)
+    xyz = np.empty((int(valid.sum()), 3))
+    xyz[:, 0], xyz[:, 1], xyz[:, 2] = pick(x), pick(y), pick(z)
     time_name = next((n for n in TIME_FIELDS if n in arrays and arrays[n].ndim == 1), None)
     offsets = None if time_name is None else offsets_from_field(pick(arrays[time_name]), stamp_ns)[0]
     intensity_name = next((n for n in INTENSITY_FIELDS if n in arrays and arrays[n].ndim == 1), None)
@@ -554,14 +561,21 @@ def _image_array(msg: Any) -> np.ndarray:
         raise ValueError(f"image data ({len(data)} bytes, step {step}) too short for {w}x{h} {msg.encoding}")
     if len(data) < h * step:
         data = np.concatenate([data, np.zeros(h * step - len(data), np.uint8)])
-    rows = data[:h * step].reshape(h, step)[:, :row]
+    rows = data[:h * step].reshape(h, step)
+    if step != row:
+        rows = rows[:, :row]
     if depth == 2:
         values = np.ascontiguousarray(rows).view(">u2" if msg.is_bigendian else "<u2").reshape(h, w)
         return (values >> 8).astype(np.uint8)
     pixels = rows.reshape(h, w, channels)
     if order is None:
         return np.ascontiguousarray(pixels[:, :, 0])
-    return np.ascontiguousarray(pixels[:, :, list(order)])
+    if channels == 3 and order == (0, 1, 2):
+        return np.ascontiguousarray(pixels)  # a view of the message buffer when rows are unpadded
+    out = np.empty((h, w, 3), dtype=np.uint8)
+    for k, c in enumerate(order):  # three channel copies: faster than fancy indexing
+        out[:, :, k] = pixels[:, :, c]
+    return out
 
 
 def _compressed_array(msg: Any) -> np.ndarray:
@@ -574,7 +588,7 @@ def _compressed_array(msg: Any) -> np.ndarray:
                 return np.asarray(pil.convert("L"))
             if pil.mode.startswith("I;16") or pil.mode == "I":
                 return (np.asarray(pil).astype(np.uint32) >> 8).astype(np.uint8)
-            return np.asarray(pil.convert("RGB"))
+            return np.asarray(pil if pil.mode == "RGB" else pil.convert("RGB"))
     except (UnidentifiedImageError, OSError) as exc:
         raise ValueError(f"cannot decode compressed image ({msg.format!r}): {one_line(exc)}") from None
 
