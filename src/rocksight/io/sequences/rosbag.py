@@ -530,9 +530,14 @@ def _pointcloud2_scan(msg: Any, stamp_ns: int, topic: str, time_offset: float) -
 
 def _livox_scan(scan: Any, topic: str, time_offset: float) -> LidarScan:
     p = scan.points
-    xyz = np.column_stack([p["x"], p["y"], p["z"]]).astype(np.float64)
-    valid = np.isfinite(xyz).all(axis=1) & (xyz != 0.0).any(axis=1)
-    p, xyz = p[valid], xyz[valid]
+    x, y, z = (p[k].astype(np.float64) for k in ("x", "y", "z"))
+    r2 = x * x + y * y + z * z
+    valid = (r2 > 0.0) & (r2 < np.inf)  # drops NaN, inf and all-zero (no return) points
+    if not valid.all():
+        x, y, z = x[valid], y[valid], z[valid]
+        p = p[valid]
+    xyz = np.empty((len(x), 3))
+    xyz[:, 0], xyz[:, 1], xyz[:, 2] = x, y, z
     # Point time = timebase + offset_time (ns); offsets are relative to the header stamp.
     offsets = (p["offset_time"].astype(np.int64) + (scan.timebase - scan.stamp_ns)) * 1e-9
     return LidarScan(stamp=scan.stamp_ns * 1e-9 + time_offset, xyz=xyz, offsets=offsets,
