@@ -21,6 +21,7 @@ import io
 import math
 import os
 import shutil
+import struct
 import tempfile
 import warnings
 from collections.abc import Iterable, Iterator
@@ -71,6 +72,7 @@ DEFAULT_TOPICS = {"lidar": "/lidar/points", "livox": "/livox/lidar", "imu": "/im
 _LATENCY = {"lidar": 0.012, "imu": 0.001, "camera": 0.025}
 _FRAME_IDS = {"lidar": "lidar", "imu": "imu", "camera": "camera"}
 _JPEG_QUALITY = 92
+_POINTFIELD_KINDS = ("i1", "u1", "i2", "u2", "i4", "u4", "f4", "f8")
 
 # Reader: a stamp may go back this much within one topic before it is an error (s).
 _BACKWARDS_TOL = 1.0e-3
@@ -209,10 +211,10 @@ class _Encoder:
         columns = {"t": t_ns}
         for name, values in scan.fields.items():
             values = np.asarray(values)
-            if values.ndim == 1 and values.dtype.kind in "iuf" and values.dtype.itemsize <= 8 \
-                    and name not in ("x", "y", "z", "intensity", "t") and values.dtype.str[1:] != "i8" \
-                    and values.dtype.str[1:] != "u8" and values.dtype.str[1:] != "f2":
-                extra.append((name, values.dtype.str[1:]))
+            kind = values.dtype.str[1:]
+            # Only what a PointField can carry (datatypes 1..8): no 64-bit integers, no float16.
+            if values.ndim == 1 and kind in _POINTFIELD_KINDS and name not in ("x", "y", "z", "intensity", "t"):
+                extra.append((name, kind))
                 columns[name] = values
         layout, step = pointcloud2_fields("f4", tuple(extra))
         dtype = np.dtype({"names": [n for n, _, _ in layout],
@@ -475,7 +477,7 @@ class RosbagSequence:
         if sensor == "lidar" and conn.msgtype in LIVOX_TYPES:
             try:
                 scan = decode_livox(raw, ros2=reader.is2)
-            except (ValueError, IndexError, Exception) as exc:
+            except (ValueError, IndexError, struct.error) as exc:
                 raise InputError(f"{where}: cannot decode Livox CustomMsg: {one_line(exc)}", self.path) from None
             return _livox_scan(scan, conn.topic, self.calibration.lidar.time_offset)
         try:
