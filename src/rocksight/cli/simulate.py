@@ -13,7 +13,9 @@ from rocksight.cli import simulate_app
 @simulate_app.command("scene")
 def simulate_scene_command(
     output: Annotated[Path, typer.Option("--output", "-o", help="Output folder (created if missing).")],
-    preset: Annotated[str, typer.Option(help="Scene preset: S1, S2, S3 (the paper's data sets) or a hard condition.")] = "S1",
+    preset: Annotated[str, typer.Option(help="Scene preset: S1, S2, S3 (the paper's data sets), a hard condition, "
+                                             "blocks, slabs, low_sensor, outcrop, or a close-range camera-frame view: "
+                                             "closerange_rgbd, closerange_stereo, closerange_lidar.")] = "S1",
     seed: Annotated[int, typer.Option(help="Random seed: the same seed gives the same scene.")] = 0,
     points: Annotated[Optional[int], typer.Option(help="Override the preset's point count.")] = None,
 ) -> None:
@@ -22,15 +24,41 @@ def simulate_scene_command(
     Writes DIR/cloud.ply (x y z red green blue), DIR/truth.npz (label, semantic,
     instance per point) and DIR/scene.json (the scene's parameters).
 
-    Example: rocksight simulate scene --preset S2 --seed 3 -o s2
+    A closerange_* preset writes one rock among soil and pebbles seen by an arm
+    camera (RGB-D, stereo or sparse LiDAR) in the camera optical frame:
+    DIR/cloud.ply, DIR/truth.npz (label, semantic, true_points), DIR/T_base_cam.txt
+    (the hand-eye, arm base level) and DIR/view.json.
+
+    Examples:
+
+      rocksight simulate scene --preset S2 --seed 3 -o s2
+
+      rocksight simulate scene --preset closerange_stereo --seed 1 -o v1 &&
+      rocksight pose v1/cloud.ply --hand-eye v1/T_base_cam.txt -o v1/pose.json
     """
     import dataclasses
 
     from rocksight.errors import InputError
     from rocksight.simulation import PRESETS, preset_spec, simulate_scene, write_scene
+    from rocksight.simulation.closerange import CLOSERANGE_PRESETS
 
-    if preset not in PRESETS:
-        raise InputError(f"unknown preset {preset!r}: choose one of {', '.join(PRESETS)}")
+    if preset not in PRESETS and preset not in CLOSERANGE_PRESETS:
+        raise InputError(f"unknown preset {preset!r}: choose one of {', '.join([*PRESETS, *CLOSERANGE_PRESETS])}")
+    if output.exists() and not output.is_dir():
+        raise InputError("output exists and is not a folder", output)
+    if preset in CLOSERANGE_PRESETS:
+        import numpy as np
+
+        from rocksight.simulation.closerange import simulate_camera_view, write_camera_view
+
+        if points is not None:
+            raise InputError("--points does not apply to a close-range view (the sensor decides)")
+        view = simulate_camera_view(np.random.default_rng(seed), kind=CLOSERANGE_PRESETS[preset])
+        write_camera_view(view, output)
+        info = view.info
+        print(f"{preset} seed {seed}: {info['n_points']} points, {info['n_rock_points']} rock, {info['shape']} rock "
+              f"{info['rock_size_m']:.2f} m at {info['distance_m']:.2f} m, tilt {info['tilt_deg']:.0f} deg -> {output}")
+        return
     spec = preset_spec(preset)
     if points is not None:
         if points < 100:
@@ -43,3 +71,67 @@ def simulate_scene_command(
     write_scene(scene, output)
     rock = int(scene.label.sum())
     print(f"{preset} seed {seed}: {len(scene.cloud)} points, {rock} rock ({100 * rock / len(scene.cloud):.1f} %) -> {output}")
+
+
+@simulate_app.command("sequence")
+def simulate_sequence_command(
+    output: Annotated[Path, typer.Option("--output", "-o", help="Output folder (created if missing).")],
+    preset: Annotated[str, typer.Option(help="Sequence preset: short (~5 s, tests), traverse (60 s), flat (20 s, "
+                                             "open flat ground: a degenerate case).")] = "short",
+    seed: Annotated[int, typer.Option(help="Random seed: the same seed gives the same sequence.")] = 0,
+    lidar: Annotated[Optional[str], typer.Option(help="LiDAR pattern: avia (Livox-Avia-like rosette), spinning16 "
+                                                      "or spinning32 (default: the preset's).")] = None,
+    storage: Annotated[str, typer.Option(help="ROS 2 bag storage: sqlite3 or mcap.")] = "sqlite3",
+    image_format: Annotated[str, typer.Option(help="Images in the bag: raw (sensor_msgs/Image), jpeg or png "
+                                                   "(sensor_msgs/CompressedImage).")] = "raw",
+    duration: Annotated[Optional[float], typer.Option(help="Override the preset's duration (s); the robot stands "
+                                                           "still for the first 2 s.")] = None,
+) -> None:
+    """Simulate a field traverse: LiDAR, camera and IMU streams with ground truth.
+
+    Writes DIR/bag (ROS 2: sensor_msgs/PointCloud2 with per-point time 't',
+    sensor_msgs/Imu, sensor_msgs/Image or CompressedImage), DIR/calibration.yaml,
+    DIR/groundtruth.tum (IMU frame, gravity-aligned world), DIR/scene.ply (the
+    mesh with per-face semantic and instance), DIR/exposure.csv (true exposure
+    time per image) and DIR/sequence.json (spec, counts, timings, sizes).
+
+    Examples:
+
+      rocksight simulate sequence --preset short --seed 0 -o short
+
+      rocksight simulate sequence --preset traverse --lidar spinning32 --storage mcap --image-format jpeg -o trav
+    """
+    import time
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from rocksight.errors import InputError
+    from rocksight.simulation.sequence import simulate_sequence
+    from rocksight.simulation.sequence_spec import LIDAR_PATTERNS, SEQUENCE_PRESETS, sequence_preset
+
+    if preset not in SEQUENCE_PRESETS:
+        raise InputError(f"unknown preset {preset!r}: choose one of {', '.join(SEQUENCE_PRESETS)}")
+    if lidar is not None and lidar not in LIDAR_PATTERNS:
+        raise InputError(f"unknown --lidar {lidar!r}: choose one of {', '.join(LIDAR_PATTERNS)}")
+    if storage not in ("sqlite3", "mcap"):
+        raise InputError(f"unknown --storage {storage!r}: choose sqlite3 or mcap")
+    if image_format not in ("raw", "jpeg", "png"):
+        raise InputError(f"unknown --image-format {image_format!r}: choose raw, jpeg or png")
+    spec = sequence_preset(preset, lidar=lidar)
+    if duration is not None:
+        if not spec.still < duration <= 3600:
+            raise InputError(f"--duration must be more than the {spec.still:g} s standing start and at most 3600 s, "
+                             f"got {duration:g}")
+        spec = spec.replace(duration=float(duration))
+    if output.exists() and not output.is_dir():
+        raise InputError("output exists and is not a folder", output)
+    start = time.perf_counter()
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed:.1f}/{task.total:.0f} s"),
+                  TimeElapsedColumn(), transient=True) as bar:
+        task = bar.add_task(f"simulating {spec.name}", total=spec.duration)
+        meta = simulate_sequence(spec, seed, output, storage=storage, image_format=image_format,
+                                 progress=lambda done, total: bar.update(task, completed=done))
+    c = meta["counts"]
+    size = meta["sizes"]["bag"] / 1e6
+    print(f"{spec.name} seed {seed} ({spec.lidar}): {spec.duration:g} s, {c['lidar']} scans ({c['lidar_points']} points), "
+          f"{c['camera']} images, {c['imu']} IMU samples; bag {size:.1f} MB; {time.perf_counter() - start:.1f} s -> {output}")

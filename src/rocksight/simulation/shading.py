@@ -25,7 +25,8 @@ from rocksight.simulation.materials import SPECKLE, TWO_SIDED
 from rocksight.simulation.raycast import RayCaster
 from rocksight.simulation.scenes import FieldScene
 
-__all__ = ["Lighting", "Shading", "draw_lighting", "shade_points", "sun_direction"]
+__all__ = ["Lighting", "Shading", "ShadowMap", "bake_sky_visibility", "draw_lighting", "shade_points", "sky_radiance",
+           "sun_direction", "surface_radiance", "vertex_normals"]
 
 SUN_ANGULAR_RADIUS = np.deg2rad(0.27)
 
@@ -245,3 +246,153 @@ def shade_points(
         signal = signal + sigma * rng.normal(size=signal.shape)
     rgb8 = np.clip(np.rint(signal), 0, 255).astype(np.uint8)
     return Shading(rgb8, albedo, cos_sun, in_shadow, sky_vis, radiance, exposure)
+
+
+# --------------------------------------------------------------------------- view-consistent shading (camera images)
+
+
+class ShadowMap:
+    """Sun visibility of any world point from one orthographic depth map along the sun.
+
+    The map holds, per texel of a plane perpendicular to the sun, how far
+    towards the sun the first surface lies (one ray cast per texel, once per
+    scene: the sun does not move during a sequence). A point is in cast
+    shadow when a surface lies between it and the sun by more than a
+    slope-scaled bias; four-texel percentage-closer filtering softens the
+    edge over one texel (~the penumbra of a 0.5 deg sun behind a 1-2 m
+    occluder). What would fool it: occluders thinner than a texel (single
+    grass blades) cast no or patchy shadow.
+
+    Parameters
+    ----------
+    caster : RayCaster of the scene
+    vertices : (V, 3) float64, metres: the scene's extent
+    sun : (3,) unit vector towards the sun
+    texel : metres
+    """
+
+    def __init__(self, caster: RayCaster, vertices: np.ndarray, sun: np.ndarray, texel: float = 0.02) -> None:
+        self.sun = np.asarray(sun, dtype=np.float64) / np.linalg.norm(sun)
+        a, b = _orthonormal_basis(self.sun[None, :])
+        self.a, self.b = a[0], b[0]
+        pa, pb, ps = vertices @ self.a, vertices @ self.b, vertices @ self.sun
+        self.texel = float(texel)
+        self.origin = np.array([pa.min(), pb.min()]) - texel
+        self.top = float(ps.max()) + 1.0
+        na = int(np.ceil((pa.max() - self.origin[0]) / texel)) + 2
+        nb = int(np.ceil((pb.max() - self.origin[1]) / texel)) + 2
+        ga, gb = np.meshgrid(self.origin[0] + texel * np.arange(na), self.origin[1] + texel * np.arange(nb),
+                             indexing="ij")
+        o = ga.reshape(-1, 1) * self.a + gb.reshape(-1, 1) * self.b + self.top * self.sun
+        hits = caster.first_hits(o, np.broadcast_to(-self.sun, o.shape), max_distance=1e4)
+        # height of the first surface along the sun; -inf where nothing lies below the texel
+        self.depth = np.where(hits.hit, self.top - hits.distance, -np.inf).reshape(na, nb).astype(np.float32)
+
+    def visibility(self, points: np.ndarray, normal: np.ndarray) -> np.ndarray:
+        """(N,) float in [0, 1]: share of the sun reaching ``points`` ((N, 3) metres, unit ``normal``)."""
+        # einsum, not BLAS: (N, 3) x (3,) products stall on busy cores with threaded BLAS
+        fa = (np.einsum("nc,c->n", points, self.a) - self.origin[0]) / self.texel
+        fb = (np.einsum("nc,c->n", points, self.b) - self.origin[1]) / self.texel
+        s = np.einsum("nc,c->n", points, self.sun)
+        cos = np.abs(np.einsum("nc,c->n", normal, self.sun))
+        bias = 0.012 + 1.5 * self.texel * np.sqrt(np.maximum(1 - cos**2, 0)) / np.maximum(cos, 0.15)
+        i0 = np.clip(np.floor(fa).astype(np.int64), 0, self.depth.shape[0] - 2)
+        j0 = np.clip(np.floor(fb).astype(np.int64), 0, self.depth.shape[1] - 2)
+        ta, tb = np.clip(fa - i0, 0, 1), np.clip(fb - j0, 0, 1)
+        vis = np.zeros(len(points))
+        for di, dj, wgt in ((0, 0, (1 - ta) * (1 - tb)), (1, 0, ta * (1 - tb)), (0, 1, (1 - ta) * tb), (1, 1, ta * tb)):
+            vis += wgt * (self.depth[i0 + di, j0 + dj] <= s + bias)
+        return vis
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(V, 3) unit area-weighted vertex normals."""
+    tri = vertices[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    vn = np.zeros_like(vertices, dtype=np.float64)
+    for k in range(3):
+        for c in range(3):
+            vn[:, c] += np.bincount(faces[:, k], weights=fn[:, c], minlength=len(vertices))
+    norm = np.linalg.norm(vn, axis=1, keepdims=True)
+    vn[norm[:, 0] < 1e-12] = (0.0, 0.0, 1.0)  # unused or degenerate vertices: up
+    return vn / np.maximum(norm, 1e-12) * (norm >= 1e-12) + vn * (norm < 1e-12)
+
+
+def bake_sky_visibility(rng: np.random.Generator, scene: FieldScene, caster: RayCaster, rays: int = 6,
+                        chunk: int = 400_000) -> np.ndarray:
+    """(V,) float32: share of cosine-weighted sky rays from each vertex that escape (0..1).
+
+    Baked once per scene so every image sees the same ambient occlusion;
+    thin two-sided parts (blades, leaves) use their upward normal. Rays
+    pointing below the horizon count as a dim ground bounce (0.3), as in
+    :func:`shade_points`.
+    """
+    n = vertex_normals(scene.vertices, scene.faces)
+    two_sided = np.zeros(len(scene.vertices), bool)
+    two_sided[scene.faces[TWO_SIDED[scene.face_material]].ravel()] = True
+    n[two_sided & (n[:, 2] < 0)] *= -1.0
+    if rays <= 0:
+        return np.ones(len(n), np.float32)
+    out = np.zeros(len(n))
+    for start in range(0, len(n), chunk):
+        sl = slice(start, start + chunk)
+        nn = n[sl]
+        a, b = _orthonormal_basis(nn)
+        origin = scene.vertices[sl] + nn * 3e-3
+        for _ in range(rays):
+            r = np.sqrt(rng.uniform(size=len(nn)))
+            th = rng.uniform(0, 2 * np.pi, len(nn))
+            d = (r * np.cos(th))[:, None] * a + (r * np.sin(th))[:, None] * b + np.sqrt(1 - r**2)[:, None] * nn
+            up = d[:, 2] > 0.02
+            open_sky = ~caster.occluded(origin, d, max_distance=30.0) & up
+            out[sl] += np.where(open_sky, 1.0, np.where(up, 0.0, 0.3))
+    return (out / rays).astype(np.float32)
+
+
+def surface_radiance(scene: FieldScene, lighting: Lighting, points: np.ndarray, face: np.ndarray, uv: np.ndarray,
+                     view_dir: np.ndarray, sun_visibility: np.ndarray, sky_visibility: np.ndarray,
+                     grain: np.ndarray, sun_scale: float | np.ndarray = 1.0) -> np.ndarray:
+    """(N, 3) linear radiance of surface points, the same from every view (no random draws).
+
+    The model of :func:`shade_points`: albedo x (sun x cos x visibility +
+    sky x sky visibility + bounce), with two-sided parts lit through
+    (translucent) when the sun is behind them.
+
+    Parameters
+    ----------
+    points : (N, 3) metres; face : (N,) int; uv : (N, 2) barycentric
+    view_dir : (N, 3) unit rays camera -> point (flips two-sided normals to face the viewer)
+    sun_visibility : (N,) 0..1 share of the sun's disc visible (cast shadow), without the cosine
+    sky_visibility : (N,) 0..1
+    grain : (N,) unit-std texture field value at the points (scaled by the material's speckle)
+    sun_scale : 0..1 multiplier of the sun (passing clouds)
+    """
+    # float32 and few temporaries: this runs on every pixel of every frame
+    tri = scene.faces[face]
+    u, v = uv[:, 0].astype(np.float32), uv[:, 1].astype(np.float32)
+    va = scene.vertex_albedo
+    albedo = va[tri[:, 0]] * (1 - u - v)[:, None] + va[tri[:, 1]] * u[:, None] + va[tri[:, 2]] * v[:, None]
+    material = scene.face_material[face]
+    albedo *= np.exp(SPECKLE[material].astype(np.float32) * grain.astype(np.float32))[:, None]
+    normal = scene.face_normals[face]
+    two_sided = TWO_SIDED[material]
+    facing = np.einsum("nc,nc->n", normal, view_dir)
+    cos_sun = np.einsum("nc,c->n", normal, lighting.sun)
+    cos_sun = np.where((facing > 0) & two_sided, -cos_sun, cos_sun)  # thin parts face the viewer
+    nz = np.where((facing > 0) & two_sided, -normal[:, 2], normal[:, 2])
+    cos_eff = np.where(cos_sun > 0, cos_sun, np.where(two_sided, -0.35 * cos_sun, 0.0))
+    sky = np.clip(sky_visibility * (0.55 + 0.45 * np.clip(nz, 0, 1)), 0.0, 1.0)
+    sun_rgb = np.asarray(lighting.sun_color, dtype=np.float32) * lighting.sun_irradiance
+    sky_rgb = np.asarray(lighting.sky_color, dtype=np.float32) * lighting.sky_irradiance
+    bounce = 0.04 * (lighting.sun_irradiance * np.sin(lighting.sun_elevation) + lighting.sky_irradiance)
+    sun_term = (np.asarray(sun_scale) * cos_eff * sun_visibility).astype(np.float32)
+    return albedo * (sun_term[:, None] * sun_rgb + sky.astype(np.float32)[:, None] * sky_rgb + np.float32(bounce))
+
+
+def sky_radiance(lighting: Lighting, directions: np.ndarray, sun_scale: float = 1.0) -> np.ndarray:
+    """(N, 3) linear radiance of the sky along unit ``directions``: brighter towards the
+    horizon and around the sun."""
+    up = np.clip(directions[:, 2], 0.0, 1.0)
+    glow = np.exp(-np.arccos(np.clip(np.einsum("nc,c->n", directions, lighting.sun), -1, 1)) / 0.25) * lighting.sun_irradiance * sun_scale
+    level = lighting.sky_irradiance * 3.0 * (0.55 + 0.45 * (1 - up) ** 2) + 0.8 * glow
+    return level[:, None] * np.asarray(lighting.sky_color)

@@ -332,6 +332,7 @@ _SOURCE_MODULES: tuple[str, ...] = (
     "rocksight.io.sequences.simulated",
     "rocksight.io.sequences.rosbag",
     "rocksight.io.sequences.scan_folder",
+    "rocksight.simulation.sequence",
 )
 
 
@@ -375,9 +376,9 @@ def open_sequence(path: str | Path, *, source: str | None = None, calibration: s
             raise InputError(f"unknown sequence source {source!r}: choose one of {', '.join(_SOURCES)}")
         chosen = _SOURCES[source]
     else:
-        if not path.exists():
-            raise InputError("no such file or folder", path)
         matches = [s for s in _SOURCES.values() if s.recognises(path)]
+        if not matches and not path.exists():  # a source may name things that are not files (sim:PRESET)
+            raise InputError("no such file or folder", path)
         if not matches:
             raise InputError("not a recognised sequence (a ROS 1 .bag, a ROS 2 bag folder, a folder of PLY/PCD "
                              "scans, or a folder written by 'rocksight simulate sequence')", path)
