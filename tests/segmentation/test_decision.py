@@ -9,7 +9,8 @@ from rocksight.segmentation.decision import (COLUMNS, CRITERIA, DecisionThreshol
 
 T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=20.0, ground_turn_deg=6.0,
                        max_trunk_tilt=0.1, max_trunk_axis_angle=25.0, max_trunk_width=0.6,
-                       min_trunk_slenderness=2.0, min_steep_fraction=0.12, heap_min_slope=15.0)
+                       min_trunk_slenderness=2.0, min_steep_fraction=0.12, heap_min_slope=15.0,
+                       heap_max_base_ratio=0.5)
 
 # a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
 BOULDER = dict(points=2000.0, area=0.8, h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
@@ -39,12 +40,16 @@ CASES = {
     # a gravel heap at its angle of repose: no steep flank, mostly flank (median slope 30 deg) ...
     "heap": (variant(steep_share=0.03, slope_median_deg=6.0, tilt2_mean=0.97),  # ... a slab: flat top, short flanks
              variant(steep_share=0.03, slope_median_deg=30.0, tilt2_mean=0.75)),
+    # ... and a rock's top seen above flanks cut off clear of the ground is not loose material
+    "heap_base": (variant(steep_share=0.03, slope_median_deg=30.0, h05=0.3),
+                  variant(steep_share=0.03, slope_median_deg=30.0, h05=0.1)),
 }
 
 
-@pytest.mark.parametrize("criterion", CRITERIA)
-def test_each_criterion_passes_one_row_and_fails_the_other(criterion):
-    good, bad = CASES[criterion]
+@pytest.mark.parametrize("case", list(CASES))
+def test_each_criterion_passes_one_row_and_fails_the_other(case):
+    criterion = case.split("_base")[0]
+    good, bad = CASES[case]
     t = table(BOULDER, good, bad)
     fails = failing(t, T)
     assert fails[criterion].tolist() == [False, False, True]

@@ -45,7 +45,10 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     repose (25-40 deg) and never steeper: fewer than ``min_steep_fraction`` of
     its normals are more than ``steep_angle`` from up (a rock shows a steeper
     flank somewhere), while its median slope is at least ``heap_min_slope``
-    (its surface is mostly flank, not a flat top). A tabular slab or a
+    (its surface is mostly flank, not a flat top), and it spreads down to the
+    ground: its 5th-percentile height is at most ``heap_max_base_ratio`` x
+    its 90th (a rock's top seen above flanks that growth or occlusion cut off
+    sits clear of the ground; loose material cannot). A tabular slab or a
     pavement has a flat top (median slope near 0 plus noise) and is kept.
     The grains' own roughness is not used: at 1-3 cm range noise and a
     5-7 cm neighbourhood, a gravel heap's normals turn no more than the
@@ -102,6 +105,7 @@ class DecisionThresholds:
     min_trunk_slenderness: float
     min_steep_fraction: float
     heap_min_slope: float
+    heap_max_base_ratio: float
 
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
@@ -114,7 +118,8 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
              & (table["cylinder_axis_up_deg"] <= t.max_trunk_axis_angle)
              & (table["width"] <= t.max_trunk_width)
              & (table["height_extent"] >= t.min_trunk_slenderness * table["width"]))
-    heap = (table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
+    heap = ((table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
+            & (table["h05"] <= t.heap_max_base_ratio * table["h90"]))
     return {
         "not_protruding": ~(table["h90"] >= t.min_protrusion),
         "floating": nan_false(table["h05"]) > t.max_base_height,

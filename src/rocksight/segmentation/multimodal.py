@@ -145,6 +145,8 @@ class RockSegmenter:
         A heap stands at its angle of repose: fewer than ``min_steep_fraction``
         of its normals more than ``steep_angle`` from up, and a median slope of
         at least ``heap_min_slope`` (mostly flank, no flat top); 0 = off.
+    heap_max_base_ratio : float
+        And it reaches the ground: its 5th-percentile height at most this x its 90th.
     """
 
     def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
@@ -162,7 +164,8 @@ class RockSegmenter:
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_trunk_tilt: float = 0.1,
                  max_trunk_axis_angle: float = math.radians(25.0), max_trunk_width: float = 0.6,
                  min_trunk_slenderness: float = 2.0, steep_angle: float = math.radians(50.0),
-                 min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0)) -> None:
+                 min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
+                 heap_max_base_ratio: float = 0.5) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -207,6 +210,7 @@ class RockSegmenter:
         self.steep_angle = float(steep_angle)
         self.min_steep_fraction = float(min_steep_fraction)
         self.heap_min_slope = float(heap_min_slope)
+        self.heap_max_base_ratio = float(heap_max_base_ratio)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -442,6 +446,7 @@ class RockSegmenter:
             max_trunk_tilt=self.max_trunk_tilt, max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
             max_trunk_width=self.max_trunk_width, min_trunk_slenderness=self.min_trunk_slenderness,
             min_steep_fraction=self.min_steep_fraction, heap_min_slope=math.degrees(self.heap_min_slope),
+            heap_max_base_ratio=self.heap_max_base_ratio,
         )
 
     def _recover_feet(self, clusters, pairs, passing, color, height, support, th: dict):
