@@ -72,16 +72,21 @@ def plane_covariances(d: np.ndarray, cov: np.ndarray, group: np.ndarray, n: np.n
     """
     u = np.take(U, group, axis=0)                                  # (K, 3, 3)
     a = np.einsum("ki,kij->kj", d, u)                              # (p_i - q) . u_m, m = 0, 1, 2
-    J = np.zeros((len(d), 6, 3))
+    Jn = np.zeros((len(d), 3, 3))                                  # dn / dp_i
     for m in (1, 2):
         gap = (lam[:, 0] - lam[:, m]) * n                          # N (l0 - l_m) < 0
         c = 1.0 / np.minimum(gap, -1e-12)[group]
         row = a[:, m, None] * u[:, :, 0] + a[:, 0, None] * u[:, :, m]   # (p_i - q)^T (u_m u0^T + u0 u_m^T)
-        J[:, :3, :] += c[:, None, None] * u[:, :, m, None] * row[:, None, :]
-    J[:, 3:, :] = np.eye(3) / n[group][:, None, None]              # dq/dp_i = I / N
-    terms = J @ cov @ np.swapaxes(J, 1, 2)
+        Jn += (c[:, None] * u[:, :, m])[:, :, None] * row[:, None, :]
+    # with dq/dp_i = I / N the blocks are sum Jn C Jn^T, sum Jn C / N and sum C / N^2
+    JnC = Jn @ cov
     starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
-    return np.add.reduceat(terms, starts, axis=0)
+    out = np.empty((len(n), 6, 6))
+    out[:, :3, :3] = np.add.reduceat(JnC @ np.swapaxes(Jn, 1, 2), starts, axis=0)
+    out[:, :3, 3:] = np.add.reduceat(JnC, starts, axis=0) / n[:, None, None]
+    out[:, 3:, :3] = np.swapaxes(out[:, :3, 3:], 1, 2)
+    out[:, 3:, 3:] = np.add.reduceat(cov, starts, axis=0) / (n**2)[:, None, None]
+    return out
 
 
 def voxel_keys(xyz: np.ndarray, size: float, level: int | np.ndarray = 0) -> np.ndarray:
@@ -170,10 +175,12 @@ class VoxelMap:
     max_thickness : m, a voxel is a plane when sqrt(smallest scatter eigenvalue) <= this
     max_normal_sigma : rad, and when its normal's standard deviation is at most this
         (a thin sliver of points whose normal they do not fix keeps collecting)
+    refit_growth : a plane is refitted when its points have grown by this factor since its last fit
     """
 
     def __init__(self, *, root_size: float = 0.5, max_levels: int = 3, min_points: int = 5,
-                 max_points: int = 50, max_thickness: float = 0.05, max_normal_sigma: float = 0.1):
+                 max_points: int = 50, max_thickness: float = 0.05, max_normal_sigma: float = 0.1,
+                 refit_growth: float = 1.25):
         if not 1 <= max_levels <= 3:
             raise ValueError("max_levels must be 1, 2 or 3")
         if min_points < 3 or max_points < min_points:
@@ -184,10 +191,11 @@ class VoxelMap:
         self.max_points = int(max_points)
         self.max_thickness = float(max_thickness)
         self.max_normal_sigma = float(max_normal_sigma)
+        self.refit_growth = float(refit_growth)
         self.nodes = _Table({"key": ((), np.int64), "level": ((), np.int8), "state": ((), np.int8),
                              "frozen": ((), bool), "count": ((), np.int32), "normal": ((3,), np.float64),
                              "centre": ((3,), np.float64), "cov": ((6, 6), np.float64),
-                             "thickness": ((), np.float64)})
+                             "thickness": ((), np.float64), "fitted": ((), np.int32)})
         self.pool = _Table({"xyz": ((3,), np.float64), "cov": ((3, 3), np.float64), "node": ((), np.int64)})
         self._sorted_keys = np.zeros(0, np.int64)
         self._sorted_rows = np.zeros(0, np.int64)
@@ -259,13 +267,14 @@ class VoxelMap:
             down = state == SPLIT                                   # children take these points
             here = ~down & ~self.nodes.frozen[rows]                 # frozen voxels ignore new points
             touched, overflow = self._add_to_pool(xyz[here], cov[here], rows[here])
-            split_rows = self._refit(touched)
+            split_rows, frozen_rows = self._refit(touched)
             moved = np.isin(self.pool.node, split_rows)             # a voxel that split hands its points down,
             late = np.flatnonzero(here)[overflow]                   # with those of this batch beyond its cap
             late = late[np.isin(rows[late], split_rows)]
             xyz = np.concatenate([xyz[down], self.pool.xyz[moved], xyz[late]])
             cov = np.concatenate([cov[down], self.pool.cov[moved], cov[late]])
-            self.pool.keep(~moved)
+            if len(frozen_rows) or np.any(moved):                  # frozen voxels free their points
+                self.pool.keep(~(moved | np.isin(self.pool.node, frozen_rows)))
 
     def _rows_creating(self, keys: np.ndarray, level: int) -> np.ndarray:
         rows = self._lookup(keys)
@@ -299,12 +308,20 @@ class VoxelMap:
         np.add.at(self.nodes.count, rows[take], 1)
         return np.unique(rows[take]), order[rank >= room]
 
-    def _refit(self, touched: np.ndarray) -> np.ndarray:
-        """Refit the planes of the ``touched`` voxels; returns the voxels that split."""
+    def _refit(self, touched: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Refit the planes of the ``touched`` voxels; returns the voxels that split and those now frozen.
+
+        A voxel is refitted while it is still collecting, when its points have grown by
+        ``refit_growth`` since its last fit, and when it reaches ``max_points`` (its final fit).
+        """
         nodes = self.nodes
-        ready = touched[nodes.count[touched] >= self.min_points]
+        count = nodes.count[touched]
+        due = ((nodes.state[touched] == COLLECTING) | (count >= self.refit_growth * nodes.fitted[touched])
+               | (count >= self.max_points))
+        ready = touched[(count >= self.min_points) & due]
+        none = np.zeros(0, np.int64)
         if len(ready) == 0:
-            return np.zeros(0, np.int64)
+            return none, none
         in_ready = np.isin(self.pool.node, ready)
         pidx = np.flatnonzero(in_ready)
         pidx = pidx[np.argsort(self.pool.node[pidx], kind="stable")]
@@ -344,12 +361,11 @@ class VoxelMap:
         nodes.centre[groups] = q
         nodes.normal[groups] = U[:, :, 0]
         nodes.cov[groups] = plane_cov
-        # voxels that reached their cap stop collecting: the plane is frozen and the points freed
+        nodes.fitted[groups] = nodes.count[groups]
+        # voxels that reached their cap stop collecting: the plane is frozen (the caller frees the points)
         full = (nodes.count[groups] >= self.max_points) & (state != SPLIT)
-        if np.any(full):
-            nodes.frozen[groups[full]] = True
-            self.pool.keep(~np.isin(self.pool.node, groups[full]))
-        return groups[state == SPLIT]
+        nodes.frozen[groups[full]] = True
+        return groups[state == SPLIT], groups[full]
 
     def remove_far(self, centre: np.ndarray, radius: float) -> int:
         """Drop every voxel whose root voxel's centre is farther than ``radius`` (m) from ``centre`` (3,).

@@ -1,0 +1,44 @@
+import numpy as np
+
+from rocksight.config import MappingConfig
+from rocksight.io.sequences.base import ImuSample, LidarScan
+from rocksight.mapping import so3
+from rocksight.mapping.odometry import LIOdometry, voxel_downsample
+
+from .synthetic import make_run
+
+
+def test_voxel_downsample_keeps_one_point_per_voxel():
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform(0, 2, size=(5000, 3))
+    keep = voxel_downsample(xyz, 0.5)
+    cells = np.floor(xyz / 0.5).astype(int)
+    assert len(keep) == len(np.unique(cells, axis=0)) == 64
+    assert len(np.unique(cells[keep], axis=0)) == len(keep)
+
+
+def test_lio_tracks_a_synthetic_run():
+    calib, messages, truth = make_run(seed=0, duration=4.0)
+    odo = LIOdometry.from_config(MappingConfig(), calib)
+    pending, results = [], []
+    for m in messages:
+        if isinstance(m, ImuSample):
+            pending.append(m)
+        elif isinstance(m, LidarScan):
+            results.append(odo.register_frame(m, pending))
+            pending = []
+    tracked = [r for r in results if r.status == "tracking"]
+    assert results[0].status == "initialising" and any(r.status == "initialised" for r in results)
+    assert len(tracked) >= 25
+    stamps = np.array([r.stamp for r in tracked])
+    T = np.array([r.T_world_body for r in tracked])
+    R_true, p_true = truth(stamps)
+    pos_err = np.linalg.norm(T[:, :3, 3] - p_true, axis=1)
+    rot_err = np.degrees(np.linalg.norm(so3.log(np.swapaxes(R_true, 1, 2) @ T[:, :3, :3]), axis=1))
+    # the body travels ~2.4 m and turns ~55 deg; no alignment: the filter's world is the truth's
+    # (measured: RMSE ~1 mm, max ~2 mm, < 0.05 deg)
+    assert np.linalg.norm(p_true[-1] - p_true[0]) > 2.0
+    assert np.sqrt(np.mean(pos_err**2)) < 0.003, pos_err
+    assert pos_err.max() < 0.006 and rot_err.max() < 0.1, (pos_err.max(), rot_err.max())
+    # the map grows from the first scan: soon most points find a plane
+    assert all(r.n_matched > 0.8 * r.n_points for r in tracked[-20:])
