@@ -33,7 +33,8 @@ from rocksight.cloud import ColoredCloud
 from rocksight.geometry.transforms import invert, look_at, transform_points
 from rocksight.simulation.rocks import rock_mesh, spherical_noise
 
-__all__ = ["DepthSensor", "CloseRangeView", "simulate_closerange_view", "rig_T_base_cam"]
+__all__ = ["CLOSERANGE_PRESETS", "CameraView", "CloseRangeView", "DepthSensor", "SparseLidarModel", "StereoModel",
+           "rig_T_base_cam", "simulate_camera_view", "simulate_closerange_view", "write_camera_view"]
 
 ROCK, SOIL = 1, 0
 
@@ -272,3 +273,344 @@ def rig_T_base_cam(view: CloseRangeView, *, base_distance: float = 0.6) -> np.nd
     T_world_base[:3, :3] = np.column_stack([x, np.cross(z, x), z])
     T_world_base[:3, 3] = origin
     return invert(T_world_base) @ view.T_world_cam
+
+
+# --------------------------------------------------------------------------- camera-frame views (issue 9)
+
+#: ``rocksight simulate scene --preset NAME`` for a camera-frame close-range view: NAME -> sensor kind
+CLOSERANGE_PRESETS = {"closerange_rgbd": "rgbd", "closerange_stereo": "stereo", "closerange_lidar": "lidar"}
+SENSOR_KINDS = ("rgbd", "stereo", "lidar")
+GRAVEL = 5  # scenes.Semantic.GRAVEL: pebbles and small stones (< 0.15 m) are not rock
+
+
+@dataclass(frozen=True)
+class StereoModel:
+    """Disparity noise of a stereo pair; depth ``z = f B / d``.
+
+    The disparity is measured at the full resolution (``f_full`` px) and the
+    depth image decimated: noise is Gaussian in disparity (``sigma_disparity``
+    px) and spatially correlated over ``correlation_px`` output pixels, then
+    quantised to ``1 / subpixel`` px, so the depth error grows with z**2 and
+    comes in steps. At depth edges the matcher smears the foreground over the
+    background (``fattening`` of the edge pixels take the nearer depth) and
+    leaves mixed, "flying" depths between the two (``flying``).
+    """
+
+    baseline: float = 0.05  # m
+    f_full: float = 1005.0  # px, focal length at the matching resolution (1280 px wide, 65 deg)
+    sigma_disparity: float = 0.12  # px
+    correlation_px: float = 1.5  # output pixels, Gaussian filter sigma of the noise
+    subpixel: int = 8  # disparity steps per pixel
+    edge_jump: float = 0.02  # m, a depth step larger than this is an edge
+    fattening: float = 0.5  # share of edge pixels given the foreground depth
+    flying: float = 0.2  # share of edge pixels given a depth between the two
+
+
+@dataclass(frozen=True)
+class SparseLidarModel:
+    """A solid-state LiDAR co-located with the camera: rosette pattern, few points.
+
+    ``rays`` rays over a 70 x 77 deg field (Livox-like), first returns only,
+    Gaussian range noise ``sigma`` m; returns are kept down to grazing
+    incidence (``min_cos_incidence``), so facets seen edge-on still return.
+    """
+
+    rays: tuple[int, int] = (6000, 20000)
+    sigma: float = 0.002  # m
+    min_cos_incidence: float = 0.03
+    max_range: float = 5.0  # m
+
+
+@dataclass(frozen=True, eq=False)
+class CameraView(CloseRangeView):
+    """A close-range view in the camera OPTICAL frame (x right, y down, z forward) with the hand-eye.
+
+    Everything of :class:`CloseRangeView` (``face_class`` holds semantic ids:
+    0 soil, 1 rock, 5 gravel), plus:
+
+    Attributes
+    ----------
+    semantic : (N,) uint8, class of the surface each point's ray hit
+    T_base_cam : (4, 4), the arm base (level: base +z is up) <- camera
+    kind : "rgbd", "stereo" or "lidar"
+    info : dict, JSON-ready: tilt, distance, rock size and shape, view share of the rock, counts
+    """
+
+    semantic: np.ndarray = None
+    T_base_cam: np.ndarray = None
+    kind: str = "rgbd"
+    info: dict = None
+
+    @property
+    def up_cam(self) -> np.ndarray:
+        """The world's up direction in the camera frame (unit)."""
+        return self.T_world_cam[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+
+
+def _block_rock(rng: np.random.Generator, size: tuple[float, float, float], roughness: float) -> trimesh.Trimesh:
+    from rocksight.simulation.rocks import jointed_block_mesh
+
+    rock = jointed_block_mesh(rng, size, roughness=roughness, subdivisions=6, rounding=rng.uniform(0.01, 0.04),
+                              taper_deg=rng.uniform(0, 10))
+    v = np.asarray(rock.vertices, dtype=np.float64)
+    relief = spherical_noise(rng, v, octaves=2, base_frequency=2 * np.pi / 0.03, gain=0.5, waves_per_octave=10)
+    v = v + 0.0004 * relief[:, None] * rock.vertex_normals
+    return trimesh.Trimesh(vertices=v, faces=rock.faces, process=False)
+
+
+def _pebbles(rng: np.random.Generator, rock: trimesh.Trimesh, soil: trimesh.Trimesh, n: int,
+             ) -> tuple[trimesh.Trimesh, np.ndarray]:
+    """Pebbles and small stones (0.01-0.12 m) on the soil, crowded round the rock's foot; mesh and colours."""
+    from scipy.spatial import cKDTree
+
+    from rocksight.simulation.scenes import _stones
+
+    lo, hi = rock.bounds
+    centre = 0.5 * (lo[:2] + hi[:2])
+    radius = 0.5 * float(np.max(hi[:2] - lo[:2]))
+    near = rng.uniform(size=n) < 0.6
+    a = rng.uniform(0, 2 * np.pi, n)
+    d = np.where(near, radius * rng.uniform(0.7, 1.3, n), radius + rng.uniform(0.0, 0.6, n))
+    xy = centre + np.column_stack([np.cos(a), np.sin(a)]) * d[:, None]
+    sizes = np.exp(rng.uniform(np.log(0.01), np.log(0.12), n))
+    tree = cKDTree(soil.vertices[:, :2])
+    z = soil.vertices[tree.query(xy)[1], 2] - rng.uniform(0.1, 0.4, n) * sizes
+    tone = np.array([0.30, 0.27, 0.24]) * np.exp(rng.normal(0, 0.25, (n, 1)) + rng.normal(0, 0.05, (n, 3)))
+    v, f, albedo = _stones(rng, np.column_stack([xy, z]), sizes, tone)
+    return trimesh.Trimesh(vertices=v, faces=f, process=False), albedo
+
+
+def _soil_collar(rng: np.random.Generator, soil: trimesh.Trimesh, rock: trimesh.Trimesh) -> None:
+    """Raise the soil round the rock's foot (1-4 cm, 3-8 cm wide): the rock grows out of the ground."""
+    from scipy.spatial import cKDTree
+
+    v = rock.vertices
+    foot = v[v[:, 2] < 0.02][:, :2]
+    if len(foot) == 0:
+        return
+    d = cKDTree(foot).query(soil.vertices[:, :2])[0]
+    h, w = rng.uniform(0.01, 0.04), rng.uniform(0.03, 0.08)
+    soil.vertices[:, 2] += h * np.exp(-d / w)
+
+
+def _srgb(linear: np.ndarray) -> np.ndarray:
+    return np.clip(255.0 * np.clip(linear, 0, 1) ** (1 / 2.2), 0, 255).astype(np.uint8)
+
+
+def simulate_camera_view(
+    rng: np.random.Generator,
+    *,
+    kind: str = "rgbd",
+    size: float | None = None,
+    distance: float | None = None,
+    tilt_deg: float | None = None,
+    shape: str | None = None,
+    n_pebbles: int | None = None,
+    base_distance: float | None = None,
+) -> CameraView:
+    """One rock among soil and pebbles, seen close up by an arm camera; the cloud in the optical frame.
+
+    The camera's optical axis points ``tilt_deg`` (35-65 deg) below the
+    horizon, a few degrees of roll, turned up to 8 deg sideways off the rock
+    (which fills up to about a third of the image); the rock's near surface is
+    ``distance`` (0.6-0.8 m) away along the ray to its centre. The soil is raised in a collar round the rock's foot and
+    strewn with pebbles, some touching the rock. ``T_base_cam`` is the hand-eye
+    of an arm whose base is level (base +z = up), ``base_distance`` from the
+    rock on the camera's side, its x axis pointing roughly at the rock.
+
+    Sensors (``kind``): "rgbd" is :class:`DepthSensor` at 424 x 240 with a
+    65 deg field (independent noise growing with range squared and at grazing
+    incidence); "stereo" the same image with :class:`StereoModel` noise
+    (correlated, disparity-quantised, smeared edges); "lidar" a
+    :class:`SparseLidarModel` scan (a few hundred to a few thousand points on
+    the rock). Each point keeps its ray's true hit and class.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Every draw (rock, soil, pebbles, view, noise).
+    kind : "rgbd", "stereo" or "lidar"
+    size : metres, rock's longest axis (default 0.2-0.6, log-uniform)
+    distance : metres, camera to the rock's near surface along the axis (default 0.6-0.8)
+    tilt_deg : degrees below horizontal (default 35-65)
+    shape : "weathered", "block" or "slab" (default drawn 0.55 / 0.25 / 0.2)
+    n_pebbles : default 40-200
+    base_distance : metres (default 0.45-0.6)
+
+    Returns
+    -------
+    CameraView
+    """
+    from scipy import ndimage
+
+    from rocksight.geometry.transforms import make_transform, rotation_about
+    from rocksight.simulation.lidar import scan_directions
+    from rocksight.simulation.materials import LITHOLOGIES, draw_soil_color, lithology_color
+
+    if kind not in SENSOR_KINDS:
+        raise ValueError(f"kind must be one of {SENSOR_KINDS}, got {kind!r}")
+    size = float(np.exp(rng.uniform(np.log(0.2), np.log(0.6)))) if size is None else float(size)
+    distance = float(rng.uniform(0.6, 0.8)) if distance is None else float(distance)
+    tilt = np.radians(rng.uniform(35.0, 65.0) if tilt_deg is None else float(tilt_deg))
+    shape = shape or str(rng.choice(["weathered", "block", "slab"], p=[0.55, 0.25, 0.2]))
+    roughness = float(rng.uniform(0.01, 0.03))
+    if shape == "weathered":
+        rock = _weathered_rock(rng, (size, size * rng.uniform(0.6, 1.0), size * rng.uniform(0.4, 0.8)), roughness)
+    elif shape == "block":
+        rock = _block_rock(rng, (size, size * rng.uniform(0.6, 1.0), size * rng.uniform(0.5, 0.9)), roughness)
+    elif shape == "slab":
+        rock = _block_rock(rng, (size, size * rng.uniform(0.6, 1.0), size * rng.uniform(0.15, 0.3)), roughness)
+    else:
+        raise ValueError(f"shape must be weathered, block or slab, got {shape!r}")
+    rock.apply_transform(make_transform(rotation_about(np.array([0.0, 0.0, 1.0]), rng.uniform(0, 2 * np.pi))))
+    lo, hi = rock.bounds
+    sink = rng.uniform(0.1, 0.3)
+    rock.apply_translation([0.0, 0.0, -lo[2] - sink * (hi[2] - lo[2])])
+    soil = _soil(rng, 1.6, 0.012)
+    _soil_collar(rng, soil, rock)
+    pebbles, pebble_albedo = _pebbles(rng, rock, soil, int(rng.integers(40, 201)) if n_pebbles is None else n_pebbles)
+
+    # view: tilt below the horizon, any azimuth, aimed near the rock's centre, a little roll
+    centre = rock.bounds.mean(axis=0)
+    azimuth = rng.uniform(0.0, 2 * np.pi)
+    back = np.array([np.cos(tilt) * np.cos(azimuth), np.cos(tilt) * np.sin(azimuth), np.sin(tilt)])
+    hit, _ = _cast(rock, centre + 3.0 * back, -back[None, :])
+    near = hit[0] if np.all(np.isfinite(hit[0])) else centre + 0.5 * size * back
+    eye = near + distance * back
+    # the rock off the image centre by a turn about the vertical through the eye (keeps the tilt), a little roll
+    T_world_cam = look_at(eye, centre)
+    T_world_cam[:3, :3] = (rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(rng.uniform(-8, 8)))
+                           @ T_world_cam[:3, :3] @ rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(rng.normal(0, 5))))
+    T_cam_world = invert(T_world_cam)
+    # hand-eye: a level arm base on the ground on the camera's side, x roughly at the rock
+    base_distance = float(rng.uniform(0.45, 0.6)) if base_distance is None else float(base_distance)
+    toward = eye[:2] - centre[:2]
+    toward /= np.linalg.norm(toward)
+    origin = np.array([centre[0] + base_distance * toward[0], centre[1] + base_distance * toward[1], 0.0])
+    yaw = np.arctan2(-toward[1], -toward[0]) + np.radians(rng.uniform(-15, 15))
+    T_world_base = make_transform(rotation_about(np.array([0.0, 0.0, 1.0]), yaw), origin)
+    T_base_cam = invert(T_world_base) @ T_world_cam
+
+    meshes = [soil, rock, pebbles]
+    classes = [SOIL, ROCK, GRAVEL]
+    cam_meshes = []
+    for m in meshes:
+        c = m.copy()
+        c.apply_transform(T_cam_world)
+        cam_meshes.append(c)
+    scene = trimesh.util.concatenate(cam_meshes)
+    face_class = np.concatenate([np.full(len(m.faces), k, np.uint8) for m, k in zip(cam_meshes, classes)])
+    # per-face albedo: rock from a lithology, soil from the palette, pebbles their own
+    lith = str(rng.choice(list(LITHOLOGIES)))
+    rock_base = lithology_color(rng, lith)
+    soil_base = draw_soil_color(rng, rock_base, rng.uniform(0.0, 0.5))
+    f_rock = len(rock.faces)
+    rock_tone = rock_base * np.exp(0.1 * spherical_noise(rng, rock.triangles_center / max(size, 0.05), octaves=3,
+                                                          base_frequency=3.0))[:, None]
+    soil_tone = soil_base * np.exp(0.12 * spherical_noise(rng, soil.triangles_center, octaves=3,
+                                                          base_frequency=12.0))[:, None]
+    pebble_tone = pebble_albedo[pebbles.faces[:, 0]]
+    face_albedo = np.vstack([soil_tone, rock_tone, pebble_tone])
+
+    sensor = DepthSensor(width=424, height=240, hfov_deg=65.0)
+    if kind == "lidar":
+        model = SparseLidarModel()
+        n_rays = int(rng.integers(model.rays[0], model.rays[1] + 1))
+        d = scan_directions(rng, "rosette", n_rays)  # sensor frame: x forward, y left, z up
+        directions = np.column_stack([-d[:, 1], -d[:, 2], d[:, 0]])
+        min_cos, max_range = model.min_cos_incidence, model.max_range
+    else:
+        directions = sensor.ray_directions()
+        min_cos, max_range = sensor.min_cos_incidence, sensor.max_range
+    hits, faces = _cast(scene, np.zeros(3), directions)
+    ok = faces >= 0
+    r = np.where(ok, np.linalg.norm(np.nan_to_num(hits), axis=1), np.inf)
+    normals = np.zeros_like(directions)
+    normals[ok] = scene.face_normals[faces[ok]]
+    cos_inc = np.abs(np.einsum("ij,ij->i", normals, directions))
+    ok &= (cos_inc >= min_cos) & (r <= max_range)
+    rock_share = float(np.mean(ok & (face_class[np.maximum(faces, 0)] == ROCK)))  # of all rays (pixels)
+
+    if kind == "rgbd":
+        measured_r = r + rng.normal(size=len(r)) * sensor.sigma(np.where(ok, r, 1.0), cos_inc)
+    elif kind == "lidar":
+        measured_r = r + rng.normal(size=len(r)) * model.sigma
+    else:
+        st = StereoModel()
+        h, w = sensor.height, sensor.width
+        zt = np.where(ok, r * directions[:, 2], np.nan).reshape(h, w)  # depth along the axis
+        fb = st.f_full * st.baseline
+        disp = fb / np.where(np.isfinite(zt), zt, 1e6)
+        noise = ndimage.gaussian_filter(rng.normal(size=(h, w)), st.correlation_px)
+        noise *= st.sigma_disparity / max(noise.std(), 1e-12)
+        disp = np.round((disp + noise) * st.subpixel) / st.subpixel
+        z = fb / np.maximum(disp, 1e-6)
+        # smeared edges: the nearer side of a depth step spills over onto the farther one
+        zf = np.where(np.isfinite(zt), z, 1e6)
+        zmin = ndimage.minimum_filter(zf, size=3)
+        edge = np.isfinite(zt) & (zmin < 1e5) & (zf - zmin > st.edge_jump)
+        u = rng.uniform(size=(h, w))
+        z = np.where(edge & (u < st.fattening), zmin, z)
+        mix = edge & (u >= st.fattening) & (u < st.fattening + st.flying)
+        z = np.where(mix, zmin + rng.uniform(size=(h, w)) * (zf - zmin), z)
+        measured_r = (z / np.maximum(directions[:, 2].reshape(h, w), 1e-6)).ravel()
+    keep = ok & np.isfinite(measured_r)
+    hits, faces, d, cos_inc = hits[keep], faces[keep], directions[keep], cos_inc[keep]
+    measured = d * measured_r[keep][:, None]
+    cls = face_class[faces]
+
+    # colour: Lambertian sun + sky on the face albedo, texture grain, sensor noise
+    sun_world = np.array([np.cos(a := rng.uniform(0, 2 * np.pi)), np.sin(a), rng.uniform(0.8, 2.5)])
+    sun_c = T_cam_world[:3, :3] @ (sun_world / np.linalg.norm(sun_world))
+    lit = np.clip(scene.face_normals[faces] @ sun_c, 0.0, 1.0)
+    shade = 0.3 + 0.9 * lit
+    grain = np.exp(rng.normal(0, 0.08, (len(faces), 1)))
+    rgb = _srgb(face_albedo[faces] * shade[:, None] * grain * 1.3 + rng.normal(0, 0.004, (len(faces), 3)))
+
+    label = (cls == ROCK).astype(np.uint8)
+    cloud = ColoredCloud(measured, rgb, attributes={"label": label,
+                                                    "cluster": np.where(label == 1, 0, -1).astype(np.int32)})
+
+    rock_c = cam_meshes[1]
+    info = {
+        "sensor": kind, "shape": shape, "rock_size_m": size, "rock_extents_m": rock.extents.tolist(),
+        "lithology": lith, "distance_m": distance, "tilt_deg": float(np.degrees(tilt)),
+        "camera_range_to_rock_centre_m": float(np.linalg.norm(rock_c.bounds.mean(axis=0))),
+        "rock_share_of_rays": rock_share,
+        "n_points": int(len(cloud)), "n_rock_points": int(label.sum()),
+        "n_pebbles": int(len(pebbles.faces) // 20), "base_distance_m": base_distance,
+        "up_cam": (T_world_cam[:3, :3].T @ np.array([0.0, 0.0, 1.0])).tolist(),
+    }
+    return CameraView(cloud=cloud, true_points=hits, rock=rock_c, scene=scene, face_class=face_class,
+                      T_world_cam=T_world_cam, sensor=sensor, semantic=cls.astype(np.uint8), T_base_cam=T_base_cam,
+                      kind=kind, info=info)
+
+
+def write_camera_view(view: CameraView, out_dir) -> dict:
+    """Write ``cloud.ply`` (x y z red green blue, camera optical frame), ``truth.npz`` (label,
+    semantic, true_points), ``T_base_cam.txt`` (4 x 4 text, for ``rocksight pose --hand-eye``) and
+    ``view.json`` (the view's parameters and ``T_world_cam``) into ``out_dir``, each atomically.
+    Returns the paths written."""
+    from pathlib import Path
+
+    from rocksight.errors import InputError
+    from rocksight.geometry.transforms import format_transform
+    from rocksight.io import write_cloud
+    from rocksight.io.atomic import atomic_path, write_json_atomic, write_text_atomic
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise InputError(f"cannot create output folder: {error.strerror}", out) from None
+    paths = {"cloud": out / "cloud.ply", "truth": out / "truth.npz", "hand_eye": out / "T_base_cam.txt",
+             "meta": out / "view.json"}
+    write_cloud(paths["cloud"], ColoredCloud(xyz=view.cloud.xyz, rgb=view.cloud.rgb))
+    with atomic_path(paths["truth"]) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, label=view.cloud.attributes["label"], semantic=view.semantic, true_points=view.true_points)
+    write_text_atomic(paths["hand_eye"], format_transform(view.T_base_cam))
+    write_json_atomic(paths["meta"], {**view.info, "frame": "camera optical (x right, y down, z forward)",
+                                      "T_world_cam": view.T_world_cam.tolist(), "T_base_cam": view.T_base_cam.tolist(),
+                                      "classes": {"0": "soil", "1": "rock", "5": "gravel"}})
+    return paths

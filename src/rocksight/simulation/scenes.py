@@ -497,12 +497,12 @@ def _cliff_band(rng, parts: _Parts, layout: _Layout, terrain: Heightfield, spec:
 
     drystone = None
     if rng.uniform() < spec.cliff_drystone:
-        span = length * rng.uniform(0.4, 0.8)
+        span = length * rng.uniform(0.25, 0.5)
         u0 = rng.uniform(-length / 2 + 0.5, length / 2 - 0.5 - span)
         thickness = rng.uniform(0.4, 0.6)
         inside = (tu >= u0) & (tu <= u0 + span)
         y_front = float(toe[inside].min() if inside.any() else toe.min()) - thickness + 0.1
-        wall_h = rng.uniform(0.5, 1.2)
+        wall_h = rng.uniform(0.4, 1.0)
         dv, df, dalb, n_st = drystone_wall(rng, u_range=(u0, u0 + span), y_front=y_front, ground=terrain.height,
                                            height=wall_h, thickness=thickness,
                                            base_albedo=lithology_color(rng, lithology, tint), soil_color=soil)

@@ -351,12 +351,12 @@ _WIDER = {
     "low_sensor": _S1.replace(name="low_sensor", n_tall_blocks=(1, 3), n_slabs=(1, 3), rock_cover=(0.2, 0.35),
                               lidar_height=(0.3, 0.5), view_pitch_deg=(-12.0, -2.0), n_points=90_000),
     "outcrop": SceneSpec(name="outcrop", extent=(24.0, 14.0), terrain_resolution=0.1, cliff=True,
-                         cliff_offset=3.5, cliff_length=(14.0, 20.0), cliff_height=(2.5, 6.0),
+                         cliff_offset=3.5, cliff_length=(14.0, 20.0), cliff_height=(3.0, 6.0), cliff_talus_height=(0.15, 0.6),
                          cliff_drystone=0.5, lithologies=("sandstone", "limestone", "granite"),
                          lithologies_per_scene=(1, 1), rock_field_radius=2.0, n_rocks=(2, 8),
                          rock_cover=(0.02, 0.06), n_outcrops=(0, 0), n_gravel_piles=(0, 2), n_hard_soil=(0, 1),
                          n_shrubs=(2, 6), n_trees=(0, 2), trees_inside=0.3, view_layout="facing",
-                         view_distance=(3.0, 6.0), view_pitch_deg=(4.0, 16.0), view_yaw_jitter_deg=12.0,
+                         view_distance=(3.0, 6.0), view_pitch_deg=(6.0, 18.0), view_yaw_jitter_deg=12.0,
                          lidar_height=(0.5, 0.8), n_viewpoints=(4, 6), max_range=25.0, n_points=120_000),
 }
 
