@@ -151,14 +151,19 @@ def initialise_from_still(imu: ImuSamples, *, acc_noise_density: float, gyro_noi
 # --------------------------------------------------------------------------- propagation
 
 
-def _double_integral(phi: np.ndarray) -> np.ndarray:
-    """H(phi) = int_0^1 int_0^s exp(u phi) du ds = I/2 + c1 [phi]x + c2 [phi]x^2, (..., 3) -> (..., 3, 3)."""
-    theta2 = np.einsum("...i,...i->...", phi, phi)
-    theta = np.sqrt(theta2)
+def _double_integral_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """c1, c2 of H(phi) = I/2 + c1 [phi]x + c2 [phi]x^2 at angle theta = |phi|."""
+    theta2 = theta**2
     small = theta < 1e-4
     t = np.where(small, 1.0, theta)
     c1 = np.where(small, 1.0 / 6.0 - theta2 / 120.0, 1.0 / t**2 - np.sin(t) / t**3)
     c2 = np.where(small, 1.0 / 24.0 - theta2 / 720.0, 0.5 / t**2 - (1.0 - np.cos(t)) / t**4)
+    return c1, c2
+
+
+def _double_integral(phi: np.ndarray) -> np.ndarray:
+    """H(phi) = int_0^1 int_0^s exp(u phi) du ds = I/2 + c1 [phi]x + c2 [phi]x^2, (..., 3) -> (..., 3, 3)."""
+    c1, c2 = _double_integral_coefficients(np.linalg.norm(phi, axis=-1))
     K = so3.hat(phi)
     return 0.5 * np.eye(3) + c1[..., None, None] * K + c2[..., None, None] * (K @ K)
 
@@ -198,6 +203,42 @@ class ImuTrack:
         a_world = np.einsum("nij,nj->ni", Rk @ _double_integral(phi), self.acc[k])
         p = self.p[k] + self.v[k] * tau[:, None] + (0.5 * self.g + a_world) * tau[:, None] ** 2
         return R, p
+
+
+    def points_to_world(self, points_body: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """(N, 3) world coordinates of body-frame points (N, 3), each taken at its own time t (N,).
+
+        The same closed form as :meth:`poses_at` without forming a matrix per point:
+        within an interval the rotation axis is shared, so Rodrigues' formula and
+        ``H(w tau) a = a/2 + c1 tau (w x a) + c2 tau^2 w x (w x a)`` act on vectors.
+        """
+        points_body = np.asarray(points_body, dtype=np.float64)
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        if len(self.omega) == 0:
+            return points_body @ self.R[0].T + self.p[0]
+        k = np.clip(np.searchsorted(self.stamps, t, side="right") - 1, 0, len(self.omega) - 1)
+        order = np.argsort(k, kind="stable")
+        bounds = np.searchsorted(k[order], np.arange(len(self.omega) + 1))
+        out = np.empty_like(points_body)
+        for j in np.flatnonzero(np.diff(bounds)):   # one pass per IMU interval (tens per sweep), vectorised inside
+            idx = order[bounds[j]:bounds[j + 1]]
+            tau = (t[idx] - self.stamps[j])[:, None]
+            w, a = self.omega[j], self.acc[j]
+            rate = np.linalg.norm(w)
+            pb = points_body[idx]
+            theta = rate * tau
+            if rate > 1e-12:
+                axis = w / rate
+                cos, sin = np.cos(theta), np.sin(theta)
+                rotated = pb * cos + np.cross(axis, pb) * sin + np.outer(pb @ axis, axis) * (1.0 - cos)
+            else:
+                rotated = pb
+            c1, c2 = _double_integral_coefficients(theta)
+            wa = np.cross(w, a)
+            Ha = 0.5 * a + c1 * tau * wa + c2 * tau**2 * np.cross(w, wa)
+            Rj = self.R[j]
+            out[idx] = rotated @ Rj.T + self.p[j] + self.v[j] * tau + (0.5 * self.g + Ha @ Rj.T) * tau**2
+        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -317,9 +358,8 @@ def deskew_points(xyz_lidar: np.ndarray, times: np.ndarray, track: ImuTrack, T_i
     xyz_lidar = np.asarray(xyz_lidar, dtype=np.float64)
     t_ref = float(track.stamps[-1] if t_ref is None else t_ref)
     R_il, t_il = T_imu_lidar[:3, :3], T_imu_lidar[:3, 3]
-    R_t, p_t = track.poses_at(times)                       # body pose at each point's time
     R_e, p_e = track.poses_at(np.array([t_ref]))           # body pose at the reference time
     p_body = xyz_lidar @ R_il.T + t_il                     # LiDAR -> body at the point's time
-    p_world = np.einsum("nij,nj->ni", R_t, p_body) + p_t   # -> world
+    p_world = track.points_to_world(p_body, times)         # -> world, with the pose at each point's time
     p_body_ref = (p_world - p_e[0]) @ R_e[0]               # -> body at t_ref
     return (p_body_ref - t_il) @ R_il                      # -> LiDAR at t_ref

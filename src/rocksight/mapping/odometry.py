@@ -9,6 +9,7 @@ is the LiDAR+IMU mode. :func:`run_odometry` drives it over a
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 
@@ -27,16 +28,14 @@ __all__ = ["LIOdometry", "FrameResult", "voxel_downsample", "run_odometry"]
 
 
 def voxel_downsample(xyz: np.ndarray, size: float) -> np.ndarray:
-    """Indices (K,) of one point per occupied voxel of edge ``size`` (m): the one nearest its voxel's centroid."""
+    """Indices (K,), ascending, of one point per occupied voxel of edge ``size`` (m): its first in scan order.
+
+    A real return is kept (not a centroid, which at an edge would float between two surfaces).
+    """
     if size <= 0 or len(xyz) == 0:
         return np.arange(len(xyz))
-    _, inverse, counts = np.unique(voxel_keys(xyz, size), return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
-    centroid = np.stack([np.bincount(inverse, xyz[:, k]) for k in range(3)], axis=1) / counts[:, None]
-    d2 = np.einsum("ij,ij->i", xyz - centroid[inverse], xyz - centroid[inverse])
-    order = np.lexsort((d2, inverse))                        # by voxel, nearest the centroid first
-    first = np.r_[True, inverse[order][1:] != inverse[order][:-1]]
-    return np.sort(order[first])
+    _, first = np.unique(voxel_keys(xyz, size), return_index=True)
+    return np.sort(first)
 
 
 @dataclass(frozen=True, eq=False)
@@ -50,6 +49,7 @@ class FrameResult:
     n_points, n_matched : downsampled points, and those matched to a plane
     iterations : ESIKF iterations
     degenerate : (K, 6) pose directions the LiDAR did not constrain
+    timings : s, wall time of each step (propagate, deskew, downsample, update, map)
     """
 
     stamp: float
@@ -59,6 +59,20 @@ class FrameResult:
     n_matched: int = 0
     iterations: int = 0
     degenerate: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+class _StageClock:
+    """Seconds spent in each step of one frame (for progress displays and benchmarks)."""
+
+    def __init__(self):
+        self.laps: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.laps[name] = now - self._t
+        self._t = now
 
 
 class LIOdometry:
@@ -132,10 +146,14 @@ class LIOdometry:
         self._imu.extend(imus)
         if self.state is None:
             return self._initialise(scan)
+        clock = _StageClock()
         imu = self._imu_window(scan.end)
         prop = self.propagator.propagate(self.state, self.P, imu, scan.end)       # IMU prediction to the sweep's end
+        clock.lap("propagate")
         xyz = self._deskew(scan, prop.track)                                       # undistort into the end frame
+        clock.lap("deskew")
         body, cov = self._prepare(xyz, self.downsample)                            # range-filter, downsample, noise
+        clock.lap("downsample")
         model = PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas)
         result = self.update.update(prop.state, prop.P, model)                     # ESIKF point-to-plane update
         if result.n_measurements < self.min_matches:                               # LiDAR unusable: keep the IMU's
@@ -144,10 +162,12 @@ class LIOdometry:
         else:
             self.state, self.P = result.state, result.P
             status = "tracking"
+        clock.lap("update")
         self._insert(*self._prepare(xyz, self.map_downsample))                     # grow and refine the map
         self.map.remove_far(self.state.p, self.map_radius)                         # bounded memory
+        clock.lap("map")
         return FrameResult(self.state.stamp, self.state.T_world_body, status, len(body), result.n_measurements,
-                           result.iterations, result.degenerate)
+                           result.iterations, result.degenerate, clock.laps)
 
     # ------------------------------------------------------------------ steps
 
@@ -210,6 +230,8 @@ class LIOdometry:
         """Map update: points to the world with their noise plus the pose's uncertainty (VoxelMap)."""
         R, p = self.state.R, self.state.p
         world = body @ R.T + p
+        used = self.map.accepting(world)               # full (frozen) voxels ignore new points
+        body, cov_body, world = body[used], cov_body[used], world[used]
         # p_w = R exp(dtheta) p_b + p: d p_w / d dtheta = -R [p_b]x
         J = -R @ so3.hat(body)
         cross = J @ self.P[ROT, POS]

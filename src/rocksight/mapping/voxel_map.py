@@ -244,6 +244,25 @@ class VoxelMap:
             todo = todo[state == SPLIT]
         return out
 
+    def accepting(self, xyz: np.ndarray) -> np.ndarray:
+        """(N,) bool: the points :meth:`insert` would use (their voxel is not frozen).
+
+        Lets a caller skip the work of preparing points (their covariances) that a
+        full voxel would ignore.
+        """
+        xyz = np.asarray(xyz, dtype=np.float64)
+        out = np.ones(len(xyz), bool)
+        todo = np.arange(len(xyz)) if self.nodes.n else np.zeros(0, np.int64)
+        for level in range(self.max_levels):
+            if len(todo) == 0:
+                break
+            rows = self._lookup(voxel_keys(xyz[todo], self.root_size / 2**level, level))
+            found = rows >= 0
+            safe = np.maximum(rows, 0)
+            out[todo[found & self.nodes.frozen[safe]]] = False
+            todo = todo[found & (self.nodes.state[safe] == SPLIT)]
+        return out
+
     def match(self, xyz: np.ndarray) -> PlaneMatches:
         """The plane of the voxel each world point (N, 3) falls in (points without one are left out)."""
         rows = self.leaf_rows(xyz)
