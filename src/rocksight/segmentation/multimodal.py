@@ -126,7 +126,7 @@ class RockSegmenter:
     max_base_height : float, metres
         Rocks rest on the ground: a cluster whose 5th-percentile height above
         the support surface exceeds this (a canopy, leaves, a branch) is dropped;
-        floored at 8 x the neighbourhood radius (a cloud not in metres).
+        floored at 4 x the neighbourhood radius (a cloud not in metres).
     min_cluster_points : int, points
         Fewest points a cluster may have whatever the sampling
         (``min_cluster_area``): below this the per-cluster statistics are noise.
@@ -441,7 +441,7 @@ class RockSegmenter:
         th["max_cluster_turn"] = limit
         return DecisionThresholds(
             min_protrusion=th["min_protrusion"],
-            max_base_height=max(self.max_base_height, 8.0 * th["radius"]),  # floor: follows the cloud's scale
+            max_base_height=max(self.max_base_height, 4.0 * th["radius"]),  # floor: follows the cloud's scale
             turn_limit_deg=math.degrees(limit), ground_turn_deg=math.degrees(floor),
             max_trunk_tilt=self.max_trunk_tilt, max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
             max_trunk_width=self.max_trunk_width, min_trunk_slenderness=self.min_trunk_slenderness,
