@@ -19,7 +19,8 @@ def test_voxel_downsample_keeps_one_point_per_voxel():
 
 def test_lio_tracks_a_synthetic_run():
     calib, messages, truth = make_run(seed=0, duration=4.0)
-    odo = LIOdometry.from_config(MappingConfig(), calib)
+    # the synthetic room is large and sparse: a coarser grid keeps the test quick
+    odo = LIOdometry.from_config(MappingConfig(downsample=0.25, map_downsample=0.1), calib)
     pending, results = [], []
     for m in messages:
         if isinstance(m, ImuSample):

@@ -96,7 +96,7 @@ class LIOdometry:
     """
 
     def __init__(self, calibration: RigCalibration, *, voxel_map: VoxelMap, propagator: ImuPropagator,
-                 update: IteratedUpdate, downsample: float = 0.25, map_downsample: float = 0.1,
+                 update: IteratedUpdate, downsample: float = 0.1, map_downsample: float = 0.05,
                  min_range: float = 0.3,
                  max_range: float = 60.0, bearing_noise: float = np.radians(0.1), gate_sigmas: float = 3.0,
                  map_radius: float = 50.0, init_duration: float = 0.5, min_matches: int = 50,
