@@ -18,8 +18,9 @@ Sensors:
   matching), foreground fattening (the nearer depth bleeds 2-3 px over depth edges), holes where the image is
   too dark to match;
 - ``lidar``: a sparse Livox-like rosette (0.5 s, ~12 k returns in a 70 deg circle) mounted 6 cm above the
-  camera, range noise 3 mm, mixed returns at depth edges; points put into the camera frame by the (known)
-  extrinsic and coloured from the camera with a 0.5 deg calibration error.
+  camera, range noise 3 mm; points put into the camera frame by the (known)
+  extrinsic and coloured from the camera with a 0.5 deg calibration error; half the beams that straddle a
+  depth edge (a ray 0.25 deg aside differs by > 3 cm) return an in-between range (mixed returns).
 
 Colour: lithology albedo with grain/texture, sun (20-70 deg) with ray-cast shadows plus sky light, auto
 exposure, white balance, gamma, noise. Truth: ``truth_along_ray`` casts the ray through a point against the
@@ -278,13 +279,18 @@ def generate(sensor: str, seed: int, shape: str | None = None) -> View:
     # depth noise and sensor artefacts
     if sensor == "lidar":
         meas = r + rng.normal(size=len(r)) * 0.003
-        # mixed returns: a beam straddling a depth edge returns an in-between range
-        order = np.arange(len(r))
-        nb = np.roll(order, 1)
-        jump = np.abs(np.nan_to_num(r) - np.nan_to_num(r[nb])) > 0.03
-        mix = valid & jump & (rng.random(len(r)) < 0.3)
+        # mixed returns: the beam (0.25 deg footprint) straddles a depth edge and returns an in-between range;
+        # the other edge is what a ray 0.25 deg aside hits
+        side = np.cross(d, rng.normal(size=(len(d), 3)))
+        side /= np.linalg.norm(side, axis=1, keepdims=True)
+        d2 = d + side * np.radians(0.25)
+        d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
+        l2, i2, _ = scene_c.ray.intersects_location(np.broadcast_to(origin, d2.shape), d2, multiple_hits=False)
+        r2 = np.full(len(d), np.inf)
+        r2[i2] = np.linalg.norm(l2 - origin, axis=1)
+        mix = valid & (np.abs(r2 - np.nan_to_num(r)) > 0.03) & np.isfinite(r2) & (rng.random(len(r)) < 0.5)
         tt = rng.uniform(0.2, 0.8, len(r))
-        meas = np.where(mix, r * tt + np.nan_to_num(r[nb]) * (1 - tt), meas)
+        meas = np.where(mix, r * tt + np.where(np.isfinite(r2), r2, 0) * (1 - tt), meas)
         valid &= np.isfinite(meas) & (meas > 0.1)
         xyz = origin + d * meas[:, None]
         keep = valid

@@ -59,20 +59,22 @@ SOILS = {
 
 # -- noise -------------------------------------------------------------------------------------------------
 
-def _hash(ix, iy, iz, seed):
-    h = (ix.astype(np.int64).view(np.uint64) * np.uint64(0x9E3779B97F4A7C15)) ^ \
-        (iy.astype(np.int64).view(np.uint64) * np.uint64(0xC2B2AE3D27D4EB4F)) ^ \
-        (iz.astype(np.int64).view(np.uint64) * np.uint64(0x165667B19E3779F9)) ^ np.uint64(seed & 0xFFFFFFFF)
-    h ^= h >> np.uint64(33)
-    h *= np.uint64(0xFF51AFD7ED558CCD)
-    h ^= h >> np.uint64(33)
-    h *= np.uint64(0xC4CEB9FE1A85EC53)
-    h ^= h >> np.uint64(33)
-    return (h >> np.uint64(11)).astype(np.float64) / float(2 ** 53)
+_TABLES: dict = {}
+
+
+def _table(seed):
+    """A permutation table (doubled, Perlin style) and lattice values for this seed."""
+    t = _TABLES.get(seed)
+    if t is None:
+        r = np.random.default_rng(seed & 0xFFFFFFFF)
+        perm = r.permutation(256).astype(np.intp)
+        t = (np.concatenate([perm, perm]), r.random(256))
+        _TABLES[seed] = t
+    return t
 
 
 def vnoise(p, scale, seed):
-    """Smooth value noise in [0, 1] at ``scale`` metres, p (N, 3) or (N, 2)."""
+    """Smooth value noise in [0, 1] at ``scale`` metres, p (N, 3) or (N, 2) (lattice period 256 cells)."""
     p = np.asarray(p, float)
     if p.shape[1] == 2:
         p = np.column_stack([p, np.zeros(len(p))])
@@ -80,15 +82,18 @@ def vnoise(p, scale, seed):
     i = np.floor(q)
     f = q - i
     f = f * f * (3 - 2 * f)
-    i = i.astype(np.int64)
+    i = i.astype(np.intp) & 255
+    P, val = _table(seed)
     out = np.zeros(len(p))
     for dx in (0, 1):
         wx = f[:, 0] if dx else 1 - f[:, 0]
+        a = P[i[:, 0] + dx]
         for dy in (0, 1):
-            wy = f[:, 1] if dy else 1 - f[:, 1]
+            wy = wx * (f[:, 1] if dy else 1 - f[:, 1])
+            bb = P[a + i[:, 1] + dy]
             for dz in (0, 1):
                 wz = f[:, 2] if dz else 1 - f[:, 2]
-                out += wx * wy * wz * _hash(i[:, 0] + dx, i[:, 1] + dy, i[:, 2] + dz, seed)
+                out += wy * wz * val[P[bb + i[:, 2] + dz] & 255]
     return out
 
 
@@ -861,6 +866,13 @@ def generate_scene(seed: int, condition: str = "tall_blocks", **overrides) -> Sc
         y_lo = -2.5
         y_hi = P["face"]["y"] + P["face"]["height"] / np.tan(np.radians(P["face"]["dip"])) + 3.0
     site = (p_map[:, 0] > -1.5) & (p_map[:, 0] < P["site_length"] + 1.5) & (p_map[:, 1] > y_lo) & (p_map[:, 1] < y_hi)
+    if knobs["voxel"] < 0.025 and "face" not in P:
+        # a fine map is kept only near the walked line (a local map): within 4.5 m of a keyframe
+        from scipy.spatial import cKDTree
+
+        near, _ = cKDTree(pos[:, :2]).query(p_map[:, :2], distance_upper_bound=4.5)
+        site &= np.isfinite(near)
+        P["local_map_radius"] = 4.5
     keep &= site & (p_map[:, 2] < pos[:, 2].max() + 6)
     pm, rgbk, semk, instk, colk = p_map[keep], rgb[keep], sem[keep], inst[keep], ~colourless[keep]
     labk = np.isin(semk, list(ROCK_CLASSES)).astype(np.int64)
