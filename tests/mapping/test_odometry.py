@@ -19,8 +19,8 @@ def test_voxel_downsample_keeps_one_point_per_voxel():
 
 def test_lio_tracks_a_synthetic_run():
     calib, messages, truth = make_run(seed=0, duration=4.0)
-    # the synthetic room is large and sparse: a coarser grid keeps the test quick
-    odo = LIOdometry.from_config(MappingConfig(downsample=0.25, map_downsample=0.1), calib)
+    # the synthetic room is large and sparse: a coarser grid keeps the test quick; the noise is the run's
+    odo = LIOdometry.from_config(MappingConfig(downsample=0.25, map_downsample=0.1, bearing_noise=0.05), calib)
     pending, results = [], []
     for m in messages:
         if isinstance(m, ImuSample):
@@ -43,3 +43,6 @@ def test_lio_tracks_a_synthetic_run():
     assert pos_err.max() < 0.006 and rot_err.max() < 0.1, (pos_err.max(), rot_err.max())
     # the map grows from the first scan: soon most points find a plane
     assert all(r.n_matched > 0.8 * r.n_points for r in tracked[-20:])
+    # and the residuals are as large as the noise model says
+    nis = np.median([r.nis for r in tracked])
+    assert 0.5 < nis < 2.0, nis

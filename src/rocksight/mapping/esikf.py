@@ -69,8 +69,10 @@ class UpdateResult:
     iterations : Gauss-Newton iterations run
     converged : the last step was below the tolerances
     n_measurements : residuals used in the last iteration
-    information : (6,) eigenvalues of the measurements' pose information A (last iteration)
+    information : (6,) eigenvalues of the measurements' pose information A (last iteration, scaled)
     degenerate : (K, 6) the pose directions (unit rows, rotation then position) that kept their prior
+    nis : mean normalised squared residual r^2 / s^2 at the last linearisation (about 1 when the
+        noise model holds; far above it, the filter is not explaining its measurements)
     """
 
     state: NavState
@@ -80,6 +82,7 @@ class UpdateResult:
     n_measurements: int
     information: np.ndarray
     degenerate: np.ndarray
+    nis: float = float("nan")
 
 
 class IteratedUpdate:
@@ -118,11 +121,12 @@ class IteratedUpdate:
         S = np.eye(6)
         eig = np.zeros(6)
         degenerate = np.zeros((0, 6))
-        converged, n, iterations = False, 0, 0
+        converged, n, iterations, nis = False, 0, 0, float("nan")
         for iterations in range(1, self.max_iterations + 1):
             lin = model.linearise(x, P_pose)                     # re-match and linearise at the iterate
             n = len(lin)
             W = 1.0 / lin.variances
+            nis = float(np.mean(lin.residuals**2 * W)) if n else float("nan")
             A = lin.H.T @ (W[:, None] * lin.H)                   # information of the measurements
             b = lin.H.T @ (W * lin.residuals)
             A, b, eig, degenerate = self._keep_observed(A, b)    # weak directions keep their prior
@@ -136,7 +140,7 @@ class IteratedUpdate:
                 converged = True
                 break
         P_post = P - P_cols @ (A @ S) @ P_cols.T                 # (P^-1 + A)^-1 by Woodbury
-        return UpdateResult(x, 0.5 * (P_post + P_post.T), iterations, converged, n, eig, degenerate)
+        return UpdateResult(x, 0.5 * (P_post + P_post.T), iterations, converged, n, eig, degenerate, nis)
 
     def _keep_observed(self, A: np.ndarray, b: np.ndarray):
         """A and b restricted to the well-observed pose directions.

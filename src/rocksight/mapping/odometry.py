@@ -49,6 +49,7 @@ class FrameResult:
     n_points, n_matched : downsampled points, and those matched to a plane
     iterations : ESIKF iterations
     degenerate : (K, 6) pose directions the LiDAR did not constrain
+    nis : mean normalised squared point-to-plane residual after the update (~1 when consistent)
     timings : s, wall time of each step (propagate, deskew, downsample, update, map)
     """
 
@@ -59,6 +60,7 @@ class FrameResult:
     n_matched: int = 0
     iterations: int = 0
     degenerate: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    nis: float = float("nan")
     timings: dict[str, float] = field(default_factory=dict)
 
 
@@ -167,7 +169,7 @@ class LIOdometry:
         self.map.remove_far(self.state.p, self.map_radius)                         # bounded memory
         clock.lap("map")
         return FrameResult(self.state.stamp, self.state.T_world_body, status, len(body), result.n_measurements,
-                           result.iterations, result.degenerate, clock.laps)
+                           result.iterations, result.degenerate, result.nis, clock.laps)
 
     # ------------------------------------------------------------------ steps
 
