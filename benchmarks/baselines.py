@@ -73,12 +73,12 @@ def _deskew_constant_velocity(scan: LidarScan, delta: np.ndarray) -> np.ndarray:
 
 def gicp_odometry(sequence, *, downsampling: float = 0.15, map_voxel: float = 0.5,
                   max_correspondence: float = 1.0, deskew: bool = True) -> tuple[Trajectory, dict]:
-    """Scan-to-local-map GICP (small_gicp's incremental covariance voxel map), a
+    """Scan-to-local-map voxelised GICP (small_gicp's Gaussian voxel map, as in its odometry example), a
     constant-velocity prediction and, with ``deskew``, constant-velocity deskew.
     Pose stamp: the end of the sweep."""
     import small_gicp
 
-    target = small_gicp.IncrementalVoxelMapCov(map_voxel)
+    target = small_gicp.GaussianVoxelMap(map_voxel)
     target.set_lru(horizon=100, clear_cycle=10)
     T_world_lidar = np.eye(4)
     delta = np.eye(4)
@@ -90,7 +90,7 @@ def gicp_odometry(sequence, *, downsampling: float = 0.15, map_voxel: float = 0.
         if target.size() == 0:
             target.insert(cloud)
         else:
-            result = small_gicp.align(target, cloud, T_world_lidar @ delta, registration_type="GICP",
+            result = small_gicp.align(target, cloud, T_world_lidar @ delta,
                                       max_correspondence_distance=max_correspondence, num_threads=2)
             delta = np.linalg.inv(T_world_lidar) @ result.T_target_source
             T_world_lidar = result.T_target_source
