@@ -57,8 +57,10 @@ def main() -> None:
                 break
     total = time.perf_counter() - t_start
     n_raw = np.mean([r.n_points for r in results if r.status == "tracking"])
+    nis = np.nanmedian([r.nis for r in results if r.status == "tracking"])
+    iters = np.mean([r.iterations for r in results if r.status == "tracking"])
     print(f"{len(results)} scans in {total:.1f} s (reading included); statuses {dict(Counter(r.status for r in results))}; "
-          f"update points ~{n_raw:.0f}")
+          f"update points ~{n_raw:.0f}; ESIKF iterations {iters:.1f}; median NIS {nis:.2f}")
     tracked = [r for r in results if r.status in ("tracking", "imu-only")]
     print(f"{'stage':<12}{'mean ms':>10}{'max ms':>10}")
     for stage in tracked[0].timings:

@@ -1,11 +1,22 @@
 import numpy as np
 
 from rocksight.config import MappingConfig
-from rocksight.io.sequences.base import ImuSample, LidarScan
+from rocksight.io.sequences.base import Trajectory
 from rocksight.mapping import so3
-from rocksight.mapping.odometry import LIOdometry, voxel_downsample
+from rocksight.mapping.odometry import LIOdometry, run_odometry, voxel_downsample
 
 from .synthetic import make_run
+
+
+class _Sequence:
+    """The sequence protocol over a list of messages."""
+
+    def __init__(self, calibration, messages):
+        self.name, self.calibration, self.groundtruth = "synthetic", calibration, None
+        self._messages = messages
+
+    def __iter__(self):
+        return iter(self._messages)
 
 
 def test_voxel_downsample_keeps_one_point_per_voxel():
@@ -21,14 +32,10 @@ def test_lio_tracks_a_synthetic_run():
     calib, messages, truth = make_run(seed=0, duration=4.0)
     # the synthetic room is large and sparse: a coarser grid keeps the test quick; the noise is the run's
     odo = LIOdometry.from_config(MappingConfig(downsample=0.25, map_downsample=0.1, bearing_noise=0.05), calib)
-    pending, results = [], []
-    for m in messages:
-        if isinstance(m, ImuSample):
-            pending.append(m)
-        elif isinstance(m, LidarScan):
-            results.append(odo.register_frame(m, pending))
-            pending = []
+    results = []
+    trajectory = run_odometry(_Sequence(calib, messages), odo, on_frame=results.append)
     tracked = [r for r in results if r.status == "tracking"]
+    assert len(trajectory) == len([r for r in results if r.status != "initialising"])
     assert results[0].status == "initialising" and any(r.status == "initialised" for r in results)
     assert len(tracked) >= 25
     stamps = np.array([r.stamp for r in tracked])
@@ -43,6 +50,7 @@ def test_lio_tracks_a_synthetic_run():
     assert pos_err.max() < 0.006 and rot_err.max() < 0.1, (pos_err.max(), rot_err.max())
     # the map grows from the first scan: soon most points find a plane
     assert all(r.n_matched > 0.8 * r.n_points for r in tracked[-20:])
+    assert isinstance(trajectory, Trajectory) and np.allclose(trajectory.T[-1], tracked[-1].T_world_body)
     # and the residuals are as large as the noise model says
     nis = np.median([r.nis for r in tracked])
     assert 0.5 < nis < 2.0, nis
