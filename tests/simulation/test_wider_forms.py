@@ -111,8 +111,8 @@ def test_outcrop_truth_follows_the_surfaces(outcrop):
     on_band = (p[:, 1] > cliff["y_foot"] - 0.3) & (p[:, 2] > cliff["base_z"] + 0.3)
     # up-facing shelves on the face carry soil and grass (ledge vegetation = 1): not rock
     shelf = on_band & (n[:, 2] > 0.85) & (p[:, 2] < cliff["base_z"] + cliff["height"] - 0.1)
-    if shelf.sum() > 20:
-        assert np.mean(scene.label[shelf] == 0) > 0.8
+    assert shelf.sum() > 50
+    assert np.mean(scene.label[shelf] == 0) > 0.9
     # the steep face is rock except where moss grows on it
     steep = on_band & (np.abs(n[:, 2]) < 0.5) & (p[:, 2] < cliff["base_z"] + cliff["height"] - 0.1)
     assert np.isin(scene.semantic[steep], [Semantic.ROCK, Semantic.VEGETATION]).mean() > 0.97
