@@ -74,6 +74,9 @@ def main(argv=None) -> int:
     if subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--", "src"], capture_output=True,
                       text=True).stdout.strip():
         rev += " (src modified)"
+    where = subprocess.run([str(Path(a.rocksight).with_name("python")), "-c", "import rocksight; print(rocksight.__file__)"],
+                           capture_output=True, text=True).stdout.strip()
+    print(f"rocksight module: {where}")
     print(f"closerange_holdout: {a.views} views per sensor from seed {a.first_seed}; rocksight at {rev}")
     tmp = None
     cache = a.cache

@@ -53,7 +53,7 @@ def get_scene(cache: Path, seed: int, cond: str):
     meta = d / "scene.json"
     if meta.exists() and (d / "cloud.ply").exists():
         p = json.loads(meta.read_text())["params"]
-        if p.get("seed") == seed and p.get("condition") == cond:
+        if p.get("seed") == seed and p.get("condition") == cond and p.get("generator_sha") == gen.generator_sha():
             return gen.load(d), d, 0.0
     t = time.perf_counter()
     scene = gen.generate_scene(seed, cond)
@@ -95,6 +95,9 @@ def main(argv=None) -> int:
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--", "src"], capture_output=True,
                            text=True).stdout.strip()
     rev = git.stdout.strip() + (" (src modified)" if dirty else "")
+    where = subprocess.run([str(Path(a.rocksight).with_name("python")), "-c", "import rocksight; print(rocksight.__file__)"],
+                           capture_output=True, text=True).stdout.strip()
+    print(f"rocksight module: {where}")
     print(f"holdout3: {a.scenes} scenes from seed {a.first_seed}; rocksight at {rev}; "
           f"config {a.config or 'defaults'}")
     tmp = None

@@ -921,12 +921,19 @@ def generate_scene(seed: int, condition: str = "tall_blocks", **overrides) -> Sc
     counts = np.bincount(instance[instance >= 0], minlength=len(b.objects))
     for o in b.objects:
         o["points"] = int(counts[o["id"]])
-    P.update(knobs=knobs, voxel_used=float(voxel), returns=int(len(ir)), points=int(nvox),
+    P.update(generator_sha=generator_sha(), knobs=knobs, voxel_used=float(voxel), returns=int(len(ir)), points=int(nvox),
              rock_share=float(label.mean()), origin_world=pb[0].tolist(),
              lidar_positions_map=(pos - pb[0]).tolist(),
              timings=dict(build=t_build, cast=t_cast, colour=t_colour, total=t_total))
     return Scene(xyz.astype(np.float32), rgb_v.astype(np.uint8), label, semantic, instance, P,
                  [o for o in b.objects if o["points"] > 0])
+
+
+def generator_sha() -> str:
+    """The first 12 hex digits of this file's SHA-1: scenes cached by another version are regenerated."""
+    import hashlib
+
+    return hashlib.sha1(Path(__file__).read_bytes()).hexdigest()[:12]
 
 
 def save(scene: Scene, out: Path) -> None:

@@ -25,6 +25,9 @@ def main(argv=None) -> int:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+
+    errmap = ListedColormap(["#d0d0d0", "#1f4fff", "#ff2020"])  # right, missed rock, false rock
 
     s = gen.load(a.scene)
     x, y, z = s.xyz.T
@@ -35,7 +38,7 @@ def main(argv=None) -> int:
 
         pred = np.asarray(PlyData.read(str(a.pred))["vertex"].data["label"])
         err = np.where((pred != 0) & (s.label == 0), 2, np.where((pred == 0) & (s.label != 0), 1, 0))
-        panels.append(("errors (red false rock, blue missed)", err, "brg_r"))
+        panels.append(("errors (red false rock, blue missed rock)", err, errmap))
     fig, ax = plt.subplots(2, len(panels), figsize=(7 * len(panels), 9), squeeze=False)
     for j, (title, c, cmap) in enumerate(panels):
         for i, (o, u, v, name) in enumerate(((top, x, y, "top"), (side, x, z, "side, from -y"))):
