@@ -340,3 +340,120 @@ def test_simulator_source_by_name():
 
     with pytest.raises(InputError, match="unknown sequence preset"):
         open_sequence("sim:nope")
+
+
+# --------------------------------------------------------------------------- sensors in detail
+
+
+def test_dropouts_hit_dark_and_grazing_returns(run):
+    from rocksight.simulation.sweep import LidarPattern, cast_sweep
+
+    seq = run[0]
+    world = seq.world
+    pattern = LidarPattern.draw(np.random.default_rng(0), "avia", 10.0, 240_000.0)
+    kw = dict(range_noise=0.0, min_range=0.5, max_range=40.0)
+    full = cast_sweep(np.random.default_rng(1), world.caster, world.scene, world.trajectory, pattern, 36,
+                      seq.spec.T_imu_lidar, dropout_reflectance=0.0, **kw)
+    q0 = 12 * seq.spec.dropout_reflectance  # a less sensitive detector, so many returns are near its threshold
+    some = cast_sweep(np.random.default_rng(1), world.caster, world.scene, world.trajectory, pattern, 36,
+                      seq.spec.T_imu_lidar, dropout_reflectance=q0, **kw)
+    assert len(some.xyz) < len(full.xyz)
+    kept = np.isin(full.offsets, some.offsets)
+    # the return strength of every ray that hit (face-mean albedo, incidence, range)
+    scene = world.scene
+    albedo = scene.vertex_albedo[scene.faces[full.face]].mean(axis=1) @ np.array([0.2126, 0.7152, 0.0722])
+    r = np.linalg.norm(full.xyz, axis=1)
+    R, p = world.trajectory.poses_fast(full.stamp + full.offsets)
+    d = np.einsum("nij,nj->ni", R @ seq.spec.T_imu_lidar[:3, :3], full.xyz / r[:, None])
+    q = albedo * np.abs(np.einsum("nc,nc->n", scene.face_normals[full.face], d)) * (10.0 / r) ** 2
+    assert kept[q < 0.7 * q0].mean() < 0.3 and (q < 0.7 * q0).sum() > 200
+    assert kept[q > 2 * q0].mean() > 0.9
+    assert kept[r < 2.0].mean() > 0.9  # close returns are strong whatever the surface
+    assert full.intensity.min() >= 0 and full.intensity.max() <= 255
+
+
+def test_spinning_pattern_covers_360_with_rings(run):
+    from rocksight.simulation.sweep import LidarPattern, cast_sweep
+
+    seq = run[0]
+    world = seq.world
+    spec = seq.spec.replace(lidar="spinning16")
+    pattern = LidarPattern.draw(np.random.default_rng(0), "spinning16", 10.0, 0.0)
+    d, offsets, ring = pattern.rays(0)
+    assert len(d) == 16 * 1800 and ring.max() == 15 and np.all(np.diff(offsets) > 0)
+    sweep = cast_sweep(np.random.default_rng(1), world.caster, world.scene, world.trajectory, pattern, 40,
+                       spec.T_imu_lidar, range_noise=0.0, min_range=0.4, max_range=40.0, dropout_reflectance=0.015)
+    az = np.degrees(np.arctan2(sweep.xyz[:, 1], sweep.xyz[:, 0]))
+    assert np.histogram(az, bins=12, range=(-180, 180))[0].min() > 50  # returns all around
+    el = np.degrees(np.arcsin(sweep.xyz[:, 2] / np.linalg.norm(sweep.xyz, axis=1)))
+    assert el.min() > -15.5 and el.max() < 15.5
+    assert set(np.unique(sweep.ring)) <= set(range(16))
+
+
+def test_motion_blur_samples_the_exposure(run):
+    from rocksight.simulation.camera import render_image
+
+    seq, _, _, images = run
+    model = CameraModel(seq.calibration.camera)
+    shader = seq.shader()
+    T = seq.trajectory.poses(np.array([3.65]))[0] @ seq.spec.T_imu_cam
+    kw = dict(sensitivity=seq.spec.sensitivity, sensor_noise=0.0)
+    sharp = render_image(np.random.default_rng(0), shader, model, T, 3.65, 0.004, **kw)
+    same = render_image(np.random.default_rng(0), shader, model, T, 3.65, 0.004, blur_poses=np.stack([T] * 4), **kw)
+    np.testing.assert_array_equal(sharp.image, same.image)
+    poses = seq.trajectory.poses(3.65 + np.array([-0.03, -0.01, 0.01, 0.03])) @ seq.spec.T_imu_cam
+    blurred = render_image(np.random.default_rng(0), shader, model, T, 3.65, 0.004, blur_poses=poses, **kw)
+    diff = np.abs(blurred.image.astype(int) - sharp.image.astype(int))
+    assert 0 < np.mean(diff > 10) < 0.5  # edges move, flat regions stay
+
+
+def test_imu_noise_statistics():
+    from rocksight.simulation.imu import simulate_imu
+
+    class Still:
+        def imu_truth(self, t, gravity):
+            return np.zeros((len(t), 3)), np.tile([0.0, 0.0, gravity], (len(t), 1))
+
+    spec = TEST_SPEC.replace(imu_noise=True, duration=200.0)
+    imu = simulate_imu(np.random.default_rng(4), Still(), spec)
+    dt = 1 / spec.imu_rate
+    white_g = imu.gyro - imu.gyro_true - imu.gyro_bias
+    white_a = imu.accel - imu.accel_true - imu.accel_bias
+    assert np.std(white_g) == pytest.approx(spec.gyro_noise_density * np.sqrt(spec.imu_rate), rel=0.02)
+    assert np.std(white_a) == pytest.approx(spec.acc_noise_density * np.sqrt(spec.imu_rate), rel=0.02)
+    assert np.std(np.diff(imu.gyro_bias, axis=0)) == pytest.approx(spec.gyro_random_walk * np.sqrt(dt), rel=0.02)
+    assert np.std(np.diff(imu.accel_bias, axis=0)) == pytest.approx(spec.acc_random_walk * np.sqrt(dt), rel=0.02)
+    assert np.abs(imu.gyro_bias[0]).max() > 0  # an initial bias is drawn
+
+
+def test_traverse_pauses_in_front_of_rocks():
+    from rocksight.simulation.sequence import build_world
+
+    spec = sequence_preset("traverse")
+    seeds = dict(zip(("path", "scene", "gait", "light", "sky", "imu", "lidar", "camera"),
+                     np.random.SeedSequence([0, 0x5E9]).spawn(8)))
+    world = build_world(spec, seeds)
+    traj = world.trajectory
+    t = np.linspace(0.0, spec.duration, 6001)
+    s = traj.state(t)
+    speed = np.linalg.norm(s.v, axis=1)
+    moving = speed > 1e-9
+    # standing at the start, then n_pauses stops of pause_duration each
+    changes = np.flatnonzero(np.diff(moving.astype(int)) == -1)
+    assert not moving[t < spec.still].any() and len(changes) == spec.n_pauses
+    stopped_for = np.diff(t[np.flatnonzero(np.diff(moving.astype(int)) != 0)])[1::2]
+    np.testing.assert_allclose(stopped_for, spec.pause_duration, atol=0.02)
+    centres = np.array([r["center"][:2] for r in world.scene.rocks])
+    ahead = 0
+    for k in changes:
+        p, heading = s.p[k, :2], s.R[k, :2, 0] / np.linalg.norm(s.R[k, :2, 0])
+        rel = centres - p
+        dist = np.linalg.norm(rel, axis=1)
+        ahead += np.any((dist > 0.8) & (dist < 2.5) & (rel @ heading > np.cos(np.deg2rad(30)) * dist))
+    assert ahead == spec.n_pauses
+    # the loop keeps off rocks and trees: the ground under the body is never rock or trunk
+    down = np.broadcast_to([0.0, 0.0, -1.0], s.p.shape)
+    hits = world.caster.first_hits(s.p + [0, 0, 1.0], down, max_distance=5.0)
+    assert not np.isin(world.scene.face_semantic[hits.face[hits.hit]], [Semantic.ROCK, Semantic.TRUNK]).any()
+    walking = speed[t > spec.still + spec.ramp]
+    assert np.percentile(walking[walking > 0.25], 95) < 1.0 and np.median(walking[walking > 0.25]) > 0.4

@@ -115,9 +115,14 @@ def _choose_stops(path, rocks: list, omega: float, spec: SequenceSpec) -> list[f
 
 @dataclass(frozen=True, eq=False)
 class World:
-    """The simulated world of one sequence: scene, its ray caster and the body trajectory."""
+    """The simulated world of one sequence: scene, its ray caster and the body trajectory.
+
+    ``scene_spec`` is the spec the scene was built from (the sequence's scene spec with the
+    extent fitted to the loop); ``stops`` the loop progress (rad) of each pause.
+    """
 
     spec: SequenceSpec
+    scene_spec: object
     scene: FieldScene
     caster: RayCaster
     trajectory: BodyTrajectory
@@ -145,7 +150,7 @@ def build_world(spec: SequenceSpec, seeds: dict[str, np.random.SeedSequence]) ->
     trajectory = BodyTrajectory(loop, schedule, omega, hc, hs, spec.body_height,
                                 {"terms": gait_terms(np.random.default_rng(seeds["gait"]), spec)})
     timings["trajectory"] = time.perf_counter() - t0
-    return World(spec, scene, caster, trajectory, stops, timings)
+    return World(spec, scene_spec, scene, caster, trajectory, stops, timings)
 
 
 @dataclass
@@ -375,7 +380,7 @@ def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: st
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise InputError(f"cannot create output folder: {error.strerror}", out) from None
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     seq = SimulatedSequence(spec_or_preset, seed)
     spec = seq.spec
     t_world = time.perf_counter() - t_start
@@ -410,11 +415,11 @@ def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: st
         "counts": {**seq.stats.counts, "topics": counts},
         "seconds": {**seq.world.timings, "world": t_world, **{k: v for k, v in seq.stats.seconds.items()},
                     "bag_encoding": t_bag - generation, "files": t_files,
-                    "total": time.perf_counter() - t_start},
+                    "total": time.perf_counter() - t_start, "total_cpu": time.process_time() - cpu_start},
         "sizes": sizes,
         "stops_u": [float(u) for u in seq.world.stops],
         "scene": {"n_faces": seq.world.scene.n_faces, "n_vertices": len(seq.world.scene.vertices),
-                  "n_rocks": len(seq.world.scene.rocks), "extent": list(spec.scene.extent)},
+                  "n_rocks": len(seq.world.scene.rocks), "extent": list(seq.world.scene_spec.extent)},
         "classes": {str(k): v for k, v in CLASSES.items()},
         "storage": storage, "lidar_format": lidar_format, "image_format": image_format,
     }
