@@ -111,8 +111,9 @@ def test_imu_integration_reproduces_groundtruth(run):
     ang_err = np.rad2deg(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
     assert t[-1] == pytest.approx(5.0)
     assert np.linalg.norm(gt.positions[-1] - gt.positions[0]) > 1.0  # it did walk
-    assert pos_err.max() < 0.01, pos_err.max()
-    assert ang_err.max() < 0.05, ang_err.max()
+    # measured 3e-5 m and 1.4e-4 deg (the reference integrator's own error): bounds well below the brief's 1 cm / 0.05 deg
+    assert pos_err.max() < 1e-3, pos_err.max()
+    assert ang_err.max() < 5e-3, ang_err.max()
 
 
 def test_still_start_then_walking(run):
@@ -457,3 +458,24 @@ def test_traverse_pauses_in_front_of_rocks():
     assert not np.isin(world.scene.face_semantic[hits.face[hits.hit]], [Semantic.ROCK, Semantic.TRUNK]).any()
     walking = speed[t > spec.still + spec.ramp]
     assert np.percentile(walking[walking > 0.25], 95) < 1.0 and np.median(walking[walking > 0.25]) > 0.4
+
+
+def test_shadow_map_agrees_with_shadow_rays(run):
+    seq, _, _, images = run
+    shader = seq.shader()
+    _, rendering = images[36]
+    hits = rendering.hits
+    cam = seq.trajectory.poses(np.array([3.65]))[0] @ seq.spec.T_imu_cam
+    rays = CameraModel(seq.calibration.camera).pixel_rays() @ cam[:3, :3].T
+    ok = np.flatnonzero(hits.hit)
+    p = cam[:3, 3] + rays[ok] * hits.distance[ok, None]
+    normal = seq.world.scene.face_normals[hits.face[ok]]
+    sun = shader.lighting.sun
+    facing = normal @ sun > 0.2  # lit side, away from the terminator
+    p, normal = p[facing], normal[facing]
+    traced = ~seq.world.caster.occluded(p + normal * 2e-3 + sun * 1e-3, np.broadcast_to(sun, p.shape).copy(),
+                                        max_distance=100.0)
+    mapped = shader.shadow.visibility(p, normal)
+    assert len(p) > 10_000 and (~traced).sum() > 200  # some of the view is in cast shadow
+    agree = np.mean((mapped > 0.5) == traced)
+    assert agree > 0.97, agree

@@ -135,18 +135,21 @@ class SceneShader:
         """(N, 3) linear radiance seen along rays, and the first hits."""
         hits = self.caster.first_hits(origins, directions, max_distance=200.0)
         scale = self.sun_scale(t)
-        out = np.empty((len(origins), 3))
+        out = np.empty((len(origins), 3), dtype=np.float32)
         sky = ~hits.hit
         if sky.any():
             out[sky] = sky_radiance(self.lighting, directions[sky], scale)
         idx = np.flatnonzero(hits.hit)
         if len(idx):
             face, uv = hits.face[idx], hits.uv[idx]
-            p = origins[idx] + directions[idx] * hits.distance[idx, None]
+            # float32 from here on: ample for shading, and this runs on every pixel of every frame
+            p = (origins[idx] + directions[idx] * hits.distance[idx, None]).astype(np.float32)
             normal = self.scene.face_normals[face]
             sun_vis = self.shadow.visibility(p, normal)
-            w = np.column_stack([1.0 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]])
-            sky_vis = np.einsum("nk,nk->n", w, self.sky_vertex[self.scene.faces[face]])
+            tri = self.scene.faces[face]
+            u, v = uv[:, 0].astype(np.float32), uv[:, 1].astype(np.float32)
+            sv = self.sky_vertex
+            sky_vis = sv[tri[:, 0]] * (1 - u - v) + sv[tri[:, 1]] * u + sv[tri[:, 2]] * v
             out[idx] = surface_radiance(self.scene, self.lighting, p, face, uv, directions[idx], sun_vis, sky_vis,
                                         self.texture(p), scale)
         return out, hits

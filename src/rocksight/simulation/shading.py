@@ -291,15 +291,17 @@ class ShadowMap:
     def visibility(self, points: np.ndarray, normal: np.ndarray) -> np.ndarray:
         """(N,) float in [0, 1]: share of the sun reaching ``points`` ((N, 3) metres, unit ``normal``)."""
         # einsum, not BLAS: (N, 3) x (3,) products stall on busy cores with threaded BLAS
-        fa = (np.einsum("nc,c->n", points, self.a) - self.origin[0]) / self.texel
-        fb = (np.einsum("nc,c->n", points, self.b) - self.origin[1]) / self.texel
-        s = np.einsum("nc,c->n", points, self.sun)
-        cos = np.abs(np.einsum("nc,c->n", normal, self.sun))
+        dt = points.dtype if points.dtype in (np.float32, np.float64) else np.dtype(np.float64)
+        a, b, sun = self.a.astype(dt), self.b.astype(dt), self.sun.astype(dt)
+        fa = (np.einsum("nc,c->n", points, a) - dt.type(self.origin[0])) / dt.type(self.texel)
+        fb = (np.einsum("nc,c->n", points, b) - dt.type(self.origin[1])) / dt.type(self.texel)
+        s = np.einsum("nc,c->n", points, sun)
+        cos = np.abs(np.einsum("nc,c->n", normal.astype(dt), sun))
         bias = 0.012 + 1.5 * self.texel * np.sqrt(np.maximum(1 - cos**2, 0)) / np.maximum(cos, 0.15)
         i0 = np.clip(np.floor(fa).astype(np.int64), 0, self.depth.shape[0] - 2)
         j0 = np.clip(np.floor(fb).astype(np.int64), 0, self.depth.shape[1] - 2)
         ta, tb = np.clip(fa - i0, 0, 1), np.clip(fb - j0, 0, 1)
-        vis = np.zeros(len(points))
+        vis = np.zeros(len(points), dtype=dt)
         for di, dj, wgt in ((0, 0, (1 - ta) * (1 - tb)), (1, 0, ta * (1 - tb)), (0, 1, (1 - ta) * tb), (1, 1, ta * tb)):
             vis += wgt * (self.depth[i0 + di, j0 + dj] <= s + bias)
         return vis
