@@ -162,15 +162,18 @@ def generate(sensor: str, seed: int, shape: str | None = None) -> View:
     cls = [SOIL, ROCK]
     liths = list(LITHOLOGY)
     lith = liths[int(rng.integers(len(liths)))]
-    for k in range(int(rng.integers(150, 300)) + int(rng.integers(10, 25))):
+    n_peb = int(rng.integers(150, 300)) + int(rng.integers(10, 25))
+    rad = rng.uniform(0.6 * size / 2 + 0.02, 1.0, n_peb)
+    ang = rng.uniform(0, 2 * np.pi, n_peb)
+    pxy = np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+    pz = soil_height(pxy, seed)
+    icos = {k: trimesh.creation.icosphere(subdivisions=k) for k in (1, 2)}
+    for k in range(n_peb):
         small = k >= 15 and rng.random() < 0.95
         s = rng.uniform(0.01, 0.04) if small else rng.uniform(0.05, 0.12)
-        ico = trimesh.creation.icosphere(subdivisions=1 if small else 2)
+        ico = icos[1 if small else 2]
         v = np.asarray(ico.vertices) * (1 + rng.uniform(-0.25, 0.25, (len(ico.vertices), 1))) * [s, s * 0.8, s * 0.55] / 2
-        r = rng.uniform(0.6 * size / 2 + 0.02, 1.0)
-        a = rng.uniform(0, 2 * np.pi)
-        p = np.array([r * np.cos(a), r * np.sin(a), 0.0])
-        p[2] = soil_height(p[:2], seed)[0] - 0.3 * s * 0.55
+        p = np.array([pxy[k, 0], pxy[k, 1], pz[k] - 0.3 * s * 0.55])
         parts.append(trimesh.Trimesh(v @ _rz(rng.uniform(0, 6.3)).T + p, ico.faces, process=False))
         cls.append(PEBBLE)
     face_class = np.concatenate([np.full(len(m.faces), c, np.uint8) for m, c in zip(parts, cls)])

@@ -755,6 +755,17 @@ def generate_scene(seed: int, condition: str = "tall_blocks", **overrides) -> Sc
     d_ray = D[ir]
     sigma = knobs["range_sigma"] * (0.6 + 0.4 * np.clip(rng_true / 10, 0, 2))
     meas = rng_true + rng.normal(size=len(ir)) * sigma
+    # mixed returns: a beam (0.2-0.3 deg footprint) straddling a depth edge returns an in-between range
+    side = np.cross(d_ray, rng.normal(size=d_ray.shape))
+    side /= np.linalg.norm(side, axis=1, keepdims=True)
+    d2 = d_ray + side * np.radians(rng.uniform(0.2, 0.3))
+    d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
+    l2, i2, _ = _cast(ray, O[ir], d2)
+    r2 = np.full(len(ir), np.inf)
+    r2[i2] = np.linalg.norm(l2 - O[ir][i2], axis=1)
+    mixed = (np.abs(r2 - rng_true) > 0.05) & np.isfinite(r2) & (rng.random(len(ir)) < 0.3)
+    tmix = rng.uniform(0.2, 0.8, len(ir))
+    meas = np.where(mixed, tmix * meas + (1 - tmix) * np.where(np.isfinite(r2), r2, 0), meas)
     # dust/insect outliers: a return at a random short range along the ray
     outl = rng.random(len(ir)) < knobs["outliers"]
     meas[outl] = rng.uniform(0.7, 1, outl.sum()) * meas[outl]
