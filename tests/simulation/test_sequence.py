@@ -17,7 +17,7 @@ from rocksight.simulation.sequence_spec import SEQUENCE_PRESETS, SequenceSpec, s
 TEST_SPEC = sequence_preset("short").replace(
     name="test", imu_noise=False, range_noise=0.004, width=320, height=256, intrinsics=(225.0, 225.0, 159.5, 127.5))
 SCANS_KEPT = (5, 33, 36)  # sweep indices whose truth the fixture keeps (0.5 s standing, 3.3 s / 3.6 s walking)
-IMAGES_KEPT = (33, 36)  # image indices (stamps 3.35 s, 3.65 s)
+IMAGES_KEPT = (33, 36)  # image indices (3.35 s and 3.65 s after the start)
 
 #: a tiny spec for determinism and the bag round trip
 TINY = sequence_preset("short").replace(name="tiny", duration=0.45, still=0.2, width=48, height=40, loop_radius=(1.2, 1.2),
@@ -109,7 +109,7 @@ def test_imu_integration_reproduces_groundtruth(run):
     pos_err = np.linalg.norm(p - gt.positions, axis=1)
     rel = np.einsum("nji,njk->nik", R, gt.rotations)
     ang_err = np.rad2deg(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
-    assert t[-1] == pytest.approx(5.0)
+    assert t[-1] - t[0] == pytest.approx(5.0) and t[0] == seq.spec.start_time
     assert np.linalg.norm(gt.positions[-1] - gt.positions[0]) > 1.0  # it did walk
     # measured 3e-5 m and 1.4e-4 deg (the reference integrator's own error): bounds well below the brief's 1 cm / 0.05 deg
     assert pos_err.max() < 1e-3, pos_err.max()
@@ -119,33 +119,35 @@ def test_imu_integration_reproduces_groundtruth(run):
 def test_still_start_then_walking(run):
     seq, messages, _, _ = run
     imu = [m for m in messages if isinstance(m, ImuSample)]
-    still = [m for m in imu if m.stamp < seq.spec.still]
+    t0 = seq.spec.start_time
+    still = [m for m in imu if m.stamp < t0 + seq.spec.still]
     gyro = np.array([m.gyro for m in still])
     accel = np.array([m.accel for m in still])
     assert len(still) == 400
     assert np.abs(gyro).max() < 1e-12
     np.testing.assert_allclose(np.linalg.norm(accel, axis=1), 9.81, atol=1e-9)
-    walking = np.array([m.gyro for m in imu if m.stamp > 3.0])
+    walking = np.array([m.gyro for m in imu if m.stamp > t0 + 3.0])
     assert np.abs(walking).max() > 0.05  # gait sway and vibration show in the gyro
 
 
 def test_trajectory_derivatives_are_exact(run):
     traj = run[0].trajectory
-    t = np.linspace(0.0, 5.0, 1001)
+    t0 = run[0].spec.start_time
+    t = t0 + np.linspace(0.0, 5.0, 1001)
     e = 1e-6
     s, sp, sm = traj.state(t), traj.state(t + e), traj.state(t - e)
     np.testing.assert_allclose((sp.p - sm.p) / (2 * e), s.v, atol=1e-6)
     np.testing.assert_allclose((sp.v - sm.v) / (2 * e), s.a, atol=2e-4)
     W = np.einsum("nji,njk->nik", s.R, (sp.R - sm.R) / (2 * e))
     np.testing.assert_allclose(np.column_stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]]), s.omega, atol=1e-6)
-    speed = np.linalg.norm(s.v[t > 3.5, :2], axis=1)
+    speed = np.linalg.norm(s.v[t > t0 + 3.5, :2], axis=1)
     assert 0.3 < speed.min() and speed.max() < 1.0
 
 
 def test_body_stays_above_the_terrain_off_rocks(run):
     seq = run[0]
     scene, caster = seq.world.scene, seq.world.caster
-    t = np.linspace(0.0, seq.spec.duration, 400)
+    t = seq.spec.start_time + np.linspace(0.0, seq.spec.duration, 400)
     p = seq.trajectory.state(t).p
     down = np.broadcast_to([0.0, 0.0, -1.0], p.shape)
     hits = caster.first_hits(p + [0, 0, 1.0], down, max_distance=5.0)
@@ -235,7 +237,11 @@ def test_exposure_changes_frame_to_frame(run):
     tau = np.array([m.exposure for m in messages if isinstance(m, CameraImage)])
     lo, hi = seq.spec.exposure_range
     assert (tau >= lo).all() and (tau <= hi).all()
-    assert np.mean(np.abs(np.diff(np.log(tau))) > 1e-4) > 0.8  # the controller keeps adjusting
+    stamps = np.array([m.stamp for m in messages if isinstance(m, CameraImage)])
+    walking = stamps[1:] > seq.spec.start_time + seq.spec.still + 0.5
+    change = np.abs(np.diff(np.log(tau)))
+    assert np.mean(change[walking] > 1e-3) > 0.8  # the view changes, the controller follows frame by frame
+    assert tau.max() / tau.min() > 1.03
     recorded = np.array([e[1] for e in seq.stats.exposures])
     np.testing.assert_array_equal(recorded, tau)
 
@@ -397,13 +403,14 @@ def test_motion_blur_samples_the_exposure(run):
     seq, _, _, images = run
     model = CameraModel(seq.calibration.camera)
     shader = seq.shader()
-    T = seq.trajectory.poses(np.array([3.65]))[0] @ seq.spec.T_imu_cam
+    t = seq.spec.start_time + 3.65
+    T = seq.trajectory.poses(np.array([t]))[0] @ seq.spec.T_imu_cam
     kw = dict(sensitivity=seq.spec.sensitivity, sensor_noise=0.0)
-    sharp = render_image(np.random.default_rng(0), shader, model, T, 3.65, 0.004, **kw)
-    same = render_image(np.random.default_rng(0), shader, model, T, 3.65, 0.004, blur_poses=np.stack([T] * 4), **kw)
+    sharp = render_image(np.random.default_rng(0), shader, model, T, t, 0.004, **kw)
+    same = render_image(np.random.default_rng(0), shader, model, T, t, 0.004, blur_poses=np.stack([T] * 4), **kw)
     np.testing.assert_array_equal(sharp.image, same.image)
-    poses = seq.trajectory.poses(3.65 + np.array([-0.03, -0.01, 0.01, 0.03])) @ seq.spec.T_imu_cam
-    blurred = render_image(np.random.default_rng(0), shader, model, T, 3.65, 0.004, blur_poses=poses, **kw)
+    poses = seq.trajectory.poses(t + np.array([-0.03, -0.01, 0.01, 0.03])) @ seq.spec.T_imu_cam
+    blurred = render_image(np.random.default_rng(0), shader, model, T, t, 0.004, blur_poses=poses, **kw)
     diff = np.abs(blurred.image.astype(int) - sharp.image.astype(int))
     assert 0 < np.mean(diff > 10) < 0.5  # edges move, flat regions stay
 
@@ -435,13 +442,13 @@ def test_traverse_pauses_in_front_of_rocks():
                      np.random.SeedSequence([0, 0x5E9]).spawn(8)))
     world = build_world(spec, seeds)
     traj = world.trajectory
-    t = np.linspace(0.0, spec.duration, 6001)
+    t = spec.start_time + np.linspace(0.0, spec.duration, 6001)
     s = traj.state(t)
     speed = np.linalg.norm(s.v, axis=1)
     moving = speed > 1e-9
     # standing at the start, then n_pauses stops of pause_duration each
     changes = np.flatnonzero(np.diff(moving.astype(int)) == -1)
-    assert not moving[t < spec.still].any() and len(changes) == spec.n_pauses
+    assert not moving[t < spec.start_time + spec.still].any() and len(changes) == spec.n_pauses
     stopped_for = np.diff(t[np.flatnonzero(np.diff(moving.astype(int)) != 0)])[1::2]
     np.testing.assert_allclose(stopped_for, spec.pause_duration, atol=0.02)
     centres = np.array([r["center"][:2] for r in world.scene.rocks])
@@ -456,16 +463,16 @@ def test_traverse_pauses_in_front_of_rocks():
     down = np.broadcast_to([0.0, 0.0, -1.0], s.p.shape)
     hits = world.caster.first_hits(s.p + [0, 0, 1.0], down, max_distance=5.0)
     assert not np.isin(world.scene.face_semantic[hits.face[hits.hit]], [Semantic.ROCK, Semantic.TRUNK]).any()
-    walking = speed[t > spec.still + spec.ramp]
+    walking = speed[t > spec.start_time + spec.still + spec.ramp]
     assert np.percentile(walking[walking > 0.25], 95) < 1.0 and np.median(walking[walking > 0.25]) > 0.4
 
 
 def test_shadow_map_agrees_with_shadow_rays(run):
     seq, _, _, images = run
     shader = seq.shader()
-    _, rendering = images[36]
+    image_msg, rendering = images[36]
     hits = rendering.hits
-    cam = seq.trajectory.poses(np.array([3.65]))[0] @ seq.spec.T_imu_cam
+    cam = seq.trajectory.poses(np.array([image_msg.stamp]))[0] @ seq.spec.T_imu_cam
     rays = CameraModel(seq.calibration.camera).pixel_rays() @ cam[:3, :3].T
     ok = np.flatnonzero(hits.hit)
     p = cam[:3, 3] + rays[ok] * hits.distance[ok, None]

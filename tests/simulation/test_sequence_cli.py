@@ -32,6 +32,7 @@ def test_sequence_command_writes_a_readable_folder(tmp_path, capsys):
     (["--lidar", "velodyne"], "unknown --lidar 'velodyne'"),
     (["--storage", "zip"], "unknown --storage 'zip'"),
     (["--image-format", "bmp"], "unknown --image-format 'bmp'"),
+    (["--lidar-format", "ouster"], "unknown --lidar-format 'ouster'"),
     (["--duration", "1.5"], "--duration must be more than"),
 ])
 def test_bad_arguments_give_one_line(tmp_path, capsys, args, message):

@@ -84,6 +84,9 @@ def simulate_sequence_command(
     storage: Annotated[str, typer.Option(help="ROS 2 bag storage: sqlite3 or mcap.")] = "sqlite3",
     image_format: Annotated[str, typer.Option(help="Images in the bag: raw (sensor_msgs/Image), jpeg or png "
                                                    "(sensor_msgs/CompressedImage).")] = "raw",
+    lidar_format: Annotated[str, typer.Option(help="LiDAR messages: pointcloud2 (sensor_msgs/PointCloud2, per-point "
+                                                   "'t') or livox (livox_ros_driver2/CustomMsg).")] = "pointcloud2",
+    motion_blur: Annotated[bool, typer.Option("--motion-blur", help="Blur images over their exposure time.")] = False,
     duration: Annotated[Optional[float], typer.Option(help="Override the preset's duration (s); the robot stands "
                                                            "still for the first 2 s.")] = None,
 ) -> None:
@@ -117,7 +120,11 @@ def simulate_sequence_command(
         raise InputError(f"unknown --storage {storage!r}: choose sqlite3 or mcap")
     if image_format not in ("raw", "jpeg", "png"):
         raise InputError(f"unknown --image-format {image_format!r}: choose raw, jpeg or png")
+    if lidar_format not in ("pointcloud2", "livox"):
+        raise InputError(f"unknown --lidar-format {lidar_format!r}: choose pointcloud2 or livox")
     spec = sequence_preset(preset, lidar=lidar)
+    if motion_blur:
+        spec = spec.replace(motion_blur=True)
     if duration is not None:
         if not spec.still < duration <= 3600:
             raise InputError(f"--duration must be more than the {spec.still:g} s standing start and at most 3600 s, "
@@ -129,7 +136,7 @@ def simulate_sequence_command(
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.completed:.1f}/{task.total:.0f} s"),
                   TimeElapsedColumn(), transient=True) as bar:
         task = bar.add_task(f"simulating {spec.name}", total=spec.duration)
-        meta = simulate_sequence(spec, seed, output, storage=storage, image_format=image_format,
+        meta = simulate_sequence(spec, seed, output, storage=storage, image_format=image_format, lidar_format=lidar_format,
                                  progress=lambda done, total: bar.update(task, completed=done))
     c = meta["counts"]
     size = meta["sizes"]["bag"] / 1e6

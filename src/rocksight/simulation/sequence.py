@@ -11,7 +11,7 @@
 
 and, when iterated, streams IMU samples, LiDAR sweeps and camera frames in
 ``message.time`` order, generated on the fly (memory does not grow with the
-duration). Times are on the IMU clock from 0 (the first IMU sample). Every
+duration). Times are on the IMU clock from ``spec.start_time`` (the first IMU sample). Every
 random draw comes from its own stream spawned from the seed, so the same
 spec and seed give identical messages, and iterating again repeats them.
 
@@ -148,7 +148,7 @@ def build_world(spec: SequenceSpec, seeds: dict[str, np.random.SeedSequence]) ->
     schedule = plan_schedule(spec.still, spec.duration, spec.ramp, omega, stops, spec.pause_duration)
     hc, hs = fit_height(loop, scene.terrain.height, spec.terrain_smoothing)
     trajectory = BodyTrajectory(loop, schedule, omega, hc, hs, spec.body_height,
-                                {"terms": gait_terms(np.random.default_rng(seeds["gait"]), spec)})
+                                {"terms": gait_terms(np.random.default_rng(seeds["gait"]), spec)}, spec.start_time)
     timings["trajectory"] = time.perf_counter() - t0
     return World(spec, scene_spec, scene, caster, trajectory, stops, timings)
 
@@ -160,6 +160,7 @@ class _Stats:
     counts: dict = field(default_factory=lambda: {"imu": 0, "lidar": 0, "camera": 0, "lidar_points": 0})
     seconds: dict = field(default_factory=lambda: {"imu": 0.0, "lidar": 0.0, "camera": 0.0, "shading_setup": 0.0})
     exposures: list = field(default_factory=list)  # (stamp, exposure s, sun scale, brightness)
+    imu_bias: dict = field(default_factory=dict)  # true biases at the first and last sample
 
 
 class SimulatedSequence:
@@ -197,7 +198,7 @@ class SimulatedSequence:
     def imu_times(self) -> np.ndarray:
         """(N,) s, every IMU sample's stamp."""
         n = int(np.floor(self.spec.duration * self.spec.imu_rate + 1e-9)) + 1
-        return np.arange(n) / self.spec.imu_rate
+        return self.spec.start_time + np.arange(n) / self.spec.imu_rate
 
     @property
     def groundtruth(self) -> Trajectory:
@@ -232,10 +233,11 @@ class SimulatedSequence:
         """(nominal time, order, kind, index, earliest possible message time), sorted."""
         spec = self.spec
         events = [(float(t), 0, "imu", i, float(t)) for i, t in enumerate(self.imu_times())]
+        t0 = spec.start_time
         n_sweeps = int(np.floor(spec.duration * spec.lidar_rate + 1e-9))
-        events += [((j + 1) / spec.lidar_rate, 1, "lidar", j, j / spec.lidar_rate) for j in range(n_sweeps)]
+        events += [(t0 + (j + 1) / spec.lidar_rate, 1, "lidar", j, t0 + j / spec.lidar_rate) for j in range(n_sweeps)]
         n_frames = int(np.floor(spec.duration * spec.camera_rate - 0.5 + 1e-9)) + 1
-        events += [((i + 0.5) / spec.camera_rate, 2, "camera", i, (i + 0.5) / spec.camera_rate)
+        events += [(t0 + (i + 0.5) / spec.camera_rate, 2, "camera", i, t0 + (i + 0.5) / spec.camera_rate)
                    for i in range(n_frames)]
         events.sort()
         return events
@@ -255,6 +257,8 @@ class SimulatedSequence:
         self.stats = _Stats()
         t0 = time.perf_counter()
         imu = simulate_imu(np.random.default_rng(self._seeds["imu"]), world.trajectory, spec, self.imu_times())
+        self.stats.imu_bias = {"gyro_first": imu.gyro_bias[0].tolist(), "gyro_last": imu.gyro_bias[-1].tolist(),
+                               "accel_first": imu.accel_bias[0].tolist(), "accel_last": imu.accel_bias[-1].tolist()}
         self.stats.seconds["imu"] += time.perf_counter() - t0
         rng_lidar = np.random.default_rng(self._seeds["lidar"])
         rng_camera = np.random.default_rng(self._seeds["camera"])
@@ -278,7 +282,7 @@ class SimulatedSequence:
             elif kind == "lidar":
                 sweep = cast_sweep(rng_lidar, world.caster, world.scene, world.trajectory, pattern, i, T_imu_lidar,
                                    range_noise=spec.range_noise, min_range=spec.min_range, max_range=spec.max_range,
-                                   dropout_reflectance=spec.dropout_reflectance)
+                                   dropout_reflectance=spec.dropout_reflectance, start=spec.start_time)
                 fields = {} if sweep.ring is None else {"ring": sweep.ring}
                 msg = LidarScan(sweep.stamp, sweep.xyz, sweep.offsets, sweep.intensity, fields, topic=TOPICS["lidar"])
                 truth = sweep
@@ -286,7 +290,7 @@ class SimulatedSequence:
             else:
                 shader = self.shader()
                 start = time.perf_counter()
-                t = (i + 0.5) / spec.camera_rate
+                t = spec.start_time + (i + 0.5) / spec.camera_rate
                 tau = ae.tau
                 blur = None
                 if spec.motion_blur:
@@ -388,7 +392,7 @@ def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: st
     def messages() -> Iterator[Message]:
         for message in seq:
             if progress is not None:
-                progress(min(message.time, spec.duration), spec.duration)
+                progress(min(message.time - spec.start_time, spec.duration), spec.duration)
             yield message
 
     t0 = time.perf_counter()
@@ -418,6 +422,7 @@ def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: st
                     "total": time.perf_counter() - t_start, "total_cpu": time.process_time() - cpu_start},
         "sizes": sizes,
         "stops_u": [float(u) for u in seq.world.stops],
+        "imu_bias": seq.stats.imu_bias,  # rad/s and m/s^2, body frame
         "scene": {"n_faces": seq.world.scene.n_faces, "n_vertices": len(seq.world.scene.vertices),
                   "n_rocks": len(seq.world.scene.rocks), "extent": list(seq.world.scene_spec.extent)},
         "classes": {str(k): v for k, v in CLASSES.items()},

@@ -74,6 +74,7 @@ class SequenceSpec:
 
     name: str = "custom"
     duration: float = 60.0  # s
+    start_time: float = 1.0  # s, IMU clock at the first sample (header stamps stay >= 0 after the time offsets)
     scene: SceneSpec = dataclasses.field(default_factory=lambda: preset_spec("S1"))  # extent adapted to the path
     scene_margin: float = 3.0  # m, terrain beyond the loop on every side
     # --- path and gait -----------------------------------------------------------
@@ -147,6 +148,8 @@ class SequenceSpec:
     def _check(self) -> None:
         if self.lidar not in LIDAR_PATTERNS:
             raise ValueError(f"lidar must be one of {LIDAR_PATTERNS}, got {self.lidar!r}")
+        if self.start_time < 0.1:
+            raise ValueError("start_time must be >= 0.1 s (stamps minus time offsets must stay positive)")
         if not self.duration > 0 or not 0 <= self.still < self.duration:
             raise ValueError("need duration > 0 and 0 <= still < duration")
         if not 0.05 <= self.speed <= 2.0:

@@ -113,7 +113,7 @@ class Sweep:
 
 def cast_sweep(rng: np.random.Generator, caster: RayCaster, scene, trajectory, pattern: LidarPattern, index: int,
                T_imu_lidar: np.ndarray, *, range_noise: float, min_range: float, max_range: float,
-               dropout_reflectance: float) -> Sweep:
+               dropout_reflectance: float, start: float = 0.0) -> Sweep:
     """Simulate sweep ``index`` of ``pattern`` from the body ``trajectory`` (one batch ray cast).
 
     Parameters
@@ -122,9 +122,10 @@ def cast_sweep(rng: np.random.Generator, caster: RayCaster, scene, trajectory, p
     caster : RayCaster of ``scene`` (a FieldScene)
     trajectory : BodyTrajectory (``poses_fast(t)``: the exact pose, to ~1 um)
     T_imu_lidar : (4, 4) the LiDAR's mount
+    start : s, the clock at sweep 0's start
     """
     d_lidar, offsets, ring = pattern.rays(index)
-    stamp = index / pattern.rate
+    stamp = start + index / pattern.rate
     R_wb, p_wb = trajectory.poses_fast(stamp + offsets)
     R_wl = np.einsum("nij,jk->nik", R_wb, T_imu_lidar[:3, :3])
     origin = p_wb + np.einsum("nij,j->ni", R_wb, T_imu_lidar[:3, 3])

@@ -191,6 +191,7 @@ class BodyTrajectory:
     height_cos, height_sin : (H + 1,) m, Fourier series in u of the smoothed terrain height
     body_height : m
     gait : dict of amplitudes (m, rad) and frequencies (Hz) of bounce, sway and vibration
+    t0 : s, the clock at the sequence start (schedule times are relative to it)
     """
 
     path: LoopPath
@@ -200,6 +201,7 @@ class BodyTrajectory:
     height_sin: np.ndarray
     body_height: float
     gait: dict
+    t0: float = 0.0
 
     def _height(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         k = np.arange(len(self.height_cos), dtype=np.float64)
@@ -213,7 +215,8 @@ class BodyTrajectory:
 
     def state(self, t: np.ndarray) -> BodyState:
         """Pose, velocity, acceleration and body rate at times ``t`` ((N,) s)."""
-        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        t_abs = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        t = t_abs - self.t0
         G, g, dg, ddg = self.schedule.evaluate(t)
         w = self.omega
         u, du, ddu = w * G, w * g, w * dg
@@ -263,7 +266,7 @@ class BodyTrajectory:
         # body rate from Z-Y-X Euler rates: omega = droll e_x + Rx^T (dpitch e_y + Ry^T dyaw e_z)
         cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
         omega = np.column_stack([droll - sp * dyaw, cr * dpitch + sr * cp * dyaw, -sr * dpitch + cr * cp * dyaw])
-        return BodyState(t, p, v, a, R, omega, np.column_stack([roll, pitch, yaw]))
+        return BodyState(t_abs, p, v, a, R, omega, np.column_stack([roll, pitch, yaw]))
 
     def poses_fast(self, t: np.ndarray, step: float = 1e-3) -> tuple[np.ndarray, np.ndarray]:
         """(R (N, 3, 3), p (N, 3)) at many times ``t``: the exact state on a ``step`` grid, interpolated.
