@@ -52,13 +52,16 @@ def main() -> None:
                                                               "camera", "bag_encoding", "files")))
     per = f"{1e3 * s['lidar'] / max(c['lidar'], 1):.1f} ms/scan, {1e3 * s['camera'] / max(c['camera'], 1):.0f} ms/image"
     print(f"per message: {per}")
-    print(f"counts: {c['lidar']} scans ({c['lidar_points']} points, {c['lidar_points'] / max(c['lidar'], 1):.0f}/scan), "
+    per_scan = c["lidar_points"] / max(c["lidar"], 1)
+    print(f"counts: {c['lidar']} scans ({c['lidar_points']} points, {per_scan:.0f}/scan), "
           f"{c['camera']} images, {c['imu']} IMU samples")
     print(f"sizes: bag {z['bag'] / 1e6:.1f} MB ({args.storage}, images {args.image_format}), "
           f"scene.ply {z['scene.ply'] / 1e6:.1f} MB")
-    print(f"total {wall:.1f} s wall, {s['total_cpu']:.1f} s CPU (what an idle machine would take) for {spec.duration:g} s "
+    print(f"total {wall:.1f} s wall, {s['total_cpu']:.1f} s CPU (about what an idle machine takes) "
+          f"for {spec.duration:g} s "
           f"simulated ({wall / spec.duration:.2f} x real time); "
-          f"target <= 180 s: {'met' if wall <= 180 else 'NOT met'}; load average now {os.getloadavg()[0]:.2f}")
+          f"target <= 180 s: wall {'met' if wall <= 180 else 'NOT met'}, CPU {'met' if s['total_cpu'] <= 180 else 'NOT met'}; "
+          f"load average now {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

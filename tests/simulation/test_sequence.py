@@ -20,8 +20,8 @@ SCANS_KEPT = (5, 33, 36)  # sweep indices whose truth the fixture keeps (0.5 s s
 IMAGES_KEPT = (33, 36)  # image indices (3.35 s and 3.65 s after the start)
 
 #: a tiny spec for determinism and the bag round trip
-TINY = sequence_preset("short").replace(name="tiny", duration=0.45, still=0.2, width=48, height=40, loop_radius=(1.2, 1.2),
-                                        scene_margin=1.5,
+TINY = sequence_preset("short").replace(name="tiny", duration=0.45, still=0.2, width=48, height=40,
+                                        loop_radius=(1.2, 1.2), scene_margin=1.5,
                                         intrinsics=(34.0, 34.0, 23.5, 19.5), sky_rays=1)
 
 
@@ -111,7 +111,7 @@ def test_imu_integration_reproduces_groundtruth(run):
     ang_err = np.rad2deg(np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1)))
     assert t[-1] - t[0] == pytest.approx(5.0) and t[0] == seq.spec.start_time
     assert np.linalg.norm(gt.positions[-1] - gt.positions[0]) > 1.0  # it did walk
-    # measured 3e-5 m and 1.4e-4 deg (the reference integrator's own error): bounds well below the brief's 1 cm / 0.05 deg
+    # measured 3e-5 m and 1.4e-4 deg (the reference integrator's own error): 10x below the brief's 1 cm / 0.05 deg
     assert pos_err.max() < 1e-3, pos_err.max()
     assert ang_err.max() < 5e-3, ang_err.max()
 
@@ -184,7 +184,8 @@ def test_lidar_points_lie_on_the_mesh_only_when_deskewed(run):
     assert np.median(naive) > 4 * np.median(exact)
     assert np.median(naive) > 0.01
     # per-point times span the sweep; the message completes at its last point
-    assert msg.offsets.min() >= 0 and msg.offsets.max() <= 0.1 and msg.time == pytest.approx(msg.stamp + msg.offsets.max())
+    assert msg.offsets.min() >= 0 and msg.offsets.max() <= 0.1
+    assert msg.time == pytest.approx(msg.stamp + msg.offsets.max())
     # standing still, a scan needs no deskewing
     still_msg, still_sweep = scans[5]
     still_naive, _ = _lidar_world(seq.trajectory, T_il, still_msg, np.full(len(still_msg), still_msg.stamp))

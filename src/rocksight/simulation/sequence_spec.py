@@ -103,7 +103,7 @@ class SequenceSpec:
     range_noise: float = 0.02  # m, 1-sigma
     min_range: float = 0.5  # m
     max_range: float = 40.0  # m
-    dropout_reflectance: float = 0.08  # albedo x cos(incidence) x (10 m / r)^2 with 50 % returns (dark/grazing drop out)
+    dropout_reflectance: float = 0.08  # albedo x cos(incidence) x (10 m / r)^2 returning 50 % (dark/grazing drop)
     # --- IMU -------------------------------------------------------------------------
     imu_rate: float = 200.0  # Hz
     acc_noise_density: float = 2.0e-3  # m/s^2/sqrt(Hz)

@@ -85,7 +85,8 @@ class LoopPath:
             phase = d % 4
             c_d = [cos, -sin, -cos, sin][phase]
             s_d = [sin, cos, -sin, -cos][phase]
-            out.append(np.einsum("nk,kc->nc", c_d * kd, self.cos_coef) + np.einsum("nk,kc->nc", s_d * kd, self.sin_coef))
+            out.append(np.einsum("nk,kc->nc", c_d * kd, self.cos_coef)
+                       + np.einsum("nk,kc->nc", s_d * kd, self.sin_coef))
         return out
 
     def length(self, n: int = 4096) -> float:
