@@ -24,6 +24,33 @@ app.add_typer(simulate_app, name="simulate")
 app.add_typer(evaluate_app, name="evaluate")
 
 
+# The modules whose import registers each top-level command or sub-app (``evaluate table2`` lives in
+# pose.py). ``rocksight segment ...`` imports and builds the segment command alone: typer turns every
+# registered command into a click command (and each of its parameters into a pydantic adapter) on every
+# call, whichever one runs. A name not listed here (``--help``, a typo, a new command) registers them all.
+COMMAND_MODULES = {
+    "config": ("config_cmd",),
+    "demo": ("demo",),
+    "evaluate": ("evaluate", "pose"),
+    "pose": ("pose",),
+    "run": ("run",),
+    "segment": ("segment",),
+    "simulate": ("simulate",),
+}
+
+
+def _register_commands(argv: list[str]) -> None:
+    """Import the command module(s) that ``argv`` asks for (each registers itself on import); all of them otherwise."""
+    import importlib
+
+    modules = COMMAND_MODULES.get(argv[0]) if argv else None
+    if modules is None:
+        importlib.import_module("rocksight.cli.commands")
+        return
+    for name in modules:
+        importlib.import_module(f"rocksight.cli.{name}")
+
+
 def fail(message: str) -> None:
     """Print one line on stderr and exit 2 (bad input or arguments)."""
     raise InputError(message)
@@ -31,9 +58,7 @@ def fail(message: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: runs the app, turns errors into one line and an exit code."""
-    # Each command module registers itself on import.
-    from rocksight.cli import commands  # noqa: F401
-
+    _register_commands(sys.argv[1:] if argv is None else argv)
     try:
         # Standalone mode: usage errors print and exit 2 the usual way.
         app(args=argv, prog_name="rocksight")

@@ -131,11 +131,11 @@ def radius_pairs(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None)
     dtype = np.int32 if len(xyz) < 2**31 else np.int64
     if len(pairs) == 0:
         return pairs.astype(dtype).reshape(0, 2)
-    i = np.ascontiguousarray(pairs[:, 0], dtype=dtype)
-    j = np.ascontiguousarray(pairs[:, 1], dtype=dtype)
+    # one pass for both columns: (2, M), each row contiguous (two column copies read the (M, 2) array twice)
+    ij = pairs.T.astype(dtype)
     del pairs  # (M, 2) int64: 400 MB at 1.6 M points, freed before the grouping allocates
-    indptr, j = _group_by_row(i, j, len(xyz), dtype)
-    del i
+    indptr, j = _group_by_row(ij[0], ij[1], len(xyz), dtype)
+    del ij
     out = np.empty((2, len(j)), dtype=dtype).T  # column-major: each column contiguous, as every user reads it
     out[:, 0] = np.repeat(np.arange(len(xyz), dtype=dtype), np.diff(indptr))
     out[:, 1] = j

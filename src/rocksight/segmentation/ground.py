@@ -115,6 +115,24 @@ def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float, fill: boo
     return out
 
 
+def _cell_major_order(cell: np.ndarray, z: np.ndarray, n_cells: int) -> np.ndarray:
+    """(N,) int: an order that sorts by ``cell``, and by ``z`` within a cell (``np.lexsort((z, cell))``'s sorted values).
+
+    A sort of ``z`` and then a stable sort of the cells in that order, the
+    cell ids cast to the narrowest integer type that holds them (numpy's
+    stable sort of 8- and 16-bit integers is a radix sort): several times
+    faster than ``lexsort``. Points of equal ``z`` in a cell may come in
+    another order than ``lexsort``'s, which no sorted value depends on.
+    """
+    by_z = np.argsort(z)
+    keys = cell[by_z]
+    for dtype in (np.int16, np.int32):
+        if n_cells <= np.iinfo(dtype).max:
+            keys = keys.astype(dtype)
+            break
+    return by_z[np.argsort(keys, kind="stable")]
+
+
 def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float, up: np.ndarray | None = None,
                  iterations: int = 200, max_cells: int = 4_000_000) -> GroundModel:
     """Height of every point above a robust estimate of the support surface.
@@ -144,7 +162,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     nu, nv = int(iu.max()) + 1, int(iv.max()) + 1
     flat = iv * nu + iu
     # per-cell low (10th percentile) and median height
-    order = np.lexsort((z, flat))
+    order = _cell_major_order(flat, z, nu * nv)
     fs, zs = flat[order], z[order]
     starts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
     counts = np.diff(np.r_[starts, len(fs)])

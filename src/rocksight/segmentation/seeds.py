@@ -46,15 +46,24 @@ def local_reference_density(xyz: np.ndarray, density: np.ndarray, window: float)
     if n == 0:
         return np.zeros(0)
     rho = np.asarray(density, dtype=np.float64)
-    lo = xyz.min(axis=0)
+    # column by column: numpy's min / max along axis 0 of an (N, 3) array is several times slower
+    columns = [np.ascontiguousarray(xyz[:, d]) for d in range(3)]
+    lo = [c.min() for c in columns]
     out = np.zeros(n)
     for shift in (0.0, 0.5):
-        cells = np.floor((xyz - lo) / window + shift).astype(np.int64)
-        cells -= cells.min(axis=0)
-        dims = cells.max(axis=0) + 1
-        key = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
-        _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
-        out += np.bincount(inverse, weights=rho)[inverse] / counts[inverse]
+        cells = [np.floor((c - c_lo) / window + shift).astype(np.int64) for c, c_lo in zip(columns, lo)]
+        for c in cells:
+            c -= c.min()
+        dims = np.array([c.max() for c in cells]) + 1
+        key = (cells[0] * dims[1] + cells[1]) * dims[2] + cells[2]
+        if np.prod(dims.astype(np.float64)) <= 4 * n + 1_000_000:
+            # few cells (a window of ~1 m): sum and count on the dense grid, no sort; the very sums and
+            # counts np.unique's inverse gives (bincount adds each cell's values in point order either way)
+            sums, counts = np.bincount(key, weights=rho), np.bincount(key)
+            out += sums[key] / counts[key]
+        else:
+            _, inverse, counts = np.unique(key, return_inverse=True, return_counts=True)
+            out += np.bincount(inverse, weights=rho)[inverse] / counts[inverse]
     return np.maximum(out / 2.0, 1.0)
 
 
