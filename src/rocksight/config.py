@@ -55,6 +55,7 @@ class SegmentationConfig:
     min_protrusion: float = param(0.0, "m", "not_protruding: a rock's 90th-percentile height above the ground; 0 = auto (3 x ground noise, >= radius)")
     ground_window: float = param(0.15, "m", "smoothing scale (Gaussian sigma) of the estimated ground surface")
     support_sigmas: float = param(2.5, "", "points whose neighbourhood mean height is less than this many ground-noise sigmas above the ground are ground")
+    flank_hops: int = param(3, "", "neighbour hops a rock may grow above the ground band through pairs of its colour alone (no normal test) into unlabelled points of rock colour: its edges and creases; 0 = none")
     foot_hops: int = param(3, "", "neighbour hops a rock may grow back into the ground band (its buried foot); 0 = none")
     reclaim_distance: float = param(0.0, "m", "how far from a rock its local rock-vs-soil colour model may reclaim ground-band points (its foot); 0 = auto (3 x radius)")
     max_color_overlap: float = param(0.5, "", "rock/soil colour models overlapping more than this (Bhattacharyya coefficient) leave the rock as it is; 0 = colour reclaim off")
@@ -158,11 +159,10 @@ class MappingConfig:
     min_information_ratio: float = param(1e-3, "", "pose directions with less than this times the strongest direction's information keep their IMU prior")
     min_matches: int = param(50, "points", "a scan with fewer matched points does not update the state (IMU-only frame)")
     init_duration: float = param(0.5, "s", "still IMU data needed before the first scan (gravity direction, gyro bias)")
-    init_attitude_sigma: float = param(1.0, "deg", "initial roll/pitch standard deviation (carried by gravity's direction in the world frame the first pose defines)")
     init_velocity_sigma: float = param(0.01, "m/s", "initial velocity standard deviation (the start is still)")
     init_gyro_bias_sigma: float = param(0.005, "rad/s", "initial gyro bias standard deviation")
-    init_accel_bias_sigma: float = param(0.05, "m/s^2", "initial accelerometer bias standard deviation")
-    init_gravity_sigma: float = param(0.02, "m/s^2", "initial gravity standard deviation per axis")
+    init_accel_bias_sigma: float = param(0.05, "m/s^2", "initial accelerometer bias standard deviation (gravity's direction is as uncertain: a still start cannot tell a bias from a tilt)")
+    init_gravity_sigma: float = param(0.005, "m/s^2", "initial gravity standard deviation per axis beyond what the accelerometer bias explains (the still mean's noise)")
 
 
 @dataclass

@@ -45,3 +45,25 @@ def test_segment_uses_the_given_up_and_reports_its_source():
     assert wrong.up_source == "given" and np.mean(wrong.label == est.label) < 0.99
     with pytest.raises(ValueError):
         RockSegmenter().segment(cloud, up=(0, 0, 0))
+
+
+def test_estimated_up_stays_z_when_a_face_dominates_but_the_ground_shows():
+    """A rock face filling most of a gravity-aligned scene: its normal dominates, the ground's still shows."""
+    from rocksight.segmentation.ground import up_direction
+
+    rng = np.random.default_rng(3)
+    face = rng.normal([0.0, -1.0, 0.25], 0.15, size=(700, 3))  # a steep face seen from -y, most of the cloud
+    ground = rng.normal([0.0, 0.0, 1.0], 0.08, size=(250, 3))  # the ground at its foot
+    n = np.vstack([face, ground])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    m = n.T @ n / len(n)
+    assert abs(np.linalg.eigh(m)[1][2, -1]) < np.cos(np.radians(45.0))  # the face is the dominant axis
+    assert np.allclose(up_direction(n, centroid=np.array([0.0, 5.0, 1.0])), [0, 0, 1])
+    # without the ground there is nothing horizontal: the dominant axis wins (oriented towards the origin)
+    up = up_direction(n[:700], centroid=np.array([0.0, 5.0, 1.0]))
+    assert up[1] < -0.9
+    # an isotropic scatter (foliage) is no horizontal surface
+    iso = rng.normal(size=(4000, 3))
+    iso /= np.linalg.norm(iso, axis=1, keepdims=True)
+    mixed = np.vstack([n[:700], iso[:300]])
+    assert up_direction(mixed, centroid=np.array([0.0, 5.0, 1.0]))[1] < -0.9

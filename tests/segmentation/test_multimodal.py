@@ -257,3 +257,33 @@ def test_the_cluster_size_floor_is_an_area_at_the_point_spacing():
     assert RockSegmenter(min_cluster_area=0.0).segment(sparse).thresholds["min_cluster_size"] == 100
     result = RockSegmenter().segment(sparse)
     assert segmentation_scores(result.label, truth).precision >= 0.95  # measured 1.0 (recall 0.91)
+
+
+def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_hops():
+    """_extend_flanks: colour pairs only (no normal test), seed colour, above the band, at most flank_hops."""
+    n = 10
+    xyz = np.c_[0.05 * np.arange(n), np.zeros(n), np.full(n, 0.3)]
+    pairs = np.c_[np.arange(n - 1), np.arange(1, n)]
+    grey = np.full((n, 3), 1.0 / 3.0)
+    clusters = np.full(n, -1, dtype=np.int32)
+    clusters[:2] = 0
+    support = np.zeros(n, dtype=bool)
+    th = {"radius": 0.06}
+
+    def grown(hops, color=grey, support=support):
+        seg = RockSegmenter(flank_hops=hops)
+        return np.flatnonzero(seg._extend_flanks(xyz, clusters, pairs, color, support, dict(th)) == 0)
+
+    assert grown(3).tolist() == [0, 1, 2, 3, 4]  # three hops
+    assert grown(20).tolist() == list(range(n))
+    assert grown(0).tolist() == [0, 1]
+    green = grey.copy()
+    green[6] = (0.30, 0.45, 0.25)  # vegetation: outside the seed colour range (and far in colour)
+    assert grown(20, green).tolist() == [0, 1, 2, 3, 4, 5]
+    shade = grey.copy()
+    shade[4:] = (0.37, 0.33, 0.30)  # another colour: 0.08 L1 from grey > eps_c 0.06
+    assert grown(20, shade).tolist() == [0, 1, 2, 3]
+    band = support.copy()
+    band[3] = True  # the ground band is the foot recovery's, not the flank's
+    assert grown(20, grey, band).tolist() == [0, 1, 2]
+    assert RockSegmenter()._extend_flanks(xyz, clusters, pairs, None, support, dict(th)) is clusters  # no colour

@@ -88,7 +88,10 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
     m = np.einsum("n,ni,nj->ij", w, normals, normals) / max(w.sum(), 1e-12)
     _, vectors = np.linalg.eigh(m)
     axis = vectors[:, -1]
-    if abs(axis[2]) >= np.cos(np.radians(45.0)):
+    # +z also when a horizontal surface shows, though something else dominates (a rock face filling most of a
+    # scene): normals within 30 deg of z at least 1.5 x as common as in an isotropic scatter (1 - cos 30 = 0.134)
+    z_share = float(np.sum(w * (np.abs(normals[:, 2]) >= np.cos(np.radians(30.0)))) / max(w.sum(), 1e-12))
+    if abs(axis[2]) >= np.cos(np.radians(45.0)) or z_share >= 1.5 * (1.0 - np.cos(np.radians(30.0))):
         return np.array([0.0, 0.0, 1.0])
     towards = -np.asarray(centroid, dtype=np.float64) if centroid is not None else np.array([0.0, 0.0, 1.0])
     return axis if axis @ towards >= 0 else -axis

@@ -110,6 +110,12 @@ class RockSegmenter:
     support_sigmas : float
         Points less than this many ground-noise sigmas above the surface are
         the support.
+    flank_hops : int
+        Neighbour hops an accepted rock may grow, above the support band,
+        through pairs of its colour alone (2.12, 2.13 without 2.14) into
+        unlabelled points of seed colour: the creases, edges and noisy faces
+        where its normals turn too fast for growth (see ``_extend_flanks``);
+        0 = none.
     foot_hops : int
         Neighbour hops an accepted rock may grow back into the support band
         (its foot); 0 = none.
@@ -159,7 +165,7 @@ class RockSegmenter:
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
                  ground_window: float = 0.15,
-                 support_sigmas: float = 2.5, foot_hops: int = 3, reclaim_distance: float = 0.0,
+                 support_sigmas: float = 2.5, flank_hops: int = 3, foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_trunk_tilt: float = 0.1,
                  max_trunk_axis_angle: float = math.radians(25.0), max_trunk_width: float = 0.6,
@@ -194,6 +200,7 @@ class RockSegmenter:
         self.min_protrusion = float(min_protrusion)
         self.ground_window = float(ground_window)
         self.support_sigmas = float(support_sigmas)
+        self.flank_hops = int(flank_hops)
         self.foot_hops = int(foot_hops)
         if reclaim_distance < 0 or not 0.0 <= max_color_overlap <= 1.0:
             raise ValueError("reclaim_distance must be >= 0 and max_color_overlap in [0, 1]")
@@ -273,7 +280,8 @@ class RockSegmenter:
         with clock("decision"):  # beyond the paper: one feature table, one decision
             clusters, decisions = self._decide(xyz, clusters, height, feats, pairs, support, color, ref, spacing,
                                                up_vec, th)
-        with clock("extension"):  # beyond the paper: the accepted rocks' feet and lower flanks
+        with clock("extension"):  # beyond the paper: the accepted rocks' creases, feet and lower flanks
+            clusters = self._extend_flanks(xyz, clusters, pairs, color, support, th)
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th)
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
         if not (clusters >= 0).any():
@@ -449,6 +457,61 @@ class RockSegmenter:
             heap_max_base_ratio=self.heap_max_base_ratio,
         )
 
+    def _extend_flanks(self, xyz, clusters, pairs, color, support, th: dict):
+        """Let accepted rocks take, above the support band, the points growth could not reach.
+
+        Beyond the paper. Growth (2.14) stops where normals turn faster than
+        eps_theta between neighbours: at a rock's edges and creases, where PCA
+        normals blur over two faces, and on faces noisy at the neighbourhood
+        scale; those points then belong to no seeded region, or to small ones
+        the size floor drops. A rock is one body: the points of its colour
+        next to it above the ground band are its own. Each accepted cluster
+        grows ``flank_hops`` hops through neighbour pairs passing the distance
+        and colour criteria (2.12, 2.13) into unlabelled points above the
+        support band whose colour is in the seed range (``color_min..
+        color_max``). What would fool it: dry vegetation or bark of the
+        rock's own chromaticity touching it (the hop limit bounds that leak);
+        colour cannot stop it on a colourless cloud, where it is skipped.
+        """
+        th["flank_hops"] = 0
+        th["flank_points"] = 0
+        if not self.support_surface or self.flank_hops <= 0 or color is None or not (clusters >= 0).any():
+            return clusters
+        allowed = ~support & (clusters < 0) & in_color_range(color, self.color_min, self.color_max)
+        reach = (clusters >= 0) | allowed
+        bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
+        bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
+        edges = select_pairs(pairs, (bi & bj & 1).view(bool) & ((bi | bj) & 2).astype(bool))
+        eps_d = self.max_distance if self.max_distance > 0 else th["radius"]
+        if eps_d < th["radius"]:
+            near = np.einsum("ij,ij->i", xyz[edges[:, 0]] - xyz[edges[:, 1]], xyz[edges[:, 0]] - xyz[edges[:, 1]])
+            edges = edges[near <= eps_d**2]
+        same = np.abs(color[edges[:, 0]] - color[edges[:, 1]]).sum(axis=1)
+        edges = edges[same <= self.max_color_difference]  # (2.13), L1 over r, g, b as in growth
+        out = self._hop(clusters, edges, allowed, self.flank_hops)
+        th["flank_hops"] = self.flank_hops
+        th["flank_points"] = int(((out >= 0) & (clusters < 0)).sum())
+        return out
+
+    @staticmethod
+    def _hop(clusters, edges, allowed, hops: int):
+        """``clusters`` grown ``hops`` neighbour hops along ``edges`` (K, 2) into ``allowed`` unlabelled points."""
+        src = np.concatenate([edges[:, 0], edges[:, 1]])
+        dst = np.concatenate([edges[:, 1], edges[:, 0]])
+        into = allowed[dst]
+        src, dst = src[into], dst[into]
+        out = clusters.copy()
+        for _ in range(hops):
+            take = (out[src] >= 0) & (out[dst] < 0)
+            if not take.any():
+                break
+            # deterministic: a point reached from several rocks joins the largest id
+            target = np.full(len(out), -1, dtype=np.int32)
+            np.maximum.at(target, dst[take], out[src[take]])
+            newly = target >= 0
+            out[newly] = target[newly]
+        return out
+
     def _recover_feet(self, clusters, pairs, passing, color, height, support, th: dict):
         """Let accepted rocks grow back a few hops into the support band (their feet), beyond the paper.
 
@@ -469,20 +532,7 @@ class RockSegmenter:
         bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
         bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
         edges = select_pairs(pairs, passing & (bi & bj & 1).view(bool) & ((bi | bj) & 2).astype(bool))
-        src = np.concatenate([edges[:, 0], edges[:, 1]])
-        dst = np.concatenate([edges[:, 1], edges[:, 0]])
-        into = allowed[dst]
-        src, dst = src[into], dst[into]
-        out = clusters.copy()
-        for _ in range(self.foot_hops):
-            take = (out[src] >= 0) & (out[dst] < 0)
-            if not take.any():
-                break
-            # deterministic: a foot point reached from several rocks joins the largest id
-            target = np.full(len(out), -1, dtype=np.int32)
-            np.maximum.at(target, dst[take], out[src[take]])
-            newly = target >= 0
-            out[newly] = target[newly]
+        out = self._hop(clusters, edges, allowed, self.foot_hops)
         th["foot_hops"] = self.foot_hops
         th["foot_points"] = int(((out >= 0) & (clusters < 0)).sum())
         return out
