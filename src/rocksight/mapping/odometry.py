@@ -92,9 +92,9 @@ class LIOdometry:
     map_radius : m, voxels farther than this from the robot are dropped
     init_duration : s, still IMU data needed before the first scan is used
     min_matches : fewer matched points than this: the frame is IMU-only
-    init_sigmas : (attitude rad, velocity m/s, gyro bias rad/s, accel bias m/s^2, gravity m/s^2)
-        standard deviations of the initial state; the first pose defines the world frame, so the
-        attitude's uncertainty is carried by gravity's direction in it
+    init_sigmas : (velocity m/s, gyro bias rad/s, accel bias m/s^2, gravity m/s^2) standard
+        deviations of the initial state; the first pose defines the world frame, and gravity's
+        direction in it is uncertain as the accelerometer bias is (the two are correlated)
     """
 
     def __init__(self, calibration: RigCalibration, *, voxel_map: VoxelMap, propagator: ImuPropagator,
@@ -102,7 +102,7 @@ class LIOdometry:
                  min_range: float = 0.3,
                  max_range: float = 60.0, bearing_noise: float = np.radians(0.1), gate_sigmas: float = 3.0,
                  map_radius: float = 50.0, init_duration: float = 0.5, min_matches: int = 50,
-                 init_sigmas: tuple[float, float, float, float, float] = (np.radians(1.0), 0.01, 0.005, 0.05, 0.02)):
+                 init_sigmas: tuple[float, float, float, float] = (0.01, 0.005, 0.05, 0.005)):
         self.calibration = calibration
         self.map = voxel_map
         self.propagator = propagator
@@ -138,8 +138,8 @@ class LIOdometry:
             downsample=c.downsample, map_downsample=c.map_downsample, min_range=c.min_range, max_range=c.max_range,
             bearing_noise=np.radians(c.bearing_noise), gate_sigmas=c.gate_sigmas, map_radius=c.map_radius,
             init_duration=c.init_duration, min_matches=c.min_matches,
-            init_sigmas=(np.radians(c.init_attitude_sigma), c.init_velocity_sigma, c.init_gyro_bias_sigma,
-                         c.init_accel_bias_sigma, c.init_gravity_sigma))
+            init_sigmas=(c.init_velocity_sigma, c.init_gyro_bias_sigma, c.init_accel_bias_sigma,
+                         c.init_gravity_sigma))
 
     # ------------------------------------------------------------------ the method
 
@@ -182,17 +182,23 @@ class LIOdometry:
                                      gyro_noise_density=cal.gyro_noise_density)
         if not init.still:
             raise InputError(f"the sequence does not start still, which IMU initialisation needs: {init.reason}")
-        s_att, s_vel, s_bg, s_ba, s_g = self.init_sigmas
+        s_vel, s_bg, s_ba, s_g = self.init_sigmas
         # The first pose defines the world frame (and the first scan's map in it): its rotation
-        # and position are known by definition. What is uncertain is gravity in that frame:
-        # its direction (the attitude sigma, as a horizontal component) and its size.
+        # and position are known by definition. Gravity in that frame is known only together
+        # with the accelerometer bias: the still reading is f = R^T (-g) + ba, so errors satisfy
+        # dg = R dba (the tilt that a bias fakes) up to the small noise of the mean (s_g).
+        # Correlating them keeps the still start's acceleration exactly zero in the filter.
+        R0 = init.state.R
+        P_ba = np.eye(3) * s_ba**2
         P = np.zeros((DIM, DIM))
         P[ROT, ROT] = np.eye(3) * 1e-10
         P[POS, POS] = np.eye(3) * 1e-10
         P[VEL, VEL] = np.eye(3) * s_vel**2
         P[BG, BG] = np.eye(3) * s_bg**2
-        P[BA, BA] = np.eye(3) * s_ba**2
-        P[GRAV, GRAV] = np.diag([(init.gravity * s_att) ** 2, (init.gravity * s_att) ** 2, s_g**2])
+        P[BA, BA] = P_ba
+        P[GRAV, GRAV] = R0 @ P_ba @ R0.T + np.eye(3) * s_g**2
+        P[GRAV, BA] = R0 @ P_ba
+        P[BA, GRAV] = P[GRAV, BA].T
         P[EXPO, EXPO] = 1e-4
         # the still body stays where it was: the state moves to the scan's end unchanged
         self.state = replace(init.state, stamp=scan.end)

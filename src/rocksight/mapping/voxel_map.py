@@ -2,10 +2,11 @@
 
 Space is cut into hashed root voxels (``root_size``, int64 keys). A voxel
 collects points until it has ``min_points``; then it fits a plane to them. If
-the points are a plane (the smallest eigenvalue of their scatter, the squared
-thickness, is at most ``max_thickness^2``, and no point lies farther from the
-plane than ``max_thickness`` plus three of its own sigmas, and the normal is
-determined to ``max_normal_sigma``), the voxel keeps that plane with
+the points are a plane (their RMS distance to it, the thickness, exceeds what
+their own noise along the normal explains by at most ``max_thickness``:
+``thickness^2 - mean(n^T Sigma_i n) <= max_thickness^2``; no point lies farther
+from the plane than ``max_thickness`` plus three of its own sigmas; and the
+normal is determined to ``max_normal_sigma``), the voxel keeps that plane with
 its uncertainty; otherwise it splits into its 8 children (an octree, at most
 ``max_levels`` levels) and hands its points down. A voxel stops collecting at
 ``max_points`` points (its plane is then frozen and its points freed), so
@@ -172,14 +173,15 @@ class VoxelMap:
     max_levels : octree levels including the root (3: voxels of size, size/2, size/4)
     min_points : points a voxel needs before it fits a plane
     max_points : points after which a voxel stops collecting (plane frozen, points freed)
-    max_thickness : m, a voxel is a plane when sqrt(smallest scatter eigenvalue) <= this
+    max_thickness : m, a voxel is a plane when its surface is rougher than its points' noise
+        explains by at most this (RMS): the sensor's noise is allowed for, its surface's not
     max_normal_sigma : rad, and when its normal's standard deviation is at most this
         (a thin sliver of points whose normal they do not fix keeps collecting)
     refit_growth : a plane is refitted when its points have grown by this factor since its last fit
     """
 
     def __init__(self, *, root_size: float = 0.5, max_levels: int = 3, min_points: int = 5,
-                 max_points: int = 50, max_thickness: float = 0.05, max_normal_sigma: float = 0.1,
+                 max_points: int = 100, max_thickness: float = 0.01, max_normal_sigma: float = 0.1,
                  refit_growth: float = 1.25):
         if not 1 <= max_levels <= 3:
             raise ValueError("max_levels must be 1, 2 or 3")
@@ -361,7 +363,10 @@ class VoxelMap:
         r = np.einsum("ki,ki->k", d, normal)
         sigma = np.sqrt(np.einsum("ki,kij,kj->k", normal, cov_pts, normal))
         off_slab = np.abs(r) > self.max_thickness + 3.0 * sigma
-        is_plane = (thickness <= self.max_thickness) & (np.bincount(g, off_slab, len(groups)) == 0)
+        # the roughness beyond what the points' own noise explains: thickness^2 - mean sigma^2
+        noise2 = np.bincount(g, sigma**2, len(groups)) / n_pts
+        excess = np.sqrt(np.maximum(thickness**2 - noise2, 0.0))
+        is_plane = (excess <= self.max_thickness) & (np.bincount(g, off_slab, len(groups)) == 0)
         plane_groups = np.flatnonzero(is_plane)
         plane_cov = np.zeros((len(groups), 6, 6))
         if len(plane_groups):
