@@ -51,6 +51,7 @@ from rocksight.io.sequences.base import (
 from rocksight.simulation.raycast import RayCaster
 from rocksight.simulation.scenes import CLASSES, FieldScene, build_scene
 from rocksight.simulation.sequence_spec import SequenceSpec, sequence_preset
+from rocksight.simulation.spec import SceneSpec
 from rocksight.simulation.trajectory import BodyTrajectory, fit_height, gait_terms, plan_loop, plan_schedule
 
 __all__ = ["GENERATOR", "SimulatedSequence", "rig_calibration", "simulate_sequence", "write_scene_ply"]
@@ -122,7 +123,7 @@ class World:
     """
 
     spec: SequenceSpec
-    scene_spec: object
+    scene_spec: SceneSpec
     scene: FieldScene
     caster: RayCaster
     trajectory: BodyTrajectory
