@@ -156,11 +156,11 @@ class MappingConfig:
     rotation_tolerance: float = param(0.01, "deg", "ESIKF converged when a step rotates less than this ...")
     position_tolerance: float = param(1.5e-4, "m", "... and moves less than this")
     min_information: float = param(1000.0, "1/m^2", "pose directions with less LiDAR information keep their IMU prior (rotations as displacements at the scan's lever arm)")
-    min_information_ratio: float = param(1e-3, "", "pose directions with less than this times the strongest direction's information keep their IMU prior")
+    min_information_ratio: float = param(1e-5, "", "pose directions with less than this times the strongest direction's information keep their IMU prior (a single plane's in-plane directions get ~5e-6 from its normals' noise; a flat field with a few rocks ~1e-4, which is real)")
     min_matches: int = param(50, "points", "a scan with fewer matched points does not update the state (IMU-only frame)")
     init_duration: float = param(0.5, "s", "still IMU data needed before the first scan (gravity direction, gyro bias)")
     init_velocity_sigma: float = param(0.01, "m/s", "initial velocity standard deviation (the start is still)")
-    init_gyro_bias_sigma: float = param(0.005, "rad/s", "initial gyro bias standard deviation")
+    init_gyro_bias_sigma: float = param(2e-4, "rad/s", "initial gyro bias standard deviation on top of the still mean's own noise (gyro_noise_density / sqrt(still time))")
     init_accel_bias_sigma: float = param(0.05, "m/s^2", "initial accelerometer bias standard deviation (gravity's direction is as uncertain: a still start cannot tell a bias from a tilt)")
     init_gravity_sigma: float = param(0.005, "m/s^2", "initial gravity standard deviation per axis beyond what the accelerometer bias explains (the still mean's noise)")
 

@@ -102,7 +102,7 @@ class IteratedUpdate:
 
     def __init__(self, *, max_iterations: int = 5, rotation_tolerance: float = 1.7e-4,
                  position_tolerance: float = 1.5e-4, min_information: float = 1e3,
-                 min_information_ratio: float = 1e-3):
+                 min_information_ratio: float = 1e-5):
         self.max_iterations = int(max_iterations)
         self.rotation_tolerance = float(rotation_tolerance)
         self.position_tolerance = float(position_tolerance)

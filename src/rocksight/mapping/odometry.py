@@ -93,7 +93,7 @@ class LIOdometry:
     init_duration : s, still IMU data needed before the first scan is used
     min_matches : fewer matched points than this: the frame is IMU-only
     init_sigmas : (velocity m/s, gyro bias rad/s, accel bias m/s^2, gravity m/s^2) standard
-        deviations of the initial state; the first pose defines the world frame, and gravity's
+        deviations of the initial state (the gyro bias's on top of its still mean's noise); the first pose defines the world frame, and gravity's
         direction in it is uncertain as the accelerometer bias is (the two are correlated)
     """
 
@@ -102,7 +102,7 @@ class LIOdometry:
                  min_range: float = 0.3,
                  max_range: float = 60.0, bearing_noise: float = np.radians(0.1), gate_sigmas: float = 3.0,
                  map_radius: float = 50.0, init_duration: float = 0.5, min_matches: int = 50,
-                 init_sigmas: tuple[float, float, float, float] = (0.01, 0.005, 0.05, 0.005)):
+                 init_sigmas: tuple[float, float, float, float] = (0.01, 2e-4, 0.05, 0.005)):
         self.calibration = calibration
         self.map = voxel_map
         self.propagator = propagator
@@ -194,7 +194,9 @@ class LIOdometry:
         P[ROT, ROT] = np.eye(3) * 1e-10
         P[POS, POS] = np.eye(3) * 1e-10
         P[VEL, VEL] = np.eye(3) * s_vel**2
-        P[BG, BG] = np.eye(3) * s_bg**2
+        # the gyro bias is the still mean: as uncertain as white noise averaged over the window
+        window = float(imu.stamps[-1] - imu.stamps[0])
+        P[BG, BG] = np.eye(3) * (cal.gyro_noise_density**2 / window + s_bg**2)
         P[BA, BA] = P_ba
         P[GRAV, GRAV] = R0 @ P_ba @ R0.T + np.eye(3) * s_g**2
         P[GRAV, BA] = R0 @ P_ba
