@@ -318,11 +318,9 @@ def generate(sensor: str, seed: int, shape: str | None = None) -> View:
         if sensor == "stereo":
             fat = ndimage.minimum_filter(zinf, size=5)
             bleed = vmask & (z - fat > 0.02)
-            near_lab = ndimage.minimum_filter(np.where(vmask, z, np.inf) + (labi != ROCK) * 1e-4, size=5)
             src_rock = ndimage.minimum_filter(np.where(vmask & (labi == ROCK), z, np.inf), size=5) <= fat + 1e-9
             zz = np.where(bleed, fat * (1 + disp_noise / np.maximum(disp, 1e-6)), zz)
             labi = np.where(bleed, np.where(src_rock, ROCK, labi), labi)
-            del near_lab
             dark = (rgb.reshape(H, W, 3).mean(axis=2) < 6) & vmask
             vmask = vmask & ~dark
             edge &= ~bleed

@@ -338,7 +338,7 @@ def build_scene(seed: int, condition: str, knobs: dict):
         if scree is not None:
             y0, ang = scree
             over = np.clip(xy[:, 1] - y0, 0, None)
-            z += np.tan(ang) * (over - 0.4 * np.log1p(np.exp(-over / 0.4)) * 0) + 0.04 * fbm(xy, 0.1, seed + 13, 2) * (over > 0)
+            z += np.tan(ang) * over + 0.04 * fbm(xy, 0.1, seed + 13, 2) * (over > 0)
         return z
 
     def terrain_class(xy):
