@@ -230,12 +230,12 @@ class ImuTrack:
             if rate > 1e-12:
                 axis = w / rate
                 cos, sin = np.cos(theta), np.sin(theta)
-                rotated = pb * cos + np.cross(axis, pb) * sin + np.outer(pb @ axis, axis) * (1.0 - cos)
+                rotated = pb * cos + (pb @ so3.hat(axis).T) * sin + np.outer(pb @ axis, axis) * (1.0 - cos)
             else:
                 rotated = pb
             c1, c2 = _double_integral_coefficients(theta)
             wa = np.cross(w, a)
-            Ha = 0.5 * a + c1 * tau * wa + c2 * tau**2 * np.cross(w, wa)
+            Ha = 0.5 * a + c1 * tau * wa + c2 * tau**2 * np.cross(w, wa)   # (3,) crosses: once per interval
             Rj = self.R[j]
             out[idx] = rotated @ Rj.T + self.p[j] + self.v[j] * tau + (0.5 * self.g + Ha @ Rj.T) * tau**2
         return out

@@ -201,6 +201,7 @@ class VoxelMap:
         self.pool = _Table({"xyz": ((3,), np.float64), "cov": ((3, 3), np.float64), "node": ((), np.int64)})
         self._sorted_keys = np.zeros(0, np.int64)
         self._sorted_rows = np.zeros(0, np.int64)
+        self._dead_points = 0   # pool rows already freed (node -1), compacted in bulk
 
     # ------------------------------------------------------------------ queries
 
@@ -295,7 +296,15 @@ class VoxelMap:
             xyz = np.concatenate([xyz[down], self.pool.xyz[moved], xyz[late]])
             cov = np.concatenate([cov[down], self.pool.cov[moved], cov[late]])
             if len(frozen_rows) or np.any(moved):                  # frozen voxels free their points
-                self.pool.keep(~(moved | np.isin(self.pool.node, frozen_rows)))
+                self._free_points(moved | np.isin(self.pool.node, frozen_rows))
+
+    def _free_points(self, mask: np.ndarray) -> None:
+        """Release pool points (marked dead, node -1); the pool is compacted when half of it is dead."""
+        self.pool.node[mask] = -1
+        self._dead_points += int(np.count_nonzero(mask))
+        if self._dead_points > self.pool.n // 2:
+            self.pool.keep(self.pool.node >= 0)
+            self._dead_points = 0
 
     def _rows_creating(self, keys: np.ndarray, level: int) -> np.ndarray:
         rows = self._lookup(keys)
@@ -406,9 +415,11 @@ class VoxelMap:
         dropped = int(np.count_nonzero(~keep))
         if dropped:
             remap = self.nodes.keep(keep)
-            new_node = remap[self.pool.node]
+            node = self.pool.node
+            new_node = np.where(node >= 0, remap[np.maximum(node, 0)], -1)
             self.pool.keep(new_node >= 0)
             self.pool.node[:] = new_node[new_node >= 0]
+            self._dead_points = 0
             self._reindex()
         return dropped
 
