@@ -302,6 +302,12 @@ def test_same_seed_same_bytes(tiny_messages):
             assert a.image.tobytes() == b.image.tobytes() and a.exposure == b.exposure
         else:
             assert a.accel.tobytes() == b.accel.tobytes()
+    # camera frames ray cast in a helper process give the same bytes
+    helped = list(SimulatedSequence(TINY, seed=5, workers=1))
+    assert [m.time for m in helped] == [m.time for m in tiny_messages]
+    for a, b in zip(tiny_messages, helped):
+        if isinstance(a, CameraImage):
+            assert a.image.tobytes() == b.image.tobytes() and a.exposure == b.exposure
     other = next(m for m in SimulatedSequence(TINY, seed=6) if isinstance(m, LidarScan))
     first = next(m for m in tiny_messages if isinstance(m, LidarScan))
     assert other.xyz.shape != first.xyz.shape or not np.array_equal(other.xyz, first.xyz)

@@ -33,6 +33,7 @@ def test_sequence_command_writes_a_readable_folder(tmp_path, capsys):
     (["--storage", "zip"], "unknown --storage 'zip'"),
     (["--image-format", "bmp"], "unknown --image-format 'bmp'"),
     (["--lidar-format", "ouster"], "unknown --lidar-format 'ouster'"),
+    (["--workers", "-1"], "--workers must be in 0..16"),
     (["--duration", "1.5"], "--duration must be more than"),
 ])
 def test_bad_arguments_give_one_line(tmp_path, capsys, args, message):

@@ -89,6 +89,8 @@ def simulate_sequence_command(
     motion_blur: Annotated[bool, typer.Option("--motion-blur", help="Blur images over their exposure time.")] = False,
     duration: Annotated[Optional[float], typer.Option(help="Override the preset's duration (s); the robot stands "
                                                            "still for the first 2 s.")] = None,
+    workers: Annotated[int, typer.Option(help="Helper processes ray casting camera frames (0: none); the output "
+                                              "is the same either way; helps when cores are idle.")] = 0,
 ) -> None:
     """Simulate a field traverse: LiDAR, camera and IMU streams with ground truth.
 
@@ -130,6 +132,8 @@ def simulate_sequence_command(
             raise InputError(f"--duration must be more than the {spec.still:g} s standing start and at most 3600 s, "
                              f"got {duration:g}")
         spec = spec.replace(duration=float(duration))
+    if not 0 <= workers <= 16:
+        raise InputError(f"--workers must be in 0..16, got {workers}")
     if output.exists() and not output.is_dir():
         raise InputError("output exists and is not a folder", output)
     start = time.perf_counter()
@@ -137,6 +141,7 @@ def simulate_sequence_command(
                   TimeElapsedColumn(), transient=True) as bar:
         task = bar.add_task(f"simulating {spec.name}", total=spec.duration)
         meta = simulate_sequence(spec, seed, output, storage=storage, image_format=image_format, lidar_format=lidar_format,
+                                 workers=workers,
                                  progress=lambda done, total: bar.update(task, completed=done))
     c = meta["counts"]
     size = meta["sizes"]["bag"] / 1e6

@@ -29,7 +29,7 @@ from rocksight.simulation.noise import NoiseField
 from rocksight.simulation.raycast import RayCaster
 from rocksight.simulation.shading import Lighting, ShadowMap, sky_radiance, surface_radiance
 
-__all__ = ["AutoExposure", "CameraModel", "Rendering", "SceneShader", "render_image"]
+__all__ = ["AutoExposure", "CameraModel", "Rendering", "SceneShader", "expose", "frame_rays", "render_image"]
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 
@@ -166,10 +166,9 @@ class Rendering:
     brightness: float
 
 
-def render_image(rng: np.random.Generator, shader: SceneShader, camera: CameraModel, T_world_cam: np.ndarray,
-                 t: float, exposure: float, *, sensitivity: float, sensor_noise: float,
-                 blur_poses: np.ndarray | None = None) -> Rendering:
-    """Render one frame seen from ``T_world_cam`` ((4, 4)) at time ``t`` with exposure time ``exposure`` (s).
+def frame_rays(camera: CameraModel, T_world_cam: np.ndarray, blur_poses: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """World ray origins and unit directions ((H*W, 3) each, row-major) of a frame.
 
     ``blur_poses`` ((K, 4, 4)): camera poses across the exposure; each pixel
     takes one of them (a fixed dither), approximating motion blur at the
@@ -185,12 +184,38 @@ def render_image(rng: np.random.Generator, shader: SceneShader, camera: CameraMo
         which = ((np.arange(h)[:, None] * 3 + np.arange(w)[None, :] * 5) % k).ravel()
         d = np.einsum("nij,nj->ni", blur_poses[which, :3, :3], rays)
         o = blur_poses[which, :3, 3]
-    radiance, hits = shader.radiance(np.ascontiguousarray(o), d, t)
-    linear = (radiance * (exposure * sensitivity) * shader.white_balance).astype(np.float32)
+    return np.ascontiguousarray(o), d
+
+
+def expose(rng: np.random.Generator, radiance: np.ndarray, exposure: float, white_balance: np.ndarray,
+           shape: tuple[int, int], *, sensitivity: float, sensor_noise: float
+           ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The camera's response to (H*W, 3) linear radiance: (image (H, W, 3) uint8, linear signal, mean brightness).
+
+    linear = radiance x exposure (s) x sensitivity x white balance; sRGB-like
+    tone curve; read + shot noise; clipped to uint8.
+    """
+    linear = (radiance * (exposure * sensitivity) * white_balance).astype(np.float32)
     brightness = float(np.mean(np.clip(np.einsum("nc,c->n", linear[::7], _LUMA.astype(np.float32)), 0.0, 1.0)))
     signal = np.clip(linear, 0.0, 1.0) ** np.float32(1 / 2.2) * np.float32(255.0)
     if sensor_noise > 0:
         sigma = np.float32(sensor_noise) * np.sqrt(np.float32(1.5**2) + np.float32(0.06) * signal)
         signal += sigma * rng.standard_normal(signal.shape, dtype=np.float32)
-    image = np.clip(np.rint(signal), 0, 255).astype(np.uint8).reshape(camera.height, camera.width, 3)
+    image = np.clip(np.rint(signal), 0, 255).astype(np.uint8).reshape(shape[0], shape[1], 3)
+    return image, linear, brightness
+
+
+def render_image(rng: np.random.Generator, shader: SceneShader, camera: CameraModel, T_world_cam: np.ndarray,
+                 t: float, exposure: float, *, sensitivity: float, sensor_noise: float,
+                 blur_poses: np.ndarray | None = None) -> Rendering:
+    """Render one frame seen from ``T_world_cam`` ((4, 4)) at time ``t`` with exposure time ``exposure`` (s).
+
+    The radiance does not depend on the exposure (only :func:`expose` does),
+    so frames can be ray cast ahead, in other processes.
+    """
+    o, d = frame_rays(camera, T_world_cam, blur_poses)
+    radiance, hits = shader.radiance(o, d, t)
+    image, linear, brightness = expose(rng, radiance, exposure, shader.white_balance,
+                                       (camera.height, camera.width), sensitivity=sensitivity,
+                                       sensor_noise=sensor_noise)
     return Rendering(image, linear, hits, brightness)

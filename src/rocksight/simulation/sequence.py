@@ -171,6 +171,9 @@ class SimulatedSequence:
     ----------
     preset_or_spec : a preset name (``SEQUENCE_PRESETS``) or a SequenceSpec
     seed : int, same spec and seed -> identical messages
+    workers : helper processes that ray cast camera frames ahead (0: none). Each
+        builds the same world from the seed; the messages are identical either way.
+        Not used with motion blur (a frame's blur needs the exposure the previous one set).
 
     Attributes
     ----------
@@ -179,9 +182,12 @@ class SimulatedSequence:
     stats : counts, seconds per stage and exposures of the last iteration
     """
 
-    def __init__(self, preset_or_spec: SequenceSpec | str, seed: int = 0) -> None:
+    def __init__(self, preset_or_spec: SequenceSpec | str, seed: int = 0, *, workers: int = 0) -> None:
         self.spec = _resolve(preset_or_spec)
         self.seed = int(seed)
+        if workers < 0:
+            raise ValueError(f"workers must be >= 0, got {workers}")
+        self.workers = int(workers) if not self.spec.motion_blur else 0  # blur needs each frame's exposure first
         self.name = f"sim:{self.spec.name}:{self.seed}"
         children = np.random.SeedSequence([self.seed, 0x5E9]).spawn(len(_STREAMS))
         self._seeds = dict(zip(_STREAMS, children))
@@ -250,9 +256,9 @@ class SimulatedSequence:
         :class:`~rocksight.simulation.camera.Rendering` of an image (with
         ``exposure``), or ``(gyro_true, accel_true, gyro_bias, accel_bias)`` of an IMU sample.
         """
-        from rocksight.simulation.camera import AutoExposure, CameraModel, render_image
+        from rocksight.simulation.camera import AutoExposure, CameraModel
         from rocksight.simulation.imu import simulate_imu
-        from rocksight.simulation.sweep import LidarPattern, cast_sweep
+        from rocksight.simulation.sweep import LidarPattern
 
         spec, world = self.spec, self.world
         self.stats = _Stats()
@@ -266,11 +272,28 @@ class SimulatedSequence:
         points_per_second = spec.lidar_points_per_second
         pattern = LidarPattern.draw(rng_lidar, spec.lidar, spec.lidar_rate, points_per_second)
         camera = CameraModel(self.calibration.camera)
-        T_imu_cam, T_imu_lidar = spec.T_imu_cam, spec.T_imu_lidar
         ae = AutoExposure(spec.exposure_target, spec.exposure_gain, spec.exposure_range,
                           float(np.clip(spec.exposure_target / (spec.sensitivity * 0.25), *spec.exposure_range)))
         events = self._events()
         lower = np.minimum.accumulate(np.array([e[4] for e in events])[::-1])[::-1]
+        farm = None
+        if self.workers:
+            frames = [e[3] for e in events if e[2] == "camera" and e[3] % (self.workers + 1)]
+            farm = _FrameFarm(self.spec, self.seed, self.workers, frames)
+        try:
+            yield from self._emit(events, lower, imu, rng_lidar, rng_camera, pattern, camera, ae, farm)
+        finally:
+            if farm is not None:
+                farm.close()
+
+    def _emit(self, events, lower, imu, rng_lidar, rng_camera, pattern, camera, ae, farm
+              ) -> Iterator[tuple[Message, Any]]:
+        """The event loop of :meth:`generate`: make each message, release them in time order."""
+        from rocksight.simulation.camera import Rendering, expose, render_image
+        from rocksight.simulation.sweep import cast_sweep
+
+        spec, world = self.spec, self.world
+        T_imu_cam, T_imu_lidar = spec.T_imu_cam, spec.T_imu_lidar
         pending: list[tuple[float, int, Message, Any]] = []
         for k, (_nominal, _order, kind, i, _low) in enumerate(events):
             while pending and pending[0][0] <= lower[k]:
@@ -298,9 +321,16 @@ class SimulatedSequence:
                     tb = t + tau * (np.arange(4) + 0.5 - 2) / 4
                     blur = world.trajectory.poses(tb) @ T_imu_cam
                 T_world_cam = world.trajectory.poses(np.array([t]))[0] @ T_imu_cam
-                rendering = render_image(rng_camera, shader, camera, T_world_cam, t, tau,
-                                         sensitivity=spec.sensitivity, sensor_noise=spec.sensor_noise,
-                                         blur_poses=blur)
+                if farm is not None and i in farm.assigned:
+                    radiance, hits = farm.get(i)
+                    image, linear, brightness = expose(rng_camera, radiance, tau, shader.white_balance,
+                                                       (camera.height, camera.width), sensitivity=spec.sensitivity,
+                                                       sensor_noise=spec.sensor_noise)
+                    rendering = Rendering(image, linear, hits, brightness)
+                else:
+                    rendering = render_image(rng_camera, shader, camera, T_world_cam, t, tau,
+                                             sensitivity=spec.sensitivity, sensor_noise=spec.sensor_noise,
+                                             blur_poses=blur)
                 self.stats.exposures.append((t, tau, shader.sun_scale(t), rendering.brightness))
                 ae.update(rendering.brightness)
                 msg = CameraImage(t, rendering.image, exposure=tau, topic=TOPICS["camera"])
@@ -315,6 +345,69 @@ class SimulatedSequence:
     def __iter__(self) -> Iterator[Message]:
         for message, _truth in self.generate():
             yield message
+
+
+# --------------------------------------------------------------------------- camera frames in helper processes
+
+_FARM: dict[str, Any] = {}
+
+
+def _frame_radiance(seq: SimulatedSequence, camera, index: int):
+    """(radiance (H*W, 3) float32, hits) of camera frame ``index`` (no motion blur)."""
+    from rocksight.simulation.camera import frame_rays
+
+    t = seq.spec.start_time + (index + 0.5) / seq.spec.camera_rate
+    T_world_cam = seq.trajectory.poses(np.array([t]))[0] @ seq.spec.T_imu_cam
+    o, d = frame_rays(camera, T_world_cam)
+    return seq.shader().radiance(o, d, t)
+
+
+def _farm_init(spec_dict: dict, seed: int) -> None:
+    from rocksight.simulation.camera import CameraModel
+
+    seq = SimulatedSequence(SequenceSpec.from_dict(spec_dict), seed)
+    seq.shader()
+    _FARM["seq"], _FARM["camera"] = seq, CameraModel(seq.calibration.camera)
+
+
+def _farm_radiance(index: int):
+    from rocksight.simulation.raycast import Hits
+
+    radiance, hits = _frame_radiance(_FARM["seq"], _FARM["camera"], index)
+    # smaller to send back: the renderer keeps float32 / int32
+    return radiance, Hits(hits.hit, hits.distance.astype(np.float32), hits.face.astype(np.int32),
+                          hits.uv.astype(np.float32))
+
+
+class _FrameFarm:
+    """Camera frames ray cast ahead in spawned helper processes, a few per worker in flight."""
+
+    def __init__(self, spec: SequenceSpec, seed: int, workers: int, frames: list[int], ahead: int = 3) -> None:
+        import multiprocessing
+        from collections import deque
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: the parent's Embree scene and thread pools must not be copied
+        self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                        initializer=_farm_init, initargs=(spec.to_dict(), seed))
+        self.assigned = set(frames)
+        self.queue = deque(frames)
+        self.futures: dict[int, Any] = {}
+        self.limit = ahead * workers
+        self._fill()
+
+    def _fill(self) -> None:
+        while self.queue and len(self.futures) < self.limit:
+            index = self.queue.popleft()
+            self.futures[index] = self.pool.submit(_farm_radiance, index)
+
+    def get(self, index: int):
+        result = self.futures.pop(index).result()
+        self._fill()
+        return result
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 # --------------------------------------------------------------------------- writing a folder
@@ -357,7 +450,7 @@ def write_scene_ply(path: str | Path, scene: FieldScene) -> None:
 
 def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: str | Path, *,
                       progress: Callable[[float, float], None] | None = None, storage: str = "sqlite3",
-                      lidar_format: str = "pointcloud2", image_format: str = "raw") -> dict[str, Any]:
+                      lidar_format: str = "pointcloud2", image_format: str = "raw", workers: int = 0) -> dict[str, Any]:
     """Simulate a traverse and write its folder (every file atomically).
 
     Writes ``bag/`` (ROS 2, via :func:`~rocksight.io.sequences.rosbag.write_rosbag2`),
@@ -368,6 +461,7 @@ def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: st
     Parameters
     ----------
     progress : called as ``progress(simulated_seconds, duration)`` after each message
+    workers : helper processes ray casting camera frames (see :class:`SimulatedSequence`)
 
     Returns
     -------
@@ -386,7 +480,7 @@ def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: st
     except OSError as error:
         raise InputError(f"cannot create output folder: {error.strerror}", out) from None
     t_start, cpu_start = time.perf_counter(), time.process_time()
-    seq = SimulatedSequence(spec_or_preset, seed)
+    seq = SimulatedSequence(spec_or_preset, seed, workers=workers)
     spec = seq.spec
     t_world = time.perf_counter() - t_start
 
@@ -428,6 +522,7 @@ def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: st
                   "n_rocks": len(seq.world.scene.rocks), "extent": list(seq.world.scene_spec.extent)},
         "classes": {str(k): v for k, v in CLASSES.items()},
         "storage": storage, "lidar_format": lidar_format, "image_format": image_format,
+        "camera_workers": seq.workers,  # seconds are the main process's (helpers' CPU not in total_cpu)
     }
     write_json_atomic(out / "sequence.json", meta)
     return meta
