@@ -329,6 +329,8 @@ def test_folder_round_trip(tmp_path, tiny_messages):
         assert abs(a.time - b.time) < 2e-6
         if isinstance(a, CameraImage):
             np.testing.assert_array_equal(a.image, b.image)
+            # the true exposure comes back from exposure.csv (a ROS image cannot carry it)
+            assert b.exposure == pytest.approx(a.exposure, rel=1e-8)
         elif isinstance(a, LidarScan):
             assert abs(a.stamp - b.stamp) < 2e-6
             np.testing.assert_allclose(b.xyz, a.xyz, atol=1e-5)
