@@ -20,7 +20,9 @@ CPU time much less (compare with the load average printed). "segment, cold bytec
 runs with no cached bytecode for rocksight (as with PYTHONDONTWRITEBYTECODE=1, the
 setting of this project's development machines): every rocksight module is compiled
 from source at every start. "segment, warm" runs with a bytecode cache written by a
-first run (as after `pip install`). Also printed: the CPU time of each phase of one
+first run (as after `pip install`). "the same pipeline without the CLI" runs
+rocksight.pipeline.SegmentPipeline from `python -c`: what typer's start-up and
+argument parsing cost is the difference. Also printed: the CPU time of each phase of one
 warm process (interpreter start, imports, typer's argument parsing, the segmenter's
 stages), which says where the time goes.
 """
@@ -74,6 +76,11 @@ int main(int argc, char** argv) {
   return 0;
 }
 """
+
+# What `rocksight segment CLOUD -o OUT` runs, called directly: the cost of the CLI framework is the difference.
+_PIPELINE_ONLY = ("import sys\nfrom pathlib import Path\nfrom rocksight.pipeline import SegmentPipeline\n"
+                  "SegmentPipeline(cloud_path=Path(sys.argv[1]), output_path=Path(sys.argv[2]), config_path=None, "
+                  "method='multimodal', center=None, radius=None, summary_path=None).run()")
 
 # One warm process, stamped: interpreter start to each phase's end (CPU seconds of the process).
 _PHASES = r"""
@@ -167,6 +174,8 @@ def main() -> None:
                 ("rocksight segment, cold bytecode", segment, cold),
                 ("rocksight segment --method region-growing, warm",
                  segment + ["--method", "region-growing"], warm),
+                ("the same pipeline without the CLI (no typer), warm",
+                 [sys.executable, "-c", _PIPELINE_ONLY, cloud, str(tmp / "o.ply")], warm),
                 ("rocksight --help, warm", exe + ["--help"], warm),
                 ("imports of segment only, warm", [sys.executable, "-c", _SEGMENT_IMPORTS], warm),
                 ("python -c pass", [sys.executable, "-c", "pass"], warm)]
