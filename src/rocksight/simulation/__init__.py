@@ -8,33 +8,31 @@ close-range camera-frame views with the hand-eye: :func:`simulate_camera_view`,
 :func:`write_camera_view`, :data:`CLOSERANGE_PRESETS`.
 """
 
-from rocksight.simulation.closerange import CLOSERANGE_PRESETS, CameraView, simulate_camera_view, write_camera_view
-from rocksight.simulation.rocks import jointed_block_mesh, rock_mesh
-from rocksight.simulation.scenarios import (
-    SceneDetails,
-    SimulatedScene,
-    simulate_scene,
-    simulate_scene_with_details,
-    write_scene,
-)
-from rocksight.simulation.scenes import CLASSES, Semantic
-from rocksight.simulation.spec import PRESETS, SceneSpec, preset_spec
 
-__all__ = [
-    "CLASSES",
-    "CLOSERANGE_PRESETS",
-    "CameraView",
-    "jointed_block_mesh",
-    "simulate_camera_view",
-    "write_camera_view",
-    "PRESETS",
-    "SceneDetails",
-    "SceneSpec",
-    "Semantic",
-    "SimulatedScene",
-    "preset_spec",
-    "rock_mesh",
-    "simulate_scene",
-    "simulate_scene_with_details",
-    "write_scene",
-]
+import importlib
+
+# Names resolve on first use (PEP 562), so importing one simulator module (the
+# sequence source, say) does not import every other one and trimesh with them.
+_EXPORTS = {
+    "CLOSERANGE_PRESETS": "closerange", "CameraView": "closerange", "simulate_camera_view": "closerange",
+    "write_camera_view": "closerange",
+    "jointed_block_mesh": "rocks", "rock_mesh": "rocks",
+    "SceneDetails": "scenarios", "SimulatedScene": "scenarios", "simulate_scene": "scenarios",
+    "simulate_scene_with_details": "scenarios", "write_scene": "scenarios",
+    "CLASSES": "scenes", "Semantic": "scenes",
+    "PRESETS": "spec", "SceneSpec": "spec", "preset_spec": "spec",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

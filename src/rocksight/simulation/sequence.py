@@ -44,9 +44,7 @@ from rocksight.io.sequences.base import (
     LidarScan,
     Message,
     RigCalibration,
-    SequenceSource,
     Trajectory,
-    register_source,
 )
 from rocksight.simulation.raycast import RayCaster
 from rocksight.simulation.scenes import CLASSES, FieldScene, build_scene
@@ -526,41 +524,3 @@ def simulate_sequence(spec_or_preset: SequenceSpec | str, seed: int, out_dir: st
     }
     write_json_atomic(out / "sequence.json", meta)
     return meta
-
-
-# --------------------------------------------------------------------------- the source
-
-
-def _parse_sim_path(path: Path | str) -> tuple[str, int]:
-    text = str(path)
-    parts = text.split(":")
-    if len(parts) not in (2, 3) or parts[0] != "sim" or not parts[1]:
-        raise InputError("a simulator path is sim:PRESET or sim:PRESET:SEED", text)
-    seed = 0
-    if len(parts) == 3:
-        try:
-            seed = int(parts[2])
-        except ValueError:
-            raise InputError(f"the seed must be an integer, got {parts[2]!r}", text) from None
-    return parts[1], seed
-
-
-def _recognises(path: Path) -> bool:
-    return str(path).startswith("sim:")
-
-
-def _open(path: Path, calibration: Any = None, *, lidar: str | None = None, **options: Any) -> SimulatedSequence:
-    if calibration is not None:
-        raise InputError("the simulator states its own calibration: do not pass one", str(path))
-    if options:
-        raise InputError(f"unknown simulator options: {', '.join(sorted(options))}", str(path))
-    name, seed = _parse_sim_path(path)
-    try:
-        spec = sequence_preset(name, lidar=lidar)
-    except ValueError as error:
-        raise InputError(str(error), str(path)) from None
-    return SimulatedSequence(spec, seed)
-
-
-register_source(SequenceSource("simulator", "the simulator generating on the fly: sim:PRESET[:SEED] "
-                               "(presets short, traverse, flat)", _recognises, _open))

@@ -92,3 +92,22 @@ def test_real_pcd_files(tmp_path):
         np.testing.assert_array_equal(scan.xyz, cloud.xyz[keep])
         assert np.isfinite(scan.xyz).all() and len(scan) == keep.sum()
         np.testing.assert_array_equal(scan.fields["rgb"], cloud.rgb[keep])
+
+
+def test_a_simulated_folder_is_not_taken_for_a_scan_folder_whatever_the_import_order(tmp_path):
+    # a simulated folder holds PLY files (scene.ply) too; the scan-folder source is
+    # imported (registered) first here, and must still lose to the simulated one
+    import importlib
+
+    from rocksight.io.sequences import base, source_names
+
+    importlib.import_module("rocksight.io.sequences.scan_folder")
+    names = source_names()
+    assert names.index("simulated") < names.index("scans")
+    folder = tmp_path / "sim"
+    (folder / "bag").mkdir(parents=True)
+    (folder / "calibration.yaml").write_text("lidar: {}\n")
+    (folder / "scene.ply").write_text("ply\n")
+    recognising = [s for s in base._SOURCES.values() if s.recognises(folder)]
+    assert {s.name for s in recognising} >= {"simulated"}
+    assert min(recognising, key=lambda s: s.priority).name == "simulated"

@@ -317,22 +317,26 @@ class SequenceSource:
 
     ``recognises(path)`` says whether a path looks like this source;
     ``open(path, calibration=..., **options)`` returns a :class:`Sequence`.
+    When several sources recognise a path, the lowest ``priority`` wins (a
+    simulated folder holds a bag and a scene PLY: it is a simulated folder
+    first), whatever the order the sources were registered in.
     """
 
     name: str
     description: str
     recognises: Callable[[Path], bool]
     open: Callable[..., Sequence]
+    priority: int = 50
 
 
 _SOURCES: dict[str, SequenceSource] = {}
 
-#: Modules that register the built-in sources, in guessing order.
+#: Modules that register the built-in sources.
 _SOURCE_MODULES: tuple[str, ...] = (
     "rocksight.io.sequences.simulated",
     "rocksight.io.sequences.rosbag",
     "rocksight.io.sequences.scan_folder",
-    "rocksight.simulation.sequence",
+    "rocksight.io.sequences.simulator",
 )
 
 
@@ -352,9 +356,9 @@ def _load_builtin_sources() -> None:
 
 
 def source_names() -> list[str]:
-    """Registered source names, in the order :func:`open_sequence` tries them."""
+    """Registered source names, in the order :func:`open_sequence` prefers them."""
     _load_builtin_sources()
-    return list(_SOURCES)
+    return [s.name for s in sorted(_SOURCES.values(), key=lambda s: s.priority)]
 
 
 def open_sequence(path: str | Path, *, source: str | None = None, calibration: str | Path | RigCalibration | None = None,
@@ -382,5 +386,5 @@ def open_sequence(path: str | Path, *, source: str | None = None, calibration: s
         if not matches:
             raise InputError("not a recognised sequence (a ROS 1 .bag, a ROS 2 bag folder, a folder of PLY/PCD "
                              "scans, or a folder written by 'rocksight simulate sequence')", path)
-        chosen = matches[0]
+        chosen = min(matches, key=lambda s: s.priority)
     return chosen.open(path, calibration=calibration, **options)

@@ -626,5 +626,5 @@ def _open_rosbag1(path: Path, calibration: Any = None, **options: Any) -> Rosbag
 
 
 register_source(SequenceSource("rosbag2", "ROS 2 bag: a folder with metadata.yaml, or a .db3 / .mcap file",
-                               _is_rosbag2, _open_rosbag2))
-register_source(SequenceSource("rosbag1", "ROS 1 bag (.bag file)", _is_rosbag1, _open_rosbag1))
+                               _is_rosbag2, _open_rosbag2, priority=20))
+register_source(SequenceSource("rosbag1", "ROS 1 bag (.bag file)", _is_rosbag1, _open_rosbag1, priority=20))

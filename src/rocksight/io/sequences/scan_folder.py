@@ -154,4 +154,4 @@ def _open(path: Path, calibration: Any = None, **options: Any) -> ScanFolderSequ
 
 
 register_source(SequenceSource("scans", "a folder of PLY/PCD files, one scan each (times from times.txt, "
-                               "numeric file names, or 10 Hz)", _is_scan_folder, _open))
+                               "numeric file names, or 10 Hz)", _is_scan_folder, _open, priority=40))

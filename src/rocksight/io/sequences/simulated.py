@@ -38,10 +38,10 @@ def _open(path: Path, calibration: Any = None, **options: Any) -> SimulatedFolde
     return SimulatedFolderSequence(path, calibration=calibration, **options)
 
 
-# Registered before the bag sources (imported below) so a simulated folder is
-# recognised as such first: it holds a bag.
+# A simulated folder holds a bag (and a scene PLY): its priority puts it before
+# the bag and scan-folder sources.
 register_source(SequenceSource("simulated", "a folder written by 'rocksight simulate sequence' (bag/, "
-                               "calibration.yaml, groundtruth.tum)", _is_simulated, _open))
+                               "calibration.yaml, groundtruth.tum)", _is_simulated, _open, priority=10))
 
 from rocksight.io.sequences.rosbag import RosbagSequence  # noqa: E402
 
