@@ -3,8 +3,9 @@
     .venv/bin/rocksight simulate sequence --preset short -o /tmp/short
     .venv/bin/python benchmarks/bench_mapping_sequence.py /tmp/short [--frames N]
 
-Prints the machine, per-stage times, the frame statuses, and ATE (SE(3)-aligned
-and unaligned) and RPE (1 s) of the body trajectory against groundtruth.tum.
+Prints the machine, per-stage times, the frame statuses, ATE (SE(3)-aligned and
+aligned at the first pose) and RPE (1 s) of the body trajectory against
+groundtruth.tum, the map's size and the process's peak memory.
 """
 
 from __future__ import annotations
@@ -77,8 +78,12 @@ def main() -> None:
     rpe = relative_pose_error(est, seq.groundtruth, delta=1.0, unit="s", max_diff=0.02)
     print(f"RPE (1 s): translation RMSE {rpe.trans_rmse * 100:.2f} cm, rotation RMSE {rpe.rot_rmse_deg:.3f} deg")
     gt = seq.groundtruth
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"path length {np.sum(np.linalg.norm(np.diff(gt.positions, axis=0), axis=1)):.2f} m; "
-          f"map {len(odo.map)} voxels, {odo.map.n_planes} planes, {odo.map.nbytes / 1e6:.1f} MB")
+          f"map {len(odo.map)} voxels, {odo.map.n_planes} planes, {odo.map.nbytes / 1e6:.1f} MB; "
+          f"process peak RSS {peak:.0f} MB")
 
 
 if __name__ == "__main__":
