@@ -54,3 +54,19 @@ def test_lio_tracks_a_synthetic_run():
     # and the residuals are as large as the noise model says
     nis = np.median([r.nis for r in tracked])
     assert 0.5 < nis < 2.0, nis
+
+
+def test_a_start_that_is_not_still_is_an_input_error():
+    import pytest
+
+    from rocksight.errors import InputError
+    from rocksight.io.sequences.base import ImuSample, LidarScan
+
+    calib, messages, _ = make_run(seed=1, duration=1.0, points_per_scan=500)
+    imus = [m for m in messages if isinstance(m, ImuSample)]
+    shaken = [ImuSample(m.stamp, m.gyro + 0.3 * np.sin(2 * np.pi * m.stamp), m.accel + np.sin(2 * np.pi * m.stamp))
+              for m in imus]
+    scan = next(m for m in messages if isinstance(m, LidarScan) and m.end > 0.6)
+    odo = LIOdometry.from_config(MappingConfig(), calib)
+    with pytest.raises(InputError, match="does not start still"):
+        odo.register_frame(scan, [m for m in shaken if m.stamp <= scan.end])
