@@ -154,7 +154,7 @@ class LIOdometry:
         clock.lap("propagate")
         xyz = self._deskew(scan, prop.track)                                       # undistort into the end frame
         clock.lap("deskew")
-        body, cov = self._prepare(xyz, self.downsample)                            # range-filter, downsample, noise
+        body, cov = self._with_covariances(self._prepare(xyz, self.downsample))   # range-filter, downsample, noise
         clock.lap("downsample")
         model = PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas)
         result = self.update.update(prop.state, prop.P, model)                     # ESIKF point-to-plane update
@@ -165,7 +165,7 @@ class LIOdometry:
             self.state, self.P = result.state, result.P
             status = "tracking"
         clock.lap("update")
-        self._insert(*self._prepare(xyz, self.map_downsample))                     # grow and refine the map
+        self._insert(self._prepare(xyz, self.map_downsample))                      # grow and refine the map
         self.map.remove_far(self.state.p, self.map_radius)                         # bounded memory
         clock.lap("map")
         return FrameResult(self.state.stamp, self.state.T_world_body, status, len(body), result.n_measurements,
@@ -205,10 +205,10 @@ class LIOdometry:
         # the still body stays where it was: the state moves to the scan's end unchanged
         self.state = replace(init.state, stamp=scan.end)
         self.P = P
-        body, cov = self._prepare(scan.xyz, self.map_downsample)   # still: no motion to undo
-        self._insert(body, cov)
+        lidar = self._prepare(scan.xyz, self.map_downsample)   # still: no motion to undo
+        self._insert(lidar)
         self._imu = [s for s in self._imu if s.stamp >= scan.end - 0.05]
-        return FrameResult(self.state.stamp, self.state.T_world_body, "initialised", len(body))
+        return FrameResult(self.state.stamp, self.state.T_world_body, "initialised", len(lidar))
 
     def _imu_window(self, t_end: float) -> ImuSamples:
         """The buffered samples covering [state time, t_end] (with the one before), and trim the buffer."""
@@ -227,21 +227,25 @@ class LIOdometry:
             return scan.xyz
         return deskew_points(scan.xyz, scan.times, track, self.T_imu_lidar, t_ref=scan.end)
 
-    def _prepare(self, xyz_lidar: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
-        """Range-filtered points downsampled at ``size`` (m), in the body frame, with their covariances there."""
+    def _prepare(self, xyz_lidar: np.ndarray, size: float) -> np.ndarray:
+        """Range-filtered points (LiDAR frame) downsampled at ``size`` (m)."""
         r = np.linalg.norm(xyz_lidar, axis=1)
         xyz = xyz_lidar[(r >= self.min_range) & (r <= self.max_range) & np.isfinite(r)]
-        xyz = xyz[voxel_downsample(xyz, size)]
-        R_il, t_il = self.T_imu_lidar[:3, :3], self.T_imu_lidar[:3, 3]
-        cov = R_il @ point_covariances(xyz, self.range_noise, self.bearing_noise) @ R_il.T
-        return xyz @ R_il.T + t_il, cov
+        return xyz[voxel_downsample(xyz, size)]
 
-    def _insert(self, body: np.ndarray, cov_body: np.ndarray) -> None:
+    def _with_covariances(self, xyz_lidar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The points in the body frame (N, 3) and their range/bearing covariances there (N, 3, 3)."""
+        R_il, t_il = self.T_imu_lidar[:3, :3], self.T_imu_lidar[:3, 3]
+        cov = R_il @ point_covariances(xyz_lidar, self.range_noise, self.bearing_noise) @ R_il.T
+        return xyz_lidar @ R_il.T + t_il, cov
+
+    def _insert(self, xyz_lidar: np.ndarray) -> None:
         """Map update: points to the world with their noise plus the pose's uncertainty (VoxelMap)."""
         R, p = self.state.R, self.state.p
+        R_il, t_il = self.T_imu_lidar[:3, :3], self.T_imu_lidar[:3, 3]
+        used = self.map.accepting((xyz_lidar @ R_il.T + t_il) @ R.T + p)   # full (frozen) voxels ignore points
+        body, cov_body = self._with_covariances(xyz_lidar[used])
         world = body @ R.T + p
-        used = self.map.accepting(world)               # full (frozen) voxels ignore new points
-        body, cov_body, world = body[used], cov_body[used], world[used]
         # p_w = R exp(dtheta) p_b + p: d p_w / d dtheta = -R [p_b]x
         J = -R @ so3.hat(body)
         cross = J @ self.P[ROT, POS]
