@@ -1,0 +1,310 @@
+"""The photometric update of the ESIKF (paper (2.3)-(2.4), FAST-LIVO2's direct method).
+
+A visual map point ``P_w`` (world, m) carries a reference patch from a reference
+frame, in exposure-compensated linear intensity ``tau_ref * I_ref``. In a new frame
+with inverse exposure ``tau`` (relative to the first frame's) each of its 8x8 patch
+pixels ``u + du`` (``u`` the projection of ``P_w``) gives the residual::
+
+    r = tau * I_k(u + du) - I_ref(u_ref + A du)
+
+where ``A`` (2x2) is the affine warp from the current to the reference image that the
+point's plane (normal ``n`` from its voxel) induces: the current pixel's ray meets the
+plane and is projected into the reference camera. The whole patch moves with its
+centre, so with ``P_c = R_ic^T (R^T (P_w - p) - t_ic)`` (rotation perturbed on the
+right, ``T_imu_cam = (R_ic, t_ic)``)::
+
+    dr/d(dtheta, dp) = tau * grad I_k(u + du) . J_proj(P_c) . R_ic^T [ [P_b]x , -R^T ]
+    dr/d tau         = I_k(u + du)
+
+Residuals are compared coarse to fine over an image pyramid (a level halves the
+image; the patch keeps 8x8 pixels of its level, so it covers 4x the area two levels
+up), with a Huber weight per pixel and a patch whose RMS error is far beyond the
+others' dropped as an outlier (occluded, specular, a moving shadow). Images are
+linearised through the camera's response (``linear = (I / 255)^gamma``) before
+anything is compared: exposure scales linear intensity, not the tone-mapped one.
+
+The update runs the iterated Kalman step of :mod:`rocksight.mapping.esikf` on the
+pose block and ``tau`` (7 of the 19 error dimensions).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rocksight.mapping import so3
+from rocksight.mapping.camera_model import PinholeRadTan
+from rocksight.mapping.state import DIM, EXPO, NavState
+
+__all__ = ["ImagePyramid", "PatchResiduals", "PhotometricUpdate", "PhotometricResult", "bilinear",
+           "linearise_image", "patch_offsets", "PATCH"]
+
+PATCH = 8                      # patch side, pixels of its level
+BLOCK = np.r_[0:6, EXPO]       # the error-state indices the camera observes: rotation, position, tau
+
+
+def patch_offsets(size: int = PATCH) -> np.ndarray:
+    """(size^2, 2) pixel offsets (du, dv) of a patch around its centre, row-major."""
+    h = (np.arange(size) - (size - 1) / 2.0)
+    dv, du = np.meshgrid(h, h, indexing="ij")
+    return np.column_stack([du.ravel(), dv.ravel()])
+
+
+def linearise_image(image: np.ndarray, gamma: float) -> np.ndarray:
+    """(H, W) float32 linear grey in [0, 1] of an RGB (H, W, 3) or grey uint8 image; NaN where clipped
+    (at 0 or 255 nothing is known about the radiance)."""
+    lut = ((np.arange(256) / 255.0) ** gamma).astype(np.float32)
+    lin = lut[image]
+    if lin.ndim == 3:
+        clipped = (image >= 254).any(axis=2) | (image <= 1).all(axis=2)
+        lin = lin @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
+    else:
+        clipped = (image >= 254) | (image <= 1)
+    lin[clipped] = np.nan
+    return lin
+
+
+def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``img`` (H, W) at pixel coordinates ``u, v`` (any equal shapes; pixel centres at
+    integers); NaN outside the image (and wherever a NaN pixel takes part)."""
+    h, w = img.shape
+    inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
+    u = np.where(inside, u, 0.0)
+    v = np.where(inside, v, 0.0)
+    u0 = np.minimum(np.floor(u).astype(np.int64), w - 2)
+    v0 = np.minimum(np.floor(v).astype(np.int64), h - 2)
+    fu, fv = u - u0, v - v0
+    flat = img.ravel()
+    i = v0 * w + u0
+    out = ((1 - fv) * ((1 - fu) * flat[i] + fu * flat[i + 1])
+           + fv * ((1 - fu) * flat[i + w] + fu * flat[i + w + 1]))
+    return np.where(inside, out, np.nan)
+
+
+class ImagePyramid:
+    """Linear grey levels (level 0 the image, each next one 2x2-averaged) with their central-difference
+    gradients, and the camera at each level."""
+
+    def __init__(self, grey: np.ndarray, camera: PinholeRadTan, levels: int = 3):
+        self.levels, self.cameras, self.grad_u, self.grad_v = [], [], [], []
+        img = np.asarray(grey, dtype=np.float32)
+        for level in range(levels):
+            if level:
+                h, w = (img.shape[0] // 2) * 2, (img.shape[1] // 2) * 2
+                img = 0.25 * (img[0:h:2, 0:w:2] + img[1:h:2, 0:w:2] + img[0:h:2, 1:w:2] + img[1:h:2, 1:w:2])
+            gu = np.full_like(img, np.nan)
+            gv = np.full_like(img, np.nan)
+            gu[:, 1:-1] = 0.5 * (img[:, 2:] - img[:, :-2])
+            gv[1:-1, :] = 0.5 * (img[2:, :] - img[:-2, :])
+            self.levels.append(img)
+            self.grad_u.append(gu)
+            self.grad_v.append(gv)
+            self.cameras.append(camera.scaled(0.5**level))
+
+
+def _cam_points(state: NavState, T_imu_cam: np.ndarray, P_w: np.ndarray):
+    """Body (N, 3) and camera (N, 3) coordinates of world points at the state's pose."""
+    P_b = (P_w - state.p) @ state.R
+    P_c = (P_b - T_imu_cam[:3, 3]) @ T_imu_cam[:3, :3]
+    return P_b, P_c
+
+
+def affine_warps(camera: PinholeRadTan, T_world_cam: np.ndarray, P_w: np.ndarray, normal_w: np.ndarray,
+                 uv: np.ndarray, ref_R_wc: np.ndarray, ref_t_wc: np.ndarray, ref_camera: PinholeRadTan) -> np.ndarray:
+    """(N, 2, 2) ``A = d u_ref / d u`` at each point: current pixels ``uv`` (N, 2) and their neighbours one pixel
+    along u and v, through the point's plane, into its reference camera ((N, 3, 3), (N, 3) world poses)."""
+    n = len(P_w)
+    px = np.concatenate([uv, uv + [1.0, 0.0], uv + [0.0, 1.0]])
+    rays = camera.unproject(px) @ T_world_cam[:3, :3].T                 # world directions
+    o = T_world_cam[:3, 3]
+    nn = np.tile(normal_w, (3, 1))
+    Pq = np.tile(P_w, (3, 1))
+    denom = np.einsum("ki,ki->k", rays, nn)
+    denom = np.where(np.abs(denom) < 1e-9, 1e-9, denom)
+    X = o + rays * (np.einsum("ki,ki->k", Pq - o, nn) / denom)[:, None]   # ray-plane intersections
+    Rr, tr = np.tile(ref_R_wc, (3, 1, 1)), np.tile(ref_t_wc, (3, 1))
+    Xc = np.einsum("kji,kj->ki", Rr, X - tr)                            # into each reference camera
+    ur, _ = ref_camera.project(Xc)
+    ur = ur.reshape(3, n, 2)
+    return np.stack([ur[1] - ur[0], ur[2] - ur[0]], axis=2)
+
+
+@dataclass(frozen=True, eq=False)
+class PatchLinearisation:
+    """Residuals (M,), Jacobian (M, 7) w.r.t. (dtheta, dp, dtau), the point of each residual (M,), its
+    patch's RMS residual (K,) per point index, and the points taking part (K,)."""
+
+    residuals: np.ndarray
+    H: np.ndarray
+    point: np.ndarray
+    rms: np.ndarray
+    points: np.ndarray
+
+
+class PatchResiduals:
+    """The photometric residuals of a set of visual map points in one frame.
+
+    Parameters
+    ----------
+    pyramid : the current frame's :class:`ImagePyramid`
+    T_imu_cam : (4, 4) camera (optical) into the body frame
+    points, normals : (N, 3) world positions (m) and unit plane normals of the visual map points
+    ref_patches : (N, L, S, S) float32 reference patches, ``tau_ref * I_ref`` around ``ref_uv`` at each level
+        (patch pixel (i, j) is level-l pixel ``round(ref_uv / 2^l) + (j, i) - S // 2``)
+    ref_uv : (N, 2) reference pixels, level 0
+    ref_R_wc, ref_t_wc : (N, 3, 3), (N, 3) reference camera poses in the world
+    """
+
+    def __init__(self, pyramid: ImagePyramid, T_imu_cam: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                 ref_patches: np.ndarray, ref_uv: np.ndarray, ref_R_wc: np.ndarray, ref_t_wc: np.ndarray):
+        self.pyr = pyramid
+        self.T_imu_cam = np.asarray(T_imu_cam, dtype=np.float64)
+        self.points, self.normals = points, normals
+        self.ref_patches, self.ref_uv = ref_patches, ref_uv
+        self.ref_R_wc, self.ref_t_wc = ref_R_wc, ref_t_wc
+        self.offsets = patch_offsets()
+
+    def warps(self, state: NavState) -> np.ndarray:
+        """(N, 2, 2) affine warps at the state's pose (NaN where a point does not project)."""
+        cam0 = self.pyr.cameras[0]
+        _, P_c = _cam_points(state, self.T_imu_cam, self.points)
+        uv, valid = cam0.project(P_c)
+        T_wc = state.T_world_body @ self.T_imu_cam
+        A = affine_warps(cam0, T_wc, self.points, self.normals, uv, self.ref_R_wc, self.ref_t_wc, cam0)
+        A[~valid] = np.nan
+        return A
+
+    def reference_values(self, level: int, A: np.ndarray) -> np.ndarray:
+        """(N, 64) reference intensities at ``u_ref + A du`` for the patch offsets at ``level``."""
+        S = self.ref_patches.shape[-1]
+        c = self.ref_uv / 2.0**level + (0.5 / 2.0**level - 0.5)          # reference pixel at the level
+        frac = c - np.round(c)
+        q = np.einsum("nij,kj->nki", A, self.offsets) + frac[:, None, :] + S // 2
+        N = len(A)
+        patch = self.ref_patches[:, level]
+        # bilinear inside each point's own patch (flattened: every point's patch side by side)
+        u, v = q[..., 0], q[..., 1]
+        inside = (u >= 0) & (v >= 0) & (u <= S - 1) & (v <= S - 1)
+        u = np.where(inside, u, 0.0)
+        v = np.where(inside, v, 0.0)
+        u0 = np.minimum(np.floor(u).astype(np.int64), S - 2)
+        v0 = np.minimum(np.floor(v).astype(np.int64), S - 2)
+        fu, fv = u - u0, v - v0
+        flat = patch.reshape(N, S * S)
+        base = v0 * S + u0
+        g = lambda k: np.take_along_axis(flat, base + k, axis=1)   # noqa: E731
+        out = (1 - fv) * ((1 - fu) * g(0) + fu * g(1)) + fv * ((1 - fu) * g(S) + fu * g(S + 1))
+        return np.where(inside, out, np.nan)
+
+    def evaluate(self, state: NavState, level: int, A: np.ndarray, *, jacobian: bool = True):
+        """Per point (N, 64) residuals, and (N, 64, 7) Jacobians, at ``level`` with warps ``A`` held fixed."""
+        cam = self.pyr.cameras[level]
+        P_b, P_c = _cam_points(state, self.T_imu_cam, self.points)
+        uv, J_proj, valid = cam.project_jacobian(P_c)
+        u = uv[:, None, 0] + self.offsets[None, :, 0]
+        v = uv[:, None, 1] + self.offsets[None, :, 1]
+        img = self.pyr.levels[level]
+        I = bilinear(img, u, v)
+        ref = self.reference_values(level, A)
+        tau = state.inv_exposure
+        r = tau * I - ref
+        r[~valid] = np.nan
+        if not jacobian:
+            return r, None
+        gu = bilinear(self.pyr.grad_u[level], u, v)
+        gv = bilinear(self.pyr.grad_v[level], u, v)
+        R_ic = self.T_imu_cam[:3, :3]
+        # d P_c / d(dtheta, dp) = R_ic^T [ [P_b]x , -R^T ]
+        dPc = np.concatenate([R_ic.T @ so3.hat(P_b), np.broadcast_to(-(R_ic.T @ state.R.T), (len(P_b), 3, 3))],
+                             axis=2)
+        du_dx = J_proj @ dPc                                           # (N, 2, 6)
+        H = np.empty(r.shape + (7,))
+        H[..., :6] = tau * (gu[..., None] * du_dx[:, None, 0, :] + gv[..., None] * du_dx[:, None, 1, :])
+        H[..., 6] = I
+        return r, H
+
+
+@dataclass(frozen=True, eq=False)
+class PhotometricResult:
+    """Posterior state and covariance, iterations run, the points kept as inliers (indices), the patches'
+    RMS residual (N,) at the end (NaN where not seen), and the mean normalised squared residual."""
+
+    state: NavState
+    P: np.ndarray
+    iterations: int
+    inliers: np.ndarray
+    rms: np.ndarray
+    nis: float
+
+
+class PhotometricUpdate:
+    """Coarse-to-fine iterated ESIKF update of pose and inverse exposure from patch residuals.
+
+    Parameters
+    ----------
+    levels : pyramid levels used, coarse to fine (3: levels 2, 1, 0)
+    iterations : Gauss-Newton iterations per level at most
+    pixel_sigma : linear-intensity noise of one patch pixel (image in [0, 1])
+    huber : pixel residuals beyond this many sigmas are down-weighted (Huber)
+    outlier_factor : a patch whose RMS residual exceeds this times the median patch's (and 3 sigma) is dropped
+    min_points : fewer inlier patches: no update
+    tolerance : (rad, m) steps below both end a level
+    """
+
+    def __init__(self, *, levels: int = 3, iterations: int = 4, pixel_sigma: float = 0.01, huber: float = 2.0,
+                 outlier_factor: float = 3.0, min_points: int = 10, tolerance: tuple[float, float] = (1e-4, 1e-4)):
+        self.levels = int(levels)
+        self.iterations = int(iterations)
+        self.pixel_sigma = float(pixel_sigma)
+        self.huber = float(huber)
+        self.outlier_factor = float(outlier_factor)
+        self.min_points = int(min_points)
+        self.tolerance = tuple(float(t) for t in tolerance)
+
+    def update(self, prior: NavState, P: np.ndarray, residuals: PatchResiduals) -> PhotometricResult:
+        P = np.asarray(P, dtype=np.float64)
+        P_bb = P[np.ix_(BLOCK, BLOCK)]
+        P_cols = P[:, BLOCK]
+        x = prior
+        A_info, S = np.zeros((7, 7)), np.eye(7)
+        total, nis = 0, float("nan")
+        inliers = np.zeros(0, np.int64)
+        rms = np.full(len(residuals.points), np.nan)
+        sigma2 = self.pixel_sigma**2
+        used = False
+        for level in range(self.levels - 1, -1, -1):
+            warps = residuals.warps(x)                                  # the warp once per level
+            for _ in range(self.iterations):
+                r, H = residuals.evaluate(x, level, warps)
+                ok = np.isfinite(r) & np.isfinite(H).all(axis=2)
+                counts = ok.sum(axis=1)
+                rms = np.sqrt(np.nansum(np.where(ok, r, 0.0)**2, axis=1) / np.maximum(counts, 1))
+                seen = counts >= 0.75 * r.shape[1]
+                rms[~seen] = np.nan
+                if seen.sum() < self.min_points:
+                    break
+                gate = max(self.outlier_factor * np.median(rms[seen]), 3.0 * self.pixel_sigma)
+                inlier = seen & (rms <= gate)                            # patch outliers
+                inliers = np.flatnonzero(inlier)
+                if len(inliers) < self.min_points:
+                    break
+                rr, HH = r[inlier][ok[inlier]], H[inlier][ok[inlier]]
+                a = np.abs(rr) / self.pixel_sigma
+                w = np.where(a <= self.huber, 1.0, self.huber / np.maximum(a, 1e-12)) / sigma2   # Huber
+                nis = float(np.mean(rr**2 / sigma2))
+                A_info = HH.T @ (w[:, None] * HH)
+                b = HH.T @ (w * rr)
+                dx0 = x.boxminus(prior)
+                S = np.linalg.inv(np.eye(7) + P_bb @ A_info)
+                AS = A_info @ S
+                step = -P_cols @ (b - AS @ (P_bb @ b)) - dx0 + P_cols @ (AS @ dx0[BLOCK])
+                x = x.boxplus(step)
+                total += 1
+                used = True
+                if np.linalg.norm(step[0:3]) < self.tolerance[0] and np.linalg.norm(step[3:6]) < self.tolerance[1]:
+                    break
+        if not used:
+            return PhotometricResult(prior, P, 0, np.zeros(0, np.int64), rms, float("nan"))
+        P_post = P - P_cols @ (A_info @ S) @ P_cols.T
+        return PhotometricResult(x, 0.5 * (P_post + P_post.T), total, inliers, rms, nis)
