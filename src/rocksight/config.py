@@ -163,6 +163,14 @@ class MappingConfig:
     init_gyro_bias_sigma: float = param(2e-4, "rad/s", "initial gyro bias standard deviation on top of the still mean's own noise (gyro_noise_density / sqrt(still time))")
     init_accel_bias_sigma: float = param(0.05, "m/s^2", "initial accelerometer bias standard deviation (gravity's direction is as uncertain: a still start cannot tell a bias from a tilt)")
     init_gravity_sigma: float = param(0.005, "m/s^2", "initial gravity standard deviation per axis beyond what the accelerometer bias explains (the still mean's noise)")
+    lo_rotation_sigma: float = param(1.0, "deg", "LiDAR-only mode: 1-sigma rotation the body departs from constant velocity in one 0.1 s scan period (the prior's spread; scales with the period)")
+    lo_position_sigma: float = param(0.03, "m", "LiDAR-only mode: 1-sigma displacement the body departs from constant velocity in one 0.1 s scan period")
+    lo_deskew_iterations: int = param(2, "", "LiDAR-only mode: times a sweep is deskewed again with its own estimated motion and re-registered")
+    lost_frames: int = param(10, "scans", "this many consecutive scans the LiDAR does not constrain (too few matches, or NIS beyond lost_nis) is a lost track: the run stops and reports it")
+    lost_nis: float = param(25.0, "", "a scan whose mean normalised squared point-to-plane residual is beyond this is not explained by the filter (counts towards lost_frames)")
+    output_voxel: float = param(0.015, "m", "voxel edge of the output map (2.6): one averaged point per occupied voxel")
+    output_radius: float = param(60.0, "m", "output map voxels farther than this from the robot are dropped (bounded memory over long runs; keep it >= the area you want in the map)")
+    output_normal_radius: float = param(0.06, "m", "output map points whose voxel holds no plane get a PCA normal from their neighbours within this radius")
 
 
 @dataclass

@@ -32,6 +32,7 @@ COMMAND_MODULES = {
     "config": ("config_cmd",),
     "demo": ("demo",),
     "evaluate": ("evaluate", "pose"),
+    "map": ("map",),
     "pose": ("pose",),
     "run": ("run",),
     "segment": ("segment",),

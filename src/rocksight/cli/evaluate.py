@@ -101,3 +101,56 @@ def evaluate_trajectory_command(
     if json_out is not None:
         write_json_atomic(json_out, {"estimate": str(estimate), "truth": str(truth), "ate": ate.as_dict(),
                                      "rpe": rpe.as_dict()})
+
+
+@evaluate_app.command("map")
+def evaluate_map_command(
+    map_cloud: Annotated[Path, typer.Argument(help="The map (PLY/PCD from `rocksight map`).")],
+    scene: Annotated[Path, typer.Option(help="The true mesh: scene.ply of a simulated sequence.")],
+    trajectory: Annotated[Optional[Path], typer.Option(help="The map's trajectory (TUM): aligns the map to the scene by its SE(3) alignment to the ground truth.")] = None,
+    truth: Annotated[Optional[Path], typer.Option(help="Ground-truth trajectory (default: groundtruth.tum beside --scene).")] = None,
+    json_out: Annotated[Optional[Path], typer.Option("--json", help="Also write the scores as JSON.")] = None,
+) -> None:
+    """Score a map against the true surface: each point's distance to the scene mesh
+    (median, 90th percentile, share within 2 cm). Without --trajectory the map is taken
+    to be in the scene's frame already.
+
+    Example: rocksight evaluate map map.ply --scene seq/scene.ply --trajectory traj.tum
+    """
+    import numpy as np
+    import plyfile
+
+    from rocksight.errors import InputError
+    from rocksight.evaluation.mapping import map_accuracy
+    from rocksight.evaluation.trajectory import absolute_trajectory_error
+    from rocksight.io import read_cloud
+    from rocksight.io.atomic import write_json_atomic
+    from rocksight.io.trajectory import read_tum
+
+    cloud = read_cloud(map_cloud)
+    if not scene.is_file():
+        raise InputError("no such file", scene)
+    try:
+        mesh = plyfile.PlyData.read(str(scene))
+        v = mesh["vertex"]
+        vertices = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
+        faces = np.vstack(mesh["face"]["vertex_indices"]).astype(np.int64)
+    except Exception as exc:  # noqa: BLE001 - any parse failure is a bad input file
+        raise InputError(f"not a triangle mesh PLY: {exc}", scene) from None
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise InputError("the mesh's faces are not triangles", scene)
+    T, aligned_by = None, "none (the map is in the scene's frame)"
+    if trajectory is not None:
+        truth = truth or scene.parent / "groundtruth.tum"
+        try:
+            ate = absolute_trajectory_error(read_tum(trajectory), read_tum(truth), max_diff=0.02)
+        except ValueError as exc:
+            raise InputError(str(exc), trajectory) from None
+        T, aligned_by = np.array(ate.T_ref_est), f"trajectory SE(3) alignment (ATE {100 * ate.rmse:.2f} cm)"
+    acc, _ = map_accuracy(cloud.xyz, vertices, faces, T_scene_map=T, aligned_by=aligned_by)
+    print(f"map {acc.points} points vs {len(faces)} faces ({aligned_by}): distance to the true surface "
+          f"median {100 * acc.median:.2f} cm  90% {100 * acc.p90:.2f} cm  mean {100 * acc.mean:.2f} cm  "
+          f"within 2 cm {100 * acc.within_2cm:.1f} %")
+    if json_out is not None:
+        write_json_atomic(json_out, {"map": str(map_cloud), "scene": str(scene), **acc.as_dict(),
+                                     "colour": "not scored here (the camera's colour error is scored by its own command)"})

@@ -2,8 +2,12 @@
 
 ``LIOdometry.register_frame(scan, imus)`` runs one step of the method:
 IMU propagation -> deskew -> downsample -> ESIKF point-to-plane update -> map
-update. No camera yet (the photometric update is the next increment), so this
-is the LiDAR+IMU mode. :func:`run_odometry` drives it over a
+update: the LiDAR+IMU mode. :class:`LOdometry` is the LiDAR-only mode (a
+constant-velocity prior and deskew from the previous motion in place of the
+IMU). :class:`TrackMonitor` tells a lost track (a run of scans the LiDAR does
+not constrain, or whose residuals the filter does not explain) from a
+degenerate stretch (some directions unconstrained: they keep their prior and
+its growing covariance). :func:`run_odometry` drives an odometry over a
 :class:`~rocksight.io.sequences.base.Sequence`.
 """
 
@@ -15,7 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from rocksight.errors import InputError
+from rocksight.errors import InputError, RocksightError
 from rocksight.io.sequences.base import ImuSample, LidarScan, RigCalibration, Sequence, Trajectory
 from rocksight.mapping import so3
 from rocksight.mapping.esikf import IteratedUpdate
@@ -24,7 +28,11 @@ from rocksight.mapping.lidar_update import PointToPlane
 from rocksight.mapping.state import BA, BG, DIM, EXPO, GRAV, POS, ROT, VEL, NavState
 from rocksight.mapping.voxel_map import VoxelMap, point_covariances, voxel_keys
 
-__all__ = ["LIOdometry", "FrameResult", "voxel_downsample", "run_odometry"]
+__all__ = ["LIOdometry", "LOdometry", "FrameResult", "TrackLost", "TrackMonitor", "voxel_downsample",
+           "constant_velocity_deskew", "run_odometry"]
+
+#: statuses of a scan the LiDAR did not constrain (the state is the prior's)
+UNCONSTRAINED = ("imu-only", "prediction-only")
 
 
 def voxel_downsample(xyz: np.ndarray, size: float) -> np.ndarray:
@@ -51,6 +59,8 @@ class FrameResult:
     degenerate : (K, 6) pose directions the LiDAR did not constrain
     nis : mean normalised squared point-to-plane residual after the update (~1 when consistent)
     timings : s, wall time of each step (propagate, deskew, downsample, update, map)
+    scan_body : (M, 3) the deskewed, range-filtered scan at full resolution in the body frame at
+        ``stamp`` (for the output map), or None while initialising
     """
 
     stamp: float
@@ -62,6 +72,7 @@ class FrameResult:
     degenerate: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     nis: float = float("nan")
     timings: dict[str, float] = field(default_factory=dict)
+    scan_body: np.ndarray | None = None
 
 
 class _StageClock:
@@ -169,7 +180,8 @@ class LIOdometry:
         self.map.remove_far(self.state.p, self.map_radius)                         # bounded memory
         clock.lap("map")
         return FrameResult(self.state.stamp, self.state.T_world_body, status, len(body), result.n_measurements,
-                           result.iterations, result.degenerate, result.nis, clock.laps)
+                           result.iterations, result.degenerate, result.nis, clock.laps,
+                           self._to_body(self._in_range(xyz)))
 
     # ------------------------------------------------------------------ steps
 
@@ -208,7 +220,8 @@ class LIOdometry:
         lidar = self._prepare(scan.xyz, self.map_downsample)   # still: no motion to undo
         self._insert(lidar)
         self._imu = [s for s in self._imu if s.stamp >= scan.end - 0.05]
-        return FrameResult(self.state.stamp, self.state.T_world_body, "initialised", len(lidar))
+        return FrameResult(self.state.stamp, self.state.T_world_body, "initialised", len(lidar),
+                           scan_body=self._to_body(self._in_range(scan.xyz)))
 
     def _imu_window(self, t_end: float) -> ImuSamples:
         """The buffered samples covering [state time, t_end] (with the one before), and trim the buffer."""
@@ -227,11 +240,18 @@ class LIOdometry:
             return scan.xyz
         return deskew_points(scan.xyz, scan.times, track, self.T_imu_lidar, t_ref=scan.end)
 
+    def _in_range(self, xyz_lidar: np.ndarray) -> np.ndarray:
+        """The points (LiDAR frame) within [min_range, max_range]."""
+        r = np.linalg.norm(xyz_lidar, axis=1)
+        return xyz_lidar[(r >= self.min_range) & (r <= self.max_range) & np.isfinite(r)]
+
     def _prepare(self, xyz_lidar: np.ndarray, size: float) -> np.ndarray:
         """Range-filtered points (LiDAR frame) downsampled at ``size`` (m)."""
-        r = np.linalg.norm(xyz_lidar, axis=1)
-        xyz = xyz_lidar[(r >= self.min_range) & (r <= self.max_range) & np.isfinite(r)]
+        xyz = self._in_range(xyz_lidar)
         return xyz[voxel_downsample(xyz, size)]
+
+    def _to_body(self, xyz_lidar: np.ndarray) -> np.ndarray:
+        return xyz_lidar @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
 
     def _with_covariances(self, xyz_lidar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The points in the body frame (N, 3) and their range/bearing covariances there (N, 3, 3)."""
@@ -252,6 +272,194 @@ class LIOdometry:
         cov = (R @ cov_body @ R.T + J @ self.P[ROT, ROT] @ np.swapaxes(J, 1, 2) + self.P[POS, POS]
                + cross + np.swapaxes(cross, 1, 2))
         self.map.insert(world, cov)
+
+
+def constant_velocity_deskew(xyz_lidar: np.ndarray, times: np.ndarray, t_end: float, omega: np.ndarray,
+                             velocity: np.ndarray, T_imu_lidar: np.ndarray) -> np.ndarray:
+    """(N, 3) LiDAR points moved into the LiDAR frame at ``t_end``, the body moving at a constant twist.
+
+    Parameters
+    ----------
+    xyz_lidar : (N, 3) m, each point in the LiDAR frame at its own time
+    times : (N,) s, the points' times
+    omega, velocity : (3,) rad/s and m/s, the body's angular and linear velocity in its own frame
+    T_imu_lidar : (4, 4) the LiDAR in the body (IMU) frame
+
+    With ``T_end_t = Exp(-(t_end - t) [omega, velocity])`` (first order in the translation), a body
+    point ``p_t`` is ``R(-s omega) p_t - s velocity`` in the end frame, ``s = t_end - t``.
+    """
+    R_il, t_il = T_imu_lidar[:3, :3], T_imu_lidar[:3, 3]
+    s = (t_end - np.asarray(times, dtype=np.float64))[:, None]
+    body = xyz_lidar @ R_il.T + t_il
+    rate = float(np.linalg.norm(omega))
+    if rate > 1e-12:                                   # Rodrigues on vectors: one axis for the whole sweep
+        axis = np.asarray(omega, dtype=np.float64) / rate
+        theta = -rate * s
+        cos, sin = np.cos(theta), np.sin(theta)
+        body = body * cos + np.cross(axis, body) * sin + np.outer(body @ axis, axis) * (1.0 - cos)
+    body = body - s * np.asarray(velocity, dtype=np.float64)
+    return (body - t_il) @ R_il
+
+
+class LOdometry(LIOdometry):
+    """LiDAR-only odometry: the LIO's map and ESIKF update with a constant-velocity prior in place of the IMU.
+
+    The prior of each scan is the last pose moved on by the last scan-to-scan motion (as a
+    twist, scaled to this scan's period), and each sweep is deskewed with that twist when the
+    points carry their times. The prior's pose covariance is the motion model's departure
+    (``rotation_sigma``, ``position_sigma`` per 0.1 s, scaled with the period): the map is built
+    from this odometry's own poses, so the pose is uncertain *relative to it* only by what the
+    prediction misses. Directions the scan does not constrain (a degenerate stretch) keep the
+    constant-velocity prediction. The world frame is the first scan's body frame (not gravity
+    aligned: there is no IMU to tell where down is).
+
+    Parameters
+    ----------
+    rotation_sigma : rad, position_sigma : m, per 0.1 s scan period
+    deskew_iterations : after the update, the sweep is deskewed again with its own estimated motion
+        and updated again, this many times (a legged gait's motion changes from sweep to sweep:
+        on the short preset 0 / 1 / 2 give 5.8 / 3.5 / 2.2 cm ATE)
+    everything else : as :class:`LIOdometry` (the IMU's noise and initialisation are unused)
+    """
+
+    def __init__(self, calibration: RigCalibration, *, rotation_sigma: float = np.radians(1.0),
+                 position_sigma: float = 0.03, deskew_iterations: int = 2, **kwargs):
+        super().__init__(calibration, **kwargs)
+        self.deskew_iterations = int(deskew_iterations)
+        self.rotation_sigma = float(rotation_sigma)
+        self.position_sigma = float(position_sigma)
+        self.omega = np.zeros(3)       # rad/s, body frame: the last scan-to-scan motion as a twist
+        self.velocity = np.zeros(3)    # m/s, body frame
+
+    @classmethod
+    def from_config(cls, config, calibration: RigCalibration) -> "LOdometry":
+        """Built from a :class:`rocksight.config.MappingConfig` and the rig's calibration."""
+        odo = super().from_config(config, calibration)    # the map, the update and the scan's filters
+        odo.rotation_sigma = float(np.radians(config.lo_rotation_sigma))
+        odo.position_sigma = float(config.lo_position_sigma)
+        odo.deskew_iterations = int(config.lo_deskew_iterations)
+        return odo
+
+    def register_frame(self, scan: LidarScan, imus: Iterable[ImuSample] = ()) -> FrameResult:
+        """Register one sweep (``imus`` is ignored: this is the LiDAR-only mode)."""
+        if self.state is None:
+            return self._initialise(scan)
+        clock = _StageClock()
+        prior, P = self._predict(scan.end)                                          # constant-velocity prior
+        clock.lap("propagate")
+        xyz = self._deskew_constant_velocity(scan)                                  # undistort with the last motion
+        clock.lap("deskew")
+        body, cov = self._with_covariances(self._prepare(xyz, self.downsample))   # range-filter, downsample, noise
+        clock.lap("downsample")
+        model = PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas)
+        result = self.update.update(prior, P, model)                                # ESIKF point-to-plane update
+        for _ in range(self.deskew_iterations if scan.offsets is not None else 0):
+            if result.n_measurements < self.min_matches:
+                break
+            self._remember_motion(self.state, result.state)                         # this sweep's own motion:
+            xyz = self._deskew_constant_velocity(scan)                              # undistort again with it
+            body, cov = self._with_covariances(self._prepare(xyz, self.downsample))
+            result = self.update.update(prior, P, PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas))
+        previous = self.state
+        if result.n_measurements < self.min_matches:                               # LiDAR unusable: keep the prior
+            self.state, self.P = prior, P
+            status = "prediction-only"
+        else:
+            self.state, self.P = result.state, result.P
+            status = "tracking"
+        self._remember_motion(previous, self.state)
+        clock.lap("update")
+        self._insert(self._prepare(xyz, self.map_downsample))                      # grow and refine the map
+        self.map.remove_far(self.state.p, self.map_radius)                         # bounded memory
+        clock.lap("map")
+        return FrameResult(self.state.stamp, self.state.T_world_body, status, len(body), result.n_measurements,
+                           result.iterations, result.degenerate, result.nis, clock.laps,
+                           self._to_body(self._in_range(xyz)))
+
+    def _initialise(self, scan: LidarScan) -> FrameResult:
+        # the first scan's body frame is the world; its pose is known by definition
+        self.state = NavState(stamp=scan.end)
+        self.P = np.eye(DIM) * 1e-10
+        self._insert(self._prepare(scan.xyz, self.map_downsample))
+        return FrameResult(scan.end, self.state.T_world_body, "initialised", 0,
+                           scan_body=self._to_body(self._in_range(scan.xyz)))
+
+    def _predict(self, t_end: float) -> tuple[NavState, np.ndarray]:
+        dt = max(t_end - self.state.stamp, 0.0)
+        R = self.state.R @ so3.exp(self.omega * dt)
+        p = self.state.p + self.state.R @ (self.velocity * dt)
+        prior = replace(self.state, stamp=t_end, R=R, p=p)
+        scale = dt / 0.1
+        P = np.eye(DIM) * 1e-10
+        P[ROT, ROT] = np.eye(3) * (self.rotation_sigma**2 * scale)
+        P[POS, POS] = np.eye(3) * (self.position_sigma**2 * scale)
+        return prior, P
+
+    def _deskew_constant_velocity(self, scan: LidarScan) -> np.ndarray:
+        if scan.offsets is None:
+            return scan.xyz
+        return constant_velocity_deskew(scan.xyz, scan.times, scan.end, self.omega, self.velocity,
+                                        self.T_imu_lidar)
+
+    def _remember_motion(self, before: NavState, after: NavState) -> None:
+        dt = after.stamp - before.stamp
+        if dt <= 0:
+            return
+        self.omega = so3.log(before.R.T @ after.R) / dt
+        self.velocity = before.R.T @ (after.p - before.p) / dt
+
+
+class TrackLost(RocksightError):
+    """The odometry lost its track: a run of scans the LiDAR did not constrain or the filter did not explain.
+
+    ``stamp`` is the sensor time (s) of the scan at which the run reached its limit, ``frame``
+    its index among the registered scans, ``reason`` what the scans showed.
+    """
+
+    def __init__(self, message: str, *, stamp: float, frame: int, reason: str):
+        super().__init__(message)
+        self.stamp, self.frame, self.reason = float(stamp), int(frame), reason
+
+
+class TrackMonitor:
+    """Tells a lost track from a degenerate stretch, scan by scan.
+
+    A scan is *unexplained* when the LiDAR did not constrain it (fewer matches than the
+    odometry needs: the state is the IMU's or the motion model's prediction alone) or when its
+    mean normalised squared residual (NIS) after the update is far beyond 1 (``max_nis``): the
+    measurements contradict the filter's own uncertainty, the sign of a diverging filter or a
+    map that no longer matches the world. ``max_frames`` unexplained scans in a row is a lost
+    track (:class:`TrackLost`). A scan that constrains only some directions (degenerate) is not
+    unexplained: its weak directions keep their prior and the covariance grows instead.
+    What would fool it: a scene that changes (moving objects) raises the NIS without the track
+    being lost; a filter confidently wrong with a self-consistent map keeps a small NIS.
+    """
+
+    def __init__(self, *, max_frames: int = 10, max_nis: float = 25.0):
+        self.max_frames = int(max_frames)
+        self.max_nis = float(max_nis)
+        self.frames = 0
+        self.run = 0
+        self._reasons: list[str] = []
+
+    def check(self, result: FrameResult) -> None:
+        """Count ``result``; raises :class:`TrackLost` when the run of unexplained scans reaches its limit."""
+        self.frames += 1
+        if result.status in ("initialising", "initialised"):
+            return
+        if result.status in UNCONSTRAINED:
+            reason = f"{result.n_matched} of {result.n_points} points matched a plane"
+        elif np.isfinite(result.nis) and result.nis > self.max_nis:
+            reason = f"residuals {result.nis:.0f}x their expected variance (NIS)"
+        else:
+            self.run, self._reasons = 0, []
+            return
+        self.run += 1
+        self._reasons.append(reason)
+        if self.run >= self.max_frames:
+            raise TrackLost(f"track lost at t = {result.stamp:.3f} s (scan {self.frames}): {self.run} scans in a row "
+                            f"the LiDAR did not constrain or the filter did not explain (last: {reason})",
+                            stamp=result.stamp, frame=self.frames, reason=reason)
 
 
 def run_odometry(sequence: Sequence, odometry: LIOdometry,

@@ -1,0 +1,422 @@
+"""The mapping pipeline: a sequence in, the map (2.6) and the trajectory out (``rocksight map``).
+
+:class:`MappingPipeline` owns what is around the odometry (STYLE item 2): it
+iterates the sequence, feeds each scan to the mode's odometry, watches the
+track (:class:`~rocksight.mapping.odometry.TrackMonitor`), accumulates the
+output map, times every stage, reports progress, and writes the map, the TUM
+trajectory and the summary, each atomically and only when the run succeeded.
+
+The output map is :class:`OutputMap`: a voxel grid (``output_voxel``, ~1.5 cm)
+of averaged world points, with a normal from the voxel map's plane at the
+point (a PCA normal of the map's own neighbours where the voxel map holds no
+plane), oriented towards the sensor positions that saw it, and a colour slot
+filled by a colourer when a camera is used. Memory is bounded by a map radius
+(``output_radius``): voxels farther from the robot are dropped.
+
+Colour: until the camera half lands, the map has no colour and the summary
+says so; a colourer is any object with ``add_frame(image, T_world_body)`` and
+``colours(points, normals) -> (N, 3) uint8 | None`` (:class:`NullColourer`
+is the no-camera one).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from rocksight.errors import InputError
+from rocksight.io.sequences.base import CameraImage, ImuSample, LidarScan, Sequence, Trajectory
+from rocksight.mapping.odometry import FrameResult, LIOdometry, LOdometry, TrackLost, TrackMonitor, UNCONSTRAINED
+
+__all__ = ["MappingPipeline", "MappingProgress", "OutputMap", "NullColourer", "MODES", "resolve_mode"]
+
+MODES = ("auto", "lio", "lo", "lvio")
+
+#: scans without any IMU sample after which the LiDAR+IMU mode gives up (the IMU topic is empty)
+_IMU_WAIT_SCANS = 20
+
+
+def resolve_mode(mode: str, sequence: Sequence) -> str:
+    """The mode a run uses: ``auto`` is LiDAR+IMU when the sequence has an IMU, LiDAR-only otherwise.
+
+    ``lvio`` (LiDAR+IMU+camera) is not available yet: it raises :class:`InputError`.
+    """
+    if mode not in MODES:
+        raise InputError(f"unknown mode {mode!r}: choose one of {', '.join(MODES)}")
+    has_imu = bool(getattr(sequence, "has_imu", True))
+    if mode == "auto":
+        return "lio" if has_imu else "lo"
+    if mode == "lvio":
+        raise InputError("mode lvio (LiDAR+IMU+camera) is not available yet: use lio (an uncoloured map) or lo")
+    if mode == "lio" and not has_imu:
+        raise InputError("mode lio needs an IMU but the sequence has none: use --mode lo (LiDAR only)",
+                         getattr(sequence, "path", None))
+    return mode
+
+
+class NullColourer:
+    """The colourer of a run without a camera: images are ignored and the map has no colour."""
+
+    available = False
+
+    def add_frame(self, image: CameraImage, T_world_body: np.ndarray) -> None:
+        pass
+
+    def colours(self, points: np.ndarray, normals: np.ndarray) -> np.ndarray | None:
+        return None
+
+
+class OutputMap:
+    """The output map (2.6) as a bounded voxel grid of averaged world points.
+
+    Parameters
+    ----------
+    voxel : m, edge of the grid: each occupied voxel gives one point, the mean of its returns
+    radius : m, voxels farther than this from the robot are dropped (bounded memory)
+    normal_radius : m, neighbourhood of the PCA normal of points whose voxel map voxel holds no plane
+
+    Per voxel it keeps the sum of the points, their count, the sum of the unit view
+    directions (point -> sensor) and the sum of the voxel map's plane normals, each
+    oriented towards its sensor. Keys live in a sorted main table and a small sorted
+    recent table merged into it when it reaches a tenth of its size, so an insert costs
+    O(n log M) lookups and the merges are amortised.
+    """
+
+    def __init__(self, *, voxel: float = 0.015, radius: float = 60.0, normal_radius: float = 0.06):
+        if voxel <= 0:
+            raise ValueError("voxel must be positive")
+        self.voxel = float(voxel)
+        self.radius = float(radius)
+        self.normal_radius = float(normal_radius)
+        self._main = self._empty()
+        self._recent = self._empty()
+
+    @staticmethod
+    def _empty() -> dict[str, np.ndarray]:
+        return {"key": np.zeros(0, np.int64), "sum": np.zeros((0, 3)), "count": np.zeros(0, np.int64),
+                "view": np.zeros((0, 3)), "normal": np.zeros((0, 3))}
+
+    def __len__(self) -> int:
+        return len(self._main["key"]) + len(self._recent["key"])
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for t in (self._main, self._recent) for a in t.values())
+
+    def insert(self, points_world: np.ndarray, sensor_world: np.ndarray, plane_normals: np.ndarray | None = None) -> None:
+        """Add world points (N, 3) seen from ``sensor_world`` (3,), with their voxel-map normals (N, 3) or zeros."""
+        from rocksight.mapping.voxel_map import voxel_keys
+
+        points_world = np.asarray(points_world, dtype=np.float64)
+        if len(points_world) == 0:
+            return
+        view = np.asarray(sensor_world, dtype=np.float64) - points_world
+        view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+        normals = np.zeros_like(points_world) if plane_normals is None else np.array(plane_normals, dtype=np.float64)
+        flip = np.einsum("ij,ij->i", normals, view) < 0                 # oriented towards the sensor that saw it
+        normals[flip] *= -1.0
+        keys = voxel_keys(points_world, self.voxel)
+        order = np.argsort(keys, kind="stable")                         # group this scan's points by voxel
+        keys = keys[order]
+        starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+        batch = {"key": keys[starts],
+                 "sum": np.add.reduceat(points_world[order], starts, axis=0),
+                 "count": np.diff(np.r_[starts, len(keys)]).astype(np.int64),
+                 "view": np.add.reduceat(view[order], starts, axis=0),
+                 "normal": np.add.reduceat(normals[order], starts, axis=0)}
+        for table in (self._main, self._recent):                        # voxels already in the map
+            batch = self._accumulate(table, batch)
+        self._recent = self._merge(self._recent, batch)                 # new voxels
+        if len(self._recent["key"]) > max(len(self._main["key"]) // 10, 50_000):
+            self._main = self._merge(self._main, self._recent)
+            self._recent = self._empty()
+
+    @staticmethod
+    def _accumulate(table: dict, batch: dict) -> dict:
+        """Add the batch's voxels found in ``table`` into it; returns the batch's other voxels."""
+        if len(table["key"]) == 0 or len(batch["key"]) == 0:
+            return batch
+        i = np.minimum(np.searchsorted(table["key"], batch["key"]), len(table["key"]) - 1)
+        found = table["key"][i] == batch["key"]
+        rows = i[found]                                                 # unique: batch keys are unique
+        for name in ("sum", "count", "view", "normal"):
+            table[name][rows] += batch[name][found]
+        return {name: values[~found] for name, values in batch.items()}
+
+    @staticmethod
+    def _merge(a: dict, b: dict) -> dict:
+        if len(b["key"]) == 0:
+            return a
+        if len(a["key"]) == 0:
+            return b
+        order = np.argsort(np.concatenate([a["key"], b["key"]]), kind="stable")
+        return {name: np.concatenate([a[name], b[name]])[order] for name in a}
+
+    def remove_far(self, centre: np.ndarray, radius: float | None = None) -> int:
+        """Drop voxels farther than ``radius`` (default: the map's) from ``centre`` (3,); returns how many."""
+        radius = self.radius if radius is None else float(radius)
+        dropped = 0
+        for name in ("_main", "_recent"):
+            table = getattr(self, name)
+            if len(table["key"]) == 0:
+                continue
+            mean = table["sum"] / table["count"][:, None]
+            keep = np.linalg.norm(mean - np.asarray(centre, dtype=np.float64), axis=1) <= radius
+            dropped += int(np.count_nonzero(~keep))
+            if not keep.all():
+                setattr(self, name, {k: v[keep] for k, v in table.items()})
+        return dropped
+
+    def points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The map: points (M, 3) m, unit normals (M, 3), and whether each normal came from a plane (M,) bool."""
+        t = self._merge(dict(self._main), self._recent) if len(self._recent["key"]) else self._main
+        if len(t["key"]) == 0:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool)
+        xyz = t["sum"] / t["count"][:, None]
+        normal_len = np.linalg.norm(t["normal"], axis=1)
+        from_plane = normal_len > 0.5 * t["count"]          # most of its returns fell in a plane voxel
+        normals = np.zeros_like(xyz)
+        normals[from_plane] = t["normal"][from_plane] / normal_len[from_plane, None]
+        rest = np.flatnonzero(~from_plane)
+        if len(rest):
+            from rocksight.geometry.features import covariance_features
+
+            # PCA normals of the map's own neighbourhoods (computed on the whole map: neighbours count
+            # wherever their normal came from), oriented towards the mean view direction
+            pca = covariance_features(xyz, self.normal_radius).normals[rest]
+            flip = np.einsum("ij,ij->i", pca, t["view"][rest]) < 0
+            pca[flip] *= -1.0
+            normals[rest] = pca
+        return xyz, normals, from_plane
+
+
+@dataclass
+class MappingProgress:
+    """What a progress display shows after each scan."""
+
+    frames: int
+    sensor_seconds: float      # s of the sequence covered (IMU clock, since its first scan)
+    wall_seconds: float        # s of processing so far
+    status: str                # the last scan's status
+
+    @property
+    def real_time_factor(self) -> float:
+        """Sensor time per wall time: above 1 is faster than real time."""
+        return self.sensor_seconds / self.wall_seconds if self.wall_seconds > 0 else float("inf")
+
+
+@dataclass
+class _Run:
+    """The state of one run (what the summary reports)."""
+
+    stamps: list[float] = field(default_factory=list)
+    poses: list[np.ndarray] = field(default_factory=list)
+    statuses: Counter = field(default_factory=Counter)
+    stage_seconds: Counter = field(default_factory=Counter)
+    frames: int = 0
+    degenerate_frames: int = 0
+    first_stamp: float | None = None
+    last_stamp: float | None = None
+    imu_seen: bool = False
+    images: int = 0
+    nis: list[float] = field(default_factory=list)
+
+
+class MappingPipeline:
+    """Map a sequence: odometry over every scan, the output map, the trajectory, the summary.
+
+    Parameters
+    ----------
+    sequence : any :class:`~rocksight.io.sequences.base.Sequence`
+    config : a :class:`rocksight.config.RocksightConfig` (its ``mapping`` section is used and
+        the whole is written into the summary)
+    mode : ``auto``, ``lio`` (LiDAR+IMU), ``lo`` (LiDAR only) or ``lvio`` (not yet)
+    map_path : the output map (.ply binary with normals, .pcd, or any cloud format) or None
+    trajectory_path : the TUM trajectory (IMU/body frame, sensor time) or None
+    summary_path : the summary JSON or None
+    on_progress : called with a :class:`MappingProgress` after every scan
+    max_frames : stop after this many scans (0: all)
+    colourer : the colouring of map points from the images (default :class:`NullColourer`)
+    """
+
+    def __init__(self, sequence: Sequence, config, *, mode: str = "auto", map_path: Path | None = None,
+                 trajectory_path: Path | None = None, summary_path: Path | None = None,
+                 on_progress: Callable[[MappingProgress], None] | None = None, max_frames: int = 0,
+                 colourer=None):
+        self.sequence = sequence
+        self.config = config
+        self.mode = resolve_mode(mode, sequence)
+        self.map_path = None if map_path is None else Path(map_path)
+        self.trajectory_path = None if trajectory_path is None else Path(trajectory_path)
+        self.summary_path = None if summary_path is None else Path(summary_path)
+        self.on_progress = on_progress or (lambda progress: None)
+        self.max_frames = int(max_frames)
+        self.colourer = colourer if colourer is not None else NullColourer()
+        c = config.mapping
+        odometry_class = LOdometry if self.mode == "lo" else LIOdometry
+        self.odometry = odometry_class.from_config(c, sequence.calibration)
+        self.monitor = TrackMonitor(max_frames=c.lost_frames, max_nis=c.lost_nis)
+        self.output = OutputMap(voxel=c.output_voxel, radius=c.output_radius, normal_radius=c.output_normal_radius)
+        self.trajectory: Trajectory | None = None
+        self.cloud = None
+        self.summary: dict = {}
+        self._inserts = 0
+
+    def run(self) -> dict:
+        """Map the sequence and write the outputs; returns the summary (``status`` ok or lost)."""
+        run, t0 = _Run(), time.perf_counter()
+        try:
+            self._iterate(run, t0)                          # odometry and map over every scan
+        except TrackLost as lost:
+            self.summary = self._summary(run, time.perf_counter() - t0, status="lost", message=str(lost))
+            self._write_summary()                           # the map and trajectory are not written
+            return self.summary
+        self._check_tracked(run)
+        self.trajectory = Trajectory(np.array(run.stamps), np.array(run.poses))
+        t = time.perf_counter()
+        self.cloud = self._build_cloud()                    # averaged points, normals, colours
+        run.stage_seconds["map output"] += time.perf_counter() - t
+        t = time.perf_counter()
+        self._write_outputs()                               # map, trajectory (atomic)
+        run.stage_seconds["write"] += time.perf_counter() - t
+        self.summary = self._summary(run, time.perf_counter() - t0, status="ok")
+        self._write_summary()
+        return self.summary
+
+    # ------------------------------------------------------------------ steps
+
+    def _iterate(self, run: _Run, t0: float) -> None:
+        pending: list[ImuSample] = []
+        use_imu = self.mode != "lo"
+        t_read = time.perf_counter()
+        for message in self.sequence:
+            if isinstance(message, ImuSample):
+                if use_imu:
+                    pending.append(message)
+                    run.imu_seen = True
+                continue
+            if isinstance(message, CameraImage):
+                run.images += 1
+                if run.poses:
+                    self.colourer.add_frame(message, run.poses[-1])
+                continue
+            if not isinstance(message, LidarScan):
+                continue
+            run.stage_seconds["read"] += time.perf_counter() - t_read
+            result = self.odometry.register_frame(message, pending)
+            pending = []
+            self._record(run, result)
+            self.monitor.check(result)                       # a lost track stops the run
+            t = time.perf_counter()
+            self._add_to_map(result)
+            run.stage_seconds["map output"] += time.perf_counter() - t
+            if use_imu and not run.imu_seen and run.frames >= _IMU_WAIT_SCANS:
+                raise InputError(f"no IMU messages in the first {run.frames} scans: the LiDAR+IMU mode needs "
+                                 "them (give --imu-topic, or --mode lo for LiDAR only)",
+                                 getattr(self.sequence, "path", None))
+            self.on_progress(MappingProgress(run.frames, run.last_stamp - run.first_stamp,
+                                             time.perf_counter() - t0, result.status))
+            if self.max_frames and run.frames >= self.max_frames:
+                break
+            t_read = time.perf_counter()
+
+    def _record(self, run: _Run, result: FrameResult) -> None:
+        run.frames += 1
+        run.statuses[result.status] += 1
+        run.first_stamp = result.stamp if run.first_stamp is None else run.first_stamp
+        run.last_stamp = result.stamp
+        for stage, seconds in result.timings.items():
+            run.stage_seconds[stage] += seconds
+        if len(result.degenerate):
+            run.degenerate_frames += 1
+        if np.isfinite(result.nis):
+            run.nis.append(float(result.nis))
+        if result.status != "initialising" and (not run.stamps or result.stamp > run.stamps[-1]):
+            run.stamps.append(result.stamp)
+            run.poses.append(result.T_world_body)
+
+    def _add_to_map(self, result: FrameResult) -> None:
+        if result.scan_body is None or result.status in UNCONSTRAINED:
+            return                                          # an unconstrained pose would smear the map
+        T = result.T_world_body
+        world = result.scan_body @ T[:3, :3].T + T[:3, 3]
+        voxel_map = self.odometry.map
+        rows = voxel_map.leaf_rows(world)
+        normals = np.zeros_like(world)
+        has = rows >= 0
+        normals[has] = voxel_map.nodes.normal[rows[has]]
+        sensor = T[:3, :3] @ self.odometry.T_imu_lidar[:3, 3] + T[:3, 3]
+        self.output.insert(world, sensor, normals)
+        self._inserts += 1
+        if self._inserts % 10 == 0:                          # bounded memory: the map radius (a pass over
+            self.output.remove_far(T[:3, 3])                # the whole map, so every tenth scan)
+
+    def _check_tracked(self, run: _Run) -> None:
+        if run.frames == 0:
+            raise InputError("the sequence has no LiDAR scans", getattr(self.sequence, "path", None))
+        if len(run.stamps) == 0 or run.statuses.get("tracking", 0) == 0 and run.statuses.get("initialised", 0) == 0:
+            raise InputError(f"no scan could be registered ({dict(run.statuses)}): the IMU never gave a still "
+                             "start, or the scans are empty", getattr(self.sequence, "path", None))
+
+    def _build_cloud(self):
+        from rocksight.cloud import ColoredCloud
+
+        xyz, normals, from_plane = self.output.points()
+        rgb = self.colourer.colours(xyz, normals)
+        return ColoredCloud(xyz, rgb, normals, attributes={"plane_normal": from_plane.astype(np.uint8)})
+
+    def _write_outputs(self) -> None:
+        from rocksight.io import write_cloud
+        from rocksight.io.trajectory import write_tum
+
+        if self.map_path is not None:
+            write_cloud(self.map_path, self.cloud)
+        if self.trajectory_path is not None:
+            write_tum(self.trajectory_path, self.trajectory,
+                      header=f"rocksight map ({self.mode}): T_world_body, IMU/body frame, sensor time")
+
+    def _summary(self, run: _Run, wall: float, *, status: str, message: str = "") -> dict:
+        sensor = (run.last_stamp - run.first_stamp) if run.frames else 0.0
+        colour = getattr(self.colourer, "available", False)
+        summary = {
+            "status": status,
+            "message": message,
+            "sequence": str(getattr(self.sequence, "path", getattr(self.sequence, "name", ""))),
+            "mode": self.mode,
+            "frames": run.frames,
+            "statuses": dict(run.statuses),
+            "degenerate_frames": run.degenerate_frames,
+            "median_nis": float(np.median(run.nis)) if run.nis else None,
+            "images": run.images,
+            "sensor_seconds": sensor,
+            "wall_seconds": wall,
+            "real_time_factor": sensor / wall if wall > 0 else None,
+            "stage_seconds": {k: float(v) for k, v in run.stage_seconds.items()},
+            "stage_ms_per_frame": {k: 1e3 * float(v) / max(run.frames, 1) for k, v in run.stage_seconds.items()},
+            "map": None if self.cloud is None else {
+                "path": None if self.map_path is None else str(self.map_path),
+                "points": len(self.cloud), "voxel": self.output.voxel, "bounded_by": "output_radius",
+                "radius": self.output.radius,
+                "normals_from_planes": float(np.mean(self.cloud.attributes["plane_normal"])) if len(self.cloud) else 0.0,
+                "colour": colour,
+                "colour_note": None if colour else "no colour: this mode has no camera colouring (LiDAR+IMU or LiDAR only)",
+            },
+            "trajectory": None if self.trajectory is None else {
+                "path": None if self.trajectory_path is None else str(self.trajectory_path),
+                "poses": len(self.trajectory), "frame": "IMU/body", "clock": "sensor (IMU) time",
+                "world": "gravity-aligned, the first pose" if self.mode != "lo" else "the first scan's body frame",
+            },
+            "config": asdict(self.config),
+        }
+        return summary
+
+    def _write_summary(self) -> None:
+        from rocksight.io.atomic import write_json_atomic
+
+        if self.summary_path is not None:
+            write_json_atomic(self.summary_path, self.summary)

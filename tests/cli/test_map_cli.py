@@ -1,0 +1,95 @@
+"""``rocksight map`` and ``rocksight evaluate map`` on the simulator's short sequence (5 s)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from rocksight.cli import main
+from rocksight.evaluation.trajectory import absolute_trajectory_error
+from rocksight.io import read_cloud
+from rocksight.io.trajectory import read_tum
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory):
+    """The short preset's folder and a LiDAR+IMU run's outputs (map, trajectory, summary)."""
+    root = tmp_path_factory.mktemp("map")
+    seq = root / "short"
+    assert main(["simulate", "sequence", "--preset", "short", "--seed", "0", "-o", str(seq)]) == 0
+    out = {"seq": seq, "map": root / "map.ply", "traj": root / "traj.tum", "summary": root / "map.json"}
+    code = main(["map", str(seq), "-o", str(out["map"]), "--trajectory", str(out["traj"]),
+                 "--summary", str(out["summary"])])
+    assert code == 0
+    return out
+
+
+def test_map_writes_trajectory_map_and_summary(short):
+    truth = read_tum(short["seq"] / "groundtruth.tum")
+    est = read_tum(short["traj"])
+    ate = absolute_trajectory_error(est, truth, max_diff=0.02)
+    assert ate.pairs >= 40
+    assert ate.rmse < 0.01, ate            # measured 0.40 cm (LIO figure 0.26 cm on the odometry bench)
+    summary = json.loads(short["summary"].read_text())
+    assert summary["status"] == "ok" and summary["mode"] == "lio"
+    assert summary["frames"] == 50 and summary["statuses"]["tracking"] >= 40
+    assert summary["map"]["colour"] is False and "no colour" in summary["map"]["colour_note"]
+    assert summary["config"]["mapping"]["output_voxel"] == pytest.approx(0.015)
+    assert summary["real_time_factor"] > 0 and "update" in summary["stage_seconds"]
+    cloud = read_cloud(short["map"])
+    assert len(cloud) == summary["map"]["points"] > 50_000
+    assert cloud.normals is not None and cloud.rgb is None
+    assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1.0, atol=1e-3)
+    # one point per 1.5 cm voxel
+    keys = np.floor(cloud.xyz / 0.015).astype(np.int64)
+    assert len(np.unique(keys, axis=0)) > 0.9 * len(cloud)
+
+
+def test_map_normals_face_the_sensor_and_the_surface_is_near(short, tmp_path, capsys):
+    cloud = read_cloud(short["map"])
+    traj = read_tum(short["traj"])
+    # every point was seen from above the ground: normals of the ground (most points) point up
+    # towards the sensor (z of the world is up in the LIO's gravity-aligned frame)
+    up = cloud.normals[:, 2] > 0.0
+    assert up.mean() > 0.9, up.mean()
+    # points to their nearest pose: the view direction and the normal agree in sign
+    nearest = traj.positions[np.argmin(np.linalg.norm(cloud.xyz[::50, None] - traj.positions[None], axis=2), axis=1)]
+    facing = np.einsum("ij,ij->i", nearest - cloud.xyz[::50], cloud.normals[::50]) > 0
+    assert facing.mean() > 0.95, facing.mean()
+    report = tmp_path / "acc.json"
+    code = main(["evaluate", "map", str(short["map"]), "--scene", str(short["seq"] / "scene.ply"),
+                 "--trajectory", str(short["traj"]), "--json", str(report)])
+    assert code == 0
+    acc = json.loads(report.read_text())
+    # the issue's target: median within 2 cm of the true surface (measured 1.15 cm, 90 % 2.8 cm)
+    assert acc["median"] < 0.02 and acc["p90"] < 0.04, acc
+    # without the alignment the map is in the odometry's frame, not the scene's: far off
+    code = main(["evaluate", "map", str(short["map"]), "--scene", str(short["seq"] / "scene.ply"),
+                 "--json", str(report)])
+    assert code == 0 and json.loads(report.read_text())["median"] > 0.1
+
+
+def test_map_lidar_only_and_pcd(short, tmp_path):
+    out, traj = tmp_path / "lo.pcd", tmp_path / "lo.tum"
+    code = main(["map", str(short["seq"]), "-o", str(out), "--trajectory", str(traj), "--no-imu", "--voxel", "0.03"])
+    assert code == 0
+    ate = absolute_trajectory_error(read_tum(traj), read_tum(short["seq"] / "groundtruth.tum"), max_diff=0.02)
+    # constant-velocity prior with twice-repeated deskew: measured 2.2 cm (GICP baseline 4.2 cm)
+    assert ate.rmse < 0.035, ate
+    cloud = read_cloud(out)
+    assert cloud.normals is not None and len(cloud) > 10_000
+    keys = np.floor(cloud.xyz / 0.03).astype(np.int64)
+    assert len(np.unique(keys, axis=0)) > 0.9 * len(cloud)
+
+
+def test_bad_input_is_one_line_exit_2(short, tmp_path, capsys):
+    out = tmp_path / "m.ply"
+    assert main(["map", str(tmp_path / "missing"), "-o", str(out)]) == 2
+    assert main(["map", str(short["seq"]), "-o", str(tmp_path / "m.xyzq")]) == 2
+    assert main(["map", str(short["seq"]), "-o", str(tmp_path / "nofolder" / "m.ply")]) == 2
+    assert main(["map", str(short["seq"]), "-o", str(out), "--mode", "bogus"]) == 2
+    assert main(["map", str(short["seq"]), "-o", str(out), "--mode", "lio", "--no-imu"]) == 2
+    assert main(["map", str(short["seq"]), "-o", str(out), "--lidar-topic", "/nope"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 6 and all(line.startswith("rocksight: error:") for line in err), err
+    assert not out.exists()
