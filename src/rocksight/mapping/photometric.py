@@ -53,30 +53,38 @@ def patch_offsets(size: int = PATCH) -> np.ndarray:
 
 def linearise_image(image: np.ndarray, gamma: float) -> np.ndarray:
     """(H, W) float32 linear grey in [0, 1] of an RGB (H, W, 3) or grey uint8 image; NaN where clipped
-    (at 0 or 255 nothing is known about the radiance)."""
-    lut = ((np.arange(256) / 255.0) ** gamma).astype(np.float32)
-    lin = lut[image]
-    if lin.ndim == 3:
-        clipped = (image >= 254).any(axis=2) | (image <= 1).all(axis=2)
-        lin = lin @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
+    (near 0 or 255 nothing is known about the radiance).
+
+    The luma is taken on the tone-mapped values and then linearised: an exposure change scales every
+    channel's tone-mapped value by k^(1/gamma), so it scales this grey by exactly k.
+    """
+    image = np.asarray(image)
+    if image.ndim == 3:
+        w = np.array([77, 150, 29], dtype=np.uint16)                    # BT.601 luma, /256
+        grey = ((image.astype(np.uint16) * w).sum(axis=2, dtype=np.uint16) + 128) >> 8
     else:
-        clipped = (image >= 254) | (image <= 1)
-    lin[clipped] = np.nan
-    return lin
+        grey = image
+    lut = ((np.arange(256) / 255.0) ** gamma).astype(np.float32)
+    lut[:3] = np.nan
+    lut[252:] = np.nan
+    return lut[grey]
 
 
 def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``img`` (H, W) at pixel coordinates ``u, v`` (any equal shapes; pixel centres at
-    integers); NaN outside the image (and wherever a NaN pixel takes part)."""
-    h, w = img.shape
+    """Bilinear samples of ``img`` ((H, W) or (H, W, C)) at pixel coordinates ``u, v`` (any equal shapes;
+    pixel centres at integers): shape ``u.shape`` (+ (C,)); NaN outside the image (and wherever a NaN pixel
+    takes part)."""
+    h, w = img.shape[:2]
     inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
     u = np.where(inside, u, 0.0)
     v = np.where(inside, v, 0.0)
-    u0 = np.minimum(np.floor(u).astype(np.int64), w - 2)
-    v0 = np.minimum(np.floor(v).astype(np.int64), h - 2)
+    u0 = np.minimum(u.astype(np.int64), w - 2)                       # u >= 0: truncation is floor
+    v0 = np.minimum(v.astype(np.int64), h - 2)
     fu, fv = u - u0, v - v0
-    flat = img.ravel()
+    flat = img.reshape((h * w,) + img.shape[2:])
     i = v0 * w + u0
+    if img.ndim == 3:
+        fu, fv, inside = fu[..., None], fv[..., None], inside[..., None]
     out = ((1 - fv) * ((1 - fu) * flat[i] + fu * flat[i + 1])
            + fv * ((1 - fu) * flat[i + w] + fu * flat[i + w + 1]))
     return np.where(inside, out, np.nan)
@@ -87,7 +95,7 @@ class ImagePyramid:
     gradients, and the camera at each level."""
 
     def __init__(self, grey: np.ndarray, camera: PinholeRadTan, levels: int = 3):
-        self.levels, self.cameras, self.grad_u, self.grad_v = [], [], [], []
+        self.levels, self.cameras, self.grad_u, self.grad_v, self.stacked = [], [], [], [], []
         img = np.asarray(grey, dtype=np.float32)
         for level in range(levels):
             if level:
@@ -100,6 +108,7 @@ class ImagePyramid:
             self.levels.append(img)
             self.grad_u.append(gu)
             self.grad_v.append(gv)
+            self.stacked.append(np.stack([img, gu, gv], axis=2))      # one gather for value and gradient
             self.cameras.append(camera.scaled(0.5**level))
 
 
@@ -204,16 +213,17 @@ class PatchResiduals:
         uv, J_proj, valid = cam.project_jacobian(P_c)
         u = uv[:, None, 0] + self.offsets[None, :, 0]
         v = uv[:, None, 1] + self.offsets[None, :, 1]
-        img = self.pyr.levels[level]
-        I = bilinear(img, u, v)
+        if not jacobian:
+            I = bilinear(self.pyr.levels[level], u, v)
+        else:
+            sample = bilinear(self.pyr.stacked[level], u, v)
+            I, gu, gv = sample[..., 0], sample[..., 1], sample[..., 2]
         ref = self.reference_values(level, A)
         tau = state.inv_exposure
         r = tau * I - ref
         r[~valid] = np.nan
         if not jacobian:
             return r, None
-        gu = bilinear(self.pyr.grad_u[level], u, v)
-        gv = bilinear(self.pyr.grad_v[level], u, v)
         R_ic = self.T_imu_cam[:3, :3]
         # d P_c / d(dtheta, dp) = R_ic^T [ [P_b]x , -R^T ]
         dPc = np.concatenate([R_ic.T @ so3.hat(P_b), np.broadcast_to(-(R_ic.T @ state.R.T), (len(P_b), 3, 3))],
