@@ -174,7 +174,7 @@ class MappingConfig:
     visual_max_points: int = param(1500, "points", "visual map points kept at most (the longest unseen go first)")
     visual_max_view_angle: float = param(20.0, "deg", "a visual point's reference patch is renewed when the view turns more than this")
     exposure_walk: float = param(0.1, "", "relative standard deviation of the inverse exposure's change from image to image")
-    min_visual_points: int = param(20, "points", "fewer visible (or inlier) visual points: no photometric update")
+    min_visual_points: int = param(10, "points", "fewer visible (or inlier) visual points: no photometric update (and no new visual points from that image: its exposure is unknown)")
     lo_rotation_sigma: float = param(1.0, "deg", "LiDAR-only mode: 1-sigma rotation the body departs from constant velocity in one 0.1 s scan period (the prior's spread; scales with the period)")
     lo_position_sigma: float = param(0.03, "m", "LiDAR-only mode: 1-sigma displacement the body departs from constant velocity in one 0.1 s scan period")
     lo_deskew_iterations: int = param(2, "", "LiDAR-only mode: times a sweep is deskewed again with its own estimated motion and re-registered")

@@ -140,8 +140,9 @@ class LVIOdometry(LIOdometry):
             self.visual_map.observe(pyramid, T_wc, self.state.inv_exposure, index, inlier)   # renew, prune
         else:
             clock.lap("photometric")
-        points, normals = self._plane_points()
-        self.visual_map.add(pyramid, T_wc, self.state.inv_exposure, points, normals)   # new visual points
+        if iters or not len(index):                                           # tau known (or the first image)
+            points, normals = self._plane_points()
+            self.visual_map.add(pyramid, T_wc, self.state.inv_exposure, points, normals)   # new visual points
         self.camera_track.stamps.append(float(image.stamp))
         self.camera_track.T_world_cam.append(T_wc)
         self.camera_track.inv_exposure.append(float(self.state.inv_exposure))

@@ -1,0 +1,225 @@
+"""LiDAR-inertial vs LiDAR-visual-inertial odometry on simulated sequences: ATE/RPE, exposure, colour error, timings.
+
+    .venv/bin/rocksight simulate sequence --preset short -o /tmp/short [--seed 1]
+    .venv/bin/python benchmarks/bench_lvio.py /tmp/short [--colour-every 3] [--no-colour]
+
+For each mode (LIO = LiDAR+IMU, LVIO = LiDAR+IMU+camera) prints ATE (SE(3)-aligned)
+and RPE (1 s) against groundtruth.tum and the mean/max per-stage wall times per
+frame (the real-time budget is 100 ms per 10 Hz frame with its image). For LVIO it
+prints how the estimated inverse exposure tau follows the truth (exposure.csv:
+tau_k * e_k should be constant, up to the clouds' dimming of the sun, which tau
+absorbs).
+
+Colour: the map (every frame's map-resolution points at the final pose, 3 cm voxel
+grid) is coloured by a second pass over the images (``colour_map``, every
+``--colour-every``-th image) three ways: LVIO poses with the estimated exposure
+(rocksight), LVIO poses ignoring exposure (naive), LIO poses ignoring exposure (no
+camera in the loop). The truth of a point is the simulator's radiance of the surface
+the LiDAR ray hit there (albedo x sun/shadow/sky shading x texture, from the
+scene's shader at the first image's time) as the first image would have recorded
+it (x its exposure, sensitivity, white balance). Errors are per-channel relative
+|c - c_true| / c_true (median, 90th percentile) in linear intensity, raw and after
+the best per-channel gain (which forgives a global brightness offset), and the
+mean absolute difference of the 8-bit colours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _machine import describe_machine  # noqa: E402
+
+
+def run(seq, odo, with_camera: bool):
+    from rocksight.io.sequences.base import CameraImage, ImuSample, LidarScan
+    from rocksight.mapping.odometry import voxel_downsample
+
+    pending, image, results, walls, chunks, origins = [], None, [], [], [], []
+    for m in seq:
+        if isinstance(m, ImuSample):
+            pending.append(m)
+        elif isinstance(m, CameraImage):
+            image = m
+        elif isinstance(m, LidarScan):
+            t = time.perf_counter()
+            r = odo.register_frame(m, pending, image) if with_camera else odo.register_frame(m, pending)
+            walls.append(time.perf_counter() - t)
+            results.append(r)
+            pending, image = [], None
+            if r.status in ("tracking", "initialised"):
+                pts = _last_world(odo)
+                chunks.append(pts)
+                origins.append(np.broadcast_to(odo.state.p, pts.shape))
+    pts, org = np.concatenate(chunks), np.concatenate(origins)
+    keep = voxel_downsample(pts, 0.03)
+    return results, np.array(walls), pts[keep], org[keep]
+
+
+def _last_world(odo):
+    xyz = getattr(odo, "_inserted", None)
+    if xyz is None:
+        raise RuntimeError("odometry keeps no inserted points")
+    R_il, t_il = odo.T_imu_lidar[:3, :3], odo.T_imu_lidar[:3, 3]
+    return (xyz @ R_il.T + t_il) @ odo.state.R.T + odo.state.p
+
+
+class _KeepInserted:
+    """Mixin for LIOdometry: keep the last inserted (map-resolution, LiDAR-frame) points."""
+
+    def _insert(self, xyz_lidar):
+        self._inserted = xyz_lidar
+        super()._insert(xyz_lidar)
+
+
+def trajectory_scores(seq, results):
+    from rocksight.evaluation.trajectory import absolute_trajectory_error, relative_pose_error
+    from rocksight.io.sequences.base import Trajectory
+
+    ok = [r for r in results if r.status != "initialising"]
+    est = Trajectory(np.array([r.stamp for r in ok]), np.array([r.T_world_body for r in ok]))
+    ate = absolute_trajectory_error(est, seq.groundtruth, alignment="se3", max_diff=0.02)
+    rpe = relative_pose_error(est, seq.groundtruth, delta=1.0, unit="s", max_diff=0.02)
+    return est, ate, rpe
+
+
+def stage_table(results, walls):
+    tracked = [r for r in results if r.status in ("tracking", "imu-only")]
+    stages = []
+    for r in tracked:
+        stages += [s for s in r.timings if s not in stages]
+    rows = []
+    for s in stages:
+        v = np.array([r.timings.get(s, 0.0) for r in tracked]) * 1e3
+        rows.append(f"    {s:<12}{v.mean():>8.1f}{v.max():>8.1f}")
+    w = walls[[i for i, r in enumerate(results) if r.status in ("tracking", "imu-only")]] * 1e3
+    rows.append(f"    {'frame total':<12}{w.mean():>8.1f}{w.max():>8.1f}   (real-time factor {100.0 / w.mean():.2f})")
+    return "\n".join([f"    {'stage':<12}{'mean ms':>8}{'max ms':>8}"] + rows)
+
+
+def true_colours(folder: Path, points_gt, origins_gt, t0):
+    """(N, 3) linear colour as the first image records the surface the ray origin -> point hits; NaN if missed."""
+    from rocksight.simulation.sequence import SimulatedSequence
+    from rocksight.simulation.sequence_spec import SequenceSpec
+
+    meta = json.loads((folder / "sequence.json").read_text())
+    sim = SimulatedSequence(SequenceSpec.from_dict(meta["spec"]), seed=int(meta["seed"]))
+    shader = sim.shader()
+    ex = np.loadtxt(folder / "exposure.csv")
+    e0 = float(ex[0, 1])
+    d = points_gt - origins_gt
+    dist = np.linalg.norm(d, axis=1)
+    d /= dist[:, None]
+    out = np.full((len(points_gt), 3), np.nan)
+    step = 200_000
+    for a in range(0, len(d), step):
+        rad, hits = shader.radiance(np.ascontiguousarray(origins_gt[a:a + step]), np.ascontiguousarray(d[a:a + step]), t0)
+        good = hits.hit & (np.abs(hits.distance - dist[a:a + step]) < 0.05)
+        lin = rad * e0 * sim.spec.sensitivity * shader.white_balance
+        out[a:a + step][good] = lin[good]
+    return out
+
+
+def colour_errors(est, truth):
+    ok = np.isfinite(est).all(axis=1) & np.isfinite(truth).all(axis=1) & (truth > 0.01).all(axis=1) \
+        & (truth < 0.95).all(axis=1)
+    e, t = est[ok], truth[ok]
+    rel = np.abs(e - t) / t
+    gain = np.exp(np.median(np.log(np.maximum(e, 1e-6) / t), axis=0))
+    rel_g = np.abs(e / gain - t) / t
+    enc = lambda x: np.clip(x, 0, 1) ** (1 / 2.2) * 255   # noqa: E731
+    mae8 = np.abs(enc(e / gain) - enc(t)).mean()
+    return (f"median {np.median(rel) * 100:5.1f} %  p90 {np.percentile(rel, 90) * 100:5.1f} %  | after gain "
+            f"{np.round(gain, 3)}: median {np.median(rel_g) * 100:5.1f} %  p90 {np.percentile(rel_g, 90) * 100:5.1f} %"
+            f"  8-bit MAE {mae8:.1f}  ({ok.sum()} points)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("sequence")
+    ap.add_argument("--colour-every", type=int, default=3)
+    ap.add_argument("--no-colour", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    args = ap.parse_args()
+    print(describe_machine())
+    from rocksight.config import MappingConfig
+    from rocksight.io.sequences.base import open_sequence
+    from rocksight.mapping.camera_model import PinholeRadTan
+    from rocksight.mapping.colouring import colour_map
+    from rocksight.mapping.lvio import CameraTrack, LVIOdometry, colour_views
+    from rocksight.mapping.odometry import LIOdometry
+
+    folder = Path(args.sequence)
+    seq = open_sequence(args.sequence)
+    config = MappingConfig()
+    for item in args.set:
+        key, value = item.split("=", 1)
+        setattr(config, key, type(getattr(config, key))(value))
+    print(f"sequence {folder}; config overrides: {args.set or 'none'}")
+
+    class LIO(_KeepInserted, LIOdometry):
+        pass
+
+    lio = LIO.from_config(config, seq.calibration)
+    res_lio, walls_lio, map_lio, org_lio = run(seq, lio, with_camera=False)
+    est_lio, ate, rpe = trajectory_scores(seq, res_lio)
+    print(f"LIO : ATE {ate.rmse * 100:.2f} cm (max {ate.max * 100:.2f}), RPE {rpe.trans_rmse * 100:.2f} cm "
+          f"{rpe.rot_rmse_deg:.3f} deg")
+    print(stage_table(res_lio, walls_lio))
+    lvio = LVIOdometry.from_config(config, seq.calibration)
+    res_lvio, walls_lvio, map_lvio, org_lvio = run(seq, lvio, with_camera=True)
+    est_lvio, ate_v, rpe_v = trajectory_scores(seq, res_lvio)
+    print(f"LVIO: ATE {ate_v.rmse * 100:.2f} cm (max {ate_v.max * 100:.2f}), RPE {rpe_v.trans_rmse * 100:.2f} cm "
+          f"{rpe_v.rot_rmse_deg:.3f} deg")
+    print(stage_table(res_lvio, walls_lvio))
+    tr = [r for r in res_lvio if r.photometric_iterations]
+    print(f"    photometric: {len(tr)} updates; visual points tried {np.mean([r.n_visual for r in tr]):.0f}, "
+          f"inliers {np.mean([r.n_inliers for r in tr]):.0f}, iterations {np.mean([r.photometric_iterations for r in tr]):.1f}")
+    ex = np.loadtxt(folder / "exposure.csv")
+    track = lvio.camera_track
+    tt, tau = np.array(track.stamps), np.array(track.inv_exposure)
+    e = np.interp(tt, ex[:, 0], ex[:, 1])
+    sun = np.interp(tt, ex[:, 0], ex[:, 2])
+    x = tau * e / (tau[0] * e[0])
+    print(f"    exposure: true e spans {e.min() * 1e3:.2f}-{e.max() * 1e3:.2f} ms, sun x{sun.min():.2f}-{sun.max():.2f}; "
+          f"tau*e/(tau0*e0) {x.min():.3f}-{x.max():.3f} (1 = exact exposure; the sun's dimming is absorbed too: "
+          f"tau*e*sun {np.std(x * sun) / np.mean(x * sun) * 100:.1f} % spread)")
+    if args.no_colour or not (folder / "sequence.json").exists():
+        return
+    cam = PinholeRadTan.from_calibration(seq.calibration.camera)
+    T_ic = np.asarray(seq.calibration.camera.T_imu_cam)
+    # LIO-only views: poses interpolated at the image stamps
+    images = [m.stamp for m in seq if type(m).__name__ == "CameraImage"]
+    images = [t for t in images if est_lio.stamps[0] <= t <= est_lio.stamps[-1]]
+    lio_track = CameraTrack(images, list(est_lio.interpolate(np.array(images)) @ T_ic), [1.0] * len(images))
+    T_gt_est = np.array(ate_v.T_ref_est)
+    T_gt_est_lio = np.array(ate.T_ref_est)
+    t0 = tt[0]
+    for name, points, origins, trk, expo, T in (
+            ("rocksight (LVIO, exposure)", map_lvio, org_lvio, track, True, T_gt_est),
+            ("naive (LVIO, no exposure) ", map_lvio, org_lvio, track, False, T_gt_est),
+            ("no camera (LIO, no expo.) ", map_lio, org_lio, lio_track, False, T_gt_est_lio)):
+        t = time.perf_counter()
+        coloured = colour_map(points, None, colour_views(seq, trk, exposure=expo, every=args.colour_every), cam,
+                              gamma=config.camera_gamma)
+        dt = time.perf_counter() - t
+        P = points @ T[:3, :3].T + T[:3, 3]
+        O = origins @ T[:3, :3].T + T[:3, 3]
+        truth = true_colours(folder, P, O, t0)
+        seen = coloured.n_views > 0
+        print(f"colour {name}: {colour_errors(coloured.linear, truth)}; {seen.mean() * 100:.0f} % of "
+              f"{len(points)} points seen; colouring {dt:.1f} s")
+    import resource
+
+    print(f"process peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
