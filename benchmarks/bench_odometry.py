@@ -1,6 +1,6 @@
-"""Odometry on simulated sequences, side by side: rocksight's mapper (when
-built) and the LiDAR-only baselines a Python user would reach for (KISS-ICP
-defaults with deskew; scan-to-local-map GICP with small_gicp).
+"""Odometry on simulated sequences, side by side: rocksight's mapper (lio:
+LiDAR+IMU; lo: LiDAR only) and the LiDAR-only baselines a Python user would
+reach for (KISS-ICP defaults with deskew; scan-to-local-map GICP with small_gicp).
 
     .venv/bin/python benchmarks/bench_odometry.py                       # short + flat, seed 0
     .venv/bin/python benchmarks/bench_odometry.py --presets traverse --seeds 0 1 --cache /tmp/seqs
@@ -46,13 +46,47 @@ def _score(name: str, est, truth, info: dict, duration: float) -> str:
     return f"  {name:<22} {scores}   {info['seconds']:7.1f} s  ({rtf:5.2f}x real time, {info['scans']} scans)"
 
 
+def _rocksight(sequence, mode: str):
+    """rocksight's odometry alone (no output map): the trajectory and the busy time of register_frame."""
+    import time
+
+    from rocksight.config import MappingConfig
+    from rocksight.mapping.odometry import LIOdometry, LOdometry, TrackLost, TrackMonitor, run_odometry
+
+    cls = LIOdometry if mode == "lio" else LOdometry
+    config = MappingConfig()
+    odometry = cls.from_config(config, sequence.calibration)
+    monitor = TrackMonitor(max_frames=config.lost_frames, max_nis=config.lost_nis)
+    results, note = [], ""
+    original = odometry.register_frame
+    busy = [0.0]
+
+    def timed(scan, imus):
+        t0 = time.perf_counter()
+        out = original(scan, imus if mode == "lio" else ())
+        busy[0] += time.perf_counter() - t0
+        return out
+
+    odometry.register_frame = timed
+    try:
+        traj = run_odometry(sequence, odometry, on_frame=lambda r: (results.append(r), monitor.check(r)))
+    except TrackLost as lost:
+        from rocksight.io.sequences import Trajectory
+        import numpy as np
+
+        note = f"   LOST: {lost}"
+        kept = [r for r in results if r.status != "initialising"]
+        traj = Trajectory(np.array([r.stamp for r in kept]), np.array([r.T_world_body for r in kept]))
+    return traj, {"seconds": busy[0], "scans": len(results), "note": note}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--presets", nargs="+", default=["short", "flat"])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0])
     parser.add_argument("--sequence", type=Path, nargs="*", default=[], help="score these sequence folders instead")
     parser.add_argument("--cache", type=Path, default=Path("/tmp/rocksight-sequences"))
-    parser.add_argument("--methods", nargs="+", default=["kiss-icp", "gicp"])
+    parser.add_argument("--methods", nargs="+", default=["lio", "lo", "kiss-icp", "gicp"])
     args = parser.parse_args()
 
     import baselines
@@ -74,6 +108,10 @@ def main() -> None:
         print(f"{folder}  ({duration:.1f} s)")
         T_imu_lidar = sequence.calibration.lidar.T_imu_lidar
         for method in args.methods:
+            if method in ("lio", "lo"):
+                est, info = _rocksight(sequence, method)
+                print(_score(f"rocksight {method}", est, truth, info, duration) + info["note"])
+                continue
             if method == "kiss-icp":
                 lidar, info = baselines.kiss_icp_odometry(sequence)
             elif method == "gicp":

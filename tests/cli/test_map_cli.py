@@ -74,8 +74,8 @@ def test_map_lidar_only_and_pcd(short, tmp_path):
     code = main(["map", str(short["seq"]), "-o", str(out), "--trajectory", str(traj), "--no-imu", "--voxel", "0.03"])
     assert code == 0
     ate = absolute_trajectory_error(read_tum(traj), read_tum(short["seq"] / "groundtruth.tum"), max_diff=0.02)
-    # constant-velocity prior with twice-repeated deskew: measured 2.2 cm (GICP baseline 4.2 cm)
-    assert ate.rmse < 0.035, ate
+    # constant-velocity prior with twice-repeated deskew: measured 1.3 cm (the GICP baseline: 4.2 cm)
+    assert ate.rmse < 0.025, ate
     cloud = read_cloud(out)
     assert cloud.normals is not None and len(cloud) > 10_000
     keys = np.floor(cloud.xyz / 0.03).astype(np.int64)

@@ -338,6 +338,7 @@ class LOdometry(LIOdometry):
         odo.rotation_sigma = float(np.radians(config.lo_rotation_sigma))
         odo.position_sigma = float(config.lo_position_sigma)
         odo.deskew_iterations = int(config.lo_deskew_iterations)
+        odo.downsample = float(config.lo_downsample)
         return odo
 
     def register_frame(self, scan: LidarScan, imus: Iterable[ImuSample] = ()) -> FrameResult:
