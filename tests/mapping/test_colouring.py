@@ -103,3 +103,20 @@ def test_incremental_colourer_keeps_the_best_views():
     rel = np.abs(out.linear[seen] - truth[seen]) / truth[seen]
     assert np.median(rel) < 0.02
     assert out.rgb.dtype == np.uint8 and out.rgb.shape == (len(points), 3)
+
+
+def test_keyframe_colourer_keeps_spread_views_and_colours_like_colour_map():
+    from rocksight.mapping.colouring import KeyframeColourer
+
+    rng = np.random.default_rng(2)
+    views = _views(rng, n=8)
+    points, normals, truth, _ = _map()
+    colourer = KeyframeColourer(CAM, np.eye(4), min_motion=(0.3, 10.0), max_images=4, gamma=GAMMA)
+    for T, e, img in views:
+        assert colourer.add_frame(img, T_world_cam=T, inv_exposure=1.0 / e)
+        assert not colourer.add_frame(img, T_world_cam=T, inv_exposure=1.0 / e)    # it has not moved
+    assert len(colourer.views) <= 4
+    rgb = colourer.colours(points, normals)
+    direct = colour_map(points, normals, colourer.views, CAM, gamma=GAMMA).rgb
+    assert rgb.dtype == np.uint8 and np.array_equal(rgb, direct)
+    assert KeyframeColourer(CAM, np.eye(4)).colours(points) is None

@@ -29,7 +29,7 @@ import numpy as np
 from rocksight.mapping.camera_model import PinholeRadTan
 from rocksight.mapping.photometric import bilinear
 
-__all__ = ["ColourView", "ColouredMap", "MapColourer", "colour_map", "encode_colours"]
+__all__ = ["ColourView", "ColouredMap", "KeyframeColourer", "MapColourer", "colour_map", "encode_colours"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,3 +168,55 @@ def colour_map(points: np.ndarray, normals: np.ndarray | None, views: Iterable[C
     for view in views:
         colourer.add_view(view, points, normals)
     return colourer.result()
+
+
+class KeyframeColourer:
+    """Colours a map at the end of a run from keyframe images kept during it (bounded memory).
+
+    The interface of :class:`rocksight.mapping.pipeline`'s colourers: ``add_frame`` per image, then
+    ``colours(points, normals)``. An image is kept when the camera has moved ``min_motion`` (m, deg)
+    since the last kept one; beyond ``max_images`` every other kept image is dropped (the views stay
+    spread over the run). Give each image its camera pose and inverse exposure as the LVIO estimated them
+    (``T_world_cam``, ``inv_exposure``: :attr:`rocksight.mapping.lvio.LVIOdometry.colourer` does this),
+    or a body pose (``T_world_body``, then ``T_imu_cam`` places the camera and the exposure is ignored).
+
+    Parameters
+    ----------
+    camera : the camera model; T_imu_cam : (4, 4) the camera in the body frame
+    options : passed to :class:`MapColourer` (gamma, max_views, cell, depth_tolerance, min_cos)
+    """
+
+    available = True
+
+    def __init__(self, camera: PinholeRadTan, T_imu_cam: np.ndarray, *, min_motion: tuple[float, float] = (0.25, 10.0),
+                 max_images: int = 200, **options):
+        self.camera = camera
+        self.T_imu_cam = np.asarray(T_imu_cam, dtype=np.float64)
+        self.min_motion = (float(min_motion[0]), np.radians(float(min_motion[1])))
+        self.max_images = int(max_images)
+        self.options = options
+        self.views: list[ColourView] = []
+
+    def add_frame(self, image, T_world_body: np.ndarray | None = None, *, T_world_cam: np.ndarray | None = None,
+                  inv_exposure: float = 1.0) -> bool:
+        """Offer one image (a CameraImage or an (H, W, 3) uint8 array); returns whether it was kept."""
+        pixels = getattr(image, "image", image)
+        if T_world_cam is None:
+            T_world_cam = np.asarray(T_world_body, dtype=np.float64) @ self.T_imu_cam
+        T_world_cam = np.asarray(T_world_cam, dtype=np.float64)
+        if self.views:
+            last = self.views[-1].T_world_cam
+            moved = np.linalg.norm(T_world_cam[:3, 3] - last[:3, 3])
+            cos = np.clip((np.trace(last[:3, :3].T @ T_world_cam[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+            if moved < self.min_motion[0] and np.arccos(cos) < self.min_motion[1]:
+                return False
+        self.views.append(ColourView(np.asarray(pixels), T_world_cam, float(inv_exposure)))
+        if len(self.views) > self.max_images:
+            self.views = self.views[::2]
+        return True
+
+    def colours(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray | None:
+        """(N, 3) uint8 colours of map points (world), or None when no image was kept."""
+        if not self.views:
+            return None
+        return colour_map(points, normals, self.views, self.camera, **self.options).rgb

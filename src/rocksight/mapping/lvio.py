@@ -1,10 +1,11 @@
 """LiDAR-visual-inertial odometry: the LIO core plus the camera's photometric update (paper §2.1, DESIGN §6.1).
 
 ``LVIOdometry.register_frame(scan, imus, image)`` runs the LIO step (IMU
-propagation, deskew, point-to-plane ESIKF update, map update) and then, with an
-image, the photometric ESIKF update of pose and inverse exposure on the visual map,
-which it then maintains (references renewed, dead points dropped, new points from
-this scan's plane points). The image need not be synchronous with the scan: its
+propagation, deskew, point-to-plane ESIKF update) and then, with an image, the
+photometric ESIKF update of pose and inverse exposure on the visual map, which it
+then maintains (references renewed, dead points dropped, new points from this
+scan's plane points); the scan goes into the voxel map last, at the pose both
+updates gave (FAST-LIVO2's order; the LIO core's own insert is deferred to then). The image need not be synchronous with the scan: its
 camera pose is the scan-end state moved by the IMU's motion between the two (the
 propagation track), so the update acts on the scan-end state with an effective
 extrinsic ``T_end_cam``.
@@ -88,9 +89,12 @@ class LVIOdometry(LIOdometry):
         self.gamma = float(gamma)
         self.exposure_walk = float(exposure_walk)
         self.min_visual_points = int(min_visual_points)
+        self.max_candidates = 3000
         self.camera_track = CameraTrack([], [], [])
         self._track = None
         self._inserted = np.zeros((0, 3))
+        self._defer, self._pending = False, None
+        self.colourer = None   # e.g. a colouring.KeyframeColourer: receives every image with its pose and tau
 
     @classmethod
     def from_config(cls, config, calibration: RigCalibration) -> "LVIOdometry":
@@ -116,9 +120,14 @@ class LVIOdometry(LIOdometry):
     def register_frame(self, scan: LidarScan, imus: Iterable[ImuSample],
                        image: CameraImage | None = None) -> LVIOFrameResult:
         """Register one sweep (and the image taken during it, if any)."""
-        lio = super().register_frame(scan, imus)                              # IMU + LiDAR (+ map update)
+        self._defer = image is not None and self.state is not None           # the map waits for the camera
+        try:
+            lio = super().register_frame(scan, imus)                          # IMU + LiDAR update
+        finally:
+            self._defer = False
         base = {k: getattr(lio, k) for k in FrameResult.__dataclass_fields__}
         if image is None or lio.status not in ("tracking", "imu-only") or self._track is None:
+            self._insert_deferred()
             return LVIOFrameResult(**base, inv_exposure=self.state.inv_exposure if self.state else 1.0)
         clock = _StageClock()
         pyramid = ImagePyramid(linearise_image(image.image, self.gamma), self.camera,
@@ -140,15 +149,19 @@ class LVIOdometry(LIOdometry):
             self.visual_map.observe(pyramid, T_wc, self.state.inv_exposure, index, inlier)   # renew, prune
         else:
             clock.lap("photometric")
+        self._insert_deferred()                                               # map update at the final pose
+        clock.lap("map")
         if iters or not len(index):                                           # tau known (or the first image)
             points, normals = self._plane_points()
             self.visual_map.add(pyramid, T_wc, self.state.inv_exposure, points, normals)   # new visual points
+        clock.lap("visual_map")
+        if self.colourer is not None:                                         # keyframes for the map's colours
+            self.colourer.add_frame(image, T_world_cam=T_wc, inv_exposure=float(self.state.inv_exposure))
         self.camera_track.stamps.append(float(image.stamp))
         self.camera_track.T_world_cam.append(T_wc)
         self.camera_track.inv_exposure.append(float(self.state.inv_exposure))
-        clock.lap("visual_map")
         base["T_world_body"] = self.state.T_world_body
-        base["timings"] = {**lio.timings, **clock.laps}
+        base["timings"] = {**lio.timings, **clock.laps, "map": lio.timings.get("map", 0.0) + clock.laps["map"]}
         return LVIOFrameResult(**base, inv_exposure=float(self.state.inv_exposure), n_visual=len(index),
                                n_inliers=n_in, photometric_iterations=iters)
 
@@ -166,7 +179,15 @@ class LVIOdometry(LIOdometry):
 
     def _insert(self, xyz_lidar):
         self._inserted = xyz_lidar                                            # kept: visual map candidates
+        if self._defer:
+            self._pending = xyz_lidar                                         # inserted after the camera update
+            return
         super()._insert(xyz_lidar)
+
+    def _insert_deferred(self) -> None:
+        if self._pending is not None:
+            pending, self._pending = self._pending, None
+            super()._insert(pending)
 
     def _camera_in_end_frame(self, stamp: float) -> np.ndarray:
         """(4, 4) the camera at ``stamp`` in the body frame at the scan's end, by the IMU's relative motion."""
@@ -179,6 +200,8 @@ class LVIOdometry(LIOdometry):
     def _plane_points(self) -> tuple[np.ndarray, np.ndarray]:
         """This scan's points that lie on a map plane, with its normal (world)."""
         world = self.last_scan_world
+        if len(world) > self.max_candidates:                                  # ~1 per grid cell is taken
+            world = world[:: int(np.ceil(len(world) / self.max_candidates))]
         m = self.map.match(world)
         n = m.normal
         near = np.abs(np.einsum("ki,ki->k", world[m.index] - m.centre, n)) < 0.03

@@ -20,8 +20,9 @@ Residuals are compared coarse to fine over an image pyramid (a level halves the
 image; the patch keeps 8x8 pixels of its level, so it covers 4x the area two levels
 up), with a Huber weight per pixel and a patch whose RMS error is far beyond the
 others' dropped as an outlier (occluded, specular, a moving shadow). Images are
-linearised through the camera's response (``linear = (I / 255)^gamma``) before
-anything is compared: exposure scales linear intensity, not the tone-mapped one.
+linearised through the camera's response (``linear = (I / 255)^gamma``, the green
+channel of an RGB image) before anything is compared: exposure scales linear
+intensity, not the tone-mapped one.
 
 The update runs the iterated Kalman step of :mod:`rocksight.mapping.esikf` on the
 pose block and ``tau`` (7 of the 19 error dimensions).
@@ -52,18 +53,11 @@ def patch_offsets(size: int = PATCH) -> np.ndarray:
 
 
 def linearise_image(image: np.ndarray, gamma: float) -> np.ndarray:
-    """(H, W) float32 linear grey in [0, 1] of an RGB (H, W, 3) or grey uint8 image; NaN where clipped
-    (near 0 or 255 nothing is known about the radiance).
-
-    The luma is taken on the tone-mapped values and then linearised: an exposure change scales every
-    channel's tone-mapped value by k^(1/gamma), so it scales this grey by exactly k.
-    """
+    """(H, W) float32 linear intensity in [0, 1] of a uint8 image: its green channel if RGB (the one with
+    most of the luminance; one channel keeps the model exact: an exposure change scales it by exactly the
+    exposure ratio); NaN where clipped (near 0 or 255 nothing is known about the radiance)."""
     image = np.asarray(image)
-    if image.ndim == 3:
-        w = np.array([77, 150, 29], dtype=np.uint16)                    # BT.601 luma, /256
-        grey = ((image.astype(np.uint16) * w).sum(axis=2, dtype=np.uint16) + 128) >> 8
-    else:
-        grey = image
+    grey = image[:, :, 1] if image.ndim == 3 else image
     lut = ((np.arange(256) / 255.0) ** gamma).astype(np.float32)
     lut[:3] = np.nan
     lut[252:] = np.nan
@@ -283,8 +277,8 @@ class PhotometricUpdate:
         rms = np.full(len(residuals.points), np.nan)
         sigma2 = self.pixel_sigma**2
         used = False
+        warps = residuals.warps(prior)                                   # the warps at the prior (they vary slowly)
         for level in range(self.levels - 1, -1, -1):
-            warps = residuals.warps(x)                                  # the warp once per level
             for _ in range(self.iterations):
                 r, H = residuals.evaluate(x, level, warps)
                 ok = np.isfinite(r) & np.isfinite(H).all(axis=2)
