@@ -165,7 +165,7 @@ class MappingConfig:
     init_gravity_sigma: float = param(0.005, "m/s^2", "initial gravity standard deviation per axis beyond what the accelerometer bias explains (the still mean's noise)")
     camera_gamma: float = param(2.2, "", "camera response: linear intensity = (pixel / 255)^gamma (exposure scales linear intensity)")
     photometric_levels: int = param(3, "", "image pyramid levels of the photometric update, coarse to fine")
-    photometric_iterations: int = param(3, "", "photometric ESIKF iterations per pyramid level at most")
+    photometric_iterations: int = param(1, "", "photometric ESIKF iterations per pyramid level at most (1 measured as accurate as 2-3 on the simulated presets, and faster)")
     pixel_sigma: float = param(0.02, "", "noise of one patch pixel in linear intensity (0..1), with the patch model's own error")
     photometric_huber: float = param(2.0, "", "patch pixel residuals beyond this many sigmas are down-weighted (Huber)")
     patch_outlier_factor: float = param(3.0, "", "a patch whose RMS residual exceeds this times the median patch's is an outlier")
