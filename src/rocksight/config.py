@@ -177,7 +177,7 @@ class MappingConfig:
     min_visual_points: int = param(10, "points", "fewer visible (or inlier) visual points: no photometric update (and no new visual points from that image: its exposure is unknown)")
     lo_rotation_sigma: float = param(1.0, "deg", "LiDAR-only mode: 1-sigma rotation the body departs from constant velocity in one 0.1 s scan period (the prior's spread; scales with the period)")
     lo_position_sigma: float = param(0.03, "m", "LiDAR-only mode: 1-sigma displacement the body departs from constant velocity in one 0.1 s scan period")
-    lo_downsample: float = param(0.05, "m", "LiDAR-only mode: voxel edge of the scan's downsampling for the update (finer than downsample: the LiDAR alone carries the pose)")
+    lo_downsample: float = param(0.1, "m", "LiDAR-only mode: voxel edge of the scan's downsampling for the update (measured: 0.05 helps on a structured scene, 1.3 against 2.2 cm ATE on the short preset, but diverges on the flat one)")
     lo_deskew_iterations: int = param(2, "", "LiDAR-only mode: times a sweep is deskewed again with its own estimated motion and re-registered")
     lost_frames: int = param(10, "scans", "this many consecutive scans the LiDAR does not constrain (too few matches, or NIS beyond lost_nis) is a lost track: the run stops and reports it")
     lost_nis: float = param(25.0, "", "a scan whose mean normalised squared point-to-plane residual is beyond this is not explained by the filter (counts towards lost_frames)")

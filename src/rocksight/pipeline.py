@@ -483,3 +483,163 @@ def clusters_from_labels(path: Path, n_points: int) -> np.ndarray:
         if name in attrs:
             return np.where(np.asarray(attrs[name]).ravel() != 0, 0, -1)
     raise InputError("no `cluster` or `label` property: not a segmented cloud (see `rocksight segment`)", path)
+
+
+@dataclass
+class MappedDemoPipeline:
+    """``rocksight demo --mapped``: the whole chain from sensor streams, on a simulated traverse.
+
+    simulate a sequence (LiDAR, camera, IMU, ground truth) -> map it (``rocksight map``'s
+    :class:`~rocksight.mapping.pipeline.MappingPipeline`) -> crop the map at the robot's final
+    pose (2.7) -> segment the crop -> plan a sampling pose on it. The map is scored against the
+    true mesh and the segmentation against the mesh's per-face classes, both after the
+    trajectory's SE(3) alignment to the ground truth. Until the camera colouring lands the map
+    has no colour, so the segmenter works on geometry alone (it says so).
+
+    Writes into ``output_dir``: ``sequence/`` (the simulated folder), ``map.ply``,
+    ``trajectory.tum``, ``map.json`` (the mapping summary), ``segmented.ply`` (the crop with
+    ``label``, ``cluster`` and ``truth``), ``pose.json`` (when a rock was found) and ``summary.json``.
+    """
+
+    output_dir: Path
+    preset: str = "short"
+    seed: int = 0
+    crop_radius: float = 2.0
+    config_path: Path | None = None
+    sequence_dir: Path | None = None   # a simulated folder to map instead of simulating one
+    timings: dict = field(default_factory=dict)
+
+    def run(self) -> dict:
+        self.config = load_config(self.config_path)
+        self._prepare_output()
+        self._simulate()           # the sensor streams and the true mesh
+        self._map()                # LIO: map.ply, trajectory.tum, map.json
+        self._crop()               # the map within the arm's work radius of the final pose (2.7)
+        self._label_truth()        # the true class of each cropped map point (nearest mesh face)
+        self._segment()
+        self._plan_pose()
+        self._write()
+        self._report()
+        return self.summary
+
+    def _prepare_output(self) -> None:
+        if self.output_dir.exists() and not self.output_dir.is_dir():
+            raise InputError("output exists and is not a folder", self.output_dir)
+        self.output_dir.mkdir(parents=True, exist_ok=True)
+
+    def _simulate(self) -> None:
+        from rocksight.simulation.sequence import simulate_sequence
+
+        start = time.perf_counter()
+        if self.sequence_dir is None:
+            self.sequence_dir = self.output_dir / "sequence"
+            simulate_sequence(self.preset, self.seed, self.sequence_dir)
+        elif not (Path(self.sequence_dir) / "scene.ply").is_file():
+            raise InputError("not a simulated sequence folder with its scene.ply", self.sequence_dir)
+        self.timings["simulate"] = time.perf_counter() - start
+
+    def _map(self) -> None:
+        from rocksight.io.sequences import open_sequence
+        from rocksight.mapping.pipeline import MappingPipeline
+
+        start = time.perf_counter()
+        out = self.output_dir
+        mapper = MappingPipeline(open_sequence(self.sequence_dir), self.config, mode="lio", map_path=out / "map.ply",
+                                 trajectory_path=out / "trajectory.tum", summary_path=out / "map.json")
+        self.map_summary = mapper.run()
+        if self.map_summary["status"] != "ok":
+            raise InputError(f"mapping failed: {self.map_summary['message']}", self.sequence_dir)
+        self.map_cloud, self.trajectory = mapper.cloud, mapper.trajectory
+        self.timings["map"] = time.perf_counter() - start
+
+    def _crop(self) -> None:
+        from rocksight.evaluation.trajectory import absolute_trajectory_error
+        from rocksight.io.trajectory import read_tum
+
+        self.robot = self.trajectory.positions[-1]
+        near = np.linalg.norm(self.map_cloud.xyz - self.robot, axis=1) <= self.crop_radius
+        self.cloud = self.map_cloud.subset(near)
+        ate = absolute_trajectory_error(self.trajectory, read_tum(self.sequence_dir / "groundtruth.tum"), max_diff=0.02)
+        self.ate = ate
+        self.T_scene_map = np.array(ate.T_ref_est)
+
+    def _label_truth(self) -> None:
+        from rocksight.evaluation.mapping import map_accuracy, point_mesh_distances, read_scene_mesh
+        from rocksight.simulation.scenes import CLASSES
+
+        start = time.perf_counter()
+        vertices, faces, semantic = read_scene_mesh(self.sequence_dir / "scene.ply")
+        rock = [k for k, name in CLASSES.items() if name == "rock"][0]
+        xyz = self.cloud.xyz @ self.T_scene_map[:3, :3].T + self.T_scene_map[:3, 3]
+        self.distance, face = point_mesh_distances(xyz, vertices, faces)
+        self.truth = (semantic[face] == rock).astype(np.uint8)
+        self.map_accuracy, _ = map_accuracy(self.map_cloud.xyz, vertices, faces, T_scene_map=self.T_scene_map,
+                                            aligned_by="trajectory SE(3) alignment")
+        self.timings["score_map"] = time.perf_counter() - start
+
+    def _segment(self) -> None:
+        from rocksight.evaluation.metrics import segmentation_scores
+
+        start = time.perf_counter()
+        up, source = gravity_up(self.config, world=True)      # the LIO's world is gravity-aligned (z up)
+        self.result = make_segmenter(self.config).segment(self.cloud, up=up, up_source=source)
+        self.timings["segment"] = time.perf_counter() - start
+        self.scores = segmentation_scores(self.result.label, self.truth)
+
+    def _plan_pose(self) -> None:
+        from rocksight.geometry.transforms import invert
+        from rocksight.sampling import SamplingPlanner
+
+        start = time.perf_counter()
+        self.plan, self.pose = None, None
+        cluster = self.result.cluster
+        if np.any(cluster >= 0):
+            T_world_cam, T_world_base = demo_rig(self.cloud.xyz, cluster, self.robot)
+            self.plan = SamplingPlanner.from_config(self.config).plan(
+                self.cloud, cluster, T_base_cam=invert(T_world_base) @ T_world_cam, T_world_cam=T_world_cam)
+            self.pose = pose_record(self.plan, self.config)
+        self.timings["plan_pose"] = time.perf_counter() - start
+
+    def _write(self) -> None:
+        from rocksight.io import write_cloud
+        from rocksight.io.atomic import write_json_atomic
+
+        out = self.output_dir
+        self.paths = {"sequence": self.sequence_dir, "map": out / "map.ply", "trajectory": out / "trajectory.tum",
+                      "map summary": out / "map.json", "cloud": out / "segmented.ply", "summary": out / "summary.json"}
+        write_cloud(self.paths["cloud"], segmented_cloud(self.cloud, self.result).with_attributes(truth=self.truth))
+        self.summary = segmentation_summary(self.cloud, self.result, method="multimodal", config=self.config,
+                                            source=f"mapped {self.preset} seed {self.seed}, cropped to "
+                                                   f"{self.crop_radius:g} m of the final pose", timings=self.timings)
+        self.summary["scores"] = self.scores.as_dict()
+        self.summary["mapping"] = {"ate": self.ate.as_dict(), "map_accuracy": self.map_accuracy.as_dict(),
+                                   "frames": self.map_summary["frames"], "mode": self.map_summary["mode"],
+                                   "real_time_factor": self.map_summary["real_time_factor"],
+                                   "colour": self.map_summary["map"]["colour"]}
+        if self.plan is not None and self.plan.index is not None:
+            self.summary["pose"] = {"status": self.plan.status, "cluster": self.plan.cluster,
+                                    "on_true_rock": bool(self.truth[self.plan.index])}
+        if self.pose is not None:
+            self.paths["pose"] = out / "pose.json"
+            write_json_atomic(self.paths["pose"], self.pose)
+        write_json_atomic(self.paths["summary"], self.summary)
+
+    def _report(self) -> None:
+        s, m = self.scores, self.map_accuracy
+        print(f"simulated {self.preset} (seed {self.seed}) in {self.timings['simulate']:.1f} s; mapped "
+              f"{self.map_summary['frames']} scans in {self.timings['map']:.1f} s: ATE {100 * self.ate.rmse:.2f} cm, "
+              f"map {len(self.map_cloud)} points, median {100 * m.median:.2f} cm from the true surface "
+              f"(no colour: LiDAR+IMU)")
+        print(f"cropped {len(self.cloud)} points within {self.crop_radius:g} m of the final pose; segmented in "
+              f"{self.timings['segment']:.2f} s: accuracy {100 * s.accuracy:.2f} %, rock IoU {s.rock_iou:.3f}, "
+              f"precision {s.precision:.3f}, recall {s.recall:.3f}")
+        if self.plan is None:
+            print("sampling pose: no rock found, nothing to sample")
+        elif self.plan.point_cam is None:
+            print(f"sampling pose: none ({self.plan.status}: {self.plan.message})")
+        else:
+            on_rock = "on true rock" if self.truth[self.plan.index] else "NOT on true rock"
+            print(f"sampling pose ({self.plan.status}, cluster {self.plan.cluster}, {on_rock}), "
+                  f"{'reachable' if self.plan.joints is not None else 'unreachable'}")
+        for name, path in self.paths.items():
+            print(f"  {name:12s} {path}")

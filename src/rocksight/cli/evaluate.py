@@ -118,27 +118,16 @@ def evaluate_map_command(
     Example: rocksight evaluate map map.ply --scene seq/scene.ply --trajectory traj.tum
     """
     import numpy as np
-    import plyfile
 
     from rocksight.errors import InputError
-    from rocksight.evaluation.mapping import map_accuracy
+    from rocksight.evaluation.mapping import map_accuracy, read_scene_mesh
     from rocksight.evaluation.trajectory import absolute_trajectory_error
     from rocksight.io import read_cloud
     from rocksight.io.atomic import write_json_atomic
     from rocksight.io.trajectory import read_tum
 
     cloud = read_cloud(map_cloud)
-    if not scene.is_file():
-        raise InputError("no such file", scene)
-    try:
-        mesh = plyfile.PlyData.read(str(scene))
-        v = mesh["vertex"]
-        vertices = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
-        faces = np.vstack(mesh["face"]["vertex_indices"]).astype(np.int64)
-    except Exception as exc:  # noqa: BLE001 - any parse failure is a bad input file
-        raise InputError(f"not a triangle mesh PLY: {exc}", scene) from None
-    if faces.ndim != 2 or faces.shape[1] != 3:
-        raise InputError("the mesh's faces are not triangles", scene)
+    vertices, faces, _ = read_scene_mesh(scene)
     T, aligned_by = None, "none (the map is in the scene's frame)"
     if trajectory is not None:
         truth = truth or scene.parent / "groundtruth.tum"

@@ -16,7 +16,36 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-__all__ = ["MapAccuracy", "point_mesh_distances", "closest_points_on_triangles", "map_accuracy"]
+__all__ = ["MapAccuracy", "point_mesh_distances", "closest_points_on_triangles", "map_accuracy", "read_scene_mesh"]
+
+
+def read_scene_mesh(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """A scene mesh PLY: vertices (V, 3) m, triangles (F, 3) int64, per-face ``semantic`` (F,) uint8 or None.
+
+    Raises :class:`~rocksight.errors.InputError` for a missing file or one that is not a triangle mesh.
+    """
+    from pathlib import Path
+
+    import plyfile
+
+    from rocksight.errors import InputError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such file", path)
+    try:
+        mesh = plyfile.PlyData.read(str(path))
+        v = mesh["vertex"]
+        vertices = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
+        face = mesh["face"]
+        faces = np.vstack(face["vertex_indices"]).astype(np.int64)
+        names = [prop.name for prop in face.properties]
+        semantic = np.asarray(face["semantic"], dtype=np.uint8) if "semantic" in names else None
+    except Exception as exc:  # noqa: BLE001 - any parse failure is a bad input file
+        raise InputError(f"not a triangle mesh PLY: {exc}", path) from None
+    if faces.ndim != 2 or faces.shape[1] != 3 or len(faces) == 0:
+        raise InputError("the mesh's faces are not triangles", path)
+    return vertices, faces, semantic
 
 
 def closest_points_on_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:

@@ -83,7 +83,7 @@ class OutputMap:
     Per voxel it keeps the sum of the points, their count, the sum of the unit view
     directions (point -> sensor) and the sum of the voxel map's plane normals, each
     oriented towards its sensor. Keys live in a sorted main table and a small sorted
-    recent table merged into it when it reaches a tenth of its size, so an insert costs
+    recent table merged into it when it reaches a quarter of its size, so an insert costs
     O(n log M) lookups and the merges are amortised.
     """
 
@@ -132,7 +132,7 @@ class OutputMap:
         for table in (self._main, self._recent):                        # voxels already in the map
             batch = self._accumulate(table, batch)
         self._recent = self._merge(self._recent, batch)                 # new voxels
-        if len(self._recent["key"]) > max(len(self._main["key"]) // 10, 50_000):
+        if len(self._recent["key"]) > max(len(self._main["key"]) // 4, 50_000):
             self._main = self._merge(self._main, self._recent)
             self._recent = self._empty()
 
@@ -184,15 +184,49 @@ class OutputMap:
         normals[from_plane] = t["normal"][from_plane] / normal_len[from_plane, None]
         rest = np.flatnonzero(~from_plane)
         if len(rest):
-            from rocksight.geometry.features import covariance_features
-
-            # PCA normals of the map's own neighbourhoods (computed on the whole map: neighbours count
-            # wherever their normal came from), oriented towards the mean view direction
-            pca = covariance_features(xyz, self.normal_radius).normals[rest]
-            flip = np.einsum("ij,ij->i", pca, t["view"][rest]) < 0
+            pca = neighbourhood_normals(xyz, rest, self.normal_radius)
+            flip = np.einsum("ij,ij->i", pca, t["view"][rest]) < 0       # towards the sensors that saw it
             pca[flip] *= -1.0
             normals[rest] = pca
         return xyz, normals, from_plane
+
+
+def neighbourhood_normals(xyz: np.ndarray, index: np.ndarray, radius: float) -> np.ndarray:
+    """(K, 3) PCA normals (unsigned) of the points ``xyz[index]`` from their neighbours in ``xyz`` (N, 3), m.
+
+    The neighbourhood is the 3x3x3 block of cells of edge ``radius / 2`` around each point's cell (a cube
+    of half-width 0.75 ``radius``): the moments (count, sum, sum of outer products) of every cell are
+    summed once by sort, then 27 lookups per point add its block's. Memory is O(N), unlike a radius graph
+    over a map of millions of points. A point whose block holds fewer than 3 points gets (0, 0, 1).
+    """
+    from rocksight.geometry.features import symmetric_eigen3
+    from rocksight.mapping.voxel_map import voxel_keys
+
+    cell = radius / 2.0
+    origin = xyz.min(axis=0)
+    local = xyz - origin                                   # centred: small numbers in the moments
+    keys = voxel_keys(local, cell)
+    order = np.argsort(keys, kind="stable")
+    k_sorted = keys[order]
+    starts = np.flatnonzero(np.r_[True, k_sorted[1:] != k_sorted[:-1]])
+    cell_keys = k_sorted[starts]
+    p = local[order]
+    m = np.concatenate([np.ones((len(p), 1)), p, (p[:, :, None] * p[:, None, :]).reshape(-1, 9)], axis=1)
+    moments = np.add.reduceat(m, starts, axis=0)           # (C, 13): count, sum, sum of outer products
+    query = local[index]
+    total = np.zeros((len(index), 13))
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dz in (-1, 0, 1):
+                k = voxel_keys(query + cell * np.array([dx, dy, dz]), cell)
+                i = np.minimum(np.searchsorted(cell_keys, k), len(cell_keys) - 1)
+                found = cell_keys[i] == k
+                total[found] += moments[i[found]]
+    n = np.maximum(total[:, 0], 1.0)
+    mean = total[:, 1:4] / n[:, None]
+    cov = total[:, 4:].reshape(-1, 3, 3) / n[:, None, None] - mean[:, :, None] * mean[:, None, :]
+    _, normals = symmetric_eigen3(cov)
+    return np.where((total[:, 0] >= 3)[:, None], normals, [0.0, 0.0, 1.0])
 
 
 @dataclass
