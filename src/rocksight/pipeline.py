@@ -493,8 +493,9 @@ class MappedDemoPipeline:
     :class:`~rocksight.mapping.pipeline.MappingPipeline`) -> crop the map at the robot's final
     pose (2.7) -> segment the crop -> plan a sampling pose on it. The map is scored against the
     true mesh and the segmentation against the mesh's per-face classes, both after the
-    trajectory's SE(3) alignment to the ground truth. Until the camera colouring lands the map
-    has no colour, so the segmenter works on geometry alone (it says so).
+    trajectory's SE(3) alignment to the ground truth. The mapping mode is ``mode`` (``auto``:
+    LiDAR+IMU+camera, so the map is coloured; ``lio`` gives an uncoloured map, segmented by
+    geometry alone).
 
     Writes into ``output_dir``: ``sequence/`` (the simulated folder), ``map.ply``,
     ``trajectory.tum``, ``map.json`` (the mapping summary), ``segmented.ply`` (the crop with
@@ -507,6 +508,7 @@ class MappedDemoPipeline:
     crop_radius: float = 2.0
     config_path: Path | None = None
     sequence_dir: Path | None = None   # a simulated folder to map instead of simulating one
+    mode: str = "auto"
     timings: dict = field(default_factory=dict)
 
     def run(self) -> dict:
@@ -544,7 +546,7 @@ class MappedDemoPipeline:
 
         start = time.perf_counter()
         out = self.output_dir
-        mapper = MappingPipeline(open_sequence(self.sequence_dir), self.config, mode="lio", map_path=out / "map.ply",
+        mapper = MappingPipeline(open_sequence(self.sequence_dir), self.config, mode=self.mode, map_path=out / "map.ply",
                                  trajectory_path=out / "trajectory.tum", summary_path=out / "map.json")
         self.map_summary = mapper.run()
         if self.map_summary["status"] != "ok":
@@ -626,10 +628,11 @@ class MappedDemoPipeline:
 
     def _report(self) -> None:
         s, m = self.scores, self.map_accuracy
+        colour = "coloured" if self.map_cloud.rgb is not None else "no colour"
         print(f"simulated {self.preset} (seed {self.seed}) in {self.timings['simulate']:.1f} s; mapped "
-              f"{self.map_summary['frames']} scans in {self.timings['map']:.1f} s: ATE {100 * self.ate.rmse:.2f} cm, "
-              f"map {len(self.map_cloud)} points, median {100 * m.median:.2f} cm from the true surface "
-              f"(no colour: LiDAR+IMU)")
+              f"{self.map_summary['frames']} scans ({self.map_summary['mode']}) in {self.timings['map']:.1f} s: "
+              f"ATE {100 * self.ate.rmse:.2f} cm, map {len(self.map_cloud)} points ({colour}), median "
+              f"{100 * m.median:.2f} cm from the true surface")
         print(f"cropped {len(self.cloud)} points within {self.crop_radius:g} m of the final pose; segmented in "
               f"{self.timings['segment']:.2f} s: accuracy {100 * s.accuracy:.2f} %, rock IoU {s.rock_iou:.3f}, "
               f"precision {s.precision:.3f}, recall {s.recall:.3f}")

@@ -13,7 +13,7 @@ from rocksight.io.trajectory import read_tum
 
 @pytest.fixture(scope="module")
 def short(tmp_path_factory):
-    """The short preset's folder and a LiDAR+IMU run's outputs (map, trajectory, summary)."""
+    """The short preset's folder and an auto-mode (LiDAR+IMU+camera) run's outputs (map, trajectory, summary)."""
     root = tmp_path_factory.mktemp("map")
     seq = root / "short"
     assert main(["simulate", "sequence", "--preset", "short", "--seed", "0", "-o", str(seq)]) == 0
@@ -29,16 +29,17 @@ def test_map_writes_trajectory_map_and_summary(short):
     est = read_tum(short["traj"])
     ate = absolute_trajectory_error(est, truth, max_diff=0.02)
     assert ate.pairs >= 40
-    assert ate.rmse < 0.01, ate            # measured 0.40 cm (LIO figure 0.26 cm on the odometry bench)
+    assert ate.rmse < 0.005, ate           # measured 0.13 cm (LiDAR+IMU alone: 0.40 cm)
     summary = json.loads(short["summary"].read_text())
-    assert summary["status"] == "ok" and summary["mode"] == "lio"
-    assert summary["frames"] == 50 and summary["statuses"]["tracking"] >= 40
-    assert summary["map"]["colour"] is False and "no colour" in summary["map"]["colour_note"]
+    assert summary["status"] == "ok" and summary["mode"] == "lvio"
+    assert summary["frames"] == 50 and summary["statuses"]["tracking"] >= 40 and summary["images"] == 50
+    assert summary["map"]["colour"] is True and "photometric" in summary["stage_seconds"]
     assert summary["config"]["mapping"]["output_voxel"] == pytest.approx(0.015)
     assert summary["real_time_factor"] > 0 and "update" in summary["stage_seconds"]
     cloud = read_cloud(short["map"])
     assert len(cloud) == summary["map"]["points"] > 50_000
-    assert cloud.normals is not None and cloud.rgb is None
+    assert cloud.normals is not None and cloud.rgb is not None
+    assert (cloud.rgb.astype(int).sum(axis=1) > 0).mean() > 0.9        # nearly every point got a colour
     assert np.allclose(np.linalg.norm(cloud.normals, axis=1), 1.0, atol=1e-3)
     # one point per 1.5 cm voxel
     keys = np.floor(cloud.xyz / 0.015).astype(np.int64)
@@ -61,7 +62,7 @@ def test_map_normals_face_the_sensor_and_the_surface_is_near(short, tmp_path, ca
                  "--trajectory", str(short["traj"]), "--json", str(report)])
     assert code == 0
     acc = json.loads(report.read_text())
-    # the issue's target: median within 2 cm of the true surface (measured 1.15 cm, 90 % 2.8 cm)
+    # the issue's target: median within 2 cm of the true surface (measured 1.03 cm, 90 % 2.6 cm)
     assert acc["median"] < 0.02 and acc["p90"] < 0.04, acc
     # without the alignment the map is in the odometry's frame, not the scene's: far off
     code = main(["evaluate", "map", str(short["map"]), "--scene", str(short["seq"] / "scene.ply"),
@@ -70,9 +71,12 @@ def test_map_normals_face_the_sensor_and_the_surface_is_near(short, tmp_path, ca
 
 
 def test_map_lidar_only_and_pcd(short, tmp_path):
-    out, traj = tmp_path / "lo.pcd", tmp_path / "lo.tum"
-    code = main(["map", str(short["seq"]), "-o", str(out), "--trajectory", str(traj), "--no-imu", "--voxel", "0.03"])
+    out, traj, summary = tmp_path / "lo.pcd", tmp_path / "lo.tum", tmp_path / "lo.json"
+    code = main(["map", str(short["seq"]), "-o", str(out), "--trajectory", str(traj), "--no-imu", "--voxel", "0.03",
+                 "--summary", str(summary)])
     assert code == 0
+    s = json.loads(summary.read_text())
+    assert s["mode"] == "lo" and s["map"]["colour"] is False and "no camera" in s["map"]["colour_note"]
     ate = absolute_trajectory_error(read_tum(traj), read_tum(short["seq"] / "groundtruth.tum"), max_diff=0.02)
     # constant-velocity prior with twice-repeated deskew: measured 2.2 cm (the GICP baseline: 4.2 cm)
     assert ate.rmse < 0.035, ate
@@ -103,11 +107,11 @@ def test_mapped_demo_chain(short, tmp_path):
     for name in ("map.ply", "trajectory.tum", "map.json", "segmented.ply", "summary.json"):
         assert (out / name).is_file(), name
     m = summary["mapping"]
-    assert m["ate"]["rmse"] < 0.01 and m["map_accuracy"]["median"] < 0.02 and m["colour"] is False
+    assert m["ate"]["rmse"] < 0.005 and m["map_accuracy"]["median"] < 0.02 and m["colour"] is True
     cloud = read_cloud(out / "segmented.ply")
     traj = read_tum(out / "trajectory.tum")
     # the crop (2.7): every point within the radius of the final pose, and the truth came from the mesh
     assert np.linalg.norm(cloud.xyz - traj.positions[-1], axis=1).max() <= 2.0
     assert cloud.attributes["truth"].any() and summary["scores"]["points"] == len(cloud)
-    # geometry alone (no colour yet): most points right, the rock itself poorly (measured 93.3 %, IoU 0.15)
+    # measured 91.4 %, rock IoU 0.27 (recall 0.77, precision 0.29); geometry alone (lio): 93.3 %, IoU 0.15
     assert summary["scores"]["accuracy"] > 0.85

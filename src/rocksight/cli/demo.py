@@ -27,8 +27,8 @@ def demo_command(
     (LiDAR, camera, IMU) is mapped (map.ply, trajectory.tum, map.json), the map
     is cropped at the robot's final pose, segmented and a pose planned on it
     (segmented.ply, pose.json, summary.json with the map and segmentation
-    scores against the true mesh). The map has no colour yet (no camera
-    colouring), so that segmentation is by geometry alone.
+    scores against the true mesh). The map is coloured from the camera
+    (LiDAR+IMU+camera mapping).
 
     Examples: rocksight demo -o demo-out;  rocksight demo --mapped -o demo-mapped
     """

@@ -13,10 +13,13 @@ plane), oriented towards the sensor positions that saw it, and a colour slot
 filled by a colourer when a camera is used. Memory is bounded by a map radius
 (``output_radius``): voxels farther from the robot are dropped.
 
-Colour: until the camera half lands, the map has no colour and the summary
-says so; a colourer is any object with ``add_frame(image, T_world_body)`` and
-``colours(points, normals) -> (N, 3) uint8 | None`` (:class:`NullColourer`
-is the no-camera one).
+Colour: in the LiDAR+IMU+camera mode (``lvio``) the LVIO odometry hands each
+image with its estimated camera pose and exposure to a
+:class:`~rocksight.mapping.colouring.KeyframeColourer`, which colours the map
+at the end of the run; the other modes have no camera and the map no colour
+(the summary says so). A colourer is any object with ``add_frame(...)`` and
+``colours(points, normals) -> (N, 3) uint8 | None`` (:class:`NullColourer` is
+the no-camera one).
 """
 
 from __future__ import annotations
@@ -42,17 +45,18 @@ _IMU_WAIT_SCANS = 20
 
 
 def resolve_mode(mode: str, sequence: Sequence) -> str:
-    """The mode a run uses: ``auto`` is LiDAR+IMU when the sequence has an IMU, LiDAR-only otherwise.
-
-    ``lvio`` (LiDAR+IMU+camera) is not available yet: it raises :class:`InputError`.
-    """
+    """The mode a run uses: ``auto`` is LiDAR+IMU+camera when the sequence has an IMU and a calibrated
+    camera, LiDAR+IMU when it has an IMU, LiDAR only otherwise."""
     if mode not in MODES:
         raise InputError(f"unknown mode {mode!r}: choose one of {', '.join(MODES)}")
     has_imu = bool(getattr(sequence, "has_imu", True))
+    has_camera = bool(getattr(sequence, "has_camera", False)) and sequence.calibration.camera is not None
     if mode == "auto":
-        return "lio" if has_imu else "lo"
-    if mode == "lvio":
-        raise InputError("mode lvio (LiDAR+IMU+camera) is not available yet: use lio (an uncoloured map) or lo")
+        return ("lvio" if has_camera else "lio") if has_imu else "lo"
+    if mode == "lvio" and not (has_imu and has_camera):
+        raise InputError("mode lvio needs an IMU and a camera with its calibration (intrinsics, T_imu_cam); "
+                         f"the sequence has {'an' if has_imu else 'no'} IMU and {'a' if has_camera else 'no'} camera",
+                         getattr(sequence, "path", None))
     if mode == "lio" and not has_imu:
         raise InputError("mode lio needs an IMU but the sequence has none: use --mode lo (LiDAR only)",
                          getattr(sequence, "path", None))
@@ -269,13 +273,14 @@ class MappingPipeline:
     sequence : any :class:`~rocksight.io.sequences.base.Sequence`
     config : a :class:`rocksight.config.RocksightConfig` (its ``mapping`` section is used and
         the whole is written into the summary)
-    mode : ``auto``, ``lio`` (LiDAR+IMU), ``lo`` (LiDAR only) or ``lvio`` (not yet)
+    mode : ``auto``, ``lvio`` (LiDAR+IMU+camera), ``lio`` (LiDAR+IMU) or ``lo`` (LiDAR only)
     map_path : the output map (.ply binary with normals, .pcd, or any cloud format) or None
     trajectory_path : the TUM trajectory (IMU/body frame, sensor time) or None
     summary_path : the summary JSON or None
     on_progress : called with a :class:`MappingProgress` after every scan
     max_frames : stop after this many scans (0: all)
-    colourer : the colouring of map points from the images (default :class:`NullColourer`)
+    colourer : the colouring of map points from the images (default: a KeyframeColourer in the lvio
+        mode, :class:`NullColourer` otherwise)
     """
 
     def __init__(self, sequence: Sequence, config, *, mode: str = "auto", map_path: Path | None = None,
@@ -290,10 +295,18 @@ class MappingPipeline:
         self.summary_path = None if summary_path is None else Path(summary_path)
         self.on_progress = on_progress or (lambda progress: None)
         self.max_frames = int(max_frames)
-        self.colourer = colourer if colourer is not None else NullColourer()
         c = config.mapping
-        odometry_class = LOdometry if self.mode == "lo" else LIOdometry
-        self.odometry = odometry_class.from_config(c, sequence.calibration)
+        if self.mode == "lvio":
+            from rocksight.mapping.colouring import KeyframeColourer
+            from rocksight.mapping.lvio import LVIOdometry
+
+            self.odometry = LVIOdometry.from_config(c, sequence.calibration)
+            self.colourer = colourer if colourer is not None else KeyframeColourer(
+                self.odometry.camera, self.odometry.T_imu_cam, gamma=c.camera_gamma)
+            self.odometry.colourer = self.colourer          # gets each image with its estimated pose and exposure
+        else:
+            self.odometry = (LOdometry if self.mode == "lo" else LIOdometry).from_config(c, sequence.calibration)
+            self.colourer = colourer if colourer is not None else NullColourer()
         self.monitor = TrackMonitor(max_frames=c.lost_frames, max_nis=c.lost_nis)
         self.output = OutputMap(voxel=c.output_voxel, radius=c.output_radius, normal_radius=c.output_normal_radius)
         self.trajectory: Trajectory | None = None
@@ -313,8 +326,8 @@ class MappingPipeline:
         self._check_tracked(run)
         self.trajectory = Trajectory(np.array(run.stamps), np.array(run.poses))
         t = time.perf_counter()
-        self.cloud = self._build_cloud()                    # averaged points, normals, colours
-        run.stage_seconds["map output"] += time.perf_counter() - t
+        self.cloud = self._build_cloud(run)                 # averaged points, normals, colours
+        run.stage_seconds["map output"] += time.perf_counter() - t - run.stage_seconds["colour"]
         t = time.perf_counter()
         self._write_outputs()                               # map, trajectory (atomic)
         run.stage_seconds["write"] += time.perf_counter() - t
@@ -326,6 +339,7 @@ class MappingPipeline:
 
     def _iterate(self, run: _Run, t0: float) -> None:
         pending: list[ImuSample] = []
+        image: CameraImage | None = None
         use_imu = self.mode != "lo"
         t_read = time.perf_counter()
         for message in self.sequence:
@@ -336,14 +350,16 @@ class MappingPipeline:
                 continue
             if isinstance(message, CameraImage):
                 run.images += 1
-                if run.poses:
-                    self.colourer.add_frame(message, run.poses[-1])
+                image = message                              # the newest image goes with the next scan
                 continue
             if not isinstance(message, LidarScan):
                 continue
             run.stage_seconds["read"] += time.perf_counter() - t_read
-            result = self.odometry.register_frame(message, pending)
-            pending = []
+            if self.mode == "lvio":
+                result = self.odometry.register_frame(message, pending, image)
+            else:
+                result = self.odometry.register_frame(message, pending)
+            pending, image = [], None
             self._record(run, result)
             self.monitor.check(result)                       # a lost track stops the run
             t = time.perf_counter()
@@ -397,11 +413,13 @@ class MappingPipeline:
             raise InputError(f"no scan could be registered ({dict(run.statuses)}): the IMU never gave a still "
                              "start, or the scans are empty", getattr(self.sequence, "path", None))
 
-    def _build_cloud(self):
+    def _build_cloud(self, run: _Run):
         from rocksight.cloud import ColoredCloud
 
         xyz, normals, from_plane = self.output.points()
-        rgb = self.colourer.colours(xyz, normals)
+        t = time.perf_counter()
+        rgb = self.colourer.colours(xyz, normals) if len(xyz) else None
+        run.stage_seconds["colour"] += time.perf_counter() - t
         return ColoredCloud(xyz, rgb, normals, attributes={"plane_normal": from_plane.astype(np.uint8)})
 
     def _write_outputs(self) -> None:
@@ -416,7 +434,7 @@ class MappingPipeline:
 
     def _summary(self, run: _Run, wall: float, *, status: str, message: str = "") -> dict:
         sensor = (run.last_stamp - run.first_stamp) if run.frames else 0.0
-        colour = getattr(self.colourer, "available", False)
+        colour = self.cloud is not None and self.cloud.rgb is not None
         summary = {
             "status": status,
             "message": message,
@@ -438,7 +456,8 @@ class MappingPipeline:
                 "radius": self.output.radius,
                 "normals_from_planes": float(np.mean(self.cloud.attributes["plane_normal"])) if len(self.cloud) else 0.0,
                 "colour": colour,
-                "colour_note": None if colour else "no colour: this mode has no camera colouring (LiDAR+IMU or LiDAR only)",
+                "colour_note": None if colour else ("no colour: no image was kept for colouring" if self.mode == "lvio"
+                                                    else "no colour: this mode has no camera (LiDAR+IMU or LiDAR only)"),
             },
             "trajectory": None if self.trajectory is None else {
                 "path": None if self.trajectory_path is None else str(self.trajectory_path),
