@@ -169,7 +169,7 @@ def main(argv=None) -> int:
         predictions = {}
         for method, seg in segmenters.items():
             t0 = time.perf_counter()
-            label = np.asarray(seg.segment(plain).label)
+            label = np.asarray(seg.segment(plain, up=(0.0, 0.0, 1.0), up_source="cloud_frame").label)  # a z-up map
             t_seg = time.perf_counter() - t0
             predictions[method] = label
             s = segmentation_scores(label, scene.label)

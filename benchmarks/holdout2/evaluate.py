@@ -119,7 +119,7 @@ def main(argv=None) -> int:
         for method in a.methods:
             seg = make_segmenter(config, method)
             t0 = time.perf_counter()
-            result = seg.segment(cloud)
+            result = seg.segment(cloud, up=(0.0, 0.0, 1.0), up_source="cloud_frame")  # a z-up map
             t_seg = time.perf_counter() - t0
             s = segmentation_scores(result.label, scene.label)
             breakdown(scene, result.label, acc[method])

@@ -57,7 +57,8 @@ def run(seeds, shapes, sensors, segment, verbose=True):
                 view = generate(shape, sensor, seed)
                 cloud = ColoredCloud(view.xyz, view.rgb)
                 if segmenter is not None:
-                    clusters = segmenter.segment(cloud).cluster
+                    up = np.asarray(base_transform(view))[:3, :3].T @ [0.0, 0.0, 1.0]  # base +z through the hand-eye
+                    clusters = segmenter.segment(cloud, up=up, up_source="hand_eye").cluster
                 else:
                     clusters = np.where(view.label == 1, 0, -1)
                 t = time.perf_counter()

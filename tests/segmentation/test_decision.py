@@ -69,6 +69,15 @@ def test_the_first_failing_criterion_is_the_reason_and_rows_are_json_ready():
     assert set(rows[0]) == set(COLUMNS) | {"id", "keep", "reason"}
 
 
+def test_a_wide_old_trunk_is_a_trunk_without_a_width_cap():
+    """Width cap off (0): a 0.7 m trunk with its root flare, 3 m tall, is a trunk; a wide low block is not."""
+    wide_trunk = variant(tilt2_mean=0.04, cylinder_axis_up_deg=5.0, width=0.7, height_extent=3.0)
+    block = variant(tilt2_mean=0.03, cylinder_axis_up_deg=5.0, width=1.2, height_extent=0.75)  # a tall block
+    uncapped = DecisionThresholds(**{**T.as_dict(), "max_trunk_width": 0.0})
+    assert failing(table(wide_trunk, block), uncapped)["trunk"].tolist() == [True, False]
+    assert failing(table(wide_trunk, block), T)["trunk"].tolist() == [False, False]  # the 0.6 m cap misses it
+
+
 def test_heap_test_off_and_unmeasured_turn_never_fails():
     off = DecisionThresholds(**{**T.as_dict(), "min_steep_fraction": 0.0})
     heap = CASES["heap"][1]

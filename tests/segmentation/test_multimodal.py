@@ -269,10 +269,11 @@ def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_ho
     clusters[:2] = 0
     support = np.zeros(n, dtype=bool)
     th = {"radius": 0.06}
+    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
 
-    def grown(hops, color=grey, support=support):
-        seg = RockSegmenter(flank_hops=hops)
-        return np.flatnonzero(seg._extend_flanks(xyz, clusters, pairs, color, support, dict(th)) == 0)
+    def grown(hops, color=grey, support=support, normals=normals, angle=90.0):
+        seg = RockSegmenter(flank_hops=hops, flank_normal_angle=math.radians(angle))
+        return np.flatnonzero(seg._extend_flanks(xyz, clusters, pairs, color, normals, support, dict(th)) == 0)
 
     assert grown(3).tolist() == [0, 1, 2, 3, 4]  # three hops
     assert grown(20).tolist() == list(range(n))
@@ -286,4 +287,9 @@ def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_ho
     band = support.copy()
     band[3] = True  # the ground band is the foot recovery's, not the flank's
     assert grown(20, grey, band).tolist() == [0, 1, 2]
-    assert RockSegmenter()._extend_flanks(xyz, clusters, pairs, None, support, dict(th)) is clusters  # no colour
+    turned = normals.copy()
+    turned[5:] = (np.sin(math.radians(60.0)), 0.0, np.cos(math.radians(60.0)))  # 60 deg from its neighbour
+    assert grown(20, normals=turned).tolist() == list(range(n))  # no normal test by default
+    assert grown(20, normals=turned, angle=45.0).tolist() == [0, 1, 2, 3, 4]
+    assert RockSegmenter()._extend_flanks(xyz, clusters, pairs, None, normals, support, dict(th)) is clusters
+

@@ -34,9 +34,11 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     are horizontal (mean (n . up)^2 at most ``max_trunk_tilt``), its axis
     (the direction its normals are perpendicular to) is within
     ``max_trunk_axis_angle`` of up, its horizontal extent is at most
-    ``max_trunk_width`` and its height is at least ``min_trunk_slenderness``
-    times that extent. A boulder seen only from the side (all normals near
-    horizontal too) is wider than it is tall; an outcrop face is wide. Fooled
+    ``max_trunk_width`` (0 = no cap, the default: old trunks with their root
+    flare are 0.7 m wide and more) and its height is at least
+    ``min_trunk_slenderness`` times that extent. A boulder seen only from the
+    side (all normals near horizontal too) is wider than it is tall; an
+    outcrop face is wide. Fooled
     by a narrow upright rock pillar (dropped) and by a stump shorter than it
     is wide (kept). Bark colour is not used: bark, soil and many rocks share
     the same browns and greys.
@@ -116,7 +118,7 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
     nan_false = lambda a: np.nan_to_num(a, nan=0.0)  # noqa: E731  (empty statistics never fail a test)
     trunk = ((table["tilt2_mean"] <= t.max_trunk_tilt)
              & (table["cylinder_axis_up_deg"] <= t.max_trunk_axis_angle)
-             & (table["width"] <= t.max_trunk_width)
+             & ((table["width"] <= t.max_trunk_width) | (t.max_trunk_width <= 0))
              & (table["height_extent"] >= t.min_trunk_slenderness * table["width"]))
     heap = ((table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
             & (table["h05"] <= t.heap_max_base_ratio * table["h90"]))

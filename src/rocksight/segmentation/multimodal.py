@@ -44,7 +44,7 @@ _MIN_POINTS = 4
 _CHI2_2DOF_99 = 9.21
 _LLR_MIN = 2.3
 # The config fields in degrees (the constructor takes radians).
-_DEGREE_FIELDS = ("max_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope")
+_DEGREE_FIELDS = ("max_normal_angle", "flank_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope")
 # Ground pairs sampled (evenly) for the ground's median normal turn, the noise floor of the surface test.
 _TURN_SAMPLE = 100_000
 
@@ -143,7 +143,7 @@ class RockSegmenter:
     max_trunk_tilt, max_trunk_axis_angle, max_trunk_width, min_trunk_slenderness : float, -, radians, metres, -
         A trunk is a narrow vertical cylinder: mean (n . up)^2 at most
         ``max_trunk_tilt``, the normals' axis within ``max_trunk_axis_angle``
-        of up, horizontal extent at most ``max_trunk_width`` and height at least
+        of up, horizontal extent at most ``max_trunk_width`` (0 = no cap) and height at least
         ``min_trunk_slenderness`` x that extent (see ``segmentation.decision``).
     steep_angle : float, radians
     min_steep_fraction : float
@@ -165,10 +165,10 @@ class RockSegmenter:
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
                  ground_window: float = 0.15,
-                 support_sigmas: float = 2.5, flank_hops: int = 3, foot_hops: int = 3, reclaim_distance: float = 0.0,
+                 support_sigmas: float = 2.5, flank_hops: int = 0, flank_normal_angle: float = math.radians(90.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_trunk_tilt: float = 0.1,
-                 max_trunk_axis_angle: float = math.radians(25.0), max_trunk_width: float = 0.6,
+                 max_trunk_axis_angle: float = math.radians(25.0), max_trunk_width: float = 0.0,
                  min_trunk_slenderness: float = 2.0, steep_angle: float = math.radians(50.0),
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
                  heap_max_base_ratio: float = 0.5) -> None:
@@ -201,6 +201,7 @@ class RockSegmenter:
         self.ground_window = float(ground_window)
         self.support_sigmas = float(support_sigmas)
         self.flank_hops = int(flank_hops)
+        self.flank_normal_angle = float(flank_normal_angle)
         self.foot_hops = int(foot_hops)
         if reclaim_distance < 0 or not 0.0 <= max_color_overlap <= 1.0:
             raise ValueError("reclaim_distance must be >= 0 and max_color_overlap in [0, 1]")
@@ -281,7 +282,7 @@ class RockSegmenter:
             clusters, decisions = self._decide(xyz, clusters, height, feats, pairs, support, color, ref, spacing,
                                                up_vec, th)
         with clock("extension"):  # beyond the paper: the accepted rocks' creases, feet and lower flanks
-            clusters = self._extend_flanks(xyz, clusters, pairs, color, support, th)
+            clusters = self._extend_flanks(xyz, clusters, pairs, color, feats.normals, support, th)
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th)
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
         if not (clusters >= 0).any():
@@ -457,7 +458,7 @@ class RockSegmenter:
             heap_max_base_ratio=self.heap_max_base_ratio,
         )
 
-    def _extend_flanks(self, xyz, clusters, pairs, color, support, th: dict):
+    def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict):
         """Let accepted rocks take, above the support band, the points growth could not reach.
 
         Beyond the paper. Growth (2.14) stops where normals turn faster than
@@ -488,6 +489,9 @@ class RockSegmenter:
             edges = edges[near <= eps_d**2]
         same = np.abs(color[edges[:, 0]] - color[edges[:, 1]]).sum(axis=1)
         edges = edges[same <= self.max_color_difference]  # (2.13), L1 over r, g, b as in growth
+        if self.flank_normal_angle < math.pi / 2:
+            turn = np.abs(np.einsum("ij,ij->i", normals[edges[:, 0]], normals[edges[:, 1]]))
+            edges = edges[turn >= math.cos(self.flank_normal_angle)]
         out = self._hop(clusters, edges, allowed, self.flank_hops)
         th["flank_hops"] = self.flank_hops
         th["flank_points"] = int(((out >= 0) & (clusters < 0)).sum())
