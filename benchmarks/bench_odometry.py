@@ -1,6 +1,7 @@
 """Odometry on simulated sequences, side by side: rocksight's mapper (lio:
 LiDAR+IMU; lo: LiDAR only) and the LiDAR-only baselines a Python user would
 reach for (KISS-ICP defaults with deskew; scan-to-local-map GICP with small_gicp).
+lvio (LiDAR+IMU+camera) is a row too when asked (--methods lvio ...).
 
     .venv/bin/python benchmarks/bench_odometry.py                       # short + flat, seed 0
     .venv/bin/python benchmarks/bench_odometry.py --presets traverse --seeds 0 1 --cache /tmp/seqs
@@ -53,8 +54,10 @@ def _rocksight(sequence, mode: str):
     from rocksight.config import MappingConfig
     from rocksight.mapping.odometry import LIOdometry, LOdometry, TrackLost, TrackMonitor, run_odometry
 
-    cls = LIOdometry if mode == "lio" else LOdometry
     config = MappingConfig()
+    if mode == "lvio":
+        return _rocksight_lvio(sequence, config)
+    cls = LIOdometry if mode == "lio" else LOdometry
     odometry = cls.from_config(config, sequence.calibration)
     monitor = TrackMonitor(max_frames=config.lost_frames, max_nis=config.lost_nis)
     results, note = [], ""
@@ -78,6 +81,30 @@ def _rocksight(sequence, mode: str):
         kept = [r for r in results if r.status != "initialising"]
         traj = Trajectory(np.array([r.stamp for r in kept]), np.array([r.T_world_body for r in kept]))
     return traj, {"seconds": busy[0], "scans": len(results), "note": note}
+
+
+def _rocksight_lvio(sequence, config):
+    """LiDAR+IMU+camera: LVIOdometry over the sequence (each scan with the newest image)."""
+    import time
+
+    import numpy as np
+
+    from rocksight.io.sequences import Trajectory
+    from rocksight.mapping.lvio import LVIOdometry, run_lvio
+
+    odometry = LVIOdometry.from_config(config, sequence.calibration)
+    original, busy = odometry.register_frame, [0.0]
+
+    def timed(scan, imus, image=None):
+        t0 = time.perf_counter()
+        out = original(scan, imus, image)
+        busy[0] += time.perf_counter() - t0
+        return out
+
+    odometry.register_frame = timed
+    results = [r for r in run_lvio(sequence, odometry) if r.status != "initialising"]
+    traj = Trajectory(np.array([r.stamp for r in results]), np.array([r.T_world_body for r in results]))
+    return traj, {"seconds": busy[0], "scans": len(results), "note": ""}
 
 
 def main() -> None:
@@ -108,7 +135,7 @@ def main() -> None:
         print(f"{folder}  ({duration:.1f} s)")
         T_imu_lidar = sequence.calibration.lidar.T_imu_lidar
         for method in args.methods:
-            if method in ("lio", "lo"):
+            if method in ("lio", "lo", "lvio"):
                 est, info = _rocksight(sequence, method)
                 print(_score(f"rocksight {method}", est, truth, info, duration) + info["note"])
                 continue

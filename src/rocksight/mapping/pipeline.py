@@ -86,9 +86,10 @@ class OutputMap:
 
     Per voxel it keeps the sum of the points, their count, the sum of the unit view
     directions (point -> sensor) and the sum of the voxel map's plane normals, each
-    oriented towards its sensor. Keys live in a sorted main table and a small sorted
-    recent table merged into it when it reaches a quarter of its size, so an insert costs
-    O(n log M) lookups and the merges are amortised.
+    oriented towards its sensor. The voxels live in sorted tables of geometrically growing
+    sizes (a log-structured merge: a new scan's voxels are a new small table, merged with the
+    previous one while it is at least half its size), so an insert costs a binary search per
+    table (O(log M) tables) and each voxel is re-sorted O(log M) times over a run.
     """
 
     def __init__(self, *, voxel: float = 0.015, radius: float = 60.0, normal_radius: float = 0.06):
@@ -97,8 +98,7 @@ class OutputMap:
         self.voxel = float(voxel)
         self.radius = float(radius)
         self.normal_radius = float(normal_radius)
-        self._main = self._empty()
-        self._recent = self._empty()
+        self._levels: list[dict[str, np.ndarray]] = []       # sorted tables, largest first
 
     @staticmethod
     def _empty() -> dict[str, np.ndarray]:
@@ -106,11 +106,11 @@ class OutputMap:
                 "view": np.zeros((0, 3)), "normal": np.zeros((0, 3))}
 
     def __len__(self) -> int:
-        return len(self._main["key"]) + len(self._recent["key"])
+        return sum(len(t["key"]) for t in self._levels)
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for t in (self._main, self._recent) for a in t.values())
+        return sum(a.nbytes for t in self._levels for a in t.values())
 
     def insert(self, points_world: np.ndarray, sensor_world: np.ndarray, plane_normals: np.ndarray | None = None) -> None:
         """Add world points (N, 3) seen from ``sensor_world`` (3,), with their voxel-map normals (N, 3) or zeros."""
@@ -133,12 +133,12 @@ class OutputMap:
                  "count": np.diff(np.r_[starts, len(keys)]).astype(np.int64),
                  "view": np.add.reduceat(view[order], starts, axis=0),
                  "normal": np.add.reduceat(normals[order], starts, axis=0)}
-        for table in (self._main, self._recent):                        # voxels already in the map
+        for table in self._levels:                                      # voxels already in the map
             batch = self._accumulate(table, batch)
-        self._recent = self._merge(self._recent, batch)                 # new voxels
-        if len(self._recent["key"]) > max(len(self._main["key"]) // 4, 50_000):
-            self._main = self._merge(self._main, self._recent)
-            self._recent = self._empty()
+        self._levels.append(batch)                                      # new voxels: a new small table
+        while len(self._levels) > 1 and 2 * len(self._levels[-1]["key"]) >= len(self._levels[-2]["key"]):
+            last = self._levels.pop()
+            self._levels[-1] = self._merge(self._levels[-1], last)
 
     @staticmethod
     def _accumulate(table: dict, batch: dict) -> dict:
@@ -165,20 +165,21 @@ class OutputMap:
         """Drop voxels farther than ``radius`` (default: the map's) from ``centre`` (3,); returns how many."""
         radius = self.radius if radius is None else float(radius)
         dropped = 0
-        for name in ("_main", "_recent"):
-            table = getattr(self, name)
+        for j, table in enumerate(self._levels):
             if len(table["key"]) == 0:
                 continue
             mean = table["sum"] / table["count"][:, None]
             keep = np.linalg.norm(mean - np.asarray(centre, dtype=np.float64), axis=1) <= radius
             dropped += int(np.count_nonzero(~keep))
             if not keep.all():
-                setattr(self, name, {k: v[keep] for k, v in table.items()})
+                self._levels[j] = {k: v[keep] for k, v in table.items()}
         return dropped
 
     def points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The map: points (M, 3) m, unit normals (M, 3), and whether each normal came from a plane (M,) bool."""
-        t = self._merge(dict(self._main), self._recent) if len(self._recent["key"]) else self._main
+        t = self._empty()
+        for table in self._levels:
+            t = self._merge(t, table)
         if len(t["key"]) == 0:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool)
         xyz = t["sum"] / t["count"][:, None]
