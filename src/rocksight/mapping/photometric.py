@@ -30,7 +30,7 @@ pose block and ``tau`` (7 of the 19 error dimensions).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -200,6 +200,22 @@ class PatchResiduals:
         out = (1 - fv) * ((1 - fu) * g(0) + fu * g(1)) + fv * ((1 - fu) * g(S) + fu * g(S + 1))
         return np.where(inside, out, np.nan)
 
+    def patch_ratios(self, state: NavState, level: int, A: np.ndarray) -> np.ndarray:
+        """(N,) per point ``sum I_ref / sum I_k`` over the patch pixels both images have: the inverse exposure
+        that makes the patch's mean match (NaN where not seen). A patch mean hardly moves with a sub-pixel
+        misalignment, and a ratio of sums has no regression dilution (the least-squares tau of
+        ``tau I_k - I_ref`` shrinks towards 0 by the share of I_k's variance that is noise or misalignment,
+        a bias that the references of new points then carry on, frame after frame)."""
+        P_b, P_c = _cam_points(state, self.T_imu_cam, self.points)
+        uv, valid = self.pyr.cameras[level].project(P_c)
+        I = bilinear(self.pyr.levels[level], uv[:, None, 0] + self.offsets[None, :, 0],
+                     uv[:, None, 1] + self.offsets[None, :, 1])
+        ref = self.reference_values(level, A)
+        both = np.isfinite(I) & np.isfinite(ref) & valid[:, None]
+        num = np.where(both, ref, 0.0).sum(axis=1)
+        den = np.where(both, I, 0.0).sum(axis=1)
+        return np.where((both.sum(axis=1) >= 0.75 * I.shape[1]) & (den > 0), num / np.maximum(den, 1e-12), np.nan)
+
     def evaluate(self, state: NavState, level: int, A: np.ndarray, *, jacobian: bool = True):
         """Per point (N, 64) residuals, and (N, 64, 7) Jacobians, at ``level`` with warps ``A`` held fixed."""
         cam = self.pyr.cameras[level]
@@ -254,10 +270,13 @@ class PhotometricUpdate:
     outlier_factor : a patch whose RMS residual exceeds this times the median patch's (and 3 sigma) is dropped
     min_points : fewer inlier patches: no update
     tolerance : (rad, m) steps below both end a level
+    exposure_from_means : after the iterations, tau is the median over the inlier patches of their mean ratio
+        (:meth:`PatchResiduals.patch_ratios`) instead of the joint least-squares value
     """
 
     def __init__(self, *, levels: int = 3, iterations: int = 4, pixel_sigma: float = 0.01, huber: float = 2.0,
-                 outlier_factor: float = 3.0, min_points: int = 10, tolerance: tuple[float, float] = (1e-4, 1e-4)):
+                 outlier_factor: float = 3.0, min_points: int = 10, tolerance: tuple[float, float] = (1e-4, 1e-4),
+                 exposure_from_means: bool = True):
         self.levels = int(levels)
         self.iterations = int(iterations)
         self.pixel_sigma = float(pixel_sigma)
@@ -265,6 +284,7 @@ class PhotometricUpdate:
         self.outlier_factor = float(outlier_factor)
         self.min_points = int(min_points)
         self.tolerance = tuple(float(t) for t in tolerance)
+        self.exposure_from_means = bool(exposure_from_means)
 
     def update(self, prior: NavState, P: np.ndarray, residuals: PatchResiduals) -> PhotometricResult:
         P = np.asarray(P, dtype=np.float64)
@@ -310,5 +330,11 @@ class PhotometricUpdate:
                     break
         if not used:
             return PhotometricResult(prior, P, 0, np.zeros(0, np.int64), rms, float("nan"))
+        if self.exposure_from_means:
+            # the exposure from the inlier patches' mean ratios at the final pose (see patch_ratios)
+            ratios = residuals.patch_ratios(x, 0, warps)[inliers]
+            ratios = ratios[np.isfinite(ratios)]
+            if len(ratios) >= self.min_points:
+                x = replace(x, inv_exposure=float(np.median(ratios)))
         P_post = P - P_cols @ (A_info @ S) @ P_cols.T
         return PhotometricResult(x, 0.5 * (P_post + P_post.T), total, inliers, rms, nis)
