@@ -119,5 +119,8 @@ def test_photometric_update_recovers_pose_and_exposure_ratio():
     assert np.degrees(np.linalg.norm(err[0:3])) < 0.05, err
     assert abs(res.state.inv_exposure / tau_true - 1) < 0.01, res.state.inv_exposure
     assert len(res.inliers) > 0.9 * len(model.points)
+    # the patches' mean ratios at the true pose give the true exposure ratio too
+    ratios = model.patch_ratios(truth, 0, model.warps(truth))
+    assert abs(np.nanmedian(ratios) / tau_true - 1) < 0.005
     # the posterior is more certain than the prior in what the camera saw
     assert np.all(np.diag(res.P)[[0, 1, 2, 3, 4, 5, EXPO]] < np.diag(P)[[0, 1, 2, 3, 4, 5, EXPO]])
