@@ -115,3 +115,30 @@ def test_mapped_demo_chain(short, tmp_path):
     assert cloud.attributes["truth"].any() and summary["scores"]["points"] == len(cloud)
     # measured 91.4 %, rock IoU 0.27 (recall 0.77, precision 0.29); geometry alone (lio): 93.3 %, IoU 0.15
     assert summary["scores"]["accuracy"] > 0.85
+
+
+def test_bag_without_calibration_is_exit_2(short, tmp_path, capsys):
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "bag").symlink_to(short["seq"] / "bag")        # a bag with no calibration.yaml beside it
+    assert main(["map", str(tmp_path / "x" / "bag"), "-o", str(tmp_path / "m.ply")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no calibration" in err[0]
+
+
+def test_a_lost_track_exits_1_and_writes_only_the_summary(tmp_path, capsys):
+    from rocksight.cloud import ColoredCloud
+    from rocksight.io import write_cloud
+
+    rng = np.random.default_rng(4)
+    scans = tmp_path / "scans"
+    scans.mkdir()
+    for k in range(15):                                   # returns scattered in a box: no surface to match
+        write_cloud(scans / f"{k:06d}.ply", ColoredCloud(rng.uniform(-5, 5, (3000, 3))))
+    out, summary = tmp_path / "m.ply", tmp_path / "s.json"
+    assert main(["map", str(scans), "-o", str(out), "--trajectory", str(tmp_path / "t.tum"),
+                 "--summary", str(summary)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "track lost" in err[0] and "nothing written" in err[0]
+    assert not out.exists() and not (tmp_path / "t.tum").exists()
+    s = json.loads(summary.read_text())
+    assert s["status"] == "lost" and s["mode"] == "lo" and s["statuses"]["prediction-only"] == 10
