@@ -35,7 +35,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import describe_machine  # noqa: E402
+from _machine import describe_machine
 
 
 def run(seq, odo, with_camera: bool):
@@ -80,7 +80,10 @@ class _KeepInserted:
 
 
 def trajectory_scores(seq, results):
-    from rocksight.evaluation.trajectory import absolute_trajectory_error, relative_pose_error
+    from rocksight.evaluation.trajectory import (
+        absolute_trajectory_error,
+        relative_pose_error,
+    )
     from rocksight.io.sequences.base import Trajectory
 
     ok = [r for r in results if r.status != "initialising"]
@@ -134,7 +137,7 @@ def colour_errors(est, truth):
     rel = np.abs(e - t) / t
     gain = np.exp(np.median(np.log(np.maximum(e, 1e-6) / t), axis=0))
     rel_g = np.abs(e / gain - t) / t
-    enc = lambda x: np.clip(x, 0, 1) ** (1 / 2.2) * 255   # noqa: E731
+    enc = lambda x: np.clip(x, 0, 1) ** (1 / 2.2) * 255
     mae8 = np.abs(enc(e / gain) - enc(t)).mean()
     return (f"median {np.median(rel) * 100:5.1f} %  p90 {np.percentile(rel, 90) * 100:5.1f} %  | after gain "
             f"{np.round(gain, 3)}: median {np.median(rel_g) * 100:5.1f} %  p90 {np.percentile(rel_g, 90) * 100:5.1f} %"
@@ -175,7 +178,7 @@ def main() -> None:
     print(stage_table(res_lio, walls_lio))
     lvio = LVIOdometry.from_config(config, seq.calibration)
     res_lvio, walls_lvio, map_lvio, org_lvio = run(seq, lvio, with_camera=True)
-    est_lvio, ate_v, rpe_v = trajectory_scores(seq, res_lvio)
+    _, ate_v, rpe_v = trajectory_scores(seq, res_lvio)
     print(f"LVIO: ATE {ate_v.rmse * 100:.2f} cm (max {ate_v.max * 100:.2f}), RPE {rpe_v.trans_rmse * 100:.2f} cm "
           f"{rpe_v.rot_rmse_deg:.3f} deg")
     print(stage_table(res_lvio, walls_lvio))

@@ -1,7 +1,6 @@
 import numpy as np
 
 from rocksight.io.sequences.base import CameraCalibration
-from rocksight.mapping import so3
 from rocksight.mapping.camera_model import PinholeRadTan
 from rocksight.mapping.colouring import ColourView, MapColourer, colour_map
 
@@ -110,7 +109,7 @@ def test_keyframe_colourer_keeps_spread_views_and_colours_like_colour_map():
 
     rng = np.random.default_rng(2)
     views = _views(rng, n=8)
-    points, normals, truth, _ = _map()
+    points, normals, _, _ = _map()
     colourer = KeyframeColourer(CAM, np.eye(4), min_motion=(0.3, 10.0), max_images=4, gamma=GAMMA)
     for T, e, img in views:
         assert colourer.add_frame(img, T_world_cam=T, inv_exposure=1.0 / e)

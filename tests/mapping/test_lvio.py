@@ -9,7 +9,6 @@ from rocksight.mapping.colouring import colour_map
 from rocksight.mapping.lvio import LVIOdometry, colour_views, run_lvio
 from rocksight.mapping.odometry import LIOdometry, run_odometry
 
-
 GAINS = (1.0, 0.75, 1.15, 0.6, 0.9)
 
 

@@ -3,7 +3,11 @@ import numpy as np
 from rocksight.io.sequences.base import CameraCalibration
 from rocksight.mapping import so3
 from rocksight.mapping.camera_model import PinholeRadTan
-from rocksight.mapping.photometric import ImagePyramid, PhotometricUpdate, linearise_image
+from rocksight.mapping.photometric import (
+    ImagePyramid,
+    PhotometricUpdate,
+    linearise_image,
+)
 from rocksight.mapping.state import DIM, EXPO, NavState
 from rocksight.mapping.visual_map import VisualMap
 
@@ -65,7 +69,7 @@ def _scene(rng):
 
 def test_photometric_jacobian_matches_finite_differences():
     rng = np.random.default_rng(0)
-    T_ref, vmap = _scene(rng)
+    _, vmap = _scene(rng)
     assert len(vmap) > 100
     T_cur = camera_pose([0.05, -0.03, 1.45], [0.17, -0.08, 0.03])
     # unquantised: the slope of an 8-bit image between two pixels is mostly quantisation noise
@@ -96,7 +100,7 @@ def test_photometric_jacobian_matches_finite_differences():
 
 def test_photometric_update_recovers_pose_and_exposure_ratio():
     rng = np.random.default_rng(1)
-    T_ref, vmap = _scene(rng)
+    _, vmap = _scene(rng)
     T_true = camera_pose([0.08, 0.05, 1.40], [0.12, -0.14, 0.05])
     tau_true = 1 / 0.7                                               # the exposure fell to 70 %
     pyr = ImagePyramid(linearise_image(render(T_true, 0.7, rng), GAMMA), CAM)

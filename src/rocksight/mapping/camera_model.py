@@ -40,20 +40,20 @@ class PinholeRadTan:
     min_depth: float = 0.05  # m, points nearer (or behind) are not projected
 
     @classmethod
-    def from_calibration(cls, calib: CameraCalibration) -> "PinholeRadTan":
+    def from_calibration(cls, calib: CameraCalibration) -> PinholeRadTan:
         fx, fy, cx, cy = (float(v) for v in calib.intrinsics)
         k1, k2, p1, p2 = (float(v) for v in calib.distortion)
         return cls(fx, fy, cx, cy, k1, k2, p1, p2, int(calib.width), int(calib.height))
 
-    def scaled(self, factor: float) -> "PinholeRadTan":
+    def scaled(self, factor: float) -> PinholeRadTan:
         """The same lens at an image ``factor`` times the size (a pyramid level: factor 1/2^l).
 
         Pixel centres map as ``u' = factor (u + 0.5) - 0.5``.
         """
         f = float(factor)
         return PinholeRadTan(self.fx * f, self.fy * f, f * (self.cx + 0.5) - 0.5, f * (self.cy + 0.5) - 0.5,
-                             self.k1, self.k2, self.p1, self.p2, max(int(round(self.width * f)), 1),
-                             max(int(round(self.height * f)), 1), self.min_depth)
+                             self.k1, self.k2, self.p1, self.p2, max(round(self.width * f), 1),
+                             max(round(self.height * f), 1), self.min_depth)
 
     # ---------------------------------------------------------------- distortion
 

@@ -23,15 +23,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocksight.io.sequences.base import CameraImage, ImuSample, LidarScan, RigCalibration, Sequence
+from rocksight.io.sequences.base import (
+    CameraImage,
+    ImuSample,
+    LidarScan,
+    RigCalibration,
+    Sequence,
+)
 from rocksight.mapping.camera_model import PinholeRadTan
 from rocksight.mapping.colouring import ColourView
 from rocksight.mapping.odometry import FrameResult, LIOdometry, _StageClock
-from rocksight.mapping.photometric import ImagePyramid, PhotometricUpdate, linearise_image
+from rocksight.mapping.photometric import (
+    ImagePyramid,
+    PhotometricUpdate,
+    linearise_image,
+)
 from rocksight.mapping.state import EXPO
 from rocksight.mapping.visual_map import VisualMap
 
-__all__ = ["LVIOdometry", "LVIOFrameResult", "CameraTrack", "colour_views", "run_lvio"]
+__all__ = ["CameraTrack", "LVIOFrameResult", "LVIOdometry", "colour_views", "run_lvio"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,7 +107,7 @@ class LVIOdometry(LIOdometry):
         self.colourer = None   # e.g. a colouring.KeyframeColourer: receives every image with its pose and tau
 
     @classmethod
-    def from_config(cls, config, calibration: RigCalibration) -> "LVIOdometry":
+    def from_config(cls, config, calibration: RigCalibration) -> LVIOdometry:
         """Built from a :class:`rocksight.config.MappingConfig` and the rig's calibration."""
         lio = LIOdometry.from_config(config, calibration)
         c = config

@@ -36,10 +36,18 @@ import numpy as np
 
 from rocksight.mapping import so3
 from rocksight.mapping.camera_model import PinholeRadTan
-from rocksight.mapping.state import DIM, EXPO, NavState
+from rocksight.mapping.state import EXPO, NavState
 
-__all__ = ["ImagePyramid", "PatchResiduals", "PhotometricUpdate", "PhotometricResult", "bilinear",
-           "linearise_image", "patch_offsets", "PATCH"]
+__all__ = [
+    "PATCH",
+    "ImagePyramid",
+    "PatchResiduals",
+    "PhotometricResult",
+    "PhotometricUpdate",
+    "bilinear",
+    "linearise_image",
+    "patch_offsets",
+]
 
 PATCH = 8                      # patch side, pixels of its level
 BLOCK = np.r_[0:6, EXPO]       # the error-state indices the camera observes: rotation, position, tau
@@ -196,7 +204,7 @@ class PatchResiduals:
         fu, fv = u - u0, v - v0
         flat = patch.reshape(N, S * S)
         base = v0 * S + u0
-        g = lambda k: np.take_along_axis(flat, base + k, axis=1)   # noqa: E731
+        g = lambda k: np.take_along_axis(flat, base + k, axis=1)
         out = (1 - fv) * ((1 - fu) * g(0) + fu * g(1)) + fv * ((1 - fu) * g(S) + fu * g(S + 1))
         return np.where(inside, out, np.nan)
 
@@ -206,7 +214,7 @@ class PatchResiduals:
         misalignment, and a ratio of sums has no regression dilution (the least-squares tau of
         ``tau I_k - I_ref`` shrinks towards 0 by the share of I_k's variance that is noise or misalignment,
         a bias that the references of new points then carry on, frame after frame)."""
-        P_b, P_c = _cam_points(state, self.T_imu_cam, self.points)
+        _, P_c = _cam_points(state, self.T_imu_cam, self.points)
         uv, valid = self.pyr.cameras[level].project(P_c)
         I = bilinear(self.pyr.levels[level], uv[:, None, 0] + self.offsets[None, :, 0],
                      uv[:, None, 1] + self.offsets[None, :, 1])
