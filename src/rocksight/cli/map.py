@@ -17,7 +17,7 @@ def map_command(
     output: Annotated[Path, typer.Option("--output", "-o", help="Output map: .ply (binary, normals, colours) or .pcd.")],
     trajectory: Annotated[Optional[Path], typer.Option(help="Write the trajectory (IMU/body frame, sensor time) in TUM format.")] = None,
     calibration: Annotated[Optional[Path], typer.Option(help="calibration.yaml (needed for a bag that has none beside it).")] = None,
-    mode: Annotated[str, typer.Option(help="auto (LiDAR+IMU when there is an IMU), lio (LiDAR+IMU), lo (LiDAR only), lvio (not yet).")] = "auto",
+    mode: Annotated[str, typer.Option(help="auto (the richest the sequence allows), lvio (LiDAR+IMU+camera: coloured map), lio (LiDAR+IMU), lo (LiDAR only).")] = "auto",
     no_imu: Annotated[bool, typer.Option("--no-imu", help="Ignore the IMU: the same as --mode lo.")] = False,
     lidar_topic: Annotated[Optional[str], typer.Option(help="LiDAR topic (default: the calibration's, or the only one).")] = None,
     imu_topic: Annotated[Optional[str], typer.Option(help="IMU topic (default: the calibration's, or the only one).")] = None,
@@ -27,9 +27,10 @@ def map_command(
     config: Annotated[Optional[Path], typer.Option("--config", "-c", help="TOML file overlaid on the defaults.")] = None,
     max_frames: Annotated[int, typer.Option(help="Stop after this many scans (0: all).")] = 0,
 ) -> None:
-    """Map a sensor sequence: LiDAR-inertial odometry (or LiDAR only) into a
-    world-frame map with normals, and the body trajectory for `evo` or
-    `rocksight evaluate trajectory`. Without a camera the map has no colour.
+    """Map a sensor sequence: LiDAR-visual-inertial odometry (or LiDAR+IMU, or
+    LiDAR only) into a world-frame map with normals (and colours with the
+    camera), and the body trajectory for `evo` or `rocksight evaluate
+    trajectory`. Without a camera (modes lio, lo) the map has no colour.
     A lost track stops the run (exit 1, nothing written but the summary).
 
     Examples:
@@ -49,6 +50,8 @@ def map_command(
     from rocksight.io.sequences import open_sequence
     from rocksight.mapping.pipeline import MappingPipeline
 
+    if max_frames < 0:
+        raise InputError(f"--max-frames must be 0 (all) or positive, got {max_frames}")
     if output.suffix.lower() not in supported_extensions():
         raise InputError(f"unsupported map format {output.suffix!r} (use .ply or .pcd)", output)
     for path in (output, trajectory, summary):
@@ -67,7 +70,7 @@ def map_command(
                                 ("camera_topic", camera_topic)) if v}
     seq = open_sequence(sequence, calibration=calibration, **topics)
     pipeline = MappingPipeline(seq, cfg, mode=mode, map_path=output, trajectory_path=trajectory,
-                               summary_path=summary)
+                               summary_path=summary, max_frames=max_frames)
     total = _scan_count(seq)
     console = Console(stderr=True)
     with Progress(TextColumn("mapping ({task.fields[mode]})"), BarColumn(), MofNCompleteColumn(),

@@ -50,7 +50,8 @@ def resolve_mode(mode: str, sequence: Sequence) -> str:
     if mode not in MODES:
         raise InputError(f"unknown mode {mode!r}: choose one of {', '.join(MODES)}")
     has_imu = bool(getattr(sequence, "has_imu", True))
-    has_camera = bool(getattr(sequence, "has_camera", False)) and sequence.calibration.camera is not None
+    calibrated = sequence.calibration.camera is not None      # a source that does not say has a camera if calibrated
+    has_camera = bool(getattr(sequence, "has_camera", calibrated)) and calibrated
     if mode == "auto":
         return ("lvio" if has_camera else "lio") if has_imu else "lo"
     if mode == "lvio" and not (has_imu and has_camera):
