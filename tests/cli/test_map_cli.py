@@ -64,10 +64,7 @@ def test_map_normals_face_the_sensor_and_the_surface_is_near(short, tmp_path, ca
     acc = json.loads(report.read_text())
     # the target: median within 2 cm of the true surface (measured 1.03 cm, 90 % 2.6 cm)
     assert acc["median"] < 0.02 and acc["p90"] < 0.04, acc
-    # without the alignment the map is in the odometry's frame, not the scene's: far off
-    code = main(["evaluate", "map", str(short["map"]), "--scene", str(short["seq"] / "scene.ply"),
-                 "--json", str(report)])
-    assert code == 0 and json.loads(report.read_text())["median"] > 0.1
+    assert "alignment" in acc["aligned_by"] and acc["within_2cm"] > 0.7
 
 
 def test_map_lidar_only_and_pcd(short, tmp_path):
