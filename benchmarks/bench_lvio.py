@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -49,9 +50,9 @@ def run(seq, odo, with_camera: bool):
         elif isinstance(m, CameraImage):
             image = m
         elif isinstance(m, LidarScan):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             r = odo.register_frame(m, pending, image) if with_camera else odo.register_frame(m, pending)
-            walls.append(time.perf_counter() - t)
+            walls.append((time.perf_counter() - t, time.process_time() - c))
             results.append(r)
             pending, image = [], None
             if r.status in ("tracking", "initialised"):
@@ -102,8 +103,11 @@ def stage_table(results, walls):
     for s in stages:
         v = np.array([r.timings.get(s, 0.0) for r in tracked]) * 1e3
         rows.append(f"    {s:<12}{v.mean():>8.1f}{v.max():>8.1f}")
-    w = walls[[i for i, r in enumerate(results) if r.status in ("tracking", "imu-only")]] * 1e3
+    sel = [i for i, r in enumerate(results) if r.status in ("tracking", "imu-only")]
+    w, cpu = walls[sel, 0] * 1e3, walls[sel, 1] * 1e3
     rows.append(f"    {'frame total':<12}{w.mean():>8.1f}{w.max():>8.1f}   (real-time factor {100.0 / w.mean():.2f})")
+    rows.append(f"    {'frame CPU':<12}{cpu.mean():>8.1f}{cpu.max():>8.1f}   (process CPU time: what the frame costs "
+                f"without other load; real-time factor {100.0 / cpu.mean():.2f}; load average {os.getloadavg()[0]:.1f})")
     return "\n".join([f"    {'stage':<12}{'mean ms':>8}{'max ms':>8}"] + rows)
 
 
