@@ -391,6 +391,9 @@ class LOdometry(LIOdometry):
         p = self.state.p + self.state.R @ (self.velocity * dt)
         prior = replace(self.state, stamp=t_end, R=R, p=p)
         scale = dt / 0.1
+        # Not carried over from the last posterior: carrying it (so a degenerate stretch would widen the
+        # prior) let weak, biased constraints pull the unobserved directions on the flat preset (ATE
+        # 0.45 -> 4.2 m); the weak directions keep this prediction instead.
         P = np.eye(DIM) * 1e-10
         P[ROT, ROT] = np.eye(3) * (self.rotation_sigma**2 * scale)
         P[POS, POS] = np.eye(3) * (self.position_sigma**2 * scale)
