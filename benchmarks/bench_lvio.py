@@ -21,6 +21,19 @@ it (x its exposure, sensitivity, white balance). Errors are per-channel relative
 |c - c_true| / c_true (median, 90th percentile) in linear intensity, raw and after
 the best per-channel gain (which forgives a global brightness offset), and the
 mean absolute difference of the 8-bit colours.
+
+Measured at 004482e (2-core Xeon 2.6 GHz shared with other jobs, load average 3-5):
+
+    preset (seed)   ATE LIO  ATE LVIO   colour after gain: median / p90 / 8-bit MAE
+                                        rocksight        naive            LIO poses, naive
+    short (0)       0.40 cm  0.19 cm    8.5/37.3 %/7.1   9.8/39.6 %/7.6   10.0/43.9 %/7.9
+    short (1)       0.60 cm  0.12 cm    8.6/35.4 %/6.4   8.7/35.4 %/6.4    9.1/40.2 %/6.9
+    traverse (0)    2.20 cm  1.04 cm   11.2/39.8 %/7.4  15.5/51.3 %/9.4   16.6/56.8 %/10.2
+    traverse (1)    2.30 cm  1.25 cm    9.8/28.0 %/6.6  11.9/34.1 %/7.8   12.6/38.0 %/8.5
+    flat (0)        6.68 cm  0.17 cm    (not coloured)
+
+Frame wall time on traverse (0), load 3.0: LIO 52 ms, LVIO 71 ms (photometric 30 ms,
+visual map 4 ms); on traverse (1), heavier load, 51 and 102 ms.
 """
 
 from __future__ import annotations
@@ -106,8 +119,8 @@ def stage_table(results, walls):
     sel = [i for i, r in enumerate(results) if r.status in ("tracking", "imu-only")]
     w, cpu = walls[sel, 0] * 1e3, walls[sel, 1] * 1e3
     rows.append(f"    {'frame total':<12}{w.mean():>8.1f}{w.max():>8.1f}   (real-time factor {100.0 / w.mean():.2f})")
-    rows.append(f"    {'frame CPU':<12}{cpu.mean():>8.1f}{cpu.max():>8.1f}   (process CPU time: what the frame costs "
-                f"without other load; real-time factor {100.0 / cpu.mean():.2f}; load average {os.getloadavg()[0]:.1f})")
+    rows.append(f"    {'frame CPU':<12}{cpu.mean():>8.1f}{cpu.max():>8.1f}   (process CPU time, all threads: with "
+                f"OMP_NUM_THREADS=1 what the frame costs without other load; real-time factor {100.0 / cpu.mean():.2f}; load average {os.getloadavg()[0]:.1f})")
     return "\n".join([f"    {'stage':<12}{'mean ms':>8}{'max ms':>8}"] + rows)
 
 
