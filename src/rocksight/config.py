@@ -113,6 +113,7 @@ class SamplingConfig:
     candidate_spacing: float = param(0.03, "m", "candidates tried after the first are at least this far apart")
     max_candidates: int = param(10, "", "candidates tried per cluster before the next cluster")
     cluster_policy: str = param("nearest", "", "which cluster first: nearest (centroid to the arm base), largest, or input (cluster id order)")
+    candidate_policy: str = param("seatable", "", "seatable: flat, interior, frontal spots on the rock's upper half first, the best-measured footprint struck; curvature: the paper's high-curvature candidates only")
     filter_window: int = param(5, "frames", "N: sliding-mean window of the temporal filter (2.17)")
     filter_beta: float = param(0.8, "", "beta: EMA weight of the stable point (2.17)")
     filter_delta: float = param(0.05, "m", "delta: jump threshold of the temporal filter")

@@ -100,7 +100,7 @@ def test_unreachable_cluster_falls_back_to_the_next(scene, arm):
 def test_only_unreachable_rock_reports_geometry_without_joints(scene, arm):
     xyz, ids = scene
     far = ids == 1
-    plan = SamplingPlanner(arm, max_candidates=3, max_normal_uncertainty=None).plan(
+    plan = SamplingPlanner(arm, max_candidates=3, max_normal_uncertainty=None, candidate_policy="curvature").plan(
         xyz[far], ids[far], T_base_cam=T_BASE_CAM)
     assert plan.status == "unreachable" and not plan.reachable and plan.joints is None
     assert plan.point_base is not None and plan.cluster == 1
@@ -129,8 +129,11 @@ def test_no_rock_and_too_rough():
     assert plan.status == "no_rock" and not plan.reachable and plan.point_cam is None
     assert plan.as_dict()["T_target"] is None
     # A volumetric blob has no surface: every candidate is too rough for the sampler.
-    plan = SamplingPlanner(arm, max_candidates=3).plan(xyz, np.zeros(len(xyz), int))
-    assert plan.status == "no_surface"
+    for policy in ("curvature", "seatable"):
+        plan = SamplingPlanner(arm, max_candidates=3, candidate_policy=policy).plan(xyz, np.zeros(len(xyz), int))
+        assert plan.status == "no_surface"
+        assert plan.candidates_tried
+    plan = SamplingPlanner(arm, max_candidates=3, candidate_policy="curvature").plan(xyz, np.zeros(len(xyz), int))
     assert [c.reason for c in plan.candidates_tried] == ["too_rough"] * len(plan.candidates_tried)
     assert plan.candidates_tried
 
@@ -149,6 +152,10 @@ def test_input_validation(arm):
     with pytest.raises(InputError):
         SamplingPlanner(arm, cluster_policy="random")
     with pytest.raises(InputError):
+        SamplingPlanner(arm, candidate_policy="random")
+    with pytest.raises(InputError):
+        SamplingPlanner(arm, up_base=(0.0, 0.0, 0.0))
+    with pytest.raises(InputError):
         SamplingPlanner(arm).plan(np.zeros((5, 3)), np.zeros(4, int))
     with pytest.raises(InputError):
         SamplingPlanner(arm).plan(np.zeros((5, 3)), np.zeros(5, int), T_base_cam=2 * np.eye(4))
@@ -161,8 +168,10 @@ def test_config_and_keyword_defaults_agree(arm):
     b = SamplingPlanner.from_config(RocksightConfig(), arm=arm)
     for name in ("curvature_radius", "top_fraction", "footprint_radius", "ransac_threshold", "ransac_iterations",
                  "min_inlier_ratio", "standoff", "max_candidates", "cluster_policy", "min_on_rock", "max_view_angle", "max_normal_se", "max_bend",
-                 "convex_only", "candidate_spacing", "min_roi_points", "min_cluster_points", "seed"):
+                 "convex_only", "candidate_spacing", "min_roi_points", "min_cluster_points", "seed",
+                 "candidate_policy"):
         assert getattr(a, name) == getattr(b, name), name
+    np.testing.assert_array_equal(a.up_base, b.up_base)
 
 
 def test_normal_uncertainty_gate_is_relaxed_when_nothing_passes(scene, arm):

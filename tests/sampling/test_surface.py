@@ -110,7 +110,7 @@ def test_a_seat_next_to_an_edge_candidate_when_no_candidate_passes(monkeypatch):
         return Candidates(index=np.array([j]), kappa=np.array([0.1]), centroid=pts.mean(axis=0), threshold=0.1)
 
     monkeypatch.setattr(planner_module, "rank_candidates", on_the_edge)
-    planner = SamplingPlanner(Arm())
+    planner = SamplingPlanner(Arm(), candidate_policy="curvature")  # the paper's candidates: the stage under test
     T_base_cam = look_at([0.0, 0.0, 0.6], [0.6, 0.0, 0.05])  # the slab ends up ~0.55 m in front of the arm
     a = planner.plan(xyz, ids, T_base_cam=T_base_cam)
     b = planner.plan(xyz, ids, T_base_cam=T_base_cam)

@@ -12,6 +12,26 @@ Curvature is evaluated on a voxel grid of the cluster (voxel = radius / 3):
 kappa over a 3 cm neighbourhood barely changes at a 1 cm scale, and a
 100k-point close-range cluster becomes a few thousand voxel centroids. Each
 candidate is then the measured point nearest its voxel centroid.
+
+Seatable candidates (:func:`rank_seatable`, beyond the paper: the planner's
+default ``candidate_policy``). A field sampler strikes where it can seat: a
+locally flat patch on the rock, away from its edges and silhouette, that the
+sensor sees well. The high-curvature spots above are exactly where it cannot
+(a footprint there straddles a crease or the silhouette, and the mean normal
+changes by degrees per millimetre, so even a good estimate is far from the
+truth a millimetre away). The seatable candidates are the spots with a
+complete neighbourhood (interior, not the silhouette: at least the cluster's
+median voxel count within the curvature radius), seen within 60 deg of their
+normal, in the upper half of the cluster's height span along gravity's up (the
+rock stands out of the ground, so its upper half is rock even when growth has
+let some soil into the cluster); of those, the flatter half (kappa at or below
+their median), the most frontal first (the depth is best measured where the
+surface faces the sensor), thinned by ``spacing``. The planner then fits the footprint of each and
+strikes the one whose mean normal is best determined (lowest standard error,
+measured from the fit's residuals), so the final choice rests on the
+measurement, not on the curvature proxy. What fools it: a cluster that is
+mostly soil with a raised soil mound, or a rock whose upper half has no flat
+spot the size of the footprint (then the curvature candidates follow).
 """
 
 from __future__ import annotations
@@ -23,7 +43,7 @@ import numpy as np
 from rocksight.geometry.features import covariance_features
 from rocksight.geometry.neighbors import radius_graph
 
-__all__ = ["Candidates", "curvature", "voxel_centroids", "rank_candidates"]
+__all__ = ["Candidates", "curvature", "voxel_centroids", "rank_candidates", "rank_seatable"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -66,7 +86,7 @@ def voxel_centroids(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarr
     return centroids, inverse
 
 
-def curvature(xyz: np.ndarray, radius: float, viewpoint: np.ndarray | None = None):
+def curvature(xyz: np.ndarray, radius: float, viewpoint: np.ndarray | None = None, *, return_density: bool = False):
     """PCA curvature kappa (2.16) and convexity at voxel centroids of ``xyz``.
 
     Parameters
@@ -86,11 +106,16 @@ def curvature(xyz: np.ndarray, radius: float, viewpoint: np.ndarray | None = Non
         Height of each centroid above the mean of its neighbourhood along the
         outward normal: > 0 on a protrusion, < 0 in a groove or hollow.
     inverse : (N,) int64, voxel of each point
+
+    With ``return_density``: (centroids, kappa, density (V,) neighbour counts incl. itself,
+    valid (V,) bool, normals (V, 3) unsigned PCA normals, inverse) instead, without the convexity.
     """
     centroids, inverse = voxel_centroids(xyz, radius / 3.0)
     graph = radius_graph(centroids, radius)
     features = covariance_features(centroids, radius, graph=graph)
     kappa = np.where(features.valid, features.roughness, 0.0)
+    if return_density:
+        return centroids, kappa, features.density, features.valid, features.normals, inverse
     view = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)
     normals = features.normals * np.sign(np.einsum("ij,ij->i", features.normals, view - centroids))[:, None]
     # Neighbourhood means from the same pairs (bincount: no second sparse matrix).
@@ -135,6 +160,13 @@ def rank_candidates(
     # The candidate nearest the centroid first, the rest by distance to it.
     dist = np.linalg.norm(centres[order] - centroid, axis=1)
     order = order[np.argsort(dist, kind="stable")]
+    kept_arr = _thin(centres, order, spacing, max_candidates)
+    index = _snap(xyz, centres, inverse, kept_arr)
+    return Candidates(index=index, kappa=kappa[kept_arr], centroid=centroid, threshold=threshold)
+
+
+def _thin(centres: np.ndarray, order: np.ndarray, spacing: float, max_candidates: int) -> np.ndarray:
+    """The voxels of ``order``, in order, skipping any closer than ``spacing`` to one already kept."""
     kept: list[int] = []
     for j in order:
         if len(kept) >= max_candidates:
@@ -142,11 +174,64 @@ def rank_candidates(
         if kept and np.min(np.linalg.norm(centres[kept] - centres[j], axis=1)) < spacing:
             continue
         kept.append(int(j))
-    kept_arr = np.asarray(kept, dtype=np.int64)
-    # Snap each voxel centroid to the nearest measured point of its voxel.
-    index = np.empty(len(kept_arr), dtype=np.int64)
-    pool = np.flatnonzero(np.isin(inverse, kept_arr))  # one pass over the cloud for all candidates
-    for k, j in enumerate(kept_arr):
+    return np.asarray(kept, dtype=np.int64)
+
+
+def _snap(xyz: np.ndarray, centres: np.ndarray, inverse: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """(K,) int64: for each kept voxel, the measured point of that voxel nearest its centroid."""
+    index = np.empty(len(kept), dtype=np.int64)
+    pool = np.flatnonzero(np.isin(inverse, kept))  # one pass over the cloud for all candidates
+    for k, j in enumerate(kept):
         members = pool[inverse[pool] == j]
         index[k] = members[np.argmin(((xyz[members] - centres[j]) ** 2).sum(axis=1))]
-    return Candidates(index=index, kappa=kappa[kept_arr], centroid=centroid, threshold=threshold)
+    return index
+
+
+def rank_seatable(
+    xyz: np.ndarray,
+    *,
+    radius: float,
+    spacing: float,
+    max_candidates: int,
+    up: np.ndarray,
+    viewpoint: np.ndarray | None = None,
+    max_view_angle: float = np.radians(60.0),
+    upper_share: float = 0.5,
+) -> Candidates:
+    """The cluster's seatable candidates (see the module docstring).
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, the cluster's points, metres
+    radius : float, metres: neighbourhood radius of the curvature (flatness) measure
+    spacing : float, metres: least distance between two returned candidates
+    max_candidates : int
+    up : (3,) float64, unit: gravity's up in the frame of ``xyz``
+    viewpoint : (3,) float64, optional: the sensor position (default the origin: a camera-frame cloud)
+    max_view_angle : float, radians: spots whose PCA normal is further than this from the view ray are
+        left out (seen too obliquely: the depth, and so the normal, is least reliable there)
+    upper_share : float in [0, 1): candidates lie above this share of the cluster's height span
+        (10th to 95th percentile of the heights along ``up``)
+
+    Returns
+    -------
+    Candidates, most frontal first; ``threshold`` the largest kappa among them (NaN when there are none)
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    up = np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    centroid = xyz.mean(axis=0)
+    centres, kappa, density, valid, normals, inverse = curvature(xyz, radius, return_density=True)
+    height = centres @ up
+    lo, hi = np.percentile(xyz @ up, [10.0, 95.0])
+    interior = valid & (density >= np.median(density))
+    view = (np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)) - centres
+    cos_view = np.abs(np.einsum("ij,ij->i", normals, view)) / np.maximum(np.linalg.norm(view, axis=1), 1e-12)
+    ok = np.flatnonzero(interior & (height >= lo + upper_share * (hi - lo)) & (cos_view >= np.cos(max_view_angle)))
+    # the flatter half of them, most frontal first (the least depth noise and incidence bias)
+    ok = ok[kappa[ok] <= np.median(kappa[ok])] if len(ok) else ok
+    order = ok[np.argsort(-cos_view[ok], kind="stable")]
+    kept = _thin(centres, order, spacing, max_candidates)
+    index = _snap(xyz, centres, inverse, kept)
+    threshold = float(kappa[kept].max()) if len(kept) else float("nan")
+    return Candidates(index=index, kappa=kappa[kept], centroid=centroid, threshold=threshold)

@@ -17,6 +17,11 @@ Cluster order (the documented policy, ``cluster_policy``):
 
 Search stages (``plan``), each only when the one before found no surface:
 
+0. with ``candidate_policy = "seatable"`` (the default; "curvature" is the
+   paper's method alone): the cluster's seatable candidates (flat, interior,
+   upper half along gravity's up: ``candidates.rank_seatable``), every gate;
+   of those that pass, the one whose footprint normal has the lowest
+   standard error is struck first (the best-measured seat, not the first);
 1. the paper's candidates (top curvature, nearest the centroid first) with
    every gate;
 2. seats: up to six points 1.2-2.4 footprint radii around each candidate (one
@@ -56,7 +61,7 @@ from rocksight.cloud import ColoredCloud
 from rocksight.errors import InputError
 from rocksight.geometry.transforms import check_transform, invert, rotate_vectors, transform_points
 from rocksight.sampling.arm import Arm
-from rocksight.sampling.candidates import rank_candidates
+from rocksight.sampling.candidates import rank_candidates, rank_seatable
 from rocksight.sampling.frames import standoff_transform, target_transform
 from rocksight.sampling.surface import apply_gates, surface_at
 from rocksight.sampling.temporal import TemporalFilter
@@ -180,8 +185,11 @@ class SamplingPlanner:
     curvature_radius, top_fraction, min_cluster_points, footprint_radius,
     min_roi_points, max_roi_growth, ransac_threshold, ransac_iterations, min_inlier_ratio,
     standoff, candidate_spacing, max_candidates, cluster_policy, convex_only,
-    max_view_angle, min_on_rock, max_normal_uncertainty, max_footprint_bend, seed
+    max_view_angle, min_on_rock, max_normal_uncertainty, max_footprint_bend, candidate_policy, seed
         See ``SamplingConfig`` (lengths in metres, angles in degrees).
+    up_base : (3,) float
+        Gravity's up in the arm base frame (``GravityConfig.base_up``): the seatable
+        candidates lie in the upper half of a cluster along it.
     """
 
     def __init__(
@@ -206,8 +214,17 @@ class SamplingPlanner:
         min_on_rock: float = 0.9,
         max_normal_uncertainty: float | None = 1.0,
         max_footprint_bend: float | None = 8.0,
+        candidate_policy: str = "seatable",
+        up_base=(0.0, 0.0, 1.0),
         seed: int = 0,
     ):
+        if candidate_policy not in ("seatable", "curvature"):
+            raise InputError(f"candidate_policy must be seatable or curvature, got {candidate_policy!r}")
+        up_base = np.asarray(up_base, dtype=np.float64).ravel()
+        if up_base.shape != (3,) or not np.all(np.isfinite(up_base)) or np.linalg.norm(up_base) == 0:
+            raise InputError(f"up_base must be a non-zero 3-vector, got {up_base.tolist()}")
+        self.candidate_policy = candidate_policy
+        self.up_base = up_base / np.linalg.norm(up_base)
         if cluster_policy not in ("nearest", "largest", "input"):
             raise InputError(f"cluster_policy must be nearest, largest or input, got {cluster_policy!r}")
         if not 0.0 < top_fraction <= 1.0:
@@ -265,6 +282,8 @@ class SamplingPlanner:
             min_on_rock=sampling.min_on_rock,
             max_normal_uncertainty=sampling.max_normal_uncertainty,
             max_footprint_bend=sampling.max_footprint_bend,
+            candidate_policy=sampling.candidate_policy,
+            up_base=cfg.gravity.base_up if hasattr(cfg, "gravity") else (0.0, 0.0, 1.0),
             seed=sampling.seed,
         )
 
@@ -326,8 +345,17 @@ class SamplingPlanner:
                            reach=self.max_roi_growth * self.footprint_radius)
         search = dict(xyz=xyz, order=order, finite=finite, camera_centre=camera_centre, T_cam_cloud=T_cam_cloud,
                       T_base_cam=T_base_cam, frames=frames, cache=cache)
+        plan = None
+        if self.candidate_policy == "seatable":
+            # 0. Flat, interior spots on the rock's upper half; the best-measured footprint first.
+            cache.up = rotate_vectors(invert(T_base_cam), self.up_base)
+            plan = self._search(**search, temporal=temporal, mode="seatable")
+            if plan.status == "ok":
+                return plan
         # 2-6. The paper's candidates, every gate on.
-        plan = self._search(**search, temporal=temporal, mode="gated")
+        paper = self._search(**search, temporal=temporal if plan is None else None, mode="gated")
+        plan = paper if plan is None else _merge(plan, paper, " (the paper's curvature candidates: no seatable "
+                                                             "candidate passed every check)")
         soft = ("normal_uncertain", "creased_footprint", "partial_footprint", "grazing_view")
         if plan.status != "ok" and any(c.reason in soft for c in plan.candidates_tried):
             # High-curvature candidates of an angular rock sit on its edges, where the
@@ -350,9 +378,10 @@ class SamplingPlanner:
         """Candidates of each cluster in order, until one passes every check.
 
         ``mode``: "gated" (the candidates, every gate), "seats" (points next to
-        each candidate, every gate) or "relaxed" (the candidates without the
+        each candidate, every gate), "relaxed" (the candidates without the
         normal-uncertainty and crease gates, ordered by how little they violate
-        them).
+        them) or "seatable" (the seatable candidates, every gate, ordered by
+        their footprint normal's standard error).
         """
         reports: list[CandidateReport] = []
         fallback = []  # the first surface point when nothing is reachable
@@ -379,6 +408,8 @@ class SamplingPlanner:
 
         for k, (cluster, members) in enumerate(order):
             pts, background, cands, pts_range, background_range = cache.cluster(cluster, members, self._rank)
+            if mode == "seatable":
+                cands = cache.seatable(cluster, pts, self._rank_seatable)
             trials = []  # (rank, index into pts, kappa, centre, seat note)
             for rank, (j, kappa) in enumerate(zip(cands.index, cands.kappa)):
                 centre = pts[j]
@@ -427,10 +458,14 @@ class SamplingPlanner:
                 if mode == "relaxed":
                     passed.append((self._violation(patch), len(passed), report, j, patch))
                     continue
+                if mode == "seatable":
+                    se = patch.normal_se if np.isfinite(patch.normal_se) else np.inf
+                    passed.append((se, len(passed), report, j, patch))
+                    continue
                 plan = attempt(report, cluster, members, j, patch)
                 if plan is not None:
                     return plan
-            # Relaxed: the footprints that violate the soft gates least first.
+            # Relaxed: the footprints that violate the soft gates least first; seatable: the best-measured first.
             for _, _, report, j, patch in sorted(passed, key=lambda t: (t[0], t[1])):
                 plan = attempt(report, cluster, members, j, patch)
                 if plan is not None:
@@ -448,6 +483,10 @@ class SamplingPlanner:
         return rank_candidates(pts, radius=self.curvature_radius, top_fraction=self.top_fraction,
                                spacing=self.candidate_spacing, max_candidates=self.max_candidates,
                                viewpoint=np.zeros(3), convex_only=self.convex_only)
+
+    def _rank_seatable(self, pts, up):
+        return rank_seatable(pts, radius=self.curvature_radius, spacing=self.candidate_spacing,
+                             max_candidates=self.max_candidates, up=up, viewpoint=np.zeros(3))
 
     def _violation(self, patch) -> float:
         """How far a footprint is outside the soft gates: the larger of (normal SE / its gate, bend / its gate)."""
@@ -548,7 +587,9 @@ class _PlanCache:
     def __init__(self, *, xyz: np.ndarray, finite: np.ndarray, single_view: bool, reach: float):
         self.xyz, self.finite, self.single_view, self.reach = xyz, finite, single_view, float(reach)
         self.clusters: dict[int, tuple] = {}
+        self.seatables: dict[int, object] = {}
         self.patches: dict[tuple, object] = {}
+        self.up = np.array([0.0, 0.0, 1.0])  # gravity's up in the camera frame (set by ``plan``)
         self._range = None
 
     def cluster(self, cluster: int, members: np.ndarray, rank):
@@ -560,6 +601,13 @@ class _PlanCache:
             ranges = (self._range[members], self._range[keep]) if self._range is not None else (None, None)
             got = (pts, self.xyz[keep], rank(pts)) + ranges
             self.clusters[int(cluster)] = got
+        return got
+
+    def seatable(self, cluster: int, pts: np.ndarray, rank):
+        """The seatable candidates of a cluster (``rank(pts, up)``), computed once."""
+        got = self.seatables.get(int(cluster))
+        if got is None:
+            got = self.seatables[int(cluster)] = rank(pts, self.up)
         return got
 
     def _background(self, members: np.ndarray, pts: np.ndarray) -> np.ndarray:
