@@ -169,21 +169,28 @@ class LIOdometry:
         clock.lap("downsample")
         model = PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas)
         result = self.update.update(prop.state, prop.P, model)                     # ESIKF point-to-plane update
-        if result.n_measurements < self.min_matches:                               # LiDAR unusable: keep the IMU's
-            self.state, self.P = prop.state, prop.P
-            status = "imu-only"
-        else:
-            self.state, self.P = result.state, result.P
-            status = "tracking"
+        status = self._accept(result, prop.state, prop.P, "imu-only")              # LiDAR unusable: keep the IMU's
         clock.lap("update")
-        self._insert(self._prepare(xyz, self.map_downsample))                      # grow and refine the map
-        self.map.remove_far(self.state.p, self.map_radius)                         # bounded memory
+        return self._grow_map(xyz, body, status, result, clock)                    # grow and refine the map
+
+    # ------------------------------------------------------------------ steps
+
+    def _accept(self, result, prior: NavState, P: np.ndarray, fallback: str) -> str:
+        """Take the update, or keep ``prior`` when the LiDAR matched too few points; the frame's status."""
+        if result.n_measurements < self.min_matches:
+            self.state, self.P = prior, P
+            return fallback
+        self.state, self.P = result.state, result.P
+        return "tracking"
+
+    def _grow_map(self, xyz: np.ndarray, body: np.ndarray, status: str, result, clock: _StageClock) -> FrameResult:
+        """Insert the deskewed sweep into the map, drop far voxels (bounded memory), report the frame."""
+        self._insert(self._prepare(xyz, self.map_downsample))
+        self.map.remove_far(self.state.p, self.map_radius)
         clock.lap("map")
         return FrameResult(self.state.stamp, self.state.T_world_body, status, len(body), result.n_measurements,
                            result.iterations, result.degenerate, result.nis, clock.laps,
                            self._to_body(self._in_range(xyz)))
-
-    # ------------------------------------------------------------------ steps
 
     def _initialise(self, scan: LidarScan) -> FrameResult:
         imu = ImuSamples.from_messages(s for s in self._imu if s.stamp <= scan.end)
@@ -362,20 +369,10 @@ class LOdometry(LIOdometry):
             body, cov = self._with_covariances(self._prepare(xyz, self.downsample))
             result = self.update.update(prior, P, PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas))
         previous = self.state
-        if result.n_measurements < self.min_matches:                               # LiDAR unusable: keep the prior
-            self.state, self.P = prior, P
-            status = "prediction-only"
-        else:
-            self.state, self.P = result.state, result.P
-            status = "tracking"
+        status = self._accept(result, prior, P, "prediction-only")                 # LiDAR unusable: keep the prior
         self._remember_motion(previous, self.state)
         clock.lap("update")
-        self._insert(self._prepare(xyz, self.map_downsample))                      # grow and refine the map
-        self.map.remove_far(self.state.p, self.map_radius)                         # bounded memory
-        clock.lap("map")
-        return FrameResult(self.state.stamp, self.state.T_world_body, status, len(body), result.n_measurements,
-                           result.iterations, result.degenerate, result.nis, clock.laps,
-                           self._to_body(self._in_range(xyz)))
+        return self._grow_map(xyz, body, status, result, clock)                    # grow and refine the map
 
     def _initialise(self, scan: LidarScan) -> FrameResult:
         # the first scan's body frame is the world; its pose is known by definition
