@@ -34,6 +34,21 @@ _INT32 = np.iinfo(np.int32)
 _UINT32 = np.iinfo(np.uint32)
 
 
+def read_text_file(path: Path, kind: str) -> str:
+    """The UTF-8 text of ``path``, or an InputError naming it: not found, a folder, unreadable.
+
+    ``kind`` names what the file should be ("calibration", "trajectory") in the message.
+    """
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{kind} file not found", path) from None
+    except IsADirectoryError:
+        raise InputError(f"is a directory, not a {kind} file", path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read {kind} file: {exc}", path) from None
+
+
 def find_triplet(names: Iterable[str], candidates: Sequence[tuple[str, str, str]]) -> tuple[str, str, str] | None:
     """The first candidate triplet present in ``names`` (case-insensitive), spelled as in ``names``."""
     lower = {}

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from rocksight.errors import InputError
+from rocksight.io._common import read_text_file
 from rocksight.io.atomic import atomic_path
 from rocksight.io.sequences.base import Trajectory
 
@@ -36,14 +37,7 @@ def read_tum(path: str | Path) -> Trajectory:
     from scipy.spatial.transform import Rotation
 
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("trajectory file not found", path) from None
-    except IsADirectoryError:
-        raise InputError("is a directory, not a trajectory file", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read trajectory file: {exc}", path) from None
+    text = read_text_file(path, "trajectory")
     rows: list[list[float]] = []
     line_numbers: list[int] = []
     for number, line in enumerate(text.splitlines(), start=1):

@@ -18,8 +18,14 @@ from typing import Any
 import numpy as np
 
 from rocksight.errors import InputError
+from rocksight.io._common import read_text_file
 from rocksight.io.atomic import write_text_atomic
-from rocksight.io.sequences.base import CameraCalibration, ImuCalibration, LidarCalibration, RigCalibration
+from rocksight.io.sequences.base import (
+    CameraCalibration,
+    ImuCalibration,
+    LidarCalibration,
+    RigCalibration,
+)
 
 __all__ = ["CALIBRATION_FILE", "calibration_from_dict", "calibration_to_dict", "calibration_yaml", "check_calibration",
            "load_calibration", "resolve_calibration",
@@ -51,14 +57,7 @@ def load_calibration(path: str | Path) -> RigCalibration:
     import yaml
 
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("calibration file not found", path) from None
-    except IsADirectoryError:
-        raise InputError("is a directory, not a calibration file", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read calibration file: {exc}", path) from None
+    text = read_text_file(path, "calibration")
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
