@@ -92,11 +92,19 @@ def segmentation_summary(cloud: ColoredCloud, result, *, method: str, config: Ro
     }
 
 
+@dataclass(kw_only=True)
 class _CloudSteps:
-    """The read and segment steps shared by the pipelines that start from a file.
+    """The read and segment steps shared by the pipelines that start from a file,
+    and the inputs they read: the cloud, the config, the work-radius crop.
 
     ``self.up`` / ``self.up_source`` (from :func:`gravity_up`) are set by the
     pipeline's input checks; the segmenter is given them."""
+
+    cloud_path: Path
+    config_path: Path | None = None
+    center: tuple[float, float, float] | None = None
+    radius: float | None = None
+    timings: dict = field(default_factory=dict)
 
     method = "multimodal"
     up = None
@@ -141,18 +149,13 @@ class _CloudSteps:
             warn(f"{self.cloud_path}: {message}")
 
 
-@dataclass
+@dataclass(kw_only=True)
 class SegmentPipeline(_CloudSteps):
     """``rocksight segment``: read -> segment -> write PLY (+ summary JSON)."""
 
-    cloud_path: Path
     output_path: Path
-    config_path: Path | None = None
     method: str = "multimodal"
-    center: tuple[float, float, float] | None = None
-    radius: float | None = None
     summary_path: Path | None = None
-    timings: dict = field(default_factory=dict)
 
     def run(self) -> dict:
         self._check_arguments()
@@ -347,19 +350,14 @@ def demo_rig(xyz: np.ndarray, cluster: np.ndarray, robot: np.ndarray, *, base_di
     return look_at(eye, centre), T_world_base
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RunPipeline(_CloudSteps):
     """``rocksight run``: read a cloud -> segment it -> plan a sampling pose ->
     write the segmented PLY, the summary, the pose and a top-down figure."""
 
-    cloud_path: Path
     output_dir: Path
-    config_path: Path | None = None
     hand_eye_path: Path | None = None
     camera_pose_path: Path | None = None
-    center: tuple[float, float, float] | None = None
-    radius: float | None = None
-    timings: dict = field(default_factory=dict)
 
     def run(self) -> dict:
         self._check_inputs()
@@ -402,20 +400,15 @@ class RunPipeline(_CloudSteps):
             print(f"  {name:8s} {path}")
 
 
-@dataclass
+@dataclass(kw_only=True)
 class PosePipeline(_CloudSteps):
     """``rocksight pose``: read a cloud -> its rock clusters (a labels file, or the run path's segmentation,
     with "up" from the hand-eye or camera pose) -> plan a sampling pose -> write POSE.json."""
 
-    cloud_path: Path
     output_path: Path
-    config_path: Path | None = None
     hand_eye_path: Path | None = None
     camera_pose_path: Path | None = None
     labels_path: Path | None = None
-    center: tuple[float, float, float] | None = None
-    radius: float | None = None
-    timings: dict = field(default_factory=dict)
 
     def run(self) -> dict:
         self._check_inputs()
