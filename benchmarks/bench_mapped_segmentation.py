@@ -1,0 +1,110 @@
+"""Segmentation on the mapped cloud vs the same scene simulated directly (issue 8's target: within 3 points).
+
+    .venv/bin/python benchmarks/bench_mapped_segmentation.py [--preset short] [--seed 0]
+        [--mode lvio --mode lio] [--cache /tmp/s4_mapseg] [--radius 2.0] [--figures DIR]
+
+For a sequence preset and seed: simulate the traverse (cached in ``CACHE/PRESET-SEED``),
+map it in each mode (map and trajectory cached beside it), crop the map within ``--radius``
+of the estimated final body position, label each cropped point by its nearest true mesh face
+(after the trajectory's SE(3) alignment), and segment it with the default config and the
+world frame's "up". The direct cloud is the scene simulator's LiDAR and camera model on the
+same mesh, from the traverse's own LiDAR poses, cropped to the same sphere and subsampled to
+the same point count (:mod:`rocksight.evaluation.mapped_segmentation`). Prints accuracy, rock
+IoU, precision and recall for both, the gap, and the crop's distance to the true surface.
+
+Measured figures: see the end of this docstring (filled in by the last run recorded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from _machine import describe_machine  # noqa: E402
+
+
+def cached_map(sequence_dir: Path, mode: str, config):
+    """(map cloud, trajectory, mapping record), mapping once per folder and mode."""
+    import json
+
+    from rocksight.io import read_cloud
+    from rocksight.io.sequences import open_sequence
+    from rocksight.io.trajectory import read_tum
+    from rocksight.mapping.pipeline import MappingPipeline
+
+    out = sequence_dir / f"map-{mode}"
+    out.mkdir(exist_ok=True)
+    paths = {"map_path": out / "map.ply", "trajectory_path": out / "trajectory.tum", "summary_path": out / "map.json"}
+    if not all(p.is_file() for p in paths.values()):
+        summary = MappingPipeline(open_sequence(sequence_dir), config, mode=mode, **paths).run()
+        if summary["status"] != "ok":
+            raise SystemExit(f"mapping {sequence_dir} ({mode}) failed: {summary['message']}")
+    summary = json.loads(paths["summary_path"].read_text())
+    record = {"frames": summary["frames"], "map_wall_seconds": summary["wall_seconds"],
+              "map_points": summary["map"]["points"], "colour": summary["map"]["colour"]}
+    return read_cloud(paths["map_path"]), read_tum(paths["trajectory_path"]), record
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="short")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--mode", action="append", choices=["lvio", "lio"])
+    parser.add_argument("--cache", type=Path, default=Path("/tmp/s4_mapseg"))
+    parser.add_argument("--radius", type=float, default=2.0)
+    parser.add_argument("--figures", type=Path, default=None, help="write a top-down figure of each crop here")
+    args = parser.parse_args()
+    modes = args.mode or ["lvio", "lio"]
+
+    from rocksight.config import load_config
+    from rocksight.evaluation.mapped_segmentation import compare_crops
+    from rocksight.simulation.sequence import SimulatedSequence, simulate_sequence
+
+    print(describe_machine())
+    config = load_config(None)
+    folder = args.cache / f"{args.preset}-{args.seed}"
+    if not (folder / "sequence.json").is_file():
+        t = time.perf_counter()
+        simulate_sequence(args.preset, args.seed, folder)
+        print(f"simulated {folder} in {time.perf_counter() - t:.1f} s")
+    sequence = SimulatedSequence(args.preset, args.seed)
+    import json
+
+    if json.loads((folder / "sequence.json").read_text())["scene"]["n_faces"] != sequence.world.scene.n_faces:
+        raise SystemExit(f"{folder} was simulated by another version of the simulator: delete it")
+    print(f"{args.preset} seed {args.seed}, crop radius {args.radius:g} m, default config")
+    print(f"{'mode':5s} {'cloud':7s} {'points':>7s} {'spacing':>8s} {'acc %':>7s} {'IoU':>6s} {'prec':>6s} "
+          f"{'recall':>6s} {'seg s':>6s}  notes")
+    for mode in modes:
+        t = time.perf_counter()
+        cloud, trajectory, record = cached_map(folder, mode, config)
+        t_map = time.perf_counter() - t
+        comparison, clouds = compare_crops(sequence, cloud, trajectory, config, mode=mode,
+                                           crop_radius=args.radius, seed=args.seed, mapping=record)
+        m = comparison.mapping
+        for name in ("mapped", "direct"):
+            s = getattr(comparison, name)
+            note = (f"ATE {100 * m['ate_rmse']:.2f} cm, crop median {100 * m['crop_median_distance']:.2f} cm / p90 "
+                    f"{100 * m['crop_p90_distance']:.2f} cm from the mesh, {'coloured' if s['has_color'] else 'no colour'}"
+                    if name == "mapped" else f"gap {comparison.accuracy_gap:+.2f} points")
+            print(f"{mode:5s} {name:7s} {s['points']:7d} {100 * s['spacing']:6.2f}cm {100 * s['accuracy']:7.2f} "
+                  f"{s['rock_iou']:6.3f} {s['precision']:6.3f} {s['recall']:6.3f} {s['seconds']:6.2f}  {note}")
+        print(f"      (map {m['frames']} frames in {m['map_wall_seconds']:.1f} s; loaded/mapped in {t_map:.1f} s)")
+        if args.figures is not None:
+            from rocksight.report.figures import segmentation_figure
+
+            args.figures.mkdir(parents=True, exist_ok=True)
+            for name, (c, truth, result) in clouds.items():
+                s = getattr(comparison, name)
+                segmentation_figure(args.figures / f"{args.preset}-{args.seed}-{mode}-{name}.png", c.xyz, c.rgb,
+                                    result.label, truth,
+                                    title=f"{name} ({mode}): accuracy {100 * s['accuracy']:.2f} %, "
+                                          f"IoU {s['rock_iou']:.3f}")
+
+
+if __name__ == "__main__":
+    main()
