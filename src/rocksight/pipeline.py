@@ -274,6 +274,7 @@ class DemoPipeline:
             truth=self.scene.label))
         self.summary = segmentation_summary(self.scene.cloud, self.result, method="multimodal", config=self.config,
                                             source=f"simulated {self.preset} seed {self.seed}", timings=self.timings)
+        self.summary["path"] = "scene only (a simulated coloured cloud, no mapping)"
         self.summary["scores"] = self.scores.as_dict()
         if self.plan is not None and self.plan.index is not None:
             self.summary["pose"] = {"status": self.plan.status, "cluster": self.plan.cluster,
@@ -291,6 +292,7 @@ class DemoPipeline:
 
     def _report(self) -> None:
         s = self.scores
+        print("rocksight demo, scene only: a simulated coloured cloud -> segment -> pose (no mapping)")
         print(f"simulated {self.preset} (seed {self.seed}): {s.points} points, {s.true_rock} rock")
         print(f"segmented in {self.timings['segment']:.2f} s: accuracy {100 * s.accuracy:.2f} %, "
               f"rock IoU {s.rock_iou:.3f}, precision {s.precision:.3f}, recall {s.recall:.3f}")
@@ -490,9 +492,15 @@ class MappedDemoPipeline:
     LiDAR+IMU+camera, so the map is coloured; ``lio`` gives an uncoloured map, segmented by
     geometry alone).
 
+    With ``compare_direct`` the same crop of the same mesh is also simulated directly by the
+    scene simulator (:func:`~rocksight.evaluation.mapped_segmentation.direct_cloud`) and
+    segmented, and the summary gives both scores and the accuracy gap (issue 8's target:
+    within 3 points).
+
     Writes into ``output_dir``: ``sequence/`` (the simulated folder), ``map.ply``,
     ``trajectory.tum``, ``map.json`` (the mapping summary), ``segmented.ply`` (the crop with
-    ``label``, ``cluster`` and ``truth``), ``pose.json`` (when a rock was found) and ``summary.json``.
+    ``label``, ``cluster`` and ``truth``), ``pose.json`` (when a rock was found), ``summary.json``
+    and ``figure.png``.
     """
 
     output_dir: Path
@@ -502,6 +510,7 @@ class MappedDemoPipeline:
     config_path: Path | None = None
     sequence_dir: Path | None = None   # a simulated folder to map instead of simulating one
     mode: str = "auto"
+    compare_direct: bool = True
     timings: dict = field(default_factory=dict)
 
     def run(self) -> dict:
@@ -512,6 +521,7 @@ class MappedDemoPipeline:
         self._crop()               # the map within the arm's work radius of the final pose (2.7)
         self._label_truth()        # the true class of each cropped map point (nearest mesh face)
         self._segment()
+        self._segment_direct()     # the same crop of the scene simulated directly, for comparison
         self._plan_pose()
         self._write()
         self._report()
@@ -552,24 +562,33 @@ class MappedDemoPipeline:
         from rocksight.io.trajectory import read_tum
 
         self.robot = self.trajectory.positions[-1]
-        near = np.linalg.norm(self.map_cloud.xyz - self.robot, axis=1) <= self.crop_radius
-        self.cloud = self.map_cloud.subset(near)
+        self.near = np.linalg.norm(self.map_cloud.xyz - self.robot, axis=1) <= self.crop_radius
+        self.cloud = self.map_cloud.subset(self.near)
         ate = absolute_trajectory_error(self.trajectory, read_tum(self.sequence_dir / "groundtruth.tum"), max_diff=0.02)
         self.ate = ate
         self.T_scene_map = np.array(ate.T_ref_est)
 
     def _label_truth(self) -> None:
-        from rocksight.evaluation.mapping import map_accuracy, point_mesh_distances, read_scene_mesh
+        from rocksight.evaluation.mapping import (
+            MapAccuracy,
+            point_mesh_distances,
+            read_scene_mesh,
+        )
         from rocksight.simulation.scenes import CLASSES
 
         start = time.perf_counter()
         vertices, faces, semantic = read_scene_mesh(self.sequence_dir / "scene.ply")
         rock = [k for k, name in CLASSES.items() if name == "rock"][0]
-        xyz = self.cloud.xyz @ self.T_scene_map[:3, :3].T + self.T_scene_map[:3, 3]
-        self.distance, face = point_mesh_distances(xyz, vertices, faces)
-        self.truth = (semantic[face] == rock).astype(np.uint8)
-        self.map_accuracy, _ = map_accuracy(self.map_cloud.xyz, vertices, faces, T_scene_map=self.T_scene_map,
-                                            aligned_by="trajectory SE(3) alignment")
+        # one distance pass over the whole map: its accuracy, and the crop's truth from its nearest faces
+        T = self.T_scene_map
+        distance, face = point_mesh_distances(self.map_cloud.xyz @ T[:3, :3].T + T[:3, 3], vertices, faces)
+        finite = np.isfinite(distance)
+        d = distance[finite]
+        self.map_accuracy = MapAccuracy(len(d), float(np.median(d)), float(np.percentile(d, 90)), float(d.mean()),
+                                        float(np.sqrt(np.mean(d ** 2))), float(np.mean(d <= 0.02)),
+                                        "trajectory SE(3) alignment", T.tolist())
+        self.distance = distance[self.near]
+        self.truth = (semantic[face[self.near]] == rock).astype(np.uint8)
         self.timings["score_map"] = time.perf_counter() - start
 
     def _segment(self) -> None:
@@ -580,6 +599,28 @@ class MappedDemoPipeline:
         self.result = make_segmenter(self.config).segment(self.cloud, up=up, up_source=source)
         self.timings["segment"] = time.perf_counter() - start
         self.scores = segmentation_scores(self.result.label, self.truth)
+
+    def _segment_direct(self) -> None:
+        """The scene simulator's own cloud of the same crop, segmented with the same config and "up"."""
+        import json
+
+        from rocksight.evaluation.mapped_segmentation import (
+            direct_cloud,
+            segment_and_score,
+        )
+        from rocksight.simulation.sequence import SimulatedSequence
+        from rocksight.simulation.sequence_spec import SequenceSpec
+
+        self.direct = None
+        if not self.compare_direct:
+            return
+        start = time.perf_counter()
+        meta = json.loads((Path(self.sequence_dir) / "sequence.json").read_text())
+        sequence = SimulatedSequence(SequenceSpec.from_dict(meta["spec"]), int(meta["seed"]))
+        T = self.T_scene_map
+        cloud, truth = direct_cloud(sequence, T[:3, :3] @ self.robot + T[:3, 3], self.crop_radius, seed=self.seed)
+        self.direct, _ = segment_and_score(cloud, truth, self.config)
+        self.timings["direct"] = time.perf_counter() - start
 
     def _plan_pose(self) -> None:
         from rocksight.geometry.transforms import invert
@@ -606,7 +647,11 @@ class MappedDemoPipeline:
         self.summary = segmentation_summary(self.cloud, self.result, method="multimodal", config=self.config,
                                             source=f"mapped {self.preset} seed {self.seed}, cropped to "
                                                    f"{self.crop_radius:g} m of the final pose", timings=self.timings)
+        self.summary["path"] = "full chain (simulate sensor streams, map, crop, segment, plan)"
         self.summary["scores"] = self.scores.as_dict()
+        if self.direct is not None:
+            self.summary["direct"] = {**self.direct, "cloud": "the scene simulator's cloud of the same crop",
+                                      "accuracy_gap_points": 100.0 * (self.direct["accuracy"] - self.scores.accuracy)}
         self.summary["mapping"] = {"ate": self.ate.as_dict(), "map_accuracy": self.map_accuracy.as_dict(),
                                    "frames": self.map_summary["frames"], "mode": self.map_summary["mode"],
                                    "real_time_factor": self.map_summary["real_time_factor"],
@@ -618,9 +663,20 @@ class MappedDemoPipeline:
             self.paths["pose"] = out / "pose.json"
             write_json_atomic(self.paths["pose"], self.pose)
         write_json_atomic(self.paths["summary"], self.summary)
+        from rocksight.report.figures import segmentation_figure
+
+        self.paths["figure"] = out / "figure.png"
+        s = self.scores
+        segmentation_figure(self.paths["figure"], self.cloud.xyz, self.cloud.rgb, self.result.label, self.truth,
+                            title=f"mapped {self.preset} seed {self.seed}, {self.crop_radius:g} m crop: accuracy "
+                                  f"{100 * s.accuracy:.2f} %, rock IoU {s.rock_iou:.3f}",
+                            pose=pose_in_cloud_frame(self.plan))
 
     def _report(self) -> None:
         s, m = self.scores, self.map_accuracy
+        total = sum(v for k, v in self.timings.items() if k in ("simulate", "map", "score_map", "segment", "direct",
+                                                                 "plan_pose"))
+        print(f"rocksight demo, full chain: sensor streams -> map -> crop -> segment -> pose ({total:.0f} s)")
         colour = "coloured" if self.map_cloud.rgb is not None else "no colour"
         print(f"simulated {self.preset} (seed {self.seed}) in {self.timings['simulate']:.1f} s; mapped "
               f"{self.map_summary['frames']} scans ({self.map_summary['mode']}) in {self.timings['map']:.1f} s: "
@@ -629,6 +685,11 @@ class MappedDemoPipeline:
         print(f"cropped {len(self.cloud)} points within {self.crop_radius:g} m of the final pose; segmented in "
               f"{self.timings['segment']:.2f} s: accuracy {100 * s.accuracy:.2f} %, rock IoU {s.rock_iou:.3f}, "
               f"precision {s.precision:.3f}, recall {s.recall:.3f}")
+        if self.direct is not None:
+            d = self.direct
+            print(f"the same crop simulated directly ({d['points']} points): accuracy {100 * d['accuracy']:.2f} %, "
+                  f"rock IoU {d['rock_iou']:.3f}, precision {d['precision']:.3f}, recall {d['recall']:.3f}; "
+                  f"mapped minus direct {100 * (s.accuracy - d['accuracy']):+.2f} accuracy points")
         if self.plan is None:
             print("sampling pose: no rock found, nothing to sample")
         elif self.plan.point_cam is None:

@@ -4,7 +4,11 @@ import numpy as np
 import pytest
 
 from rocksight.config import load_config
-from rocksight.evaluation.mapped_segmentation import compare_crops, direct_cloud, label_by_mesh
+from rocksight.evaluation.mapped_segmentation import (
+    compare_crops,
+    direct_cloud,
+    label_by_mesh,
+)
 
 
 @pytest.fixture(scope="module")

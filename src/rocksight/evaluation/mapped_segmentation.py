@@ -29,7 +29,7 @@ import numpy as np
 
 from rocksight.cloud import ColoredCloud
 
-__all__ = ["CropComparison", "direct_cloud", "label_by_mesh", "segment_and_score", "compare_crops"]
+__all__ = ["CropComparison", "compare_crops", "direct_cloud", "label_by_mesh", "segment_and_score"]
 
 
 def label_by_mesh(xyz_map: np.ndarray, T_scene_map: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
@@ -97,7 +97,7 @@ def direct_cloud(sequence, centre: np.ndarray, radius: float, *, n_points: int |
     scene_spec, scene, caster = world.scene_spec, world.scene, world.caster
     n_points = int(scene_spec.n_points if n_points is None else n_points)
     rng_scan, rng_shade = (np.random.default_rng(s) for s in np.random.SeedSequence([int(seed), 0xD1EC]).spawn(2))
-    n_views = max(int(round(spec.duration * views_per_second)), 1)
+    n_views = max(round(spec.duration * views_per_second), 1)
     times = spec.start_time + spec.duration * (np.arange(n_views) + 0.5) / n_views
     viewpoints = _viewpoints_from_poses(world.trajectory.poses(times) @ spec.T_imu_lidar)
     n_target = int(np.ceil(n_points * (1.0 + 2.0 * scene_spec.density_equalization)))
@@ -189,7 +189,7 @@ def compare_crops(sequence, map_cloud: ColoredCloud, trajectory, config, *, mode
     direct, truth_d = direct_cloud(sequence, centre_scene, crop_radius, seed=seed)
     scores_m, result_m = segment_and_score(mapped, truth_m, config)
     scores_d, result_d = segment_and_score(direct, truth_d, config)
-    record = {"ate_rmse": float(ate.rmse), "crop_points": int(len(mapped)),
+    record = {"ate_rmse": float(ate.rmse), "crop_points": len(mapped),
               "crop_median_distance": float(np.median(distance)) if len(distance) else float("nan"),
               "crop_p90_distance": float(np.percentile(distance, 90)) if len(distance) else float("nan"),
               **(mapping or {})}
