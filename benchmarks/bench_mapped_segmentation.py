@@ -27,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _machine import describe_machine  # noqa: E402
 
 
-def cached_map(sequence_dir: Path, mode: str, config):
-    """(map cloud, trajectory, mapping record), mapping once per folder and mode."""
+def cached_map(sequence_dir: Path, mode: str, config, tail_ratio: float):
+    """(map cloud, trajectory, mapping record), mapping once per folder, mode and output-map tail ratio."""
     import json
 
     from rocksight.io import read_cloud
@@ -36,11 +36,13 @@ def cached_map(sequence_dir: Path, mode: str, config):
     from rocksight.io.trajectory import read_tum
     from rocksight.mapping.pipeline import MappingPipeline
 
-    out = sequence_dir / f"map-{mode}"
+    out = sequence_dir / f"map-{mode}-tail{tail_ratio:g}"
     out.mkdir(exist_ok=True)
     paths = {"map_path": out / "map.ply", "trajectory_path": out / "trajectory.tum", "summary_path": out / "map.json"}
     if not all(p.is_file() for p in paths.values()):
-        summary = MappingPipeline(open_sequence(sequence_dir), config, mode=mode, **paths).run()
+        mapper = MappingPipeline(open_sequence(sequence_dir), config, mode=mode, **paths)
+        mapper.output.tail_ratio = tail_ratio
+        summary = mapper.run()
         if summary["status"] != "ok":
             raise SystemExit(f"mapping {sequence_dir} ({mode}) failed: {summary['message']}")
     summary = json.loads(paths["summary_path"].read_text())
@@ -57,6 +59,8 @@ def main() -> None:
     parser.add_argument("--cache", type=Path, default=Path("/tmp/s4_mapseg"))
     parser.add_argument("--radius", type=float, default=2.0)
     parser.add_argument("--figures", type=Path, default=None, help="write a top-down figure of each crop here")
+    parser.add_argument("--tail-ratio", type=float, action="append",
+                        help="output map's tail_ratio (OutputMap; 0 keeps every voxel); repeat to compare")
     args = parser.parse_args()
     modes = args.mode or ["lvio", "lio"]
 
@@ -77,13 +81,16 @@ def main() -> None:
     if json.loads((folder / "sequence.json").read_text())["scene"]["n_faces"] != sequence.world.scene.n_faces:
         raise SystemExit(f"{folder} was simulated by another version of the simulator: delete it")
     print(f"{args.preset} seed {args.seed}, crop radius {args.radius:g} m, default config")
-    print(f"{'mode':5s} {'cloud':7s} {'points':>7s} {'spacing':>8s} {'acc %':>7s} {'IoU':>6s} {'prec':>6s} "
+    print(f"{'mode tail':9s} {'cloud':7s} {'points':>7s} {'spacing':>8s} {'acc %':>7s} {'IoU':>6s} {'prec':>6s} "
           f"{'recall':>6s} {'seg s':>6s}  notes")
-    for mode in modes:
+    from rocksight.mapping.pipeline import OutputMap
+
+    runs = [(mode, r) for mode in modes for r in (args.tail_ratio or [OutputMap().tail_ratio])]
+    for mode, tail in runs:
         t = time.perf_counter()
-        cloud, trajectory, record = cached_map(folder, mode, config)
+        cloud, trajectory, record = cached_map(folder, mode, config, tail)
         t_map = time.perf_counter() - t
-        comparison, clouds = compare_crops(sequence, cloud, trajectory, config, mode=mode,
+        comparison, clouds = compare_crops(sequence, cloud, trajectory, config, mode=f"{mode}, tail {tail:g}",
                                            crop_radius=args.radius, seed=args.seed, mapping=record)
         m = comparison.mapping
         for name in ("mapped", "direct"):
@@ -91,7 +98,7 @@ def main() -> None:
             note = (f"ATE {100 * m['ate_rmse']:.2f} cm, crop median {100 * m['crop_median_distance']:.2f} cm / p90 "
                     f"{100 * m['crop_p90_distance']:.2f} cm from the mesh, {'coloured' if s['has_color'] else 'no colour'}"
                     if name == "mapped" else f"gap {comparison.accuracy_gap:+.2f} points")
-            print(f"{mode:5s} {name:7s} {s['points']:7d} {100 * s['spacing']:6.2f}cm {100 * s['accuracy']:7.2f} "
+            print(f"{mode + ' ' + format(tail, 'g'):9s} {name:7s} {s['points']:7d} {100 * s['spacing']:6.2f}cm {100 * s['accuracy']:7.2f} "
                   f"{s['rock_iou']:6.3f} {s['precision']:6.3f} {s['recall']:6.3f} {s['seconds']:6.2f}  {note}")
         print(f"      (map {m['frames']} frames in {m['map_wall_seconds']:.1f} s; loaded/mapped in {t_map:.1f} s)")
         if args.figures is not None:
@@ -100,7 +107,7 @@ def main() -> None:
             args.figures.mkdir(parents=True, exist_ok=True)
             for name, (c, truth, result) in clouds.items():
                 s = getattr(comparison, name)
-                segmentation_figure(args.figures / f"{args.preset}-{args.seed}-{mode}-{name}.png", c.xyz, c.rgb,
+                segmentation_figure(args.figures / f"{args.preset}-{args.seed}-{mode}-t{tail:g}-{name}.png", c.xyz, c.rgb,
                                     result.label, truth,
                                     title=f"{name} ({mode}): accuracy {100 * s['accuracy']:.2f} %, "
                                           f"IoU {s['rock_iou']:.3f}")

@@ -98,7 +98,7 @@ def test_a_lost_track_stops_the_run_and_writes_only_the_summary(tmp_path):
 
 def test_output_map_averages_voxels_and_stays_within_its_radius():
     rng = np.random.default_rng(1)
-    out = OutputMap(voxel=0.1, radius=3.0, normal_radius=0.3)
+    out = OutputMap(voxel=0.1, radius=3.0, normal_radius=0.3, tail_ratio=0.0)   # every voxel (tails: test_output_map_tails)
     # a plane mid-voxel (z = 0.05): its noise stays in one layer of voxels
     plane = np.column_stack([rng.uniform(0, 5, 20000), rng.uniform(0, 5, 20000), np.full(20000, 0.05)])
     for k in range(4):                              # the same ground seen four times, noisy

@@ -84,6 +84,24 @@ class OutputMap:
     voxel : m, edge of the grid: each occupied voxel gives one point, the mean of its returns
     radius : m, voxels farther than this from the robot are dropped (bounded memory)
     normal_radius : m, neighbourhood of the PCA normal of points whose voxel map voxel holds no plane
+    tail_ratio : a voxel holding fewer returns than this fraction of the count a return typically
+        finds in its neighbourhood (within ``tail_cell``) is left out of the map (0: keep every
+        voxel); see below
+    tail_cell : m, cell edge of that neighbourhood (3 x 3 x 3 cells around the voxel's), default 3 voxels
+
+    Range noise larger than the voxel spreads the returns of one surface over a slab of voxels
+    several voxels thick (2 cm noise in 1.5 cm voxels: 5-8 cm of ground, a third of the voxels
+    holding one return, median 1.1 cm from the surface, and flat patches of the slab's top
+    segmented as rock). Along the normal the returns per voxel follow the noise's bell: the
+    voxels on the surface hold many, the tails few. The count a return typically finds around
+    it is the count-weighted mean count of the neighbourhood, sum(c^2) / sum(c); a voxel below
+    ``tail_ratio`` of it is a tail and is left out, so the map keeps the slab's core (on the
+    short preset: median 0.73 cm, 90 % within 1.6 cm). The test is relative, so a surface seen
+    rarely (far, at the edge of a scan) keeps most voxels. What it costs: on a surface with few
+    returns per voxel the Poisson-low voxels go too (mean 8: about 10 % of them, spread out, so
+    the density drops without holes; mean 2: the one-return voxels); what would fool it is a
+    neighbourhood whose observation count changes several-fold within ``tail_cell`` across the
+    surface (the edge of a much more observed patch), whose thinly observed side loses voxels.
 
     Per voxel it keeps the sum of the points, their count, the sum of the unit view
     directions (point -> sensor) and the sum of the voxel map's plane normals, each
@@ -93,12 +111,17 @@ class OutputMap:
     table (O(log M) tables) and each voxel is re-sorted O(log M) times over a run.
     """
 
-    def __init__(self, *, voxel: float = 0.015, radius: float = 60.0, normal_radius: float = 0.06):
+    def __init__(self, *, voxel: float = 0.015, radius: float = 60.0, normal_radius: float = 0.06,
+                 tail_ratio: float = 0.5, tail_cell: float | None = None):
         if voxel <= 0:
             raise ValueError("voxel must be positive")
+        if not 0 <= tail_ratio < 1:
+            raise ValueError("tail_ratio must be in [0, 1)")
         self.voxel = float(voxel)
         self.radius = float(radius)
         self.normal_radius = float(normal_radius)
+        self.tail_ratio = float(tail_ratio)
+        self.tail_cell = 3.0 * self.voxel if tail_cell is None else float(tail_cell)
         self._levels: list[dict[str, np.ndarray]] = []       # sorted tables, largest first
 
     @staticmethod
@@ -184,6 +207,10 @@ class OutputMap:
         if len(t["key"]) == 0:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool)
         xyz = t["sum"] / t["count"][:, None]
+        if self.tail_ratio > 0:                             # the range noise's tails off the surface
+            keep = t["count"] >= self.tail_ratio * typical_counts(xyz, t["count"], self.tail_cell)
+            t = {name: values[keep] for name, values in t.items()}
+            xyz = xyz[keep]
         normal_len = np.linalg.norm(t["normal"], axis=1)
         from_plane = normal_len > 0.5 * t["count"]          # most of its returns fell in a plane voxel
         normals = np.zeros_like(xyz)
@@ -195,6 +222,31 @@ class OutputMap:
             pca[flip] *= -1.0
             normals[rest] = pca
         return xyz, normals, from_plane
+
+
+def typical_counts(xyz: np.ndarray, count: np.ndarray, cell: float) -> np.ndarray:
+    """(N,) the count-weighted mean count, sum(c^2) / sum(c), of the points in the 3x3x3 block of cells
+    of edge ``cell`` (m) around each point of ``xyz`` (N, 3) m (itself included): the count of the voxel
+    a return near it typically fell in. O(N log N): cell sums by sort, then 27 lookups per point."""
+    from rocksight.mapping.voxel_map import voxel_keys
+
+    local = xyz - xyz.min(axis=0)
+    keys = voxel_keys(local, cell)
+    order = np.argsort(keys, kind="stable")
+    k_sorted = keys[order]
+    starts = np.flatnonzero(np.r_[True, k_sorted[1:] != k_sorted[:-1]])
+    cell_keys = k_sorted[starts]
+    c = np.asarray(count, dtype=np.float64)[order]
+    cell_sums = np.add.reduceat(np.column_stack([c, c * c]), starts, axis=0)     # (C, 2): sum c, sum c^2
+    total = np.zeros((len(xyz), 2))
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dz in (-1, 0, 1):
+                k = voxel_keys(local + cell * np.array([dx, dy, dz]), cell)
+                i = np.minimum(np.searchsorted(cell_keys, k), len(cell_keys) - 1)
+                found = cell_keys[i] == k
+                total[found] += cell_sums[i[found]]
+    return total[:, 1] / np.maximum(total[:, 0], 1e-12)
 
 
 def neighbourhood_normals(xyz: np.ndarray, index: np.ndarray, radius: float) -> np.ndarray:
