@@ -119,3 +119,64 @@ def test_keyframe_colourer_keeps_spread_views_and_colours_like_colour_map():
     direct = colour_map(points, normals, colourer.views, CAM, gamma=GAMMA).rgb
     assert rgb.dtype == np.uint8 and np.array_equal(rgb, direct)
     assert KeyframeColourer(CAM, np.eye(4)).colours(points) is None
+
+
+def _voxel_colourer(window=3, **options):
+    from rocksight.mapping.colouring import VoxelColourer
+
+    return VoxelColourer(CAM, np.eye(4), voxel=0.015, window=window, min_motion=(0.05, 2.0), gamma=GAMMA, **options)
+
+
+def test_voxel_colourer_colours_the_window_as_keyframes_come():
+    rng = np.random.default_rng(3)
+    views = _views(rng)
+    points, normals, truth, n_ground = _map()
+    colourer, naive = _voxel_colourer(), _voxel_colourer()
+    for T, e, img in views:                  # each "scan" sees the whole map; the image comes with it
+        assert colourer.add_frame(img, T_world_cam=T, inv_exposure=1.0 / e)
+        naive.add_frame(img, T_world_cam=T, inv_exposure=1.0)
+        colourer.add_points(points, normals)
+        naive.add_points(points, normals)
+    assert colourer.keyframes == len(views)
+    out, out_naive = colourer.result(points), naive.result(points)
+    seen = out.n_views >= 3
+    assert seen.mean() > 0.7 and out.n_views.max() == 8
+    rel = np.abs(out.linear[seen] - truth[seen]) / truth[seen]
+    rel_naive = np.abs(out_naive.linear[seen] - truth[seen]) / truth[seen]
+    # measured: median 0.2 %, 99th percentile 1.6 %; ignoring the exposure: median 10 %
+    assert np.median(rel) < 0.02 and np.percentile(rel, 99) < 0.15, (np.median(rel), np.percentile(rel, 99))
+    assert np.median(rel_naive) > 5 * np.median(rel)
+    # occlusion: the depth buffer of the window's own voxels hides the ground under the plate
+    under = np.flatnonzero((np.arange(len(points)) < n_ground) & (np.abs(points[:, :2] - 0.4) < 0.3).all(axis=1) & seen)
+    red = out.linear[:, 0] > 2.5 * out.linear[:, 1]
+    assert len(under) > 50 and not red[under].any()
+    assert np.array_equal(colourer.colours(points, normals), out.rgb)
+    assert _voxel_colourer().colours(points) is None                          # no keyframe: no colour
+
+
+def test_voxel_colourer_settles_voxels_that_leave_the_window_and_keeps_the_better_visit():
+    rng = np.random.default_rng(4)
+    views = _views(rng, n=8)
+    points, normals, truth, n_ground = _map()
+    ground = np.arange(len(points)) < n_ground
+    colourer = _voxel_colourer(window=2)
+    # first visit: the plate only; then the ground only for 3 scans (the plate leaves the window and is
+    # settled); then the plate again, seen from views that are as good: the colour stays right
+    for k, (T, e, img) in enumerate(views[:4]):
+        colourer.add_frame(img, T_world_cam=T, inv_exposure=1.0 / e)
+        colourer.add_points(points[~ground] if k == 0 else points[ground], normals[~ground] if k == 0 else normals[ground])
+    settled = len(colourer) - colourer.n_live
+    assert settled >= (~ground).sum() * 0.7                                     # the plate is settled
+    for T, e, img in views[4:]:
+        colourer.add_frame(img, T_world_cam=T, inv_exposure=1.0 / e)
+        colourer.add_points(points[~ground], normals[~ground])
+    out = colourer.result(points)
+    plate = ~ground & (out.n_views > 0)
+    assert plate.sum() > 0.7 * (~ground).sum()
+    rel = np.abs(out.linear[plate] - truth[plate]) / truth[plate]
+    assert np.median(rel) < 0.02
+    assert colourer.n_live == 0                                       # result() settled all
+    # bounded: settled voxels beyond the radius from the camera are dropped
+    colourer.radius = 1.0
+    colourer._drop_far(np.array([50.0, 0.0, 0.0]))
+    assert len(colourer) == 0 and np.isnan(colourer.result(points).linear).all()

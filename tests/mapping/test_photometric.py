@@ -128,3 +128,28 @@ def test_photometric_update_recovers_pose_and_exposure_ratio():
     assert abs(np.nanmedian(ratios) / tau_true - 1) < 0.005
     # the posterior is more certain than the prior in what the camera saw
     assert np.all(np.diag(res.P)[[0, 1, 2, 3, 4, 5, EXPO]] < np.diag(P)[[0, 1, 2, 3, 4, 5, EXPO]])
+
+
+def test_normal_equations_without_the_jacobian_match_the_explicit_sum():
+    rng = np.random.default_rng(5)
+    _, vmap = _scene(rng)
+    T_cur = camera_pose([0.04, -0.02, 1.46], [0.16, -0.09, 0.02])
+    pyr = ImagePyramid(linearise_image(render(T_cur, 0.8, rng), GAMMA), CAM)
+    state = body_state(T_cur, 1.2)
+    model = vmap.residuals(pyr, T_IMU_CAM, vmap.visible(CAM, T_cur))
+    A_warp = model.warps(state)
+    update = PhotometricUpdate(pixel_sigma=0.004, huber=1.5)       # some pixels beyond the Huber corner
+    for level in (0, 2):
+        r, H = model.evaluate(state, level, A_warp)
+        ok = np.isfinite(r) & np.isfinite(H).all(axis=2)
+        ok[::3] = False                                             # a third of the points out
+        rr, HH = r[ok], H[ok]
+        a = np.abs(rr) / update.pixel_sigma
+        w = np.where(a <= update.huber, 1.0, update.huber / a) / update.pixel_sigma**2
+        assert (a > update.huber).mean() > 0.05
+        r2, I, gu, gv, du_dx = model.parts(state, level, A_warp)
+        A, b, nis = update._normal_equations(r2, I, gu, gv, du_dx, ok, state.inv_exposure)
+        A_ref, b_ref = HH.T @ (w[:, None] * HH), HH.T @ (w * rr)
+        assert np.allclose(A, A_ref, rtol=1e-9, atol=1e-9 * np.abs(A_ref).max())
+        assert np.allclose(b, b_ref, rtol=1e-9, atol=1e-9 * np.abs(b_ref).max())
+        assert np.isclose(nis, np.mean(rr**2) / update.pixel_sigma**2)

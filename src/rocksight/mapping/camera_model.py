@@ -57,8 +57,8 @@ class PinholeRadTan:
 
     # ---------------------------------------------------------------- distortion
 
-    def _distort(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Distorted normalised coordinates (N, 2) and their Jacobian (N, 2, 2) w.r.t. ``xy``."""
+    def _distort(self, xy: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """Distorted normalised coordinates (N, 2) and their Jacobian (N, 2, 2) w.r.t. ``xy`` (or None)."""
         x, y = xy[:, 0], xy[:, 1]
         k1, k2, p1, p2 = self.k1, self.k2, self.p1, self.p2
         r2 = x * x + y * y
@@ -66,6 +66,8 @@ class PinholeRadTan:
         d_radial = 2.0 * (k1 + 2.0 * k2 * r2)                    # d radial / d(r^2) x 2: times x or y
         out = np.column_stack([x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
                                y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y])
+        if not jacobian:
+            return out, None
         J = np.empty((len(xy), 2, 2))
         J[:, 0, 0] = radial + x * x * d_radial + 2 * p1 * y + 6 * p2 * x
         J[:, 0, 1] = x * y * d_radial + 2 * p1 * x + 2 * p2 * y
@@ -92,7 +94,7 @@ class PinholeRadTan:
         xy = P[:, :2] * iz[:, None]
         # beyond |x|,|y| < 1.5 the polynomial folds back: such rays are not in a real lens's image
         sane = front & (np.abs(xy) < 1.5).all(axis=1)
-        d, Jd = self._distort(xy)
+        d, Jd = self._distort(xy, jacobian)
         uv = np.column_stack([self.fx * d[:, 0] + self.cx, self.fy * d[:, 1] + self.cy])
         valid = sane & (uv[:, 0] > -0.5) & (uv[:, 0] < self.width - 0.5) & (uv[:, 1] > -0.5) & \
             (uv[:, 1] < self.height - 0.5)

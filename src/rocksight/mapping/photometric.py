@@ -175,6 +175,7 @@ class PatchResiduals:
         self.ref_patches, self.ref_uv = ref_patches, ref_uv
         self.ref_R_wc, self.ref_t_wc = ref_R_wc, ref_t_wc
         self.offsets = patch_offsets()
+        self._ref_cache: tuple[np.ndarray | None, dict[int, np.ndarray]] = (None, {})
 
     def warps(self, state: NavState) -> np.ndarray:
         """(N, 2, 2) affine warps at the state's pose (NaN where a point does not project)."""
@@ -187,7 +188,17 @@ class PatchResiduals:
         return A
 
     def reference_values(self, level: int, A: np.ndarray) -> np.ndarray:
-        """(N, 64) reference intensities at ``u_ref + A du`` for the patch offsets at ``level``."""
+        """(N, 64) reference intensities at ``u_ref + A du`` for the patch offsets at ``level`` (kept for the
+        same warps ``A``: they do not depend on the state)."""
+        warps, cache = self._ref_cache
+        if warps is not A:
+            cache = {}
+            self._ref_cache = (A, cache)
+        if level not in cache:
+            cache[level] = self._reference_values(level, A)
+        return cache[level]
+
+    def _reference_values(self, level: int, A: np.ndarray) -> np.ndarray:
         S = self.ref_patches.shape[-1]
         c = self.ref_uv / 2.0**level + (0.5 / 2.0**level - 0.5)          # reference pixel at the level
         frac = c - np.round(c)
@@ -226,6 +237,18 @@ class PatchResiduals:
 
     def evaluate(self, state: NavState, level: int, A: np.ndarray, *, jacobian: bool = True):
         """Per point (N, 64) residuals, and (N, 64, 7) Jacobians, at ``level`` with warps ``A`` held fixed."""
+        if not jacobian:
+            return self.parts(state, level, A, jacobian=False)[0], None
+        r, I, gu, gv, du_dx = self.parts(state, level, A)
+        tau = state.inv_exposure
+        H = np.empty(r.shape + (7,))
+        H[..., :6] = tau * (gu[..., None] * du_dx[:, None, 0, :] + gv[..., None] * du_dx[:, None, 1, :])
+        H[..., 6] = I
+        return r, H
+
+    def parts(self, state: NavState, level: int, A: np.ndarray, *, jacobian: bool = True):
+        """The factors of :meth:`evaluate`: residuals r, intensities I and gradients gu, gv (N, 64 each) and
+        ``d uv / d(dtheta, dp)`` (N, 2, 6); the Jacobian row of a pixel is ``[tau (gu, gv) du_dx, I]``."""
         cam = self.pyr.cameras[level]
         P_b, P_c = _cam_points(state, self.T_imu_cam, self.points)
         uv, J_proj, valid = cam.project_jacobian(P_c)
@@ -237,20 +260,15 @@ class PatchResiduals:
             sample = bilinear(self.pyr.stacked[level], u, v)
             I, gu, gv = sample[..., 0], sample[..., 1], sample[..., 2]
         ref = self.reference_values(level, A)
-        tau = state.inv_exposure
-        r = tau * I - ref
+        r = state.inv_exposure * I - ref
         r[~valid] = np.nan
         if not jacobian:
-            return r, None
+            return r, I, None, None, None
         R_ic = self.T_imu_cam[:3, :3]
         # d P_c / d(dtheta, dp) = R_ic^T [ [P_b]x , -R^T ]
         dPc = np.concatenate([R_ic.T @ so3.hat(P_b), np.broadcast_to(-(R_ic.T @ state.R.T), (len(P_b), 3, 3))],
                              axis=2)
-        du_dx = J_proj @ dPc                                           # (N, 2, 6)
-        H = np.empty(r.shape + (7,))
-        H[..., :6] = tau * (gu[..., None] * du_dx[:, None, 0, :] + gv[..., None] * du_dx[:, None, 1, :])
-        H[..., 6] = I
-        return r, H
+        return r, I, gu, gv, J_proj @ dPc
 
 
 @dataclass(frozen=True, eq=False)
@@ -303,13 +321,12 @@ class PhotometricUpdate:
         total, nis = 0, float("nan")
         inliers = np.zeros(0, np.int64)
         rms = np.full(len(residuals.points), np.nan)
-        sigma2 = self.pixel_sigma**2
         used = False
         warps = residuals.warps(prior)                                   # the warps at the prior (they vary slowly)
         for level in range(self.levels - 1, -1, -1):
             for _ in range(self.iterations):
-                r, H = residuals.evaluate(x, level, warps)
-                ok = np.isfinite(r) & np.isfinite(H).all(axis=2)
+                r, I, gu, gv, du_dx = residuals.parts(x, level, warps)
+                ok = np.isfinite(r) & np.isfinite(gu) & np.isfinite(gv)    # the Jacobian row is finite
                 counts = ok.sum(axis=1)
                 rms = np.sqrt(np.nansum(np.where(ok, r, 0.0)**2, axis=1) / np.maximum(counts, 1))
                 seen = counts >= 0.75 * r.shape[1]
@@ -321,12 +338,8 @@ class PhotometricUpdate:
                 inliers = np.flatnonzero(inlier)
                 if len(inliers) < self.min_points:
                     break
-                rr, HH = r[inlier][ok[inlier]], H[inlier][ok[inlier]]
-                a = np.abs(rr) / self.pixel_sigma
-                w = np.where(a <= self.huber, 1.0, self.huber / np.maximum(a, 1e-12)) / sigma2   # Huber
-                nis = float(np.mean(rr**2 / sigma2))
-                A_info = HH.T @ (w[:, None] * HH)
-                b = HH.T @ (w * rr)
+                A_info, b, nis = self._normal_equations(r[inlier], I[inlier], gu[inlier], gv[inlier],
+                                                        du_dx[inlier], ok[inlier], x.inv_exposure)
                 dx0 = x.boxminus(prior)
                 S = np.linalg.inv(np.eye(7) + P_bb @ A_info)
                 AS = A_info @ S
@@ -346,3 +359,28 @@ class PhotometricUpdate:
                 x = replace(x, inv_exposure=float(np.median(ratios)))
         P_post = P - P_cols @ (A_info @ S) @ P_cols.T
         return PhotometricResult(x, 0.5 * (P_post + P_post.T), total, inliers, rms, nis)
+
+    def _normal_equations(self, r, I, gu, gv, du_dx, ok, tau):
+        """``A = sum w h h^T`` (7, 7), ``b = sum w h r`` (7,) and the mean normalised squared residual over the
+        pixels ``ok`` (N, 64), Huber-weighted, without forming the (M, 7) Jacobian: the row of a pixel is
+        ``h = [tau g^T D, I]`` with its gradient g = (gu, gv) and its point's ``D = du_dx`` (2, 6), so the
+        pose block sums ``D^T (sum w g g^T) D`` over the points."""
+        sigma2 = self.pixel_sigma**2
+        a = np.abs(np.where(ok, r, 0.0)) / self.pixel_sigma
+        w = np.where(ok, np.where(a <= self.huber, 1.0, self.huber / np.maximum(a, 1e-12)) / sigma2, 0.0)
+        r0, I0 = np.where(ok, r, 0.0), np.where(ok, I, 0.0)
+        gu0, gv0 = np.where(ok, gu, 0.0), np.where(ok, gv, 0.0)
+        wu, wv, wI = w * gu0, w * gv0, w * I0
+        G = np.array([[(wu * gu0).sum(axis=1), (wu * gv0).sum(axis=1)],
+                      [(wu * gv0).sum(axis=1), (wv * gv0).sum(axis=1)]])          # (2, 2, N)
+        gI = np.array([(wu * I0).sum(axis=1), (wv * I0).sum(axis=1)])             # (2, N)
+        gr = np.array([(wu * r0).sum(axis=1), (wv * r0).sum(axis=1)])
+        A = np.empty((7, 7))
+        A[:6, :6] = tau**2 * np.einsum("nai,abn,nbj->ij", du_dx, G, du_dx)
+        A[:6, 6] = A[6, :6] = tau * np.einsum("nai,an->i", du_dx, gI)
+        A[6, 6] = (wI * I0).sum()
+        b = np.empty(7)
+        b[:6] = tau * np.einsum("nai,an->i", du_dx, gr)
+        b[6] = (wI * r0).sum()
+        nis = float((r0**2).sum() / sigma2 / max(int(ok.sum()), 1))
+        return A, b, nis

@@ -15,11 +15,15 @@ filled by a colourer when a camera is used. Memory is bounded by a map radius
 
 Colour: in the LiDAR+IMU+camera mode (``lvio``) the LVIO odometry hands each
 image with its estimated camera pose and exposure to a
-:class:`~rocksight.mapping.colouring.KeyframeColourer`, which colours the map
-at the end of the run; the other modes have no camera and the map no colour
-(the summary says so). A colourer is any object with ``add_frame(...)`` and
-``colours(points, normals) -> (N, 3) uint8 | None`` (:class:`NullColourer` is
-the no-camera one).
+:class:`~rocksight.mapping.colouring.VoxelColourer`, and the pipeline every
+registered scan's world points (``add_points``), so the output map's voxels are
+coloured while the run goes (the ``colour`` stage) and the end of the run only
+looks them up; the other modes have no camera and the map no colour (the summary
+says so). A colourer is any object with ``add_frame(...)``, optionally
+``add_points(points_world, normals)``, and ``colours(points, normals) -> (N, 3)
+uint8 | None`` (:class:`NullColourer` is the no-camera one; a
+:class:`~rocksight.mapping.colouring.KeyframeColourer` colours the whole map at
+the end instead).
 """
 
 from __future__ import annotations
@@ -333,7 +337,7 @@ class MappingPipeline:
     summary_path : the summary JSON or None
     on_progress : called with a :class:`MappingProgress` after every scan
     max_frames : stop after this many scans (0: all)
-    colourer : the colouring of map points from the images (default: a KeyframeColourer in the lvio
+    colourer : the colouring of map points from the images (default: a VoxelColourer in the lvio
         mode, :class:`NullColourer` otherwise)
     """
 
@@ -351,12 +355,14 @@ class MappingPipeline:
         self.max_frames = int(max_frames)
         c = config.mapping
         if self.mode == "lvio":
-            from rocksight.mapping.colouring import KeyframeColourer
+            from rocksight.mapping.colouring import VoxelColourer
             from rocksight.mapping.lvio import LVIOdometry
 
             self.odometry = LVIOdometry.from_config(c, sequence.calibration)
-            self.colourer = colourer if colourer is not None else KeyframeColourer(
-                self.odometry.camera, self.odometry.T_imu_cam, gamma=c.camera_gamma)
+            self.colourer = colourer if colourer is not None else VoxelColourer(
+                self.odometry.camera, self.odometry.T_imu_cam, voxel=c.output_voxel, window=c.colour_window,
+                min_motion=(c.colour_keyframe_motion, c.colour_keyframe_angle), radius=c.output_radius,
+                gamma=c.camera_gamma, max_views=c.colour_max_views)
             self.odometry.colourer = self.colourer          # gets each image with its estimated pose and exposure
         else:
             self.odometry = (LOdometry if self.mode == "lo" else LIOdometry).from_config(c, sequence.calibration)
@@ -379,9 +385,7 @@ class MappingPipeline:
             return self.summary
         self._check_tracked(run)
         self.trajectory = Trajectory(np.array(run.stamps), np.array(run.poses))
-        t = time.perf_counter()
         self.cloud = self._build_cloud(run)                 # averaged points, normals, colours
-        run.stage_seconds["map output"] += time.perf_counter() - t - run.stage_seconds["colour"]
         t = time.perf_counter()
         self._write_outputs()                               # map, trajectory (atomic)
         run.stage_seconds["write"] += time.perf_counter() - t
@@ -417,8 +421,12 @@ class MappingPipeline:
             self._record(run, result)
             self.monitor.check(result)                       # a lost track stops the run
             t = time.perf_counter()
-            self._add_to_map(result)
+            added = self._add_to_map(result)
             run.stage_seconds["map output"] += time.perf_counter() - t
+            if added is not None and hasattr(self.colourer, "add_points"):
+                t = time.perf_counter()
+                self.colourer.add_points(*added)              # colours the map near the camera
+                run.stage_seconds["colour"] += time.perf_counter() - t
             if use_imu and not run.imu_seen and run.frames >= _IMU_WAIT_SCANS:
                 raise InputError(f"no IMU messages in the first {run.frames} scans: the LiDAR+IMU mode needs "
                                  "them (give --imu-topic, or --mode lo for LiDAR only)",
@@ -444,9 +452,10 @@ class MappingPipeline:
             run.stamps.append(result.stamp)
             run.poses.append(result.T_world_body)
 
-    def _add_to_map(self, result: FrameResult) -> None:
+    def _add_to_map(self, result: FrameResult) -> tuple[np.ndarray, np.ndarray] | None:
+        """Insert the scan into the output map; returns its world points and plane normals (zeros: none)."""
         if result.scan_body is None or result.status in UNCONSTRAINED:
-            return                                          # an unconstrained pose would smear the map
+            return None                                     # an unconstrained pose would smear the map
         T = result.T_world_body
         world = result.scan_body @ T[:3, :3].T + T[:3, 3]
         voxel_map = self.odometry.map
@@ -459,6 +468,7 @@ class MappingPipeline:
         self._inserts += 1
         if self._inserts % 10 == 0:                          # bounded memory: the map radius (a pass over
             self.output.remove_far(T[:3, 3])                # the whole map, so every tenth scan)
+        return world, normals
 
     def _check_tracked(self, run: _Run) -> None:
         if run.frames == 0:
@@ -470,7 +480,9 @@ class MappingPipeline:
     def _build_cloud(self, run: _Run):
         from rocksight.cloud import ColoredCloud
 
+        t = time.perf_counter()
         xyz, normals, from_plane = self.output.points()
+        run.stage_seconds["map output"] += time.perf_counter() - t
         t = time.perf_counter()
         rgb = self.colourer.colours(xyz, normals) if len(xyz) else None
         run.stage_seconds["colour"] += time.perf_counter() - t
