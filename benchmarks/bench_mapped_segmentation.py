@@ -9,8 +9,9 @@ of the estimated final body position, label each cropped point by its nearest tr
 (after the trajectory's SE(3) alignment), and segment it with the default config and the
 world frame's "up". The direct cloud is the scene simulator's LiDAR and camera model on the
 same mesh, from the traverse's own LiDAR poses, cropped to the same sphere and subsampled to
-the same point count (:mod:`rocksight.evaluation.mapped_segmentation`). Prints accuracy, rock
-IoU, precision and recall for both, the gap, and the crop's distance to the true surface.
+the same point count (:mod:`rocksight.evaluation.mapped_segmentation`); "native" is that crop
+at the scene simulator's own density (not subsampled). Prints accuracy, rock IoU, precision and
+recall for each, the gap, and the crop's distance to the true surface.
 
 Measured figures: see the end of this docstring (filled in by the last run recorded).
 """
@@ -93,12 +94,17 @@ def main() -> None:
         comparison, clouds = compare_crops(sequence, cloud, trajectory, config, mode=f"{mode}, tail {tail:g}",
                                            crop_radius=args.radius, seed=args.seed, mapping=record)
         m = comparison.mapping
-        for name in ("mapped", "direct"):
+        native, _ = compare_crops(sequence, cloud, trajectory, config, mode=mode, crop_radius=args.radius,
+                                  seed=args.seed, match_count=False)
+        comparison.direct_native = native.direct
+        for name in ("mapped", "direct", "direct_native"):
             s = getattr(comparison, name)
             note = (f"ATE {100 * m['ate_rmse']:.2f} cm, crop median {100 * m['crop_median_distance']:.2f} cm / p90 "
                     f"{100 * m['crop_p90_distance']:.2f} cm from the mesh, {'coloured' if s['has_color'] else 'no colour'}"
-                    if name == "mapped" else f"gap {comparison.accuracy_gap:+.2f} points")
-            print(f"{mode + ' ' + format(tail, 'g'):9s} {name:7s} {s['points']:7d} {100 * s['spacing']:6.2f}cm {100 * s['accuracy']:7.2f} "
+                    if name == "mapped" else
+                    f"gap {comparison.accuracy_gap:+.2f} points (same count)" if name == "direct" else
+                    "the scene simulator's own density")
+            print(f"{mode + ' ' + format(tail, 'g'):9s} {name.replace('direct_native', 'native'):7s} {s['points']:7d} {100 * s['spacing']:6.2f}cm {100 * s['accuracy']:7.2f} "
                   f"{s['rock_iou']:6.3f} {s['precision']:6.3f} {s['recall']:6.3f} {s['seconds']:6.2f}  {note}")
         print(f"      (map {m['frames']} frames in {m['map_wall_seconds']:.1f} s; loaded/mapped in {t_map:.1f} s)")
         if args.figures is not None:

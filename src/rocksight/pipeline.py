@@ -618,7 +618,8 @@ class MappedDemoPipeline:
         meta = json.loads((Path(self.sequence_dir) / "sequence.json").read_text())
         sequence = SimulatedSequence(SequenceSpec.from_dict(meta["spec"]), int(meta["seed"]))
         T = self.T_scene_map
-        cloud, truth = direct_cloud(sequence, T[:3, :3] @ self.robot + T[:3, 3], self.crop_radius, seed=self.seed)
+        cloud, truth = direct_cloud(sequence, T[:3, :3] @ self.robot + T[:3, 3], self.crop_radius, seed=self.seed,
+                                    crop_points=len(self.cloud))      # same region, same number of points
         self.direct, _ = segment_and_score(cloud, truth, self.config)
         self.timings["direct"] = time.perf_counter() - start
 
@@ -650,7 +651,8 @@ class MappedDemoPipeline:
         self.summary["path"] = "full chain (simulate sensor streams, map, crop, segment, plan)"
         self.summary["scores"] = self.scores.as_dict()
         if self.direct is not None:
-            self.summary["direct"] = {**self.direct, "cloud": "the scene simulator's cloud of the same crop",
+            self.summary["direct"] = {**self.direct, "cloud": "the scene simulator's cloud of the same crop, "
+                                                               "subsampled to the mapped crop's point count",
                                       "accuracy_gap_points": 100.0 * (self.direct["accuracy"] - self.scores.accuracy)}
         self.summary["mapping"] = {"ate": self.ate.as_dict(), "map_accuracy": self.map_accuracy.as_dict(),
                                    "frames": self.map_summary["frames"], "mode": self.map_summary["mode"],

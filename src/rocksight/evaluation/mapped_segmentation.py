@@ -15,10 +15,16 @@ gravity-aligned world's "up" (``cloud_frame``):
   from the traverse's own LiDAR poses, coloured by its camera model
   (sun from the sequence's lighting stream, shadows, sky, exposure),
   made as the scene simulator makes a scene's cloud (``n_points`` over the
-  whole scene, density equalised) and cropped to the same sphere in the scene
-  frame (:func:`direct_cloud`): the two differ in how the points were made
-  (sensor noise, density, colour), not in where they are. Its truth is the
-  hit face's class.
+  whole scene, density equalised), cropped to the same sphere in the scene
+  frame and subsampled to the mapped crop's point count
+  (:func:`direct_cloud`): the two differ in how the points were made (sensor
+  noise, averaging, colour), not in where they are or how many. Its truth is
+  the hit face's class.
+
+The segmenter depends on density: the scene simulator's own density here
+(100k points over the traverse's views, 0.55 cm spacing in the crop, 1 cm
+noise) segments at 86-90 % where 0.7-1.2 cm spacing gives 93-98 % on the same
+crop (``match_count=False`` measures it).
 """
 
 from __future__ import annotations
@@ -65,7 +71,8 @@ def _viewpoints_from_poses(T_world_lidar: np.ndarray):
     return [Viewpoint(tuple(map(float, T[:3, 3])), float(a), float(b)) for T, a, b in zip(T_world_lidar, yaw, pitch)]
 
 
-def direct_cloud(sequence, centre: np.ndarray, radius: float, *, n_points: int | None = None, seed: int = 0,
+def direct_cloud(sequence, centre: np.ndarray, radius: float, *, n_points: int | None = None,
+                 crop_points: int | None = None, seed: int = 0,
                  views_per_second: float = 2.0) -> tuple[ColoredCloud, np.ndarray]:
     """The scene simulator's coloured cloud of a traverse's scene, cropped within ``radius`` of ``centre``.
 
@@ -80,6 +87,8 @@ def direct_cloud(sequence, centre: np.ndarray, radius: float, *, n_points: int |
     centre : (3,) m, scene frame, the crop centre (the robot's final body position)
     radius : m, the crop radius
     n_points : points of the whole simulated cloud before the crop (default: the scene spec's)
+    crop_points : subsample the crop to this many points (density equalised as the scene spec says;
+        all of them if it holds fewer), e.g. the mapped crop's count; default: no subsampling
     seed : the scan's and shading's random streams
     views_per_second : LiDAR poses of the traverse used as viewpoints, per second of the sequence
 
@@ -108,6 +117,9 @@ def direct_cloud(sequence, centre: np.ndarray, radius: float, *, n_points: int |
         returns = returns.subset(subsample_map(rng_scan, returns.xyz, n_points, scene_spec.density_equalization))
     inside = np.linalg.norm(returns.xyz - np.asarray(centre, dtype=np.float64).reshape(3), axis=1) <= radius
     returns = returns.subset(np.flatnonzero(inside))
+    if crop_points is not None and len(returns) > crop_points:
+        returns = returns.subset(subsample_map(rng_scan, returns.xyz, int(crop_points),
+                                               scene_spec.density_equalization))
     # the sequence's sun (its lighting stream's first draws), per-viewpoint exposure and white balance
     lighting = draw_lighting(np.random.default_rng(sequence._seeds["light"]), scene_spec, len(viewpoints))
     colour = camera_samples(rng_shade, caster, returns, len(viewpoints), np.deg2rad(scene_spec.calibration_error_deg))
@@ -158,7 +170,7 @@ def segment_and_score(cloud: ColoredCloud, truth: np.ndarray, config) -> tuple[d
 
 
 def compare_crops(sequence, map_cloud: ColoredCloud, trajectory, config, *, mode: str, crop_radius: float = 2.0,
-                  seed: int = 0, mapping: dict | None = None) -> tuple[CropComparison, dict]:
+                  seed: int = 0, match_count: bool = True, mapping: dict | None = None) -> tuple[CropComparison, dict]:
     """Segment the mapped crop and the direct crop of a simulated traverse and score both.
 
     Parameters
@@ -168,6 +180,8 @@ def compare_crops(sequence, map_cloud: ColoredCloud, trajectory, config, *, mode
     config : RocksightConfig; mode : the mapping mode (for the record)
     crop_radius : m around the estimated final body position
     seed : the direct cloud's random streams
+    match_count : the direct crop is subsampled to the mapped crop's point count (same region, same
+        mean density); else it keeps the scene simulator's own density (``n_points`` over the scene)
     mapping : extra mapping figures to record (frames, wall time, ...)
 
     Returns
@@ -186,7 +200,8 @@ def compare_crops(sequence, map_cloud: ColoredCloud, trajectory, config, *, mode
     truth_m, distance = label_by_mesh(mapped.xyz, T_scene_map, scene.vertices, scene.faces, scene.face_semantic,
                                       int(Semantic.ROCK))
     centre_scene = T_scene_map[:3, :3] @ robot_map + T_scene_map[:3, 3]
-    direct, truth_d = direct_cloud(sequence, centre_scene, crop_radius, seed=seed)
+    direct, truth_d = direct_cloud(sequence, centre_scene, crop_radius, seed=seed,
+                                   crop_points=len(mapped) if match_count else None)
     scores_m, result_m = segment_and_score(mapped, truth_m, config)
     scores_d, result_d = segment_and_score(direct, truth_d, config)
     record = {"ate_rmse": float(ate.rmse), "crop_points": len(mapped),
