@@ -71,30 +71,75 @@ def _deskew_constant_velocity(scan: LidarScan, delta: np.ndarray) -> np.ndarray:
     return np.einsum("nij,nj->ni", R, scan.xyz) + t
 
 
-def gicp_odometry(sequence, *, downsampling: float = 0.15, map_voxel: float = 0.5,
-                  max_correspondence: float = 1.0, deskew: bool = True) -> tuple[Trajectory, dict]:
-    """Scan-to-local-map voxelised GICP (small_gicp's Gaussian voxel map, as in its odometry example), a
-    constant-velocity prediction and, with ``deskew``, constant-velocity deskew.
-    Pose stamp: the end of the sweep."""
+#: The GICP baseline as a careful user tunes it, on the short preset and traverse seed 0 only (other
+#: presets and seeds held out). ATE RMSE (SE(3)-aligned) short-0 / traverse-0, cm, tried in this order:
+#:   untuned VGICP (0.15 m downsampling, 0.5 m voxels, 1 m max correspondence)      4.2 / 40.9
+#:   GICP vs. a local map of the last 20 keyframes (kd-tree), 0.05 m, 10 neighbours,
+#:     0.15 m max correspondence (best of 9 keyframe variants on short: 1.8-4.8)    1.8 / 22.6
+#:   VGICP 0.05 m downsampling, 0.1 m voxels, 15 neighbours, 0.3 m correspondence   2.3 /  9.6   <- chosen
+#:   VGICP 0.1 m downsampling, 0.2 m voxels, 10 neighbours, 0.5 m                   2.7 / 28.3
+#: (on short, 0.15 m voxels 2.3, 20 neighbours 2.1, 0.2 m correspondence 2.3, 0.07 m downsampling 2.1:
+#: the short preset does not separate them). Slower than real time on this machine (0.05 m grid).
+GICP_TUNED = dict(map_kind="vgicp", downsampling=0.05, num_neighbors=15, map_voxel=0.1, max_correspondence=0.3)
+#: small_gicp's odometry-example settings (a user's first try: untuned)
+GICP_UNTUNED = dict(map_kind="vgicp", downsampling=0.15, num_neighbors=10, map_voxel=0.5, max_correspondence=1.0)
+
+
+def gicp_odometry(sequence, *, map_kind: str = "vgicp", downsampling: float = 0.05, num_neighbors: int = 15,
+                  map_voxel: float = 0.1, keyframes: int = 20, keyframe_distance: float = 0.1,
+                  keyframe_angle: float = 5.0, max_correspondence: float = 0.3, deskew: bool = True,
+                  max_iterations: int = 20) -> tuple[Trajectory, dict]:
+    """Scan-to-local-map GICP with small_gicp, a constant-velocity prediction and, with ``deskew``,
+    constant-velocity deskew. Pose stamp: the end of the sweep. The defaults are :data:`GICP_TUNED`.
+
+    map_kind : ``"vgicp"``: VGICP against small_gicp's Gaussian voxel map (``map_voxel`` m voxels, LRU
+        horizon 100 scans; its odometry example). ``"keyframes"``: GICP (per-point covariances from
+        ``num_neighbors`` neighbours, kd-tree correspondences within ``max_correspondence`` m) against
+        the last ``keyframes`` keyframes' points, a keyframe every ``keyframe_distance`` m or
+        ``keyframe_angle`` degrees of motion (the map and its kd-tree are rebuilt at each keyframe).
+    """
     import small_gicp
 
-    target = small_gicp.GaussianVoxelMap(map_voxel)
-    target.set_lru(horizon=100, clear_cycle=10)
     T_world_lidar = np.eye(4)
     delta = np.eye(4)
     stamps, poses, busy = [], [], 0.0
+    if map_kind == "vgicp":
+        target = small_gicp.GaussianVoxelMap(map_voxel)
+        target.set_lru(horizon=100, clear_cycle=10)
+    elif map_kind != "keyframes":
+        raise ValueError(f"unknown map_kind {map_kind!r}")
+    frames: list[np.ndarray] = []        # keyframes' downsampled points in the world frame
+    target_cloud = target_tree = None
+    T_last_key = None
     for scan in _scans(sequence):
         t0 = time.perf_counter()
         points = _deskew_constant_velocity(scan, delta) if deskew else scan.xyz
-        cloud, _tree = small_gicp.preprocess_points(points, downsampling, num_neighbors=10, num_threads=2)
-        if target.size() == 0:
-            target.insert(cloud)
+        cloud, _tree = small_gicp.preprocess_points(points, downsampling, num_neighbors=num_neighbors, num_threads=2)
+        if map_kind == "vgicp":
+            if target.size() == 0:
+                target.insert(cloud)
+            else:
+                result = small_gicp.align(target, cloud, T_world_lidar @ delta,
+                                          max_correspondence_distance=max_correspondence, num_threads=2,
+                                          max_iterations=max_iterations)
+                delta = np.linalg.inv(T_world_lidar) @ result.T_target_source
+                T_world_lidar = result.T_target_source
+                target.insert(cloud, T_world_lidar)
         else:
-            result = small_gicp.align(target, cloud, T_world_lidar @ delta,
-                                      max_correspondence_distance=max_correspondence, num_threads=2)
-            delta = np.linalg.inv(T_world_lidar) @ result.T_target_source
-            T_world_lidar = result.T_target_source
-            target.insert(cloud, T_world_lidar)
+            if target_cloud is not None:
+                result = small_gicp.align(target_cloud, cloud, target_tree, T_world_lidar @ delta,
+                                          registration_type="GICP", max_correspondence_distance=max_correspondence,
+                                          num_threads=2, max_iterations=max_iterations)
+                delta = np.linalg.inv(T_world_lidar) @ result.T_target_source
+                T_world_lidar = result.T_target_source
+            moved = None if T_last_key is None else np.linalg.inv(T_last_key) @ T_world_lidar
+            if moved is None or (np.linalg.norm(moved[:3, 3]) > keyframe_distance or np.degrees(
+                    np.linalg.norm(Rotation.from_matrix(moved[:3, :3]).as_rotvec())) > keyframe_angle):
+                xyz = cloud.points()[:, :3]
+                frames = (frames + [xyz @ T_world_lidar[:3, :3].T + T_world_lidar[:3, 3]])[-keyframes:]
+                target_cloud, target_tree = small_gicp.preprocess_points(
+                    np.concatenate(frames), downsampling, num_neighbors=num_neighbors, num_threads=2)
+                T_last_key = T_world_lidar.copy()
         busy += time.perf_counter() - t0
         stamps.append(scan.end)
         poses.append(T_world_lidar.copy())

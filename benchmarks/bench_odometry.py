@@ -1,6 +1,7 @@
 """Odometry on simulated sequences, side by side: rocksight's mapper (lio:
 LiDAR+IMU; lo: LiDAR only) and the LiDAR-only baselines a Python user would
-reach for (KISS-ICP defaults with deskew; scan-to-local-map GICP with small_gicp).
+reach for (KISS-ICP defaults with deskew; scan-to-local-map GICP with small_gicp, tuned:
+baselines.GICP_TUNED; gicp-untuned: small_gicp's odometry-example settings).
 lvio (LiDAR+IMU+camera) is a row too when asked (--methods lvio ...).
 
     .venv/bin/python benchmarks/bench_odometry.py                       # short + flat, seed 0
@@ -142,7 +143,9 @@ def main() -> None:
             if method == "kiss-icp":
                 lidar, info = baselines.kiss_icp_odometry(sequence)
             elif method == "gicp":
-                lidar, info = baselines.gicp_odometry(sequence)
+                lidar, info = baselines.gicp_odometry(sequence, **baselines.GICP_TUNED)
+            elif method == "gicp-untuned":
+                lidar, info = baselines.gicp_odometry(sequence, **baselines.GICP_UNTUNED)
             else:
                 raise SystemExit(f"unknown method {method!r}")
             print(_score(method, baselines.body_trajectory(lidar, T_imu_lidar), truth, info, duration))
