@@ -76,16 +76,17 @@ def _deskew_constant_velocity(scan: LidarScan, delta: np.ndarray) -> np.ndarray:
 #:   untuned VGICP (0.15 m downsampling, 0.5 m voxels, 1 m max correspondence)      4.2 / 40.9
 #:   GICP vs. a local map of the last 20 keyframes (kd-tree), 0.05 m, 10 neighbours,
 #:     0.15 m max correspondence (best of 9 keyframe variants on short: 1.8-4.8)    1.8 / 22.6
-#:   VGICP 0.05 m downsampling, 0.1 m voxels, 15 neighbours, 0.3 m correspondence   2.3 /  9.6   <- chosen
+#:   VGICP 0.05 m downsampling, 0.1 m voxels, 15 neighbours, 0.3 m correspondence   2.3 /  9.6
+#:   the same with 20 neighbours                                                     2.1 /  9.0   <- chosen
 #:   VGICP 0.1 m downsampling, 0.2 m voxels, 10 neighbours, 0.5 m                   2.7 / 28.3
-#: (on short, 0.15 m voxels 2.3, 20 neighbours 2.1, 0.2 m correspondence 2.3, 0.07 m downsampling 2.1:
+#: (on short, 0.15 m voxels 2.3, 0.2 m correspondence 2.3, 0.07 m downsampling 2.1:
 #: the short preset does not separate them). Slower than real time on this machine (0.05 m grid).
-GICP_TUNED = dict(map_kind="vgicp", downsampling=0.05, num_neighbors=15, map_voxel=0.1, max_correspondence=0.3)
+GICP_TUNED = {"map_kind": "vgicp", "downsampling": 0.05, "num_neighbors": 20, "map_voxel": 0.1, "max_correspondence": 0.3}
 #: small_gicp's odometry-example settings (a user's first try: untuned)
-GICP_UNTUNED = dict(map_kind="vgicp", downsampling=0.15, num_neighbors=10, map_voxel=0.5, max_correspondence=1.0)
+GICP_UNTUNED = {"map_kind": "vgicp", "downsampling": 0.15, "num_neighbors": 10, "map_voxel": 0.5, "max_correspondence": 1.0}
 
 
-def gicp_odometry(sequence, *, map_kind: str = "vgicp", downsampling: float = 0.05, num_neighbors: int = 15,
+def gicp_odometry(sequence, *, map_kind: str = "vgicp", downsampling: float = 0.05, num_neighbors: int = 20,
                   map_voxel: float = 0.1, keyframes: int = 20, keyframe_distance: float = 0.1,
                   keyframe_angle: float = 5.0, max_correspondence: float = 0.3, deskew: bool = True,
                   max_iterations: int = 20) -> tuple[Trajectory, dict]:
