@@ -65,3 +65,41 @@ def test_noise_ignores_points_far_below_the_surface():
     assert abs(np.median(model.height[ground])) < 0.01  # the surface is not dragged down (was 0.28 m)
     assert abs(np.median(model.height[block & ~far_below]) - 0.3) < 0.03
     assert model.noise < 0.012  # the 5 mm noise, not the outliers (an RMS of h < 0 gives 7.5 cm)
+
+
+def _close_range_soil_with_pebbles(rng, noise=0.001, relief=0.003):
+    """A 0.6 m soil patch at close range (2 cm cells): 1 mm white noise, 3 mm relief correlated over ~2 cm
+    (clods; block-matching stereo's correlated noise looks the same), 1 cm pebbles and a 12 cm rock."""
+    from scipy.ndimage import gaussian_filter, map_coordinates
+    from scipy.spatial import cKDTree
+
+    xy = rng.uniform(-0.3, 0.3, (80000, 2))
+    field = gaussian_filter(rng.normal(0, 1, (150, 150)), 4.0)
+    field *= relief / field.std()
+    z = (0.01 * np.sin(6.0 * xy[:, 0]) + map_coordinates(field, (xy.T + 0.3) / 0.6 * 149, order=1)
+         + rng.normal(0, noise, len(xy)))
+    d, _ = cKDTree(rng.uniform(-0.3, 0.3, (200, 2))).query(xy)
+    pebble = d < 0.015  # domes 1 cm high, 3 cm across
+    z[pebble] += 0.01 * np.sqrt(1 - (d[pebble] / 0.015) ** 2)
+    r = np.linalg.norm(xy - [0.1, 0.0], axis=1)
+    rock = r < 0.08
+    z[rock] += 0.10 * np.sqrt(1 - (r[rock] / 0.08) ** 2) + 0.02
+    pebble &= ~rock
+    return np.column_stack([xy, z]), pebble, rock
+
+
+def test_the_ground_band_holds_the_grounds_own_relief():
+    # Pebbles of 1 cm on ground with 3 mm of relief at the cell scale and 1 mm of noise within a cell: a
+    # noise-only peeling tolerance (3 in-cell sigmas) runs the surface under the relief and the band leaves
+    # the pebbles out; the relief-aware one keeps most of them ground while the rock still stands out.
+    rng = np.random.default_rng(3)
+    xyz, pebble, rock = _close_range_soil_with_pebbles(rng)
+    normals = np.tile([0.0, 0.0, 1.0], (len(xyz), 1))
+    relief = ground_model(xyz, normals, cell=0.02, window=0.04, relief_sigmas=3.0)
+    noise_only = ground_model(xyz, normals, cell=0.02, window=0.04)  # the default: noise alone
+    band = lambda m: m.height <= 2.5 * m.noise  # noqa: E731
+    assert np.mean(band(relief)[pebble]) > 0.8
+    assert np.mean(band(relief)[pebble]) > np.mean(band(noise_only)[pebble]) + 0.1
+    assert np.mean(band(relief)[~pebble & ~rock]) > 0.99
+    assert np.median(relief.height[rock]) > 0.08  # the rock is 2-12 cm above the soil: still protruding
+    assert np.mean(band(relief)[rock]) < 0.05

@@ -136,8 +136,62 @@ def _cell_major_order(cell: np.ndarray, z: np.ndarray, n_cells: int) -> np.ndarr
     return by_z[np.argsort(keys, kind="stable")]
 
 
+def _relief_tolerance(grid_low: np.ndarray, surface: np.ndarray, valid: np.ndarray, noise_tol: float,
+                      relief_sigmas: float, cap: float) -> float:
+    """How far a cell's low may stick out of the fit and still be ground (metres), from the ground's own relief.
+
+    The physical property: ground is rough at scales finer than the
+    surface's smoothing window -- clods, pebbles, a soil collar heaped round a
+    rock, tussocks -- and a rock stands out of the ground by more than that
+    roughness. The in-cell noise (``noise_tol``, 3 sigmas of the spread inside
+    a cell) is the right tolerance only when the cells are wide enough to hold
+    the relief (a field scan at 10-14 cm cells); with cells of a centimetre (a
+    close-range view) 1 cm pebbles and a collar stick out of a noise-only band
+    by several noise sigmas, the fit is peeled down under them and the
+    ground's relief becomes "protruding" soil that grows into the rock. The
+    relief is measured on the side no object contaminates: the ground cells
+    *below* the fit (half-normal: sigma = median depth / 0.6745); the tolerance
+    is ``relief_sigmas`` x that, at least ``noise_tol`` and at most ``cap``.
+    What fools it: terrain rough at the cell scale with no object on it looks
+    the same as a ground of pebbles, so a low object below the cap (one
+    neighbourhood radius) is taken into the ground; the cap bounds that.
+    """
+    if relief_sigmas <= 0:
+        return noise_tol
+    dev = (surface - grid_low)[valid & np.isfinite(surface)]
+    dev = dev[dev > 0]
+    if dev.size < 10:
+        return noise_tol
+    return max(noise_tol, min(relief_sigmas * float(np.median(dev)) / 0.6745, cap))
+
+
+def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, iterations: int) -> np.ndarray:
+    """(nv, nu) bool: the ground cells, peeling off cells whose low sticks out of the fit by more than ``tol``."""
+    valid = occupied.copy()
+    surface = _smooth(grid_low, valid, sigma, fill=False)
+    n_occupied, stalled = int(occupied.sum()), 0
+    for _ in range(iterations):
+        # NaN (far from any ground) compares False; isolated cells far *below* the fit (a few returns
+        # under the ground: multipath, misregistration) are left out too -- a real dip spans several cells
+        below = grid_low < surface - 3.0 * tol
+        lonely = below & (_filters.convolve(below.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") <= 2)
+        new_valid = occupied & (grid_low <= surface + tol) & ~lonely
+        changed = int(np.count_nonzero(new_valid != valid))
+        if changed == 0:
+            break
+        valid = new_valid
+        # stalled: a few cells keep flipping in and out (e.g. along a terrain step) instead of
+        # converging; ten iterations in a row changing under 2 % of the cells is as good as it gets
+        stalled = stalled + 1 if changed <= 0.02 * n_occupied else 0
+        if stalled >= 10:
+            break
+        surface = _smooth(grid_low, valid, sigma, fill=False)
+    return valid
+
+
 def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float, up: np.ndarray | None = None,
-                 iterations: int = 200, max_cells: int = 4_000_000) -> GroundModel:
+                 iterations: int = 200, max_cells: int = 4_000_000, relief_sigmas: float = 0.0,
+                 max_relief_tolerance: float | None = None) -> GroundModel:
     """Height of every point above a robust estimate of the support surface.
 
     Parameters
@@ -151,6 +205,20 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     up : (3,) float64, unit, optional: gravity's up when known; None = :func:`up_direction` (a guess)
     iterations : int, most peeling iterations (each peels about one cell off an object's rim;
         stops earlier when nothing changes)
+    relief_sigmas : float
+        A cell is peeled off when its low sticks out of the fit by more than
+        this many sigmas of the ground cells' own scatter about the fit (their
+        relief finer than ``window``: clods, pebbles, a soil collar), or 3
+        in-cell noise sigmas if that is larger; 0 (the default) = the noise
+        alone. See :func:`_relief_tolerance`; the band's noise is then at
+        least the ground points' relief about the surface. Off by default:
+        at close range (3) it keeps pebbles and a soil collar out of the rock
+        cluster (view IoU 0.20-0.48 -> 0.43-0.69 on our stereo and LiDAR
+        views), but the clean rounded rock left is then dropped by the
+        decision's heap test, and held-out stereo normals got worse.
+    max_relief_tolerance : float, metres, optional
+        Cap of that tolerance; None = half a cell (the neighbourhood radius
+        when ``cell`` is twice it).
     """
     if up is None:
         up = up_direction(normals, centroid=xyz.mean(axis=0), points=xyz)
@@ -183,25 +251,13 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # robust smooth lower surface: smooth the cell lows, leave out cells sticking out of the fit
     # (rocks, shrubs, trunks are peeled off from their edges inwards), repeat
     sigma = max(window / cell, 1.0)
-    valid = occupied.copy()
-    surface = _smooth(grid_low, valid, sigma, fill=False)
-    n_occupied, stalled = int(occupied.sum()), 0
-    for _ in range(iterations):
-        # NaN (far from any ground) compares False; isolated cells far *below* the fit (a few returns
-        # under the ground: multipath, misregistration) are left out too -- a real dip spans several cells
-        below = grid_low < surface - 3.0 * tol
-        lonely = below & (_filters.convolve(below.astype(np.int8), np.ones((3, 3), np.int8), mode="constant") <= 2)
-        new_valid = occupied & (grid_low <= surface + tol) & ~lonely
-        changed = int(np.count_nonzero(new_valid != valid))
-        if changed == 0:
-            break
-        valid = new_valid
-        # stalled: a few cells keep flipping in and out (e.g. along a terrain step) instead of
-        # converging; ten iterations in a row changing under 2 % of the cells is as good as it gets
-        stalled = stalled + 1 if changed <= 0.02 * n_occupied else 0
-        if stalled >= 10:
-            break
-        surface = _smooth(grid_low, valid, sigma, fill=False)
+    valid = _peel(grid_low, occupied, sigma, tol, iterations)
+    # the ground's own relief finer than the window (see _relief_tolerance): peel again at that tolerance
+    cap = 0.5 * cell if max_relief_tolerance is None else float(max_relief_tolerance)
+    relief_tol = _relief_tolerance(grid_low, _smooth(grid_low, valid, sigma, fill=False), valid, tol,
+                                   relief_sigmas, cap)
+    if relief_tol > tol:
+        valid = _peel(grid_low, occupied, sigma, relief_tol, iterations)
     surface = _smooth(grid_low, valid, sigma)
     # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
     fu = (u - u.min()) / cell - 0.5
@@ -222,5 +278,13 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # points far under the surface (under canopies, behind trunks, multipath) do not inflate it
     below = -height[height < 0]
     noise = float(np.median(below) / 0.6745) if below.size else spread
+    if relief_tol > tol:
+        # the band holds the ground's relief too: the robust scatter of the ground cells' points about the
+        # surface (pebbles, clods, a collar) when it exceeds the noise, within the same cap
+        ground_pts = np.take(valid.ravel(), flat)
+        r = height[ground_pts]
+        if r.size:
+            relief = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+            noise = max(noise, min(relief, cap))
     return GroundModel(up=up, height=height, noise=noise, cell=float(cell))
 
