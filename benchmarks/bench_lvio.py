@@ -2,6 +2,18 @@
 
     .venv/bin/rocksight simulate sequence --preset short -o /tmp/short [--seed 1]
     .venv/bin/python benchmarks/bench_lvio.py /tmp/short [--colour-every 3] [--no-colour]
+    OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_lvio.py /tmp/traverse0 --pipeline [--compare-global]
+
+``--pipeline`` is the real-time figure: what ``rocksight map --mode lvio`` runs
+(MappingPipeline: odometry, output map, colouring while mapping, the final
+cloud), once with every stage timed by process CPU time and once by wall time,
+ms per scan per stage, the real-time factor both ways and the load average
+(the machine is shared: wall time there is other people's load), then KISS-ICP
+(defaults, LiDAR only) on the same scans, its ms per scan beside, and the colour
+error of the mapped cloud (the same measure as below; a point's truth is the
+surface a ray along its sensor-facing normal hits). ``--compare-global`` also
+colours the same map at the end from the same keyframes (the KeyframeColourer
+that the incremental VoxelColourer replaced) for the before/after.
 
 For each mode (LIO = LiDAR+IMU, LVIO = LiDAR+IMU+camera) prints ATE (SE(3)-aligned)
 and RPE (1 s) against groundtruth.tum and the mean/max per-stage wall times per
@@ -161,14 +173,150 @@ def colour_errors(est, truth):
             f"  8-bit MAE {mae8:.1f}  ({ok.sum()} points)")
 
 
+class _CpuClock:
+    """Stands in for the ``time`` module of the mapping modules: their stage clocks read process CPU time."""
+
+    perf_counter = staticmethod(time.process_time)
+    process_time = staticmethod(time.process_time)
+    monotonic = staticmethod(time.monotonic)
+
+
+def _pipeline_run(folder: Path, config, clock: str, max_frames: int, compare_global: bool):
+    """One ``rocksight map --mode lvio`` run (MappingPipeline) with its stages timed by ``clock`` (wall or cpu)."""
+    import rocksight.mapping.odometry as odometry_module
+    import rocksight.mapping.pipeline as pipeline_module
+    from rocksight.io.sequences.base import open_sequence
+    from rocksight.mapping.pipeline import MappingPipeline
+
+    seq = open_sequence(str(folder))
+    colourer = keyframes = None
+    if compare_global:                       # the end-of-run colouring it replaces, fed the same keyframes
+        from rocksight.mapping.camera_model import PinholeRadTan
+        from rocksight.mapping.colouring import KeyframeColourer, VoxelColourer
+
+        c = config.mapping
+        cam, T_ic = PinholeRadTan.from_calibration(seq.calibration.camera), np.asarray(seq.calibration.camera.T_imu_cam)
+        keyframes = KeyframeColourer(cam, T_ic, gamma=c.camera_gamma)
+        colourer = VoxelColourer(cam, T_ic, voxel=c.output_voxel, window=c.colour_window,
+                                 min_motion=(c.colour_keyframe_motion, c.colour_keyframe_angle),
+                                 radius=c.output_radius, gamma=c.camera_gamma, max_views=c.colour_max_views)
+        add_frame = colourer.add_frame
+
+        def both(image, T_world_body=None, **kw):
+            keyframes.add_frame(image, T_world_body, **kw)
+            return add_frame(image, T_world_body, **kw)
+
+        colourer.add_frame = both
+    saved = odometry_module.time, pipeline_module.time
+    if clock == "cpu":
+        odometry_module.time = pipeline_module.time = _CpuClock
+    try:
+        pipe = MappingPipeline(seq, config, mode="lvio", max_frames=max_frames, colourer=colourer)
+        w, c = time.perf_counter(), time.process_time()
+        summary = pipe.run()
+        wall, cpu = time.perf_counter() - w, time.process_time() - c
+    finally:
+        odometry_module.time, pipeline_module.time = saved
+    return seq, pipe, summary, wall, cpu, keyframes
+
+
+def _cloud_colour_errors(folder: Path, cloud, T_gt_est, t0, linear=None):
+    """The colour error of a mapped cloud: the truth of a point is the surface hit by a ray cast along its
+    (sensor-facing) normal from 0.3 m off, at the first image's time (see true_colours)."""
+    R, t = T_gt_est[:3, :3], T_gt_est[:3, 3]
+    P = cloud.xyz @ R.T + t
+    truth = true_colours(folder, P, P + 0.3 * (cloud.normals @ R.T), t0)
+    if linear is None:
+        linear = (cloud.rgb.astype(np.float64) / 255.0) ** 2.2
+        linear[(cloud.rgb == 128).all(axis=1)] = np.nan                   # unseen
+    seen = np.isfinite(linear).all(axis=1)
+    return f"{colour_errors(linear, truth)}; {seen.mean() * 100:.0f} % of {len(P)} map points coloured"
+
+
+def pipeline_benchmark(args) -> None:
+    """The real-time figure: ``rocksight map --mode lvio`` (MappingPipeline) on one sequence, per-stage
+    CPU and wall ms per scan, colouring included, KISS-ICP beside it."""
+    import resource
+
+    from rocksight.config import RocksightConfig
+    from rocksight.evaluation.trajectory import absolute_trajectory_error
+
+    folder = Path(args.sequence)
+    config = RocksightConfig()
+    for item in args.set:
+        key, value = item.split("=", 1)
+        setattr(config.mapping, key, type(getattr(config.mapping, key))(value))
+    print(f"sequence {folder}; config overrides: {args.set or 'none'}; OMP_NUM_THREADS="
+          f"{os.environ.get('OMP_NUM_THREADS', 'unset')}")
+    runs = {}
+    for clock in args.clocks:
+        load0 = os.getloadavg()[0]
+        seq, pipe, summary, wall, cpu, keyframes = _pipeline_run(folder, config, clock, args.max_frames,
+                                                                 args.compare_global and clock == args.clocks[-1])
+        runs[clock] = (summary, wall, cpu, 0.5 * (load0 + os.getloadavg()[0]))
+    summary = runs[args.clocks[-1]][0]
+    frames, sensor = summary["frames"], summary["sensor_seconds"]
+    stages = list(summary["stage_ms_per_frame"])
+    head = "".join(f"{c + ' ms':>10}" for c in args.clocks)
+    print(f"  LVIO (rocksight map --mode lvio): {frames} scans, {sensor:.1f} s of data; ms per scan:")
+    print(f"    {'stage':<12}{head}")
+    for stage in stages:
+        print(f"    {stage:<12}" + "".join(f"{runs[c][0]['stage_ms_per_frame'].get(stage, 0.0):>10.1f}" for c in args.clocks))
+    for c in args.clocks:
+        s, w, u, ld = runs[c]
+        print(f"    run timed by {c}: wall {w:.1f} s = {1e3 * w / s['frames']:.1f} ms/scan (real-time factor "
+              f"{s['sensor_seconds'] / w:.2f}), process CPU {u:.1f} s = {1e3 * u / s['frames']:.1f} ms/scan "
+              f"(real-time factor on CPU time {s['sensor_seconds'] / u:.2f}); load average {ld:.1f}")
+    ate = absolute_trajectory_error(pipe.trajectory, seq.groundtruth, alignment="se3", max_diff=0.02)
+    print(f"    ATE {ate.rmse * 100:.2f} cm (max {ate.max * 100:.2f}); map {len(pipe.cloud)} points; "
+          f"colourer {len(pipe.colourer)} voxels, {pipe.colourer.nbytes / 1e6:.0f} MB")
+    T = np.array(ate.T_ref_est)
+    t0 = pipe.odometry.camera_track.stamps[0]
+    if (folder / "sequence.json").exists():
+        print(f"    colour, incremental (VoxelColourer, in the run): {_cloud_colour_errors(folder, pipe.cloud, T, t0)}")
+        if keyframes is not None:
+            w, c = time.perf_counter(), time.process_time()
+            rgb = keyframes.colours(pipe.cloud.xyz, pipe.cloud.normals)
+            dw, dc = time.perf_counter() - w, time.process_time() - c
+            from rocksight.cloud import ColoredCloud
+
+            old = ColoredCloud(pipe.cloud.xyz, rgb, pipe.cloud.normals)
+            print(f"    colour, at the end (KeyframeColourer, {len(keyframes.views)} keyframes; {dw:.1f} s wall, "
+                  f"{dc:.1f} s CPU = {1e3 * dc / frames:.0f} ms/scan more): {_cloud_colour_errors(folder, old, T, t0)}")
+    if not args.no_kiss:
+        import baselines
+
+        w, c = time.perf_counter(), time.process_time()
+        lidar, info = baselines.kiss_icp_odometry(seq)
+        dw, dc = time.perf_counter() - w, time.process_time() - c
+        est = baselines.body_trajectory(lidar, seq.calibration.lidar.T_imu_lidar)
+        k_ate = absolute_trajectory_error(est, seq.groundtruth, alignment="se3", max_diff=0.02)
+        n = info["scans"]
+        print(f"  KISS-ICP (defaults, deskew on, LiDAR only): {n} scans; register_frame {1e3 * info['seconds'] / n:.1f} "
+              f"ms/scan wall; with reading the scans {1e3 * dw / n:.1f} ms wall, {1e3 * dc / n:.1f} ms process CPU "
+              f"(all its threads); ATE {k_ate.rmse * 100:.2f} cm; load average {os.getloadavg()[0]:.1f}")
+    print(f"process peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("sequence")
     ap.add_argument("--colour-every", type=int, default=3)
     ap.add_argument("--no-colour", action="store_true")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--pipeline", action="store_true",
+                    help="time rocksight map --mode lvio (colouring included) with KISS-ICP beside it")
+    ap.add_argument("--clocks", nargs="+", default=["cpu", "wall"], choices=["cpu", "wall"],
+                    help="--pipeline: one run per clock timing the stages")
+    ap.add_argument("--max-frames", type=int, default=0)
+    ap.add_argument("--compare-global", action="store_true",
+                    help="--pipeline: also colour the same map at the end (the KeyframeColourer it replaced)")
+    ap.add_argument("--no-kiss", action="store_true")
     args = ap.parse_args()
     print(describe_machine())
+    if args.pipeline:
+        pipeline_benchmark(args)
+        return
     from rocksight.config import MappingConfig
     from rocksight.io.sequences.base import open_sequence
     from rocksight.mapping.camera_model import PinholeRadTan

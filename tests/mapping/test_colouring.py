@@ -180,3 +180,24 @@ def test_voxel_colourer_settles_voxels_that_leave_the_window_and_keeps_the_bette
     colourer.radius = 1.0
     colourer._drop_far(np.array([50.0, 0.0, 0.0]))
     assert len(colourer) == 0 and np.isnan(colourer.result(points).linear).all()
+
+
+def test_voxel_colourer_takes_the_output_maps_voxels_as_its_points():
+    from rocksight.mapping.pipeline import OutputMap
+
+    rng = np.random.default_rng(5)
+    views = _views(rng, n=4)
+    points, normals, _, _ = _map()
+    points = points + rng.normal(0.0, 0.002, points.shape)              # several returns per voxel, some split
+    by_points, by_voxels = _voxel_colourer(), _voxel_colourer()
+    output = OutputMap(voxel=0.015)
+    for T, e, img in views:
+        by_points.add_frame(img, T_world_cam=T, inv_exposure=1.0 / e)
+        by_voxels.add_frame(img, T_world_cam=T, inv_exposure=1.0 / e)
+        by_points.add_points(points, normals)
+        v = output.insert(points, T[:3, 3], normals)
+        by_voxels.add_voxels(v["key"], v["count"], v["sum"], v["normal"])
+    xyz = output.points()[0]
+    a, b = by_points.result(xyz), by_voxels.result(xyz)
+    assert (a.n_views > 0).mean() > 0.7
+    assert np.array_equal(a.n_views, b.n_views) and np.allclose(a.linear, b.linear, equal_nan=True, atol=1e-6)

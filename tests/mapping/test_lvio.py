@@ -100,3 +100,53 @@ def test_colour_views_stream_the_registered_images(short_run, lvio_run):
     out = colour_map(pts, None, views, cam)
     assert (out.n_views > 0).mean() > 0.5
     assert isinstance(next(m for m in seq if isinstance(m, CameraImage)), CameraImage)
+
+
+def test_the_map_coloured_while_mapping_matches_the_true_shaded_albedo(short_run):
+    """rocksight map --mode lvio's colouring (VoxelColourer, as keyframes arrive): each map point's colour
+    against the simulator's radiance of the surface there (albedo x sun/shadow/sky shading x texture) as the
+    first image recorded it, after one global gain (the map is in the first frame's exposure, which the
+    images' extra gains 0.6-1.15 must not disturb)."""
+    from rocksight.config import RocksightConfig
+    from rocksight.evaluation.trajectory import absolute_trajectory_error
+    from rocksight.mapping.pipeline import MappingPipeline
+
+    sim, seq, gains = short_run
+    pipe = MappingPipeline(seq, RocksightConfig(), mode="lvio")
+    summary = pipe.run()
+    assert summary["status"] == "ok" and summary["map"]["colour"]
+    assert summary["stage_seconds"]["colour"] > 0
+    cloud = pipe.cloud
+    ate = absolute_trajectory_error(pipe.trajectory, seq.groundtruth, alignment="se3", max_diff=0.02)
+    T = np.array(ate.T_ref_est)
+    P = cloud.xyz @ T[:3, :3].T + T[:3, 3]
+    N = cloud.normals @ T[:3, :3].T
+    t0 = pipe.odometry.camera_track.stamps[0]
+    e0 = next(e for t, e, _, _ in sim.stats.exposures if abs(t - t0) < 1e-3) * gains[t0]
+    shader = sim.shader()
+    origins = P + 0.3 * N                                   # normals face the sensor: a ray back onto the point
+    rad, hits = shader.radiance(np.ascontiguousarray(origins), np.ascontiguousarray(-N), t0)
+    truth = rad * e0 * sim.spec.sensitivity * shader.white_balance
+    est = (cloud.rgb / 255.0) ** 2.2
+    coloured = ~(cloud.rgb == 128).all(axis=1)
+    ok = coloured & hits.hit & (np.abs(hits.distance - 0.3) < 0.05) & (truth > 0.01).all(axis=1) & (truth < 0.95).all(axis=1)
+    assert coloured.mean() > 0.6 and ok.sum() > 2000, (coloured.mean(), ok.sum())
+    # the end-of-run colouring it replaced, from the same keyframes' images and poses
+    from rocksight.mapping.colouring import KeyframeColourer, colour_map
+
+    keyframes = KeyframeColourer(pipe.odometry.camera, pipe.odometry.T_imu_cam)
+    for v in colour_views(seq, pipe.odometry.camera_track):
+        keyframes.add_frame(v.image, T_world_cam=v.T_world_cam, inv_exposure=v.inv_exposure)
+    end = colour_map(cloud.xyz, cloud.normals, keyframes.views, pipe.odometry.camera).linear
+    ok &= np.isfinite(end).all(axis=1)                      # the points both coloured
+
+    def error(est):
+        gain = np.exp(np.median(np.log(np.maximum(est[ok], 1e-6) / truth[ok]), axis=0))
+        return np.median(np.abs(est[ok] / gain - truth[ok]) / truth[ok]), gain
+
+    rel, gain = error(est)
+    rel_end, _ = error(end)
+    # measured: median 12.5 % (quarter-size images: a 1.5 cm voxel is under a pixel beyond ~2 m, the texture
+    # blurs), the end-of-run colouring of the same points 12.5 %; the gain within 1 % of 1 although the
+    # images' gains swing 0.6-1.15
+    assert rel < 0.15 and rel < rel_end + 0.01 and np.all(np.abs(gain - 1.0) < 0.05), (rel, rel_end, gain)

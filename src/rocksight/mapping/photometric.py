@@ -83,6 +83,8 @@ def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     u0 = np.minimum(u.astype(np.int64), w - 2)                       # u >= 0: truncation is floor
     v0 = np.minimum(v.astype(np.int64), h - 2)
     fu, fv = u - u0, v - v0
+    if img.dtype == np.float32:                                      # float32 images: float32 arithmetic
+        fu, fv = fu.astype(np.float32), fv.astype(np.float32)
     flat = img.reshape((h * w,) + img.shape[2:])
     i = v0 * w + u0
     if img.ndim == 3:
@@ -135,7 +137,7 @@ def affine_warps(camera: PinholeRadTan, T_world_cam: np.ndarray, P_w: np.ndarray
     denom = np.where(np.abs(denom) < 1e-9, 1e-9, denom)
     X = o + rays * (np.einsum("ki,ki->k", Pq - o, nn) / denom)[:, None]   # ray-plane intersections
     Rr, tr = np.tile(ref_R_wc, (3, 1, 1)), np.tile(ref_t_wc, (3, 1))
-    Xc = np.einsum("kji,kj->ki", Rr, X - tr)                            # into each reference camera
+    Xc = np.matmul((X - tr)[:, None, :], Rr)[:, 0]                      # into each reference camera
     ur, _ = ref_camera.project(Xc)
     ur = ur.reshape(3, n, 2)
     return np.stack([ur[1] - ur[0], ur[2] - ur[0]], axis=2)
@@ -202,7 +204,7 @@ class PatchResiduals:
         S = self.ref_patches.shape[-1]
         c = self.ref_uv / 2.0**level + (0.5 / 2.0**level - 0.5)          # reference pixel at the level
         frac = c - np.round(c)
-        q = np.einsum("nij,kj->nki", A, self.offsets) + frac[:, None, :] + S // 2
+        q = np.matmul(self.offsets, A.transpose(0, 2, 1)) + (frac[:, None, :] + S // 2)   # A du, (N, 64, 2)
         N = len(A)
         patch = self.ref_patches[:, level]
         # bilinear inside each point's own patch (flattened: every point's patch side by side)
@@ -254,10 +256,10 @@ class PatchResiduals:
         uv, J_proj, valid = cam.project_jacobian(P_c)
         u = uv[:, None, 0] + self.offsets[None, :, 0]
         v = uv[:, None, 1] + self.offsets[None, :, 1]
-        if not jacobian:
-            I = bilinear(self.pyr.levels[level], u, v)
+        if not jacobian:                                              # sampled in float32, the algebra in float64
+            I = bilinear(self.pyr.levels[level], u, v).astype(np.float64)
         else:
-            sample = bilinear(self.pyr.stacked[level], u, v)
+            sample = bilinear(self.pyr.stacked[level], u, v).astype(np.float64)
             I, gu, gv = sample[..., 0], sample[..., 1], sample[..., 2]
         ref = self.reference_values(level, A)
         r = state.inv_exposure * I - ref

@@ -140,13 +140,16 @@ class OutputMap:
     def nbytes(self) -> int:
         return sum(a.nbytes for t in self._levels for a in t.values())
 
-    def insert(self, points_world: np.ndarray, sensor_world: np.ndarray, plane_normals: np.ndarray | None = None) -> None:
-        """Add world points (N, 3) seen from ``sensor_world`` (3,), with their voxel-map normals (N, 3) or zeros."""
+    def insert(self, points_world: np.ndarray, sensor_world: np.ndarray,
+               plane_normals: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
+        """Add world points (N, 3) seen from ``sensor_world`` (3,), with their voxel-map normals (N, 3) or zeros;
+        returns this scan's voxels (sorted ``key``, and per voxel the points' ``count``, ``sum``, ``view`` and
+        sensor-facing ``normal`` sums; None for no points)."""
         from rocksight.mapping.voxel_map import voxel_keys
 
         points_world = np.asarray(points_world, dtype=np.float64)
         if len(points_world) == 0:
-            return
+            return None
         view = np.asarray(sensor_world, dtype=np.float64) - points_world
         view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
         normals = np.zeros_like(points_world) if plane_normals is None else np.array(plane_normals, dtype=np.float64)
@@ -161,12 +164,14 @@ class OutputMap:
                  "count": np.diff(np.r_[starts, len(keys)]).astype(np.int64),
                  "view": np.add.reduceat(view[order], starts, axis=0),
                  "normal": np.add.reduceat(normals[order], starts, axis=0)}
+        scan_voxels = batch
         for table in self._levels:                                      # voxels already in the map
             batch = self._accumulate(table, batch)
         self._levels.append(batch)                                      # new voxels: a new small table
         while len(self._levels) > 1 and 2 * len(self._levels[-1]["key"]) >= len(self._levels[-2]["key"]):
             last = self._levels.pop()
             self._levels[-1] = self._merge(self._levels[-1], last)
+        return scan_voxels
 
     @staticmethod
     def _accumulate(table: dict, batch: dict) -> dict:
@@ -425,7 +430,7 @@ class MappingPipeline:
             run.stage_seconds["map output"] += time.perf_counter() - t
             if added is not None and hasattr(self.colourer, "add_points"):
                 t = time.perf_counter()
-                self.colourer.add_points(*added)              # colours the map near the camera
+                self._colour_scan(*added)                     # colours the map near the camera
                 run.stage_seconds["colour"] += time.perf_counter() - t
             if use_imu and not run.imu_seen and run.frames >= _IMU_WAIT_SCANS:
                 raise InputError(f"no IMU messages in the first {run.frames} scans: the LiDAR+IMU mode needs "
@@ -452,8 +457,9 @@ class MappingPipeline:
             run.stamps.append(result.stamp)
             run.poses.append(result.T_world_body)
 
-    def _add_to_map(self, result: FrameResult) -> tuple[np.ndarray, np.ndarray] | None:
-        """Insert the scan into the output map; returns its world points and plane normals (zeros: none)."""
+    def _add_to_map(self, result: FrameResult) -> tuple[np.ndarray, np.ndarray, dict | None] | None:
+        """Insert the scan into the output map; returns its world points, plane normals (zeros: none) and its
+        output-map voxels (see :meth:`OutputMap.insert`)."""
         if result.scan_body is None or result.status in UNCONSTRAINED:
             return None                                     # an unconstrained pose would smear the map
         T = result.T_world_body
@@ -464,11 +470,20 @@ class MappingPipeline:
         has = rows >= 0
         normals[has] = voxel_map.nodes.normal[rows[has]]
         sensor = T[:3, :3] @ self.odometry.T_imu_lidar[:3, 3] + T[:3, 3]
-        self.output.insert(world, sensor, normals)
+        voxels = self.output.insert(world, sensor, normals)
         self._inserts += 1
         if self._inserts % 10 == 0:                          # bounded memory: the map radius (a pass over
             self.output.remove_far(T[:3, 3])                # the whole map, so every tenth scan)
-        return world, normals
+        return world, normals, voxels
+
+    def _colour_scan(self, world: np.ndarray, normals: np.ndarray, voxels: dict | None) -> None:
+        """Hand the scan to the colourer: as the output map's voxels when it takes them (the same grid), else
+        as points."""
+        if voxels is not None and hasattr(self.colourer, "add_voxels") and \
+                getattr(self.colourer, "voxel", None) == self.output.voxel:
+            self.colourer.add_voxels(voxels["key"], voxels["count"], voxels["sum"], voxels["normal"])
+        else:
+            self.colourer.add_points(world, normals)
 
     def _check_tracked(self, run: _Run) -> None:
         if run.frames == 0:
