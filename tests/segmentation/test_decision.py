@@ -8,14 +8,15 @@ from rocksight.segmentation.decision import (COLUMNS, CRITERIA, DecisionThreshol
                                              failing, table_rows)
 
 T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=20.0, ground_turn_deg=6.0,
-                       max_trunk_tilt=0.1, max_trunk_axis_angle=25.0, max_trunk_width=0.6,
-                       min_trunk_slenderness=2.0, min_steep_fraction=0.12, heap_min_slope=15.0,
+                       max_cylinder_axial=0.08, min_cylinder_roundness=0.3, max_trunk_axis_angle=25.0,
+                       min_trunk_slenderness=2.0, min_log_slenderness=4.0, min_steep_fraction=0.12, heap_min_slope=15.0,
                        heap_max_base_ratio=0.5)
 
 # a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
 BOULDER = dict(points=2000.0, area=0.8, h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
                tilt2_mean=0.45, top_share=0.4, steep_share=0.45, slope_median_deg=48.0, normal_eig1=0.5,
                normal_eig2=0.3, normal_eig3=0.2, normal_axis_up_deg=30.0, cylinder_axis_up_deg=60.0,
+               facing=0.6, axis_length=0.8, cross_width=1.0, cross_depth=0.4, roundness=0.45, residual_rel=1.0,
                turn_median_deg=8.0, chroma_r=0.34, chroma_g=0.33, chroma_spread=0.01)
 
 
@@ -33,10 +34,26 @@ CASES = {
     "not_protruding": (variant(h90=0.07), variant(h90=0.04)),  # a flat patch of rock-coloured soil
     "floating": (variant(h05=0.45), variant(h05=2.0, h50=2.3, h90=2.6)),  # a canopy 2 m up
     "incoherent": (variant(turn_median_deg=19.0), variant(turn_median_deg=35.0)),  # grass, twigs
-    # an upright trunk: bark normals horizontal, axis vertical, 0.35 m wide, 2 m tall ...
-    "trunk": (variant(tilt2_mean=0.02, cylinder_axis_up_deg=3.0, width=1.2, height_extent=0.7),  # ... a tall
-              # boulder seen only from the side has the same normals, but is wider than tall
-              variant(tilt2_mean=0.02, cylinder_axis_up_deg=3.0, width=0.35, height_extent=2.0)),
+    # an upright trunk: normals perpendicular to a vertical axis and round it, 0.35 m wide, 2 m tall ...
+    "cylinder": (variant(normal_eig3=0.02, roundness=0.55, cylinder_axis_up_deg=3.0, cross_width=1.2,
+                         axis_length=0.7),  # ... a tall boulder seen only from the side: as round, but wider than tall
+                 variant(normal_eig3=0.02, roundness=0.55, cylinder_axis_up_deg=3.0, cross_width=0.35,
+                         axis_length=2.0)),
+    # a log: a lying cylinder 8 x as long as wide; an elongated boulder lying down (2.7 : 1) is not one
+    "cylinder_lying": (variant(normal_eig3=0.03, roundness=0.5, cylinder_axis_up_deg=83.0, cross_width=0.4,
+                               axis_length=1.07),
+                       variant(normal_eig3=0.01, roundness=0.57, cylinder_axis_up_deg=85.0, cross_width=0.19,
+                               axis_length=1.58)),
+    # a long wall face: lying, 15 x as long as high, but flat (normals all one way); a log of that length is round
+    "cylinder_faces": (variant(normal_eig3=0.01, roundness=0.02, cylinder_axis_up_deg=88.0, cross_width=1.0,
+                               axis_length=15.0),
+                       variant(normal_eig3=0.01, roundness=0.5, cylinder_axis_up_deg=88.0, cross_width=1.0,
+                               axis_length=15.0)),
+    # standing, the section does not matter: a strip of bark seen from one side is flat
+    "cylinder_strip": (variant(normal_eig3=0.02, roundness=0.02, cylinder_axis_up_deg=8.0, cross_width=0.44,
+                               axis_length=0.8),
+                       variant(normal_eig3=0.02, roundness=0.02, cylinder_axis_up_deg=8.0, cross_width=0.44,
+                               axis_length=2.3)),
     # a gravel heap at its angle of repose: no steep flank, mostly flank (median slope 30 deg) ...
     "heap": (variant(steep_share=0.03, slope_median_deg=6.0, tilt2_mean=0.97),  # ... a slab: flat top, short flanks
              variant(steep_share=0.03, slope_median_deg=30.0, tilt2_mean=0.75)),
@@ -48,7 +65,7 @@ CASES = {
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_each_criterion_passes_one_row_and_fails_the_other(case):
-    criterion = case.split("_base")[0]
+    criterion = case.split("_")[0] if case.startswith(("heap", "cylinder")) else case
     good, bad = CASES[case]
     t = table(BOULDER, good, bad)
     fails = failing(t, T)
@@ -69,13 +86,13 @@ def test_the_first_failing_criterion_is_the_reason_and_rows_are_json_ready():
     assert set(rows[0]) == set(COLUMNS) | {"id", "keep", "reason"}
 
 
-def test_a_wide_old_trunk_is_a_trunk_without_a_width_cap():
-    """Width cap off (0): a 0.7 m trunk with its root flare, 3 m tall, is a trunk; a wide low block is not."""
-    wide_trunk = variant(tilt2_mean=0.04, cylinder_axis_up_deg=5.0, width=0.7, height_extent=3.0)
-    block = variant(tilt2_mean=0.03, cylinder_axis_up_deg=5.0, width=1.2, height_extent=0.75)  # a tall block
-    uncapped = DecisionThresholds(**{**T.as_dict(), "max_trunk_width": 0.0})
-    assert failing(table(wide_trunk, block), uncapped)["trunk"].tolist() == [True, False]
-    assert failing(table(wide_trunk, block), T)["trunk"].tolist() == [False, False]  # the 0.6 m cap misses it
+def test_a_wide_old_trunk_is_a_cylinder_and_a_lying_block_is_not():
+    """A 0.7 m trunk with its root flare, 3 m tall, is a cylinder; a wide low block (normals round a lying
+    axis on its rounded edge, 1.6 : 1) is not; the same lying body at 5 : 1 (a log) is."""
+    wide_trunk = variant(normal_eig3=0.04, roundness=0.5, cylinder_axis_up_deg=5.0, cross_width=0.7, axis_length=3.0)
+    block = variant(normal_eig3=0.05, roundness=0.45, cylinder_axis_up_deg=80.0, cross_width=0.75, axis_length=1.2)
+    log = variant(normal_eig3=0.05, roundness=0.45, cylinder_axis_up_deg=80.0, cross_width=0.3, axis_length=1.5)
+    assert failing(table(wide_trunk, block, log), T)["cylinder"].tolist() == [True, False, True]
 
 
 def test_heap_test_off_and_unmeasured_turn_never_fails():
@@ -102,10 +119,15 @@ def test_table_measures_a_cylinder_and_a_dome():
     normals = np.vstack([trunk_n, v])
     clusters = np.r_[np.zeros(3000, int), np.ones(len(v), int)]
     height = xyz[:, 2] - np.r_[np.zeros(3000), np.full(len(v), 0.0)]
-    t = cluster_table(clusters, height=height, normals=normals, up=np.array([0.0, 0.0, 1.0]), plane=xyz[:, :2],
+    t = cluster_table(clusters, xyz=xyz, height=height, normals=normals, up=np.array([0.0, 0.0, 1.0]), plane=xyz[:, :2],
                       pairs=np.zeros((0, 2), np.int64), color=None, weights=None, spacing=0.01,
                       steep_angle=np.radians(50.0))
     assert t["tilt2_mean"][0] < 1e-12 and t["cylinder_axis_up_deg"][0] < 1.0
+    # the trunk's normals turn evenly round its axis (half the uniform angles fall between 22.5 and 67.5 deg
+    # of the two main directions); it is 1.8 m long along the axis and 0.3 m across
+    assert 0.45 < t["roundness"][0] < 0.55 and 1.7 < t["axis_length"][0] < 1.95 and 0.25 < t["cross_width"][0] < 0.32
+    assert t["facing"][1] < 0.1  # the dome's slopes face every way
+    assert np.isnan(t["residual_rel"]).all()  # no residuals given
     assert 0.25 < t["width"][0] < 0.32 and 1.7 < t["height_extent"][0] < 1.95
     assert t["steep_share"][1] == 0 and 25 < t["slope_median_deg"][1] < 31  # median cos 0.883: 28 deg
     assert np.isnan(t["turn_median_deg"]).all() and np.isnan(t["chroma_r"]).all()  # no pairs, no colour

@@ -2,12 +2,15 @@
 
 ``cluster_table`` measures every grown cluster once (size, heights above the
 support surface, the tilt of its normals against "up", the eigen-structure of
-its normals, its neighbour normal turn, its colour, its horizontal extent
-against its height); ``decide`` applies the criteria below to the table and
+its normals and its extents along and across their axis, its neighbour
+normal turn, its roughness against the ground's, which way its slopes face,
+its colour, its horizontal extent against its height); ``decide`` applies the criteria below to the table and
 returns keep / reject and the reason per cluster. Both are pure numpy, so a
 test can hand ``decide`` a made-up table, and ``--summary`` carries the table
 and every rejected cluster's reason (a user can ask *why is this rock not
-rock?*).
+rock?*). ``facing`` and ``residual_rel`` are measured and reported but no
+criterion uses them: on our simulator and holdout1 neither tells a low rock's
+tilted top from a gravel heap (both span the same range).
 
 The criteria (``CRITERIA``), each a physical property, and what would fool it:
 
@@ -29,18 +32,25 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     more. Fooled by a dense shrub with large flat leaves (kept) and by a rock
     so rough at the neighbourhood scale that it is as noisy as foliage
     (dropped, e.g. heavy range noise on a small rock).
-``trunk``
-    A trunk is a narrow vertical cylinder that continues upward: its normals
-    are horizontal (mean (n . up)^2 at most ``max_trunk_tilt``), its axis
-    (the direction its normals are perpendicular to) is within
-    ``max_trunk_axis_angle`` of up, its horizontal extent is at most
-    ``max_trunk_width`` (0 = no cap, the default: old trunks with their root
-    flare are 0.7 m wide and more) and its height is at least
-    ``min_trunk_slenderness`` times that extent. A boulder seen only from the
-    side (all normals near horizontal too) is wider than it is tall; an
-    outcrop face is wide. Fooled
-    by a narrow upright rock pillar (dropped) and by a stump shorter than it
-    is wide (kept). Bark colour is not used: bark, soil and many rocks share
+``cylinder``
+    A trunk, a log or a branch is a long cylinder: its normals are
+    perpendicular to one axis (mean (n . axis)^2, the normals' smallest
+    eigenvalue, at most ``max_cylinder_axial``) and it is long along that
+    axis. Standing (the axis within ``max_trunk_axis_angle`` of up) it is at
+    least ``min_trunk_slenderness`` x as long as wide: a trunk continues
+    upward, while a rock at rest lies on its long axis, so an upright body
+    twice as tall as wide is not one, whatever its section (bark seen from
+    one side can be a flat strip). Lying, it is at least
+    ``min_log_slenderness`` x as long as wide (a log; boulders and cobbles are
+    rarely more than three times as long as wide) and round: its normals turn
+    through every angle round the axis (``roundness`` at least
+    ``min_cylinder_roundness``), not all one way as on the long flat face of a
+    wall, a ledge or a slab's edge. A boulder seen only from the side (all
+    normals near horizontal too) is wider than it is tall. Fooled by a rock
+    pillar or a standing slab, or an elongated round rock lying down (dropped),
+    and by a log broken by occlusion into pieces shorter than four widths, a
+    stump shorter than it is wide or a trunk whose foot grew together with
+    the ground (kept). Bark colour is not used: bark, soil and many rocks share
     the same browns and greys.
 ``heap``
     Loose material (gravel heaps, scree, soil mounds) stands AT its angle of
@@ -65,7 +75,7 @@ from dataclasses import dataclass
 import numpy as np
 
 # The decision's criteria in the order a reason is reported (the first failing one is the reason).
-CRITERIA = ("not_protruding", "floating", "incoherent", "trunk", "heap")
+CRITERIA = ("not_protruding", "floating", "incoherent", "cylinder", "heap")
 
 # The table's columns (all (k,) float64 arrays), with their units.
 COLUMNS = {
@@ -86,7 +96,17 @@ COLUMNS = {
     "normal_eig3": "smallest eigenvalue (~0 on a cylinder or a plane)",
     "normal_axis_up_deg": "deg between the dominant normal direction and up (0 = a flat top, 90 = a wall)",
     "cylinder_axis_up_deg": "deg between the least normal direction (a cylinder's axis) and up",
+    "axis_length": "m: extent along the cylinder axis (p95 - p05 of the points projected on it)",
+    "cross_width": "m: extent across the cylinder axis (p95 - p05 along the major axis of the points' cross-section)",
+    "cross_depth": "m: extent across the axis along the cross-section's minor axis (a half cylinder seen from one "
+                   "side: ~0.4 x cross_width; a flat ridge or slab edge: much less)",
+    "roundness": "share of normals between the two main normal directions across the axis (22.5-67.5 deg from "
+                 "either): ~0.5 on a round cylinder or a dome, ~0 on one plane or on two faces meeting at an edge",
+    "residual_rel": "median RMS distance of a point's neighbourhood from its own plane (sqrt lambda3), over the "
+                    "same of the support surface: 1 = as smooth as the ground under its noise, > 1 rougher",
     "turn_median_deg": "median angle between the normals of neighbour pairs inside the cluster",
+    "facing": "mean resultant length of the downslope directions of the sloping normals (1 = one facet or one "
+              "slope facing one way, ~0.64 a cone seen from one side, 0 = a pile seen all round)",
     "chroma_r": "mean chromaticity r/(r+g+b) (nan without colour)",
     "chroma_g": "mean chromaticity g/(r+g+b)",
     "chroma_spread": "RMS chromaticity distance to the cluster mean",
@@ -101,10 +121,11 @@ class DecisionThresholds:
     max_base_height: float
     turn_limit_deg: float
     ground_turn_deg: float
-    max_trunk_tilt: float
+    max_cylinder_axial: float
+    min_cylinder_roundness: float
     max_trunk_axis_angle: float
-    max_trunk_width: float
     min_trunk_slenderness: float
+    min_log_slenderness: float
     min_steep_fraction: float
     heap_min_slope: float
     heap_max_base_ratio: float
@@ -116,17 +137,19 @@ class DecisionThresholds:
 def failing(table: dict, t: DecisionThresholds) -> dict:
     """{criterion: (k,) bool}: which clusters fail each criterion (see the module docstring)."""
     nan_false = lambda a: np.nan_to_num(a, nan=0.0)  # noqa: E731  (empty statistics never fail a test)
-    trunk = ((table["tilt2_mean"] <= t.max_trunk_tilt)
-             & (table["cylinder_axis_up_deg"] <= t.max_trunk_axis_angle)
-             & ((table["width"] <= t.max_trunk_width) | (t.max_trunk_width <= 0))
-             & (table["height_extent"] >= t.min_trunk_slenderness * table["width"]))
+    standing = table["cylinder_axis_up_deg"] <= t.max_trunk_axis_angle
+    long = table["axis_length"] >= np.where(standing, t.min_trunk_slenderness, t.min_log_slenderness) * table[
+        "cross_width"]
+    # a lying body must also be round: a wall's or a ledge's face is long and flat, its normals in one direction
+    round_ = standing | (table["roundness"] >= t.min_cylinder_roundness)
+    cylinder = (table["normal_eig3"] <= t.max_cylinder_axial) & long & round_
     heap = ((table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
             & (table["h05"] <= t.heap_max_base_ratio * table["h90"]))
     return {
         "not_protruding": ~(table["h90"] >= t.min_protrusion),
         "floating": nan_false(table["h05"]) > t.max_base_height,
         "incoherent": nan_false(table["turn_median_deg"]) > t.turn_limit_deg,
-        "trunk": trunk,
+        "cylinder": cylinder,
         "heap": heap if t.min_steep_fraction > 0 else np.zeros(len(heap), bool),
     }
 
@@ -160,14 +183,16 @@ def table_rows(table: dict, keep: np.ndarray, reason: list, ids: np.ndarray | No
 
 
 # ---------------------------------------------------------------------------------------------- the table
-def cluster_table(clusters: np.ndarray, *, height: np.ndarray, normals: np.ndarray, up: np.ndarray,
+def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, normals: np.ndarray, up: np.ndarray,
                   plane: np.ndarray, pairs: np.ndarray, color: np.ndarray | None, weights: np.ndarray | None,
-                  spacing: float, steep_angle: float) -> dict:
+                  spacing: float, steep_angle: float, residual: np.ndarray | None = None,
+                  ground_residual: float = float("nan")) -> dict:
     """The per-cluster feature table of ``COLUMNS``, for cluster ids 0..k-1 (k = clusters.max() + 1).
 
     Parameters
     ----------
     clusters : (N,) int, cluster id per point, -1 for none
+    xyz : (N, 3) float64, metres
     height : (N,) float64, metres above the support surface
     normals : (N, 3) float64, unit (unoriented)
     up : (3,) float64, unit
@@ -177,6 +202,8 @@ def cluster_table(clusters: np.ndarray, *, height: np.ndarray, normals: np.ndarr
     weights : (N,) float64 or None: points a point stands for at the median sampling density
     spacing : float, metres, median point spacing
     steep_angle : float, radians
+    residual : (N,) float64 metres, optional: sqrt of each neighbourhood's smallest covariance eigenvalue
+    ground_residual : float, metres: the support surface's median of ``residual``
     """
     k = int(clusters.max()) + 1 if (clusters >= 0).any() else 0
     inside = clusters >= 0
@@ -203,7 +230,13 @@ def cluster_table(clusters: np.ndarray, *, height: np.ndarray, normals: np.ndarr
     t["normal_eig1"], t["normal_eig2"], t["normal_eig3"] = vals[:, 2], vals[:, 1], vals[:, 0]
     t["normal_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 2, :] @ up), 0.0, 1.0)))
     t["cylinder_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 0, :] @ up), 0.0, 1.0)))
+    t["axis_length"], t["cross_width"], t["cross_depth"], t["roundness"] = _cylinder_extents(xyz[inside], nrm, c, vecs, k)
     t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k))
+    if residual is None or not ground_residual > 0:
+        t["residual_rel"] = np.full(k, np.nan)
+    else:
+        t["residual_rel"] = percentiles(residual[inside], c, (0.5,), k)[0] / ground_residual
+    t["facing"] = _facing(nrm, cos_up, up, c, k)
     if color is None:
         for name in ("chroma_r", "chroma_g", "chroma_spread"):
             t[name] = np.full(k, np.nan)
@@ -243,6 +276,38 @@ def _median_turn(clusters, normals, pairs, k: int) -> np.ndarray:
         return np.full(k, np.nan)
     turn = np.arccos(np.clip(pair_cos(normals, pairs, same), 0.0, 1.0))
     return percentiles(turn, ca[same], (0.5,), k)[0]
+
+
+def _facing(normals: np.ndarray, cos_up: np.ndarray, up: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
+    """(k,) mean resultant length of the unit downslope directions of the normals sloping more than 10 deg.
+
+    Normals are oriented to the upper hemisphere; their horizontal parts point down the slope. One
+    facet (a rock's tilted face) gives 1; a pile seen from all round, whose slopes face every way, 0."""
+    sign = np.where(cos_up < 0, -1.0, 1.0)
+    horiz = normals * sign[:, None] - (np.abs(cos_up))[:, None] * up[None, :]
+    norm = np.linalg.norm(horiz, axis=1)
+    sloping = norm > np.sin(np.radians(10.0))
+    unit = horiz[sloping] / norm[sloping, None]
+    lab = labels[sloping]
+    cnt = np.maximum(np.bincount(lab, minlength=k), 1)
+    res = np.stack([np.bincount(lab, weights=unit[:, d], minlength=k) for d in range(3)], 1) / cnt[:, None]
+    return np.where(np.bincount(lab, minlength=k) > 0, np.linalg.norm(res, axis=1), np.nan)
+
+
+def _cylinder_extents(xyz, normals, labels, vecs, k: int):
+    """(k,) extent along the normals' least direction (a cylinder's axis), (k,) the larger extent across
+    it, (k,) the share of normals between the two other normal directions (see ``COLUMNS``)."""
+    ax, e1, e2 = vecs[labels, 0, :], vecs[labels, 2, :], vecs[labels, 1, :]
+    along = np.einsum("ij,ij->i", xyz, ax)
+    q = percentiles(along, labels, (0.05, 0.95), k)
+    length = q[1] - q[0]
+    cross = np.stack([np.einsum("ij,ij->i", xyz, e1), np.einsum("ij,ij->i", xyz, e2)], axis=1)
+    width, depth = _horizontal_extents(cross, labels, k)  # along the cross-section's major and minor axes
+    psi = np.arctan2(np.abs(np.einsum("ij,ij->i", normals, e2)), np.abs(np.einsum("ij,ij->i", normals, e1)))
+    middle = (psi >= np.radians(22.5)) & (psi <= np.radians(67.5))
+    share = np.bincount(labels, weights=middle.astype(np.float64), minlength=k) / np.maximum(
+        np.bincount(labels, minlength=k), 1)
+    return length, width, depth, share
 
 
 def _normal_eigen(normals: np.ndarray, labels: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -140,11 +140,14 @@ class RockSegmenter:
         A kept cluster must hold together as a surface: the median angle
         between the normals of its neighbour pairs at most eps_theta, or this
         many times the ground's own median turn under range noise.
-    max_trunk_tilt, max_trunk_axis_angle, max_trunk_width, min_trunk_slenderness : float, -, radians, metres, -
-        A trunk is a narrow vertical cylinder: mean (n . up)^2 at most
-        ``max_trunk_tilt``, the normals' axis within ``max_trunk_axis_angle``
-        of up, horizontal extent at most ``max_trunk_width`` (0 = no cap) and height at least
-        ``min_trunk_slenderness`` x that extent (see ``segmentation.decision``).
+    max_cylinder_axial, min_cylinder_roundness : float
+    max_trunk_axis_angle : float, radians
+    min_trunk_slenderness, min_log_slenderness : float
+        A trunk, log or branch is a long round cylinder: mean (n . axis)^2 at
+        most ``max_cylinder_axial``, normals round the axis (roundness at least
+        ``min_cylinder_roundness``), and at least ``min_trunk_slenderness`` x
+        as long as wide when its axis is within ``max_trunk_axis_angle`` of up,
+        ``min_log_slenderness`` x when it lies (see ``segmentation.decision``).
     steep_angle : float, radians
     min_steep_fraction : float
     heap_min_slope : float, radians
@@ -167,9 +170,9 @@ class RockSegmenter:
                  ground_window: float = 0.15,
                  support_sigmas: float = 2.5, flank_hops: int = 0, flank_normal_angle: float = math.radians(90.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
-                 min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_trunk_tilt: float = 0.1,
-                 max_trunk_axis_angle: float = math.radians(25.0), max_trunk_width: float = 0.0,
-                 min_trunk_slenderness: float = 2.0, steep_angle: float = math.radians(50.0),
+                 min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08,
+                 min_cylinder_roundness: float = 0.3, max_trunk_axis_angle: float = math.radians(25.0),
+                 min_trunk_slenderness: float = 2.0, min_log_slenderness: float = 4.0, steep_angle: float = math.radians(50.0),
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
                  heap_max_base_ratio: float = 0.5) -> None:
         if radius < 0 or radius_neighbours < 3:
@@ -211,10 +214,11 @@ class RockSegmenter:
         self.min_cluster_area = float(min_cluster_area)
         self.min_cluster_points = int(min_cluster_points)
         self.turn_noise_factor = float(turn_noise_factor)
-        self.max_trunk_tilt = float(max_trunk_tilt)
+        self.max_cylinder_axial = float(max_cylinder_axial)
+        self.min_cylinder_roundness = float(min_cylinder_roundness)
         self.max_trunk_axis_angle = float(max_trunk_axis_angle)
-        self.max_trunk_width = float(max_trunk_width)
         self.min_trunk_slenderness = float(min_trunk_slenderness)
+        self.min_log_slenderness = float(min_log_slenderness)
         self.steep_angle = float(steep_angle)
         self.min_steep_fraction = float(min_steep_fraction)
         self.heap_min_slope = float(heap_min_slope)
@@ -419,8 +423,11 @@ class RockSegmenter:
         a, b = horizontal_axes(up)
         plane = np.stack([xyz @ a, xyz @ b], axis=1)
         weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
-        table = cluster_table(clusters, height=height, normals=feats.normals, up=up, plane=plane, pairs=pairs,
-                              color=color, weights=weights, spacing=spacing, steep_angle=self.steep_angle)
+        residual = np.sqrt(feats.eigenvalues[:, 2])
+        ground_residual = float(np.median(residual[support])) if support.any() else float("nan")
+        table = cluster_table(clusters, xyz=xyz, height=height, normals=feats.normals, up=up, plane=plane, pairs=pairs,
+                              color=color, weights=weights, spacing=spacing, steep_angle=self.steep_angle,
+                              residual=residual, ground_residual=ground_residual)
         thresholds = self._thresholds(feats.normals, pairs, support, th)
         if self.support_surface:
             keep, reason = decide(table, thresholds)
@@ -452,8 +459,9 @@ class RockSegmenter:
             min_protrusion=th["min_protrusion"],
             max_base_height=max(self.max_base_height, 4.0 * th["radius"]),  # floor: follows the cloud's scale
             turn_limit_deg=math.degrees(limit), ground_turn_deg=math.degrees(floor),
-            max_trunk_tilt=self.max_trunk_tilt, max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
-            max_trunk_width=self.max_trunk_width, min_trunk_slenderness=self.min_trunk_slenderness,
+            max_cylinder_axial=self.max_cylinder_axial, min_cylinder_roundness=self.min_cylinder_roundness,
+            max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
+            min_trunk_slenderness=self.min_trunk_slenderness, min_log_slenderness=self.min_log_slenderness,
             min_steep_fraction=self.min_steep_fraction, heap_min_slope=math.degrees(self.heap_min_slope),
             heap_max_base_ratio=self.heap_max_base_ratio,
         )
