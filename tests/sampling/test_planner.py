@@ -183,3 +183,33 @@ def test_normal_uncertainty_gate_is_relaxed_when_nothing_passes(scene, arm):
     assert [c.reason for c in first] == ["normal_uncertain"] * 3
     assert plan.status == "unreachable" and "relaxed" in plan.message
     assert plan.point_base is not None
+
+
+def test_a_rock_without_a_seatable_spot_is_struck_before_the_next_rock_is_tried(arm):
+    # Two reachable boulders; the nearer (cluster 0, first in the "nearest" order) has no seatable spot (as on a
+    # noisy map, where the normal gate rejects them all): its curvature candidates come before the other
+    # rock's seatable spots, so the rock the cluster order chose is the one struck.
+    from rocksight.sampling.candidates import Candidates
+
+    rng = np.random.default_rng(4)
+    near = _boulder(rng, np.array([0.55, 0.05, 0.05]), 0.12)
+    other = _boulder(rng, np.array([0.75, -0.30, 0.05]), 0.12, n=15000)
+    xyz = np.vstack([near, other])
+    ids = np.concatenate([np.zeros(len(near), int), np.ones(len(other), int)])
+    planner = SamplingPlanner(arm)
+    seatable = planner._rank_seatable
+
+    def none_on_the_near_rock(pts, up):
+        if len(pts) == len(near):
+            return Candidates(index=np.zeros(0, np.int64), kappa=np.zeros(0), centroid=pts.mean(axis=0),
+                              threshold=float("nan"))
+        return seatable(pts, up)
+
+    planner._rank_seatable = none_on_the_near_rock
+    plan = planner.plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    assert plan.status == "ok" and plan.cluster == 0
+    assert "curvature" in plan.message
+    assert all(c.cluster == 0 for c in plan.candidates_tried)
+    # with its seatable spots, the near rock is struck at one of them
+    plain = SamplingPlanner(arm).plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    assert plain.status == "ok" and plain.cluster == 0 and "curvature" not in plain.message

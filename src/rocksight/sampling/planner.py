@@ -23,7 +23,10 @@ Search stages (``plan``), each only when the one before found no surface:
    of those that pass, the one whose footprint normal has the lowest
    standard error is struck first (the best-measured seat, not the first);
 1. the paper's candidates (top curvature, nearest the centroid first) with
-   every gate;
+   every gate; under the seatable policy stages 0 and 1 run per cluster, so a
+   rock whose seatable spots all fail is struck at a curvature candidate
+   before the next cluster's spots are tried (the cluster order chooses the
+   rock, the candidates the spot on it);
 2. seats: up to six points 1.2-2.4 footprint radii around each candidate (one
    per azimuth sector about the view ray), every gate - the high-curvature
    candidates of an angular rock are its edges, where the footprint straddles
@@ -347,15 +350,29 @@ class SamplingPlanner:
                       T_base_cam=T_base_cam, frames=frames, cache=cache)
         plan = None
         if self.candidate_policy == "seatable":
-            # 0. Flat, interior spots on the rock's upper half; the best-measured footprint first.
+            # 0. Per cluster, in the policy's order: flat, interior spots on the rock's upper half (the
+            #    best-measured footprint first), then the paper's curvature candidates of the same cluster,
+            #    every gate on. The cluster order says which rock to sample, the candidates where on it: a
+            #    rock whose seatable spots all fail the surface gates (a noisy map, where the normal gate
+            #    rejects most footprints) is struck at a curvature candidate before the next cluster is
+            #    tried; one whose seatable surfaces are all out of reach is left for the next.
             cache.up = rotate_vectors(invert(T_base_cam), self.up_base)
-            plan = self._search(**search, temporal=temporal, mode="seatable")
-            if plan.status == "ok":
-                return plan
-        # 2-6. The paper's candidates, every gate on.
-        paper = self._search(**search, temporal=temporal if plan is None else None, mode="gated")
-        plan = paper if plan is None else _merge(plan, paper, " (the paper's curvature candidates: no seatable "
-                                                             "candidate passed every check)")
+            for k, item in enumerate(order):
+                one = {**search, "order": [item]}
+                stage = self._search(**one, temporal=temporal if k == 0 else None, mode="seatable")
+                plan = stage if plan is None else _merge(plan, stage, "")
+                if plan.status == "ok":
+                    return plan
+                if stage.status == "unreachable":  # surfaces, but out of the arm's reach: no spot on it will do
+                    continue
+                paper = self._search(**one, temporal=None, mode="gated")
+                plan = _merge(plan, paper, " (the paper's curvature candidates: no seatable candidate passed "
+                                           "every check)")
+                if plan.status == "ok":
+                    return plan
+        else:
+            # 2-6. The paper's candidates, every gate on.
+            plan = self._search(**search, temporal=temporal, mode="gated")
         soft = ("normal_uncertain", "creased_footprint", "partial_footprint", "grazing_view")
         if plan.status != "ok" and any(c.reason in soft for c in plan.candidates_tried):
             # High-curvature candidates of an angular rock sit on its edges, where the
