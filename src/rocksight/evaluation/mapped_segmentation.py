@@ -87,8 +87,9 @@ def direct_cloud(sequence, centre: np.ndarray, radius: float, *, n_points: int |
     centre : (3,) m, scene frame, the crop centre (the robot's final body position)
     radius : m, the crop radius
     n_points : points of the whole simulated cloud before the crop (default: the scene spec's)
-    crop_points : subsample the crop to this many points (density equalised as the scene spec says;
-        all of them if it holds fewer), e.g. the mapped crop's count; default: no subsampling
+    crop_points : subsample the crop to this many points (density equalised as the scene spec says),
+        e.g. the mapped crop's count; a crop holding fewer is scanned again with proportionally more
+        points (at most 20 x); default: no subsampling
     seed : the scan's and shading's random streams
     views_per_second : LiDAR poses of the traverse used as viewpoints, per second of the sequence
 
@@ -109,14 +110,19 @@ def direct_cloud(sequence, centre: np.ndarray, radius: float, *, n_points: int |
     n_views = max(round(spec.duration * views_per_second), 1)
     times = spec.start_time + spec.duration * (np.arange(n_views) + 0.5) / n_views
     viewpoints = _viewpoints_from_poses(world.trajectory.poses(times) @ spec.T_imu_lidar)
-    n_target = int(np.ceil(n_points * (1.0 + 2.0 * scene_spec.density_equalization)))
-    returns = scan(rng_scan, caster, viewpoints, pattern=scene_spec.scan_pattern, n_target=n_target,
-                   range_noise=scene_spec.range_noise, min_range=scene_spec.min_range,
-                   max_range=scene_spec.max_range, camera_offset=scene_spec.camera_offset)
-    if len(returns) > n_points:
-        returns = returns.subset(subsample_map(rng_scan, returns.xyz, n_points, scene_spec.density_equalization))
-    inside = np.linalg.norm(returns.xyz - np.asarray(centre, dtype=np.float64).reshape(3), axis=1) <= radius
-    returns = returns.subset(np.flatnonzero(inside))
+    centre = np.asarray(centre, dtype=np.float64).reshape(3)
+    for attempt in range(2):          # a second, denser scan when the crop holds fewer than crop_points
+        n_target = int(np.ceil(n_points * (1.0 + 2.0 * scene_spec.density_equalization)))
+        returns = scan(rng_scan, caster, viewpoints, pattern=scene_spec.scan_pattern, n_target=n_target,
+                       range_noise=scene_spec.range_noise, min_range=scene_spec.min_range,
+                       max_range=scene_spec.max_range, camera_offset=scene_spec.camera_offset)
+        if len(returns) > n_points:
+            returns = returns.subset(subsample_map(rng_scan, returns.xyz, n_points, scene_spec.density_equalization))
+        inside = np.flatnonzero(np.linalg.norm(returns.xyz - centre, axis=1) <= radius)
+        if crop_points is None or len(inside) >= crop_points or len(inside) == 0 or attempt == 1:
+            break
+        n_points = int(n_points * min(1.2 * crop_points / len(inside), 20.0))
+    returns = returns.subset(inside)
     if crop_points is not None and len(returns) > crop_points:
         returns = returns.subset(subsample_map(rng_scan, returns.xyz, int(crop_points),
                                                scene_spec.density_equalization))
