@@ -236,26 +236,25 @@ class OutputMap:
 def typical_counts(xyz: np.ndarray, count: np.ndarray, cell: float) -> np.ndarray:
     """(N,) the count-weighted mean count, sum(c^2) / sum(c), of the points in the 3x3x3 block of cells
     of edge ``cell`` (m) around each point of ``xyz`` (N, 3) m (itself included): the count of the voxel
-    a return near it typically fell in. O(N log N): cell sums by sort, then 27 lookups per point."""
+    a return near it typically fell in. O(N log N): the cells' sums by one sort, then 27 lookups per
+    occupied cell (a shifted copy of the sorted cell keys is sorted too, so the lookups stay local)."""
     from rocksight.mapping.voxel_map import voxel_keys
 
     local = xyz - xyz.min(axis=0)
     keys = voxel_keys(local, cell)
-    order = np.argsort(keys, kind="stable")
-    k_sorted = keys[order]
-    starts = np.flatnonzero(np.r_[True, k_sorted[1:] != k_sorted[:-1]])
-    cell_keys = k_sorted[starts]
-    c = np.asarray(count, dtype=np.float64)[order]
-    cell_sums = np.add.reduceat(np.column_stack([c, c * c]), starts, axis=0)     # (C, 2): sum c, sum c^2
-    total = np.zeros((len(xyz), 2))
+    cell_keys, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    c = np.asarray(count, dtype=np.float64)
+    sums = np.column_stack([np.bincount(inverse, c, len(cell_keys)), np.bincount(inverse, c * c, len(cell_keys))])
+    centre = (np.floor(local[first] / cell) + 0.5) * cell                 # one point per occupied cell
+    total = np.zeros_like(sums)
     for dx in (-1, 0, 1):
         for dy in (-1, 0, 1):
             for dz in (-1, 0, 1):
-                k = voxel_keys(local + cell * np.array([dx, dy, dz]), cell)
+                k = voxel_keys(centre + cell * np.array([dx, dy, dz]), cell)
                 i = np.minimum(np.searchsorted(cell_keys, k), len(cell_keys) - 1)
                 found = cell_keys[i] == k
-                total[found] += cell_sums[i[found]]
-    return total[:, 1] / np.maximum(total[:, 0], 1e-12)
+                total[found] += sums[i[found]]
+    return (total[:, 1] / np.maximum(total[:, 0], 1e-12))[inverse]
 
 
 def neighbourhood_normals(xyz: np.ndarray, index: np.ndarray, radius: float) -> np.ndarray:
