@@ -82,14 +82,16 @@ class PingPongSequence:
         self.turn_a, self.turn_b, self.duration = float(turn_a), float(turn_b), float(duration)
         self.gyro_bias = gyro_bias
         self.cache = Path(cache)
-        self.index: list[tuple[float, int, int]] = []        # (start time, byte offset, length) in base order
+        self.index: list[tuple[float, int, int, bool]] = []  # (first time, byte offset, length, a scan) in base order
         with open(self.cache, "wb") as f:
             for m in base:
                 t = m.stamp
                 if t > self.turn_b:
                     break
+                if isinstance(m, LidarScan) and m.offsets is not None and len(m.offsets):
+                    t += float(m.offsets.min())                 # its first point: its end when reversed
                 blob = pickle.dumps(m, protocol=pickle.HIGHEST_PROTOCOL)
-                self.index.append((t, f.tell(), len(blob)))
+                self.index.append((t, f.tell(), len(blob), isinstance(m, LidarScan)))
                 f.write(blob)
         self.t0 = self.index[0][0]
         gt = base.groundtruth
@@ -158,20 +160,27 @@ class PingPongSequence:
             return m
         return dataclasses.replace(m, stamp=self._to_replay(lap, lap_start, m.stamp))
 
+    deadline: float | None = None                            # perf_counter time after which the replay ends early
+    stopped_early = False
+
     def __iter__(self):
         end = self.t0 + self.duration
         with open(self.cache, "rb") as f:
             for lap, start in self.laps():
                 if lap == 0:
                     rows = list(self.index)
-                elif lap % 2:                                # reversed: latest start first
-                    rows = [r for r in reversed(self.index) if self.turn_a <= r[0] < self.turn_b]
+                elif lap % 2:        # reversed: latest start first (a sweep after the samples taken during it)
+                    rows = sorted((r for r in self.index if self.turn_a <= r[0] < self.turn_b),
+                                  key=lambda r: (-r[0], r[3]))
                 else:
                     rows = [r for r in self.index if self.turn_a < r[0] <= self.turn_b]
-                for _, offset, length in rows:
+                for _, offset, length, _ in rows:
                     m = self._load(f, offset, length)
                     m = self._reverse(m, start) if lap % 2 else self._shift(m, lap, start)
                     if m.time > end:
+                        return
+                    if self.deadline is not None and time.perf_counter() > self.deadline:
+                        self.stopped_early = True
                         return
                     yield m
 
@@ -191,7 +200,9 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--every", type=float, default=30.0, help="s of data between report lines")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a mapping config field")
-    ap.add_argument("--cache", type=Path, default=None, help="the message cache file (default: beside the output)")
+    ap.add_argument("--cache", type=Path, default=None, help="the message cache file (default: in /tmp)")
+    ap.add_argument("--wall-limit", type=float, default=0.0,
+                    help="s of wall time after which the replay ends early (a shared machine); 0: none")
     args = ap.parse_args()
     print(describe_machine())
 
@@ -238,12 +249,16 @@ def main() -> None:
               f"{os.getloadavg()[0]:>6.1f}", flush=True)
 
     pipe = MappingPipeline(seq, config, mode="lvio", on_progress=report)
+    if args.wall_limit > 0:
+        seq.deadline = time.perf_counter() + args.wall_limit
     try:
         summary = pipe.run()
     finally:
         cache.unlink(missing_ok=True)
     w, c = time.perf_counter() - state["w"], time.process_time() - state["c"]
     frames, sensor = summary["frames"], summary["sensor_seconds"]
+    if seq.stopped_early:
+        print(f"the replay was ended early by --wall-limit {args.wall_limit:g} s")
     print(f"status {summary['status']} {summary['message']}; {frames} scans, {sensor:.0f} s of data in {w:.0f} s wall "
           f"(real-time factor {sensor / w:.2f}), {c:.0f} s process CPU ({1e3 * c / frames:.1f} ms/scan, real-time "
           f"factor on CPU {sensor / c:.2f}); statuses {summary['statuses']}")
