@@ -246,10 +246,10 @@ def _sample_linear(image: np.ndarray, lut: np.ndarray, uv: np.ndarray) -> np.nda
 
 
 def _median_of_first(sorted_values: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """(R, C) medians of the first ``n[r]`` (>= 1) values of each row of ``sorted_values`` (R, V, C),
+    """(R, C) medians of the first ``n[r]`` (>= 1) values of each row of ``sorted_values`` (R, C, V),
     sorted along V."""
     r = np.arange(len(n))
-    return 0.5 * (sorted_values[r, (n - 1) // 2] + sorted_values[r, n // 2])
+    return 0.5 * (sorted_values[r, :, (n - 1) // 2] + sorted_values[r, :, n // 2])
 
 
 class VoxelColourer:
@@ -490,7 +490,7 @@ class VoxelColourer:
         visible = z <= front + a + b * z                                  # not behind a nearer surface
         ray = P_c / np.linalg.norm(P_c, axis=1, keepdims=True)
         n_c = nrm[idx] @ T[:3, :3]
-        has = np.any(n_c != 0.0, axis=1)
+        has = (n_c[:, 0] != 0.0) | (n_c[:, 1] != 0.0) | (n_c[:, 2] != 0.0)
         cos = np.where(has, np.abs(np.einsum("ki,ki->k", n_c, ray)), 1.0)
         visible &= ~has | (cos >= self.min_cos)
         idx, uv, z, cos = idx[visible], uv[visible], z[visible], cos[visible]
@@ -509,8 +509,8 @@ class VoxelColourer:
         if not seen.any():
             return
         keys, samples, score, n = keys[seen], samples[seen], score[seen], n[seen]
-        linear = _median_of_first(np.sort(samples, axis=1), n)           # NaN (unfilled) sort last
-        median_score = _median_of_first(np.sort(score, axis=1)[:, :, None], n)[:, 0]     # inf sorts last
+        linear = _median_of_first(np.sort(np.ascontiguousarray(samples.transpose(0, 2, 1)), axis=2), n)   # NaN last
+        median_score = _median_of_first(np.sort(score, axis=1)[:, None, :], n)[:, 0]     # inf sorts last
 
         batch = {"key": keys, "linear": linear, "n": n.astype(np.uint8),
                  "quality": (np.minimum(n, 3) + 1.0 / (1.0 + median_score)).astype(np.float32),
