@@ -24,15 +24,20 @@ voxel, as before e6e76ee; 0.5: the default). Accuracy % / rock IoU / precision /
     short-1     lvio 0     92.18 / 0.679 / .78 / .85  90.45 / 0.301 (82k, 0.55 cm) the same
     short-1     lvio 0.5   98.65 / 0.940 / .96 / .98  97.49 / 0.859 / .91 / .94   90.45 / 0.301
     short-1     lio  0.5   97.50 / 0.885 / .98 / .90  97.14 / 0.842 / .89 / .94   86.66 / 0.237
+    short-2     lvio 0     86.26 / 0.580 / .91 / .62  89.91 / 0.706 / .76 / .91   85.91 / 0.584 (91k, 0.55 cm)
+    short-2     lvio 0.5   92.58 / 0.784 / .99 / .79  94.61 / 0.829 / .89 / .92   85.91 / 0.584
     traverse-0  lvio 0     96.30 / 0.719 / .77 / .92  89.39 / 0.496 (141k)        98.91 / 0.897 (10.6k, 1.38 cm)
     traverse-0  lvio 0.5   96.13 / 0.732 / .75 / .97  96.27 / 0.733 / .75 / .97   98.91 / 0.897 / .96 / .93
 
-The crop's median distance to the true surface: 1.06-1.20 cm (p90 2.9-3.0 cm) with every voxel,
+(short-2 was not looked at while choosing ``tail_ratio``.) The crop's median distance to the
+true surface: 1.06-1.20 cm (p90 2.9-3.0 cm) with every voxel,
 0.61-0.80 cm (p90 1.6-1.8 cm) without the tails; the crop keeps 47-50 % of its points. The
 mapped crop is within 3 points of the direct one in every row (above it on short: the direct
 crop there is 0.55-0.70 cm spacing with 1 cm noise, where the segmenter loses rock; on the
 traverse it is within 0.14 points at the same count and 2.78 below the sparser 10.6k-point
-direct crop).
+direct crop; on short-2 2.03 below at the same count). What is left: map points no camera image
+saw are grey (128, 128, 128) in the map (3-9 % of these crops); on short-2 they cover part of a
+rock, the growth stops at the grey edge and that part is lost (recall 0.79 against 0.92).
 """
 
 from __future__ import annotations
