@@ -135,6 +135,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     sys.path.insert(0, str(HERE))
     from _machine import describe_machine
+
     from rocksight.config import load_config
     from rocksight.segmentation.factory import make_segmenter
 
@@ -142,9 +143,9 @@ def main(argv=None) -> int:
     config = load_config(a.config)
     seg = make_segmenter(config)
     rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
-                         text=True).stdout.strip()
+                         text=True, check=False).stdout.strip()
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--", "src"], capture_output=True,
-                           text=True).stdout.strip()
+                           text=True, check=False).stdout.strip()
     print(describe_machine())
     print(f"rocksight at {rev}{' (src modified)' if dirty else ''}; config {a.config or 'defaults'}")
     out: dict = {}
@@ -166,7 +167,7 @@ def main(argv=None) -> int:
         out["holdout1"] = dict(rows=rows, mean=_mean(rows))
         summary.append(_line("holdout1", out["holdout1"]["mean"]))
     if "holdout2" in a.sets:
-        seeds = range(0, 4 if a.quick else 8)
+        seeds = range(4 if a.quick else 8)
         rows = _run_inprocess([(f"hold2_{s}", _hold2_scene(s)) for s in seeds], seg, a.cache, "holdout2 (JUDGE)")
         out["holdout2"] = dict(rows=rows, mean=_mean(rows))
         summary.append(_line("holdout2", out["holdout2"]["mean"]))
