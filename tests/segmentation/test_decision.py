@@ -132,3 +132,27 @@ def test_table_measures_a_cylinder_and_a_dome():
     assert t["steep_share"][1] == 0 and 25 < t["slope_median_deg"][1] < 31  # median cos 0.883: 28 deg
     assert np.isnan(t["turn_median_deg"]).all() and np.isnan(t["chroma_r"]).all()  # no pairs, no colour
     assert t["points"].tolist() == [3000, len(v)] and t["area"][0] == pytest.approx(0.3)
+
+
+def test_table_measures_a_facet_facing_one_way_and_roughness_against_the_ground():
+    """A tilted plane (a rock's top facet at 30 deg) faces one way (facing 1); its residuals, 3 x the
+    ground's, give residual_rel 3; a cylinder lying along x has its axis horizontal and is 5.7 x as long as wide: a log."""
+    rng = np.random.default_rng(1)
+    n = 2000
+    uv = rng.uniform(-0.5, 0.5, (n, 2))
+    tilt = np.radians(30.0)
+    facet_n = np.tile([np.sin(tilt), 0.0, np.cos(tilt)], (n, 1))
+    facet = np.column_stack([uv[:, 0] * np.cos(tilt), uv[:, 1], -uv[:, 0] * np.sin(tilt) + 0.3])
+    phi = rng.uniform(0.0, np.pi, n)  # the upper half of a log of radius 0.1 m, 1.2 m long
+    log_n = np.column_stack([np.zeros(n), np.cos(phi), np.sin(phi)])
+    log = np.column_stack([rng.uniform(0.0, 1.2, n) + 3.0, 0.1 * np.cos(phi), 0.1 * np.sin(phi) + 0.1])
+    xyz = np.vstack([facet, log])
+    t = cluster_table(np.r_[np.zeros(n, int), np.ones(n, int)], xyz=xyz, height=xyz[:, 2],
+                      normals=np.vstack([facet_n, log_n]), up=np.array([0.0, 0.0, 1.0]), plane=xyz[:, :2],
+                      pairs=np.zeros((0, 2), np.int64), color=None, weights=None, spacing=0.01,
+                      steep_angle=np.radians(50.0), residual=np.r_[np.full(n, 0.006), np.full(n, 0.002)],
+                      ground_residual=0.002)
+    assert t["facing"][0] == pytest.approx(1.0) and t["residual_rel"].tolist() == pytest.approx([3.0, 1.0])
+    assert t["cylinder_axis_up_deg"][1] > 89.0 and t["normal_eig3"][1] < 1e-12
+    assert 1.0 < t["axis_length"][1] < 1.1 and 0.17 < t["cross_width"][1] < 0.2 and 0.4 < t["roundness"][1] < 0.6
+    assert failing(t, T)["cylinder"].tolist() == [False, True]
