@@ -97,7 +97,7 @@ def test_the_ground_band_holds_the_grounds_own_relief():
     normals = np.tile([0.0, 0.0, 1.0], (len(xyz), 1))
     relief = ground_model(xyz, normals, cell=0.02, window=0.04, relief_sigmas=3.0)
     noise_only = ground_model(xyz, normals, cell=0.02, window=0.04)  # the default: noise alone
-    band = lambda m: m.height <= 2.5 * m.noise  # noqa: E731
+    band = lambda m: m.height <= 2.5 * m.noise
     assert np.mean(band(relief)[pebble]) > 0.8
     assert np.mean(band(relief)[pebble]) > np.mean(band(noise_only)[pebble]) + 0.1
     assert np.mean(band(relief)[~pebble & ~rock]) > 0.99
