@@ -29,7 +29,8 @@ voxel, as before e6e76ee; 0.5: the default). Accuracy % / rock IoU / precision /
     traverse-0  lvio 0     96.30 / 0.719 / .77 / .92  89.39 / 0.496 (141k)        98.91 / 0.897 (10.6k, 1.38 cm)
     traverse-0  lvio 0.5   96.13 / 0.732 / .75 / .97  96.27 / 0.733 / .75 / .97   98.91 / 0.897 / .96 / .93
 
-(short-2 was not looked at while choosing ``tail_ratio``.) The crop's median distance to the
+(short-2 was not looked at while choosing ``tail_ratio``. Re-run at ab4e415, where the map is
+coloured while mapping: short-0 lvio 0.5 96.93 / 0.537, short-1 98.51 / 0.934, short-2 unchanged.) The crop's median distance to the
 true surface: 1.06-1.20 cm (p90 2.9-3.0 cm) with every voxel,
 0.61-0.80 cm (p90 1.6-1.8 cm) without the tails; the crop keeps 47-50 % of its points. The
 mapped crop is within 3 points of the direct one in every row (above it on short: the direct
