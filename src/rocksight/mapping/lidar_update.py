@@ -12,6 +12,12 @@ from the plane's and the point's own uncertainty, and the Jacobian
 A match is kept when ``|r|`` is within ``gate_sigmas`` of the innovation's
 standard deviation ``sqrt(s^2 + h P_pose h^T)``: the prior pose uncertainty
 widens the gate, so a large initial error still finds its planes.
+
+With ``shared_plane_errors`` the k matches of one plane are weighted as sharing its
+error: each residual's variance is ``s_pt^2 + k s_plane^2`` (for a common error of
+variance ``c`` under independent noise ``d``, k points then carry ``k / (d + k c)``, the
+exact information of their common mode), so a plane counts once, not k times: a
+weak direction that only the planes' own tilts observe is not over-trusted.
 """
 
 from __future__ import annotations
@@ -34,10 +40,12 @@ class PointToPlane:
     points_body : (N, 3) float64, m, the scan in the body (IMU) frame at the state's time
     cov_body : (N, 3, 3) float64, m^2, each point's covariance in the body frame
     gate_sigmas : matches with |r| beyond this many innovation sigmas are dropped
+    shared_plane_errors : weight the matches of one plane as sharing its error (see the module)
     """
 
     def __init__(self, voxel_map: VoxelMap, points_body: np.ndarray, cov_body: np.ndarray, *,
-                 gate_sigmas: float = 3.0):
+                 gate_sigmas: float = 3.0, shared_plane_errors: bool = False):
+        self.shared_plane_errors = bool(shared_plane_errors)
         self.voxel_map = voxel_map
         self.points_body = np.asarray(points_body, dtype=np.float64)
         self.cov_body = np.asarray(cov_body, dtype=np.float64)
@@ -52,10 +60,15 @@ class PointToPlane:
         r = np.einsum("ki,ki->k", n, pw - q)                                # (2.1) point-to-plane distance
         J_nq = np.concatenate([pw - q, -n], axis=1)                         # dr / d(n, q)
         Rt_n = n @ R                                                        # R^T n, per row
-        var = (np.einsum("ki,kij,kj->k", J_nq, m.cov, J_nq)                 # plane uncertainty
-               + np.einsum("ki,kij,kj->k", Rt_n, self.cov_body[m.index], Rt_n))   # + point uncertainty
+        var_plane = np.einsum("ki,kij,kj->k", J_nq, m.cov, J_nq)           # plane uncertainty
+        var = var_plane + np.einsum("ki,kij,kj->k", Rt_n, self.cov_body[m.index], Rt_n)   # + point's
         H = np.concatenate([np.cross(pb, Rt_n), n], axis=1)                 # dr / d(dtheta, dp)
         innovation = var + np.einsum("ki,ij,kj->k", H, P_pose, H)
         keep = np.abs(r) <= self.gate_sigmas * np.sqrt(innovation)          # association gate
         self.matched = m.index[keep]
-        return PoseLinearisation(r[keep], H[keep], np.maximum(var[keep], 1e-12))
+        if self.shared_plane_errors:                                        # a plane's k matches share its error
+            _, inverse, counts = np.unique(m.row[keep], return_inverse=True, return_counts=True)
+            var = var[keep] + (counts[inverse] - 1) * var_plane[keep]
+        else:
+            var = var[keep]
+        return PoseLinearisation(r[keep], H[keep], np.maximum(var, 1e-12))

@@ -312,29 +312,49 @@ class LOdometry(LIOdometry):
     """LiDAR-only odometry: the LIO's map and ESIKF update with a constant-velocity prior in place of the IMU.
 
     The prior of each scan is the last pose moved on by the last scan-to-scan motion (as a
-    twist, scaled to this scan's period), and each sweep is deskewed with that twist when the
-    points carry their times. The prior's pose covariance is the motion model's departure
-    (``rotation_sigma``, ``position_sigma`` per 0.1 s, scaled with the period): the map is built
-    from this odometry's own poses, so the pose is uncertain *relative to it* only by what the
-    prediction misses. Directions the scan does not constrain (a degenerate stretch) keep the
-    constant-velocity prediction. The world frame is the first scan's body frame (not gravity
-    aligned: there is no IMU to tell where down is).
+    twist, scaled to this scan's period, and decaying with ``motion_time_constant``), and each
+    sweep is deskewed with that twist when the points carry their times. The prior's pose
+    covariance is the motion model's departure (``rotation_sigma``, ``position_sigma`` per 0.1 s,
+    scaled with the period): the map is built from this odometry's own poses, so the pose is
+    uncertain *relative to it* only by what the prediction misses. Directions the scan does not
+    constrain (a degenerate stretch) keep the prediction. The world frame is the first scan's
+    body frame (not gravity aligned: there is no IMU to tell where down is).
+
+    Without an IMU the weakly observed directions (yaw and the ground plane's translations on flat
+    ground) are where a LiDAR-only odometry fails, by feedback: a noisy motion estimate is
+    extrapolated into the next prior and the next deskew, and the map, built from these poses,
+    agrees with them. Three things break the loop (each measured on the flat preset, where
+    without them seed 0 / 1 reach 0.45 / 11 m ATE):
+
+    - the matches of one plane are weighted as sharing its error (``shared_plane_errors``,
+      :class:`~rocksight.mapping.lidar_update.PointToPlane`): a plane counts once, so a
+      direction only its tilt observes is not over-trusted against the prior;
+    - the remembered motion decays with ``motion_time_constant`` (a first-order Gauss-Markov
+      velocity), so a motion no scan confirms does not carry on forever;
+    - a re-deskew (``deskew_iterations``) is kept only when the re-deskewed sweep fits the map
+      better (a lower mean normalised residual): deskewing with a motion that is noise makes
+      the fit worse, and keeping it amplified the noise threefold per sweep on a still start.
 
     Parameters
     ----------
     rotation_sigma : rad, position_sigma : m, per 0.1 s scan period
     deskew_iterations : after the update, the sweep is deskewed again with its own estimated motion
-        and updated again, this many times (a legged gait's motion changes from sweep to sweep:
-        on the short preset 0 / 1 / 2 give 5.8 / 3.5 / 2.2 cm ATE)
+        and updated again, at most this many times (a legged gait's motion changes from sweep to
+        sweep: on the short preset 0 / 1 / 2 give 5.8 / 3.5 / 2.2 cm ATE)
+    motion_time_constant : s, the remembered twist decays as exp(-dt / this) (0: constant velocity)
+    shared_plane_errors : weight the matches of one plane as sharing its error
     everything else : as :class:`LIOdometry` (the IMU's noise and initialisation are unused)
     """
 
     def __init__(self, calibration: RigCalibration, *, rotation_sigma: float = np.radians(1.0),
-                 position_sigma: float = 0.03, deskew_iterations: int = 2, **kwargs):
+                 position_sigma: float = 0.03, deskew_iterations: int = 2, motion_time_constant: float = 0.1,
+                 shared_plane_errors: bool = True, **kwargs):
         super().__init__(calibration, **kwargs)
         self.deskew_iterations = int(deskew_iterations)
         self.rotation_sigma = float(rotation_sigma)
         self.position_sigma = float(position_sigma)
+        self.motion_time_constant = float(motion_time_constant)
+        self.shared_plane_errors = bool(shared_plane_errors)
         self.omega = np.zeros(3)       # rad/s, body frame: the last scan-to-scan motion as a twist
         self.velocity = np.zeros(3)    # m/s, body frame
 
@@ -346,6 +366,7 @@ class LOdometry(LIOdometry):
         odo.position_sigma = float(config.lo_position_sigma)
         odo.deskew_iterations = int(config.lo_deskew_iterations)
         odo.downsample = float(config.lo_downsample)
+        odo.motion_time_constant = float(config.lo_motion_time_constant)
         return odo
 
     def register_frame(self, scan: LidarScan, imus: Iterable[ImuSample] = ()) -> FrameResult:
@@ -359,20 +380,28 @@ class LOdometry(LIOdometry):
         clock.lap("deskew")
         body, cov = self._with_covariances(self._prepare(xyz, self.downsample))   # range-filter, downsample, noise
         clock.lap("downsample")
-        model = PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas)
-        result = self.update.update(prior, P, model)                                # ESIKF point-to-plane update
+        result = self.update.update(prior, P, self._model(body, cov))              # ESIKF point-to-plane update
         for _ in range(self.deskew_iterations if scan.offsets is not None else 0):
             if result.n_measurements < self.min_matches:
                 break
+            motion = self.omega, self.velocity
             self._remember_motion(self.state, result.state)                         # this sweep's own motion:
-            xyz = self._deskew_constant_velocity(scan)                              # undistort again with it
-            body, cov = self._with_covariances(self._prepare(xyz, self.downsample))
-            result = self.update.update(prior, P, PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas))
+            xyz_again = self._deskew_constant_velocity(scan)                        # undistort again with it
+            body_again, cov_again = self._with_covariances(self._prepare(xyz_again, self.downsample))
+            again = self.update.update(prior, P, self._model(body_again, cov_again))
+            if again.n_measurements >= self.min_matches and not again.nis < result.nis:
+                self.omega, self.velocity = motion      # the sweep fits the map worse: the motion was noise
+                break
+            result, xyz, body = again, xyz_again, body_again
         previous = self.state
         status = self._accept(result, prior, P, "prediction-only")                 # LiDAR unusable: keep the prior
         self._remember_motion(previous, self.state)
         clock.lap("update")
         return self._grow_map(xyz, body, status, result, clock)                    # grow and refine the map
+
+    def _model(self, body: np.ndarray, cov: np.ndarray) -> PointToPlane:
+        return PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas,
+                            shared_plane_errors=self.shared_plane_errors)
 
     def _initialise(self, scan: LidarScan) -> FrameResult:
         # the first scan's body frame is the world; its pose is known by definition
@@ -384,8 +413,9 @@ class LOdometry(LIOdometry):
 
     def _predict(self, t_end: float) -> tuple[NavState, np.ndarray]:
         dt = max(t_end - self.state.stamp, 0.0)
-        R = self.state.R @ so3.exp(self.omega * dt)
-        p = self.state.p + self.state.R @ (self.velocity * dt)
+        decay = np.exp(-dt / self.motion_time_constant) if self.motion_time_constant > 0 else 1.0
+        R = self.state.R @ so3.exp(decay * self.omega * dt)
+        p = self.state.p + self.state.R @ (decay * self.velocity * dt)
         prior = replace(self.state, stamp=t_end, R=R, p=p)
         scale = dt / 0.1
         # Not carried over from the last posterior: carrying it (so a degenerate stretch would widen the

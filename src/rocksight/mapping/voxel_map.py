@@ -156,12 +156,14 @@ class PlaneMatches:
     index : (M,) int64, the query points that found a plane
     normal, centre : (M, 3) the plane's unit normal and centre (world, m)
     cov : (M, 6, 6) covariance of (normal, centre)
+    row : (M,) int64, the matched voxel's row (points sharing it share its plane's error), or None
     """
 
     index: np.ndarray
     normal: np.ndarray
     centre: np.ndarray
     cov: np.ndarray
+    row: np.ndarray | None = None
 
 
 class VoxelMap:
@@ -271,7 +273,7 @@ class VoxelMap:
         rows = self.leaf_rows(xyz)
         index = np.flatnonzero(rows >= 0)
         r = rows[index]
-        return PlaneMatches(index, self.nodes.normal[r], self.nodes.centre[r], self.nodes.cov[r])
+        return PlaneMatches(index, self.nodes.normal[r], self.nodes.centre[r], self.nodes.cov[r], r)
 
     # ------------------------------------------------------------------ updates
 
