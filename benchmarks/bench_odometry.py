@@ -11,6 +11,24 @@ lvio (LiDAR+IMU+camera) is a row too when asked (--methods lvio ...).
 Prints the machine, then per sequence and method: ATE RMSE (SE(3)-aligned),
 RPE over 1 m, processing time and real-time factor. Needs the baselines
 extra: pip install -e '.[baselines]'.
+
+Measured (2026-12-17, Intel Xeon 2.60 GHz, 2 cores shared with other jobs: times are inflated),
+ATE RMSE in cm. GICP was tuned on short 0 and traverse 0 only (baselines.GICP_TUNED); seeds 1
+are held out for every method. (*) figures of the previous run of this benchmark, same code
+paths (LIO/LVIO and KISS-ICP are untouched by the LiDAR-only changes).
+
+    sequence       lvio    lio     lo   KISS-ICP  GICP tuned  GICP untuned
+    short 0        0.19*  0.40*   1.99   52.2*      2.07        4.24*
+    short 1        0.12   0.60    1.71   43.0       2.25
+    traverse 0     1.04*  2.20*  11.79  493*        9.00       40.9*
+    traverse 1       -    2.30    4.67  453.6      17.61
+    flat 0         0.17*  6.68*  24.71  186.6*     35.11      149.1*
+    flat 1         0.57  13.90   78.44  129.9      40.57
+
+Busy time per 10 Hz scan (this loaded machine): lo 0.07-0.43 s, lio 0.2-0.24 s, KISS-ICP 0.04 s,
+tuned GICP 0.5-1.1 s (0.05 m grid: 0.09-0.2x real time). The LiDAR-only mode is no worse than the
+tuned GICP on 4 of the 6 (not traverse 0, not flat 1); on flat ground it stays chaotic (see
+LOdometry): small changes move flat 1 between 0.8 and 11 m.
 """
 
 from __future__ import annotations
