@@ -27,6 +27,17 @@ process CPU). The maps stay bounded by the voxel map's sliding window
 (``map_radius``) and the output map's radius (``output_radius``, which the
 colourer follows); in this 15 m world everything is revisited, so give smaller
 radii (``--set output_radius=5``) to watch the dropping work.
+
+Measured at dc02ea3 on traverse seed 0, ``--minutes 10 --set output_radius=5`` (2-core Xeon
+2.6 GHz shared, load average 10 falling to 3 during the run): 5986 scans, all tracked; 600 s of
+data in 1399 s wall (real-time factor 0.43 on this load) and 730 s process CPU (122 ms per scan,
+0.82 on CPU time); peak RSS 349 MB (RSS 285-340 MB from the first minute on, 119 MB before
+mapping); the output map 176k-419k voxels (16-37 MB) and the colourer 166k-418k voxels
+(32-41 MB), both rising and falling with the 5 m radius as the robot walks; the visual map
+243-1279 points; the voxel map 5.9k voxels at 30 s, 8.1k at 60 s, 10.2k at 300 s, 14.0k at
+570 s (its planes keep splitting finer on each revisit; its 50 m window never acts in this 15 m
+world). ATE over the 10 minutes 10.7 cm (max 21 cm; 1.04 cm over the first 60 s: drift over
+14 laps without loop closure).
 """
 
 from __future__ import annotations
