@@ -213,3 +213,22 @@ def test_a_rock_without_a_seatable_spot_is_struck_before_the_next_rock_is_tried(
     # with its seatable spots, the near rock is struck at one of them
     plain = SamplingPlanner(arm).plan(xyz, ids, T_base_cam=T_BASE_CAM)
     assert plain.status == "ok" and plain.cluster == 0 and "curvature" not in plain.message
+
+
+def test_relaxed_search_strikes_the_rock_not_the_soil_grown_into_its_cluster(arm):
+    # One cluster: a boulder and the flat soil apron that grew into it (as on a noisy map). Nothing passes
+    # the (here impossibly tight) normal gate, so the gates are relaxed; the least violating footprint of
+    # the whole cluster would be the apron's flat soil, the seatable policy strikes the rock's upper half.
+    rng = np.random.default_rng(7)
+    rock = _boulder(rng, np.array([0.55, 0.05, -0.02]), 0.10, n=12000, noise=0.002)
+    r = np.sqrt(rng.uniform(0.11**2, 0.22**2, 6000))
+    a = rng.uniform(0, 2 * np.pi, 6000)
+    apron_base = np.column_stack([0.55 + r * np.cos(a), 0.05 + r * np.sin(a), rng.normal(-0.05, 0.002, 6000)])
+    apron = transform_points(invert(T_BASE_CAM), apron_base)
+    xyz = np.vstack([rock, apron])
+    ids = np.zeros(len(xyz), int)
+    strict = SamplingPlanner(arm, max_normal_uncertainty=0.001, max_footprint_bend=None)
+    plan = strict.plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    assert plan.status == "ok" and "relaxed" in plan.message
+    struck = transform_points(T_BASE_CAM, xyz[plan.index])
+    assert struck[2] > -0.05 + 0.04, struck        # on the boulder, well above the apron

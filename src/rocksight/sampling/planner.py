@@ -385,9 +385,17 @@ class SamplingPlanner:
             # A noisier sensor, or a more angular rock, than the gates were set for:
             # search again without them rather than give no pose at all, best-determined
             # footprint first (the earlier searches stay in the report).
-            plan = _merge(plan, self._search(**search, temporal=None, mode="relaxed"),
-                          " (normal-uncertainty and crease gates relaxed: no candidate passed them; "
-                          "the least violating footprint first)")
+            # With the seatable policy the relaxed search looks at the seatable spots first: the least
+            # violating footprint of the whole cluster is otherwise a flat one, and on a cluster that
+            # grew into the soil round the rock the flattest footprints are the soil's.
+            stages = ("relaxed seatable", "relaxed") if self.candidate_policy == "seatable" else ("relaxed",)
+            for mode in stages:
+                plan = _merge(plan, self._search(**search, temporal=None, mode=mode),
+                              " (normal-uncertainty and crease gates relaxed: no candidate passed them; "
+                              + ("the least violating seatable footprint first)" if mode == "relaxed seatable"
+                                 else "the least violating footprint first)"))
+                if plan.status == "ok":
+                    break
         return plan
 
     def _search(self, *, xyz, order, finite, camera_centre, T_cam_cloud, T_base_cam, frames, temporal,
@@ -397,12 +405,13 @@ class SamplingPlanner:
         ``mode``: "gated" (the candidates, every gate), "seats" (points next to
         each candidate, every gate), "relaxed" (the candidates without the
         normal-uncertainty and crease gates, ordered by how little they violate
-        them) or "seatable" (the seatable candidates, every gate, ordered by
-        their footprint normal's standard error).
+        them), "relaxed seatable" (the same for the seatable candidates) or
+        "seatable" (the seatable candidates, every gate, ordered by their
+        footprint normal's standard error).
         """
         reports: list[CandidateReport] = []
         fallback = []  # the first surface point when nothing is reachable
-        gates = mode != "relaxed"
+        gates = not mode.startswith("relaxed")
 
         def attempt(report, cluster, members, j, patch):
             # 5. Into the arm base; tool frame, T_target and stand-off (2.21).
@@ -425,7 +434,7 @@ class SamplingPlanner:
 
         for k, (cluster, members) in enumerate(order):
             pts, background, cands, pts_range, background_range = cache.cluster(cluster, members, self._rank)
-            if mode == "seatable":
+            if mode in ("seatable", "relaxed seatable"):
                 cands = cache.seatable(cluster, pts, self._rank_seatable)
             trials = []  # (rank, index into pts, kappa, centre, seat note)
             for rank, (j, kappa) in enumerate(zip(cands.index, cands.kappa)):
@@ -472,7 +481,7 @@ class SamplingPlanner:
                     continue
                 if seat:
                     report["_seat"] = seat
-                if mode == "relaxed":
+                if not gates:
                     passed.append((self._violation(patch), len(passed), report, j, patch))
                     continue
                 if mode == "seatable":
