@@ -47,21 +47,24 @@ Measured at 004482e (2-core Xeon 2.6 GHz shared with other jobs, load average 3-
 Frame wall time on traverse (0), load 3.0: LIO 52 ms, LVIO 71 ms (photometric 30 ms,
 visual map 4 ms); on traverse (1), heavier load, 51 and 102 ms.
 
-``--pipeline --compare-global`` on traverse (0), measured at 65e59d2 (2-core Xeon 2.6 GHz,
-load average 11-14 from other jobs: wall time is 3x the CPU time), ms per scan:
+``--pipeline`` on traverse (0), measured at dc02ea3 (2-core Xeon 2.6 GHz, load average 2.4-3.9
+from other jobs), ms per scan, each stage timed by process CPU time / by wall time (two runs):
 
-    stage        CPU    wall        stage        CPU    wall
-    read         3.1    10.3        map         22.7    65.6
-    map output  37.5   112.2        photometric 24.1    68.8
-    colour      16.9    50.1        visual_map   4.1    11.6
-    propagate    2.3     5.0        deskew       9.8    26.6
-    downsample   3.5     9.5        update       4.7    13.6
-    total: process CPU 130.7 ms (real-time factor on CPU time 0.76), wall 378-525 ms (0.19-0.26)
-    ("map output" includes the end of the run: the final cloud's tail filter and normals)
-    ATE 1.04 cm. Colour after gain, median / p90 / 8-bit MAE, share of map points coloured:
+    stage        CPU   wall        stage        CPU   wall
+    read         3.1    3.3        map         24.8   22.9
+    map output  32.1   30.1        photometric 26.5   24.8
+    colour      18.5   17.9        visual_map   4.5    4.2
+    propagate    2.7    2.4        deskew      11.4   10.2
+    downsample   3.7    3.6        update       5.1    4.8
+    total: wall 75.7 s = 126 ms per scan (real-time factor 0.79), process CPU 125 ms per scan
+    ("map output" includes the end of the run: the final cloud's tail filter and normals; before the
+    colouring while mapping the same command took 202 s, 130 s of it colouring at the end)
+    ATE 1.04 cm. Colour after gain, median / p90 / 8-bit MAE, share of map points coloured
+    (``--compare-global`` at 65e59d2, load 11-14):
     while mapping (VoxelColourer)   11.2 % / 37.6 % / 7.2, 88 %   (in the colour stage above)
     at the end (KeyframeColourer)   11.2 % / 37.8 % / 7.2, 89 %   +29.4 s CPU = +49 ms per scan
-    KISS-ICP (defaults): 24.0 ms per scan wall in register_frame, 10.2 ms CPU; ATE 4.93 m.
+    KISS-ICP (defaults): 7.9 ms per scan wall in register_frame, 12.8 ms process CPU (its threads);
+    ATE 4.93 m.
 """
 
 from __future__ import annotations
