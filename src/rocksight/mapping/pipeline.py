@@ -126,19 +126,22 @@ class OutputMap:
         self.normal_radius = float(normal_radius)
         self.tail_ratio = float(tail_ratio)
         self.tail_cell = 3.0 * self.voxel if tail_cell is None else float(tail_cell)
-        self._levels: list[dict[str, np.ndarray]] = []       # sorted tables, largest first
+        self._levels: list[tuple[np.ndarray, np.ndarray]] = []   # sorted tables, largest first
+
+    # a table is (keys (M,) int64 sorted, values (M, 10) float64): one array per table, so a lookup adds and a
+    # merge gathers all of a voxel's sums at once; counts are float64 (exact below 2^53)
+    _SUM, _COUNT, _VIEW, _NORMAL = slice(0, 3), 3, slice(4, 7), slice(7, 10)
 
     @staticmethod
-    def _empty() -> dict[str, np.ndarray]:
-        return {"key": np.zeros(0, np.int64), "sum": np.zeros((0, 3)), "count": np.zeros(0, np.int64),
-                "view": np.zeros((0, 3)), "normal": np.zeros((0, 3))}
+    def _empty() -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(0, np.int64), np.zeros((0, 10))
 
     def __len__(self) -> int:
-        return sum(len(t["key"]) for t in self._levels)
+        return sum(len(keys) for keys, _ in self._levels)
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for t in self._levels for a in t.values())
+        return sum(keys.nbytes + values.nbytes for keys, values in self._levels)
 
     def insert(self, points_world: np.ndarray, sensor_world: np.ndarray,
                plane_normals: np.ndarray | None = None) -> dict[str, np.ndarray] | None:
@@ -150,62 +153,72 @@ class OutputMap:
         points_world = np.asarray(points_world, dtype=np.float64)
         if len(points_world) == 0:
             return None
-        view = np.asarray(sensor_world, dtype=np.float64) - points_world
-        view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
-        normals = np.zeros_like(points_world) if plane_normals is None else np.array(plane_normals, dtype=np.float64)
-        flip = np.einsum("ij,ij->i", normals, view) < 0                 # oriented towards the sensor that saw it
-        normals[flip] *= -1.0
+        n = len(points_world)
         keys = voxel_keys(points_world, self.voxel)
         order = np.argsort(keys, kind="stable")                         # group this scan's points by voxel
         keys = keys[order]
+        per_point = np.empty((n, 10))                                   # sum, count, view, normal columns
+        per_point[:, self._SUM] = points_world[order]
+        per_point[:, self._COUNT] = 1.0
+        view = per_point[:, self._VIEW]
+        np.subtract(np.asarray(sensor_world, dtype=np.float64), per_point[:, self._SUM], out=view)
+        view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
+        normals = per_point[:, self._NORMAL]
+        if plane_normals is None:
+            normals[:] = 0.0
+        else:
+            normals[:] = np.asarray(plane_normals, dtype=np.float64)[order]
+        flip = np.einsum("ij,ij->i", normals, view) < 0                 # oriented towards the sensor that saw it
+        normals[flip] *= -1.0
         starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
-        batch = {"key": keys[starts],
-                 "sum": np.add.reduceat(points_world[order], starts, axis=0),
-                 "count": np.diff(np.r_[starts, len(keys)]).astype(np.int64),
-                 "view": np.add.reduceat(view[order], starts, axis=0),
-                 "normal": np.add.reduceat(normals[order], starts, axis=0)}
-        scan_voxels = batch
+        batch = (keys[starts], np.add.reduceat(per_point, starts, axis=0))
+        k, v = batch[0], batch[1].copy()                               # the map's tables are added into in place
+        scan_voxels = {"key": k, "sum": v[:, self._SUM], "count": v[:, self._COUNT].astype(np.int64),
+                       "view": v[:, self._VIEW], "normal": v[:, self._NORMAL]}
         for table in self._levels:                                      # voxels already in the map
             batch = self._accumulate(table, batch)
         self._levels.append(batch)                                      # new voxels: a new small table
-        while len(self._levels) > 1 and 2 * len(self._levels[-1]["key"]) >= len(self._levels[-2]["key"]):
+        while len(self._levels) > 1 and 2 * len(self._levels[-1][0]) >= len(self._levels[-2][0]):
             last = self._levels.pop()
             self._levels[-1] = self._merge(self._levels[-1], last)
         return scan_voxels
 
     @staticmethod
-    def _accumulate(table: dict, batch: dict) -> dict:
+    def _accumulate(table: tuple, batch: tuple) -> tuple:
         """Add the batch's voxels found in ``table`` into it; returns the batch's other voxels."""
-        if len(table["key"]) == 0 or len(batch["key"]) == 0:
+        (t_keys, t_values), (b_keys, b_values) = table, batch
+        if len(t_keys) == 0 or len(b_keys) == 0:
             return batch
-        i = np.minimum(np.searchsorted(table["key"], batch["key"]), len(table["key"]) - 1)
-        found = table["key"][i] == batch["key"]
-        rows = i[found]                                                 # unique: batch keys are unique
-        for name in ("sum", "count", "view", "normal"):
-            table[name][rows] += batch[name][found]
-        return {name: values[~found] for name, values in batch.items()}
+        i = np.minimum(np.searchsorted(t_keys, b_keys), len(t_keys) - 1)
+        found = t_keys[i] == b_keys
+        t_values[i[found]] += b_values[found]                           # unique rows: batch keys are unique
+        if not found.any():
+            return batch
+        rest = ~found
+        return b_keys[rest], b_values[rest]
 
     @staticmethod
-    def _merge(a: dict, b: dict) -> dict:
-        if len(b["key"]) == 0:
+    def _merge(a: tuple, b: tuple) -> tuple:
+        if len(b[0]) == 0:
             return a
-        if len(a["key"]) == 0:
+        if len(a[0]) == 0:
             return b
-        order = np.argsort(np.concatenate([a["key"], b["key"]]), kind="stable")
-        return {name: np.concatenate([a[name], b[name]])[order] for name in a}
+        keys = np.concatenate([a[0], b[0]])
+        order = np.argsort(keys, kind="stable")
+        return keys[order], np.concatenate([a[1], b[1]])[order]
 
     def remove_far(self, centre: np.ndarray, radius: float | None = None) -> int:
         """Drop voxels farther than ``radius`` (default: the map's) from ``centre`` (3,); returns how many."""
         radius = self.radius if radius is None else float(radius)
         dropped = 0
-        for j, table in enumerate(self._levels):
-            if len(table["key"]) == 0:
+        for j, (keys, values) in enumerate(self._levels):
+            if len(keys) == 0:
                 continue
-            mean = table["sum"] / table["count"][:, None]
+            mean = values[:, self._SUM] / values[:, self._COUNT, None]
             keep = np.linalg.norm(mean - np.asarray(centre, dtype=np.float64), axis=1) <= radius
             dropped += int(np.count_nonzero(~keep))
             if not keep.all():
-                self._levels[j] = {k: v[keep] for k, v in table.items()}
+                self._levels[j] = (keys[keep], values[keep])
         return dropped
 
     def points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -213,21 +226,23 @@ class OutputMap:
         t = self._empty()
         for table in self._levels:
             t = self._merge(t, table)
-        if len(t["key"]) == 0:
+        if len(t[0]) == 0:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool)
-        xyz = t["sum"] / t["count"][:, None]
+        values = t[1]
+        count = values[:, self._COUNT]
+        xyz = values[:, self._SUM] / count[:, None]
         if self.tail_ratio > 0:                             # the range noise's tails off the surface
-            keep = t["count"] >= self.tail_ratio * typical_counts(xyz, t["count"], self.tail_cell)
-            t = {name: values[keep] for name, values in t.items()}
-            xyz = xyz[keep]
-        normal_len = np.linalg.norm(t["normal"], axis=1)
-        from_plane = normal_len > 0.5 * t["count"]          # most of its returns fell in a plane voxel
+            keep = count >= self.tail_ratio * typical_counts(xyz, count, self.tail_cell)
+            values, count, xyz = values[keep], count[keep], xyz[keep]
+        normal_sum = values[:, self._NORMAL]
+        normal_len = np.linalg.norm(normal_sum, axis=1)
+        from_plane = normal_len > 0.5 * count               # most of its returns fell in a plane voxel
         normals = np.zeros_like(xyz)
-        normals[from_plane] = t["normal"][from_plane] / normal_len[from_plane, None]
+        normals[from_plane] = normal_sum[from_plane] / normal_len[from_plane, None]
         rest = np.flatnonzero(~from_plane)
         if len(rest):
             pca = neighbourhood_normals(xyz, rest, self.normal_radius)
-            flip = np.einsum("ij,ij->i", pca, t["view"][rest]) < 0       # towards the sensors that saw it
+            flip = np.einsum("ij,ij->i", pca, values[rest, self._VIEW]) < 0       # towards the sensors that saw it
             pca[flip] *= -1.0
             normals[rest] = pca
         return xyz, normals, from_plane
