@@ -153,11 +153,12 @@ def initialise_from_still(imu: ImuSamples, *, acc_noise_density: float, gyro_noi
 
 def _double_integral_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """c1, c2 of H(phi) = I/2 + c1 [phi]x + c2 [phi]x^2 at angle theta = |phi|."""
-    theta2 = theta**2
+    theta2 = theta * theta
     small = theta < 1e-4
     t = np.where(small, 1.0, theta)
-    c1 = np.where(small, 1.0 / 6.0 - theta2 / 120.0, 1.0 / t**2 - np.sin(t) / t**3)
-    c2 = np.where(small, 1.0 / 24.0 - theta2 / 720.0, 0.5 / t**2 - (1.0 - np.cos(t)) / t**4)
+    t2 = t * t                                       # products, not float powers (a pow per element)
+    c1 = np.where(small, 1.0 / 6.0 - theta2 / 120.0, 1.0 / t2 - np.sin(t) / (t2 * t))
+    c2 = np.where(small, 1.0 / 24.0 - theta2 / 720.0, 0.5 / t2 - (1.0 - np.cos(t)) / (t2 * t2))
     return c1, c2
 
 
@@ -210,34 +211,46 @@ class ImuTrack:
 
         The same closed form as :meth:`poses_at` without forming a matrix per point:
         within an interval the rotation axis is shared, so Rodrigues' formula and
-        ``H(w tau) a = a/2 + c1 tau (w x a) + c2 tau^2 w x (w x a)`` act on vectors.
+        ``H(w tau) a = a/2 + c1 tau (w x a) + c2 tau^2 w x (w x a)`` act on vectors
+        (component by component, all points at once).
         """
         points_body = np.asarray(points_body, dtype=np.float64)
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         if len(self.omega) == 0:
             return points_body @ self.R[0].T + self.p[0]
         k = np.clip(np.searchsorted(self.stamps, t, side="right") - 1, 0, len(self.omega) - 1)
-        order = np.argsort(k, kind="stable")
-        bounds = np.searchsorted(k[order], np.arange(len(self.omega) + 1))
-        out = np.empty_like(points_body)
-        for j in np.flatnonzero(np.diff(bounds)):   # one pass per IMU interval (tens per sweep), vectorised inside
-            idx = order[bounds[j]:bounds[j + 1]]
-            tau = (t[idx] - self.stamps[j])[:, None]
-            w, a = self.omega[j], self.acc[j]
-            rate = np.linalg.norm(w)
-            pb = points_body[idx]
-            theta = rate * tau
-            if rate > 1e-12:
-                axis = w / rate
-                cos, sin = np.cos(theta), np.sin(theta)
-                rotated = pb * cos + (pb @ so3.hat(axis).T) * sin + np.outer(pb @ axis, axis) * (1.0 - cos)
-            else:
-                rotated = pb
-            c1, c2 = _double_integral_coefficients(theta)
-            wa = np.cross(w, a)
-            Ha = 0.5 * a + c1 * tau * wa + c2 * tau**2 * np.cross(w, wa)   # (3,) crosses: once per interval
-            Rj = self.R[j]
-            out[idx] = rotated @ Rj.T + self.p[j] + self.v[j] * tau + (0.5 * self.g + Ha @ Rj.T) * tau**2
+        # per interval (K,): start time, rate, rotation axis, w x a, w x (w x a), a, R_k, p_k, v_k as the
+        # columns of one table, gathered once per point as rows (component arrays: 1-D arithmetic throughout)
+        rate = np.linalg.norm(self.omega, axis=1)
+        moving = rate > 1e-12
+        axis = self.omega / np.where(moving, rate, 1.0)[:, None]           # a still interval: theta = 0
+        wa = np.cross(self.omega, self.acc)
+        n_k = len(self.omega)
+        table = np.concatenate([self.stamps[:n_k, None], np.where(moving, rate, 0.0)[:, None], axis, wa,
+                                np.cross(self.omega, wa), self.acc, self.R[:n_k].reshape(n_k, 9),
+                                self.p[:n_k], self.v[:n_k]], axis=1)
+        g = np.take(np.ascontiguousarray(table.T), k, axis=1, mode="clip")   # (29, N); k is in range
+        tau = t - g[0]
+        theta = g[1] * tau
+        cos, sin = np.cos(theta), np.sin(theta)
+        x, y, z = np.ascontiguousarray(points_body.T)
+        a0, a1, a2 = g[2], g[3], g[4]
+        d = (a0 * x + a1 * y + a2 * z) * (1.0 - cos)
+        # Rodrigues on vectors: pb cos + (axis x pb) sin + axis (axis . pb)(1 - cos)
+        rx = x * cos + (a1 * z - a2 * y) * sin + a0 * d
+        ry = y * cos + (a2 * x - a0 * z) * sin + a1 * d
+        rz = z * cos + (a0 * y - a1 * x) * sin + a2 * d
+        c1, c2 = _double_integral_coefficients(theta)
+        tau2 = tau * tau
+        c1, c2 = c1 * tau, c2 * tau2
+        # R_k (rotated + H(w tau) a tau^2) + p_k + v_k tau + g tau^2 / 2
+        bx = rx + tau2 * (0.5 * g[11] + c1 * g[5] + c2 * g[8])
+        by = ry + tau2 * (0.5 * g[12] + c1 * g[6] + c2 * g[9])
+        bz = rz + tau2 * (0.5 * g[13] + c1 * g[7] + c2 * g[10])
+        out = np.empty((len(t), 3))
+        for i in range(3):
+            out[:, i] = (g[14 + 3 * i] * bx + g[15 + 3 * i] * by + g[16 + 3 * i] * bz + g[23 + i]
+                         + g[26 + i] * tau + (0.5 * self.g[i]) * tau2)
         return out
 
 
