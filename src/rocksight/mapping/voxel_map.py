@@ -292,13 +292,20 @@ class VoxelMap:
             here = ~down & ~self.nodes.frozen[rows]                 # frozen voxels ignore new points
             touched, overflow = self._add_to_pool(xyz[here], cov[here], rows[here])
             split_rows, frozen_rows = self._refit(touched)
-            moved = np.isin(self.pool.node, split_rows)             # a voxel that split hands its points down,
+            moved = self._of_nodes(self.pool.node, split_rows)      # a voxel that split hands its points down,
             late = np.flatnonzero(here)[overflow]                   # with those of this batch beyond its cap
-            late = late[np.isin(rows[late], split_rows)]
+            late = late[self._of_nodes(rows[late], split_rows)]
             xyz = np.concatenate([xyz[down], self.pool.xyz[moved], xyz[late]])
             cov = np.concatenate([cov[down], self.pool.cov[moved], cov[late]])
             if len(frozen_rows) or np.any(moved):                  # frozen voxels free their points
-                self._free_points(moved | np.isin(self.pool.node, frozen_rows))
+                self._free_points(moved | self._of_nodes(self.pool.node, frozen_rows))
+
+    def _of_nodes(self, node: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """(K,) bool: whether each node row in ``node`` (-1: none) is one of ``rows`` (``np.isin`` by a mask
+        over the node table: a gather, not a sort)."""
+        mark = np.zeros(self.nodes.n + 1, bool)                     # the last entry stands for -1
+        mark[rows] = True
+        return mark[np.where(node >= 0, node, self.nodes.n)]
 
     def _free_points(self, mask: np.ndarray) -> None:
         """Release pool points (marked dead, node -1); the pool is compacted when half of it is dead."""
@@ -354,7 +361,7 @@ class VoxelMap:
         none = np.zeros(0, np.int64)
         if len(ready) == 0:
             return none, none
-        in_ready = np.isin(self.pool.node, ready)
+        in_ready = self._of_nodes(self.pool.node, ready)
         pidx = np.flatnonzero(in_ready)
         pidx = pidx[np.argsort(self.pool.node[pidx], kind="stable")]
         node_of = self.pool.node[pidx]
