@@ -89,9 +89,11 @@ def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     i = v0 * w + u0
     if img.ndim == 3:
         fu, fv, inside = fu[..., None], fv[..., None], inside[..., None]
-    out = ((1 - fv) * ((1 - fu) * flat[i] + fu * flat[i + 1])
-           + fv * ((1 - fu) * flat[i + w] + fu * flat[i + w + 1]))
-    return np.where(inside, out, np.nan)
+    take = lambda k: np.take(flat, k, axis=0)                        # np.take: several times a fancy index's speed
+    out = ((1 - fv) * ((1 - fu) * take(i) + fu * take(i + 1))
+           + fv * ((1 - fu) * take(i + w) + fu * take(i + w + 1)))
+    np.copyto(out, np.nan, where=~np.broadcast_to(inside, out.shape))
+    return out
 
 
 class ImagePyramid:
