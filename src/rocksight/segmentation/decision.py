@@ -64,7 +64,20 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     pavement has a flat top (median slope near 0 plus noise) and is kept.
     The grains' own roughness is not used: at 1-3 cm range noise and a
     5-7 cm neighbourhood, a gravel heap's normals turn no more than the
-    ground's. Fooled by a low dome-shaped rock with no flank steeper than
+    ground's. Nor is a grain-scale coherence relative to the cluster's size
+    (measured on S1-S3 seeds 0-3, the presets and holdout1, clusters >= 200
+    points and >= 80 % one class: mean |n_i . n_j| of random point pairs at
+    0.05-0.15, 0.2-0.4 and 0.5-0.8 x the cluster's extent, and the coherence
+    of the normals in cells of 0.15 / 0.3 x its extent or 6 / 12 x the point
+    spacing): the grains are not resolved, a heap is a smooth cone at its own
+    scale and its normals stay MORE correlated than a rock's (at 0.2-0.4 x
+    extent, median 0.92 against 0.73), which the steep share already says;
+    among the clusters the heap test decides (steep share < 0.2, median slope
+    >= 15 deg) rocks and loose material overlap on every such column (AUC
+    0.39-0.62). Only ``residual_rel`` separates there (AUC 0.80: loose median
+    1.38, rock 1.07), but letting it raise the steep limit
+    (``min_steep_fraction`` x max(residual_rel, 1)) drops rocks grown together
+    with gravel (holdout1 IoU 0.600 -> 0.58, worst 0.43 -> 0.31). Fooled by a low dome-shaped rock with no flank steeper than
     ``steep_angle`` (dropped) and by a heap with a steep cut face (kept).
 """
 
@@ -136,7 +149,7 @@ class DecisionThresholds:
 
 def failing(table: dict, t: DecisionThresholds) -> dict:
     """{criterion: (k,) bool}: which clusters fail each criterion (see the module docstring)."""
-    nan_false = lambda a: np.nan_to_num(a, nan=0.0)  # noqa: E731  (empty statistics never fail a test)
+    nan_false = lambda a: np.nan_to_num(a, nan=0.0)  # empty statistics never fail a test
     standing = table["cylinder_axis_up_deg"] <= t.max_trunk_axis_angle
     long = table["axis_length"] >= np.where(standing, t.min_trunk_slenderness, t.min_log_slenderness) * table[
         "cross_width"]
@@ -210,7 +223,7 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     c = clusters[inside]
     n = np.bincount(c, minlength=k).astype(np.float64)
     w = np.maximum(n, 1.0)
-    mean = lambda v: np.bincount(c, weights=v, minlength=k) / w  # noqa: E731
+    mean = lambda v: np.bincount(c, weights=v, minlength=k) / w
     h = height[inside]
     nrm = normals[inside]
     cos_up = nrm @ up
@@ -247,9 +260,9 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
         d2 = (col[:, 0] - r[c]) ** 2 + (col[:, 1] - g[c]) ** 2 + (col[:, 2] - b[c]) ** 2
         t["chroma_spread"] = np.sqrt(mean(d2))
     empty = n == 0
-    for name in t:
+    for name, value in t.items():
         if name not in ("points", "area"):
-            t[name] = np.where(empty, np.nan, t[name])
+            t[name] = np.where(empty, np.nan, value)
     return t
 
 
