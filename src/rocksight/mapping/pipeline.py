@@ -158,7 +158,7 @@ class OutputMap:
         order = np.argsort(keys, kind="stable")                         # group this scan's points by voxel
         keys = keys[order]
         per_point = np.empty((n, 10))                                   # sum, count, view, normal columns
-        per_point[:, self._SUM] = points_world[order]
+        per_point[:, self._SUM] = np.take(points_world, order, axis=0)   # np.take: faster than a fancy index
         per_point[:, self._COUNT] = 1.0
         view = per_point[:, self._VIEW]
         np.subtract(np.asarray(sensor_world, dtype=np.float64), per_point[:, self._SUM], out=view)
@@ -167,7 +167,7 @@ class OutputMap:
         if plane_normals is None:
             normals[:] = 0.0
         else:
-            normals[:] = np.asarray(plane_normals, dtype=np.float64)[order]
+            normals[:] = np.take(np.asarray(plane_normals, dtype=np.float64), order, axis=0)
         flip = np.einsum("ij,ij->i", normals, view) < 0                 # oriented towards the sensor that saw it
         normals[flip] *= -1.0
         starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
@@ -191,11 +191,13 @@ class OutputMap:
             return batch
         i = np.minimum(np.searchsorted(t_keys, b_keys), len(t_keys) - 1)
         found = t_keys[i] == b_keys
-        t_values[i[found]] += b_values[found]                           # unique rows: batch keys are unique
+        hit = np.flatnonzero(found)
+        rows = i[hit]                                                   # unique: batch keys are unique
+        t_values[rows] = np.take(t_values, rows, axis=0) + np.take(b_values, hit, axis=0)
         if not found.any():
             return batch
-        rest = ~found
-        return b_keys[rest], b_values[rest]
+        rest = np.flatnonzero(~found)
+        return b_keys[rest], np.take(b_values, rest, axis=0)
 
     @staticmethod
     def _merge(a: tuple, b: tuple) -> tuple:
@@ -205,7 +207,7 @@ class OutputMap:
             return b
         keys = np.concatenate([a[0], b[0]])
         order = np.argsort(keys, kind="stable")
-        return keys[order], np.concatenate([a[1], b[1]])[order]
+        return keys[order], np.take(np.concatenate([a[1], b[1]]), order, axis=0)
 
     def remove_far(self, centre: np.ndarray, radius: float | None = None) -> int:
         """Drop voxels farther than ``radius`` (default: the map's) from ``centre`` (3,); returns how many."""
@@ -218,7 +220,7 @@ class OutputMap:
             keep = np.linalg.norm(mean - np.asarray(centre, dtype=np.float64), axis=1) <= radius
             dropped += int(np.count_nonzero(~keep))
             if not keep.all():
-                self._levels[j] = (keys[keep], values[keep])
+                self._levels[j] = (keys[keep], np.compress(keep, values, axis=0))
         return dropped
 
     def points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

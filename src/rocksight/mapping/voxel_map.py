@@ -134,7 +134,7 @@ class _Table:
                 self._data[name] = grown
         rows = np.arange(self.n, need)
         for arr in self._data.values():
-            arr[rows] = 0
+            arr[self.n:need] = 0
         self.n = need
         return rows
 
@@ -144,7 +144,7 @@ class _Table:
         kept = np.flatnonzero(mask)
         remap[kept] = np.arange(len(kept))
         for name, arr in self._data.items():
-            arr[: len(kept)] = arr[kept]
+            arr[: len(kept)] = np.take(arr, kept, axis=0)      # np.take: faster than a fancy index on rows
         self.n = len(kept)
         return remap
 
@@ -290,13 +290,16 @@ class VoxelMap:
             state = self.nodes.state[rows]
             down = state == SPLIT                                   # children take these points
             here = ~down & ~self.nodes.frozen[rows]                 # frozen voxels ignore new points
-            touched, overflow = self._add_to_pool(xyz[here], cov[here], rows[here])
+            touched, overflow = self._add_to_pool(np.compress(here, xyz, axis=0), np.compress(here, cov, axis=0),
+                                                  rows[here])
             split_rows, frozen_rows = self._refit(touched)
             moved = self._of_nodes(self.pool.node, split_rows)      # a voxel that split hands its points down,
             late = np.flatnonzero(here)[overflow]                   # with those of this batch beyond its cap
             late = late[self._of_nodes(rows[late], split_rows)]
-            xyz = np.concatenate([xyz[down], self.pool.xyz[moved], xyz[late]])
-            cov = np.concatenate([cov[down], self.pool.cov[moved], cov[late]])
+            xyz = np.concatenate([np.compress(down, xyz, axis=0), np.compress(moved, self.pool.xyz, axis=0),
+                                  np.take(xyz, late, axis=0)])
+            cov = np.concatenate([np.compress(down, cov, axis=0), np.compress(moved, self.pool.cov, axis=0),
+                                  np.take(cov, late, axis=0)])
             if len(frozen_rows) or np.any(moved):                  # frozen voxels free their points
                 self._free_points(moved | self._of_nodes(self.pool.node, frozen_rows))
 
@@ -341,8 +344,9 @@ class VoxelMap:
         room = self.max_points - self.nodes.count[rows_sorted]
         take = order[rank < room]
         new = self.pool.append(len(take))
-        self.pool.xyz[new] = xyz[take]
-        self.pool.cov[new] = cov[take]
+        new = slice(self.pool.n - len(take), self.pool.n)                    # the appended rows
+        self.pool.xyz[new] = np.take(xyz, take, axis=0)
+        self.pool.cov[new] = np.take(cov, take, axis=0)
         self.pool.node[new] = rows[take]
         np.add.at(self.nodes.count, rows[take], 1)
         return np.unique(rows[take]), order[rank >= room]
@@ -366,18 +370,18 @@ class VoxelMap:
         pidx = pidx[np.argsort(self.pool.node[pidx], kind="stable")]
         node_of = self.pool.node[pidx]
         groups, first, counts = np.unique(node_of, return_index=True, return_counts=True)
-        p = self.pool.xyz[pidx]
+        p = np.take(self.pool.xyz, pidx, axis=0)
         n_pts = counts.astype(np.float64)
         q = np.add.reduceat(p, first, axis=0) / n_pts[:, None]
         g = np.repeat(np.arange(len(groups)), counts)
-        d = p - q[g]
+        d = p - np.take(q, g, axis=0)
         C = np.add.reduceat(d[:, :, None] * d[:, None, :], first, axis=0) / n_pts[:, None, None]
         lam, U = np.linalg.eigh(C)                                           # ascending: U[:, :, 0] = normal
         thickness = np.sqrt(np.maximum(lam[:, 0], 0.0))
         # the points fit a plane: thin overall, and no point off the slab |r| <= max_thickness + 3 sigma_i
         # (a second surface clipping the voxel is thin on average but lies far off the slab)
-        cov_pts = self.pool.cov[pidx]
-        normal = U[:, :, 0][g]
+        cov_pts = np.take(self.pool.cov, pidx, axis=0)
+        normal = np.take(U[:, :, 0], g, axis=0)
         r = np.einsum("ki,ki->k", d, normal)
         sigma = np.sqrt(np.einsum("ki,kij,kj->k", normal, cov_pts, normal))
         off_slab = np.abs(r) > self.max_thickness + 3.0 * sigma
@@ -389,8 +393,9 @@ class VoxelMap:
         plane_cov = np.zeros((len(groups), 6, 6))
         if len(plane_groups):
             sel = is_plane[g]
-            plane_cov[plane_groups] = plane_covariances(d[sel], cov_pts[sel], np.searchsorted(
-                plane_groups, g[sel]), n_pts[plane_groups], lam[plane_groups], U[plane_groups])
+            plane_cov[plane_groups] = plane_covariances(
+                np.compress(sel, d, axis=0), np.compress(sel, cov_pts, axis=0), np.searchsorted(plane_groups, g[sel]),
+                n_pts[plane_groups], lam[plane_groups], U[plane_groups])
         # a thin set whose normal its points do not fix (a sliver, a line of points) keeps collecting
         normal_sigma = np.sqrt(np.trace(plane_cov[:, :3, :3], axis1=1, axis2=2))
         undetermined = is_plane & (normal_sigma > self.max_normal_sigma)
