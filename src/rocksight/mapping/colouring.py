@@ -227,9 +227,6 @@ def _sample_linear(image: np.ndarray, lut: np.ndarray, uv: np.ndarray) -> np.nda
     pixel is clipped (a channel >= 254, or all <= 1) or the sample is outside the image."""
     h, w = image.shape[:2]
     flat = image.reshape(h * w, 3)
-    r, g, b = flat[:, 0], flat[:, 1], flat[:, 2]
-    clipped = (r >= 254) | (g >= 254) | (b >= 254) | ((r <= 1) & (g <= 1) & (b <= 1))
-    planes = [np.where(clipped, np.float32(np.nan), lut[c]) for c in (r, g, b)]     # linear, NaN: clipped
     u, v = uv[:, 0], uv[:, 1]
     inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
     u0 = np.clip(u.astype(np.int64), 0, w - 2)                          # u >= 0 where inside: truncation is floor
@@ -238,9 +235,12 @@ def _sample_linear(image: np.ndarray, lut: np.ndarray, uv: np.ndarray) -> np.nda
     fv = (v - v0).astype(np.float32)
     i = v0 * w + u0
     corners = ((i, (1 - fu) * (1 - fv)), (i + 1, fu * (1 - fv)), (i + w, (1 - fu) * fv), (i + w + 1, fu * fv))
-    out = np.empty((len(uv), 3), np.float32)
-    for k, plane in enumerate(planes):
-        out[:, k] = sum(plane[j] * weight for j, weight in corners)
+    out = np.zeros((len(uv), 3), np.float32)
+    for j, weight in corners:                                           # only the pixels taking part
+        px = np.take(flat, j, axis=0)                                   # (K, 3) uint8
+        lin = lut[px]                                                   # linear, NaN: clipped
+        lin[(px >= 254).any(axis=1) | (px <= 1).all(axis=1)] = np.nan
+        out += lin * weight[:, None]
     out[~inside] = np.nan
     return out
 
@@ -391,7 +391,7 @@ class VoxelColourer:
         j = np.minimum(np.searchsorted(self._index_key, keys), max(n_index - 1, 0))
         found = (self._index_key[j] == keys) if n_index else np.zeros(len(keys), bool)
         rows = self._index_row[j[found]]
-        self._moments[rows] += moments[found]
+        self._moments[rows] = np.take(self._moments, rows, axis=0) + np.compress(found, moments, axis=0)
         self._last[rows] = last[found]
         new = ~found
         k = int(np.count_nonzero(new))
@@ -439,7 +439,7 @@ class VoxelColourer:
     def _live(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The live voxels: rows (M,), mean points (M, 3), unit plane normals or zeros (M, 3)."""
         rows = self._index_row
-        m = self._moments[rows]
+        m = np.take(self._moments, rows, axis=0)               # np.take: faster than a fancy index on rows
         count = m[:, 0]
         xyz = m[:, 1:4] / count[:, None]
         nrm = m[:, 4:7]
@@ -460,7 +460,7 @@ class VoxelColourer:
         if len(rows):
             idx, rgb, score = self._samples(view, xyz, nrm)
             r = rows[idx]
-            kept = self._score[r]
+            kept = np.take(self._score, r, axis=0)
             worst = np.argmax(kept, axis=1)                              # replace the worst kept sample
             better = score < kept[np.arange(len(r)), worst]
             i, w = r[better], worst[better]
@@ -476,7 +476,7 @@ class VoxelColourer:
         P_c = (xyz - T[:3, 3]) @ T[:3, :3]
         uv, ok = cam.project(P_c)
         idx = np.flatnonzero(ok)
-        uv, P_c = uv[idx], P_c[idx]
+        uv, P_c = np.take(uv, idx, axis=0), np.take(P_c, idx, axis=0)
         z = P_c[:, 2]
         rows, cols = -(-cam.height // c), -(-cam.width // c)
         row = (uv[:, 1] + 0.5).astype(np.int64) // c
@@ -489,11 +489,11 @@ class VoxelColourer:
         a, b = self.depth_tolerance
         visible = z <= front + a + b * z                                  # not behind a nearer surface
         ray = P_c / np.linalg.norm(P_c, axis=1, keepdims=True)
-        n_c = nrm[idx] @ T[:3, :3]
+        n_c = np.take(nrm, idx, axis=0) @ T[:3, :3]
         has = (n_c[:, 0] != 0.0) | (n_c[:, 1] != 0.0) | (n_c[:, 2] != 0.0)
         cos = np.where(has, np.abs(np.einsum("ki,ki->k", n_c, ray)), 1.0)
         visible &= ~has | (cos >= self.min_cos)
-        idx, uv, z, cos = idx[visible], uv[visible], z[visible], cos[visible]
+        idx, uv, z, cos = idx[visible], np.compress(visible, uv, axis=0), z[visible], cos[visible]
         rgb = _sample_linear(view.image, self._lut, uv)
         good = np.isfinite(rgb).all(axis=1)
         score = (z / np.maximum(cos, 1e-3)).astype(np.float32)
