@@ -18,17 +18,122 @@ error: each residual's variance is ``s_pt^2 + k s_plane^2`` (for a common error 
 variance ``c`` under independent noise ``d``, k points then carry ``k / (d + k c)``, the
 exact information of their common mode), so a plane counts once, not k times: a
 weak direction that only the planes' own tilts observe is not over-trusted.
+
+:func:`estimate_point_noise` measures the range and bearing noise from a scan itself: the
+residual scatter of its points about well-fitted local planes, as a function of range and
+incidence (for a scanner whose calibration does not state it).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
 from rocksight.mapping.esikf import PoseLinearisation
 from rocksight.mapping.state import NavState
-from rocksight.mapping.voxel_map import VoxelMap
+from rocksight.mapping.voxel_map import VoxelMap, voxel_keys
 
-__all__ = ["PointToPlane"]
+__all__ = ["PointNoise", "PointToPlane", "estimate_point_noise"]
+
+
+@dataclass(frozen=True)
+class PointNoise:
+    """A LiDAR's point noise measured from its scans (:func:`estimate_point_noise`).
+
+    range_noise : m, 1-sigma along the ray; bearing_noise : rad, 1-sigma across it
+    n_planes : the local planes the estimate rests on
+    """
+
+    range_noise: float
+    bearing_noise: float
+    n_planes: int
+
+
+def estimate_point_noise(xyz_sensor: np.ndarray, *, voxel: float = 0.5, min_points: int = 12,
+                         max_flatness: float = 0.3, min_planes: int = 100, outlier_ratio: float = 2.5,
+                         iterations: int = 4) -> PointNoise | None:
+    """The range and bearing noise of a scan from its points' scatter about well-fitted local planes.
+
+    The points of each ``voxel`` (sensor frame) with at least ``min_points`` get a plane fit
+    (principal axes); it is kept when it is flat (smallest axis within ``max_flatness`` of the
+    middle one, the middle one at least 15 % of the voxel). A point at range r whose ray meets
+    the plane's normal at ``cos a`` lies off the plane by a variance of (the covariance of
+    :func:`~rocksight.mapping.voxel_map.point_covariances` projected on the normal)::
+
+        e^2 ~ s_r^2 cos^2 a + s_b^2 r^2 sin^2 a
+
+    so the planes' mean squared residuals (corrected for the fit's 3 degrees of freedom) are
+    linear in ``(s_r^2, s_b^2)``, the range-independent along-ray part and the across-ray part
+    growing with range: a non-negative least-squares fit, each plane weighted by its estimate's
+    relative precision, separates them. Surfaces that are not flat on the voxel's scale (rock,
+    vegetation) scatter more than the noise: planes beyond ``outlier_ratio`` times the fit's
+    prediction are dropped and the fit repeated (``iterations`` times). A plane near a voxel
+    face parallel to it would have its noise band cut by the face (too small a scatter): two
+    grids half a voxel apart are fitted, and a plane counts only from the grid where its centre
+    is in the middle half of the voxel along every axis its normal is near (``|n_j| > 0.5``).
+
+    Parameters
+    ----------
+    xyz_sensor : (N, 3) float64, m, one scan in the LiDAR frame (range-filtered, not downsampled)
+
+    Returns
+    -------
+    The estimate, or None when fewer than ``min_planes`` flat planes support it: with fewer the two
+    parts are not separated (measured on the simulator's 16-20k point sweeps, 19-60 planes: range
+    noise 2.3-2.8 cm for the true 2, bearing 0.08-0.48 deg for the true 0).
+    """
+    from scipy.optimize import nnls
+
+    xyz = np.asarray(xyz_sensor, dtype=np.float64)
+    xyz = xyz[np.linalg.norm(xyz, axis=1) > 0]
+    fits = [_plane_scatter(xyz, voxel, offset, min_points, max_flatness) for offset in (0.0, 0.5 * voxel)]
+    y = np.concatenate([f[0] for f in fits])
+    X = np.concatenate([f[1] for f in fits])
+    k = np.concatenate([f[2] for f in fits])
+    if len(y) < min_planes:
+        return None
+    use, predicted = np.ones(len(y), dtype=bool), np.full(len(y), np.median(y))
+    for _ in range(iterations):
+        # weighted by 1 / the standard error the model predicts (not the observed one: that favours the low)
+        w = np.sqrt(k[use] - 3.0) / np.maximum(predicted[use], 1e-18)
+        coef, _ = nnls(X[use] * w[:, None], y[use] * w)
+        predicted = X @ coef
+        use = y <= outlier_ratio * predicted
+        if np.count_nonzero(use) < min_planes:
+            return None
+    return PointNoise(float(np.sqrt(coef[0])), float(np.sqrt(coef[1])), int(np.count_nonzero(use)))
+
+
+def _plane_scatter(xyz: np.ndarray, voxel: float, offset: float, min_points: int,
+                   max_flatness: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The flat planes of one grid: (P,) mean squared residual, (P, 2) its regressors, (P,) points."""
+    cell = np.floor((xyz + offset) / voxel)
+    _, inverse, counts = np.unique(voxel_keys(xyz + offset, voxel), return_inverse=True, return_counts=True)
+    inverse = inverse.ravel()
+    dense = counts[inverse] >= min_points
+    empty = np.zeros(0), np.zeros((0, 2)), np.zeros(0)
+    if not dense.any():
+        return empty
+    _, group, k = np.unique(inverse[dense], return_inverse=True, return_counts=True)
+    order = np.argsort(group.ravel(), kind="stable")
+    xyz, cell, group = xyz[dense][order], cell[dense][order], group.ravel()[order]
+    starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+    centre = np.add.reduceat(xyz, starts, axis=0) / k[:, None]
+    d = xyz - centre[group]
+    scatter = np.add.reduceat(d[:, :, None] * d[:, None, :], starts, axis=0) / k[:, None, None]
+    lam, U = np.linalg.eigh(scatter)
+    normal = U[:, :, 0]
+    inside = (centre + offset) / voxel - cell[starts]                  # the centre within its voxel, 0..1
+    middle = (np.abs(inside - 0.5) <= 0.25) | (np.abs(normal) <= 0.5)
+    flat = (lam[:, 0] < max_flatness**2 * lam[:, 1]) & (lam[:, 1] > (0.15 * voxel) ** 2) & middle.all(axis=1)
+    n = normal[group]
+    r = np.linalg.norm(xyz, axis=1)
+    e2 = np.einsum("ki,ki->k", d, n) ** 2
+    cos2 = (np.einsum("ki,ki->k", xyz, n) / r) ** 2
+    y = np.add.reduceat(e2, starts) / (k - 3.0)                                  # unbiased mean square
+    X = np.c_[np.add.reduceat(cos2, starts), np.add.reduceat(r**2 * (1.0 - cos2), starts)] / k[:, None]
+    return y[flat], X[flat], k[flat].astype(np.float64)
 
 
 class PointToPlane:
@@ -46,6 +151,7 @@ class PointToPlane:
     def __init__(self, voxel_map: VoxelMap, points_body: np.ndarray, cov_body: np.ndarray, *,
                  gate_sigmas: float = 3.0, shared_plane_errors: bool = False):
         self.shared_plane_errors = bool(shared_plane_errors)
+
         self.voxel_map = voxel_map
         self.points_body = np.asarray(points_body, dtype=np.float64)
         self.cov_body = np.asarray(cov_body, dtype=np.float64)

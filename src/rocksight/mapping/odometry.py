@@ -24,7 +24,7 @@ from rocksight.io.sequences.base import ImuSample, LidarScan, RigCalibration, Se
 from rocksight.mapping import so3
 from rocksight.mapping.esikf import IteratedUpdate
 from rocksight.mapping.imu import ImuPropagator, ImuSamples, deskew_points, initialise_from_still
-from rocksight.mapping.lidar_update import PointToPlane
+from rocksight.mapping.lidar_update import PointNoise, PointToPlane, estimate_point_noise
 from rocksight.mapping.state import BA, BG, DIM, EXPO, GRAV, POS, ROT, VEL, NavState
 from rocksight.mapping.voxel_map import VoxelMap, point_covariances, voxel_keys
 
@@ -123,6 +123,7 @@ class LIOdometry:
         self.min_range, self.max_range = float(min_range), float(max_range)
         self.bearing_noise = float(bearing_noise)
         self.range_noise = float(calibration.lidar.range_noise)
+        self.map_noise: tuple[float, float] | None = None   # (range m, bearing rad) of the map's points, if not these
         self.gate_sigmas = float(gate_sigmas)
         self.map_radius = float(map_radius)
         self.init_duration = float(init_duration)
@@ -260,10 +261,15 @@ class LIOdometry:
     def _to_body(self, xyz_lidar: np.ndarray) -> np.ndarray:
         return xyz_lidar @ self.T_imu_lidar[:3, :3].T + self.T_imu_lidar[:3, 3]
 
-    def _with_covariances(self, xyz_lidar: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The points in the body frame (N, 3) and their range/bearing covariances there (N, 3, 3)."""
+    def _with_covariances(self, xyz_lidar: np.ndarray,
+                          noise: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The points in the body frame (N, 3) and their range/bearing covariances there (N, 3, 3).
+
+        ``noise`` (range m, bearing rad) in place of ``range_noise``, ``bearing_noise``.
+        """
+        range_noise, bearing_noise = noise if noise is not None else (self.range_noise, self.bearing_noise)
         R_il, t_il = self.T_imu_lidar[:3, :3], self.T_imu_lidar[:3, 3]
-        cov = R_il @ point_covariances(xyz_lidar, self.range_noise, self.bearing_noise) @ R_il.T
+        cov = R_il @ point_covariances(xyz_lidar, range_noise, bearing_noise) @ R_il.T
         return xyz_lidar @ R_il.T + t_il, cov
 
     def _insert(self, xyz_lidar: np.ndarray) -> None:
@@ -271,7 +277,7 @@ class LIOdometry:
         R, p = self.state.R, self.state.p
         R_il, t_il = self.T_imu_lidar[:3, :3], self.T_imu_lidar[:3, 3]
         used = self.map.accepting((xyz_lidar @ R_il.T + t_il) @ R.T + p)   # full (frozen) voxels ignore points
-        body, cov_body = self._with_covariances(xyz_lidar[used])
+        body, cov_body = self._with_covariances(xyz_lidar[used], self.map_noise)
         world = body @ R.T + p
         # p_w = R exp(dtheta) p_b + p: d p_w / d dtheta = -R [p_b]x
         J = -R @ so3.hat(body)
@@ -343,13 +349,27 @@ class LOdometry(LIOdometry):
         sweep: on the short preset 0 / 1 / 2 give 5.8 / 3.5 / 2.2 cm ATE)
     motion_time_constant : s, the remembered twist decays as exp(-dt / this) (0: constant velocity)
     shared_plane_errors : weight the matches of one plane as sharing its error
+    noise_from_scan : the range and bearing noise are measured from the first scan's own planes
+        (:func:`~rocksight.mapping.lidar_update.estimate_point_noise`) instead of taken from the
+        calibration and ``bearing_noise`` (both kept when the scan has too few flat planes). Two
+        figures, for two uses: the map's points carry the sensor's noise (``measured_noise``, the
+        scatter about the flattest planes, outliers dropped), so a voxel's flatness test and its
+        plane's covariance judge the surface against the true noise; the update's points carry
+        the scatter about every flat patch (``measured_scatter``, none dropped: the noise plus the
+        roughness of surfaces the map accepts as planes, what a new point meets). On small_gicp's
+        real pair (noise 6.5 mm / 0.000 deg, scatter 1.8 cm / 0.083 deg) 0.73 cm / 0.244 deg
+        against its reference -> 0.57 cm / 0.165 deg; the sensor's noise in both diverges (51 cm:
+        a wide prior's gate lets in mismatches weighted as if the surfaces were flat to 6 mm)
     everything else : as :class:`LIOdometry` (the IMU's noise and initialisation are unused)
     """
 
     def __init__(self, calibration: RigCalibration, *, rotation_sigma: float = np.radians(1.0),
                  position_sigma: float = 0.03, deskew_iterations: int = 2, motion_time_constant: float = 0.1,
-                 shared_plane_errors: bool = True, **kwargs):
+                 shared_plane_errors: bool = True, noise_from_scan: bool = False, **kwargs):
         super().__init__(calibration, **kwargs)
+        self.noise_from_scan = bool(noise_from_scan)
+        self.measured_noise: PointNoise | None = None      # the sensor's noise, from the flat planes
+        self.measured_scatter: PointNoise | None = None    # the scatter about every flat patch
         self.deskew_iterations = int(deskew_iterations)
         self.rotation_sigma = float(rotation_sigma)
         self.position_sigma = float(position_sigma)
@@ -367,6 +387,7 @@ class LOdometry(LIOdometry):
         odo.deskew_iterations = int(config.lo_deskew_iterations)
         odo.downsample = float(config.lo_downsample)
         odo.motion_time_constant = float(config.lo_motion_time_constant)
+        odo.noise_from_scan = bool(config.lo_noise_from_scan)
         return odo
 
     def register_frame(self, scan: LidarScan, imus: Iterable[ImuSample] = ()) -> FrameResult:
@@ -399,6 +420,16 @@ class LOdometry(LIOdometry):
         clock.lap("update")
         return self._grow_map(xyz, body, status, result, clock)                    # grow and refine the map
 
+    def _measure_noise(self, xyz_lidar: np.ndarray) -> None:
+        """The map's and the update's noise from one scan (``noise_from_scan``), where it has the planes."""
+        noise = estimate_point_noise(xyz_lidar)                                   # the flattest planes
+        scatter = estimate_point_noise(xyz_lidar, outlier_ratio=np.inf)           # every flat patch
+        if noise is None or scatter is None:
+            return
+        self.measured_noise, self.measured_scatter = noise, scatter
+        self.map_noise = noise.range_noise, noise.bearing_noise
+        self.range_noise, self.bearing_noise = scatter.range_noise, scatter.bearing_noise
+
     def _model(self, body: np.ndarray, cov: np.ndarray) -> PointToPlane:
         return PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas,
                             shared_plane_errors=self.shared_plane_errors)
@@ -407,6 +438,8 @@ class LOdometry(LIOdometry):
         # the first scan's body frame is the world; its pose is known by definition
         self.state = NavState(stamp=scan.end)
         self.P = np.eye(DIM) * 1e-10
+        if self.noise_from_scan:
+            self._measure_noise(self._in_range(scan.xyz))
         self._insert(self._prepare(scan.xyz, self.map_downsample))
         return FrameResult(scan.end, self.state.T_world_body, "initialised", 0,
                            scan_body=self._to_body(self._in_range(scan.xyz)))
