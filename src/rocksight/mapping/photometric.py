@@ -217,9 +217,9 @@ class PatchResiduals:
         u0 = np.minimum(np.floor(u).astype(np.int64), S - 2)
         v0 = np.minimum(np.floor(v).astype(np.int64), S - 2)
         fu, fv = u - u0, v - v0
-        flat = patch.reshape(N, S * S)
-        base = v0 * S + u0
-        g = lambda k: np.take_along_axis(flat, base + k, axis=1)
+        flat = patch.reshape(N * S * S)
+        base = v0 * S + u0 + (S * S) * np.arange(N)[:, None]              # into all the patches side by side
+        g = lambda k: np.take(flat, base + k)
         out = (1 - fv) * ((1 - fu) * g(0) + fu * g(1)) + fv * ((1 - fu) * g(S) + fu * g(S + 1))
         return np.where(inside, out, np.nan)
 
