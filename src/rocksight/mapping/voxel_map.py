@@ -242,7 +242,7 @@ class VoxelMap:
         for level in range(self.max_levels):
             if len(todo) == 0:
                 break
-            rows = self._lookup(voxel_keys(xyz[todo], self.root_size / 2**level, level))
+            rows = self._lookup(voxel_keys(np.take(xyz, todo, axis=0), self.root_size / 2**level, level))
             state = np.where(rows >= 0, self.nodes.state[np.maximum(rows, 0)], -1)
             is_plane = state == PLANE
             out[todo[is_plane]] = rows[is_plane]
@@ -306,9 +306,11 @@ class VoxelMap:
     def _of_nodes(self, node: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """(K,) bool: whether each node row in ``node`` (-1: none) is one of ``rows`` (``np.isin`` by a mask
         over the node table: a gather, not a sort)."""
-        mark = np.zeros(self.nodes.n + 1, bool)                     # the last entry stands for -1
+        if not len(rows):
+            return np.zeros(len(node), bool)
+        mark = np.zeros(self.nodes.n + 1, bool)                     # the last entry, never set, is mark[-1]
         mark[rows] = True
-        return mark[np.where(node >= 0, node, self.nodes.n)]
+        return np.take(mark, node)
 
     def _free_points(self, mask: np.ndarray) -> None:
         """Release pool points (marked dead, node -1); the pool is compacted when half of it is dead."""
