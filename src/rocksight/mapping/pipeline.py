@@ -216,8 +216,8 @@ class OutputMap:
         for j, (keys, values) in enumerate(self._levels):
             if len(keys) == 0:
                 continue
-            mean = values[:, self._SUM] / values[:, self._COUNT, None]
-            keep = np.linalg.norm(mean - np.asarray(centre, dtype=np.float64), axis=1) <= radius
+            d = values[:, self._SUM] / values[:, self._COUNT, None] - np.asarray(centre, dtype=np.float64)
+            keep = np.sqrt(np.einsum("ij,ij->i", d, d)) <= radius             # |mean - centre|
             dropped += int(np.count_nonzero(~keep))
             if not keep.all():
                 self._levels[j] = (keys[keep], np.compress(keep, values, axis=0))
