@@ -107,14 +107,19 @@ class ImagePyramid:
             if level:
                 h, w = (img.shape[0] // 2) * 2, (img.shape[1] // 2) * 2
                 img = 0.25 * (img[0:h:2, 0:w:2] + img[1:h:2, 0:w:2] + img[0:h:2, 1:w:2] + img[1:h:2, 1:w:2])
-            gu = np.full_like(img, np.nan)
-            gv = np.full_like(img, np.nan)
-            gu[:, 1:-1] = 0.5 * (img[:, 2:] - img[:, :-2])
-            gv[1:-1, :] = 0.5 * (img[2:, :] - img[:-2, :])
+            stacked = np.empty(img.shape + (3,), np.float32)             # one gather for value and gradient
+            stacked[:, :, 0] = img
+            gu, gv = stacked[:, :, 1], stacked[:, :, 2]                   # views (NaN where no central difference)
+            gu[:, [0, -1]] = np.nan
+            gv[[0, -1], :] = np.nan
+            np.subtract(img[:, 2:], img[:, :-2], out=gu[:, 1:-1])
+            gu[:, 1:-1] *= 0.5
+            np.subtract(img[2:, :], img[:-2, :], out=gv[1:-1, :])
+            gv[1:-1, :] *= 0.5
             self.levels.append(img)
             self.grad_u.append(gu)
             self.grad_v.append(gv)
-            self.stacked.append(np.stack([img, gu, gv], axis=2))      # one gather for value and gradient
+            self.stacked.append(stacked)
             self.cameras.append(camera.scaled(0.5**level))
 
 

@@ -142,8 +142,8 @@ class VisualMap:
         cand = np.flatnonzero(ok)
         if not len(cand):
             return 0
-        gx = bilinear(pyramid.grad_u[0], uv[cand, 0], uv[cand, 1])
-        gy = bilinear(pyramid.grad_v[0], uv[cand, 0], uv[cand, 1])
+        sample = bilinear(pyramid.stacked[0], uv[cand, 0], uv[cand, 1])     # value, grad u, grad v at once
+        gx, gy = sample[:, 1], sample[:, 2]
         score = np.nan_to_num(np.hypot(gx, gy), nan=0.0)
         cols = int(np.ceil(cam.width / self.grid))
         cell = (uv[cand, 1] // self.grid).astype(np.int64) * cols + (uv[cand, 0] // self.grid).astype(np.int64)
