@@ -328,7 +328,9 @@ class VoxelMap:
             new_rows = self.nodes.append(len(new_keys))
             self.nodes.key[new_rows] = new_keys
             self.nodes.level[new_rows] = level
-            self._reindex()
+            at = np.searchsorted(self._sorted_keys, new_keys)             # sorted, none present: merge them in
+            self._sorted_keys = np.insert(self._sorted_keys, at, new_keys)
+            self._sorted_rows = np.insert(self._sorted_rows, at, new_rows)
             rows = self._lookup(keys)
         return rows
 
