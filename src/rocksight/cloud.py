@@ -8,6 +8,10 @@ import numpy as np
 
 from rocksight.errors import InputError
 
+#: the per-point attribute that marks which points' colour was measured (nonzero) and which carry a
+#: placeholder (0: no camera saw the point; its ``rgb`` is meaningless, e.g. the colourer's grey 128)
+COLOUR_SEEN = "colour_seen"
+
 
 @dataclass(frozen=True, eq=False)
 class ColoredCloud:
@@ -62,6 +66,21 @@ class ColoredCloud:
     @property
     def has_color(self) -> bool:
         return self.rgb is not None
+
+    @property
+    def colour_known(self) -> np.ndarray | None:
+        """(N,) bool: points whose colour was measured; None when the cloud has no colour.
+
+        All True unless the ``colour_seen`` attribute (:data:`COLOUR_SEEN`, nonzero = seen) says otherwise.
+        No colour value is read as "unknown" by itself: black and grey are colours too.
+        """
+        if self.rgb is None:
+            return None
+        seen = self.attributes.get(COLOUR_SEEN)
+        if seen is None:
+            return np.ones(len(self), dtype=bool)
+        seen = np.asarray(seen)
+        return (seen.reshape(len(self), -1) != 0).all(axis=1)
 
     @property
     def finite(self) -> np.ndarray:

@@ -217,9 +217,15 @@ class KeyframeColourer:
 
     def colours(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray | None:
         """(N, 3) uint8 colours of map points (world), or None when no image was kept."""
+        coloured = self.coloured(points, normals)
+        return None if coloured is None else coloured.rgb
+
+    def coloured(self, points: np.ndarray, normals: np.ndarray | None = None) -> ColouredMap | None:
+        """The :class:`ColouredMap` of map points (``n_views == 0``: no view saw it), or None when no image
+        was kept."""
         if not self.views:
             return None
-        return colour_map(points, normals, self.views, self.camera, **self.options).rgb
+        return colour_map(points, normals, self.views, self.camera, **self.options)
 
 
 def _sample_linear(image: np.ndarray, lut: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -583,6 +589,12 @@ class VoxelColourer:
 
     def colours(self, points: np.ndarray, normals: np.ndarray | None = None) -> np.ndarray | None:
         """(N, 3) uint8 colours of map points (world), or None when no keyframe came."""
+        coloured = self.coloured(points, normals)
+        return None if coloured is None else coloured.rgb
+
+    def coloured(self, points: np.ndarray, normals: np.ndarray | None = None) -> ColouredMap | None:
+        """The :class:`ColouredMap` of map points (``n_views == 0``: no view saw the voxel), or None when no
+        keyframe came."""
         if self.keyframes == 0 and self._pending is None:
             return None
-        return self.result(points).rgb
+        return self.result(points)

@@ -509,15 +509,22 @@ class MappingPipeline:
                              "start, or the scans are empty", getattr(self.sequence, "path", None))
 
     def _build_cloud(self, run: _Run):
-        from rocksight.cloud import ColoredCloud
+        from rocksight.cloud import COLOUR_SEEN, ColoredCloud
 
         t = time.perf_counter()
         xyz, normals, from_plane = self.output.points()
         run.stage_seconds["map output"] += time.perf_counter() - t
         t = time.perf_counter()
-        rgb = self.colourer.colours(xyz, normals) if len(xyz) else None
+        attributes = {"plane_normal": from_plane.astype(np.uint8)}
+        if len(xyz) and hasattr(self.colourer, "coloured"):   # which points a view saw: colour_seen (1/0)
+            coloured = self.colourer.coloured(xyz, normals)
+            rgb = None if coloured is None else coloured.rgb
+            if coloured is not None:
+                attributes[COLOUR_SEEN] = (coloured.n_views > 0).astype(np.uint8)
+        else:
+            rgb = self.colourer.colours(xyz, normals) if len(xyz) else None
         run.stage_seconds["colour"] += time.perf_counter() - t
-        return ColoredCloud(xyz, rgb, normals, attributes={"plane_normal": from_plane.astype(np.uint8)})
+        return ColoredCloud(xyz, rgb, normals, attributes=attributes)
 
     def _write_outputs(self) -> None:
         from rocksight.io import write_cloud

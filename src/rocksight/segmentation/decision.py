@@ -255,10 +255,20 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
             t[name] = np.full(k, np.nan)
     else:
         col = color[inside]
-        r, g, b = mean(col[:, 0]), mean(col[:, 1]), mean(col[:, 2])
+        known = ~np.isnan(col[:, 0])  # unknown colour (NaN) gives no evidence: the known points' statistics
+        if known.all():
+            r, g, b = mean(col[:, 0]), mean(col[:, 1]), mean(col[:, 2])
+            d2 = (col[:, 0] - r[c]) ** 2 + (col[:, 1] - g[c]) ** 2 + (col[:, 2] - b[c]) ** 2
+            spread2 = mean(d2)
+        else:
+            wk = np.bincount(c, weights=known.astype(np.float64), minlength=k)
+            with np.errstate(invalid="ignore", divide="ignore"):  # no known point: NaN, as without colour
+                kmean = lambda v: np.bincount(c, weights=np.where(known, v, 0.0), minlength=k) / wk
+                r, g, b = kmean(np.nan_to_num(col[:, 0])), kmean(np.nan_to_num(col[:, 1])), kmean(np.nan_to_num(col[:, 2]))
+                d2 = (col[:, 0] - r[c]) ** 2 + (col[:, 1] - g[c]) ** 2 + (col[:, 2] - b[c]) ** 2
+                spread2 = kmean(np.nan_to_num(d2))
         t["chroma_r"], t["chroma_g"] = r, g
-        d2 = (col[:, 0] - r[c]) ** 2 + (col[:, 1] - g[c]) ** 2 + (col[:, 2] - b[c]) ** 2
-        t["chroma_spread"] = np.sqrt(mean(d2))
+        t["chroma_spread"] = np.sqrt(spread2)
     empty = n == 0
     for name, value in t.items():
         if name not in ("points", "area"):

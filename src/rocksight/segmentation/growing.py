@@ -43,7 +43,8 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     ----------
     pairs : (M, 2) int, candidate neighbour pairs (e.g. the radius graph)
     xyz : (N, 3) float64, metres
-    color : (N, 3) float64 chromaticity, or None to skip the colour test (2.13)
+    color : (N, 3) float64 chromaticity, or None to skip the colour test (2.13); a NaN row is a point of
+        unknown colour, whose pairs pass (2.13) on geometry alone
     normals : (N, 3) float64, unit
     max_distance : float, metres (eps_d); ``inf`` skips (2.12)
     max_color_difference : float, L1 chromaticity (eps_c)
@@ -77,8 +78,8 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
         # explicit sums (not einsum) so the BFS reference evaluates the very same float expression
         ok = np.abs(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]) >= cos_min  # (2.14)
         if use_color:
-            ok &= (np.abs(a[:, 3] - b[:, 3]) + np.abs(a[:, 4] - b[:, 4])
-                   + np.abs(a[:, 5] - b[:, 5])) <= eps_c  # (2.13)
+            ok &= ~((np.abs(a[:, 3] - b[:, 3]) + np.abs(a[:, 4] - b[:, 4])
+                     + np.abs(a[:, 5] - b[:, 5])) > eps_c)  # (2.13); an unknown (NaN) end passes
         if active is not None:
             ok &= np.take(active, i) & np.take(active, j)
         if np.isfinite(d2_max):

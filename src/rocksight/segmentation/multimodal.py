@@ -326,7 +326,17 @@ class RockSegmenter:
             warnings.append("cloud has no colour: segmented by geometry alone (criteria 2.11 colour range "
                             "and 2.13 skipped)")
             return None
-        return chromaticity(cloud.rgb[index])
+        color = chromaticity(cloud.rgb[index])
+        known = cloud.colour_known[index]
+        if not known.all():  # colour_seen: a point no camera saw gives no colour evidence (NaN chromaticity)
+            if not known.any():
+                warnings.append("no point's colour is known (colour_seen is 0 everywhere): segmented by "
+                                "geometry alone (criteria 2.11 colour range and 2.13 skipped)")
+                return None
+            warnings.append(f"{int((~known).sum())} of {len(known)} points have unknown colour (colour_seen 0): "
+                            "they pass the colour criteria on geometry alone")
+            color[~known] = np.nan
+        return color
 
     def _reference_density(self, xyz, feats: PointFeatures, th: dict):
         """(N,) local reference rho, or None for the paper's raw rho (see ``relative_density``)."""
@@ -344,8 +354,8 @@ class RockSegmenter:
         candidate = (rho >= t_rho) & (feats.roughness >= t_sigma) & feats.valid
         if self.support_surface:  # seeds stand out of the ground (beyond the paper)
             candidate &= ~support & (height >= 0.5 * th["min_protrusion"])
-        if color is not None:
-            candidate &= in_color_range(color, self.color_min, self.color_max)
+        if color is not None:  # unknown colour (NaN): no evidence against, as on a colourless cloud
+            candidate &= in_color_range(color, self.color_min, self.color_max) | np.isnan(color[:, 0])
         th["T_rho"] = t_rho
         th["T_rho_relative"] = ref is not None
         th["T_sigma"] = t_sigma
@@ -497,7 +507,7 @@ class RockSegmenter:
             near = np.einsum("ij,ij->i", xyz[edges[:, 0]] - xyz[edges[:, 1]], xyz[edges[:, 0]] - xyz[edges[:, 1]])
             edges = edges[near <= eps_d**2]
         same = np.abs(color[edges[:, 0]] - color[edges[:, 1]]).sum(axis=1)
-        edges = edges[same <= self.max_color_difference]  # (2.13), L1 over r, g, b as in growth
+        edges = edges[~(same > self.max_color_difference)]  # (2.13), L1 over r, g, b as in growth; NaN passes
         if self.flank_normal_angle < math.pi / 2:
             turn = np.abs(np.einsum("ij,ij->i", normals[edges[:, 0]], normals[edges[:, 1]]))
             edges = edges[turn >= math.cos(self.flank_normal_angle)]
@@ -558,6 +568,16 @@ class RockSegmenter:
         bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
         bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
         edges = select_pairs(pairs, passing & (bi & bj & 1).view(bool) & ((bi | bj) & 2).astype(bool))
+        unknown = None if color is None else np.isnan(color[:, 0])
+        if unknown is not None and unknown.any() and len(edges):
+            # a pair with an end of unknown colour passed (2.13) on geometry alone, so (2.13) cannot stop
+            # the leak through it: its foot candidates must pass the colourless criterion (tilted)
+            tilt = np.abs(normals @ np.asarray(th["up"], dtype=np.float64)) if normals is not None else None
+            tilted = (np.zeros(len(unknown), bool) if tilt is None or not support.any()
+                      else tilt < np.percentile(tilt[support], 10.0))
+            i, j = edges[:, 0], edges[:, 1]
+            ok_i, ok_j = ~allowed[i] | tilted[i], ~allowed[j] | tilted[j]
+            edges = edges[~(unknown[i] | unknown[j]) | (ok_i & ok_j)]
         out = self._hop(clusters, edges, allowed, self.foot_hops)
         th["foot_hops"] = self.foot_hops
         th["foot_points"] = int(((out >= 0) & (clusters < 0)).sum())
@@ -613,14 +633,15 @@ class RockSegmenter:
         radial = np.linalg.norm(plane[rock] - centre[c], axis=1)
         radius = np.maximum(_component_percentile(radial, c, 0.9, k), th["radius"])
         # soil of each rock: support points in its annulus, not near any rock (nearest centre decides)
-        soil_idx = np.flatnonzero(free & support)
+        known = ~np.isnan(chroma[:, 0])  # the colour models use the points of known colour only
+        soil_idx = np.flatnonzero(free & support & known)
         live = np.flatnonzero(count > 0)  # ids emptied by the earlier steps have no centre
         dc, nc = cKDTree(centre[live]).query(plane[soil_idx], k=1)
         nc = live[nc]
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
         ring &= owner[soil_idx] < 0
         soil_idx, soil_of = soil_idx[ring], nc[ring]
-        top = rock & ~support
+        top = rock & ~support & known
         m_rock, c_rock, n_rock = _gaussians(chroma[top], clusters[top], k)
         m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
         ok = (n_rock >= 20) & (n_soil >= 20)

@@ -68,7 +68,7 @@ def local_reference_density(xyz: np.ndarray, density: np.ndarray, window: float)
 
 
 def in_color_range(color: np.ndarray | None, color_min, color_max) -> np.ndarray:
-    """(N,) bool: chromaticity inside the box [C_min, C_max]; all True without colour.
+    """(N,) bool: chromaticity inside the box [C_min, C_max] (False for a NaN row, unknown colour).
 
     Parameters
     ----------
