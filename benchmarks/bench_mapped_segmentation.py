@@ -36,9 +36,24 @@ true surface: 1.06-1.20 cm (p90 2.9-3.0 cm) with every voxel,
 mapped crop is within 3 points of the direct one in every row (above it on short: the direct
 crop there is 0.55-0.70 cm spacing with 1 cm noise, where the segmenter loses rock; on the
 traverse it is within 0.14 points at the same count and 2.78 below the sparser 10.6k-point
-direct crop; on short-2 2.03 below at the same count). What is left: map points no camera image
-saw are grey (128, 128, 128) in the map (3-9 % of these crops); on short-2 they cover part of a
-rock, the growth stops at the grey edge and that part is lost (recall 0.79 against 0.92).
+direct crop; on short-2 2.03 below at the same count). Map points no camera image saw are grey
+(128, 128, 128) in the map (9.2 / 3.1 / 5.7 % of the short-0/1/2 crops); on short-2 they cover part
+of a rock, the growth stopped at the grey edge and that part was lost (recall 0.79 against 0.92).
+
+Since 8d5c3aa the lvio map marks them (PLY/PCD property ``colour_seen`` uchar, 0 = no view saw
+the voxel) and the segmenter gives them no colour evidence (their pairs pass the colour criterion on
+geometry alone; colour statistics use the known points). Same maps (re-mapped at 8d5c3aa), the
+attribute dropped ("grey") or kept ("mask"), lvio tail 0.5, accuracy % / IoU / precision / recall:
+
+    sequence  grey                       mask
+    short-0   96.93 / 0.537 / .63 / .79  96.71 / 0.527 / .60 / .81
+    short-1   98.52 / 0.934 / .96 / .97  98.81 / 0.947 / .97 / .98
+    short-2   92.58 / 0.784 / .99 / .79  94.09 / 0.827 / .99 / .84   (direct: 94.61 / 0.829 / .89 / .92)
+
+(``--cache`` folders with the maps re-made: a map cached before 8d5c3aa has no ``colour_seen`` and is
+segmented as "grey".) Short-2's gap to the direct crop is now 0.52 points (was 2.03); short-0 loses
+0.01 IoU: geometry alone lets the rock growth pass into the unseen soil next to it, as on a
+colourless cloud.
 """
 
 from __future__ import annotations
