@@ -32,3 +32,16 @@ def test_grey_without_the_property_is_colour(tmp_path):
     path = tmp_path / "plain.ply"
     write_cloud(path, ColoredCloud(np.eye(3), rgb))
     np.testing.assert_array_equal(read_cloud(path).colour_known, [True, True, True])
+
+
+def test_nan_float_colour_marks_the_row_unknown(tmp_path):
+    import plyfile
+
+    v = np.zeros(3, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("red", "f4"), ("green", "f4"), ("blue", "f4")])
+    v["x"] = [0, 1, 2]
+    v["red"], v["green"], v["blue"] = [0.5, np.nan, 0.0], [0.25, np.nan, 0.0], [1.0, np.nan, 0.0]
+    path = tmp_path / "float_colour.ply"
+    plyfile.PlyData([plyfile.PlyElement.describe(v, "vertex")]).write(str(path))
+    back = read_cloud(path)
+    np.testing.assert_array_equal(back.colour_known, [True, False, True])  # black (row 2) is a colour
+    np.testing.assert_array_equal(back.rgb[0], [128, 64, 255])

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import plyfile
 
-from rocksight.cloud import ColoredCloud
+from rocksight.cloud import COLOUR_SEEN, ColoredCloud
 from rocksight.errors import InputError
 from rocksight.io._common import (
     COLOR_NAMES,
@@ -189,6 +189,11 @@ def read_ply(path: Path) -> ColoredCloud:
     ``diffuse_red ...``) -> rgb, scaled to 8 bit if stored as ushort or float;
     ``nx ny nz`` -> normals; every other scalar vertex property -> an attribute
     with the file's dtype, in file order. Other elements (faces, ...) are ignored.
+    A ``colour_seen`` property (uchar, 0 = no camera saw the point) is the
+    per-point colour-known mask (:attr:`ColoredCloud.colour_known`); without one,
+    float colour channels with a NaN/inf value in a row mark that row unknown
+    (``colour_seen`` 0, the row's rgb 0). No other colour value (black, grey) is
+    read as unknown: it is a colour.
     """
     data = _read_vertices(path)
     names = list(data.dtype.names or ())
@@ -198,16 +203,24 @@ def read_ply(path: Path) -> ColoredCloud:
     xyz = np.column_stack([data[n].astype(np.float64) for n in xyz_names]) if len(data) else np.empty((0, 3))
     used = set(xyz_names)
     rgb = normals = None
+    extra = {}
     color_names = find_triplet(names, COLOR_NAMES)
     if color_names is not None:
         used.update(color_names)
-        rgb = rgb_from_channels(np.column_stack([data[n] for n in color_names]))
+        channels = np.column_stack([data[n] for n in color_names])
+        rgb = rgb_from_channels(channels)
+        if rgb is not None and channels.dtype.kind == "f" and COLOUR_SEEN not in names:
+            # float colour with NaN/inf: unambiguously unknown there (not black) -> the colour_seen mask
+            known = np.isfinite(channels).all(axis=1)
+            if not known.all():
+                used.add(COLOUR_SEEN)
+                extra[COLOUR_SEEN] = known.astype(np.uint8)
     normal_names = find_triplet(names, NORMAL_NAMES)
     if normal_names is not None:
         used.update(normal_names)
         normals = np.column_stack([data[n].astype(np.float64) for n in normal_names])
     attributes = {n: native(data[n]) for n in names if n not in used}
-    return make_cloud(path, xyz, rgb, normals, attributes)
+    return make_cloud(path, xyz, rgb, normals, {**attributes, **extra})
 
 
 def write_ply(path: Path, cloud: ColoredCloud, *, binary: bool = True) -> None:
