@@ -29,6 +29,18 @@ Busy time per 10 Hz scan (this loaded machine): lo 0.07-0.43 s, lio 0.2-0.24 s, 
 tuned GICP 0.5-1.1 s (0.05 m grid: 0.09-0.2x real time). The LiDAR-only mode is no worse than the
 tuned GICP on 4 of the 6 (not traverse 0, not flat 1); on flat ground it stays chaotic (see
 LOdometry): small changes move flat 1 between 0.8 and 11 m.
+
+The point noise measured from the scan (lo_noise_from_scan, 2026-12-17) leaves every row above as it
+is: the simulator's 16-20k point sweeps give 19-60 flat 0.5 m patches, under the 100 the estimate
+needs, so the calibration's noise stays (checked: short 0 1.99, traverse 0 11.79 cm). On small_gicp's
+real pair (70k points, ~300 patches; measured noise 6.5 mm / 0.000 deg, scatter about every patch
+1.8 cm / 0.083 deg) the LiDAR-only pose against its reference goes 0.73 cm / 0.244 deg -> 0.57 cm /
+0.165 deg. Traverse 0 stays chaotic in the LiDAR-only settings (all ATE, cm): as committed 11.8;
+max_iterations 10: 10.5; lo_motion_time_constant 0.3: 13.4, 0 (constant velocity): 431; plane
+errors not shared: 391; lo_deskew_iterations 1 / 4: 6.2 / 7.3, but short 0 1.99 -> 3.49 / 2.74 and short 1
+1.71 -> 2.85 / 2.11, so the default stays 2. The jumps are at 23-27 s (steady walking after a 0.2 m climb;
+scan-to-scan errors of 10-20 cm there); over the run 484 of 600 scans end unconverged at the
+iteration limit (5). Not fixed.
 """
 
 from __future__ import annotations
