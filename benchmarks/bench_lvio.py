@@ -65,6 +65,23 @@ from other jobs), ms per scan, each stage timed by process CPU time / by wall ti
     at the end (KeyframeColourer)   11.2 % / 37.8 % / 7.2, 89 %   +29.4 s CPU = +49 ms per scan
     KISS-ICP (defaults): 7.9 ms per scan wall in register_frame, 12.8 ms process CPU (its threads);
     ATE 4.93 m.
+
+After the speed pass (issue 8: np.take row gathers, IMU deskew on all points at once, packed output-map
+tables, sorted-index merge in the voxel map, lighter pyramid and colour sampling), ``--clocks cpu``,
+traverse (0), the committed trees at d9b62ef and at 0cdd477 run back to back (same machine, load
+average 2.1-2.6), CPU ms per scan:
+
+    stage        d9b62ef  0cdd477        stage        d9b62ef  0cdd477
+    read             2.7      2.6        map            21.3     17.2
+    map output      29.2     23.9        photometric    22.4     19.3
+    colour          16.9     16.1        visual_map      3.9      3.9
+    propagate        2.3      2.2        deskew          9.3      5.5
+    downsample       3.4      3.3        update          4.4      4.3
+    total CPU       117.5    100.1 ms per scan (real-time factor on CPU time 0.85 -> 1.00);
+    wall            126.9    100.2 ms per scan (real-time factor 0.79 -> 1.00)
+    ATE 1.04 cm both; map 713975 -> 713974 points; colour after gain 11.2 % / 37.6 % / 7.2, 88 % both
+    (the map and trajectory of the first 100 scans match bit for bit except the deskew's float
+    rounding: trajectory within 1.2e-9 m, 0.3 % of the map's normals and 0.04 % of its colours moved).
 """
 
 from __future__ import annotations
