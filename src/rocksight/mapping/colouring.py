@@ -578,10 +578,14 @@ class VoxelColourer:
         n = np.zeros(len(points), np.int64)
         if len(points):
             keys = voxel_keys(points, self.voxel)
+            order = np.argsort(keys)                    # binary searches in key order stay in cache: ~3x faster
+            sorted_keys = np.take(keys, order)
             for table in self._settled:
                 if not len(table["key"]):
                     continue
-                i = np.minimum(np.searchsorted(table["key"], keys), len(table["key"]) - 1)
+                i = np.empty(len(keys), np.int64)
+                i[order] = np.searchsorted(table["key"], sorted_keys)
+                i = np.minimum(i, len(table["key"]) - 1)
                 found = table["key"][i] == keys
                 linear[found] = table["linear"][i[found]]
                 n[found] = table["n"][i[found]]
