@@ -82,6 +82,10 @@ average 2.1-2.6), CPU ms per scan:
     ATE 1.04 cm both; map 713975 -> 713974 points; colour after gain 11.2 % / 37.6 % / 7.2, 88 % both
     (the map and trajectory of the first 100 scans match bit for bit except the deskew's float
     rounding: trajectory within 1.2e-9 m, 0.3 % of the map's normals and 0.04 % of its colours moved).
+    A second pair, d9b62ef against 540380e (two more lookup changes), load 0.8-0.9 but a slower machine
+    spell (the same base tree 7 % slower): 125.5 -> 111.1 ms CPU per scan, real-time factor 0.79 -> 0.90
+    (map output 30.7 -> 26.6, map 22.8 -> 19.2, photometric 24.3 -> 21.2, deskew 9.9 -> 6.0, colour
+    17.9 -> 17.7). So about -11 to -15 % CPU; under 100 ms per scan only on a fast spell of this machine.
 """
 
 from __future__ import annotations
