@@ -250,6 +250,23 @@ class OutputMap:
         return xyz, normals, from_plane
 
 
+def block_sums(cell_keys: np.ndarray, values: np.ndarray, query: np.ndarray, cell: float) -> np.ndarray:
+    """(Q, k) the sums of ``values`` (C, k), one row per occupied cell of edge ``cell`` (m) whose sorted
+    keys are ``cell_keys`` (C,), over the 3x3x3 block of cells around each ``query`` point (Q, 3), m:
+    27 binary-searched lookups, cells that are not occupied add nothing."""
+    from rocksight.mapping.voxel_map import voxel_keys
+
+    total = np.zeros((len(query), values.shape[1]))
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dz in (-1, 0, 1):
+                k = voxel_keys(query + cell * np.array([dx, dy, dz]), cell)
+                i = np.minimum(np.searchsorted(cell_keys, k), len(cell_keys) - 1)
+                found = cell_keys[i] == k
+                total[found] += values[i[found]]
+    return total
+
+
 def typical_counts(xyz: np.ndarray, count: np.ndarray, cell: float) -> np.ndarray:
     """(N,) the count-weighted mean count, sum(c^2) / sum(c), of the points in the 3x3x3 block of cells
     of edge ``cell`` (m) around each point of ``xyz`` (N, 3) m (itself included): the count of the voxel
@@ -263,14 +280,7 @@ def typical_counts(xyz: np.ndarray, count: np.ndarray, cell: float) -> np.ndarra
     c = np.asarray(count, dtype=np.float64)
     sums = np.column_stack([np.bincount(inverse, c, len(cell_keys)), np.bincount(inverse, c * c, len(cell_keys))])
     centre = (np.floor(local[first] / cell) + 0.5) * cell                 # one point per occupied cell
-    total = np.zeros_like(sums)
-    for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            for dz in (-1, 0, 1):
-                k = voxel_keys(centre + cell * np.array([dx, dy, dz]), cell)
-                i = np.minimum(np.searchsorted(cell_keys, k), len(cell_keys) - 1)
-                found = cell_keys[i] == k
-                total[found] += sums[i[found]]
+    total = block_sums(cell_keys, sums, centre, cell)
     return (total[:, 1] / np.maximum(total[:, 0], 1e-12))[inverse]
 
 
@@ -296,15 +306,7 @@ def neighbourhood_normals(xyz: np.ndarray, index: np.ndarray, radius: float) -> 
     p = local[order]
     m = np.concatenate([np.ones((len(p), 1)), p, (p[:, :, None] * p[:, None, :]).reshape(-1, 9)], axis=1)
     moments = np.add.reduceat(m, starts, axis=0)           # (C, 13): count, sum, sum of outer products
-    query = local[index]
-    total = np.zeros((len(index), 13))
-    for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            for dz in (-1, 0, 1):
-                k = voxel_keys(query + cell * np.array([dx, dy, dz]), cell)
-                i = np.minimum(np.searchsorted(cell_keys, k), len(cell_keys) - 1)
-                found = cell_keys[i] == k
-                total[found] += moments[i[found]]
+    total = block_sums(cell_keys, moments, local[index], cell)
     n = np.maximum(total[:, 0], 1.0)
     mean = total[:, 1:4] / n[:, None]
     cov = total[:, 4:].reshape(-1, 3, 3) / n[:, None, None] - mean[:, :, None] * mean[:, None, :]
