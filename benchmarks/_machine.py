@@ -20,3 +20,11 @@ def describe_machine() -> str:
         pass
     return (f"machine: {cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; "
             f"Python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}")
+
+
+def apply_overrides(section, items) -> None:
+    """Set ``KEY=VALUE`` strings (a benchmark's ``--set``) on a config section, each value cast to the
+    type of the field's default."""
+    for item in items:
+        key, value = item.split("=", 1)
+        setattr(section, key, type(getattr(section, key))(value))

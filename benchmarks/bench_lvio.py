@@ -101,7 +101,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import describe_machine
+from _machine import apply_overrides, describe_machine
 
 
 def run(seq, odo, with_camera: bool):
@@ -283,9 +283,7 @@ def pipeline_benchmark(args) -> None:
 
     folder = Path(args.sequence)
     config = RocksightConfig()
-    for item in args.set:
-        key, value = item.split("=", 1)
-        setattr(config.mapping, key, type(getattr(config.mapping, key))(value))
+    apply_overrides(config.mapping, args.set)
     print(f"sequence {folder}; config overrides: {args.set or 'none'}; OMP_NUM_THREADS="
           f"{os.environ.get('OMP_NUM_THREADS', 'unset')}")
     runs = {}
@@ -367,9 +365,7 @@ def main() -> None:
     folder = Path(args.sequence)
     seq = open_sequence(args.sequence)
     config = MappingConfig()
-    for item in args.set:
-        key, value = item.split("=", 1)
-        setattr(config, key, type(getattr(config, key))(value))
+    apply_overrides(config, args.set)
     print(f"sequence {folder}; config overrides: {args.set or 'none'}")
 
     class LIO(_KeepInserted, LIOdometry):

@@ -55,7 +55,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import describe_machine
+from _machine import apply_overrides, describe_machine
 
 
 def _rss_mb() -> float:
@@ -238,9 +238,7 @@ def main() -> None:
           f"{turn_a:.2f} and {turn_b:.2f} s ({turn_b - turn_a:.1f} s per lap), {args.minutes:g} min of data; "
           f"cache {cache} ({cache.stat().st_size / 1e6:.0f} MB, {time.perf_counter() - t:.0f} s)")
     config = RocksightConfig()
-    for item in args.set:
-        key, value = item.split("=", 1)
-        setattr(config.mapping, key, type(getattr(config.mapping, key))(value))
+    apply_overrides(config.mapping, args.set)
     print(f"config overrides: {args.set or 'none'}; map_radius {config.mapping.map_radius} m, output_radius "
           f"{config.mapping.output_radius} m; RSS before mapping {_rss_mb():.0f} MB (peak {_peak_mb():.0f})")
     print(f"  {'data s':>7}{'frames':>7}{'RSS MB':>8}{'peak MB':>8}{'voxel map':>10}{'out map':>9}{'out MB':>7}"

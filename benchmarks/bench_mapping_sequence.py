@@ -20,7 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _machine import describe_machine  # noqa: E402
+from _machine import apply_overrides, describe_machine  # noqa: E402
 
 
 def main() -> None:
@@ -38,9 +38,7 @@ def main() -> None:
 
     seq = open_sequence(args.sequence)
     config = MappingConfig()
-    for item in args.set:
-        key, value = item.split("=", 1)
-        setattr(config, key, type(getattr(config, key))(value))
+    apply_overrides(config, args.set)
     if args.set:
         print("mapping config:", ", ".join(args.set))
     odo = LIOdometry.from_config(config, seq.calibration)

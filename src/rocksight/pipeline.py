@@ -201,6 +201,13 @@ class SegmentPipeline(_CloudSteps):
               f"in {len(s['clusters'])} clusters -> {self.output_path}")
 
 
+def prepare_output_dir(path: Path) -> None:
+    """Create a demo's output folder (and its parents); an existing file of that name is an input error."""
+    if path.exists() and not path.is_dir():
+        raise InputError("output exists and is not a folder", path)
+    path.mkdir(parents=True, exist_ok=True)
+
+
 @dataclass
 class DemoPipeline:
     """``rocksight demo``: simulate a field scene -> segment it -> score it ->
@@ -214,7 +221,7 @@ class DemoPipeline:
 
     def run(self) -> dict:
         self.config = load_config(self.config_path)
-        self._prepare_output()
+        prepare_output_dir(self.output_dir)
         self._simulate()
         self._segment()
         self._evaluate()
@@ -222,11 +229,6 @@ class DemoPipeline:
         self._write()
         self._report()
         return self.summary
-
-    def _prepare_output(self) -> None:
-        if self.output_dir.exists() and not self.output_dir.is_dir():
-            raise InputError("output exists and is not a folder", self.output_dir)
-        self.output_dir.mkdir(parents=True, exist_ok=True)
 
     def _simulate(self) -> None:
         from rocksight.simulation import simulate_scene
@@ -515,7 +517,7 @@ class MappedDemoPipeline:
 
     def run(self) -> dict:
         self.config = load_config(self.config_path)
-        self._prepare_output()
+        prepare_output_dir(self.output_dir)
         self._simulate()           # the sensor streams and the true mesh
         self._map()                # LIO: map.ply, trajectory.tum, map.json
         self._crop()               # the map within the arm's work radius of the final pose (2.7)
@@ -526,11 +528,6 @@ class MappedDemoPipeline:
         self._write()
         self._report()
         return self.summary
-
-    def _prepare_output(self) -> None:
-        if self.output_dir.exists() and not self.output_dir.is_dir():
-            raise InputError("output exists and is not a folder", self.output_dir)
-        self.output_dir.mkdir(parents=True, exist_ok=True)
 
     def _simulate(self) -> None:
         from rocksight.simulation.sequence import simulate_sequence
