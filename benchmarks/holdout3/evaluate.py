@@ -6,6 +6,7 @@
 Scene i uses seed first_seed + i and condition conditions[i % len(conditions)] (default: the eight of
 generator.CONDITIONS, one scene each). Each scene is written to --cache DIR (reused when present with the same
 seed and condition), then `rocksight segment cloud.ply -o seg.ply --summary summary.json` runs as a subprocess
+(its outputs in a private temporary folder, so runs sharing a cache never read each other's labels)
 and its `label` is scored against the truth: the paper's accuracy (all points), rock IoU, precision and
 recall per scene; the means and the worst scene; false rock per semantic class (share of the class's points
 labelled rock) and missed rock per rock kind (share of its true rock points labelled non-rock, and how many
@@ -63,17 +64,21 @@ def get_scene(cache: Path, seed: int, cond: str):
 
 
 def run_segment(exe: str, d: Path, config: Path | None):
-    cmd = [exe, "segment", str(d / "cloud.ply"), "-o", str(d / "seg.ply"), "--summary", str(d / "summary.json")]
-    if config is not None:
-        cmd += ["--config", str(config)]
-    t = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    t = time.perf_counter() - t
-    if r.returncode != 0:
-        raise RuntimeError(f"rocksight segment failed on {d} (exit {r.returncode}): {r.stderr.strip()[-400:]}")
+    """Segment the cached scene's cloud; outputs go to a private temporary folder, never into the
+    shared cache, so two runs sharing a cache (say, two configs at once) cannot read each other's labels."""
     from plyfile import PlyData
 
-    label = np.asarray(PlyData.read(str(d / "seg.ply"))["vertex"].data["label"])
+    with tempfile.TemporaryDirectory(prefix="holdout3_seg_") as out:
+        out = Path(out)
+        cmd = [exe, "segment", str(d / "cloud.ply"), "-o", str(out / "seg.ply"), "--summary", str(out / "summary.json")]
+        if config is not None:
+            cmd += ["--config", str(config)]
+        t = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        t = time.perf_counter() - t
+        if r.returncode != 0:
+            raise RuntimeError(f"rocksight segment failed on {d} (exit {r.returncode}): {r.stderr.strip()[-400:]}")
+        label = np.asarray(PlyData.read(str(out / "seg.ply"))["vertex"].data["label"])
     return label, t
 
 
