@@ -127,6 +127,10 @@ class OutputMap:
         self.tail_ratio = float(tail_ratio)
         self.tail_cell = 3.0 * self.voxel if tail_cell is None else float(tail_cell)
         self._levels: list[tuple[np.ndarray, np.ndarray]] = []   # sorted tables, largest first
+        # remove_far's cheap schedule: no voxel mean is farther than _reach from _anchor (a bound kept by
+        # insert), so a pass whose centre is within radius - _reach of the anchor would drop nothing
+        self._anchor: np.ndarray | None = None
+        self._reach = 0.0
 
     # a table is (keys (M,) int64 sorted, values (M, 10) float64): one array per table, so a lookup adds and a
     # merge gathers all of a voxel's sums at once; counts are float64 (exact below 2^53)
@@ -157,19 +161,24 @@ class OutputMap:
         keys = voxel_keys(points_world, self.voxel)
         order = np.argsort(keys, kind="stable")                         # group this scan's points by voxel
         keys = keys[order]
+        sensor_world = np.asarray(sensor_world, dtype=np.float64)
         per_point = np.empty((n, 10))                                   # sum, count, view, normal columns
-        per_point[:, self._SUM] = np.take(points_world, order, axis=0)   # np.take: faster than a fancy index
+        per_point[:, self._SUM] = points_world
         per_point[:, self._COUNT] = 1.0
         view = per_point[:, self._VIEW]
-        np.subtract(np.asarray(sensor_world, dtype=np.float64), per_point[:, self._SUM], out=view)
-        view /= np.maximum(np.linalg.norm(view, axis=1, keepdims=True), 1e-9)
-        normals = per_point[:, self._NORMAL]
+        np.subtract(sensor_world, points_world, out=view)
+        dist = np.sqrt(np.einsum("ij,ij->i", view, view))              # |sensor - point|
+        if self._anchor is None:
+            self._anchor = sensor_world.copy()
+        self._reach = max(self._reach, float(np.linalg.norm(sensor_world - self._anchor)) + float(dist.max()))
+        view /= np.maximum(dist, 1e-9)[:, None]
         if plane_normals is None:
-            normals[:] = 0.0
-        else:
-            normals[:] = np.take(np.asarray(plane_normals, dtype=np.float64), order, axis=0)
-        flip = np.einsum("ij,ij->i", normals, view) < 0                 # oriented towards the sensor that saw it
-        normals[flip] *= -1.0
+            per_point[:, self._NORMAL] = 0.0
+        else:                                                           # oriented towards the sensor that saw it
+            plane_normals = np.asarray(plane_normals, dtype=np.float64)
+            sign = np.where(np.einsum("ij,ij->i", plane_normals, view) < 0, -1.0, 1.0)
+            np.multiply(plane_normals, sign[:, None], out=per_point[:, self._NORMAL])
+        per_point = np.take(per_point, order, axis=0)                   # np.take: faster than a fancy index
         starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
         batch = (keys[starts], np.add.reduceat(per_point, starts, axis=0))
         k, v = batch[0], batch[1].copy()                               # the map's tables are added into in place
@@ -210,17 +219,30 @@ class OutputMap:
         return keys[order], np.take(np.concatenate([a[1], b[1]]), order, axis=0)
 
     def remove_far(self, centre: np.ndarray, radius: float | None = None) -> int:
-        """Drop voxels farther than ``radius`` (default: the map's) from ``centre`` (3,); returns how many."""
+        """Drop voxels farther than ``radius`` (default: the map's) from ``centre`` (3,); returns how many.
+
+        A pass over the map runs only when a voxel can be beyond the radius: every voxel's mean is within
+        a bound (``_reach``, kept by :meth:`insert` from its sensor positions and ranges) of the last
+        pass's centre."""
         radius = self.radius if radius is None else float(radius)
-        dropped = 0
+        centre = np.asarray(centre, dtype=np.float64)
+        if self._anchor is None:
+            return 0                                                          # empty
+        if self._reach + float(np.linalg.norm(centre - self._anchor)) < radius * (1.0 - 1e-9):
+            return 0                                                          # every voxel is within reach
+        dropped, reach = 0, 0.0
         for j, (keys, values) in enumerate(self._levels):
             if len(keys) == 0:
                 continue
-            d = values[:, self._SUM] / values[:, self._COUNT, None] - np.asarray(centre, dtype=np.float64)
-            keep = np.sqrt(np.einsum("ij,ij->i", d, d)) <= radius             # |mean - centre|
+            d = values[:, self._SUM] / values[:, self._COUNT, None] - centre
+            dist = np.sqrt(np.einsum("ij,ij->i", d, d))                        # |mean - centre|
+            keep = dist <= radius
             dropped += int(np.count_nonzero(~keep))
             if not keep.all():
                 self._levels[j] = (keys[keep], np.compress(keep, values, axis=0))
+            if keep.any():
+                reach = max(reach, float(dist[keep].max()))
+        self._anchor, self._reach = centre.copy(), reach
         return dropped
 
     def points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -490,8 +512,8 @@ class MappingPipeline:
         sensor = T[:3, :3] @ self.odometry.T_imu_lidar[:3, 3] + T[:3, 3]
         voxels = self.output.insert(world, sensor, normals)
         self._inserts += 1
-        if self._inserts % 10 == 0:                          # bounded memory: the map radius (a pass over
-            self.output.remove_far(T[:3, 3])                # the whole map, so every tenth scan)
+        if self._inserts % 10 == 0:                          # bounded memory: the map radius (a pass over the
+            self.output.remove_far(T[:3, 3])                # whole map when a voxel can be beyond it)
         return world, normals, voxels
 
     def _colour_scan(self, world: np.ndarray, normals: np.ndarray, voxels: dict | None) -> None:

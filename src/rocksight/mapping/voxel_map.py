@@ -204,6 +204,9 @@ class VoxelMap:
         self._sorted_keys = np.zeros(0, np.int64)
         self._sorted_rows = np.zeros(0, np.int64)
         self._dead_points = 0   # pool rows already freed (node -1), compacted in bulk
+        # remove_far's cheap schedule: every root centre is within _reach of _anchor (kept by insert)
+        self._anchor: np.ndarray | None = None
+        self._reach = 0.0
 
     # ------------------------------------------------------------------ queries
 
@@ -286,6 +289,12 @@ class VoxelMap:
         """Add world points ``xyz`` (N, 3), m, with covariances ``cov`` (N, 3, 3), m^2."""
         xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
         cov = np.asarray(cov, dtype=np.float64).reshape(-1, 3, 3)
+        if len(xyz):                                                # a root's centre is within half its
+            if self._anchor is None:                                # diagonal of any of its points
+                self._anchor = xyz[0].copy()
+            d = xyz - self._anchor
+            self._reach = max(self._reach, float(np.sqrt(np.einsum("ij,ij->i", d, d).max()))
+                              + 0.5 * np.sqrt(3.0) * self.root_size)
         for level in range(self.max_levels):
             if len(xyz) == 0:
                 break
@@ -427,14 +436,22 @@ class VoxelMap:
         """Drop every voxel whose root voxel's centre is farther than ``radius`` (m) from ``centre`` (3,).
 
         Returns the number of voxels dropped. A whole root goes at once, so no
-        octree is left without its parent.
+        octree is left without its parent. The pass over the voxels runs only when
+        a root can be beyond the radius (every root centre is within a bound kept
+        by :meth:`insert` of the last pass's centre).
         """
         if self.nodes.n == 0:
+            return 0
+        centre = np.asarray(centre, dtype=np.float64)
+        if self._anchor is not None and \
+                self._reach + float(np.linalg.norm(centre - self._anchor)) < radius * (1.0 - 1e-9):
             return 0
         sizes = self.root_size / 2.0 ** self.nodes.level
         centres = _key_centres(self.nodes.key, sizes)
         roots = (np.floor(centres / self.root_size) + 0.5) * self.root_size
-        keep = np.linalg.norm(roots - np.asarray(centre, dtype=np.float64), axis=1) <= radius
+        dist = np.linalg.norm(roots - centre, axis=1)
+        keep = dist <= radius
+        self._anchor, self._reach = centre.copy(), float(dist[keep].max()) if keep.any() else 0.0
         dropped = int(np.count_nonzero(~keep))
         if dropped:
             remap = self.nodes.keep(keep)
