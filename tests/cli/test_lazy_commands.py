@@ -27,4 +27,5 @@ def test_segment_imports_no_other_command_and_nothing_heavy():
             "or m.split('.')[0] in ('matplotlib', 'pinocchio', 'trimesh', 'rosbags', 'laspy', 'pypcd4')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "Usage: rocksight segment" in out
-    assert out.strip().splitlines()[-1] == "['rocksight.cli.segment']"
+    # rocksight.cli.direct: the typer-free parser of plain calls, imported by every start
+    assert out.strip().splitlines()[-1] == "['rocksight.cli.direct', 'rocksight.cli.segment']"

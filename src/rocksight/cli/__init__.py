@@ -6,22 +6,38 @@ from __future__ import annotations
 
 import sys
 
-import typer
-
 from rocksight.errors import InputError, RocksightError
 
-app = typer.Typer(
-    name="rocksight",
-    help="Perception for field rock-sampling robots: which of these things is rock, "
-    "where on it to strike, and with what arm pose.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
-simulate_app = typer.Typer(help="Make simulated field data with ground truth.", no_args_is_help=True)
-evaluate_app = typer.Typer(help="Score results against ground truth; rerun the paper's experiments.", no_args_is_help=True)
-app.add_typer(simulate_app, name="simulate")
-app.add_typer(evaluate_app, name="evaluate")
+_APPS: dict = {}
+
+
+def _build_apps() -> dict:
+    """The typer app and its sub-apps, made on first use (``rocksight.cli.direct`` runs plain calls without them)."""
+    if not _APPS:
+        import typer
+
+        app = typer.Typer(
+            name="rocksight",
+            help="Perception for field rock-sampling robots: which of these things is rock, "
+            "where on it to strike, and with what arm pose.",
+            no_args_is_help=True,
+            add_completion=False,
+            pretty_exceptions_enable=False,
+        )
+        simulate_app = typer.Typer(help="Make simulated field data with ground truth.", no_args_is_help=True)
+        evaluate_app = typer.Typer(help="Score results against ground truth; rerun the paper's experiments.",
+                                   no_args_is_help=True)
+        app.add_typer(simulate_app, name="simulate")
+        app.add_typer(evaluate_app, name="evaluate")
+        _APPS.update(app=app, simulate_app=simulate_app, evaluate_app=evaluate_app)
+    return _APPS
+
+
+def __getattr__(name: str):
+    # ``from rocksight.cli import app`` (each command module registers itself on it) builds the apps
+    if name in ("app", "simulate_app", "evaluate_app"):
+        return _build_apps()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # The modules whose import registers each top-level command or sub-app (``evaluate table2`` lives in
@@ -59,10 +75,14 @@ def fail(message: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: runs the app, turns errors into one line and an exit code."""
-    _register_commands(sys.argv[1:] if argv is None else argv)
+    args = sys.argv[1:] if argv is None else list(argv)
     try:
-        # Standalone mode: usage errors print and exit 2 the usual way.
-        app(args=argv, prog_name="rocksight")
+        from rocksight.cli.direct import dispatch
+
+        if not dispatch(args):  # a plain `rocksight segment ...` runs without typer; all else through it
+            _register_commands(args)
+            # Standalone mode: usage errors print and exit 2 the usual way.
+            _build_apps()["app"](args=args, prog_name="rocksight")
     except SystemExit as exc:
         code = exc.code
         return code if isinstance(code, int) else (0 if code is None else 1)

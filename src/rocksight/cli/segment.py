@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from rocksight.cli import app
+from rocksight.cli.direct import run_segment
 
 METHODS = ("multimodal", "region-growing")
 
@@ -34,9 +35,5 @@ def segment_command(
 
       rocksight segment map.laz -o near.ply --center 2 0 0 --radius 1.2
     """
-    from rocksight.pipeline import SegmentPipeline
-
-    SegmentPipeline(
-        cloud_path=cloud, output_path=output, config_path=config, method=method,
-        center=center, radius=radius, summary_path=summary,
-    ).run()
+    # the body shared with the typer-free path of plain invocations (rocksight.cli.direct)
+    run_segment(cloud, output, config, method, center, radius, summary)
