@@ -193,6 +193,8 @@ class MappingConfig:
     output_voxel: float = param(0.015, "m", "voxel edge of the output map (2.6): one averaged point per occupied voxel")
     output_radius: float = param(60.0, "m", "output map voxels farther than this from the robot are dropped (bounded memory over long runs; keep it >= the area you want in the map)")
     output_normal_radius: float = param(0.06, "m", "output map points whose voxel holds no plane get a PCA normal from their neighbours within this radius")
+    output_tail_ratio: float = param(0.5, "", "output map: a voxel holding fewer returns than this fraction of the count a return typically finds in its neighbourhood (sum c^2 / sum c over the 3x3x3 cells of output_tail_cell) is the range noise's tail off the surface and is left out (0: keep every voxel). Chosen on the short preset seed 0 (segmentation of the mapped crop), judged on seed 2 and the traverse")
+    output_tail_cell: float = param(3.0, "voxels", "output map: cell edge of that neighbourhood, in output voxels")
 
 
 @dataclass

@@ -47,3 +47,51 @@ def test_typical_counts_is_the_count_weighted_mean_of_the_block():
     near = np.all(np.abs(c[:, None, :] - c[None, :, :]) <= 1, axis=2)     # brute force: the 3x3x3 blocks
     w = near * count[None, :]
     np.testing.assert_allclose(got, (w * count[None, :]).sum(1) / w.sum(1), rtol=1e-12)
+
+
+class _Sequence:
+    def __init__(self, calibration, messages):
+        self.name, self.calibration, self.groundtruth, self.has_imu = "synthetic", calibration, None, True
+        self._messages = messages
+
+    def __iter__(self):
+        return iter(self._messages)
+
+
+def test_the_config_file_tail_parameters_reach_the_pipelines_output_map(tmp_path):
+    from rocksight.config import load_config
+    from rocksight.mapping.pipeline import MappingPipeline
+
+    from .synthetic import make_run
+
+    path = tmp_path / "c.toml"
+    path.write_text("[mapping]\noutput_tail_ratio = 0.0\noutput_tail_cell = 5.0\n")
+    config = load_config(path)
+    calib, messages, _ = make_run(seed=0, duration=1.5, points_per_scan=500)
+    pipe = MappingPipeline(_Sequence(calib, messages), config, mode="lio")
+    assert pipe.output.tail_ratio == 0.0 and np.isclose(pipe.output.tail_cell, 5.0 * 0.015)
+    # and it acts: with the config's 0 every voxel of a noisy slab stays, with the default the tails go
+    rng = np.random.default_rng(2)
+    scans = [_ground(rng, 40_000, 0.02) for _ in range(5)]
+    counts = []
+    for c in (config.mapping, load_config().mapping):
+        out = OutputMap.from_config(c)
+        for scan in scans:
+            out.insert(scan, np.array([1.0, 1.0, 1.5]))
+        counts.append(len(out.points()[0]))
+    every = len(np.unique(np.floor(np.concatenate(scans) / 0.015).astype(int), axis=0))
+    assert counts[0] == every and counts[1] < 0.8 * every
+
+
+def test_remove_far_drops_exactly_the_voxels_beyond_the_radius_as_the_robot_moves():
+    # remove_far skips its pass when no voxel can be beyond the radius: the result must match a full pass
+    rng = np.random.default_rng(4)
+    out = OutputMap(voxel=0.05, radius=3.0, tail_ratio=0.0)
+    for step in range(12):                                # a robot walking along x, seeing 2 m around it
+        sensor = np.array([0.5 * step, 0.0, 1.0])
+        scan = sensor + rng.uniform(-2, 2, (3000, 3)) * [1, 1, 0] - [0, 0, 1.0]
+        out.insert(scan, sensor)
+        means = out.points()[0]
+        beyond = int(np.count_nonzero(np.linalg.norm(means - sensor, axis=1) > 3.0))
+        assert out.remove_far(sensor) == beyond
+        assert np.linalg.norm(out.points()[0] - sensor, axis=1).max() <= 3.0

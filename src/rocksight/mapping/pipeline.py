@@ -132,6 +132,12 @@ class OutputMap:
         self._anchor: np.ndarray | None = None
         self._reach = 0.0
 
+    @classmethod
+    def from_config(cls, config) -> OutputMap:
+        """Built from a :class:`rocksight.config.MappingConfig` (its ``output_*`` parameters)."""
+        return cls(voxel=config.output_voxel, radius=config.output_radius, normal_radius=config.output_normal_radius,
+                   tail_ratio=config.output_tail_ratio, tail_cell=config.output_tail_cell * config.output_voxel)
+
     # a table is (keys (M,) int64 sorted, values (M, 10) float64): one array per table, so a lookup adds and a
     # merge gathers all of a voxel's sums at once; counts are float64 (exact below 2^53)
     _SUM, _COUNT, _VIEW, _NORMAL = slice(0, 3), 3, slice(4, 7), slice(7, 10)
@@ -413,7 +419,7 @@ class MappingPipeline:
             self.odometry = (LOdometry if self.mode == "lo" else LIOdometry).from_config(c, sequence.calibration)
             self.colourer = colourer if colourer is not None else NullColourer()
         self.monitor = TrackMonitor(max_frames=c.lost_frames, max_nis=c.lost_nis)
-        self.output = OutputMap(voxel=c.output_voxel, radius=c.output_radius, normal_radius=c.output_normal_radius)
+        self.output = OutputMap.from_config(c)
         self.trajectory: Trajectory | None = None
         self.cloud = None
         self.summary: dict = {}
