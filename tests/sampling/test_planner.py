@@ -232,3 +232,30 @@ def test_relaxed_search_strikes_the_rock_not_the_soil_grown_into_its_cluster(arm
     assert plan.status == "ok" and "relaxed" in plan.message
     struck = transform_points(T_BASE_CAM, xyz[plan.index])
     assert struck[2] > -0.05 + 0.04, struck        # on the boulder, well above the apron
+
+
+def test_a_rock_is_struck_before_a_nearer_soil_patch_taken_for_rock(arm):
+    # The segmenter's false rock at close range is a patch of soil (1-3 cm of relief about its plane), often
+    # nearer the arm than the rock; the planner tries bodies (relief >= min_relief) first.
+    from rocksight.sampling.planner import cluster_relief
+
+    rng = np.random.default_rng(3)
+    rock = _boulder(rng, np.array([0.62, 0.0, 0.0]), 0.10, n=15000)
+    uv = rng.uniform(-0.12, 0.12, (15000, 2))
+    patch_base = np.column_stack([0.40 + uv[:, 0], 0.25 + uv[:, 1],
+                                  -0.08 + 0.006 * np.sin(40 * uv[:, 0]) + rng.normal(0, 0.001, len(uv))])
+    patch = transform_points(invert(T_BASE_CAM), patch_base)
+    assert cluster_relief(patch) < 0.03
+    assert cluster_relief(rock) > 0.05
+    xyz = np.vstack([patch, rock])
+    ids = np.concatenate([np.zeros(len(patch), int), np.ones(len(rock), int)])
+    centre, _ = arm.work_radius
+    d = [np.linalg.norm(transform_points(T_BASE_CAM, xyz[ids == k].mean(axis=0)) - centre) for k in (0, 1)]
+    assert d[0] < d[1]  # the patch is the nearer cluster
+    plan = SamplingPlanner(arm).plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    assert plan.status == "ok" and plan.cluster == 1
+    # Without the preference (min_relief 0) the nearer patch is struck, as before.
+    assert SamplingPlanner(arm, min_relief=0.0).plan(xyz, ids, T_base_cam=T_BASE_CAM).cluster == 0
+    # The patch alone is still struck: the order prefers, it does not drop.
+    alone = SamplingPlanner(arm).plan(patch, np.zeros(len(patch), int), T_base_cam=T_BASE_CAM)
+    assert alone.status == "ok" and alone.cluster == 0

@@ -194,3 +194,49 @@ def test_adaptive_ransac_finds_the_plane_and_draws_few_hypotheses_when_inliers_d
     assert _angle(plane.normal, np.array([0.0, 0.0, 1.0])) < 0.5 or _angle(plane.normal, [0.0, 0.0, -1.0]) < 0.5
     assert plane.inlier_ratio > 0.85
     assert counter.drawn == 3 * 29  # log(1e-3) / log(1 - 0.6^3) -> 29 triples settle it
+
+
+
+def test_reported_normal_from_the_1_4_radius_fit_beats_the_scale_rules_choice_on_noisy_relief(monkeypatch):
+    # A face 0.7 m in front of the camera with relief at the footprint's scale (0.6 mm bumps, 3 cm wavelength,
+    # which the true mean normal holds) under 1.5 mm noise: the reported normal (the quadratic within 1.4
+    # footprint radii) against the one the scale rule alone gives (the rim normal, mostly).
+    from rocksight.sampling import surface
+
+    k = 2 * np.pi / 0.03
+
+    def h(x, y):
+        return 0.0006 * np.sin(k * x + 0.3) * np.cos(0.8 * k * y)
+
+    def grad(x, y):
+        return (0.0006 * k * np.cos(k * x + 0.3) * np.cos(0.8 * k * y),
+                -0.0006 * 0.8 * k * np.sin(k * x + 0.3) * np.sin(0.8 * k * y))
+
+    rng = np.random.default_rng(11)
+    xy = rng.uniform(-0.08, 0.08, (60000, 2))
+    pts = np.column_stack([xy, 0.7 + h(*xy.T) + rng.normal(0, 0.0015, len(xy))])
+    g = np.linspace(-R, R, 301)
+    gx, gy = (a.ravel() for a in np.meshgrid(g, g))
+
+    def truth(x0, y0):  # area-weighted mean normal (towards the camera) of the clean surface inside the ball
+        z = h(gx + x0, gy + y0) - h(x0, y0)
+        m = gx * gx + gy * gy + z * z <= R * R
+        hx, hy = grad(gx[m] + x0, gy[m] + y0)
+        n = np.array([hx.sum(), hy.sum(), -float(m.sum())])
+        return n / np.linalg.norm(n)
+
+    centres = rng.uniform(-0.04, 0.04, (12, 2))
+
+    def errors():
+        out = []
+        for i, (x0, y0) in enumerate(centres):
+            patch = surface_at(pts, np.array([x0, y0, 0.7 + h(x0, y0)]), np.zeros(3), rng=np.random.default_rng(i),
+                               footprint_radius=R, threshold=0.004, iterations=100, min_inlier_ratio=0.6, min_points=12)
+            out.append(_angle(patch.normal, truth(x0, y0)) if patch.ok else np.nan)
+        return np.array(out)
+
+    reported = errors()
+    monkeypatch.setattr(surface, "FIT_SCALE", 0.3)  # too few points for that fit: the scale rule's choice is kept
+    rule = errors()
+    assert np.isfinite(reported).all() and np.isfinite(rule).all()
+    assert np.mean(reported) < 0.8 * np.mean(rule)

@@ -15,6 +15,15 @@ Cluster order (the documented policy, ``cluster_policy``):
 - ``largest``: most points first (the most prominent, best-measured rock);
 - ``input``: ascending cluster id.
 
+Under ``nearest`` and ``largest``, bodies come before surface patches: a
+cluster whose points lie within ``min_relief`` (4 cm) of one plane
+(``cluster_relief``) is tried only after every cluster that stands out of
+its plane by more. At close range the segmenter takes patches of soil for
+rock (stereo's layered stripes; 1-3 cm of relief), and the nearest of them
+is often nearer the arm than the rock (5-25 cm): this order strikes the
+rock. A flat-faced rock seen on one face only (a slab's top) is a patch
+too; it is still struck when no body is found.
+
 Search stages (``plan``), each only when the one before found no surface:
 
 0. with ``candidate_policy = "seatable"`` (the default; "curvature" is the
@@ -62,6 +71,7 @@ import numpy as np
 
 from rocksight.cloud import ColoredCloud
 from rocksight.errors import InputError
+from rocksight.geometry.ransac import fit_plane_lsq
 from rocksight.geometry.transforms import check_transform, invert, rotate_vectors, transform_points
 from rocksight.sampling.arm import Arm
 from rocksight.sampling.candidates import rank_candidates, rank_seatable
@@ -193,6 +203,9 @@ class SamplingPlanner:
     up_base : (3,) float
         Gravity's up in the arm base frame (``GravityConfig.base_up``): the seatable
         candidates lie in the upper half of a cluster along it.
+    min_relief : float, metres
+        Clusters whose ``cluster_relief`` is below this are tried after the others
+        (see the cluster order above).
     """
 
     def __init__(
@@ -219,6 +232,7 @@ class SamplingPlanner:
         max_footprint_bend: float | None = 8.0,
         candidate_policy: str = "seatable",
         up_base=(0.0, 0.0, 1.0),
+        min_relief: float = 0.04,
         seed: int = 0,
     ):
         if candidate_policy not in ("seatable", "curvature"):
@@ -257,6 +271,7 @@ class SamplingPlanner:
                               else float(np.radians(max_normal_uncertainty)))
         self.max_bend = (None if max_footprint_bend is None or max_footprint_bend <= 0
                          else float(np.radians(max_footprint_bend)))
+        self.min_relief = float(min_relief)
         self.seed = int(seed)
 
     @classmethod
@@ -559,13 +574,18 @@ class SamplingPlanner:
         labels, starts, counts = np.unique(ids[members_sorted], return_index=True, return_counts=True)
         groups = [(int(c), members_sorted[s:s + n]) for c, s, n in zip(labels, starts, counts)
                   if n >= self.min_cluster_points]
+        if self.cluster_policy == "input":
+            return groups
+        # Bodies before surface patches (both policies): a cluster whose points all lie within a few
+        # centimetres of one plane is a patch of soil or a rock's flat face, not a rock standing out.
+        flat = [cluster_relief(xyz[m]) < self.min_relief for _, m in groups]
         if self.cluster_policy == "largest":
-            groups.sort(key=lambda g: (-len(g[1]), g[0]))
-        elif self.cluster_policy == "nearest":
+            key = [(f, -len(m), c) for f, (c, m) in zip(flat, groups)]
+        else:  # nearest
             centre, _ = self.arm.work_radius
-            dist = [float(np.linalg.norm(transform_points(T_base_cam, xyz[m].mean(axis=0)) - centre)) for _, m in groups]
-            groups = [g for _, g in sorted(zip(dist, groups), key=lambda t: (t[0], t[1][0]))]
-        return groups
+            key = [(f, float(np.linalg.norm(transform_points(T_base_cam, xyz[m].mean(axis=0)) - centre)), c)
+                   for f, (c, m) in zip(flat, groups)]
+        return [g for _, g in sorted(zip(key, groups), key=lambda t: t[0])]
 
     def _geometry(self, patch, T_base_cam) -> dict:
         point_cam = patch.point
@@ -662,6 +682,25 @@ class _PlanCache:
             lo, hi = pts.min(axis=0) - 2 * self.reach, pts.max(axis=0) + 2 * self.reach
             keep &= np.all((xyz >= lo) & (xyz <= hi), axis=1)
         return keep
+
+
+def cluster_relief(points: np.ndarray) -> float:
+    """How far a cluster stands out of a plane (m): the 2.5-97.5 % spread of its points' signed distances
+    from their least-squares plane (0 for fewer than 4 points).
+
+    A rock is a body: its visible surface bends through several centimetres
+    whatever its pose (measured at close range: 5-25 cm on every rock cluster
+    of the simulated and held-out views). A patch of soil or the soil's
+    noise taken for rock (stereo's layered stripes) lies within 1-3 cm of
+    its plane. Fooled by a rock seen on one flat face only (a slab's top, a
+    pavement), which looks like a patch; the planner only orders by it.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if len(p) < 4:
+        return 0.0
+    n, c = fit_plane_lsq(p)
+    lo, hi = np.percentile((p - c) @ n, [2.5, 97.5])
+    return float(hi - lo)
 
 
 def _merge(first: SamplingPlan, second: SamplingPlan, note: str) -> SamplingPlan:
