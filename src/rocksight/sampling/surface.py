@@ -41,20 +41,7 @@
    within 2 of that one's standard errors, so a noisy or sparse sensor on a
    smooth face gets a wide fit and a creased or curved footprint a narrow one,
    with no noise level or curvature set by hand. The normal-uncertainty gate
-   uses the standard error of the estimate kept. The normal *reported* is the
-   quadratic fitted within ``FIT_SCALE`` = 1.4 footprint radii and integrated
-   over the footprint: measured against the true mean normal at the planner's
-   points on the simulator's three sensors (seeds 0-11), it is the best single
-   scale for all of them (stereo 1.73 deg, against the rim's 2.13, 1.0 R 2.43,
-   1.2 R 2.04, 1.7 R 2.04, 2.0 R 2.50 and Lepski's choice 2.21; RGB-D 0.64
-   against 0.81 / 1.45 / 0.85 / 0.95 / 1.18 / 0.78; LiDAR 1.03 against
-   1.50 / 1.78 / 1.36 / 1.23 / 1.23 / 1.19). Lepski's choice is kept for the
-   gates only: the fits' standard errors, from their own residuals, are too
-   small under spatially correlated noise (stereo) and under relief the
-   quadratic does not model, so the rule mostly stops at the rim normal,
-   whose standard error is the honest measure of how well a footprint is
-   determined (gating on the 1.4 R fit's own error let 4-16 deg footprints of
-   sparse LiDAR views through).
+   uses the standard error of the estimate kept.
 7. Rays through the footprint that see past it (points of other clusters or
    soil more than 2 tau behind the fitted plane on rays crossing it within the
    footprint) mean the rock's silhouette or a hole is under the sampler: the
@@ -252,9 +239,6 @@ def surface_at(
     # 6. Lower-variance estimates of the same mean normal, at the scale the data support.
     pool = nearby if np.linalg.norm(point - center) + max(SCALES) * max(radius, footprint_radius) <= reach else xyz
     normal, normal_se, scale = _select_scale(pool, point, normal, normal_se, footprint_radius, radius)
-    est = _quadratic_mean_normal(pool, point, normal, footprint_radius, FIT_SCALE * footprint_radius)
-    if est is not None:
-        normal = est[0]
     patch = SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se,
                          bend=bend, fit_scale=scale)
     return apply_gates(patch, max_normal_se=max_normal_se, max_bend=max_bend)
@@ -342,7 +326,6 @@ def noise_scale(points: np.ndarray) -> float:
 SCALES = (1.0, 1.4, 2.0)  # fit radii, x the footprint radius
 LOCAL_REACH = 3.0  # x the ROI radius: the neighbourhood the fits use, with room for the re-centred point
 CONSISTENCY = 2.0  # Lepski's constant: an estimate within this many standard errors agrees
-FIT_SCALE = 1.4  # x the footprint radius: the quadratic fit the reported normal comes from
 GRID = 15
 
 
