@@ -109,3 +109,62 @@ def test_near_target_mask_keeps_every_point_in_reach():
         assert 0 < mask.sum() < len(query)
     assert near_target_mask(query[:, :2], targets[:, :2], 0.1).shape == (4000,)  # any dimension
     assert not near_target_mask(query, targets[:0], 0.1).any()
+
+
+def test_neighbourhood_sums_are_scipys_sparse_products_bit_for_bit():
+    from rocksight.geometry.neighbors import neighbourhood_sums
+
+    rng = np.random.default_rng(4)
+    xyz = rng.uniform(0, 1, (3000, 3))
+    pairs = radius_pairs(xyz, 0.08)
+    values = rng.normal(size=(3000, 10)) * 10.0 ** rng.uniform(-6, 6, 10)
+    upper = half_adjacency(pairs, len(xyz))
+    expected = upper @ values
+    expected += upper.T @ values
+    expected += values
+    np.testing.assert_array_equal(neighbourhood_sums(pairs, len(xyz), values), expected)
+    shuffled = pairs[rng.permutation(len(pairs))]  # not grouped by i: grouped first, as half_adjacency does
+    upper = half_adjacency(shuffled, len(xyz))
+    expected = upper @ values + upper.T @ values + values
+    np.testing.assert_array_equal(neighbourhood_sums(shuffled, len(xyz), values), expected)
+    with pytest.raises(ValueError):
+        neighbourhood_sums(pairs, len(xyz) + 1, values)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_connected_components_number_as_scipy_does(seed):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components as scipy_components
+
+    from rocksight.geometry.neighbors import connected_components
+
+    rng = np.random.default_rng(seed)
+    n = 5000
+    xyz = rng.uniform(0, 1, (n, 3)) * [1.0, 1.0, 0.05]
+    pairs = radius_pairs(xyz, 0.02)
+    pairs = pairs[rng.random(len(pairs)) < 0.5 + 0.1 * seed]  # break some up
+    pairs = np.concatenate([pairs, pairs[:50, ::-1], pairs[:20]])  # either direction, repeats
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)).tocsr()
+    count, expected = scipy_components(graph, directed=False)
+    got = connected_components(n, pairs)
+    assert got.dtype == np.int32 and count > 10
+    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(connected_components(4, np.empty((0, 2), int)), np.arange(4))
+    # a long chain numbered from its far end (many hooking rounds)
+    chain = np.stack([np.arange(1, 2000), np.arange(0, 1999)], 1)[::-1]
+    np.testing.assert_array_equal(connected_components(2001, chain), np.r_[np.zeros(2000, int), 1])
+
+
+def test_the_segmenter_imports_no_scipy_package_and_the_tree_still_does_everything():
+    import subprocess
+    import sys
+
+    code = ("import sys\nimport rocksight.pipeline, rocksight.segmentation.multimodal\n"
+            "print(sorted(m for m in ('scipy._lib._util', 'scipy.sparse', 'scipy.spatial', 'scipy.ndimage') "
+            "if m in sys.modules))\n"
+            "import numpy as np\nfrom rocksight.geometry.neighbors import cKDTree, _COPY_IF_NEEDED\n"
+            "t = cKDTree(np.random.default_rng(0).random((200, 3)))\n"
+            "print(type(t.sparse_distance_matrix(t, 0.2)).__name__)\n"  # uses scipy.sparse: imported now
+            "import scipy._lib._util\nprint(scipy._lib._util.copy_if_needed is _COPY_IF_NEEDED)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
+    assert out[:3] == ["[]", "dok_matrix", "True"]

@@ -6,9 +6,9 @@ roughness sigma^2) and the sampling-pose planner (its curvature kappa of
 name and signature stable.
 
 Everything is vectorised: the neighbourhood sums of x and x x^T are sparse
-matrix products with the radius graph, and the 3x3 eigenproblems are solved
-in closed form on the arrays of their 6 distinct entries
-(``numpy.linalg.eigh`` only for the few ill-conditioned ones).
+matrix products with the radius graph (``neighbors.neighbourhood_sums``), and
+the 3x3 eigenproblems are solved in closed form on the arrays of their 6
+distinct entries (``numpy.linalg.eigh`` only for the few ill-conditioned ones).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numpy as np
 from rocksight.geometry.neighbors import (
     RadiusGraph,
     check_points,
-    half_adjacency,
+    neighbourhood_sums,
     radius_graph,
 )
 
@@ -104,11 +104,8 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
     np.multiply(x, z, out=moments[:, 7])
     np.multiply(y, z, out=moments[:, 8])
     moments[:, 9] = 1.0
-    upper = half_adjacency(graph.pairs, n)  # A = U + U^T
-    # Sums over N_i including p_i itself (A + I) @ moments.
-    sums = upper @ moments
-    sums += upper.T @ moments
-    sums += moments
+    # Sums over N_i including p_i itself (A + I) @ moments, A = U + U^T.
+    sums = neighbourhood_sums(graph.pairs, n, moments)
     del moments
     count = sums[:, 9]  # exact: a sum of ones
     density = count.astype(np.int64)

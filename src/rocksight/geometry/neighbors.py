@@ -5,6 +5,14 @@ over it and region growth (2.12-2.14) is a connected-components pass over a
 filtered copy of its edges. It is built once per cloud from
 ``cKDTree.query_pairs`` (each unordered pair once, no self pairs), which is the
 fastest way scipy offers to enumerate all pairs within a radius.
+
+No scipy package ``__init__`` runs on the segmenter's path: the KD-tree, the
+sparse kernels (``_sparsetools``) and the image filters
+(``geometry.image_filters``) are scipy's compiled modules loaded alone
+(:func:`scipy_submodule`), because ``scipy._lib._util``, which every scipy
+package imports, pulls in numpy.testing, numpy.f2py, unittest and more:
+about 0.2 s of CPU in every ``rocksight segment`` process. Functions that
+return scipy.sparse matrices import it when called.
 """
 
 from __future__ import annotations
@@ -14,12 +22,35 @@ import importlib.util
 import sys
 import types
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import sparse
+
+if TYPE_CHECKING:
+    from scipy import sparse
 
 
-def scipy_submodule(package: str, name: str) -> types.ModuleType:
+class _DeferredModule(types.ModuleType):
+    """Stands in for a module (with some of its values given) until another of its attributes is used.
+
+    Then it imports the real module and hands over; while it is itself
+    ``sys.modules[name]`` (during the import it stands in for) that is an
+    AttributeError, so a ``from name import other`` fails and the import is
+    made the ordinary way.
+    """
+
+    def __init__(self, name: str, values: dict | None = None) -> None:
+        super().__init__(name)
+        self.__dict__.update(values or {})
+
+    def __getattr__(self, name: str):
+        if name.startswith("__") or sys.modules.get(self.__name__) is self:
+            raise AttributeError(name)
+        return getattr(importlib.import_module(self.__name__), name)
+
+
+def scipy_submodule(package: str, name: str, *, deferred: tuple[str, ...] = (),
+                    provided: dict[str, dict] | None = None) -> types.ModuleType:
     """The compiled scipy module ``package.name`` without running ``package``'s ``__init__``.
 
     ``import scipy.spatial`` (for ``cKDTree`` alone) and ``import
@@ -39,27 +70,61 @@ def scipy_submodule(package: str, name: str) -> types.ModuleType:
     ----------
     package : str, e.g. ``"scipy.spatial"``
     name : str, e.g. ``"_ckdtree"``
+    deferred : tuple of str
+        Modules that ``name`` imports at its own import but uses only in
+        functions rocksight does not call (``_ckdtree`` imports
+        ``scipy.sparse`` for ``sparse_distance_matrix``): during the import
+        each is a stand-in that imports the real module when an attribute of
+        it is first used, so those functions still work. Ignored when the
+        module is already imported.
+    provided : dict, module name -> {attribute: value}
+        Like ``deferred``, for modules that ``name`` takes values from at
+        import (``from m import v``): the stand-in holds these values, which
+        must be the real module's (``_ckdtree`` takes ``copy_if_needed`` from
+        ``scipy._lib._util``, whose import is the costly one; a test checks
+        the value).
     """
     full = f"{package}.{name}"
     if full in sys.modules or package in sys.modules:
         return importlib.import_module(full)
+    provided = provided or {}
+    placed: dict[str, types.ModuleType] = {}
     try:
         spec = importlib.util.find_spec(package)
         stub = types.ModuleType(package)  # a bare package: its path, not its __init__
         stub.__path__ = list(spec.submodule_search_locations)
-        sys.modules[package] = stub
+        placed[package] = stub
+        for other in (*deferred, *provided):
+            if other not in sys.modules:
+                placed[other] = _DeferredModule(other, provided.get(other))
+        sys.modules.update(placed)
+        # `import a.b` binds `a` and reads `a.b` from it. (Only the modules' own __dict__ is looked at: getattr
+        # on scipy runs its lazy __getattr__, which imports the very package.)
+        for other in (*deferred, *provided):
+            parent, _, leaf = other.rpartition(".")
+            if other in placed and parent in sys.modules and leaf not in vars(sys.modules[parent]):
+                setattr(sys.modules[parent], leaf, placed[other])
         try:
             return importlib.import_module(full)
         finally:
             # the real package replaces the stub when someone imports it; it finds `full` done
-            if sys.modules.get(package) is stub:
-                del sys.modules[package]
+            for key, module in placed.items():
+                if sys.modules.get(key) is module:
+                    del sys.modules[key]
+                parent, _, leaf = key.rpartition(".")
+                if parent in sys.modules and vars(sys.modules[parent]).get(leaf) is module:
+                    delattr(sys.modules[parent], leaf)
     except Exception:  # noqa: BLE001 - any failure: the ordinary (slower) import
         sys.modules.pop(full, None)
         return importlib.import_module(full)
 
 
-cKDTree = scipy_submodule("scipy.spatial", "_ckdtree").cKDTree
+# scipy._lib._util.copy_if_needed, as scipy defines it (None: numpy >= 2's "copy only if needed")
+_COPY_IF_NEEDED = None if np.lib.NumpyVersion(np.__version__) >= "2.0.0" else False
+cKDTree = scipy_submodule("scipy.spatial", "_ckdtree", deferred=("scipy.sparse",),
+                          provided={"scipy._lib._util": {"copy_if_needed": _COPY_IF_NEEDED}}).cKDTree
+# scipy's compiled sparse kernels (the very functions scipy.sparse's products and conversions call)
+_sparsetools = scipy_submodule("scipy.sparse", "_sparsetools")
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,7 +146,7 @@ class RadiusGraph:
     n_points: int
 
     @property
-    def adjacency(self) -> sparse.csr_matrix:
+    def adjacency(self) -> "sparse.csr_matrix":
         """(N, N) symmetric CSR matrix, 1.0 on every neighbour pair, 0 on the diagonal."""
         return adjacency_from_pairs(self.pairs, self.n_points)
 
@@ -153,10 +218,14 @@ def _group_by_row(i: np.ndarray, j: np.ndarray, n_points: int, dtype) -> tuple[n
     """
     i = np.ascontiguousarray(i, dtype=dtype)
     j = np.ascontiguousarray(j, dtype=dtype)
-    coo = sparse.coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)), shape=(n_points, n_points))
-    coo.has_canonical_format = True
-    csr = coo.tocsr()
-    return csr.indptr, csr.indices.astype(dtype, copy=False)
+    # scipy's coo_matrix.tocsr() is this kernel call (its index dtype: int32 while N and M fit)
+    index = np.int32 if max(n_points, len(i)) <= np.iinfo(np.int32).max else np.int64
+    i, j = i.astype(index, copy=False), j.astype(index, copy=False)
+    indptr = np.empty(n_points + 1, dtype=index)
+    indices = np.empty(len(i), dtype=index)
+    _sparsetools.coo_tocsr(n_points, n_points, len(i), i, j, np.ones(len(i), dtype=np.int8), indptr, indices,
+                           np.empty(len(i), dtype=np.int8))
+    return indptr, indices.astype(dtype, copy=False)
 
 
 def radius_graph(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None) -> RadiusGraph:
@@ -227,7 +296,7 @@ def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) ->
     return np.isin(cq @ strides, np.unique(near))
 
 
-def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray | None = None) -> sparse.csr_matrix:
+def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray | None = None) -> "sparse.csr_matrix":
     """(N, N) symmetric CSR matrix with ``weights`` (default 1.0) on both ``(i, j)`` and ``(j, i)``.
 
     Parameters
@@ -236,6 +305,8 @@ def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray |
     n_points : int
     weights : (M,) float, optional
     """
+    from scipy import sparse
+
     pairs = np.asarray(pairs)
     m = len(pairs)
     data = np.ones(2 * m, dtype=np.float64) if weights is None else np.concatenate([weights, weights]).astype(np.float64)
@@ -244,7 +315,7 @@ def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray |
     return sparse.csr_matrix((data, (rows, cols)), shape=(n_points, n_points))
 
 
-def half_adjacency(pairs: np.ndarray, n_points: int) -> sparse.csr_matrix:
+def half_adjacency(pairs: np.ndarray, n_points: int) -> "sparse.csr_matrix":
     """(N, N) CSR matrix with 1.0 at each ``(i, j)`` of ``pairs`` (one triangle; add ``.T`` for both).
 
     Built directly from the row counts when ``pairs`` are grouped by ascending
@@ -257,18 +328,90 @@ def half_adjacency(pairs: np.ndarray, n_points: int) -> sparse.csr_matrix:
     pairs : (M, 2) int, each pair once, no self pairs
     n_points : int
     """
+    from scipy import sparse
+
+    indptr, indices = _half_csr(pairs, n_points)
+    return sparse.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n_points, n_points))
+
+
+def _half_csr(pairs: np.ndarray, n_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR ``indptr`` (N+1,) and ``indices`` (M,) (one dtype) of the pairs' upper triangle: see :func:`half_adjacency`."""
     pairs = np.asarray(pairs)
     if len(pairs) and not np.all(pairs[1:, 0] >= pairs[:-1, 0]):
         dtype = np.int32 if max(n_points, len(pairs)) < 2**31 - 1 else np.int64
-        indptr, indices = _group_by_row(pairs[:, 0], pairs[:, 1], n_points, dtype)
-        return sparse.csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n_points, n_points))
+        return _group_by_row(pairs[:, 0], pairs[:, 1], n_points, dtype)
     indptr = np.zeros(n_points + 1, dtype=np.int64)
     np.cumsum(np.bincount(pairs[:, 0], minlength=n_points), out=indptr[1:])
     if indptr[-1] < 2**31 - 1:
         indptr = indptr.astype(np.int32)
-    indices = np.ascontiguousarray(pairs[:, 1], dtype=indptr.dtype)
-    data = np.ones(len(pairs), dtype=np.float64)
-    return sparse.csr_matrix((data, indices, indptr), shape=(n_points, n_points))
+    return indptr, np.ascontiguousarray(pairs[:, 1], dtype=indptr.dtype)
+
+
+def neighbourhood_sums(pairs: np.ndarray, n_points: int, values: np.ndarray) -> np.ndarray:
+    """(N, C) float64: for each point, the sum of ``values`` over itself and its neighbours, ``(A + I) @ values``.
+
+    ``A = U + U^T`` is the symmetric adjacency of ``pairs`` (:func:`half_adjacency`
+    is ``U``). Computed as scipy computes ``U @ values + U.T @ values +
+    values`` (the same compiled kernels in the same order, so the same bits)
+    without building scipy.sparse matrices.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int, each unordered pair once, no self pairs
+    n_points : int
+    values : (N, C) float64
+    """
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    if values.ndim != 2 or len(values) != n_points:
+        raise ValueError(f"values must have shape ({n_points}, C), got {values.shape}")
+    indptr, indices = _half_csr(pairs, n_points)
+    data = np.ones(len(indices))
+    c = values.shape[1]
+    out = np.zeros((n_points, c))
+    _sparsetools.csr_matvecs(n_points, n_points, c, indptr, indices, data, values.ravel(), out.ravel())  # U @ v
+    down = np.zeros((n_points, c))
+    _sparsetools.csc_matvecs(n_points, n_points, c, indptr, indices, data, values.ravel(), down.ravel())  # U^T @ v
+    out += down
+    out += values
+    return out
+
+
+def connected_components(n_points: int, pairs: np.ndarray) -> np.ndarray:
+    """(N,) int32 (int64 beyond 2^31 points): the connected component of each point in the graph of ``pairs``.
+
+    Components are numbered 0, 1, ... in the order of their smallest point
+    index (``scipy.sparse.csgraph.connected_components(directed=False)``'s
+    numbering); a point in no pair is a component of its own. Vectorised
+    union-find: every root is hooked to the smallest root across its edges,
+    then the trees are flattened by pointer jumping, until every edge joins
+    two points of one root (a handful of rounds on point-cloud graphs); edges
+    already inside one tree are dropped as the rounds go.
+
+    Parameters
+    ----------
+    n_points : int
+    pairs : (M, 2) int, edges in either direction, repeats allowed
+    """
+    dtype = np.int32 if n_points < 2**31 - 1 else np.int64
+    root = np.arange(n_points, dtype=dtype)
+    pairs = np.asarray(pairs)
+    u = np.ascontiguousarray(pairs[:, 0], dtype=dtype) if len(pairs) else np.empty(0, dtype)
+    v = np.ascontiguousarray(pairs[:, 1], dtype=dtype) if len(pairs) else np.empty(0, dtype)
+    while len(u):
+        ru, rv = np.take(root, u), np.take(root, v)
+        split = ru != rv
+        if not split.any():
+            break
+        u, v, ru, rv = u[split], v[split], ru[split], rv[split]
+        np.minimum.at(root, np.maximum(ru, rv), np.minimum(ru, rv))  # hook: each root under the smallest across
+        while True:  # flatten: every point straight to its root
+            up = np.take(root, root)
+            if np.array_equal(up, root):
+                break
+            root = up
+    is_root = root == np.arange(n_points, dtype=dtype)
+    ids = np.cumsum(is_root, dtype=dtype) - 1  # roots are their components' smallest points: numbered in order
+    return np.take(ids, root)
 
 
 def knn(xyz: np.ndarray, k: int, *, tree: cKDTree | None = None, query: np.ndarray | None = None,
