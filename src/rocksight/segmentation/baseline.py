@@ -23,12 +23,10 @@ import math
 import time
 
 import numpy as np
-from scipy import sparse
 
 from rocksight.cloud import ColoredCloud
-from rocksight.geometry.neighbors import cKDTree, knn
+from rocksight.geometry.neighbors import cKDTree, connected_components, knn
 from rocksight.segmentation.crop import work_mask
-from rocksight.segmentation.growing import connected_components
 from rocksight.segmentation.result import SegmentationResult, empty_result, result_from_clusters
 
 
@@ -128,8 +126,7 @@ class RegionGrowingBaseline:
         smooth = np.abs(np.einsum("ij,ij->i", normals[src], normals[dst])) >= cos_min
         grows = curvature < self.curvature_threshold
         link = smooth & grows[src] & grows[dst]
-        graph = sparse.coo_matrix((np.ones(int(link.sum()), np.int8), (src[link], dst[link])), shape=(n, n))
-        _, comp = connected_components(graph.tocsr(), directed=False)
+        comp = connected_components(n, np.stack([src[link], dst[link]], axis=1))
         # Points that stop the growth join the region of their lowest-curvature passing growing neighbour.
         stop = ~grows
         if stop.any():

@@ -29,11 +29,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rocksight.geometry.neighbors import scipy_submodule
+# scipy.ndimage's filters through their compiled kernels, without scipy._lib's imports (same results; any other
+# scipy.ndimage name is scipy's own): see geometry.image_filters
+from rocksight.geometry import image_filters as _filters
 
-# scipy.ndimage's filters without the package's scipy.linalg / scipy.special imports (see scipy_submodule)
-_filters = scipy_submodule("scipy.ndimage", "_filters")
-_morphology = scipy_submodule("scipy.ndimage", "_morphology")
+_morphology = _filters
 
 
 @dataclass(frozen=True, eq=False)

@@ -25,13 +25,9 @@ import numpy as np
 
 from rocksight.geometry.neighbors import (
     cKDTree,
-    half_adjacency,
-    scipy_submodule,
+    connected_components,
     select_pairs,
 )
-
-# scipy.sparse.csgraph.connected_components, without the package's scipy.linalg import (see scipy_submodule)
-connected_components = scipy_submodule("scipy.sparse.csgraph", "_traversal").connected_components
 
 
 def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, *,
@@ -98,9 +94,7 @@ def _thresholds32(max_normal_angle: float, max_color_difference: float) -> tuple
 def connected_regions(n_points: int, pairs: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
     """(N,) int32: connected-component id of each point in the graph of the kept pairs."""
     edges = pairs if keep is None else select_pairs(pairs, keep)
-    graph = half_adjacency(edges, n_points)  # one triangle is enough for an undirected search
-    _, components = connected_components(graph, directed=False)
-    return components.astype(np.int32)
+    return connected_components(n_points, edges).astype(np.int32)  # numbered as scipy.sparse.csgraph numbers them
 
 
 def regions_from_seeds(components: np.ndarray, seeds: np.ndarray) -> np.ndarray:

@@ -7,10 +7,8 @@ occlusion (closer than 10 cm) are merged.
 from __future__ import annotations
 
 import numpy as np
-from scipy import sparse
 
-from rocksight.geometry.neighbors import cKDTree
-from rocksight.segmentation.growing import connected_components
+from rocksight.geometry.neighbors import cKDTree, connected_components
 
 
 def drop_small_clusters(cluster: np.ndarray, min_size: float, weights: np.ndarray | None = None) -> np.ndarray:
@@ -67,8 +65,7 @@ def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, 
     a = cluster[reps[pairs[:, 0]]]
     b = cluster[reps[pairs[:, 1]]]
     cross = a != b
-    graph = sparse.coo_matrix((np.ones(int(cross.sum()), dtype=np.int8), (a[cross], b[cross])), shape=(k, k))
-    _, group = connected_components(graph.tocsr(), directed=False)
+    group = connected_components(k, np.stack([a[cross], b[cross]], axis=1))
     out = cluster.copy()
     out[inside] = group[cluster[inside]]
     return out
