@@ -232,7 +232,7 @@ def _sample_linear(image: np.ndarray, lut: np.ndarray, uv: np.ndarray) -> np.nda
     """(K, 3) bilinear linear-RGB samples of a uint8 image at pixels ``uv`` (K, 2); NaN where a taking-part
     pixel is clipped (a channel >= 254, or all <= 1) or the sample is outside the image."""
     h, w = image.shape[:2]
-    flat = image.reshape(h * w, 3)
+    planes = np.ascontiguousarray(image.reshape(h * w, 3).T)           # (3, H W): arithmetic on contiguous rows
     u, v = uv[:, 0], uv[:, 1]
     inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
     u0 = np.clip(u.astype(np.int64), 0, w - 2)                          # u >= 0 where inside: truncation is floor
@@ -241,14 +241,14 @@ def _sample_linear(image: np.ndarray, lut: np.ndarray, uv: np.ndarray) -> np.nda
     fv = (v - v0).astype(np.float32)
     i = v0 * w + u0
     corners = ((i, (1 - fu) * (1 - fv)), (i + 1, fu * (1 - fv)), (i + w, (1 - fu) * fv), (i + w + 1, fu * fv))
-    out = np.zeros((len(uv), 3), np.float32)
+    out = np.zeros((3, len(uv)), np.float32)
     for j, weight in corners:                                           # only the pixels taking part
-        px = np.take(flat, j, axis=0)                                   # (K, 3) uint8
-        lin = lut[px]                                                   # linear, NaN: clipped
-        lin[(px >= 254).any(axis=1) | (px <= 1).all(axis=1)] = np.nan
-        out += lin * weight[:, None]
-    out[~inside] = np.nan
-    return out
+        px = np.take(planes, j, axis=1)                                 # (3, K) uint8
+        top = np.maximum(np.maximum(px[0], px[1]), px[2])
+        weight[(top >= 254) | (top <= 1)] = np.nan                      # clipped: NaN
+        out += np.take(lut, px) * weight
+    out[:, ~inside] = np.nan
+    return out.T
 
 
 def _median_of_first(sorted_values: np.ndarray, n: np.ndarray) -> np.ndarray:

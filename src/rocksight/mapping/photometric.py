@@ -45,6 +45,7 @@ __all__ = [
     "PhotometricResult",
     "PhotometricUpdate",
     "bilinear",
+    "bilinear_planes",
     "linearise_image",
     "patch_offsets",
 ]
@@ -96,6 +97,29 @@ def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
+def bilinear_planes(planes: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """:func:`bilinear` of a channel-first stack ``planes`` (C, H, W): shape (C,) + ``u.shape``.
+
+    The same samples as ``bilinear(np.moveaxis(planes, 0, -1), u, v)`` moved to the front; the planes
+    keep every arithmetic step on contiguous rows (a trailing axis of 3 makes numpy's loops slow)."""
+    c, h, w = planes.shape
+    inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
+    u = np.where(inside, u, 0.0)
+    v = np.where(inside, v, 0.0)
+    u0 = np.minimum(u.astype(np.int64), w - 2)                       # u >= 0: truncation is floor
+    v0 = np.minimum(v.astype(np.int64), h - 2)
+    fu, fv = u - u0, v - v0
+    if planes.dtype == np.float32:                                   # float32 images: float32 arithmetic
+        fu, fv = fu.astype(np.float32), fv.astype(np.float32)
+    flat = planes.reshape(c, h * w)
+    i = v0 * w + u0
+    take = lambda k: np.take(flat, k, axis=1)
+    out = ((1 - fv) * ((1 - fu) * take(i) + fu * take(i + 1))
+           + fv * ((1 - fu) * take(i + w) + fu * take(i + w + 1)))
+    np.copyto(out, np.nan, where=~np.broadcast_to(inside, out.shape))
+    return out
+
+
 class ImagePyramid:
     """Linear grey levels (level 0 the image, each next one 2x2-averaged) with their central-difference
     gradients, and the camera at each level."""
@@ -107,9 +131,9 @@ class ImagePyramid:
             if level:
                 h, w = (img.shape[0] // 2) * 2, (img.shape[1] // 2) * 2
                 img = 0.25 * (img[0:h:2, 0:w:2] + img[1:h:2, 0:w:2] + img[0:h:2, 1:w:2] + img[1:h:2, 1:w:2])
-            stacked = np.empty(img.shape + (3,), np.float32)             # one gather for value and gradient
-            stacked[:, :, 0] = img
-            gu, gv = stacked[:, :, 1], stacked[:, :, 2]                   # views (NaN where no central difference)
+            stacked = np.empty((3,) + img.shape, np.float32)             # one gather for value and gradient
+            stacked[0] = img
+            gu, gv = stacked[1], stacked[2]                               # views (NaN where no central difference)
             gu[:, [0, -1]] = np.nan
             gv[[0, -1], :] = np.nan
             np.subtract(img[:, 2:], img[:, :-2], out=gu[:, 1:-1])
@@ -266,8 +290,7 @@ class PatchResiduals:
         if not jacobian:                                              # sampled in float32, the algebra in float64
             I = bilinear(self.pyr.levels[level], u, v).astype(np.float64)
         else:
-            sample = bilinear(self.pyr.stacked[level], u, v).astype(np.float64)
-            I, gu, gv = sample[..., 0], sample[..., 1], sample[..., 2]
+            I, gu, gv = bilinear_planes(self.pyr.stacked[level], u, v).astype(np.float64)
         ref = self.reference_values(level, A)
         r = state.inv_exposure * I - ref
         r[~valid] = np.nan

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from rocksight.mapping.camera_model import PinholeRadTan
-from rocksight.mapping.photometric import ImagePyramid, PatchResiduals, bilinear
+from rocksight.mapping.photometric import ImagePyramid, PatchResiduals, bilinear, bilinear_planes
 
 __all__ = ["VisualMap"]
 
@@ -142,8 +142,7 @@ class VisualMap:
         cand = np.flatnonzero(ok)
         if not len(cand):
             return 0
-        sample = bilinear(pyramid.stacked[0], uv[cand, 0], uv[cand, 1])     # value, grad u, grad v at once
-        gx, gy = sample[:, 1], sample[:, 2]
+        _, gx, gy = bilinear_planes(pyramid.stacked[0], uv[cand, 0], uv[cand, 1])   # value, gradients at once
         score = np.nan_to_num(np.hypot(gx, gy), nan=0.0)
         cols = int(np.ceil(cam.width / self.grid))
         cell = (uv[cand, 1] // self.grid).astype(np.int64) * cols + (uv[cand, 0] // self.grid).astype(np.int64)

@@ -71,20 +71,26 @@ def plane_covariances(d: np.ndarray, cov: np.ndarray, group: np.ndarray, n: np.n
     n : (P,) points per plane
     lam, U : (P, 3), (P, 3, 3) the scatter's ascending eigenvalues and eigenvectors (columns)
     """
+    # Jn_i = sum_m (c_m u_m) row_im^T with c_m = 1 / (N (l0 - l_m)) and u_m per plane, so the sums over a
+    # plane's points need only per-point scalars row_im^T C_i row_im' and vectors C_i row_im:
+    #   sum_i Jn_i C_i Jn_i^T = sum_mm' (sum_i row_im^T C_i row_im') (c_m u_m)(c_m' u_m')^T
+    #   sum_i Jn_i C_i        = sum_m (c_m u_m) (sum_i C_i row_im)^T            (C_i symmetric)
     u = np.take(U, group, axis=0)                                  # (K, 3, 3)
     a = np.einsum("ki,kij->kj", d, u)                              # (p_i - q) . u_m, m = 0, 1, 2
-    Jn = np.zeros((len(d), 3, 3))                                  # dn / dp_i
-    for m in (1, 2):
-        gap = (lam[:, 0] - lam[:, m]) * n                          # N (l0 - l_m) < 0
-        c = 1.0 / np.minimum(gap, -1e-12)[group]
-        row = a[:, m, None] * u[:, :, 0] + a[:, 0, None] * u[:, :, m]   # (p_i - q)^T (u_m u0^T + u0 u_m^T)
-        Jn += (c[:, None] * u[:, :, m])[:, :, None] * row[:, None, :]
-    # with dq/dp_i = I / N the blocks are sum Jn C Jn^T, sum Jn C / N and sum C / N^2
-    JnC = Jn @ cov
+    row1 = a[:, 1, None] * u[:, :, 0] + a[:, 0, None] * u[:, :, 1]  # (p_i - q)^T (u_m u0^T + u0 u_m^T)
+    row2 = a[:, 2, None] * u[:, :, 0] + a[:, 0, None] * u[:, :, 2]
+    C1, C2 = np.einsum("kij,kj->ki", cov, row1), np.einsum("kij,kj->ki", cov, row2)
     starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
+    s = np.add.reduceat(np.column_stack([np.einsum("ki,ki->k", row1, C1), np.einsum("ki,ki->k", row1, C2),
+                                         np.einsum("ki,ki->k", row2, C2), C1, C2]), starts, axis=0)
+    v1 = U[:, :, 1] / np.minimum((lam[:, 0] - lam[:, 1]) * n, -1e-12)[:, None]   # c_m u_m, N (l0 - l_m) < 0
+    v2 = U[:, :, 2] / np.minimum((lam[:, 0] - lam[:, 2]) * n, -1e-12)[:, None]
+    outer = lambda x, y: x[:, :, None] * y[:, None, :]
+    v12 = outer(v1, v2)
     out = np.empty((len(n), 6, 6))
-    out[:, :3, :3] = np.add.reduceat(JnC @ np.swapaxes(Jn, 1, 2), starts, axis=0)
-    out[:, :3, 3:] = np.add.reduceat(JnC, starts, axis=0) / n[:, None, None]
+    out[:, :3, :3] = (s[:, 0, None, None] * outer(v1, v1) + s[:, 1, None, None] * (v12 + np.swapaxes(v12, 1, 2))
+                      + s[:, 2, None, None] * outer(v2, v2))
+    out[:, :3, 3:] = (outer(v1, s[:, 3:6]) + outer(v2, s[:, 6:9])) / n[:, None, None]
     out[:, 3:, :3] = np.swapaxes(out[:, :3, 3:], 1, 2)
     out[:, 3:, 3:] = np.add.reduceat(cov, starts, axis=0) / (n**2)[:, None, None]
     return out
@@ -227,8 +233,11 @@ class VoxelMap:
     def _lookup(self, keys: np.ndarray) -> np.ndarray:
         if len(self._sorted_keys) == 0:
             return np.full(len(keys), -1, np.int64)
-        if len(keys) > 1024:                        # binary searches in key order stay in cache: ~3x faster
-            order = np.argsort(keys)
+        if len(keys) > 1024:
+            head = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+            if len(head) < 0.75 * len(keys):        # scan-ordered points: runs share a voxel, look up each once
+                return np.repeat(self._lookup(np.take(keys, head)), np.diff(np.r_[head, len(keys)]))
+            order = np.argsort(keys)                # binary searches in key order stay in cache: ~3x faster
             i = np.empty(len(keys), np.int64)
             i[order] = np.searchsorted(self._sorted_keys, np.take(keys, order))
         else:
