@@ -1,6 +1,7 @@
 """Whole-process timing of `rocksight segment` against PCL's RegionGrowing on the same cloud.
 
-    python benchmarks/bench_cli_segment.py [--repeats 7] [--preset S1] [--points 113000] [--no-pcl]
+    python benchmarks/bench_cli_segment.py [--repeats 5] [--preset S1] [--points 113000] [--no-pcl]
+        [--other-src DIR] [--all-rows]
 
 Issue 9's speed target: `rocksight segment` as a whole process (interpreter start,
 imports, argument parsing, read, segment, write) on a ~113k-point field scene at most
@@ -14,17 +15,19 @@ minimum cluster 50): read the PLY, K-NN normals, pcl::RegionGrowing, write the l
 Without PCL that row is skipped and the ratio is not printed.
 
 Rows, each the median over ``--repeats`` runs made in turn (rocksight, PCL, rocksight,
-PCL, ...) so both see the same load: wall time and the process's CPU time (user +
+PCL, ...) so all see the same load: wall time and the process's CPU time (user +
 system); on a machine shared with other jobs the wall time swings with their load, the
-CPU time much less (compare with the load average printed). "segment, cold bytecode"
-runs with no cached bytecode for rocksight (as with PYTHONDONTWRITEBYTECODE=1, the
-setting of this project's development machines): every rocksight module is compiled
-from source at every start. "segment, warm" runs with a bytecode cache written by a
-first run (as after `pip install`). "the same pipeline without the CLI" runs
-rocksight.pipeline.SegmentPipeline from `python -c`: what typer's start-up and
-argument parsing cost is the difference. Also printed: the CPU time of each phase of one
-warm process (interpreter start, imports, typer's argument parsing, the segmenter's
-stages), which says where the time goes.
+CPU time much less (compare with the load averages printed). "warm" runs with a bytecode
+cache written by a first run (as after `pip install`); "cold bytecode" with none (as
+with PYTHONDONTWRITEBYTECODE=1): every rocksight module compiled at every start.
+"typer path" gives the output as ``-oOUT``, a form the typer-free parser of plain calls
+(rocksight.cli.direct) leaves to typer: what building the typer app costs is the
+difference. ``--other-src DIR`` adds the same command run from another source tree (e.g.
+a ``git archive`` of an older commit, for a paired before / after); it must write the
+same labels, which is checked. Also printed: the CPU time of each phase of one warm
+process (interpreter start, imports, parsing and reading, segmenting, writing) and of
+each segmenter stage (its stage clock read as process CPU time), which say where the
+time goes.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import describe_machine
 
 # What `rocksight segment` imports before it reads the cloud (the CLI, the pipeline, the segmenter, the readers).
-_SEGMENT_IMPORTS = "import rocksight.cli.segment, rocksight.pipeline, rocksight.io, rocksight.io.ply"
+_SEGMENT_IMPORTS = "import rocksight.cli, rocksight.cli.direct, rocksight.pipeline, rocksight.io, rocksight.io.ply"
 
 _PCL_SOURCE = r"""
 #include <pcl/io/ply_io.h>
@@ -77,33 +80,31 @@ int main(int argc, char** argv) {
 }
 """
 
-# What `rocksight segment CLOUD -o OUT` runs, called directly: the cost of the CLI framework is the difference.
-_PIPELINE_ONLY = ("import sys\nfrom pathlib import Path\nfrom rocksight.pipeline import SegmentPipeline\n"
-                  "SegmentPipeline(cloud_path=Path(sys.argv[1]), output_path=Path(sys.argv[2]), config_path=None, "
-                  "method='multimodal', center=None, radius=None, summary_path=None).run()")
-
-# One warm process, stamped: interpreter start to each phase's end (CPU seconds of the process).
+# One warm process, stamped: CPU seconds of each phase; the segmenter's stage clock reads process CPU time.
 _PHASES = r"""
-import sys, time
+import sys, time, types
 stamps = [("interpreter start", time.process_time())]
-import typer  # noqa: F401
-stamps.append(("import typer", time.process_time()))
-import rocksight.pipeline, rocksight.io.ply, rocksight.cli.segment  # noqa: F401
-stamps.append(("import numpy, scipy, rocksight", time.process_time()))
-import rocksight.pipeline as pipeline
-run = pipeline.SegmentPipeline.run
-def timed_run(self):
-    stamps.append(("typer: build the command, parse, coerce", time.process_time()))
-    out = run(self)
-    stamps.append(("read, segment, write", time.process_time()))
+import rocksight.cli, rocksight.cli.direct  # noqa: F401
+stamps.append(("import rocksight.cli", time.process_time()))
+import rocksight.pipeline, rocksight.io.ply  # noqa: F401
+stamps.append(("import numpy, scipy kernels, the segmenter, readers", time.process_time()))
+import rocksight.segmentation.multimodal as multimodal
+multimodal.time = types.SimpleNamespace(perf_counter=time.process_time)  # stage timings in CPU seconds
+segment = multimodal.RockSegmenter.segment
+def timed(self, *args, **kwargs):
+    stamps.append(("parse arguments, config, read the cloud", time.process_time()))
+    out = segment(self, *args, **kwargs)
+    stamps.append(("segment", time.process_time()))
     return out
-pipeline.SegmentPipeline.run = timed_run
+multimodal.RockSegmenter.segment = timed
 from rocksight.cli import main
 code = main(sys.argv[1:])
+stamps.append(("write the cloud and summary", time.process_time()))
 last = 0.0
 for name, t in stamps:
-    print(f"  {name:42s} {t - last:6.3f} s CPU")
+    print(f"  {name:52s} {t - last:6.3f} s CPU")
     last = t
+print(f"  {'whole process (as seen from inside)':52s} {last:6.3f} s CPU")
 sys.exit(code)
 """
 
@@ -144,15 +145,32 @@ def _timed(command: list[str], env: dict) -> tuple[float, float]:
     return wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
 
+def _env(base: dict, src: str | None) -> dict:
+    env = dict(base)
+    if src is not None:
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def _labels(path: Path):
+    from rocksight.io import read_cloud
+
+    cloud = read_cloud(path)
+    return cloud.attributes["label"], cloud.attributes["cluster"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--preset", default="S1")
     parser.add_argument("--points", type=int, default=113_000, help="scene size (0: the preset's own)")
     parser.add_argument("--no-pcl", action="store_true", help="skip building and timing PCL")
+    parser.add_argument("--other-src", help="another rocksight source tree (its src/ folder) to time as a row")
+    parser.add_argument("--all-rows", action="store_true",
+                        help="also the cold-bytecode, region-growing and --help rows")
     args = parser.parse_args()
-    load = os.getloadavg()[0]
-    print(f"{describe_machine()}; load average before: {load:.1f}")
+    load_before = os.getloadavg()
+    print(f"{describe_machine()}; load average before: {load_before[0]:.1f} (5 min {load_before[1]:.1f})")
     exe = [sys.executable, "-m", "rocksight"]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -169,18 +187,24 @@ def main() -> None:
         warm = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
         warm["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")  # a bytecode cache of its own, dropped at the end
         segment = exe + ["segment", cloud, "-o", str(tmp / "o.ply")]
-        subprocess.run(segment, check=True, capture_output=True, env=warm)  # writes the bytecode cache
-        runs = [("rocksight segment, warm bytecode", segment, warm),
-                ("rocksight segment, cold bytecode", segment, cold),
-                ("rocksight segment --method region-growing, warm",
-                 segment + ["--method", "region-growing"], warm),
-                ("the same pipeline without the CLI (no typer), warm",
-                 [sys.executable, "-c", _PIPELINE_ONLY, cloud, str(tmp / "o.ply")], warm),
-                ("rocksight --help, warm", exe + ["--help"], warm),
-                ("imports of segment only, warm", [sys.executable, "-c", _SEGMENT_IMPORTS], warm),
-                ("python -c pass", [sys.executable, "-c", "pass"], warm)]
+        ours = "rocksight segment, warm bytecode"
+        runs = [(ours, segment, warm)]
         if pcl is not None:
-            runs.insert(1, ("PCL RegionGrowing (C++, -O2)", [str(pcl), cloud, str(tmp / "pcl.labels")], warm))
+            runs.append(("PCL RegionGrowing (C++, -O2)", [str(pcl), cloud, str(tmp / "pcl.labels")], warm))
+        if args.other_src:
+            other = _env(warm, args.other_src)
+            other["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache_other")
+            runs.append(("the same from --other-src, warm", exe + ["segment", cloud, "-o", str(tmp / "other.ply")],
+                         other))
+        runs += [("rocksight segment, typer path (-oOUT), warm", exe + ["segment", cloud, f"-o{tmp / 't.ply'}"], warm),
+                 ("imports of segment only, warm", [sys.executable, "-c", _SEGMENT_IMPORTS], warm),
+                 ("python -c pass", [sys.executable, "-c", "pass"], warm)]
+        if args.all_rows:
+            runs += [("rocksight segment, cold bytecode", segment, cold),
+                     ("rocksight segment --method region-growing, warm", segment + ["--method", "region-growing"], warm),
+                     ("rocksight --help, warm", exe + ["--help"], warm)]
+        for _, command, env in runs:  # writes each tree's bytecode cache
+            subprocess.run(command, check=True, capture_output=True, env=env)
         wall = {name: [] for name, _, _ in runs}
         cpu = {name: [] for name, _, _ in runs}
         for _ in range(args.repeats):
@@ -195,19 +219,27 @@ def main() -> None:
         import json
 
         stages = json.loads((tmp / "summary.json").read_text())["timings_s"]
+        same = None
+        if args.other_src:
+            a, b = _labels(tmp / "o.ply"), _labels(tmp / "other.ply")
+            same = all((x == y).all() for x, y in zip(a, b))
+    load_after = os.getloadavg()
     print(f"scene {args.preset} seed 0: {out}")
     for name in wall:
         print(f"{name:50s} wall median {statistics.median(wall[name]):.3f} s (min {min(wall[name]):.3f}), "
-              f"CPU median {statistics.median(cpu[name]):.3f} s over {len(wall[name])} runs")
+              f"CPU median {statistics.median(cpu[name]):.3f} s (min {min(cpu[name]):.3f}) over {len(wall[name])} runs")
     if pcl is not None:
-        ours, theirs = "rocksight segment, warm bytecode", "PCL RegionGrowing (C++, -O2)"
-        print(f"ratio rocksight / PCL: wall {statistics.median(wall[ours]) / statistics.median(wall[theirs]):.2f}, "
-              f"CPU {statistics.median(cpu[ours]) / statistics.median(cpu[theirs]):.2f} (target <= 0.5)")
+        theirs = "PCL RegionGrowing (C++, -O2)"
+        print(f"ratio rocksight / PCL (medians): wall {statistics.median(wall[ours]) / statistics.median(wall[theirs]):.2f}, "
+              f"CPU {statistics.median(cpu[ours]) / statistics.median(cpu[theirs]):.2f} (target <= 0.5); "
+              f"paired per round, CPU: " + ", ".join(f"{a / b:.2f}" for a, b in zip(cpu[ours], cpu[theirs])))
+    if same is not None:
+        print(f"--other-src wrote the same labels and clusters: {same}")
     print("one warm `rocksight segment` process, CPU per phase:")
     print(phases.rstrip().split("\n", 1)[-1] if phases.startswith(out) else phases.rstrip())
-    print("its segmenter stages (wall, from --summary): "
-          + ", ".join(f"{k} {v:.3f}" for k, v in stages.items()))
-    print(f"load average after: {os.getloadavg()[0]:.1f}")
+    print("its segmenter stages (CPU, from --summary): "
+          + ", ".join(f"{k} {v:.3f}" for k, v in stages.items() if k not in ("read", "segment", "write")))
+    print(f"load average after: {load_after[0]:.1f} (5 min {load_after[1]:.1f})")
 
 
 if __name__ == "__main__":
