@@ -123,6 +123,10 @@ def test_neighbourhood_sums_are_scipys_sparse_products_bit_for_bit():
     expected += upper.T @ values
     expected += values
     np.testing.assert_array_equal(neighbourhood_sums(pairs, len(xyz), values), expected)
+    graph = radius_graph(xyz, 0.08)  # its row pointer reused: the same sums
+    np.testing.assert_array_equal(graph.row_starts, half_adjacency(pairs, len(xyz)).indptr)
+    np.testing.assert_array_equal(neighbourhood_sums(graph.pairs, len(xyz), values, row_starts=graph.row_starts),
+                                  expected)
     shuffled = pairs[rng.permutation(len(pairs))]  # not grouped by i: grouped first, as half_adjacency does
     upper = half_adjacency(shuffled, len(xyz))
     expected = upper @ values + upper.T @ values + values

@@ -105,7 +105,7 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
     np.multiply(y, z, out=moments[:, 8])
     moments[:, 9] = 1.0
     # Sums over N_i including p_i itself (A + I) @ moments, A = U + U^T.
-    sums = neighbourhood_sums(graph.pairs, n, moments)
+    sums = neighbourhood_sums(graph.pairs, n, moments, row_starts=graph.row_starts)
     del moments
     count = sums[:, 9]  # exact: a sum of ones
     density = count.astype(np.int64)
