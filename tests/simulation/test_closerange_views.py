@@ -56,7 +56,7 @@ def test_points_in_optical_frame_with_truth(view):
     from scipy.spatial import cKDTree
 
     d = cKDTree(view.true_points[label == 1]).query(view.true_points[view.semantic == 5])[0]
-    assert (d < 0.01).sum() > 0
+    assert (d < 0.015).sum() > 0  # within about one sparse-LiDAR spacing
     if view.kind == "lidar":
         assert 200 <= label.sum() <= 6000
     else:
@@ -102,3 +102,13 @@ def test_cli_writes_a_closerange_view(tmp_path, capsys):
     code = main(["simulate", "scene", "--preset", "closerange_sonar", "-o", str(tmp_path / "w")])
     err = capsys.readouterr().err
     assert code == 2 and "unknown preset" in err and "closerange_rgbd" in err
+
+
+def test_grain_roughness_roughens_the_rock_at_the_mesh_scale():
+    smooth = simulate_camera_view(np.random.default_rng(4), kind="lidar", grain_roughness=0.0)
+    rough = simulate_camera_view(np.random.default_rng(4), kind="lidar", grain_roughness=0.001)
+    assert smooth.info["grain_roughness_m"] == 0.0 and rough.info["grain_roughness_m"] == 0.001
+    turn = [float(np.median(v.rock.face_adjacency_angles)) for v in (smooth, rough)]
+    assert turn[1] > 2 * turn[0]  # neighbouring facets turn more: relief at the 4-8 mm scale
+    # the same view otherwise: the extents agree within the relief
+    np.testing.assert_allclose(smooth.rock.extents, rough.rock.extents, atol=0.01)

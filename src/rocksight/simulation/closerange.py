@@ -358,6 +358,16 @@ def _block_rock(rng: np.random.Generator, size: tuple[float, float, float], roug
     return trimesh.Trimesh(vertices=v, faces=rock.faces, process=False)
 
 
+def _grained(rng: np.random.Generator, rock: trimesh.Trimesh, amplitude: float) -> trimesh.Trimesh:
+    """The rock with grain-scale relief along its vertex normals: ``amplitude`` (m) x unit-rms noise of
+    4-8 mm wavelengths (coarse grains, pits), on top of its weathering. The true footprint normal holds it."""
+    v = np.asarray(rock.vertices, dtype=np.float64)
+    relief = spherical_noise(rng, v, octaves=2, base_frequency=2 * np.pi / 0.008, gain=0.7, waves_per_octave=12)
+    relief = relief / max(float(relief.std()), 1e-12)
+    return trimesh.Trimesh(vertices=v + amplitude * relief[:, None] * rock.vertex_normals, faces=rock.faces,
+                           process=False)
+
+
 def _pebbles(rng: np.random.Generator, rock: trimesh.Trimesh, soil: trimesh.Trimesh, n: int,
              ) -> tuple[trimesh.Trimesh, np.ndarray]:
     """Pebbles and small stones (0.01-0.12 m) on the soil, crowded round the rock's foot; mesh and colours."""
@@ -407,6 +417,7 @@ def simulate_camera_view(
     shape: str | None = None,
     n_pebbles: int | None = None,
     base_distance: float | None = None,
+    grain_roughness: float | None = None,
 ) -> CameraView:
     """One rock among soil and pebbles, seen close up by an arm camera; the cloud in the optical frame.
 
@@ -436,6 +447,9 @@ def simulate_camera_view(
     shape : "weathered", "block" or "slab" (default drawn 0.55 / 0.25 / 0.2)
     n_pebbles : default 40-200
     base_distance : metres (default 0.45-0.6)
+    grain_roughness : metres, amplitude of the rock's grain-scale relief (4-8 mm wavelengths, the
+        mesh's own resolution: a coarse-grained or pitted surface), default 0-1.2 mm; 0 gives the
+        smooth weathered surface alone
 
     Returns
     -------
@@ -462,6 +476,13 @@ def simulate_camera_view(
         rock = _block_rock(rng, (size, size * rng.uniform(0.6, 1.0), size * rng.uniform(0.15, 0.3)), roughness)
     else:
         raise ValueError(f"shape must be weathered, block or slab, got {shape!r}")
+    # The grain relief draws from a child of the view's seed, so the rest of the view (rock, soil, pebbles,
+    # pose, noise) is the one the same seed gave without it.
+    seq = getattr(rng.bit_generator, "seed_seq", None)
+    sub = np.random.default_rng(seq.spawn(1)[0] if seq is not None else int(rng.integers(2**63)))
+    grain_amp = float(sub.uniform(0.0, 0.0012)) if grain_roughness is None else float(grain_roughness)
+    if grain_amp > 0:
+        rock = _grained(sub, rock, grain_amp)
     rock.apply_transform(make_transform(rotation_about(np.array([0.0, 0.0, 1.0]), rng.uniform(0, 2 * np.pi))))
     lo, hi = rock.bounds
     sink = rng.uniform(0.1, 0.3)
@@ -574,7 +595,7 @@ def simulate_camera_view(
     rock_c = cam_meshes[1]
     info = {
         "sensor": kind, "shape": shape, "rock_size_m": size, "rock_extents_m": rock.extents.tolist(),
-        "lithology": lith, "distance_m": distance, "tilt_deg": float(np.degrees(tilt)),
+        "lithology": lith, "grain_roughness_m": grain_amp, "distance_m": distance, "tilt_deg": float(np.degrees(tilt)),
         "camera_range_to_rock_centre_m": float(np.linalg.norm(rock_c.bounds.mean(axis=0))),
         "rock_share_of_rays": rock_share,
         "n_points": int(len(cloud)), "n_rock_points": int(label.sum()),
