@@ -46,6 +46,7 @@ def _through_typer(argv, monkeypatch) -> dict:
     ["segment", "in.ply", "-o", "o.ply", "--center", "1", "2.5", "3e-1", "--radius", "1.2"],
     ["segment", "in.ply", "-c", "x.toml", "-o", "o.ply", "--method", "region-growing", "--radius", ".5"],
     ["segment", "in.ply", "-o", "o.ply", "--method=magic", "--center", "+1", "0.", "2E2"],
+    ["segment", "dossier/écarté.ply", "-o", "o.ply", "--radius", "1e400", "--center", "1e400", "0", "0"],
 ])
 def test_plain_calls_parse_as_typer_parses_them(argv, monkeypatch):
     ours = direct.parse(argv[1:], direct.SEGMENT)
