@@ -410,7 +410,7 @@ class VoxelColourer:
         rows = np.concatenate([free, np.arange(self._rows, self._rows + fresh)])
         self._rows += fresh
         self._key[rows] = keys[new]
-        self._moments[rows] = moments[new]
+        self._moments[rows] = np.compress(new, moments, axis=0)
         self._samples_[rows] = np.nan
         self._score[rows] = np.inf
         self._last[rows] = last[new]
@@ -437,7 +437,7 @@ class VoxelColourer:
         rows = np.flatnonzero(old)
         if not len(rows):
             return
-        self._settle(self._key[rows], self._samples_[rows], self._score[rows])
+        self._settle(self._key[rows], np.take(self._samples_, rows, axis=0), np.take(self._score, rows, axis=0))
         self._last[rows] = -1
         keep = self._last[self._index_row] >= 0
         self._index_key, self._index_row = self._index_key[keep], self._index_row[keep]
@@ -503,7 +503,7 @@ class VoxelColourer:
         rgb = _sample_linear(view.image, self._lut, uv)
         good = np.isfinite(rgb).all(axis=1)
         score = (z / np.maximum(cos, 1e-3)).astype(np.float32)
-        return idx[good], rgb[good] * np.float32(view.inv_exposure), score[good]
+        return idx[good], np.compress(good, rgb, axis=0) * np.float32(view.inv_exposure), score[good]
 
     # ------------------------------------------------------------------ the live and settled voxels
 
@@ -514,7 +514,8 @@ class VoxelColourer:
         seen = n > 0
         if not seen.any():
             return
-        keys, samples, score, n = keys[seen], samples[seen], score[seen], n[seen]
+        keys, n = keys[seen], n[seen]
+        samples, score = np.compress(seen, samples, axis=0), np.compress(seen, score, axis=0)
         linear = _median_of_first(np.sort(np.ascontiguousarray(samples.transpose(0, 2, 1)), axis=2), n)   # NaN last
         median_score = _median_of_first(np.sort(score, axis=1)[:, None, :], n)[:, 0]     # inf sorts last
 
@@ -531,19 +532,19 @@ class VoxelColourer:
                 better = batch["quality"][found] > table["quality"][rows]
                 for name in ("linear", "n", "quality"):
                     table[name][rows[better]] = batch[name][found][better]
-                batch = {name: v[~found] for name, v in batch.items()}
+                batch = {name: np.compress(~found, v, axis=0) for name, v in batch.items()}
         self._settled.append(batch)
         while len(self._settled) > 1 and 2 * len(self._settled[-1]["key"]) >= len(self._settled[-2]["key"]):
             b = self._settled.pop()
             a = self._settled[-1]
             order = np.argsort(np.concatenate([a["key"], b["key"]]), kind="stable")
-            self._settled[-1] = {name: np.concatenate([a[name], b[name]])[order] for name in a}
+            self._settled[-1] = {name: np.take(np.concatenate([a[name], b[name]]), order, axis=0) for name in a}
 
     def _drop_far(self, centre: np.ndarray) -> None:
         for j, table in enumerate(self._settled):
             keep = np.linalg.norm(table["xyz"] - centre.astype(np.float32), axis=1) <= self.radius
             if not keep.all():
-                self._settled[j] = {k: v[keep] for k, v in table.items()}
+                self._settled[j] = {k: np.compress(keep, v, axis=0) for k, v in table.items()}
 
     # ------------------------------------------------------------------ output
 

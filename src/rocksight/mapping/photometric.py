@@ -235,11 +235,12 @@ class PatchResiduals:
         S = self.ref_patches.shape[-1]
         c = self.ref_uv / 2.0**level + (0.5 / 2.0**level - 0.5)          # reference pixel at the level
         frac = c - np.round(c)
-        q = np.matmul(self.offsets, A.transpose(0, 2, 1)) + (frac[:, None, :] + S // 2)   # A du, (N, 64, 2)
+        du, dv = self.offsets[:, 0], self.offsets[:, 1]                     # A du per component, (N, 64) each
+        u = (du * A[:, 0, 0, None] + dv * A[:, 0, 1, None]) + (frac[:, 0, None] + S // 2)
+        v = (du * A[:, 1, 0, None] + dv * A[:, 1, 1, None]) + (frac[:, 1, None] + S // 2)
         N = len(A)
         patch = self.ref_patches[:, level]
         # bilinear inside each point's own patch (flattened: every point's patch side by side)
-        u, v = q[..., 0], q[..., 1]
         inside = (u >= 0) & (v >= 0) & (u <= S - 1) & (v <= S - 1)
         u = np.where(inside, u, 0.0)
         v = np.where(inside, v, 0.0)

@@ -253,17 +253,15 @@ class OutputMap:
 
     def points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The map: points (M, 3) m, unit normals (M, 3), and whether each normal came from a plane (M,) bool."""
-        t = self._empty()
-        for table in self._levels:
-            t = self._merge(t, table)
-        if len(t[0]) == 0:
+        if len(self) == 0:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool)
-        values = t[1]
+        keys = np.concatenate([k for k, _ in self._levels])       # a voxel is in one table: one sort of all
+        values = np.take(np.concatenate([v for _, v in self._levels]), np.argsort(keys, kind="stable"), axis=0)
         count = values[:, self._COUNT]
         xyz = values[:, self._SUM] / count[:, None]
         if self.tail_ratio > 0:                             # the range noise's tails off the surface
             keep = count >= self.tail_ratio * typical_counts(xyz, count, self.tail_cell)
-            values, count, xyz = values[keep], count[keep], xyz[keep]
+            values, count, xyz = np.compress(keep, values, axis=0), count[keep], np.compress(keep, xyz, axis=0)
         normal_sum = values[:, self._NORMAL]
         normal_len = np.linalg.norm(normal_sum, axis=1)
         from_plane = normal_len > 0.5 * count               # most of its returns fell in a plane voxel
@@ -278,21 +276,28 @@ class OutputMap:
         return xyz, normals, from_plane
 
 
-def block_sums(cell_keys: np.ndarray, values: np.ndarray, query: np.ndarray, cell: float) -> np.ndarray:
-    """(Q, k) the sums of ``values`` (C, k), one row per occupied cell of edge ``cell`` (m) whose sorted
-    keys are ``cell_keys`` (C,), over the 3x3x3 block of cells around each ``query`` point (Q, 3), m:
-    27 binary-searched lookups, cells that are not occupied add nothing."""
-    from rocksight.mapping.voxel_map import voxel_keys
+def block_sums(cell_keys: np.ndarray, values: np.ndarray, query_keys: np.ndarray) -> np.ndarray:
+    """(Q, k) the sums of ``values`` (C, k), one row per occupied cell whose sorted keys
+    (:func:`~rocksight.mapping.voxel_map.voxel_keys`) are ``cell_keys`` (C,), over the 3x3x3 block of
+    cells around each query cell ``query_keys`` (Q,): 27 binary-searched lookups of the shifted keys
+    (a neighbour's key is the key plus the shift in its packed coordinates; queries in key order, so the
+    searches stay local), cells that are not occupied add nothing."""
+    from rocksight.mapping.voxel_map import _BITS
 
-    total = np.zeros((len(query), values.shape[1]))
+    order = np.argsort(query_keys, kind="stable")
+    k0 = np.take(query_keys, order)
+    padded = np.concatenate([values, np.zeros((1, values.shape[1]))])   # row C: an empty cell adds 0
+    total = np.zeros((len(k0), values.shape[1]))
     for dx in (-1, 0, 1):
         for dy in (-1, 0, 1):
             for dz in (-1, 0, 1):
-                k = voxel_keys(query + cell * np.array([dx, dy, dz]), cell)
+                k = k0 + ((dx << (2 * _BITS)) + (dy << _BITS) + dz)
                 i = np.minimum(np.searchsorted(cell_keys, k), len(cell_keys) - 1)
-                found = cell_keys[i] == k
-                total[found] += values[i[found]]
-    return total
+                i[np.take(cell_keys, i) != k] = len(cell_keys)
+                total += np.take(padded, i, axis=0)
+    out = np.empty_like(total)
+    out[order] = total
+    return out
 
 
 def typical_counts(xyz: np.ndarray, count: np.ndarray, cell: float) -> np.ndarray:
@@ -304,11 +309,10 @@ def typical_counts(xyz: np.ndarray, count: np.ndarray, cell: float) -> np.ndarra
 
     local = xyz - xyz.min(axis=0)
     keys = voxel_keys(local, cell)
-    cell_keys, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    cell_keys, inverse = np.unique(keys, return_inverse=True)
     c = np.asarray(count, dtype=np.float64)
     sums = np.column_stack([np.bincount(inverse, c, len(cell_keys)), np.bincount(inverse, c * c, len(cell_keys))])
-    centre = (np.floor(local[first] / cell) + 0.5) * cell                 # one point per occupied cell
-    total = block_sums(cell_keys, sums, centre, cell)
+    total = block_sums(cell_keys, sums, cell_keys)                       # per occupied cell
     return (total[:, 1] / np.maximum(total[:, 0], 1e-12))[inverse]
 
 
@@ -334,7 +338,7 @@ def neighbourhood_normals(xyz: np.ndarray, index: np.ndarray, radius: float) -> 
     p = local[order]
     m = np.concatenate([np.ones((len(p), 1)), p, (p[:, :, None] * p[:, None, :]).reshape(-1, 9)], axis=1)
     moments = np.add.reduceat(m, starts, axis=0)           # (C, 13): count, sum, sum of outer products
-    total = block_sums(cell_keys, moments, local[index], cell)
+    total = block_sums(cell_keys, moments, np.take(keys, index))
     n = np.maximum(total[:, 0], 1.0)
     mean = total[:, 1:4] / n[:, None]
     cov = total[:, 4:].reshape(-1, 3, 3) / n[:, None, None] - mean[:, :, None] * mean[:, None, :]
