@@ -150,7 +150,7 @@ class RadiusGraph:
     row_starts: np.ndarray | None = field(default=None, repr=False)
 
     @property
-    def adjacency(self) -> "sparse.csr_matrix":
+    def adjacency(self) -> sparse.csr_matrix:
         """(N, N) symmetric CSR matrix, 1.0 on every neighbour pair, 0 on the diagonal."""
         return adjacency_from_pairs(self.pairs, self.n_points)
 
@@ -306,7 +306,7 @@ def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) ->
     return np.isin(cq @ strides, np.unique(near))
 
 
-def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray | None = None) -> "sparse.csr_matrix":
+def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray | None = None) -> sparse.csr_matrix:
     """(N, N) symmetric CSR matrix with ``weights`` (default 1.0) on both ``(i, j)`` and ``(j, i)``.
 
     Parameters
@@ -325,7 +325,7 @@ def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray |
     return sparse.csr_matrix((data, (rows, cols)), shape=(n_points, n_points))
 
 
-def half_adjacency(pairs: np.ndarray, n_points: int) -> "sparse.csr_matrix":
+def half_adjacency(pairs: np.ndarray, n_points: int) -> sparse.csr_matrix:
     """(N, N) CSR matrix with 1.0 at each ``(i, j)`` of ``pairs`` (one triangle; add ``.T`` for both).
 
     Built directly from the row counts when ``pairs`` are grouped by ascending
