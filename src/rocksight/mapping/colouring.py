@@ -480,9 +480,13 @@ class VoxelColourer:
         cam, c = self.camera, self.cell
         T = np.asarray(view.T_world_cam, dtype=np.float64)
         P_c = (xyz - T[:3, 3]) @ T[:3, :3]
+        z = P_c[:, 2]                                                     # the LiDAR sees all round, the camera
+        near = np.flatnonzero((z > getattr(cam, "min_depth", 0.0)) & (np.abs(P_c[:, 0]) <= 1.6 * z)
+                              & (np.abs(P_c[:, 1]) <= 1.6 * z))          # a cone: project only what is in it
+        P_c = np.take(P_c, near, axis=0)                                  # (a superset of what the camera takes)
         uv, ok = cam.project(P_c)
         idx = np.flatnonzero(ok)
-        uv, P_c = np.take(uv, idx, axis=0), np.take(P_c, idx, axis=0)
+        uv, P_c, idx = np.take(uv, idx, axis=0), np.take(P_c, idx, axis=0), np.take(near, idx)
         z = P_c[:, 2]
         rows, cols = -(-cam.height // c), -(-cam.width // c)
         row = (uv[:, 1] + 0.5).astype(np.int64) // c

@@ -399,9 +399,10 @@ class PhotometricUpdate:
         ``h = [tau g^T D, I]`` with its gradient g = (gu, gv) and its point's ``D = du_dx`` (2, 6), so the
         pose block sums ``D^T (sum w g g^T) D`` over the points."""
         sigma2 = self.pixel_sigma**2
-        a = np.abs(np.where(ok, r, 0.0)) / self.pixel_sigma
-        w = np.where(ok, np.where(a <= self.huber, 1.0, self.huber / np.maximum(a, 1e-12)) / sigma2, 0.0)
         r0, I0 = np.where(ok, r, 0.0), np.where(ok, I, 0.0)
+        a = np.abs(r0) / self.pixel_sigma
+        w = np.minimum(self.huber / np.maximum(a, 1e-12), 1.0) / sigma2      # Huber: 1 within, huber / a beyond
+        w *= ok
         gu0, gv0 = np.where(ok, gu, 0.0), np.where(ok, gv, 0.0)
         wu, wv, wI = w * gu0, w * gv0, w * I0
         G = np.array([[(wu * gu0).sum(axis=1), (wu * gv0).sum(axis=1)],
