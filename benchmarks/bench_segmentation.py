@@ -67,7 +67,7 @@ def main() -> None:
     args = parser.parse_args()
     print(_machine())
     segmenter = RockSegmenter()
-    stages = ["crop", "features", "support", "seeds", "growth", "rounds", "refinement"]
+    stages = list(segmenter.segment(_tiles(args.sizes[0])).timings)  # every stage the segmenter clocks, in order
     print(f"{'points':>9} {'median s':>9} {'cpu s':>7} {'s/100k':>7} {'peak MiB':>9}  "
           + " ".join(f"{s:>10}" for s in stages))
     for n in args.sizes:
