@@ -149,6 +149,7 @@ class MappingConfig:
     max_thickness: float = param(0.01, "m", "a voxel holds a plane when its points' RMS distance to it exceeds what their own noise explains by at most this (and none is beyond this + 3 sigma)")
     max_normal_sigma: float = param(6.0, "deg", "and when its normal's standard deviation is at most this (thin slivers keep collecting)")
     map_radius: float = param(50.0, "m", "voxels farther than this from the robot are dropped (bounded memory)")
+    map_max_voxels: int = param(200000, "voxels", "a cap on the plane map's voxels (~370 B each with their plane covariance; 0: none): beyond it the root voxels no scan touched for longest are dropped, down to 90 % of the cap, so memory stays bounded in any world (the traverse holds ~9k, a 10 minute soak 14k)")
     downsample: float = param(0.1, "m", "voxel edge of the scan's downsampling for the ESIKF update")
     map_downsample: float = param(0.05, "m", "voxel edge of the finer downsampling of the points inserted into the map")
     min_range: float = param(0.3, "m", "returns nearer than this are dropped (the robot's own body)")

@@ -1,7 +1,7 @@
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from rocksight.mapping.voxel_map import VoxelMap, point_covariances
+from rocksight.mapping.voxel_map import VoxelMap, point_covariances, voxel_keys
 
 
 def noisy_returns(rng, truth, sensor, range_noise=0.02, bearing_noise=0.002):
@@ -101,3 +101,26 @@ def test_memory_bounded_under_a_moving_window():
     assert max(sizes[30:]) < 1.3 * max(sizes[10:20])
     assert max(nbytes[30:]) <= 2 * max(nbytes[10:20])
     assert vmap.n_planes > 100
+
+
+def test_a_voxel_cap_drops_the_least_recently_seen_octrees_and_keeps_the_current_ones():
+    rng = np.random.default_rng(5)
+    vmap, uncapped = VoxelMap(root_size=1.0, max_voxels=150), VoxelMap(root_size=1.0)
+    sizes = []
+    for step in range(40):                          # a corridor walked out and back: every scan sees new ground
+        x0 = 2.0 * (step if step < 20 else 39 - step)
+        pts = np.stack([x0 + rng.uniform(-6, 6, 6000), rng.uniform(-2, 2, 6000), np.zeros(6000)], axis=1)
+        sensor = np.array([x0, 0, 1.0])
+        xyz, cov = noisy_returns(rng, pts, sensor)
+        vmap.insert(xyz, cov)
+        uncapped.insert(xyz, cov)
+        sizes.append(len(vmap))
+        # the root voxels the scan just reached are all still there
+        assert np.all(vmap._lookup(voxel_keys(xyz, 1.0)) >= 0)
+        # a dropped root takes its whole octree: every voxel's root is in the map
+        assert np.all(np.isin(vmap._root_keys(), vmap.nodes.key[vmap.nodes.level == 0]))
+    assert max(sizes) <= 150 and min(sizes[20:]) >= 0.9 * 150 - 10     # bounded, and the cap is used
+    assert len(uncapped) > 3 * 150                  # (without it the map grows with the corridor)
+    # what was dropped is what no scan saw for longest: the far end of the corridor (out to x = 44 m)
+    centres = vmap.planes()[1]
+    assert centres[:, 0].max() < 25.0 and centres[:, 0].min() < -5.0

@@ -142,7 +142,7 @@ class LIOdometry:
             calibration,
             voxel_map=VoxelMap(root_size=c.root_voxel_size, max_levels=c.max_levels, min_points=c.min_points,
                                max_points=c.max_points, max_thickness=c.max_thickness,
-                               max_normal_sigma=np.radians(c.max_normal_sigma)),
+                               max_normal_sigma=np.radians(c.max_normal_sigma), max_voxels=c.map_max_voxels),
             propagator=ImuPropagator.from_calibration(calibration.imu),
             update=IteratedUpdate(max_iterations=c.max_iterations, rotation_tolerance=np.radians(c.rotation_tolerance),
                                   position_tolerance=c.position_tolerance, min_information=c.min_information,

@@ -186,11 +186,14 @@ class VoxelMap:
     max_normal_sigma : rad, and when its normal's standard deviation is at most this
         (a thin sliver of points whose normal they do not fix keeps collecting)
     refit_growth : a plane is refitted when its points have grown by this factor since its last fit
+    max_voxels : a cap on the voxels held (0: none): beyond it the roots no scan touched for longest are
+        dropped (whole octrees, down to 90 % of the cap), so memory stays bounded whatever the world's
+        size or however often planes split on revisits; see :meth:`remove_far` for the radius
     """
 
     def __init__(self, *, root_size: float = 0.5, max_levels: int = 3, min_points: int = 5,
                  max_points: int = 100, max_thickness: float = 0.01, max_normal_sigma: float = 0.1,
-                 refit_growth: float = 1.25):
+                 refit_growth: float = 1.25, max_voxels: int = 0):
         if not 1 <= max_levels <= 3:
             raise ValueError("max_levels must be 1, 2 or 3")
         if min_points < 3 or max_points < min_points:
@@ -202,10 +205,14 @@ class VoxelMap:
         self.max_thickness = float(max_thickness)
         self.max_normal_sigma = float(max_normal_sigma)
         self.refit_growth = float(refit_growth)
+        if max_voxels < 0:
+            raise ValueError("max_voxels must be >= 0")
+        self.max_voxels = int(max_voxels)
+        self._stamp = 0         # inserts so far: a node's "touched" is the last insert that reached it
         self.nodes = _Table({"key": ((), np.int64), "level": ((), np.int8), "state": ((), np.int8),
                              "frozen": ((), bool), "count": ((), np.int32), "normal": ((3,), np.float64),
                              "centre": ((3,), np.float64), "cov": ((6, 6), np.float64),
-                             "thickness": ((), np.float64), "fitted": ((), np.int32)})
+                             "thickness": ((), np.float64), "fitted": ((), np.int32), "touched": ((), np.int64)})
         self.pool = _Table({"xyz": ((3,), np.float64), "cov": ((3, 3), np.float64), "node": ((), np.int64)})
         self._sorted_keys = np.zeros(0, np.int64)
         self._sorted_rows = np.zeros(0, np.int64)
@@ -298,6 +305,7 @@ class VoxelMap:
         """Add world points ``xyz`` (N, 3), m, with covariances ``cov`` (N, 3, 3), m^2."""
         xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
         cov = np.asarray(cov, dtype=np.float64).reshape(-1, 3, 3)
+        self._stamp += 1
         if len(xyz):                                                # a root's centre is within half its
             if self._anchor is None:                                # diagonal of any of its points
                 self._anchor = xyz[0].copy()
@@ -310,6 +318,7 @@ class VoxelMap:
             size = self.root_size / 2**level
             keys = voxel_keys(xyz, size, level)
             rows = self._rows_creating(keys, level)
+            self.nodes.touched[rows] = self._stamp
             state = self.nodes.state[rows]
             down = state == SPLIT                                   # children take these points
             here = ~down & ~self.nodes.frozen[rows]                 # frozen voxels ignore new points
@@ -325,6 +334,8 @@ class VoxelMap:
                                   np.take(cov, late, axis=0)])
             if len(frozen_rows) or np.any(moved):                  # frozen voxels free their points
                 self._free_points(moved | self._of_nodes(self.pool.node, frozen_rows))
+        if self.max_voxels and self.nodes.n > self.max_voxels:
+            self._drop_least_recent(int(0.9 * self.max_voxels))
 
     def _of_nodes(self, node: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """(K,) bool: whether each node row in ``node`` (-1: none) is one of ``rows`` (``np.isin`` by a mask
@@ -461,6 +472,32 @@ class VoxelMap:
         dist = np.linalg.norm(roots - centre, axis=1)
         keep = dist <= radius
         self._anchor, self._reach = centre.copy(), float(dist[keep].max()) if keep.any() else 0.0
+        return self._keep(keep)
+
+    def _root_keys(self) -> np.ndarray:
+        """(V,) the key of each voxel's root voxel."""
+        sizes = self.root_size / 2.0 ** self.nodes.level
+        centres = _key_centres(self.nodes.key, sizes)
+        return voxel_keys(centres, self.root_size)
+
+    def _drop_least_recent(self, target: int) -> int:
+        """Drop the roots (with their octrees) that no insert touched for longest until at most ``target``
+        voxels are left (roots the last insert touched stay); returns the voxels dropped."""
+        roots, inverse = np.unique(self._root_keys(), return_inverse=True)
+        last = np.zeros(len(roots), np.int64)
+        np.maximum.at(last, inverse, self.nodes.touched)
+        size = np.bincount(inverse, minlength=len(roots))
+        order = np.argsort(last, kind="stable")                    # least recently touched first
+        excess = self.nodes.n - target
+        n_drop = int(np.searchsorted(np.cumsum(size[order]), excess)) + 1
+        drop = order[:n_drop]
+        drop = drop[last[drop] < self._stamp]                      # never what the last insert touched
+        gone = np.zeros(len(roots), bool)
+        gone[drop] = True
+        return self._keep(~gone[inverse])                          # (the radius bound holds for a subset)
+
+    def _keep(self, keep: np.ndarray) -> int:
+        """Keep the voxels in ``keep`` (V,) bool (whole octrees), their points and index; returns how many went."""
         dropped = int(np.count_nonzero(~keep))
         if dropped:
             remap = self.nodes.keep(keep)
