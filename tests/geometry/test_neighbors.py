@@ -160,6 +160,10 @@ def test_connected_components_number_as_scipy_does(seed):
 
 
 def test_the_segmenter_imports_no_scipy_package_and_the_tree_still_does_everything():
+    from rocksight.geometry import neighbors
+
+    if not neighbors.PRIVATE_KERNELS:
+        pytest.skip(f"scipy {neighbors.installed_scipy_minor()} is not in CHECKED_SCIPY: the public imports are used")
     import subprocess
     import sys
 
@@ -172,3 +176,36 @@ def test_the_segmenter_imports_no_scipy_package_and_the_tree_still_does_everythi
             "import scipy._lib._util\nprint(scipy._lib._util.copy_if_needed is _COPY_IF_NEEDED)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
     assert out[:3] == ["[]", "dok_matrix", "True"]
+
+
+def test_scipys_public_path_gives_the_same_labels(tmp_path):
+    """On a scipy the fast path was not checked against (forced here) the segmenter takes scipy's public
+    imports and functions; its labels and clusters must be the fast path's, exactly."""
+    import os
+    import subprocess
+    import sys
+
+    from rocksight.geometry import neighbors
+
+    code = ("import sys, numpy as np\n"
+            "from rocksight.geometry import neighbors\n"
+            "from rocksight.simulation import simulate_scene\n"
+            "from rocksight.config import RocksightConfig\n"
+            "from rocksight.segmentation.factory import make_segmenter\n"
+            "scene = simulate_scene('S1', seed=2)\n"
+            "result = make_segmenter(RocksightConfig()).segment(scene.cloud)\n"
+            "np.savez(sys.argv[1], label=result.label, cluster=result.cluster, private=neighbors.PRIVATE_KERNELS)\n")
+    env = dict(os.environ)
+    runs = {}
+    for name, public in (("fast", False), ("public", True)):
+        env.pop("ROCKSIGHT_SCIPY_PUBLIC", None)
+        if public:
+            env["ROCKSIGHT_SCIPY_PUBLIC"] = "1"
+        out = tmp_path / f"{name}.npz"
+        subprocess.run([sys.executable, "-c", code, str(out)], env=env, check=True, capture_output=True, text=True)
+        runs[name] = np.load(out)
+    assert not runs["public"]["private"]
+    assert bool(runs["fast"]["private"]) == (neighbors.installed_scipy_minor() in neighbors.CHECKED_SCIPY)
+    assert runs["fast"]["label"].sum() > 1000  # rock was found at all
+    np.testing.assert_array_equal(runs["fast"]["label"], runs["public"]["label"])
+    np.testing.assert_array_equal(runs["fast"]["cluster"], runs["public"]["cluster"])

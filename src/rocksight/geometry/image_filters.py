@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from rocksight.geometry.neighbors import scipy_submodule
+from rocksight.geometry.neighbors import PRIVATE_KERNELS, scipy_submodule
 
-_nd_image = scipy_submodule("scipy.ndimage", "_nd_image")
-_ni_label = scipy_submodule("scipy.ndimage", "_ni_label")
+# None on a scipy the fast path was not checked against (neighbors.CHECKED_SCIPY): every call is scipy's own
+_nd_image = scipy_submodule("scipy.ndimage", "_nd_image") if PRIVATE_KERNELS else None
+_ni_label = scipy_submodule("scipy.ndimage", "_ni_label") if PRIVATE_KERNELS else None
 
 # scipy.ndimage._ni_support._extend_mode_to_code, the modes handled here
 _MODE_CODES = {"nearest": 0, "wrap": 1, "reflect": 2, "grid-mirror": 2, "mirror": 3, "constant": 4}
@@ -51,7 +52,7 @@ def gaussian_filter(input, sigma, order=0, output=None, mode="reflect", cval=0.0
                     axes=None):
     """``scipy.ndimage.gaussian_filter`` (one scalar sigma, order 0, a new output array; otherwise scipy's)."""
     input = np.asarray(input)
-    if (order != 0 or output is not None or radius is not None or axes is not None or np.iterable(sigma)
+    if (_nd_image is None or order != 0 or output is not None or radius is not None or axes is not None or np.iterable(sigma)
             or not isinstance(mode, str) or mode not in _MODE_CODES or input.dtype.kind not in _REAL
             or np.iscomplexobj(cval)):
         return _scipy("gaussian_filter")(input, sigma, order, output, mode, cval, truncate, radius=radius, axes=axes)
@@ -75,7 +76,7 @@ def convolve(input, weights, output=None, mode="reflect", cval=0.0, origin=0, *,
     """``scipy.ndimage.convolve`` (odd-sized weights of the input's rank, origin 0, a new output; else scipy's)."""
     input = np.asarray(input)
     weights = np.asarray(weights)
-    if (output is not None or axes is not None or origin != 0 or not isinstance(mode, str) or mode not in _MODE_CODES
+    if (_nd_image is None or output is not None or axes is not None or origin != 0 or not isinstance(mode, str) or mode not in _MODE_CODES
             or input.dtype.kind not in _REAL or weights.dtype.kind not in _REAL or weights.ndim != input.ndim
             or any(w % 2 == 0 for w in weights.shape) or np.iscomplexobj(cval)):
         return _scipy("convolve")(input, weights, output, mode, cval, origin, axes=axes)
@@ -90,7 +91,7 @@ def convolve(input, weights, output=None, mode="reflect", cval=0.0, origin=0, *,
 def distance_transform_edt(input, sampling=None, return_distances=True, return_indices=False, distances=None,
                            indices=None):
     """``scipy.ndimage.distance_transform_edt`` (the indices alone, unit sampling; otherwise scipy's)."""
-    if sampling is not None or return_distances or not return_indices or distances is not None or indices is not None:
+    if _nd_image is None or sampling is not None or return_distances or not return_indices or distances is not None or indices is not None:
         return _scipy("distance_transform_edt")(input, sampling, return_distances, return_indices, distances,
                                                 indices)
     input = np.atleast_1d(np.where(input, 1, 0).astype(np.int8))
@@ -102,7 +103,7 @@ def distance_transform_edt(input, sampling=None, return_distances=True, return_i
 def label(input, structure=None, output=None):
     """``scipy.ndimage.label`` (a given 3^D structure, a new int32 output, a non-empty real input; else scipy's)."""
     input = np.asarray(input)
-    if (structure is None or output is not None or input.ndim == 0 or input.size == 0
+    if (_ni_label is None or structure is None or output is not None or input.ndim == 0 or input.size == 0
             or input.size >= 2**31 - 2 or input.dtype.kind not in _REAL):
         return _scipy("label")(input, structure, output)
     structure = np.asarray(structure, dtype=bool)

@@ -13,12 +13,21 @@ sparse kernels (``_sparsetools``) and the image filters
 package imports, pulls in numpy.testing, numpy.f2py, unittest and more:
 about 0.2 s of CPU in every ``rocksight segment`` process. Functions that
 return scipy.sparse matrices import it when called.
+
+That fast path calls scipy's private compiled kernels with their private
+signatures, so it is taken only on the scipy minor versions it was checked
+against (:data:`CHECKED_SCIPY`; ``tests/geometry`` compares it with scipy's
+public functions bit for bit). Any other scipy, or ``ROCKSIGHT_SCIPY_PUBLIC=1``
+in the environment, takes scipy's public imports and functions: the same
+results, a few tenths of a second slower per process.
 """
 
 from __future__ import annotations
 
 import importlib
 import importlib.util
+import os
+import re
 import sys
 import types
 from dataclasses import dataclass, field
@@ -119,12 +128,35 @@ def scipy_submodule(package: str, name: str, *, deferred: tuple[str, ...] = (),
         return importlib.import_module(full)
 
 
+# scipy minor versions whose private kernels and import layout the fast path was checked against
+CHECKED_SCIPY = ("1.17",)
+
+
+def installed_scipy_minor() -> str | None:
+    """The installed scipy's "major.minor", read from its version file without importing scipy (None: unknown)."""
+    try:
+        spec = importlib.util.find_spec("scipy")
+        with open(os.path.join(os.path.dirname(spec.origin), "version.py"), encoding="utf-8") as f:
+            found = re.search(r"^version\s*=\s*[\"'](\d+)\.(\d+)", f.read(), re.M)
+        return f"{found[1]}.{found[2]}" if found else None
+    except Exception:  # noqa: BLE001 - no scipy, or a layout we do not know: not a checked version
+        return None
+
+
+# True: scipy's compiled modules are loaded alone and called directly (see the module docstring)
+PRIVATE_KERNELS = not os.environ.get("ROCKSIGHT_SCIPY_PUBLIC") and installed_scipy_minor() in CHECKED_SCIPY
+
 # scipy._lib._util.copy_if_needed, as scipy defines it (None: numpy >= 2's "copy only if needed")
 _COPY_IF_NEEDED = None if np.lib.NumpyVersion(np.__version__) >= "2.0.0" else False
-cKDTree = scipy_submodule("scipy.spatial", "_ckdtree", deferred=("scipy.sparse",),
-                          provided={"scipy._lib._util": {"copy_if_needed": _COPY_IF_NEEDED}}).cKDTree
-# scipy's compiled sparse kernels (the very functions scipy.sparse's products and conversions call)
-_sparsetools = scipy_submodule("scipy.sparse", "_sparsetools")
+if PRIVATE_KERNELS:
+    cKDTree = scipy_submodule("scipy.spatial", "_ckdtree", deferred=("scipy.sparse",),
+                              provided={"scipy._lib._util": {"copy_if_needed": _COPY_IF_NEEDED}}).cKDTree
+    # scipy's compiled sparse kernels (the very functions scipy.sparse's products and conversions call)
+    _sparsetools = scipy_submodule("scipy.sparse", "_sparsetools")
+else:
+    from scipy.spatial import cKDTree
+
+    _sparsetools = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,6 +262,10 @@ def _group_by_row(i: np.ndarray, j: np.ndarray, n_points: int, dtype) -> tuple[n
     # scipy's coo_matrix.tocsr() is this kernel call (its index dtype: int32 while N and M fit)
     index = np.int32 if max(n_points, len(i)) <= np.iinfo(np.int32).max else np.int64
     i, j = i.astype(index, copy=False), j.astype(index, copy=False)
+    if _sparsetools is None:  # the same stable counting order through public numpy
+        indptr = np.zeros(n_points + 1, dtype=index)
+        np.cumsum(np.bincount(i, minlength=n_points), out=indptr[1:])
+        return indptr, j[np.argsort(i, kind="stable")].astype(dtype, copy=False)
     indptr = np.empty(n_points + 1, dtype=index)
     indices = np.empty(len(i), dtype=index)
     _sparsetools.coo_tocsr(n_points, n_points, len(i), i, j, np.ones(len(i), dtype=np.int8), indptr, indices,
@@ -385,6 +421,14 @@ def neighbourhood_sums(pairs: np.ndarray, n_points: int, values: np.ndarray, *,
     else:
         indptr, indices = _half_csr(pairs, n_points)
     data = np.ones(len(indices))
+    if _sparsetools is None:  # scipy's public products: the same kernels
+        from scipy import sparse
+
+        upper = sparse.csr_matrix((data, indices, indptr), shape=(n_points, n_points))
+        out = upper @ values
+        out += upper.T @ values
+        out += values
+        return out
     c = values.shape[1]
     out = np.zeros((n_points, c))
     _sparsetools.csr_matvecs(n_points, n_points, c, indptr, indices, data, values.ravel(), out.ravel())  # U @ v
