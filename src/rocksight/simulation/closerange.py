@@ -432,7 +432,9 @@ def simulate_camera_view(
     Sensors (``kind``): "rgbd" is :class:`DepthSensor` at 424 x 240 with a
     65 deg field (independent noise growing with range squared and at grazing
     incidence); "stereo" the same image with :class:`StereoModel` noise
-    (correlated, disparity-quantised, smeared edges); "lidar" a
+    (correlated, disparity-quantised, smeared edges; the disparity noise,
+    0.08-0.2 px, and the span it is correlated over, 1.5-3.5 px, drawn per
+    view); "lidar" a
     :class:`SparseLidarModel` scan (a few hundred to a few thousand points on
     the rock). Each point keeps its ray's true hit and class.
 
@@ -552,12 +554,16 @@ def simulate_camera_view(
     ok &= (cos_inc >= min_cos) & (r <= max_range)
     rock_share = float(np.mean(ok & (face_class[np.maximum(faces, 0)] == ROCK)))  # of all rays (pixels)
 
+    stereo_noise = None
     if kind == "rgbd":
         measured_r = r + rng.normal(size=len(r)) * sensor.sigma(np.where(ok, r, 1.0), cos_inc)
     elif kind == "lidar":
         measured_r = r + rng.normal(size=len(r)) * model.sigma
     else:
-        st = StereoModel()
+        # Matchers differ (window size, texture, cost aggregation): the disparity noise and the span it is
+        # correlated over are drawn per view, from the child generator (the rest of the view is unchanged).
+        st = StereoModel(sigma_disparity=float(sub.uniform(0.08, 0.2)), correlation_px=float(sub.uniform(1.5, 3.5)))
+        stereo_noise = {"sigma_disparity_px": st.sigma_disparity, "correlation_px": st.correlation_px}
         h, w = sensor.height, sensor.width
         zt = np.where(ok, r * directions[:, 2], np.nan).reshape(h, w)  # depth along the axis
         fb = st.f_full * st.baseline
@@ -595,7 +601,7 @@ def simulate_camera_view(
     rock_c = cam_meshes[1]
     info = {
         "sensor": kind, "shape": shape, "rock_size_m": size, "rock_extents_m": rock.extents.tolist(),
-        "lithology": lith, "grain_roughness_m": grain_amp, "distance_m": distance, "tilt_deg": float(np.degrees(tilt)),
+        "lithology": lith, "grain_roughness_m": grain_amp, "stereo_noise": stereo_noise, "distance_m": distance, "tilt_deg": float(np.degrees(tilt)),
         "camera_range_to_rock_centre_m": float(np.linalg.norm(rock_c.bounds.mean(axis=0))),
         "rock_share_of_rays": rock_share,
         "n_points": int(len(cloud)), "n_rock_points": int(label.sum()),
