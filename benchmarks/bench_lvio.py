@@ -321,6 +321,14 @@ def pipeline_benchmark(args) -> None:
             old = ColoredCloud(pipe.cloud.xyz, rgb, pipe.cloud.normals)
             print(f"    colour, at the end (KeyframeColourer, {len(keyframes.views)} keyframes; {dw:.1f} s wall, "
                   f"{dc:.1f} s CPU = {1e3 * dc / frames:.0f} ms/scan more): {_cloud_colour_errors(folder, old, T, t0)}")
+    if (folder / "scene.ply").exists():                 # the map against the true surface (rocksight evaluate map)
+        from rocksight.evaluation.mapping import map_accuracy, read_scene_mesh
+
+        vertices, faces, _ = read_scene_mesh(folder / "scene.ply")
+        acc, _ = map_accuracy(pipe.cloud.xyz, vertices, faces, T_scene_map=T, aligned_by="ate")
+        print(f"    map against the true surface: median {acc.median * 100:.2f} cm, p90 {acc.p90 * 100:.2f} cm, "
+              f"within 2 cm {acc.within_2cm * 100:.1f} % of {acc.points} points; voxel map {len(pipe.odometry.map)} "
+              f"voxels")
     if not args.no_kiss:
         import baselines
 

@@ -70,7 +70,7 @@ def linearise_image(image: np.ndarray, gamma: float) -> np.ndarray:
     lut = ((np.arange(256) / 255.0) ** gamma).astype(np.float32)
     lut[:3] = np.nan
     lut[252:] = np.nan
-    return lut[grey]
+    return np.take(lut, grey)                                        # np.take: faster than lut[grey]
 
 
 def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
