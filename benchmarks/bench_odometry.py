@@ -13,34 +13,48 @@ RPE over 1 m, processing time and real-time factor. Needs the baselines
 extra: pip install -e '.[baselines]'.
 
 Measured (2026-12-17, Intel Xeon 2.60 GHz, 2 cores shared with other jobs: times are inflated),
-ATE RMSE in cm. GICP was tuned on short 0 and traverse 0 only (baselines.GICP_TUNED); seeds 1
-are held out for every method. (*) figures of the previous run of this benchmark, same code
-paths (LIO/LVIO and KISS-ICP are untouched by the LiDAR-only changes).
+ATE RMSE in cm. GICP was tuned on short 0 and traverse 0 only (baselines.GICP_TUNED); lo was changed
+on seeds 0 and 1 only; seed 2 is held out for every method. (*) figures of an earlier run of this
+benchmark, same code paths (LIO/LVIO and KISS-ICP are untouched by the LiDAR-only changes).
 
-    sequence       lvio    lio     lo   KISS-ICP  GICP tuned  GICP untuned
-    short 0        0.19*  0.40*   1.99   52.2*      2.07        4.24*
-    short 1        0.12   0.60    1.71   43.0       2.25
-    traverse 0     1.04*  2.20*  11.79  493*        9.00       40.9*
-    traverse 1       -    2.30    4.67  453.6      17.61
-    flat 0         0.17*  6.68*  24.71  186.6*     35.11      149.1*
-    flat 1         0.57  13.90   78.44  129.9      40.57
+    sequence       lvio    lio     lo    lo before  KISS-ICP  GICP tuned  GICP untuned
+    short 0        0.19*  0.40*   1.82     1.99     52.2*      2.07        4.24*
+    short 1        0.12*  0.60*   1.80     1.71     43.0*      2.25
+    short 2          -      -     1.87     1.83       -        1.98
+    flat 0         0.17*  6.68*  29.30    24.71    186.6*     35.11      149.1*
+    flat 1         0.57*  13.90* 33.86    78.44    129.9*     40.57
+    flat 2           -      -    57.97    83.33       -      180.27
+    traverse 0     1.04*  2.20*   6.31    11.79    493*        9.00       40.9*
+    traverse 1       -    2.30*   4.34     4.67    453.6*     17.61
+    traverse 2       -      -     3.53     4.42       -       14.07
 
-Busy time per 10 Hz scan (this loaded machine): lo 0.07-0.43 s, lio 0.2-0.24 s, KISS-ICP 0.04 s,
-tuned GICP 0.5-1.1 s (0.05 m grid: 0.09-0.2x real time). The LiDAR-only mode is no worse than the
-tuned GICP on 4 of the 6 (not traverse 0, not flat 1); on flat ground it stays chaotic (see
-LOdometry): small changes move flat 1 between 0.8 and 11 m.
+RPE over 1 m, cm / deg, held-out seed 2: lo short 2.17 / 0.34, flat 49.2 / 5.6, traverse 3.63 / 0.48;
+GICP tuned short 2.39 / 1.12, flat 138.1 / 26.0, traverse 8.09 / 2.31. The LiDAR-only mode is no
+worse than the tuned GICP on all nine. "lo before" is re-matching at every Gauss-Newton iterate:
+there the iterations cycled (traverse 0: 484 of 600 scans at the 5-iteration limit; one scan run
+to 30 iterations cycled with a period of 7 steps of 0.04-0.14 deg). Now the matches are held once
+an iterate moves no point by more than the points' noise (LOdometry hold_matches). The flat preset
+is still sensitive to small changes (variants measured on the way: flat 1 between 0.34 and 0.89 m).
 
-The point noise measured from the scan (lo_noise_from_scan, 2026-12-17) leaves every row above as it
-is: the simulator's 16-20k point sweeps give 19-60 flat 0.5 m patches, under the 100 the estimate
-needs, so the calibration's noise stays (checked: short 0 1.99, traverse 0 11.79 cm). On small_gicp's
-real pair (70k points, ~300 patches; measured noise 6.5 mm / 0.000 deg, scatter about every patch
-1.8 cm / 0.083 deg) the LiDAR-only pose against its reference goes 0.73 cm / 0.244 deg -> 0.57 cm /
-0.165 deg. Traverse 0 stays chaotic in the LiDAR-only settings (all ATE, cm): as committed 11.8;
-max_iterations 10: 10.5; lo_motion_time_constant 0.3: 13.4, 0 (constant velocity): 431; plane
-errors not shared: 391; lo_deskew_iterations 1 / 4: 6.2 / 7.3, but short 0 1.99 -> 3.49 / 2.74 and short 1
-1.71 -> 2.85 / 2.11, so the default stays 2. The jumps are at 23-27 s (steady walking after a 0.2 m climb;
-scan-to-scan errors of 10-20 cm there); over the run 484 of 600 scans end unconverged at the
-iteration limit (5). Not fixed.
+What is left of the per-scan error is the deskew: on traverse 0 (first 20 s) the scan-to-scan
+error is 1.2-1.5 cm / 0.2-0.24 deg RMS per axis with the previous sweep's motion, 0.4 cm / 0.03-0.08
+deg with the true per-point poses, 0.7 cm / 0.08-0.13 deg with the true scan-to-scan motion. Two
+ways to estimate the sweep's own motion inside the update were tried and not kept: the start pose
+fixed at the previous end (a point at fraction u moving with u times the end pose) oscillates from
+scan to scan (a direction seen early in the sweep has a feedback gain below -1); start and end
+poses both estimated (12 unknowns, the start held to the previous end by half the prior's spread)
+gave traverse 0 / 1 6.8-9.9 / 4.4 cm but short 2.05-2.69 cm (a spurious twist fitted to the still
+start, 4 cm / 0.5 deg per scan) and flat 1 between 0.39 and 0.89 m.
+
+Busy time per 10 Hz scan (this loaded machine, CPU time): lo 65-77 ms, lio 0.2-0.24 s, KISS-ICP
+0.04 s, tuned GICP 0.5-1.1 s (0.05 m grid: 0.09-0.2x real time).
+
+The point noise measured from the scan (lo_noise_from_scan) leaves the simulated rows as they are:
+the simulator's 16-20k point sweeps give 19-60 flat 0.5 m patches, under the 100 the estimate needs,
+so the calibration's noise stays. On small_gicp's real pair (tests/data/real_pair, 0.05 m
+downsampled; measured noise 6.5 mm, scatter about every patch 1.8 cm / 0.083 deg) the LiDAR-only
+pose is 0.57 cm / 0.178 deg from small_gicp's GICP run on the same files and 0.59 cm / 0.177 deg
+from the transform its repository states (tests/mapping/test_lo_real_pair.py).
 """
 
 from __future__ import annotations

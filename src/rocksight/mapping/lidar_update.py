@@ -19,6 +19,12 @@ variance ``c`` under independent noise ``d``, k points then carry ``k / (d + k c
 exact information of their common mode), so a plane counts once, not k times: a
 weak direction that only the planes' own tilts observe is not over-trusted.
 
+With ``hold_matches`` the matching follows the iterate only while it moves: once an iterate
+moves no point by more than the points' own noise (the median point sigma; a rotation moves the
+farthest point most), the matches of that linearisation (points, planes, gate) are held for the
+remaining iterates, so Gauss-Newton converges on a fixed, smooth cost instead of cycling as points
+near a voxel face switch planes.
+
 :func:`estimate_point_noise` measures the range and bearing noise from a scan itself: the
 residual scatter of its points about well-fitted local planes, as a function of range and
 incidence (for a scanner whose calibration does not state it).
@@ -31,8 +37,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight.mapping.esikf import PoseLinearisation
+from rocksight.mapping.so3 import log as so3_log
 from rocksight.mapping.state import NavState
-from rocksight.mapping.voxel_map import VoxelMap, voxel_keys
+from rocksight.mapping.voxel_map import PlaneMatches, VoxelMap, voxel_keys
 
 __all__ = ["PointNoise", "PointToPlane", "estimate_point_noise"]
 
@@ -146,22 +153,43 @@ class PointToPlane:
     cov_body : (N, 3, 3) float64, m^2, each point's covariance in the body frame
     gate_sigmas : matches with |r| beyond this many innovation sigmas are dropped
     shared_plane_errors : weight the matches of one plane as sharing its error (see the module)
+    hold_matches : hold the matches once the iterates settle within the points' noise (see the module)
     """
 
     def __init__(self, voxel_map: VoxelMap, points_body: np.ndarray, cov_body: np.ndarray, *,
-                 gate_sigmas: float = 3.0, shared_plane_errors: bool = False):
+                 gate_sigmas: float = 3.0, shared_plane_errors: bool = False, hold_matches: bool = False):
         self.shared_plane_errors = bool(shared_plane_errors)
+        self.hold_matches = bool(hold_matches)
+        self._last: NavState | None = None
+        self._frozen: PlaneMatches | None = None
 
         self.voxel_map = voxel_map
         self.points_body = np.asarray(points_body, dtype=np.float64)
         self.cov_body = np.asarray(cov_body, dtype=np.float64)
         self.gate_sigmas = float(gate_sigmas)
         self.matched = np.zeros(0, np.int64)   # indices of the points used at the last linearisation
+        if self.hold_matches:
+            # m: the farthest point (how far a rotation moves a point) and the median point noise
+            squared = np.einsum("ki,ki->k", self.points_body, self.points_body)
+            self._reach = float(np.sqrt(np.max(squared, initial=0.0)))
+            traces = np.trace(self.cov_body, axis1=1, axis2=2)
+            self._noise = float(np.sqrt(np.median(traces))) if len(traces) else 0.0
 
     def linearise(self, state: NavState, P_pose: np.ndarray) -> PoseLinearisation:
         R, p = state.R, state.p
         p_world = self.points_body @ R.T + p                               # scan into the world
-        m = self.voxel_map.match(p_world)                                   # the plane of each point's voxel
+        settled = False
+        if self.hold_matches and self._frozen is None and self._last is not None:
+            # the iterate moved no point by more than the points' own noise: the matching can change
+            # only for points within their noise of a voxel face, so hold the matches from here on
+            move = np.linalg.norm(so3_log(self._last.R.T @ R)) * self._reach + np.linalg.norm(p - self._last.p)
+            settled = move < self._noise
+        self._last = state
+        frozen = self._frozen is not None
+        if frozen:
+            m = self._frozen                                                # the last re-matching's planes
+        else:
+            m = self.voxel_map.match(p_world)                               # the plane of each point's voxel
         pb, pw, n, q = self.points_body[m.index], p_world[m.index], m.normal, m.centre
         r = np.einsum("ki,ki->k", n, pw - q)                                # (2.1) point-to-plane distance
         J_nq = np.concatenate([pw - q, -n], axis=1)                         # dr / d(n, q)
@@ -170,7 +198,13 @@ class PointToPlane:
         var = var_plane + np.einsum("ki,kij,kj->k", Rt_n, self.cov_body[m.index], Rt_n)   # + point's
         H = np.concatenate([np.cross(pb, Rt_n), n], axis=1)                 # dr / d(dtheta, dp)
         innovation = var + np.einsum("ki,ij,kj->k", H, P_pose, H)
-        keep = np.abs(r) <= self.gate_sigmas * np.sqrt(innovation)          # association gate
+        if frozen:
+            keep = np.ones(len(r), dtype=bool)
+        else:
+            keep = np.abs(r) <= self.gate_sigmas * np.sqrt(innovation)      # association gate
+            if settled:                                                     # hold these matches from now on
+                self._frozen = PlaneMatches(m.index[keep], m.normal[keep], m.centre[keep], m.cov[keep],
+                                            None if m.row is None else m.row[keep])
         self.matched = m.index[keep]
         if self.shared_plane_errors:                                        # a plane's k matches share its error
             _, inverse, counts = np.unique(m.row[keep], return_inverse=True, return_counts=True)

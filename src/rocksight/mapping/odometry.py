@@ -349,6 +349,17 @@ class LOdometry(LIOdometry):
         sweep: on the short preset 0 / 1 / 2 give 5.8 / 3.5 / 2.2 cm ATE)
     motion_time_constant : s, the remembered twist decays as exp(-dt / this) (0: constant velocity)
     shared_plane_errors : weight the matches of one plane as sharing its error
+    hold_matches : re-match only while an iterate moves the points by more than their own noise,
+        then hold the matches (:class:`~rocksight.mapping.lidar_update.PointToPlane`). Re-matching at
+        every iterate made the Gauss-Newton iterations cycle: points near a voxel face switch planes,
+        the cost is piecewise and the step never falls below the tolerance (traverse 0: 484 of 600
+        scans stopped at the 5-iteration limit; with 30 iterations a scan cycled with a period of 7
+        steps of 0.04-0.14 deg, about its yaw's posterior sigma), so each scan's pose was wherever the
+        cycle stood at the limit and the re-deskew's fit comparison compared two such poses. ATE cm,
+        tuning seeds 0 / 1, re-matching every iterate -> holding: short 1.99 / 1.71 -> 1.82 / 1.80,
+        flat 24.7 / 78.4 -> 29.3 / 33.9, traverse 11.8 / 4.67 -> 6.31 / (see bench_odometry). Holding
+        after a fixed 2 or 3 iterates instead fails on real scans, whose first prior can be 0.5 m off
+        (small_gicp's pair: 24 cm error): the schedule has to follow the motion, not a count.
     noise_from_scan : the range and bearing noise are measured from the first scan's own planes
         (:func:`~rocksight.mapping.lidar_update.estimate_point_noise`) instead of taken from the
         calibration and ``bearing_noise`` (both kept when the scan has too few flat planes). Two
@@ -365,7 +376,8 @@ class LOdometry(LIOdometry):
 
     def __init__(self, calibration: RigCalibration, *, rotation_sigma: float = np.radians(1.0),
                  position_sigma: float = 0.03, deskew_iterations: int = 2, motion_time_constant: float = 0.1,
-                 shared_plane_errors: bool = True, noise_from_scan: bool = False, **kwargs):
+                 shared_plane_errors: bool = True, noise_from_scan: bool = False, hold_matches: bool = True,
+                 **kwargs):
         super().__init__(calibration, **kwargs)
         self.noise_from_scan = bool(noise_from_scan)
         self.measured_noise: PointNoise | None = None      # the sensor's noise, from the flat planes
@@ -375,6 +387,7 @@ class LOdometry(LIOdometry):
         self.position_sigma = float(position_sigma)
         self.motion_time_constant = float(motion_time_constant)
         self.shared_plane_errors = bool(shared_plane_errors)
+        self.hold_matches = bool(hold_matches)
         self.omega = np.zeros(3)       # rad/s, body frame: the last scan-to-scan motion as a twist
         self.velocity = np.zeros(3)    # m/s, body frame
 
@@ -432,7 +445,7 @@ class LOdometry(LIOdometry):
 
     def _model(self, body: np.ndarray, cov: np.ndarray) -> PointToPlane:
         return PointToPlane(self.map, body, cov, gate_sigmas=self.gate_sigmas,
-                            shared_plane_errors=self.shared_plane_errors)
+                            shared_plane_errors=self.shared_plane_errors, hold_matches=self.hold_matches)
 
     def _initialise(self, scan: LidarScan) -> FrameResult:
         # the first scan's body frame is the world; its pose is known by definition
