@@ -19,8 +19,8 @@ Under ``nearest`` and ``largest``, bodies come before surface patches: a
 cluster whose points lie within ``min_relief`` (4 cm) of one plane
 (``cluster_relief``) is tried only after every cluster that stands out of
 its plane by more. At close range the segmenter takes patches of soil for
-rock (stereo's layered stripes; 1-3 cm of relief), and the nearest of them
-is often nearer the arm than the rock (5-25 cm): this order strikes the
+rock (stereo's layered stripes; 0.6-3.8 cm of relief), and the nearest of them
+is often nearer the arm than the rock (6.8-34 cm): this order strikes the
 rock. A flat-faced rock seen on one face only (a slab's top) is a patch
 too; it is still struck when no body is found.
 
@@ -689,11 +689,14 @@ def cluster_relief(points: np.ndarray) -> float:
     from their least-squares plane (0 for fewer than 4 points).
 
     A rock is a body: its visible surface bends through several centimetres
-    whatever its pose (measured at close range: 5-25 cm on every rock cluster
-    of the simulated and held-out views). A patch of soil or the soil's
-    noise taken for rock (stereo's layered stripes) lies within 1-3 cm of
-    its plane. Fooled by a rock seen on one flat face only (a slab's top, a
-    pavement), which looks like a patch; the planner only orders by it.
+    whatever its pose (measured at close range, 24 simulated views per
+    sensor: 6.8-34 cm on every cluster holding rock; the held-out views,
+    judged only: 5.0-25 cm). A patch of soil or the soil's noise taken for
+    rock (stereo's layered stripes) spreads 0.6-3.8 cm about its plane (the
+    held-out views: 0.6-3.1 cm). Fooled by a rock seen on one flat face only
+    (a slab's top, a pavement), which looks like a patch, and by a soil
+    mound or a tilted clod-strewn patch over 4 cm; the planner only orders
+    by it, it drops nothing.
     """
     p = np.asarray(points, dtype=np.float64)
     if len(p) < 4:
