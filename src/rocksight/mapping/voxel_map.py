@@ -325,15 +325,18 @@ class VoxelMap:
             touched, overflow = self._add_to_pool(np.compress(here, xyz, axis=0), np.compress(here, cov, axis=0),
                                                   rows[here])
             split_rows, frozen_rows = self._refit(touched)
-            moved = self._of_nodes(self.pool.node, split_rows)      # a voxel that split hands its points down,
+            moved = (np.flatnonzero(self._of_nodes(self.pool.node, split_rows)) if len(split_rows)
+                     else np.zeros(0, np.int64))                    # a voxel that split hands its points down,
             late = np.flatnonzero(here)[overflow]                   # with those of this batch beyond its cap
             late = late[self._of_nodes(rows[late], split_rows)]
-            xyz = np.concatenate([np.compress(down, xyz, axis=0), np.compress(moved, self.pool.xyz, axis=0),
+            xyz = np.concatenate([np.compress(down, xyz, axis=0), np.take(self.pool.xyz, moved, axis=0),
                                   np.take(xyz, late, axis=0)])
-            cov = np.concatenate([np.compress(down, cov, axis=0), np.compress(moved, self.pool.cov, axis=0),
+            cov = np.concatenate([np.compress(down, cov, axis=0), np.take(self.pool.cov, moved, axis=0),
                                   np.take(cov, late, axis=0)])
-            if len(frozen_rows) or np.any(moved):                  # frozen voxels free their points
-                self._free_points(moved | self._of_nodes(self.pool.node, frozen_rows))
+            if len(frozen_rows) or len(moved):                     # frozen voxels free their points
+                free = self._of_nodes(self.pool.node, frozen_rows)
+                free[moved] = True
+                self._free_points(free)
         if self.max_voxels and self.nodes.n > self.max_voxels:
             self._drop_least_recent(int(0.9 * self.max_voxels))
 
