@@ -86,6 +86,33 @@ average 2.1-2.6), CPU ms per scan:
     spell (the same base tree 7 % slower): 125.5 -> 111.1 ms CPU per scan, real-time factor 0.79 -> 0.90
     (map output 30.7 -> 26.6, map 22.8 -> 19.2, photometric 24.3 -> 21.2, deskew 9.9 -> 6.0, colour
     17.9 -> 17.7). So about -11 to -15 % CPU; under 100 ms per scan only on a fast spell of this machine.
+
+Session 5 speed pass (issue 8), the committed trees a8459aa (before) and 3755000 (after), whole
+pipeline on traverse (0), 600 scans, stages by process CPU time, two interleaved pairs (load average
+3.7-7: five engineers on 2 cores; a same-tree run moves 96 -> 87 ms between spells), ms per scan:
+
+    stage          before (2 runs)   after (2 runs)
+    map output      23.1  21.0        15.9  16.1    remove_far only when a voxel can be beyond the
+                                                    radius (a reach bound), per-point columns before one
+                                                    gather, final cloud's block sums by integer key shifts
+    photometric     18.4  16.3        15.3  14.3    channel-first pyramid (value, gradients), reference
+                                                    warps per component, Huber weights in one pass
+    map             16.9  15.0        14.9  13.8    plane covariances from per-point scalars (rank-2
+                                                    Jacobian), run-length voxel lookups, no pool pass
+                                                    when nothing split, remove_far on the reach bound
+    colour          14.9  13.9        12.7  12.4    only the live voxels in the camera's cone projected,
+                                                    channel-first colour samples, row gathers by take
+    deskew, update, downsample, read, propagate, visual_map: unchanged (21.0 / 18.9 before, 20.5 / 19.6 after)
+    total CPU       96.0  86.7        80.7  77.6    ms per scan: real-time factor on CPU 1.04 / 1.15
+                                                    -> 1.24 / 1.29
+    ATE 1.039 cm both; map 713974 -> 713975 points (the covariances' rounding: trajectory within 1.3e-8 m).
+    With --pipeline at 3755000's parent (df2fbe4, one run, load 6.6): ATE 1.04 cm; colour after gain
+    median 11.2 % / p90 37.6 % / MAE 7.2, 88 % coloured (as before); the map against the true surface
+    median 0.65 cm, p90 1.61 cm, 95.5 % within 2 cm (as before); KISS-ICP 7.9 ms process CPU per scan
+    (ATE 4.93 m). Wall time on this load is other people's: 325-381 ms per scan for both trees.
+The issue's margin target of 75 ms per scan CPU is not reached (77.6-80.7); what is left is spread
+over the voxel map's refits and pool passes, the output map's insert (sort, reduceat, merges:
+~9 ms), the colourer's keyframe merge and settle, and the photometric samples, each a few ms.
 """
 
 from __future__ import annotations

@@ -38,6 +38,16 @@ mapping); the output map 176k-419k voxels (16-37 MB) and the colourer 166k-418k 
 570 s (its planes keep splitting finer on each revisit; its 50 m window never acts in this 15 m
 world). ATE over the 10 minutes 10.7 cm (max 21 cm; 1.04 cm over the first 60 s: drift over
 14 laps without loop closure).
+
+The voxel map's cap (``map_max_voxels``: the roots no scan touched for longest go, down to 90 %),
+at 3755000 (voxel_map as committed there) and 282884c, ``--minutes 5 --set output_radius=5``, load
+average 2.5-7.6; voxel map voxels every 30 s of data:
+
+    uncapped                      5857 8090 8549 8790 9116 9424 9734 9995 10492   ATE 8.85 cm (max 26.7)
+    --set map_max_voxels=8000     5857 7234 7944 7786 7255 7501 7250 7872  7456   ATE 6.64 cm (max 12.4)
+
+both 2987 of 2993 scans tracking, peak RSS 371 / 355 MB. The default cap (200k voxels, ~75 MB)
+never acts on the traverse (9.4k) or this soak, so their figures are unchanged.
 """
 
 from __future__ import annotations
