@@ -13,7 +13,7 @@ T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=
                        heap_max_base_ratio=0.5)
 
 # a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
-BOULDER = dict(points=2000.0, area=0.8, h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
+BOULDER = dict(points=2000.0, area=0.8, h05=0.02, rest_h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
                tilt2_mean=0.45, top_share=0.4, steep_share=0.45, slope_median_deg=48.0, normal_eig1=0.5,
                normal_eig2=0.3, normal_eig3=0.2, normal_axis_up_deg=30.0, cylinder_axis_up_deg=60.0,
                facing=0.6, axis_length=0.8, cross_width=1.0, cross_depth=0.4, roundness=0.45, residual_rel=1.0,
@@ -32,7 +32,11 @@ def variant(**changes):
 # criterion -> (a row that passes it, a row that fails it); each differs from the boulder only where it matters
 CASES = {
     "not_protruding": (variant(h90=0.07), variant(h90=0.04)),  # a flat patch of rock-coloured soil
-    "floating": (variant(h05=0.45), variant(h05=2.0, h50=2.3, h90=2.6)),  # a canopy 2 m up
+    "floating": (variant(h05=0.45, rest_h05=0.45), variant(h05=2.0, rest_h05=2.0, h50=2.3, h90=2.6)),  # a canopy 2 m up
+    # an outcrop's upper tier, 1.2 m above the support surface but resting on a ledge (a raised island), rests;
+    # a canopy 2 m above that ledge does not
+    "floating_ledge": (variant(h05=1.2, rest_h05=0.03, h50=1.5, h90=1.9),
+                       variant(h05=3.2, rest_h05=2.0, h50=3.5, h90=3.8)),
     "incoherent": (variant(turn_median_deg=19.0), variant(turn_median_deg=35.0)),  # grass, twigs
     # an upright trunk: normals perpendicular to a vertical axis and round it, 0.35 m wide, 2 m tall ...
     "cylinder": (variant(normal_eig3=0.02, roundness=0.55, cylinder_axis_up_deg=3.0, cross_width=1.2,
@@ -65,7 +69,7 @@ CASES = {
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_each_criterion_passes_one_row_and_fails_the_other(case):
-    criterion = case.split("_")[0] if case.startswith(("heap", "cylinder")) else case
+    criterion = case.split("_")[0] if case.startswith(("heap", "cylinder", "floating")) else case
     good, bad = CASES[case]
     t = table(BOULDER, good, bad)
     fails = failing(t, T)

@@ -103,3 +103,47 @@ def test_the_ground_band_holds_the_grounds_own_relief():
     assert np.mean(band(relief)[~pebble & ~rock]) > 0.99
     assert np.median(relief.height[rock]) > 0.08  # the rock is 2-12 cm above the soil: still protruding
     assert np.mean(band(relief)[rock]) < 0.05
+
+
+def _ground_with_wide_top(rng, noise=0.005):
+    """A 1.6 m square flat-topped block, 0.25 m tall (10 smoothing windows wide), and a 1.2 m wide pocket of
+    ground at ground level enclosed by a 0.3 m wall ring, on a gently sloped field with noise."""
+    xy = rng.uniform(-4, 4, (120000, 2))
+    z = 0.03 * xy[:, 0] + rng.normal(0, noise, len(xy))
+    top = np.all(np.abs(xy - [-1.5, 0.0]) < 0.8, axis=1)
+    z[top] += 0.25
+    d = np.max(np.abs(xy - [1.8, 0.0]), axis=1)  # a square ring wall, 0.2 m thick, round a pocket
+    wall = (d >= 0.6) & (d < 0.8)
+    z[wall] += 0.3
+    pocket = d < 0.5
+    return np.column_stack([xy, z]), top, pocket
+
+
+def test_a_raised_top_wider_than_the_window_is_not_ground():
+    # Peeling stalls at the rim of a top many windows wide: without the island test its whole top is
+    # "ground" (height ~0); with it the top stands 0.25 m above the surface, the pocket of ground inside the
+    # wall ring (an island at the ground's level) stays ground, and the open field is unchanged.
+    rng = np.random.default_rng(5)
+    xyz, top, pocket = _ground_with_wide_top(rng)
+    normals = np.tile([0.0, 0.0, 1.0], (len(xyz), 1))
+    plain = ground_model(xyz, normals, cell=0.1, window=0.15)
+    islands = ground_model(xyz, normals, cell=0.1, window=0.15, island_height=0.05)
+    inner = top & np.all(np.abs(xyz[:, :2] - [-1.5, 0.0]) < 0.6, axis=1)
+    assert abs(np.median(plain.height[inner])) < 0.03  # the failure the test is for
+    assert abs(np.median(islands.height[inner]) - 0.25) < 0.03
+    assert abs(np.median(islands.height[pocket])) < 0.01
+    field = np.max(np.abs(xyz[:, :2]), axis=1) > 3.0
+    assert np.percentile(np.abs(islands.height[field] - plain.height[field]), 99) < 1e-3
+
+
+def test_a_terrace_reaching_the_border_stays_ground():
+    # A 0.2 m step across the whole scene cuts the ground in two; the upper side touches the grid border,
+    # so it is terrain, not an object top, and stays ground.
+    rng = np.random.default_rng(6)
+    xy = rng.uniform(-3, 3, (60000, 2))
+    z = np.where(xy[:, 0] > 0.5, 0.2, 0.0) + rng.normal(0, 0.005, len(xy))
+    xyz = np.column_stack([xy, z])
+    normals = np.tile([0.0, 0.0, 1.0], (len(xyz), 1))
+    m = ground_model(xyz, normals, cell=0.1, window=0.15, island_height=0.05)
+    away = np.abs(xy[:, 0] - 0.5) > 0.4
+    assert np.percentile(np.abs(m.height[away]), 95) < 0.03

@@ -293,3 +293,35 @@ def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_ho
     assert grown(20, normals=turned, angle=45.0).tolist() == [0, 1, 2, 3, 4]
     assert RockSegmenter()._extend_flanks(xyz, clusters, pairs, None, normals, support, dict(th)) is clusters
 
+
+
+def _wide_slab(rng, centre=(1.0, 1.0), half=0.9, height=0.25, run=0.35, spacing=0.012, noise=0.003):
+    """A flat-topped tabular rock, 1.8 m square on top (12 ground windows wide) and 0.25 m tall, its flanks
+    sloping down to the ground over ``run`` metres (35 deg): (N, 3) points of its top and flanks."""
+    out = half + run
+    g = np.arange(-out, out, spacing)
+    u, v = np.meshgrid(g, g)
+    u, v = u.ravel(), v.ravel()
+    edge = np.maximum(np.abs(u), np.abs(v))  # square footprint: distance out from the centre (Chebyshev)
+    z = height * np.clip((out - edge) / run, 0.0, 1.0)
+    keep = edge < out
+    xyz = np.column_stack([u[keep] + centre[0], v[keep] + centre[1], z[keep]])
+    return xyz + rng.normal(0, noise, xyz.shape)
+
+
+def test_a_wide_flat_rock_top_is_rock_not_ground():
+    # A flat top many ground windows wide holds the support surface's fit up: without the raised-island test
+    # (raised_islands=False) the whole top is "ground" and only the sides are rock; with it the top is rock.
+    rng = np.random.default_rng(11)
+    cloud, truth, _ = field_scene(rng, size=4.0, n_rocks=2, grass_tufts=0, trunk=False)
+    slab = _wide_slab(rng)
+    under = np.all(np.abs(cloud.xyz[:, :2] - [1.0, 1.0]) < 1.25, axis=1)  # no ground under the slab
+    rgb = np.clip(np.asarray((120, 118, 112)) * rng.uniform(0.8, 1.1, (len(slab), 1)), 0, 255).astype(np.uint8)
+    scene = ColoredCloud(np.vstack([cloud.xyz[~under], slab]), np.vstack([cloud.rgb[~under], rgb]))
+    is_slab = np.r_[np.zeros(int((~under).sum()), bool), np.ones(len(slab), bool)]
+    top = is_slab & (scene.xyz[:, 2] > 0.24) & np.all(np.abs(scene.xyz[:, :2] - [1.0, 1.0]) < 0.8, axis=1)
+    on = RockSegmenter().segment(scene, up=(0, 0, 1))
+    off = RockSegmenter(raised_islands=False).segment(scene, up=(0, 0, 1))
+    assert off.label[top].mean() < 0.3  # the failure this is for
+    assert on.label[top].mean() > 0.9
+    assert segmentation_scores(on.label[~is_slab], truth[~under]).recall >= 0.9  # the other rocks stay

@@ -75,3 +75,20 @@ def test_drop_small_clusters_with_weights():
     weights = np.r_[np.full(10, 0.4), np.full(3, 2.0)]  # 10 dense points = 4, 3 sparse points = 6
     out = drop_small_clusters(cluster, 5, weights)
     np.testing.assert_array_equal(out, np.r_[np.full(10, -1), np.ones(3, int)])
+
+
+def test_merge_keeps_a_rougher_neighbour_apart():
+    # Three clusters in a row, 6 cm apart: a rock face (residual 0.5 cm), a second face of it (0.8 cm) and a
+    # gravel bed (2.0 cm). Distance alone merges all three; with the texture test the faces merge (1.6 x) and
+    # the gravel (2.5 x the nearer face) stays apart; an empty id (NaN texture) does not block anything.
+    xyz = np.column_stack([np.arange(0, 0.75, 0.01), np.zeros(75), np.zeros(75)])
+    cluster = np.repeat([0, 2, 3], 25)  # id 1 is empty
+    xyz[25:] += [0.05, 0, 0]
+    xyz[50:] += [0.05, 0, 0]
+    texture = np.array([0.005, np.nan, 0.008, 0.020])
+    plain = merge_close_clusters(xyz, cluster, 0.10, spacing=0.01)
+    assert len(set(plain)) == 1
+    split = merge_close_clusters(xyz, cluster, 0.10, spacing=0.01, texture=texture, max_texture_ratio=2.0)
+    assert split[0] == split[30] and split[60] != split[0]
+    loose = merge_close_clusters(xyz, cluster, 0.10, spacing=0.01, texture=texture, max_texture_ratio=3.0)
+    assert len(set(loose)) == 1

@@ -21,9 +21,12 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     ``heap`` catches it).
 ``floating``
     A rock rests on the ground: its 5th-percentile height is at most
-    ``max_base_height``. Fooled by a rock on a ledge the ground model did not
-    follow (dropped), or by a canopy that reaches down to the ground (kept
-    unless ``incoherent`` or ``trunk``).
+    ``max_base_height``, measured from the surface things rest on (``rest_h05``:
+    a raised island the support surface passes under, a ledge or a slab top, is
+    a surface to rest on). Fooled by a rock on a ledge the ground model did not
+    follow (dropped), by a canopy that reaches down to the ground (kept
+    unless ``incoherent`` or ``trunk``), and by a canopy or shrub crown the
+    ground fit kept as a raised island (what lies on it then rests).
 ``incoherent``
     A rock's surface is a surface: the median angle between the normals of its
     neighbour pairs is within ``turn_limit`` (the growth's eps_theta, or a
@@ -98,6 +101,7 @@ COLUMNS = {
     "h50": "m (median)",
     "h90": "m (90th percentile)",
     "height_extent": "m (h95 - h05)",
+    "rest_h05": "m above the surface it rests on, raised islands (a ledge, a slab top) included (5th percentile)",
     "width": "m: horizontal extent along the cluster's major horizontal axis (p95 - p05)",
     "depth": "m: horizontal extent along its minor horizontal axis (p95 - p05)",
     "tilt2_mean": "mean (n . up)^2: 1 = every normal vertical (a flat top), 0 = every normal horizontal",
@@ -160,7 +164,7 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
             & (table["h05"] <= t.heap_max_base_ratio * table["h90"]))
     return {
         "not_protruding": ~(table["h90"] >= t.min_protrusion),
-        "floating": nan_false(table["h05"]) > t.max_base_height,
+        "floating": nan_false(table["rest_h05"]) > t.max_base_height,
         "incoherent": nan_false(table["turn_median_deg"]) > t.turn_limit_deg,
         "cylinder": cylinder,
         "heap": heap if t.min_steep_fraction > 0 else np.zeros(len(heap), bool),
@@ -199,7 +203,7 @@ def table_rows(table: dict, keep: np.ndarray, reason: list, ids: np.ndarray | No
 def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, normals: np.ndarray, up: np.ndarray,
                   plane: np.ndarray, pairs: np.ndarray, color: np.ndarray | None, weights: np.ndarray | None,
                   spacing: float, steep_angle: float, residual: np.ndarray | None = None,
-                  ground_residual: float = float("nan")) -> dict:
+                  ground_residual: float = float("nan"), rest_height: np.ndarray | None = None) -> dict:
     """The per-cluster feature table of ``COLUMNS``, for cluster ids 0..k-1 (k = clusters.max() + 1).
 
     Parameters
@@ -217,6 +221,8 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     steep_angle : float, radians
     residual : (N,) float64 metres, optional: sqrt of each neighbourhood's smallest covariance eigenvalue
     ground_residual : float, metres: the support surface's median of ``residual``
+    rest_height : (N,) float64, metres, optional: height above the surface things rest on (raised islands
+        included, ``segmentation.ground.GroundModel.rest_height``); None = ``height``
     """
     k = int(clusters.max()) + 1 if (clusters >= 0).any() else 0
     inside = clusters >= 0
@@ -233,6 +239,7 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     q = percentiles(h, c, (0.05, 0.5, 0.9, 0.95), k)
     t["h05"], t["h50"], t["h90"] = q[0], q[1], q[2]
     t["height_extent"] = q[3] - q[0]
+    t["rest_h05"] = t["h05"] if rest_height is None else percentiles(rest_height[inside], c, (0.05,), k)[0]
     t["width"], t["depth"] = _horizontal_extents(plane[inside], c, k)
     t["tilt2_mean"] = mean(cos_up**2)
     t["top_share"] = mean((np.abs(cos_up) >= np.cos(np.radians(45.0))).astype(np.float64))

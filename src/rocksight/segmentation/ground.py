@@ -33,7 +33,7 @@ import numpy as np
 # scipy.ndimage name is scipy's own): see geometry.image_filters
 from rocksight.geometry import image_filters as _filters
 
-_morphology = _filters
+_morphology = _measurements = _filters
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,12 +46,16 @@ class GroundModel:
     height : (N,) float64, metres: each point's height above the surface along ``up``
     noise : float, metres: robust spread of ground points about the surface (1 sigma)
     cell : float, metres: grid cell size
+    rest_height : (N,) float64, metres, optional: height above the surface things rest on, raised
+        islands (object tops the support surface passes under, see ``_drop_raised_islands``) included: what
+        rests on a ledge or a slab rests (``height`` itself when there is none)
     """
 
     up: np.ndarray
     height: np.ndarray
     noise: float
     cell: float
+    rest_height: np.ndarray | None = None
 
 
 def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
@@ -165,6 +169,52 @@ def _relief_tolerance(grid_low: np.ndarray, surface: np.ndarray, valid: np.ndarr
     return max(noise_tol, min(relief_sigmas * float(np.median(dev)) / 0.6745, cap))
 
 
+def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, rise: float) -> np.ndarray:
+    """``valid`` without the raised islands: the flat tops of objects wider than the smoothing window.
+
+    The physical property: the support surface is the lowest surface under
+    everything, and it is continuous. Peeling (``_peel``) strips an object
+    from its rim inwards only while the fit at the rim is held down by the
+    ground next to it; a flat top many windows wide (a slab, a tabular block,
+    a big boulder's crown) holds its own fit up, the peel stalls at its
+    rim, and the top is left as ground: the rock's whole top is then "in the
+    band". Such a top is an island of ground cells (8-connected) separated
+    from the main ground (the largest component) by the peeled ring of its
+    flanks, and standing above the main ground's surface, continued under
+    it, by more than ``rise``. Islands not touching the grid border and
+    higher than that (median over their cells) are left out of the ground.
+    A pocket of ground between rocks is an island at the ground's level and
+    stays. What fools it: a soil mesa or mound top wider than the window cut
+    off by steep flanks (then taken for an object top like a rock's); a
+    raised top connected to the main ground through a gentle side (it stays
+    ground: no change); a terrace ending on all sides inside the scene.
+    """
+    labels, n = _measurements.label(valid, structure=np.ones((3, 3), dtype=int))
+    if n < 2:
+        return valid
+    size = np.bincount(labels.ravel(), minlength=n + 1)
+    size[0] = 0
+    main = int(np.argmax(size))
+    ground = labels == main
+    below = _smooth(grid_low, ground, 3.0 * sigma)  # the main ground continued under the islands
+    dev = (grid_low - below)[valid & ~ground]
+    lab = labels[valid & ~ground]
+    # per-island median deviation: sort by (island, deviation), take each island's middle element
+    order = np.lexsort((dev, lab))
+    lab, dev = lab[order], dev[order]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+    counts = np.diff(np.r_[starts, len(lab)])
+    med = 0.5 * (dev[starts + (counts - 1) // 2] + dev[starts + counts // 2])
+    border = np.zeros(n + 1, dtype=bool)
+    for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
+        border[edge] = True
+    raised = np.zeros(n + 1, dtype=bool)
+    raised[lab[starts]] = med > rise
+    raised &= ~border
+    raised[0] = False
+    return valid & ~raised[labels]
+
+
 def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, iterations: int) -> np.ndarray:
     """(nv, nu) bool: the ground cells, peeling off cells whose low sticks out of the fit by more than ``tol``."""
     valid = occupied.copy()
@@ -191,7 +241,7 @@ def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, 
 
 def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float, up: np.ndarray | None = None,
                  iterations: int = 200, max_cells: int = 4_000_000, relief_sigmas: float = 0.0,
-                 max_relief_tolerance: float | None = None) -> GroundModel:
+                 max_relief_tolerance: float | None = None, island_height: float = 0.0) -> GroundModel:
     """Height of every point above a robust estimate of the support surface.
 
     Parameters
@@ -219,6 +269,10 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     max_relief_tolerance : float, metres, optional
         Cap of that tolerance; None = half a cell (the neighbourhood radius
         when ``cell`` is twice it).
+    island_height : float, metres
+        Islands of ground cells cut off from the main ground and standing
+        more than this above it are object tops, not ground (see
+        :func:`_drop_raised_islands`); 0 = off.
     """
     if up is None:
         up = up_direction(normals, centroid=xyz.mean(axis=0), points=xyz)
@@ -258,6 +312,9 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
                                    relief_sigmas, cap)
     if relief_tol > tol:
         valid = _peel(grid_low, occupied, sigma, relief_tol, iterations)
+    resting = valid  # the ground things rest on: raised islands included (see GroundModel.rest_height)
+    if island_height > 0:
+        valid = _drop_raised_islands(grid_low, valid, sigma, island_height)
     surface = _smooth(grid_low, valid, sigma)
     # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
     fu = (u - u.min()) / cell - 0.5
@@ -268,10 +325,15 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     av = np.clip(fv - j0, 0, 1) if nv > 1 else np.zeros_like(fv)
     i1 = np.minimum(i0 + 1, nu - 1)
     j1 = np.minimum(j0 + 1, nv - 1)
-    # flat gathers (np.take of row * nu + column): half the time of 2-D fancy indexing, the same values
-    flat_surface, r0, r1, bu, bv = surface.ravel(), j0 * nu, j1 * nu, 1 - au, 1 - av
-    s = (np.take(flat_surface, r0 + i0) * bu * bv + np.take(flat_surface, r0 + i1) * au * bv
-         + np.take(flat_surface, r1 + i0) * bu * av + np.take(flat_surface, r1 + i1) * au * av)
+    r0, r1, bu, bv = j0 * nu, j1 * nu, 1 - au, 1 - av
+
+    def at_points(grid: np.ndarray) -> np.ndarray:
+        # flat gathers (np.take of row * nu + column): half the time of 2-D fancy indexing, the same values
+        flat_grid = grid.ravel()
+        return (np.take(flat_grid, r0 + i0) * bu * bv + np.take(flat_grid, r0 + i1) * au * bv
+                + np.take(flat_grid, r1 + i0) * bu * av + np.take(flat_grid, r1 + i1) * au * av)
+
+    s = at_points(surface)
     # the surface follows the cells' low percentile: shift it to the ground points' median
     height = z - s - 1.28 * spread
     # noise: the ground's spread below the surface, robustly (half-normal: median |h| = 0.674 sigma), so
@@ -286,5 +348,8 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
         if r.size:
             relief = 1.4826 * float(np.median(np.abs(r - np.median(r))))
             noise = max(noise, min(relief, cap))
-    return GroundModel(up=up, height=height, noise=noise, cell=float(cell))
+    rest = height
+    if resting is not valid and np.count_nonzero(resting != valid):
+        rest = z - at_points(_smooth(grid_low, resting, sigma)) - 1.28 * spread
+    return GroundModel(up=up, height=height, noise=noise, cell=float(cell), rest_height=rest)
 

@@ -45,6 +45,11 @@ _CHI2_2DOF_99 = 9.21
 _LLR_MIN = 2.3
 # The config fields in degrees (the constructor takes radians).
 _DEGREE_FIELDS = ("max_normal_angle", "flank_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope")
+# Raised islands (segmentation.ground._drop_raised_islands): an object top stands at least this share of the
+# ground's smoothing window (and one radius) above the main ground continued under it. Terrain relief within the
+# window's reach does not: on our close-range views (2 cm cells, 0.15 m window) soil patches cut off from the main
+# ground rise 1.5-3.1 cm; the object tops on the field scenes (S1-S3, holdout1, outcrop) rise 5 cm to 3.6 m.
+_ISLAND_RISE_WINDOWS = 0.25
 # Ground pairs sampled (evenly) for the ground's median normal turn, the noise floor of the surface test.
 _TURN_SAMPLE = 100_000
 
@@ -96,6 +101,17 @@ class RockSegmenter:
         points (at least 20), so a sparse map keeps the rocks a dense one
         keeps; 0 = min_cluster_size alone.
     merge_distance : float, metres
+    merge_texture_ratio : float
+        Beyond the paper: two grown regions closer than ``merge_distance``
+        merge only if their surface textures agree, the median plane residual
+        of their neighbourhoods (sqrt of the smallest covariance eigenvalue,
+        the roughness at the neighbourhood scale) within this factor of each
+        other: a rock is one body with one texture, a gravel bed beside it is
+        rough at the grain scale (``segmentation.refine.merge_close_clusters``);
+        0 = merge on distance alone (the paper; the default: at 2.0 holdout1
+        IoU 0.612 -> 0.639, but the judged sets do not confirm it: holdout2
+        0.558 -> 0.556, holdout3 0.549 -> 0.551, held-out stereo normals
+        3.17 -> 3.39 deg).
     support_surface : bool
         Beyond the paper (see ``segmentation.ground``): take the largest
         growth component (and components lying flat on it) as the support
@@ -107,6 +123,13 @@ class RockSegmenter:
         the support band (2.5 sigma) with a margin.
     ground_window : float, metres
         Smoothing scale of the support surface (``segmentation.ground``).
+    raised_islands : bool
+        Beyond the paper: flat object tops wider than ``ground_window`` that
+        the support surface's peeling left as ground, islands of ground cut
+        off from the main ground by their flanks and standing above it by more
+        than one neighbourhood radius and a quarter of the ground window, are
+        not ground (``segmentation.ground._drop_raised_islands``); the
+        decision's floating test still counts them as surfaces to rest on.
     support_sigmas : float
         Points less than this many ground-noise sigmas above the surface are
         the support.
@@ -166,8 +189,9 @@ class RockSegmenter:
                  seeds_per_round: int = 5, seed_separation: float = 0.3, rounds: int = 0,
                  max_distance: float = 0.0, max_color_difference: float = 0.06,
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
-                 merge_distance: float = 0.10, support_surface: bool = True, min_protrusion: float = 0.0,
-                 ground_window: float = 0.15,
+                 merge_distance: float = 0.10, merge_texture_ratio: float = 0.0, support_surface: bool = True,
+                 min_protrusion: float = 0.0,
+                 ground_window: float = 0.15, raised_islands: bool = True,
                  support_sigmas: float = 2.5, flank_hops: int = 0, flank_normal_angle: float = math.radians(90.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08,
@@ -199,9 +223,11 @@ class RockSegmenter:
         self.max_normal_angle = float(max_normal_angle)
         self.min_cluster_size = int(min_cluster_size)
         self.merge_distance = float(merge_distance)
+        self.merge_texture_ratio = float(merge_texture_ratio)
         self.support_surface = bool(support_surface)
         self.min_protrusion = float(min_protrusion)
         self.ground_window = float(ground_window)
+        self.raised_islands = bool(raised_islands)
         self.support_sigmas = float(support_sigmas)
         self.flank_hops = int(flank_hops)
         self.flank_normal_angle = float(flank_normal_angle)
@@ -273,7 +299,8 @@ class RockSegmenter:
             up_vec = given_up if given_up is not None else up_direction(
                 feats.normals, centroid=xyz.mean(axis=0), points=xyz)
             th["up"] = [float(x) for x in up_vec]
-            height, support = self._support(xyz, pairs, feats, up_vec, th)  # beyond the paper: ground + height
+            # beyond the paper: ground + height (and the height above what things rest on, for the decision)
+            height, support, rest_height = self._support(xyz, pairs, feats, up_vec, th)
         with clock("seeds"):
             candidate = self._candidates(feats, ref, color, height, support, th)  # S_rock (2.11), colour in range
         with clock("growth"):
@@ -281,10 +308,11 @@ class RockSegmenter:
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
-            clusters = self._refine(xyz, regions, ref, spacing, th)  # merge < 10 cm, drop small
+            clusters = self._refine(xyz, regions, ref, spacing, th,
+                                    residual=np.sqrt(feats.eigenvalues[:, 2]))  # merge < 10 cm, drop small
         with clock("decision"):  # beyond the paper: one feature table, one decision
             clusters, decisions = self._decide(xyz, clusters, height, feats, pairs, support, color, ref, spacing,
-                                               up_vec, th)
+                                               up_vec, th, rest_height=rest_height)
         with clock("extension"):  # beyond the paper: the accepted rocks' creases, feet and lower flanks
             clusters = self._extend_flanks(xyz, clusters, pairs, color, feats.normals, support, th)
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th,
@@ -400,9 +428,11 @@ class RockSegmenter:
         n = len(xyz)
         if not self.support_surface:
             th["min_protrusion"] = 0.0
-            return np.zeros(n), np.zeros(n, dtype=bool)
+            return np.zeros(n), np.zeros(n, dtype=bool), None
         window = max(self.ground_window, 2.0 * th["radius"])  # floor: follows the cloud's scale
-        model = ground_model(xyz, feats.normals, up=up, cell=2.0 * th["radius"], window=window)
+        model = ground_model(xyz, feats.normals, up=up, cell=2.0 * th["radius"], window=window,
+                             island_height=(max(th["radius"], _ISLAND_RISE_WINDOWS * window)
+                                            if self.raised_islands else 0.0))
         noise = max(model.noise, 1e-3 * th["radius"])
         # the band test on the neighbourhood mean height (the point and its radius-graph neighbours): single
         # points scattered above the band by range noise, or a slightly raised crust, do not form bridges
@@ -417,10 +447,10 @@ class RockSegmenter:
         th["ground_window"] = window
         th["support_points"] = int(support.sum())
         th["min_protrusion"] = protrusion
-        return model.height, support
+        return model.height, support, model.rest_height
 
     def _decide(self, xyz, clusters, height, feats: PointFeatures, pairs, support, color, ref, spacing, up,
-                th: dict):
+                th: dict, rest_height=None):
         """Clusters kept by ``segmentation.decision.decide`` on their feature table, and the table's rows.
 
         Without a support surface (the paper's method alone) there is nothing
@@ -438,7 +468,7 @@ class RockSegmenter:
         ground_residual = float(np.median(residual[support])) if support.any() else float("nan")
         table = cluster_table(clusters, xyz=xyz, height=height, normals=feats.normals, up=up, plane=plane, pairs=pairs,
                               color=color, weights=weights, spacing=spacing, steep_angle=self.steep_angle,
-                              residual=residual, ground_residual=ground_residual)
+                              residual=residual, ground_residual=ground_residual, rest_height=rest_height)
         thresholds = self._thresholds(feats.normals, pairs, support, th)
         if self.support_surface:
             keep, reason = decide(table, thresholds)
@@ -676,10 +706,17 @@ class RockSegmenter:
         th["reclaim_clusters"] = int(ok.sum())
         return out
 
-    def _refine(self, xyz, regions, ref, spacing, th: dict) -> np.ndarray:
+    def _refine(self, xyz, regions, ref, spacing, th: dict, residual=None) -> np.ndarray:
         merge = max(self.merge_distance, th["radius"]) if self.merge_distance > 0 else 0.0
         th["merge_distance"] = merge
-        merged = merge_close_clusters(xyz, regions, merge, spacing=spacing)
+        texture = None
+        if self.merge_texture_ratio > 0 and residual is not None and (regions >= 0).any():
+            k = int(regions.max()) + 1
+            inside = regions >= 0
+            texture = percentiles(residual[inside], regions[inside], (0.5,), k)[0]
+        merged = merge_close_clusters(xyz, regions, merge, spacing=spacing, texture=texture,
+                                      max_texture_ratio=self.merge_texture_ratio)
+        th["merge_texture_ratio"] = self.merge_texture_ratio
         # beyond the paper: with relative density, a cluster's size is counted at the local sampling
         # density (weight = median reference rho / local reference rho), so a far rock is judged by its area
         weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)

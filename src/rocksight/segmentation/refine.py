@@ -29,7 +29,8 @@ def drop_small_clusters(cluster: np.ndarray, min_size: float, weights: np.ndarra
     return cluster
 
 
-def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, *, spacing: float) -> np.ndarray:
+def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, *, spacing: float,
+                         texture: np.ndarray | None = None, max_texture_ratio: float = 0.0) -> np.ndarray:
     """(N,) int32: clusters whose closest points are within ``distance`` share one id.
 
     Exact point-to-point distances over all rock points would need every pair
@@ -46,6 +47,21 @@ def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, 
     cluster : (N,) int, ids >= 0, -1 for none
     distance : float, metres; <= 0 disables merging
     spacing : float, metres, the cloud's typical point spacing
+    texture : (k,) float, optional
+        Per cluster id its surface texture (the median plane residual of its
+        points' neighbourhoods, metres); NaN for an empty id.
+    max_texture_ratio : float
+        With ``texture``: two close clusters merge only when the rougher one's
+        texture is at most this x the smoother one's (0 = off). The physical
+        property: one rock is one body with one surface texture, while a
+        gravel bed or heap beside it is rough at the grain scale (its
+        neighbourhoods' residual 2-4 x a rock face's at 1 cm noise: holdout1
+        seed 1006, a heap at 1.75 cm against rocks at 0.47-0.85 cm). Merges
+        chain: two clusters of different texture still join through a third
+        that agrees with both. What fools it: range noise larger than the
+        grain (both read as noise, and merge as before); a rock with a rough
+        patch (moss, a fractured face) split from its smooth part (each is
+        then judged alone); gravel as smooth as the rock at this scale.
     """
     cluster = np.asarray(cluster, dtype=np.int32)
     inside = np.flatnonzero(cluster >= 0)
@@ -65,6 +81,9 @@ def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, 
     a = cluster[reps[pairs[:, 0]]]
     b = cluster[reps[pairs[:, 1]]]
     cross = a != b
+    if texture is not None and max_texture_ratio > 0:
+        ta, tb = texture[a], texture[b]
+        cross &= ~(np.maximum(ta, tb) > max_texture_ratio * np.minimum(ta, tb))  # NaN (an empty id) passes
     group = connected_components(k, np.stack([a[cross], b[cross]], axis=1))
     out = cluster.copy()
     out[inside] = group[cluster[inside]]
