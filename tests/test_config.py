@@ -109,3 +109,22 @@ def test_every_key_reaches_its_component(section, component, degrees):
             np.testing.assert_allclose(np.asarray(got, dtype=float), want, err_msg=key)
         else:
             assert got == pytest.approx(want), key
+
+
+def test_lidar_only_and_planner_keys_reach_their_components(tmp_path):
+    # keys wired one by one (not by kwargs_from_config): a TOML value must change the built object
+    import numpy as np
+
+    from rocksight.io.sequences.base import LidarCalibration, RigCalibration
+    from rocksight.mapping.odometry import LOdometry
+    from rocksight.sampling.arm import Arm
+    from rocksight.sampling.planner import SamplingPlanner
+
+    path = tmp_path / "c.toml"
+    path.write_text("[mapping]\nlo_hold_matches = false\n\n[sampling]\nmin_relief = 0.07\n")
+    config = load_config(path)
+    calib = RigCalibration(lidar=LidarCalibration(T_imu_lidar=np.eye(4)))
+    assert LOdometry.from_config(RocksightConfig().mapping, calib).hold_matches is True
+    assert LOdometry.from_config(config.mapping, calib).hold_matches is False
+    assert SamplingPlanner.from_config(config, arm=Arm()).min_relief == pytest.approx(0.07)
+    assert SamplingPlanner.from_config(RocksightConfig(), arm=Arm()).min_relief == pytest.approx(0.04)

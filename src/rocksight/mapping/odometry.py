@@ -401,6 +401,7 @@ class LOdometry(LIOdometry):
         odo.downsample = float(config.lo_downsample)
         odo.motion_time_constant = float(config.lo_motion_time_constant)
         odo.noise_from_scan = bool(config.lo_noise_from_scan)
+        odo.hold_matches = bool(config.lo_hold_matches)
         return odo
 
     def register_frame(self, scan: LidarScan, imus: Iterable[ImuSample] = ()) -> FrameResult:

@@ -301,6 +301,7 @@ class SamplingPlanner:
             max_normal_uncertainty=sampling.max_normal_uncertainty,
             max_footprint_bend=sampling.max_footprint_bend,
             candidate_policy=sampling.candidate_policy,
+            min_relief=sampling.min_relief,
             up_base=cfg.gravity.base_up if hasattr(cfg, "gravity") else (0.0, 0.0, 1.0),
             seed=sampling.seed,
         )
