@@ -75,6 +75,9 @@ def test_drop_small_clusters_with_weights():
     weights = np.r_[np.full(10, 0.4), np.full(3, 2.0)]  # 10 dense points = 4, 3 sparse points = 6
     out = drop_small_clusters(cluster, 5, weights)
     np.testing.assert_array_equal(out, np.r_[np.full(10, -1), np.ones(3, int)])
+    # with a floor of real points the 3 sparse points are dropped however much area they stand for
+    floor = drop_small_clusters(np.r_[np.zeros(10, int), np.ones(3, int)], 3, weights, min_points=5)
+    np.testing.assert_array_equal(floor, np.r_[np.zeros(10, int), np.full(3, -1)])
 
 
 def test_merge_keeps_a_rougher_neighbour_apart():

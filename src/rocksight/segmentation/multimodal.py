@@ -726,7 +726,8 @@ class RockSegmenter:
         if self.min_cluster_area > 0 and spacing > 0:
             min_size = max(float(self.min_cluster_points), min(min_size, self.min_cluster_area / spacing**2))
         th["min_cluster_size"] = min_size
-        return drop_small_clusters(merged, min_size, weights)
+        # and min_cluster_points real points whatever their density weights (a 5-point fragment stays noise)
+        return drop_small_clusters(merged, min_size, weights, min_points=self.min_cluster_points)
 
 
 def _unit_up(up) -> np.ndarray | None:

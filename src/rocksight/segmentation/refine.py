@@ -11,13 +11,16 @@ import numpy as np
 from rocksight.geometry.neighbors import cKDTree, connected_components
 
 
-def drop_small_clusters(cluster: np.ndarray, min_size: float, weights: np.ndarray | None = None) -> np.ndarray:
+def drop_small_clusters(cluster: np.ndarray, min_size: float, weights: np.ndarray | None = None,
+                        min_points: int = 0) -> np.ndarray:
     """(N,) int32: ``cluster`` with every cluster of fewer than ``min_size`` points set to -1.
 
     With ``weights`` (N,) the size of a cluster is the sum of its points'
     weights instead of their count (e.g. ``median density / local density``:
     the number of points the cluster would have at the cloud's median
-    sampling density, so a far, sparsely sampled rock is judged by its area).
+    sampling density, so a far, sparsely sampled rock is judged by its area),
+    and with ``min_points`` a cluster also needs that many points whatever
+    their weights (below it its statistics are noise).
     """
     cluster = np.asarray(cluster, dtype=np.int32).copy()
     inside = cluster >= 0
@@ -25,6 +28,8 @@ def drop_small_clusters(cluster: np.ndarray, min_size: float, weights: np.ndarra
         return cluster
     counts = np.bincount(cluster[inside], weights=None if weights is None else np.asarray(weights)[inside])
     small = counts < min_size
+    if min_points > 0 and weights is not None:  # and at least min_points real points whatever their weights
+        small |= np.bincount(cluster[inside], minlength=len(counts)) < min_points
     cluster[inside & small[np.where(inside, cluster, 0)]] = -1
     return cluster
 
