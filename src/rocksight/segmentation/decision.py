@@ -203,7 +203,8 @@ def table_rows(table: dict, keep: np.ndarray, reason: list, ids: np.ndarray | No
 def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, normals: np.ndarray, up: np.ndarray,
                   plane: np.ndarray, pairs: np.ndarray, color: np.ndarray | None, weights: np.ndarray | None,
                   spacing: float, steep_angle: float, residual: np.ndarray | None = None,
-                  ground_residual: float = float("nan"), rest_height: np.ndarray | None = None) -> dict:
+                  ground_residual: float = float("nan"), rest_height: np.ndarray | None = None,
+                  inside_pairs: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """The per-cluster feature table of ``COLUMNS``, for cluster ids 0..k-1 (k = clusters.max() + 1).
 
     Parameters
@@ -223,6 +224,9 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     ground_residual : float, metres: the support surface's median of ``residual``
     rest_height : (N,) float64, metres, optional: height above the surface things rest on (raised islands
         included, ``segmentation.ground.GroundModel.rest_height``); None = ``height``
+    inside_pairs : ((K,) int, (K,) int), optional: the indices into ``pairs`` of the pairs whose two ends are in
+        the same cluster, ascending, and that cluster's id (a caller that gathered ``clusters`` over the pairs
+        for another purpose passes them; None = gathered here)
     """
     k = int(clusters.max()) + 1 if (clusters >= 0).any() else 0
     inside = clusters >= 0
@@ -251,7 +255,7 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     t["normal_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 2, :] @ up), 0.0, 1.0)))
     t["cylinder_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 0, :] @ up), 0.0, 1.0)))
     t["axis_length"], t["cross_width"], t["cross_depth"], t["roundness"] = _cylinder_extents(xyz[inside], nrm, c, vecs, k)
-    t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k))
+    t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k, inside_pairs))
     if residual is None or not ground_residual > 0:
         t["residual_rel"] = np.full(k, np.nan)
     else:
@@ -296,16 +300,24 @@ def pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk: i
     return out
 
 
-def _median_turn(clusters, normals, pairs, k: int) -> np.ndarray:
+def inside_pairs_of(clusters: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """((K,) int, (K,) int): the indices of the ``pairs`` whose two ends share a cluster (ascending), its id."""
+    ca, cb = np.take(clusters, pairs[:, 0]), np.take(clusters, pairs[:, 1])
+    same = np.flatnonzero((ca == cb) & (ca >= 0))
+    return same, np.take(ca, same)
+
+
+def _median_turn(clusters, normals, pairs, k: int, inside_pairs=None) -> np.ndarray:
     """(k,) radians: the (lower) median angle between the normals of the neighbour pairs inside each cluster."""
     if k == 0 or len(pairs) == 0:
         return np.full(k, np.nan)
-    ca, cb = np.take(clusters, pairs[:, 0]), np.take(clusters, pairs[:, 1])
-    same = np.flatnonzero((ca == cb) & (ca >= 0))
+    same, label = inside_pairs_of(clusters, pairs) if inside_pairs is None else inside_pairs
     if same.size == 0:
         return np.full(k, np.nan)
-    turn = np.arccos(np.clip(pair_cos(normals, pairs, same), 0.0, 1.0))
-    return percentiles(turn, ca[same], (0.5,), k)[0]
+    # arccos is decreasing: the lower median of the angles is the arccos of the same rank of the |cos| taken
+    # in descending order (the ascending order of -|cos|), so only k arccos are evaluated, the same values
+    neg = -pair_cos(normals, pairs, same)
+    return np.arccos(np.clip(-percentiles(neg, label, (0.5,), k)[0], 0.0, 1.0))
 
 
 def _facing(normals: np.ndarray, cos_up: np.ndarray, up: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:

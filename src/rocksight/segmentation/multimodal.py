@@ -466,10 +466,19 @@ class RockSegmenter:
         weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
         residual = np.sqrt(feats.eigenvalues[:, 2])
         ground_residual = float(np.median(residual[support])) if support.any() else float("nan")
+        # one gather per pair end for both the pairs inside a cluster (the table's turn) and the ground's pairs
+        # (the turn limit's noise floor): code = 2 (cluster + 1) + support
+        code = (clusters.astype(np.int16 if k < 2**14 - 1 else np.int64) + 1) * 2 + support
+        ga, gb = np.take(code, pairs[:, 0]), np.take(code, pairs[:, 1])
+        same = np.flatnonzero(((ga | 1) == (gb | 1)) & (ga >= 2))
+        inside_pairs = (same, (np.take(ga, same) >> 1) - 1)
+        ground = np.flatnonzero(ga & gb & 1)
+        del ga, gb
         table = cluster_table(clusters, xyz=xyz, height=height, normals=feats.normals, up=up, plane=plane, pairs=pairs,
                               color=color, weights=weights, spacing=spacing, steep_angle=self.steep_angle,
-                              residual=residual, ground_residual=ground_residual, rest_height=rest_height)
-        thresholds = self._thresholds(feats.normals, pairs, support, th)
+                              residual=residual, ground_residual=ground_residual, rest_height=rest_height,
+                              inside_pairs=inside_pairs)
+        thresholds = self._thresholds(feats.normals, pairs, support, th, ground=ground)
         if self.support_surface:
             keep, reason = decide(table, thresholds)
         else:
@@ -484,14 +493,16 @@ class RockSegmenter:
         out[inside & ~keep[np.where(inside, clusters, 0)]] = -1
         return out, rows
 
-    def _thresholds(self, normals, pairs, support, th: dict) -> DecisionThresholds:
+    def _thresholds(self, normals, pairs, support, th: dict, ground=None) -> DecisionThresholds:
         """The decision's thresholds; the turn limit from the ground's own median normal turn (its noise floor).
 
         Range noise turns the normals of every surface: the limit is at least
         ``turn_noise_factor`` x the ground's median turn, from an even sample of
-        the support's neighbour pairs.
+        the support's neighbour pairs (``ground``: the indices of the pairs with
+        both ends in the support, ascending, when the caller has them).
         """
-        ground = np.flatnonzero(np.take(support, pairs[:, 0]) & np.take(support, pairs[:, 1]))
+        if ground is None:
+            ground = np.flatnonzero(np.take(support, pairs[:, 0]) & np.take(support, pairs[:, 1]))
         ground = ground[::max(1, ground.size // _TURN_SAMPLE)]
         floor = float(np.median(np.arccos(np.clip(pair_cos(normals, pairs, ground), 0, 1)))) if ground.size else 0.0
         limit = max(self.max_normal_angle, self.turn_noise_factor * floor)
@@ -551,16 +562,19 @@ class RockSegmenter:
         """``clusters`` grown ``hops`` neighbour hops along ``edges`` (K, 2) into ``allowed`` unlabelled points."""
         src = np.concatenate([edges[:, 0], edges[:, 1]])
         dst = np.concatenate([edges[:, 1], edges[:, 0]])
-        into = allowed[dst]
-        src, dst = src[into], dst[into]
+        into = np.take(allowed, dst) & (np.take(clusters, dst) < 0)
+        src, dst = np.compress(into, src), np.compress(into, dst)
         out = clusters.copy()
         for _ in range(hops):
-            take = (out[src] >= 0) & (out[dst] < 0)
+            # a labelled point keeps its label: the edges into it are spent, so the edge list shrinks every hop
+            open_ = np.take(out, dst) < 0
+            src, dst = np.compress(open_, src), np.compress(open_, dst)
+            take = np.take(out, src) >= 0
             if not take.any():
                 break
             # deterministic: a point reached from several rocks joins the largest id
             target = np.full(len(out), -1, dtype=np.int32)
-            np.maximum.at(target, dst[take], out[src[take]])
+            np.maximum.at(target, np.compress(take, dst), np.take(out, np.compress(take, src)))
             newly = target >= 0
             out[newly] = target[newly]
         return out
