@@ -73,21 +73,27 @@ def linearise_image(image: np.ndarray, gamma: float) -> np.ndarray:
     return np.take(lut, grey)                                        # np.take: faster than lut[grey]
 
 
-def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear samples of ``img`` ((H, W) or (H, W, C)) at pixel coordinates ``u, v`` (any equal shapes;
-    pixel centres at integers): shape ``u.shape`` (+ (C,)); NaN outside the image (and wherever a NaN pixel
-    takes part)."""
-    h, w = img.shape[:2]
+def _bilinear_taps(u: np.ndarray, v: np.ndarray, h: int, w: int, dtype):
+    """Where bilinear samples of an (h, w) image at ``u, v`` fall: ``inside`` (bool), the flat index of the
+    top-left tap ``i`` (int64; 0 outside), and the fractions ``fu, fv`` (float32 for float32 images)."""
     inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
     u = np.where(inside, u, 0.0)
     v = np.where(inside, v, 0.0)
     u0 = np.minimum(u.astype(np.int64), w - 2)                       # u >= 0: truncation is floor
     v0 = np.minimum(v.astype(np.int64), h - 2)
     fu, fv = u - u0, v - v0
-    if img.dtype == np.float32:                                      # float32 images: float32 arithmetic
+    if dtype == np.float32:                                          # float32 images: float32 arithmetic
         fu, fv = fu.astype(np.float32), fv.astype(np.float32)
+    return inside, v0 * w + u0, fu, fv
+
+
+def bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear samples of ``img`` ((H, W) or (H, W, C)) at pixel coordinates ``u, v`` (any equal shapes;
+    pixel centres at integers): shape ``u.shape`` (+ (C,)); NaN outside the image (and wherever a NaN pixel
+    takes part)."""
+    h, w = img.shape[:2]
+    inside, i, fu, fv = _bilinear_taps(u, v, h, w, img.dtype)
     flat = img.reshape((h * w,) + img.shape[2:])
-    i = v0 * w + u0
     if img.ndim == 3:
         fu, fv, inside = fu[..., None], fv[..., None], inside[..., None]
     take = lambda k: np.take(flat, k, axis=0)                        # np.take: several times a fancy index's speed
@@ -103,16 +109,8 @@ def bilinear_planes(planes: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndar
     The same samples as ``bilinear(np.moveaxis(planes, 0, -1), u, v)`` moved to the front; the planes
     keep every arithmetic step on contiguous rows (a trailing axis of 3 makes numpy's loops slow)."""
     c, h, w = planes.shape
-    inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
-    u = np.where(inside, u, 0.0)
-    v = np.where(inside, v, 0.0)
-    u0 = np.minimum(u.astype(np.int64), w - 2)                       # u >= 0: truncation is floor
-    v0 = np.minimum(v.astype(np.int64), h - 2)
-    fu, fv = u - u0, v - v0
-    if planes.dtype == np.float32:                                   # float32 images: float32 arithmetic
-        fu, fv = fu.astype(np.float32), fv.astype(np.float32)
+    inside, i, fu, fv = _bilinear_taps(u, v, h, w, planes.dtype)
     flat = planes.reshape(c, h * w)
-    i = v0 * w + u0
     take = lambda k: np.take(flat, k, axis=1)
     out = ((1 - fv) * ((1 - fu) * take(i) + fu * take(i + 1))
            + fv * ((1 - fu) * take(i + w) + fu * take(i + w + 1)))
