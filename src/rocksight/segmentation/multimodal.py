@@ -658,15 +658,20 @@ class RockSegmenter:
         th["reclaim_distance"] = reach
         k = int(clusters.max()) + 1
         rock = clusters >= 0
-        # The nearest rock point of an unlabelled point within reach is the only cluster it may join.
+        # The nearest rock point of an unlabelled point within reach is the only cluster it may join; it is
+        # asked only for the points whose owner matters (the annulus soil, then the candidates near a rock
+        # whose colour models separate), in one tree of every rock point.
         free = ~rock
         rock_idx = np.flatnonzero(rock)
-        free_idx = np.flatnonzero(free)
-        free_idx = free_idx[near_target_mask(xyz[free_idx], xyz[rock_idx], reach)]  # the others have none in reach
-        dist, near = kd_tree(xyz[rock_idx]).query(xyz[free_idx], k=1, distance_upper_bound=reach)
+        tree = cKDTree(xyz[rock_idx], balanced_tree=False, compact_nodes=False)
         owner = np.full(len(xyz), -1, dtype=np.int32)
-        hit = np.isfinite(dist)
-        owner[free_idx[hit]] = clusters[rock_idx[near[hit]]]
+
+        def find_owners(idx, targets):  # owner[idx]: the cluster of the nearest rock point within reach
+            idx = idx[near_target_mask(xyz[idx], targets, reach)]  # the others have none in reach
+            dist, near = tree.query(xyz[idx], k=1, distance_upper_bound=reach)
+            hit = np.isfinite(dist)
+            owner[idx[hit]] = clusters[rock_idx[near[hit]]]
+
         a, b = horizontal_axes(up)  # horizontal coordinates in the ground frame
         plane = np.stack([xyz @ a, xyz @ b], axis=1)
         chroma = color[:, :2]
@@ -680,9 +685,12 @@ class RockSegmenter:
         known = ~np.isnan(chroma[:, 0])  # the colour models use the points of known colour only
         soil_idx = np.flatnonzero(free & support & known)
         live = np.flatnonzero(count > 0)  # ids emptied by the earlier steps have no centre
-        dc, nc = cKDTree(centre[live]).query(plane[soil_idx], k=1)
+        dc, nc = _nearest_centre(centre[live], plane[soil_idx])
         nc = live[nc]
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
+        find_owners(soil_idx[ring], xyz[rock_idx])
+        asked = np.zeros(len(xyz), dtype=bool)
+        asked[soil_idx[ring]] = True
         ring &= owner[soil_idx] < 0
         soil_idx, soil_of = soil_idx[ring], nc[ring]
         top = rock & ~support & known
@@ -690,11 +698,17 @@ class RockSegmenter:
         m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
         ok = (n_rock >= 20) & (n_soil >= 20)
         ok &= _bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
+        th["reclaim_clusters"] = int(ok.sum())
+        if not ok.any():  # every rock's soil has its colour (or too few points): nothing to reclaim
+            return clusters
         # candidates: unlabelled points of seed colour within reach -- in the support band down to its lower
         # edge (the foot at the burial line: noise puts half of it below the ground's median) and above it
         # (fragments the smoothness criterion cut off)
         floor = -self.support_sigmas * th["ground_noise"]
-        cand = (owner >= 0) & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
+        cand = free & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
+        # a point owned by a cluster has that cluster's points within reach: only those near a separating one
+        find_owners(np.flatnonzero(cand & ~asked), xyz[rock_idx[ok[clusters[rock_idx]]]])
+        cand &= owner >= 0
         cand[cand] = ok[owner[cand]]
         ci = np.flatnonzero(cand)
         o = owner[ci]
@@ -717,7 +731,6 @@ class RockSegmenter:
                 break
             out[dst[take]] = out[src[take]]
         th["reclaimed_points"] = int(((out >= 0) & (clusters < 0)).sum())
-        th["reclaim_clusters"] = int(ok.sum())
         return out
 
     def _refine(self, xyz, regions, ref, spacing, th: dict, residual=None) -> np.ndarray:
@@ -766,6 +779,26 @@ def _final_ids(rows: list, clusters: np.ndarray) -> None:
         mapping = {i: int(v) for i, v in enumerate(ids) if v >= 0}
     for row in rows:
         row["cluster"] = mapping.get(row["id"]) if row["keep"] else None
+
+
+def _nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 32):
+    """(Q,) distance and (Q,) index of the nearest of ``centres`` (C, 2) to each of ``points`` (Q, 2).
+
+    Up to ``brute_max`` centres by direct comparison (the squared distances summed
+    as cKDTree sums them, the first centre kept on a tie), more through a cKDTree.
+    """
+    if len(centres) > brute_max or len(points) == 0:
+        return cKDTree(centres).query(points, k=1)
+    px, py = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
+    best = np.full(len(points), np.inf)
+    arg = np.zeros(len(points), dtype=np.intp)
+    for j, (cx, cy) in enumerate(centres):  # a few centres: one pass over the points each
+        dx, dy = px - cx, py - cy
+        d2 = dx * dx + dy * dy
+        closer = d2 < best
+        best = np.where(closer, d2, best)
+        arg[closer] = j
+    return np.sqrt(best), arg
 
 
 def _gaussians(values: np.ndarray, labels: np.ndarray, k: int):
