@@ -378,16 +378,46 @@ def _horizontal_extents(plane: np.ndarray, labels: np.ndarray, k: int) -> tuple[
     return qa[1] - qa[0], qb[1] - qb[0]
 
 
+# Labels with at least this many values get their quantiles by selection (np.partition of their own values, O(n))
+# instead of the sort of every value (O(n log n)): one call per such label, so at most n / this many calls.
+_SELECT_MIN = 4096
+
+
 def percentiles(values: np.ndarray, labels: np.ndarray, qs, k: int) -> np.ndarray:
-    """(len(qs), k): the ``q`` quantiles (0..1, lower) of ``values`` within each label 0..k-1 (nan where empty)."""
+    """(len(qs), k): the ``q`` quantiles (0..1, lower) of ``values`` within each label 0..k-1 (nan where empty).
+
+    The element of rank floor(q (n - 1)) of each label's values in ascending order (NaN last): the large labels'
+    by selection, the others' by one sort of their values (the same elements either way).
+    """
+    values = np.asarray(values)
+    labels = np.asarray(labels)
     counts = np.bincount(labels, minlength=k)
-    by_value = np.argsort(values)
-    # stable by label: a radix sort for 16-bit keys, several times faster than lexsort
-    order = by_value[np.argsort(labels[by_value].astype(np.int16 if k < 2**15 else np.int32), kind="stable")]
-    vs = values[order]
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     out = np.full((len(qs), k), np.nan)
     has = counts > 0
-    for j, q in enumerate(qs):
-        out[j, has] = vs[starts[has] + np.floor(q * (counts[has] - 1)).astype(np.int64)]
+    rank = [np.floor(q * (counts - 1)).astype(np.int64) for q in qs]
+    big = np.flatnonzero(counts >= _SELECT_MIN)
+    key = labels.astype(np.int16 if k < 2**15 else np.int32)
+    if big.size:
+        # group the values by label (a stable radix sort), select within each large label's run
+        by_label = np.argsort(key, kind="stable")
+        grouped = np.take(values, by_label)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        for g in big:
+            kth = sorted({int(r[g]) for r in rank})
+            part = np.partition(grouped[starts[g]:starts[g] + counts[g]], kth)
+            for j in range(len(qs)):
+                out[j, g] = part[rank[j][g]]
+        small = np.take(counts < _SELECT_MIN, labels)
+        if not small.any():
+            return out
+        values, key = np.compress(small, values), np.compress(small, key)
+        counts = np.where(counts < _SELECT_MIN, counts, 0)
+        has = counts > 0
+    by_value = np.argsort(values)
+    # stable by label: a radix sort for 16-bit keys, several times faster than lexsort
+    order = by_value[np.argsort(np.take(key, by_value), kind="stable")]
+    vs = np.take(values, order)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    for j in range(len(qs)):
+        out[j, has] = vs[starts[has] + rank[j][has]]
     return out
