@@ -160,3 +160,25 @@ def test_table_measures_a_facet_facing_one_way_and_roughness_against_the_ground(
     assert t["cylinder_axis_up_deg"][1] > 89.0 and t["normal_eig3"][1] < 1e-12
     assert 1.0 < t["axis_length"][1] < 1.1 and 0.17 < t["cross_width"][1] < 0.2 and 0.4 < t["roundness"][1] < 0.6
     assert failing(t, T)["cylinder"].tolist() == [False, True]
+
+
+def test_percentiles_match_sorted_ranks_for_large_and_small_labels():
+    """Selection (labels of >= _SELECT_MIN values) and sorting (the others) give numpy's lower quantiles, NaN last."""
+    from rocksight.segmentation import decision as dm
+
+    rng = np.random.default_rng(3)
+    sizes = [dm._SELECT_MIN + 17, 5, 0, 1, 2 * dm._SELECT_MIN, 40]
+    labels = rng.permutation(np.repeat(np.arange(len(sizes)), sizes))
+    values = rng.normal(size=labels.size)
+    values[rng.choice(labels.size, 50, replace=False)] = np.nan
+    qs = (0.05, 0.5, 0.9)
+    got = dm.percentiles(values, labels, qs, len(sizes))
+    for g, n in enumerate(sizes):
+        v = values[labels == g]
+        if n == 0:
+            assert np.isnan(got[:, g]).all()
+            continue
+        s = np.sort(v)  # NaN last, as the quantiles' ranks count them
+        for j, q in enumerate(qs):
+            expect = s[int(np.floor(q * (n - 1)))]
+            assert (np.isnan(expect) and np.isnan(got[j, g])) or got[j, g] == expect
