@@ -562,14 +562,11 @@ class RockSegmenter:
         """``clusters`` grown ``hops`` neighbour hops along ``edges`` (K, 2) into ``allowed`` unlabelled points."""
         src = np.concatenate([edges[:, 0], edges[:, 1]])
         dst = np.concatenate([edges[:, 1], edges[:, 0]])
-        into = np.take(allowed, dst) & (np.take(clusters, dst) < 0)
+        into = np.take(allowed, dst)
         src, dst = np.compress(into, src), np.compress(into, dst)
         out = clusters.copy()
         for _ in range(hops):
-            # a labelled point keeps its label: the edges into it are spent, so the edge list shrinks every hop
-            open_ = np.take(out, dst) < 0
-            src, dst = np.compress(open_, src), np.compress(open_, dst)
-            take = np.take(out, src) >= 0
+            take = (np.take(out, src) >= 0) & (np.take(out, dst) < 0)
             if not take.any():
                 break
             # deterministic: a point reached from several rocks joins the largest id
