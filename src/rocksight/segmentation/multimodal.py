@@ -682,6 +682,8 @@ class RockSegmenter:
         known = ~np.isnan(chroma[:, 0])  # the colour models use the points of known colour only
         soil_idx = np.flatnonzero(free & support & known)
         live = np.flatnonzero(count > 0)  # ids emptied by the earlier steps have no centre
+        # a point farther than every annulus's outer edge from every centre is in none (its nearest is not asked)
+        soil_idx = soil_idx[near_target_mask(plane[soil_idx], centre[live], 3.0 * float(radius[live].max()))]
         dc, nc = _nearest_centre(centre[live], plane[soil_idx])
         nc = live[nc]
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
