@@ -229,22 +229,23 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
         for another purpose passes them; None = gathered here)
     """
     k = int(clusters.max()) + 1 if (clusters >= 0).any() else 0
-    inside = clusters >= 0
-    c = clusters[inside]
+    inside = np.flatnonzero(clusters >= 0)  # the clustered points (np.take: faster than a boolean mask)
+    pick = lambda a: np.take(a, inside, axis=0)  # noqa: E731
+    c = pick(clusters)
     n = np.bincount(c, minlength=k).astype(np.float64)
     w = np.maximum(n, 1.0)
     mean = lambda v: np.bincount(c, weights=v, minlength=k) / w
-    h = height[inside]
-    nrm = normals[inside]
+    h = pick(height)
+    nrm = pick(normals)
     cos_up = nrm @ up
     t = {"points": n}
-    pw = np.ones(c.size) if weights is None else weights[inside]
+    pw = np.ones(c.size) if weights is None else pick(weights)
     t["area"] = np.bincount(c, weights=pw, minlength=k) * spacing**2
     q = percentiles(h, c, (0.05, 0.5, 0.9, 0.95), k)
     t["h05"], t["h50"], t["h90"] = q[0], q[1], q[2]
     t["height_extent"] = q[3] - q[0]
-    t["rest_h05"] = t["h05"] if rest_height is None else percentiles(rest_height[inside], c, (0.05,), k)[0]
-    t["width"], t["depth"] = _horizontal_extents(plane[inside], c, k)
+    t["rest_h05"] = t["h05"] if rest_height is None else percentiles(pick(rest_height), c, (0.05,), k)[0]
+    t["width"], t["depth"] = _horizontal_extents(pick(plane), c, k)
     t["tilt2_mean"] = mean(cos_up**2)
     t["top_share"] = mean((np.abs(cos_up) >= np.cos(np.radians(45.0))).astype(np.float64))
     t["steep_share"] = mean((np.abs(cos_up) < np.cos(steep_angle)).astype(np.float64))
@@ -254,18 +255,18 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     t["normal_eig1"], t["normal_eig2"], t["normal_eig3"] = vals[:, 2], vals[:, 1], vals[:, 0]
     t["normal_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 2, :] @ up), 0.0, 1.0)))
     t["cylinder_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 0, :] @ up), 0.0, 1.0)))
-    t["axis_length"], t["cross_width"], t["cross_depth"], t["roundness"] = _cylinder_extents(xyz[inside], nrm, c, vecs, k)
+    t["axis_length"], t["cross_width"], t["cross_depth"], t["roundness"] = _cylinder_extents(pick(xyz), nrm, c, vecs, k)
     t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k, inside_pairs))
     if residual is None or not ground_residual > 0:
         t["residual_rel"] = np.full(k, np.nan)
     else:
-        t["residual_rel"] = percentiles(residual[inside], c, (0.5,), k)[0] / ground_residual
+        t["residual_rel"] = percentiles(pick(residual), c, (0.5,), k)[0] / ground_residual
     t["facing"] = _facing(nrm, cos_up, up, c, k)
     if color is None:
         for name in ("chroma_r", "chroma_g", "chroma_spread"):
             t[name] = np.full(k, np.nan)
     else:
-        col = color[inside]
+        col = pick(color)
         known = ~np.isnan(col[:, 0])  # unknown colour (NaN) gives no evidence: the known points' statistics
         if known.all():
             r, g, b = mean(col[:, 0]), mean(col[:, 1]), mean(col[:, 2])
@@ -329,8 +330,8 @@ def _facing(normals: np.ndarray, cos_up: np.ndarray, up: np.ndarray, labels: np.
     horiz = normals * sign[:, None] - (np.abs(cos_up))[:, None] * up[None, :]
     norm = np.linalg.norm(horiz, axis=1)
     sloping = norm > np.sin(np.radians(10.0))
-    unit = horiz[sloping] / norm[sloping, None]
-    lab = labels[sloping]
+    unit = np.compress(sloping, horiz, axis=0) / np.compress(sloping, norm)[:, None]
+    lab = np.compress(sloping, labels)
     cnt = np.maximum(np.bincount(lab, minlength=k), 1)
     res = np.stack([np.bincount(lab, weights=unit[:, d], minlength=k) for d in range(3)], 1) / cnt[:, None]
     return np.where(np.bincount(lab, minlength=k) > 0, np.linalg.norm(res, axis=1), np.nan)
@@ -339,7 +340,7 @@ def _facing(normals: np.ndarray, cos_up: np.ndarray, up: np.ndarray, labels: np.
 def _cylinder_extents(xyz, normals, labels, vecs, k: int):
     """(k,) extent along the normals' least direction (a cylinder's axis), (k,) the larger extent across
     it, (k,) the share of normals between the two other normal directions (see ``COLUMNS``)."""
-    ax, e1, e2 = vecs[labels, 0, :], vecs[labels, 2, :], vecs[labels, 1, :]
+    ax, e1, e2 = (np.take(vecs[:, j, :], labels, axis=0) for j in (0, 2, 1))
     along = np.einsum("ij,ij->i", xyz, ax)
     q = percentiles(along, labels, (0.05, 0.95), k)
     length = q[1] - q[0]
@@ -365,12 +366,12 @@ def _horizontal_extents(plane: np.ndarray, labels: np.ndarray, k: int) -> tuple[
     """(k,), (k,) metres: p95 - p05 of the horizontal coordinates along each cluster's major and minor axes."""
     n = np.maximum(np.bincount(labels, minlength=k), 1)
     mu = np.stack([np.bincount(labels, weights=plane[:, d], minlength=k) for d in range(2)], 1) / n[:, None]
-    d = plane - mu[labels]
+    d = plane - np.take(mu, labels, axis=0)
     sxx = np.bincount(labels, weights=d[:, 0] ** 2, minlength=k) / n
     syy = np.bincount(labels, weights=d[:, 1] ** 2, minlength=k) / n
     sxy = np.bincount(labels, weights=d[:, 0] * d[:, 1], minlength=k) / n
     angle = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)  # major axis direction
-    ca, sa = np.cos(angle)[labels], np.sin(angle)[labels]
+    ca, sa = np.take(np.cos(angle), labels), np.take(np.sin(angle), labels)
     major = d[:, 0] * ca + d[:, 1] * sa
     minor = -d[:, 0] * sa + d[:, 1] * ca
     qa = percentiles(major, labels, (0.05, 0.95), k)
