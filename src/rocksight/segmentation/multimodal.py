@@ -780,7 +780,7 @@ def _final_ids(rows: list, clusters: np.ndarray) -> None:
         row["cluster"] = mapping.get(row["id"]) if row["keep"] else None
 
 
-def _nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 32):
+def _nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 16):
     """(Q,) distance and (Q,) index of the nearest of ``centres`` (C, 2) to each of ``points`` (Q, 2).
 
     Up to ``brute_max`` centres by direct comparison (the squared distances summed
@@ -791,11 +791,15 @@ def _nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 32
     px, py = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
     best = np.full(len(points), np.inf)
     arg = np.zeros(len(points), dtype=np.intp)
+    d2, dy = np.empty(len(points)), np.empty(len(points))
     for j, (cx, cy) in enumerate(centres):  # a few centres: one pass over the points each
-        dx, dy = px - cx, py - cy
-        d2 = dx * dx + dy * dy
+        np.subtract(px, cx, out=d2)
+        np.multiply(d2, d2, out=d2)
+        np.subtract(py, cy, out=dy)
+        np.multiply(dy, dy, out=dy)
+        np.add(d2, dy, out=d2)
         closer = d2 < best
-        best = np.where(closer, d2, best)
+        np.copyto(best, d2, where=closer)
         arg[closer] = j
     return np.sqrt(best), arg
 
