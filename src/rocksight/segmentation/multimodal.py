@@ -468,7 +468,8 @@ class RockSegmenter:
         ground_residual = float(np.median(residual[support])) if support.any() else float("nan")
         # one gather per pair end for both the pairs inside a cluster (the table's turn) and the ground's pairs
         # (the turn limit's noise floor): code = 2 (cluster + 1) + support
-        code = (clusters.astype(np.int16 if k < 2**14 - 1 else np.int64) + 1) * 2 + support
+        dtype = np.uint8 if k <= 126 else np.int16 if k < 2**14 - 1 else np.int64  # the narrowest gather
+        code = (clusters + 1).astype(dtype) * dtype(2) + support.astype(dtype)
         ga, gb = np.take(code, pairs[:, 0]), np.take(code, pairs[:, 1])
         same = np.flatnonzero(((ga | 1) == (gb | 1)) & (ga >= 2))
         inside_pairs = (same, (np.take(ga, same) >> 1) - 1)
