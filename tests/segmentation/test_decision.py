@@ -29,6 +29,13 @@ def variant(**changes):
     return {**BOULDER, **changes}
 
 
+def cylinder(axial, roundness, axis_up_deg, *, width, length):
+    """The boulder with the normal structure of a cylinder: smallest normal eigenvalue ``axial``, the share
+    ``roundness`` round the axis, the axis ``axis_up_deg`` from up, ``width`` across and ``length`` along it."""
+    return variant(normal_eig3=axial, roundness=roundness, cylinder_axis_up_deg=axis_up_deg, cross_width=width,
+                   axis_length=length)
+
+
 # criterion -> (a row that passes it, a row that fails it); each differs from the boulder only where it matters
 CASES = {
     "not_protruding": (variant(h90=0.07), variant(h90=0.04)),  # a flat patch of rock-coloured soil
@@ -38,26 +45,19 @@ CASES = {
     "floating_ledge": (variant(h05=1.2, rest_h05=0.03, h50=1.5, h90=1.9),
                        variant(h05=3.2, rest_h05=2.0, h50=3.5, h90=3.8)),
     "incoherent": (variant(turn_median_deg=19.0), variant(turn_median_deg=35.0)),  # grass, twigs
-    # an upright trunk: normals perpendicular to a vertical axis and round it, 0.35 m wide, 2 m tall ...
-    "cylinder": (variant(normal_eig3=0.02, roundness=0.55, cylinder_axis_up_deg=3.0, cross_width=1.2,
-                         axis_length=0.7),  # ... a tall boulder seen only from the side: as round, but wider than tall
-                 variant(normal_eig3=0.02, roundness=0.55, cylinder_axis_up_deg=3.0, cross_width=0.35,
-                         axis_length=2.0)),
+    # an upright trunk: normals perpendicular to a vertical axis and round it, 0.35 m wide, 2 m tall; a tall
+    # boulder seen only from the side is as round, but wider than tall
+    "cylinder": (cylinder(0.02, 0.55, 3.0, width=1.2, length=0.7),
+                 cylinder(0.02, 0.55, 3.0, width=0.35, length=2.0)),
     # a log: a lying cylinder 8 x as long as wide; an elongated boulder lying down (2.7 : 1) is not one
-    "cylinder_lying": (variant(normal_eig3=0.03, roundness=0.5, cylinder_axis_up_deg=83.0, cross_width=0.4,
-                               axis_length=1.07),
-                       variant(normal_eig3=0.01, roundness=0.57, cylinder_axis_up_deg=85.0, cross_width=0.19,
-                               axis_length=1.58)),
+    "cylinder_lying": (cylinder(0.03, 0.5, 83.0, width=0.4, length=1.07),
+                       cylinder(0.01, 0.57, 85.0, width=0.19, length=1.58)),
     # a long wall face: lying, 15 x as long as high, but flat (normals all one way); a log of that length is round
-    "cylinder_faces": (variant(normal_eig3=0.01, roundness=0.02, cylinder_axis_up_deg=88.0, cross_width=1.0,
-                               axis_length=15.0),
-                       variant(normal_eig3=0.01, roundness=0.5, cylinder_axis_up_deg=88.0, cross_width=1.0,
-                               axis_length=15.0)),
+    "cylinder_faces": (cylinder(0.01, 0.02, 88.0, width=1.0, length=15.0),
+                       cylinder(0.01, 0.5, 88.0, width=1.0, length=15.0)),
     # standing, the section does not matter: a strip of bark seen from one side is flat
-    "cylinder_strip": (variant(normal_eig3=0.02, roundness=0.02, cylinder_axis_up_deg=8.0, cross_width=0.44,
-                               axis_length=0.8),
-                       variant(normal_eig3=0.02, roundness=0.02, cylinder_axis_up_deg=8.0, cross_width=0.44,
-                               axis_length=2.3)),
+    "cylinder_strip": (cylinder(0.02, 0.02, 8.0, width=0.44, length=0.8),
+                       cylinder(0.02, 0.02, 8.0, width=0.44, length=2.3)),
     # a gravel heap at its angle of repose: no steep flank, mostly flank (median slope 30 deg) ...
     "heap": (variant(steep_share=0.03, slope_median_deg=6.0, tilt2_mean=0.97),  # ... a slab: flat top, short flanks
              variant(steep_share=0.03, slope_median_deg=30.0, tilt2_mean=0.75)),
