@@ -308,8 +308,8 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     valid = _peel(grid_low, occupied, sigma, tol, iterations)
     # the ground's own relief finer than the window (see _relief_tolerance): peel again at that tolerance
     cap = 0.5 * cell if max_relief_tolerance is None else float(max_relief_tolerance)
-    relief_tol = _relief_tolerance(grid_low, _smooth(grid_low, valid, sigma, fill=False), valid, tol,
-                                   relief_sigmas, cap)
+    relief_tol = tol if relief_sigmas <= 0 else _relief_tolerance(  # off (the default): no second fit to smooth
+        grid_low, _smooth(grid_low, valid, sigma, fill=False), valid, tol, relief_sigmas, cap)
     if relief_tol > tol:
         valid = _peel(grid_low, occupied, sigma, relief_tol, iterations)
     resting = valid  # the ground things rest on: raised islands included (see GroundModel.rest_height)
