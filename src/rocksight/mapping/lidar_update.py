@@ -197,10 +197,10 @@ class PointToPlane:
         var_plane = np.einsum("ki,kij,kj->k", J_nq, m.cov, J_nq)           # plane uncertainty
         var = var_plane + np.einsum("ki,kij,kj->k", Rt_n, self.cov_body[m.index], Rt_n)   # + point's
         H = np.concatenate([np.cross(pb, Rt_n), n], axis=1)                 # dr / d(dtheta, dp)
-        innovation = var + np.einsum("ki,ij,kj->k", H, P_pose, H)
         if frozen:
-            keep = np.ones(len(r), dtype=bool)
+            keep = slice(None)                                              # held: gated when they were matched
         else:
+            innovation = var + np.einsum("ki,ij,kj->k", H, P_pose, H)
             keep = np.abs(r) <= self.gate_sigmas * np.sqrt(innovation)      # association gate
             if settled:                                                     # hold these matches from now on
                 self._frozen = PlaneMatches(m.index[keep], m.normal[keep], m.centre[keep], m.cov[keep],
