@@ -192,7 +192,7 @@ def read_ply(path: Path) -> ColoredCloud:
     A ``colour_seen`` property (uchar, 0 = no camera saw the point) is the
     per-point colour-known mask (:attr:`ColoredCloud.colour_known`); without one,
     float colour channels with a NaN/inf value in a row mark that row unknown
-    (``colour_seen`` 0, the row's rgb 0). No other colour value (black, grey) is
+    (``colour_seen`` 0, its non-finite channels 0). No other colour value (black, grey) is
     read as unknown: it is a colour.
     """
     data = _read_vertices(path)
@@ -213,7 +213,6 @@ def read_ply(path: Path) -> ColoredCloud:
             # float colour with NaN/inf: unambiguously unknown there (not black) -> the colour_seen mask
             known = np.isfinite(channels).all(axis=1)
             if not known.all():
-                used.add(COLOUR_SEEN)
                 extra[COLOUR_SEEN] = known.astype(np.uint8)
     normal_names = find_triplet(names, NORMAL_NAMES)
     if normal_names is not None:
