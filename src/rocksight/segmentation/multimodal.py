@@ -600,11 +600,11 @@ class RockSegmenter:
             return clusters
         allowed = support & (height >= 0.0)
         if color is None:  # no colour: only foot points tilted beyond the ground's own normals (none if unknown)
-            if normals is None or not support.any():
+            tilted = _tilted_beyond_ground(normals, th["up"], support)
+            if tilted is None:
                 th["foot_hops"] = 0
                 return clusters
-            tilt = np.abs(normals @ np.asarray(th["up"], dtype=np.float64))  # |cos| of the tilt from up
-            allowed &= tilt < np.percentile(tilt[support], 10.0)
+            allowed &= tilted
         reach = (clusters >= 0) | allowed
         # only passing pairs between rock/foot candidates with at least one foot candidate can matter
         bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
@@ -614,9 +614,9 @@ class RockSegmenter:
         if unknown is not None and unknown.any() and len(edges):
             # a pair with an end of unknown colour passed (2.13) on geometry alone, so (2.13) cannot stop
             # the leak through it: its foot candidates must pass the colourless criterion (tilted)
-            tilt = np.abs(normals @ np.asarray(th["up"], dtype=np.float64)) if normals is not None else None
-            tilted = (np.zeros(len(unknown), bool) if tilt is None or not support.any()
-                      else tilt < np.percentile(tilt[support], 10.0))
+            tilted = _tilted_beyond_ground(normals, th["up"], support)
+            if tilted is None:
+                tilted = np.zeros(len(unknown), bool)
             i, j = edges[:, 0], edges[:, 1]
             ok_i, ok_j = ~allowed[i] | tilted[i], ~allowed[j] | tilted[j]
             edges = edges[~(unknown[i] | unknown[j]) | (ok_i & ok_j)]
@@ -779,6 +779,15 @@ def _final_ids(rows: list, clusters: np.ndarray) -> None:
         mapping = {i: int(v) for i, v in enumerate(ids) if v >= 0}
     for row in rows:
         row["cluster"] = mapping.get(row["id"]) if row["keep"] else None
+
+
+def _tilted_beyond_ground(normals, up, support: np.ndarray) -> np.ndarray | None:
+    """(N,) bool: normals tilted from ``up`` by more than 90 % of the ``support`` points' normals are
+    (the colourless foot criterion of ``RockSegmenter._recover_feet``); None without normals or support."""
+    if normals is None or not support.any():
+        return None
+    tilt = np.abs(normals @ np.asarray(up, dtype=np.float64))  # |cos| of the tilt from up
+    return tilt < np.percentile(tilt[support], 10.0)
 
 
 def _nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 16):
