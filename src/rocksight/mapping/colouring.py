@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight.mapping.camera_model import PinholeRadTan
-from rocksight.mapping.photometric import bilinear
+from rocksight.mapping.photometric import _bilinear_taps, bilinear
 
 __all__ = ["ColourView", "ColouredMap", "KeyframeColourer", "MapColourer", "VoxelColourer", "colour_map", "encode_colours"]
 
@@ -233,13 +233,7 @@ def _sample_linear(image: np.ndarray, lut: np.ndarray, uv: np.ndarray) -> np.nda
     pixel is clipped (a channel >= 254, or all <= 1) or the sample is outside the image."""
     h, w = image.shape[:2]
     planes = np.ascontiguousarray(image.reshape(h * w, 3).T)           # (3, H W): arithmetic on contiguous rows
-    u, v = uv[:, 0], uv[:, 1]
-    inside = (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
-    u0 = np.clip(u.astype(np.int64), 0, w - 2)                          # u >= 0 where inside: truncation is floor
-    v0 = np.clip(v.astype(np.int64), 0, h - 2)
-    fu = (u - u0).astype(np.float32)
-    fv = (v - v0).astype(np.float32)
-    i = v0 * w + u0
+    inside, i, fu, fv = _bilinear_taps(uv[:, 0], uv[:, 1], h, w, np.float32)     # float32 weights
     corners = ((i, (1 - fu) * (1 - fv)), (i + 1, fu * (1 - fv)), (i + w, (1 - fu) * fv), (i + w + 1, fu * fv))
     out = np.zeros((3, len(uv)), np.float32)
     for j, weight in corners:                                           # only the pixels taking part
