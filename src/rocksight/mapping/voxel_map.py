@@ -384,7 +384,7 @@ class VoxelMap:
         rank = np.arange(len(rows_sorted)) - np.repeat(first, counts)        # rank within its voxel
         room = self.max_points - self.nodes.count[rows_sorted]
         take = order[rank < room]
-        new = self.pool.append(len(take))
+        self.pool.append(len(take))
         new = slice(self.pool.n - len(take), self.pool.n)                    # the appended rows
         self.pool.xyz[new] = np.take(xyz, take, axis=0)
         self.pool.cov[new] = np.take(cov, take, axis=0)
