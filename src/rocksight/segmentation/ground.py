@@ -33,8 +33,6 @@ import numpy as np
 # scipy.ndimage name is scipy's own): see geometry.image_filters
 from rocksight.geometry import image_filters as _filters
 
-_morphology = _measurements = _filters
-
 
 @dataclass(frozen=True, eq=False)
 class GroundModel:
@@ -117,7 +115,7 @@ def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float, fill: boo
     v = _filters.gaussian_filter(np.where(valid, values, 0.0), sigma_cells, mode="nearest")
     out = np.divide(v, w, out=np.full(values.shape, np.nan), where=w > 1e-6)
     if fill and np.isnan(out).any():  # far from any valid cell: nearest valid value
-        idx = _morphology.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
+        idx = _filters.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
         out = out[tuple(idx)]
     return out
 
@@ -189,7 +187,7 @@ def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, 
     raised top connected to the main ground through a gentle side (it stays
     ground: no change); a terrace ending on all sides inside the scene.
     """
-    labels, n = _measurements.label(valid, structure=np.ones((3, 3), dtype=int))
+    labels, n = _filters.label(valid, structure=np.ones((3, 3), dtype=int))
     if n < 2:
         return valid
     size = np.bincount(labels.ravel(), minlength=n + 1)
