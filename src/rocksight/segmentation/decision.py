@@ -338,8 +338,8 @@ def _facing(normals: np.ndarray, cos_up: np.ndarray, up: np.ndarray, labels: np.
 
 
 def _cylinder_extents(xyz, normals, labels, vecs, k: int):
-    """(k,) extent along the normals' least direction (a cylinder's axis), (k,) the larger extent across
-    it, (k,) the share of normals between the two other normal directions (see ``COLUMNS``)."""
+    """(k,) extent along the normals' least direction (a cylinder's axis), (k,) the larger and (k,) the smaller
+    extent across it, (k,) the share of normals between the two other normal directions (see ``COLUMNS``)."""
     ax, e1, e2 = (np.take(vecs[:, j, :], labels, axis=0) for j in (0, 2, 1))
     along = np.einsum("ij,ij->i", xyz, ax)
     q = percentiles(along, labels, (0.05, 0.95), k)
