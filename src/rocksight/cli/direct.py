@@ -34,7 +34,7 @@ class Param:
     kind : "path", "float" or "str"
     nargs : int, values per use (3 for a point)
     required : bool
-    default : the value when not given (None for every optional parameter here)
+    default : the value when not given (typer's default: None, or "multimodal" for ``--method``)
     """
 
     name: str
