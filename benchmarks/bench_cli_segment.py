@@ -221,8 +221,10 @@ def main() -> None:
         stages = json.loads((tmp / "summary.json").read_text())["timings_s"]
         same = None
         if args.other_src:
+            import numpy as np
+
             a, b = _labels(tmp / "o.ply"), _labels(tmp / "other.ply")
-            same = all((x == y).all() for x, y in zip(a, b))
+            same = all(np.array_equal(x, y) for x, y in zip(a, b))  # False (not an error) on a length change
     load_after = os.getloadavg()
     print(f"scene {args.preset} seed 0: {out}")
     for name in wall:
