@@ -308,11 +308,12 @@ class RockSegmenter:
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
-            clusters = self._refine(xyz, regions, ref, spacing, th,
-                                    residual=np.sqrt(feats.eigenvalues[:, 2]))  # merge < 10 cm, drop small
+            # each neighbourhood's plane residual (m): the merge's texture test and the table's roughness
+            residual = np.sqrt(feats.eigenvalues[:, 2])
+            clusters = self._refine(xyz, regions, ref, spacing, th, residual=residual)  # merge < 10 cm, drop small
         with clock("decision"):  # beyond the paper: one feature table, one decision
             clusters, decisions = self._decide(xyz, clusters, height, feats, pairs, support, color, ref, spacing,
-                                               up_vec, th, rest_height=rest_height)
+                                               up_vec, th, rest_height=rest_height, residual=residual)
         with clock("extension"):  # beyond the paper: the accepted rocks' creases, feet and lower flanks
             clusters = self._extend_flanks(xyz, clusters, pairs, color, feats.normals, support, th)
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th,
@@ -450,7 +451,7 @@ class RockSegmenter:
         return model.height, support, model.rest_height
 
     def _decide(self, xyz, clusters, height, feats: PointFeatures, pairs, support, color, ref, spacing, up,
-                th: dict, rest_height=None):
+                th: dict, rest_height=None, residual=None):
         """Clusters kept by ``segmentation.decision.decide`` on their feature table, and the table's rows.
 
         Without a support surface (the paper's method alone) there is nothing
@@ -464,7 +465,8 @@ class RockSegmenter:
         a, b = horizontal_axes(up)
         plane = np.stack([xyz @ a, xyz @ b], axis=1)
         weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
-        residual = np.sqrt(feats.eigenvalues[:, 2])
+        if residual is None:  # sqrt of the smallest covariance eigenvalue, when the caller has not taken it
+            residual = np.sqrt(feats.eigenvalues[:, 2])
         ground_residual = float(np.median(residual[support])) if support.any() else float("nan")
         # one gather per pair end for both the pairs inside a cluster (the table's turn) and the ground's pairs
         # (the turn limit's noise floor): code = 2 (cluster + 1) + support
