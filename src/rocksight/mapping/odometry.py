@@ -424,8 +424,8 @@ class LOdometry(LIOdometry):
             xyz_again = self._deskew_constant_velocity(scan)                        # undistort again with it
             body_again, cov_again = self._with_covariances(self._prepare(xyz_again, self.downsample))
             again = self.update.update(prior, P, self._model(body_again, cov_again))
-            if again.n_measurements >= self.min_matches and not again.nis < result.nis:
-                self.omega, self.velocity = motion      # the sweep fits the map worse: the motion was noise
+            if again.n_measurements < self.min_matches or not again.nis < result.nis:
+                self.omega, self.velocity = motion      # the sweep fits the map worse (or barely): the motion was noise
                 break
             result, xyz, body = again, xyz_again, body_again
         previous = self.state
