@@ -20,7 +20,13 @@ shadows):
   short flanks) when the spec asks for them;
 - a cliff band (``outcrop.py``): a bedded rock face with ledges carrying soil
   and grass, moss, a talus apron with fallen blocks, optionally a dry-stone
-  wall and a path along its base.
+  wall and a path along its base;
+- field confusers when the spec asks for them: scree fans (loose rock-coloured
+  stones at the angle of repose, class gravel) coming down into the area from
+  outside it, with boulders (rock) resting on them; fallen logs (class trunk:
+  weathered grey or barked, lying on the ground, with branch stubs); smooth
+  soil mounds (class soil: spoil heaps, ant and mole hills). Whatever is placed
+  after them (rocks, grass, shrubs, loose stones) sits on their surface.
 """
 
 from __future__ import annotations
@@ -432,6 +438,219 @@ def _points_on_faces(rng, vertices: np.ndarray, faces: np.ndarray, density: floa
     return t[:, 0] + a[:, None] * (t[:, 1] - t[:, 0]) + b[:, None] * (t[:, 2] - t[:, 0])
 
 
+class _Surface:
+    """``height(xy)``: the terrain raised by overlays (scree fans, soil mounds) where they stand on it.
+
+    Each overlay maps (N, 2) xy to (N,) heights, -inf where it is absent."""
+
+    def __init__(self, terrain: Heightfield, overlays: list) -> None:
+        self.terrain = terrain
+        self.overlays = overlays
+
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        z = self.terrain.height(xy)
+        for overlay in self.overlays:
+            z = np.maximum(z, overlay(xy))
+        return z
+
+
+def _soil_mound(rng, parts: _Parts, terrain: Heightfield, center, radius: float, height: float, soil: np.ndarray):
+    """A smooth soil dome continuous with the ground (raised-cosine profile: level at the toe and the crown,
+    steepest half-way, pi H / 2 R); returns its overlay height function and its toe radius."""
+    center = np.asarray(center, dtype=np.float64)
+    radius = max(radius, 2.4 * height)  # flanks no steeper than ~35 deg (pi H / 2 R), loose soil's repose
+    wobble = NoiseField.random(rng, 2.5, dim=2, octaves=2)
+    clods = NoiseField.random(rng, 0.25, dim=2, octaves=2)
+    clod_amp = rng.uniform(0.003, 0.008)
+    skew = rng.uniform(-0.2, 0.2, 2)  # an off-centre crown
+
+    def rise(xy):
+        d = xy - center
+        r = np.hypot(d[:, 0], d[:, 1])
+        theta = np.arctan2(d[:, 1], d[:, 0])
+        edge = radius * (1 + 0.18 * wobble(np.column_stack([np.cos(theta), np.sin(theta)])))
+        t = np.clip(r / edge, 0.0, 1.0)
+        t = t * (1 + (d / np.maximum(edge, 1e-9)[:, None]) @ skew)  # crown shifted, flanks of unequal steepness
+        return np.where(r < edge, height * 0.5 * (1 + np.cos(np.pi * np.clip(t, 0.0, 1.0))), 0.0)
+
+    def overlay(xy):
+        a = rise(xy)
+        return np.where(a > 0, terrain.height(xy) + a + clod_amp * clods(xy), -np.inf)
+
+    res = 0.03
+    n, xy, ground = _overlay_grid(terrain, center[0], center[1], 1.3 * radius, res)
+    a = rise(xy)
+    z = np.where(a > 0, ground + a + clod_amp * clods(xy), ground - 0.02)
+    faces = _keep_faces(_grid_faces(n, n), a > 0.002)
+    fresh = rng.uniform(0.7, 1.15)  # freshly dug soil is damper and darker, an old heap dries paler
+    tone = np.exp(0.12 * NoiseField.random(rng, 0.3, dim=2, octaves=2)(xy))
+    parts.add(np.column_stack([xy, z]), faces, soil * fresh * tone[:, None], Semantic.SOIL, Material.SOIL)
+    return overlay, radius
+
+
+def _scree_fan(rng, parts: _Parts, layout: _Layout, terrain: Heightfield, spec: SceneSpec, rocks: list,
+               lithologies: list, soil: np.ndarray, tint: np.ndarray, direction: np.ndarray):
+    """A scree fan (class gravel): a cone of loose stones at the angle of repose, its apex outside the area
+    in ``direction`` (unit xy, pointing away from the robot's stand points), coming down into it; boulders
+    (class rock) rest on it. Returns (overlay height function, info) or None when the stand points leave
+    no room for it."""
+    ex, ey = spec.extent
+    half = 0.5 * min(ex, ey)
+    slope = np.tan(np.deg2rad(rnd.uniform(rng, spec.scree_repose_deg)))
+    apex = direction * (half + rng.uniform(0.3, 1.2))
+    d_edge = float(np.linalg.norm(apex)) - half  # apex to the area's edge
+    h_edge = rnd.uniform(rng, spec.scree_height)
+    if layout.keep_clear:  # the toe stops 0.8 m short of every stand point
+        stand = np.asarray(layout.keep_clear)[:, :2]
+        d_stand = float(np.min(np.hypot(*(stand - apex).T)))
+        h_edge = min(h_edge, slope * (d_stand - 0.8 - d_edge))
+    if h_edge < 0.3:
+        return None
+    # gentle lumps and a lobed toe line; their slopes (amplitude x 2 pi / wavelength) stay under ~0.15, so
+    # the bed keeps its angle of repose within a few degrees (the stones on it make the grain-scale relief)
+    lumps = NoiseField.random(rng, rng.uniform(0.8, 1.5), dim=2, octaves=2)
+    lump_amp = rng.uniform(0.008, 0.02)
+    lobes = NoiseField.random(rng, rng.uniform(2.5, 4.0), dim=2, octaves=1)
+
+    def rise(xy):
+        r = np.hypot(xy[:, 0] - apex[0], xy[:, 1] - apex[1])
+        return h_edge + slope * (d_edge - r + 0.08 * lobes(xy))
+
+    def overlay(xy):
+        a = rise(xy)
+        return np.where(a > 0, terrain.height(xy) + a + lump_amp * lumps(xy), -np.inf)
+
+    res = 0.05
+    reach = d_edge + h_edge / slope + 0.6
+    lo = np.maximum(apex - reach, [-ex / 2, -ey / 2])
+    hi = np.minimum(apex + reach, [ex / 2, ey / 2])
+    if np.any(hi - lo < 4 * res):
+        return None
+    nx, ny = int(np.ceil((hi[0] - lo[0]) / res)) + 1, int(np.ceil((hi[1] - lo[1]) / res)) + 1
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny))
+    xy = np.column_stack([gx.ravel(), gy.ravel()])
+    ground = terrain.height(xy)
+    a = rise(xy)
+    z = np.where(a > 0, ground + a + lump_amp * lumps(xy), ground - 0.03)
+    faces = _keep_faces(_grid_faces(ny, nx), a > 0)
+    if len(faces) == 0:
+        return None
+    base = np.mean([LITHOLOGIES[x].albedo for x in lithologies], axis=0) * tint
+    parts.add(np.column_stack([xy, z]), faces, 0.8 * blend_chromaticity(soil, base, 0.6), Semantic.GRAVEL,
+              Material.GRAVEL_BED)
+    # one layer of stones over the fan (coarser towards the toe, as scree sorts downslope)
+    on = a > 0
+    area = on.sum() * res**2
+    s_lo, s_hi = spec.scree_stone_size
+    count = int(min(12000, 1.1 * area / (0.35 * s_lo * s_hi)))
+    pick = rng.choice(np.flatnonzero(on), size=count)
+    sxy = xy[pick] + rng.uniform(-0.5, 0.5, (count, 2)) * res
+    sa = rise(sxy)
+    sxy = sxy[sa > 0]
+    toe_share = 1.0 - np.clip(rise(sxy) / max(h_edge, 1e-9), 0.0, 1.0)
+    sizes = np.exp(np.log(s_lo) + (np.log(s_hi) - np.log(s_lo)) * rng.uniform(0, 1, len(sxy)) ** (1.4 - 0.8 * toe_share))
+    sz = overlay(sxy) - rng.uniform(0.1, 0.35, len(sxy)) * sizes
+    colors = _stone_colors(rng, len(sxy), lithologies, soil, tint)
+    v, f, alb = _stones(rng, np.column_stack([sxy, sz]), sizes, colors)
+    parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
+    # the footprint: nothing else is put on the fan (discs 0.5 m apart)
+    grid = np.unique(np.round(xy[on] / 0.5) * 0.5, axis=0)
+    layout.piles.extend((float(x), float(y), 0.35) for x, y in grid)
+    layout.trunks.extend((float(x), float(y), 0.35) for x, y in grid)
+    surface = _Surface(terrain, [overlay])
+    # boulders resting on the fan (rock), tilted with the slope
+    n_boulders = 0
+    for _ in range(rnd.integers(rng, spec.scree_boulders)):
+        for _try in range(20):
+            k = int(rng.choice(np.flatnonzero(on)))
+            p = xy[k]
+            if rise(p[None])[0] > 0.25 and layout._clear(layout.rocks, p[0], p[1], 0.3, 0.8) \
+                    and layout._clear(layout.keep_clear, p[0], p[1], 0.5, 1.0):
+                break
+        else:
+            continue
+        longest = float(rnd.loguniform(rng, spec.scree_boulder_size))
+        size = (longest, longest * rng.uniform(0.5, 0.9), longest * rng.uniform(0.4, 0.8))
+        lith = lithologies[int(rng.integers(len(lithologies)))]
+        rocks.append(_rock(rng, parts, surface, len(rocks), p, size, rng.uniform(0.01, 0.035),
+                           rng.uniform(0.05, 0.2), np.arctan(slope), lith, rng.uniform(0.0, 0.15), soil, False, tint,
+                           kind="block" if rng.uniform() < 0.5 else None))
+        layout.rocks.append((float(p[0]), float(p[1]), 0.25 * (size[0] + size[1])))
+        n_boulders += 1
+    info = {"apex": apex.tolist(), "height_at_edge": float(h_edge), "slope_deg": float(np.degrees(np.arctan(slope))),
+            "area": float(area), "stones": int(len(sxy)), "boulders": n_boulders}
+    return overlay, info
+
+
+def _log(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray) -> dict:
+    """A fallen log lying on ``ground`` (class trunk): a tapering tube along a horizontal axis, sunk a little,
+    with bark furrows or, weathered, silver-grey wood with lengthwise checks, closed ends and branch stubs."""
+    r0 = rnd.uniform(rng, spec.log_radius)
+    length = rnd.uniform(rng, spec.log_length)
+    yaw = rng.uniform(0, 2 * np.pi)
+    axis = np.array([np.cos(yaw), np.sin(yaw)])
+    k = max(int(length / 0.04), 8)
+    s = np.linspace(-length / 2, length / 2, k)
+    xy = np.asarray(center)[None, :] + s[:, None] * axis[None, :]
+    g = ground.height(xy)
+    coef = np.polyfit(s, g, 1)  # a straight log rests on the highest ground under it
+    line = np.polyval(coef, s)
+    sink = rng.uniform(0.05, 0.3) * r0
+    zc = line + np.max(g - line) + r0 - sink
+    centers = np.column_stack([xy, zc])
+    m = 24
+    theta = 2 * np.pi * np.arange(m) / m
+    weathered = rnd.uniform(rng, spec.log_weathering)
+    u = (s - s[0]) / length
+    taper = 1.0 - rng.uniform(0.05, 0.3) * u  # butt end thicker
+    knots = NoiseField.random(rng, 0.3, dim=2, octaves=2)(np.column_stack([np.repeat(s, m), np.tile(theta, k) * r0]))
+    ridges = int(rng.integers(8, 17))
+    furrow = np.abs(np.sin(0.5 * ridges * theta[None, :] + 0.8 * NoiseField.random(rng, 0.6, dim=2)(
+        np.column_stack([s, np.zeros(k)]))[:, None])) ** 0.6
+    n_checks = int(rng.integers(3, 8))
+    check_at = rng.uniform(0, 2 * np.pi, n_checks)
+    gap = np.min(np.abs(np.angle(np.exp(1j * (theta[:, None] - check_at[None, :])))), axis=1)
+    check = smoothstep(0.08, 0.0, gap)  # narrow lengthwise cracks of dry wood
+    relief = (1 - weathered) * rng.uniform(0.03, 0.07) * (1 - furrow) + weathered * 0.04 * check[None, :]
+    radii = r0 * taper[:, None] * (1 - relief) * (1 + 0.02 * knots.reshape(k, m))
+    v, f, _ = _tube(centers, radii)
+    grey = np.array([0.36, 0.35, 0.32]) * np.exp(rng.normal(0, 0.1))
+    color = (1 - weathered) * bark + weathered * grey
+    streak = NoiseField.random(rng, 0.5, dim=2, octaves=3)(np.column_stack([np.tile(theta * r0 * 4, k), np.repeat(s * 0.2, m)]))
+    shade = (0.7 + 0.3 * furrow) * (1 - weathered) + weathered * (1 - 0.5 * check[None, :])
+    albedo = color * (shade.ravel() * np.exp(0.12 * streak))[:, None]
+    top = np.tile(np.sin(theta), k)  # moss and lichen on the damp upper side
+    moss = smoothstep(0.3, 0.9, top) * rng.uniform(0.0, 0.6)
+    albedo = albedo * (1 - 0.5 * moss[:, None]) + 0.5 * moss[:, None] * np.array([0.20, 0.25, 0.14])
+    parts.add(v, f, albedo, Semantic.TRUNK, Material.BARK)
+    # closed ends (sawn or broken): a fan from each end ring to its centre, facing outward
+    for end, ring in ((0, np.arange(m)), (k - 1, (k - 1) * m + np.arange(m))):
+        cv = np.vstack([v[ring], centers[end]])
+        tri = np.column_stack([np.arange(m), np.roll(np.arange(m), -1), np.full(m, m)])
+        outward = (centers[end] - centers[k // 2])
+        fn = np.cross(cv[tri[0, 1]] - cv[tri[0, 0]], cv[tri[0, 2]] - cv[tri[0, 0]])
+        if fn @ outward < 0:
+            tri = tri[:, [0, 2, 1]]
+        parts.add(cv, tri, color * 1.15, Semantic.TRUNK, Material.BARK)
+    # branch stubs
+    for _ in range(int(rng.integers(0, 4))):
+        j = int(rng.integers(k // 5, k))
+        a = rng.uniform(0, 2 * np.pi)
+        t = np.array([axis[0], axis[1], 0.0])
+        side = np.cross(t, [0.0, 0.0, 1.0])
+        out = np.cos(a) * side + np.sin(a) * np.array([0.0, 0.0, 1.0])
+        if out[2] < -0.3:
+            continue
+        start = centers[j] + 0.8 * radii[j].mean() * out
+        path = start + np.linspace(0, 1, 4)[:, None] * (out * rng.uniform(0.1, 0.45) + 0.2 * t)
+        rb = np.linspace(1, 0.5, 4) * rng.uniform(0.15, 0.35) * r0
+        bv, bf, _ = _tube(path, np.repeat(rb[:, None], 8, axis=1))
+        parts.add(bv, bf, color * 0.9, Semantic.TRUNK, Material.BARK)
+    return {"x": float(center[0]), "y": float(center[1]), "radius": float(r0), "length": float(length),
+            "yaw": float(yaw), "weathered": float(weathered)}
+
+
 def _cliff_band(rng, parts: _Parts, layout: _Layout, terrain: Heightfield, spec: SceneSpec, rocks: list,
                 lithology: str, tint: np.ndarray, soil: np.ndarray) -> dict:
     """The cliff band of ``spec.cliff``: face, ledge grass and shrubs, talus, fallen blocks,
@@ -757,6 +976,33 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         cliff_info = _cliff_band(rng, parts, layout, terrain, spec, rocks, lithologies[int(np.argmax(lith_weights))],
                                  tint, soil)
 
+    # scree fans and soil mounds (none in the paper's presets: no draw then); what comes later sits on them
+    overlays: list = []
+    fans, mounds = [], []
+    for _ in range(rnd.integers(rng, spec.n_scree_fans) if spec.n_scree_fans[1] else 0):
+        stand = np.asarray(layout.keep_clear)[:, :2] if layout.keep_clear else np.zeros((0, 2))
+        away = -stand.mean(axis=0) if len(stand) else rng.normal(size=2)
+        if np.linalg.norm(away) < 0.3:
+            away = rng.normal(size=2)
+        a = np.arctan2(away[1], away[0]) + rng.uniform(-1.0, 1.0) * (0.3 if not fans else 1.0)
+        fan = _scree_fan(rng, parts, layout, terrain, spec, rocks, lithologies, soil, tint,
+                         np.array([np.cos(a), np.sin(a)]))
+        if fan is not None:
+            overlays.append(fan[0])
+            fans.append(fan[1])
+    for _ in range(rnd.integers(rng, spec.n_soil_mounds) if spec.n_soil_mounds[1] else 0):
+        radius = rnd.uniform(rng, spec.soil_mound_radius)
+        pos = _place(rng, layout, spec, radius, None, 0.0, margin=radius)
+        if pos is None:
+            continue
+        height = rnd.uniform(rng, spec.soil_mound_height)
+        overlay, radius = _soil_mound(rng, parts, terrain, pos, radius, height, soil)
+        overlays.append(overlay)
+        layout.piles.append((pos[0], pos[1], radius))
+        layout.trunks.append((pos[0], pos[1], radius))
+        mounds.append({"x": pos[0], "y": pos[1], "radius": float(radius), "height": float(height)})
+    ground = _Surface(terrain, overlays) if overlays else terrain
+
     # trees: trunks first (everything else keeps clear of them)
     trees = []
     for _ in range(rnd.integers(rng, spec.n_trees)):
@@ -828,7 +1074,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
             if pos is None:
                 continue
             lith = lithologies[int(rng.choice(n_lith, p=lith_weights))]
-            rocks.append(_rock(rng, parts, terrain, len(rocks), np.asarray(pos), size,
+            rocks.append(_rock(rng, parts, ground, len(rocks), np.asarray(pos), size,
                                0.5 * rnd.uniform(rng, spec.rock_roughness), burial, tilt, lith,
                                rnd.uniform(rng, lichen_range), soil, False, tint, kind=kind))
             layout.rocks.append((pos[0], pos[1], radius))
@@ -861,12 +1107,27 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
             failures += 1
             continue
         lith = lithologies[int(rng.choice(n_lith, p=lith_weights))]
-        rocks.append(_rock(rng, parts, terrain, len(rocks), np.asarray(pos), size,
+        rocks.append(_rock(rng, parts, ground, len(rocks), np.asarray(pos), size,
                            rnd.uniform(rng, spec.rock_roughness), burial, tilt, lith,
                            rnd.uniform(rng, lichen_range), soil, outcrop, tint))
         layout.rocks.append((pos[0], pos[1], radius))
         covered += np.pi / 4 * size[0] * size[1] * (1.0 - 0.5 * burial if outcrop else 1.0)
         n_blocks += not outcrop
+
+    # fallen logs (none in the paper's presets: no draw then)
+    logs = []
+    for _ in range(rnd.integers(rng, spec.n_logs) if spec.n_logs[1] else 0):
+        pos = _place(rng, layout, spec, 0.3 * spec.log_length[1], None, 0.0, margin=0.5)
+        if pos is None:
+            continue
+        bark = _BARK[rng.integers(len(_BARK))] * np.exp(rng.normal(0, 0.1))
+        w = rnd.uniform(rng, spec.trunk_rock_similarity)
+        bark = (1 - w) * bark + w * lithology_color(rng, lithologies[int(rng.integers(n_lith))], tint)
+        info_log = _log(rng, parts, ground, spec, np.asarray(pos), bark)
+        axis = np.array([np.cos(info_log["yaw"]), np.sin(info_log["yaw"])])
+        for t in np.arange(-0.5, 0.51, 0.25) * info_log["length"]:
+            layout.rocks.append((pos[0] + t * axis[0], pos[1] + t * axis[1], info_log["radius"] + 0.1))
+        logs.append(info_log)
 
     # loose gravel scattered over the soil
     area = ex * ey
@@ -875,7 +1136,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         xy = np.column_stack([rng.uniform(-ex / 2, ex / 2, n_scatter), rng.uniform(-ey / 2, ey / 2, n_scatter)])
         xy = xy[_outside(xy, layout.rocks, 0.9)]
         sizes = rnd.loguniform(rng, (0.012, 0.05), len(xy))
-        z = terrain.height(xy) - rng.uniform(0.2, 0.5, len(xy)) * sizes
+        z = ground.height(xy) - rng.uniform(0.2, 0.5, len(xy)) * sizes
         v, f, alb = _stones(rng, np.column_stack([xy, z]), sizes, _stone_colors(rng, len(xy), lithologies, soil, tint))
         parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
 
@@ -907,7 +1168,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         colors = np.where(dry[:, None], _STRAW[rng.integers(len(_STRAW), size=len(xy))],
                           _GREENS[rng.integers(len(_GREENS), size=len(xy))])
         heights = rng.uniform(0.06, 0.35, len(xy))
-        v, f, alb = _blades(rng, terrain, xy, heights, colors)
+        v, f, alb = _blades(rng, ground, xy, heights, colors)
         parts.add(v, f, alb, Semantic.VEGETATION, Material.GRASS)
 
     # shrubs
@@ -918,11 +1179,11 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         if pos is None:
             continue
         radii = 0.5 * size * np.array([1.0, rng.uniform(0.7, 1.0), rng.uniform(0.5, 0.9)])
-        ground = float(terrain.height(np.asarray([pos]))[0])
-        center = np.array([pos[0], pos[1], ground + 0.8 * radii[2]])
+        foot = float(ground.height(np.asarray([pos]))[0])
+        center = np.array([pos[0], pos[1], foot + 0.8 * radii[2]])
         n_leaves = int(min(3000, 1400 * (size / 0.8) ** 2))
         p = rnd.unit_vectors(rng, n_leaves) * rng.uniform(0, 1, (n_leaves, 1)) ** 0.3 * radii + center
-        p[:, 2] = np.maximum(p[:, 2], terrain.height(p[:, :2]) + 0.01)
+        p[:, 2] = np.maximum(p[:, 2], ground.height(p[:, :2]) + 0.01)
         base = _GREENS[rng.integers(len(_GREENS))] * np.exp(rng.normal(0, 0.1))
         dead = rng.uniform(size=(n_leaves, 1)) < rng.uniform(0, 0.3)
         colors = np.where(dead, _STRAW[0] * 0.8, base)
@@ -948,6 +1209,9 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         "grass_tufts": int(len(tufts)),
         "meadows": meadows,
         "scattered_stones": n_scatter,
+        "scree_fans": fans,
+        "soil_mounds": mounds,
+        "logs": logs,
     }
     return parts.build(terrain, rocks, info)
 

@@ -33,6 +33,16 @@ outcrop
     moss on one end, a talus apron with fallen blocks at its foot and, in
     half of the scenes, a dry-stone wall and a path along the base; seen from
     3-7 m in front of it (rock share > 50 %).
+scree
+    One or two scree fans (loose rock-coloured stones 3-13 cm at 30-36 deg,
+    class gravel) coming down into the area from the side away from the
+    robot, 0.3-2.6 m high where they enter it, with 2-5 boulders (rock)
+    resting on each; gravel heaps and a few ordinary rocks around.
+forest
+    S3's walk under trees with what a forest floor holds: 2-5 fallen logs
+    (weathered grey or barked, lying on the ground, class trunk), 2-5 smooth
+    soil mounds (0.2-0.6 m high, class soil), 8-14 shrubs, 3-6 trees, dense
+    grass, few rocks.
 """
 
 from __future__ import annotations
@@ -131,6 +141,20 @@ class SceneSpec:
     gravel_pile_height: Range = (0.08, 0.35)  # m
     gravel_size: Range = (0.02, 0.1)  # m, stone size, log-uniform
     scattered_gravel: Range = (0.0, 6.0)  # loose stones per m^2 over the area
+    # --- field confusers a team meets (none in the paper's presets: no draw then) ---
+    n_scree_fans: IntRange = (0, 0)  # scree fans (class gravel) coming down from outside the area
+    scree_height: Range = (1.2, 2.6)  # m, the fan's rise where it enters the area
+    scree_repose_deg: Range = (30.0, 36.0)  # deg, its slope (the angle of repose of loose stones)
+    scree_stone_size: Range = (0.03, 0.13)  # m, stone size, log-uniform
+    scree_boulders: IntRange = (2, 5)  # boulders (class rock) resting on each fan
+    scree_boulder_size: Range = (0.35, 1.1)  # m, longest axis
+    n_logs: IntRange = (0, 0)  # fallen logs (class trunk) lying on the ground
+    log_radius: Range = (0.08, 0.3)  # m
+    log_length: Range = (1.2, 4.0)  # m
+    log_weathering: Range = (0.3, 1.0)  # 0: fresh bark colour, 1: silver-grey, bark gone
+    n_soil_mounds: IntRange = (0, 0)  # smooth soil domes (class soil): spoil heaps, ant and mole hills
+    soil_mound_height: Range = (0.2, 0.6)  # m
+    soil_mound_radius: Range = (0.5, 1.5)  # m, toe radius
     # --- light and camera -----------------------------------------------------
     sun_elevation_deg: Range = (45.0, 70.0)
     sun_azimuth_deg: Range = (0.0, 360.0)
@@ -208,7 +232,8 @@ class SceneSpec:
                 raise ValueError(f"{name} must lie in [0, 1], got {(lo, hi)}")
         if self.canopy_density[1] >= 1:
             raise ValueError("canopy_density must be < 1")
-        for name in ("cliff_ledge_fraction", "cliff_ledge_vegetation", "cliff_moss_cover", "tall_block_depth"):
+        for name in ("cliff_ledge_fraction", "cliff_ledge_vegetation", "cliff_moss_cover", "tall_block_depth",
+                     "log_weathering"):
             lo, hi = getattr(self, name)
             if lo < 0 or hi > 1:
                 raise ValueError(f"{name} must lie in [0, 1], got {(lo, hi)}")
@@ -216,6 +241,11 @@ class SceneSpec:
             raise ValueError(f"cliff_drystone must be a probability, got {self.cliff_drystone}")
         if min(self.tall_block_width[0], self.tall_block_height[0], self.slab_width[0], self.slab_thickness[0]) <= 0:
             raise ValueError("block and slab sizes must be positive")
+        if not 0 < self.scree_repose_deg[0] <= self.scree_repose_deg[1] < 60:
+            raise ValueError(f"scree_repose_deg must lie in (0, 60), got {self.scree_repose_deg}")
+        if min(self.scree_height[0], self.scree_stone_size[0], self.scree_boulder_size[0], self.log_radius[0],
+               self.log_length[0], self.soil_mound_height[0], self.soil_mound_radius[0]) <= 0:
+            raise ValueError("scree, log and soil-mound sizes must be positive")
         if self.cliff:
             if not 0 < self.cliff_dip_deg[0] <= self.cliff_dip_deg[1] <= 90:
                 raise ValueError(f"cliff_dip_deg must lie in (0, 90], got {self.cliff_dip_deg}")
@@ -360,7 +390,22 @@ _WIDER = {
                          lidar_height=(0.5, 0.8), n_viewpoints=(4, 6), max_range=25.0, n_points=120_000),
 }
 
-_PRESETS: dict[str, SceneSpec] = {"S1": _S1, "S2": _S2, "S3": _S3, **_HARD, **_WIDER}
+# Issue 9: what a field team meets that is NOT rock and that the presets above never make (see the module
+# docstring): scree at its angle of repose with boulders resting on it; fallen logs, soil mounds, dense shrubs.
+_CONFUSERS = {
+    "scree": _S1.replace(name="scree", extent=(11.0, 11.0), n_scree_fans=(1, 2), n_rocks=(4, 16),
+                         rock_cover=(0.08, 0.16), n_outcrops=(0, 0), n_gravel_piles=(2, 4),
+                         gravel_pile_radius=(0.5, 1.4), gravel_pile_height=(0.15, 0.45), n_trees=(0, 1),
+                         n_shrubs=(2, 5), view_layout="along", view_distance=(2.0, 3.5),
+                         view_pitch_deg=(-24.0, -8.0), view_yaw_jitter_deg=12.0, n_viewpoints=(4, 6),
+                         n_points=100_000),
+    "forest": _S3.replace(name="forest", n_logs=(2, 5), n_soil_mounds=(2, 5), n_shrubs=(8, 14),
+                          shrub_size=(0.5, 1.6), n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12),
+                          rock_cover=(0.04, 0.1), n_outcrops=(0, 1), grass_density=(2.0, 5.0),
+                          meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_points=100_000),
+}
+
+_PRESETS: dict[str, SceneSpec] = {"S1": _S1, "S2": _S2, "S3": _S3, **_HARD, **_WIDER, **_CONFUSERS}
 
 PRESETS: list[str] = list(_PRESETS)
 
