@@ -199,8 +199,10 @@ def test_scipys_public_path_gives_the_same_labels(tmp_path):
     runs = {}
     for name, public in (("fast", False), ("public", True)):
         env.pop("ROCKSIGHT_SCIPY_PUBLIC", None)
-        if public:
+        env.pop("ROCKSIGHT_NO_KERNELS", None)
+        if public:  # and no compiled kernels, so that scipy's own functions do the work
             env["ROCKSIGHT_SCIPY_PUBLIC"] = "1"
+            env["ROCKSIGHT_NO_KERNELS"] = "1"
         out = tmp_path / f"{name}.npz"
         subprocess.run([sys.executable, "-c", code, str(out)], env=env, check=True, capture_output=True, text=True)
         runs[name] = np.load(out)

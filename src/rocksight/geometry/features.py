@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rocksight import _kernels
 from rocksight.geometry.neighbors import (
     RadiusGraph,
     check_points,
@@ -93,20 +94,9 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
     # Centre on the cloud's centroid first: x x^T of coordinates like 6e5 m
     # would otherwise leave no significant digits for a 1e-4 m^2 covariance.
     centred = xyz - [xyz[:, d].mean() for d in range(3)]  # per column: mean(axis=0) of (N, 3) is slow
-    x, y, z = centred.T
-    # x, y, z, the 6 distinct products, and 1 (its neighbourhood sum is the density)
-    moments = np.empty((n, 10))
-    moments[:, :3] = centred
-    np.multiply(x, x, out=moments[:, 3])
-    np.multiply(y, y, out=moments[:, 4])
-    np.multiply(z, z, out=moments[:, 5])
-    np.multiply(x, y, out=moments[:, 6])
-    np.multiply(x, z, out=moments[:, 7])
-    np.multiply(y, z, out=moments[:, 8])
-    moments[:, 9] = 1.0
-    # Sums over N_i including p_i itself (A + I) @ moments, A = U + U^T.
-    sums = neighbourhood_sums(graph.pairs, n, moments, row_starts=graph.row_starts)
-    del moments
+    sums = _compiled_sums(centred, graph)
+    if sums is None:
+        sums = _moment_sums(centred, graph)
     count = sums[:, 9]  # exact: a sum of ones
     density = count.astype(np.int64)
     values = np.empty((n, 3))
@@ -125,6 +115,33 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
     total = values.sum(axis=1)
     roughness = np.divide(values[:, 2], total, out=np.zeros(n), where=total > 0)
     return PointFeatures(float(radius), density, normals, values, roughness)
+
+
+def _moment_sums(centred: np.ndarray, graph: RadiusGraph) -> np.ndarray:
+    """(N, 10) sums of [x, y, z, xx, yy, zz, xy, xz, yz, 1] over each point's neighbourhood, itself included."""
+    n = len(centred)
+    x, y, z = centred.T
+    # x, y, z, the 6 distinct products, and 1 (its neighbourhood sum is the density)
+    moments = np.empty((n, 10))
+    moments[:, :3] = centred
+    np.multiply(x, x, out=moments[:, 3])
+    np.multiply(y, y, out=moments[:, 4])
+    np.multiply(z, z, out=moments[:, 5])
+    np.multiply(x, y, out=moments[:, 6])
+    np.multiply(x, z, out=moments[:, 7])
+    np.multiply(y, z, out=moments[:, 8])
+    moments[:, 9] = 1.0
+    # Sums over N_i including p_i itself (A + I) @ moments, A = U + U^T.
+    return neighbourhood_sums(graph.pairs, n, moments, row_starts=graph.row_starts)
+
+
+def _compiled_sums(centred: np.ndarray, graph: RadiusGraph) -> np.ndarray | None:
+    """:func:`_moment_sums` by the compiled kernel (the same sums in the same order), or None."""
+    pairs, starts = graph.pairs, graph.row_starts
+    if (not _kernels.available() or starts is None or len(starts) != graph.n_points + 1 or pairs.dtype != np.int32
+            or starts[-1] != len(pairs)):
+        return None
+    return _kernels.moment_sums(np.ascontiguousarray(centred), starts, pairs[:, 1])
 
 
 def symmetric_eigen3(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

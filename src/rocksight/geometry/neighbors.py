@@ -2,9 +2,15 @@
 
 The radius graph is the backbone of the segmenter: features (2.8-2.10) are sums
 over it and region growth (2.12-2.14) is a connected-components pass over a
-filtered copy of its edges. It is built once per cloud from
-``cKDTree.query_pairs`` (each unordered pair once, no self pairs), which is the
-fastest way scipy offers to enumerate all pairs within a radius.
+filtered copy of its edges. It is built once per cloud, each unordered pair once
+and no self pairs, in one canonical order (``i`` ascending, then ``j``): by the
+compiled kernels (``rocksight._kernels``, a voxel-grid search) when the install
+built them, else from ``cKDTree.query_pairs`` sorted by two counting sorts. Both
+give the same pairs in the same order, so every sum over them is the same bits.
+The k-NN distances of the scale estimates, the neighbourhood sums of the
+covariances and the connected components likewise have a compiled kernel and a
+numpy / scipy path with the same results (``ROCKSIGHT_NO_KERNELS=1`` forces the
+latter; ``tests/geometry/test_kernels.py`` compares them).
 
 No scipy package ``__init__`` runs on the segmenter's path: the KD-tree, the
 sparse kernels (``_sparsetools``) and the image filters
@@ -34,6 +40,8 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from rocksight import _kernels
 
 if TYPE_CHECKING:
     from scipy import sparse
@@ -167,8 +175,8 @@ class RadiusGraph:
     ----------
     radius : float, metres (the cloud's units)
     pairs : (M, 2) int32
-        Each unordered pair ``i < j`` once; no self pairs; grouped by ``i``
-        (ascending), so a CSR matrix of the pairs needs no sort
+        Each unordered pair ``i < j`` once; no self pairs; sorted by ``i``,
+        then ``j`` (ascending), so a CSR matrix of the pairs needs no sort
         (:func:`half_adjacency`) and gathers along ``i`` read memory in order.
     n_points : int
     row_starts : (N+1,) int, optional
@@ -202,6 +210,15 @@ def check_points(xyz: np.ndarray) -> np.ndarray:
     return xyz
 
 
+def search_tree(xyz: np.ndarray) -> cKDTree | None:
+    """A KD-tree of ``xyz`` for :func:`radius_graph` and :func:`spacing_and_kth_distance`, or None.
+
+    None when the compiled kernels are loaded: they search a voxel grid of
+    their own and need no tree (building one would cost more than their search).
+    """
+    return None if _kernels.available() else kd_tree(xyz)
+
+
 def kd_tree(xyz: np.ndarray) -> cKDTree:
     """A ``cKDTree`` of ``xyz`` (N, 3) built for the queries of this module.
 
@@ -213,13 +230,17 @@ def kd_tree(xyz: np.ndarray) -> cKDTree:
 
 
 def radius_pairs(xyz: np.ndarray, radius: float, *, tree: cKDTree | None = None) -> np.ndarray:
-    """(M, 2) int32: every unordered pair ``i < j`` with ``|p_i - p_j| <= radius``, grouped by ascending ``i``.
+    """(M, 2) int32: every unordered pair ``i < j`` with ``|p_i - p_j| <= radius``, sorted by ``i`` then ``j``.
+
+    ``|p_i - p_j|^2`` is summed x, y, z in that order and compared with
+    ``radius**2``, as scipy's cKDTree does; the order does not depend on the
+    path (compiled kernels or ``query_pairs``).
 
     Parameters
     ----------
     xyz : (N, 3) float64, finite
     radius : float, > 0, same units as ``xyz``
-    tree : cKDTree of ``xyz``, optional (built if absent)
+    tree : cKDTree of ``xyz``, optional (built if absent and needed; the compiled kernels need none)
     """
     return _radius_pairs(xyz, radius, tree)[0]
 
@@ -231,6 +252,10 @@ def _radius_pairs(xyz: np.ndarray, radius: float, tree) -> tuple[np.ndarray, np.
         raise ValueError(f"radius must be > 0, got {radius}")
     if len(xyz) < 2:
         return np.empty((0, 2), dtype=np.int32), None
+    found = _kernels.radius_csr(xyz, float(radius))
+    if found is not None:
+        indptr, pairs = found
+        return pairs, (indptr if len(pairs) else None)
     tree = kd_tree(xyz) if tree is None else tree
     pairs = tree.query_pairs(float(radius), output_type="ndarray")
     # int32 halves the memory of the largest array of the pipeline (1.6 M points: ~25 M pairs).
@@ -240,8 +265,12 @@ def _radius_pairs(xyz: np.ndarray, radius: float, tree) -> tuple[np.ndarray, np.
     # one pass for both columns: (2, M), each row contiguous (two column copies read the (M, 2) array twice)
     ij = pairs.T.astype(dtype)
     del pairs  # (M, 2) int64: 400 MB at 1.6 M points, freed before the grouping allocates
-    indptr, j = _group_by_row(ij[0], ij[1], len(xyz), dtype)
+    # the canonical order, by two stable counting sorts: by j, then by i (the tree's own order is its shape's)
+    by_j, i = _group_by_row(ij[1], ij[0], len(xyz), dtype)
     del ij
+    j = np.repeat(np.arange(len(xyz), dtype=dtype), np.diff(by_j))
+    indptr, j = _group_by_row(i, j, len(xyz), dtype)
+    del i
     out = np.empty((2, len(j)), dtype=dtype).T  # column-major: each column contiguous, as every user reads it
     out[:, 0] = np.repeat(np.arange(len(xyz), dtype=dtype), np.diff(indptr))
     out[:, 1] = j
@@ -253,7 +282,7 @@ def _group_by_row(i: np.ndarray, j: np.ndarray, n_points: int, dtype) -> tuple[n
 
     A counting sort in O(M) (scipy's COO -> CSR conversion), several times
     faster than ``argsort`` on millions of pairs. Within a row the order stays
-    the input's (the tree's, for query_pairs), which no result depends on.
+    the input's.
     ``has_canonical_format`` is set only to skip the duplicate-summing pass:
     each pair is there once, so there is nothing to sum.
     """
@@ -455,9 +484,13 @@ def connected_components(n_points: int, pairs: np.ndarray) -> np.ndarray:
     n_points : int
     pairs : (M, 2) int, edges in either direction, repeats allowed
     """
+    pairs = np.asarray(pairs)
+    if len(pairs) and pairs.dtype.kind in "iu":
+        found = _kernels.components(n_points, pairs[:, 0], pairs[:, 1])  # union-find, the same numbering
+        if found is not None:
+            return found
     dtype = np.int32 if n_points < 2**31 - 1 else np.int64
     root = np.arange(n_points, dtype=dtype)
-    pairs = np.asarray(pairs)
     u = np.ascontiguousarray(pairs[:, 0], dtype=dtype) if len(pairs) else np.empty(0, dtype)
     v = np.ascontiguousarray(pairs[:, 1], dtype=dtype) if len(pairs) else np.empty(0, dtype)
     while len(u):
@@ -587,8 +620,25 @@ def spacing_and_kth_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generato
     if len(xyz) < 2:
         return 0.0, 0.0
     k = int(min(max(k, 1), len(xyz) - 1))
-    tree = kd_tree(xyz) if tree is None else tree
     query = _sample(xyz, rng, sample)
-    dist, _ = tree.query(query, k=max(k + 1, min(4, len(xyz))))
-    dist = np.asarray(dist).reshape(len(query), -1)
+    kq = max(k + 1, min(4, len(xyz)))
+    d2 = _kernels.knn_sq_distances(xyz, np.ascontiguousarray(query), kq, _knn_cell(xyz, kq))
+    if d2 is not None:  # the same distances as the tree's (its squared sum, then sqrt)
+        dist = np.sqrt(d2)
+    else:
+        tree = kd_tree(xyz) if tree is None else tree
+        dist, _ = tree.query(query, k=kq)
+        dist = np.asarray(dist).reshape(len(query), -1)
     return _spacing_from(dist), float(np.median(dist[:, k]))
+
+
+def _knn_cell(xyz: np.ndarray, k: int) -> float:
+    """A voxel size for a grid k-NN search of ``xyz``: about the k-th neighbour distance of a surface sample.
+
+    Only the speed depends on it. The cloud is taken as a surface filling its
+    two widest bounding-box sides (a field scan): a cell then holds about ``k``
+    / 3 points and a query looks at one or two shells of cells.
+    """
+    extent = np.sort([float(np.ptp(xyz[:, d])) for d in range(3)])[::-1]
+    area = max(extent[0], 1e-12) * max(extent[1], 1e-6 * extent[0], 1e-12)
+    return float(max(np.sqrt(area * k / (3.0 * len(xyz))), 1e-9 * max(extent[0], 1e-300)))

@@ -1,0 +1,39 @@
+"""Build of rocksight's optional compiled kernels (everything else is in pyproject.toml).
+
+``src/rocksight/_kernels/kernels.c`` is plain C (no Python or numpy headers), so a C
+compiler alone builds it; rocksight loads it with ctypes. The extension is optional:
+without a compiler (or if the build fails for any reason) the install still succeeds and
+rocksight uses its numpy / scipy path, which gives the same results, more slowly.
+"""
+
+import sys
+
+from setuptools import Extension, setup
+from setuptools.command.build_ext import build_ext
+
+
+class _OptionalBuildExt(build_ext):
+    """build_ext that warns, never fails, when the kernels cannot be compiled or linked."""
+
+    def run(self):
+        try:
+            super().run()
+        except Exception as error:  # noqa: BLE001 - no compiler at all (setuptools raises before compiling)
+            print(f"rocksight: compiled kernels not built ({error}); using the numpy path", file=sys.stderr)
+
+    def build_extension(self, ext):
+        try:
+            super().build_extension(ext)
+        except Exception as error:  # noqa: BLE001 - a compile or link error
+            print(f"rocksight: compiled kernels not built ({error}); using the numpy path", file=sys.stderr)
+
+
+# no fused multiply-add: the kernels round as numpy does (their results are compared bit for bit)
+_FLAGS = [] if sys.platform == "win32" else ["-O2", "-ffp-contract=off", "-fvisibility=hidden"]
+
+setup(
+    ext_modules=[Extension("rocksight._kernels._native", ["src/rocksight/_kernels/kernels.c"],
+                           extra_compile_args=_FLAGS, libraries=[] if sys.platform == "win32" else ["m"],
+                           optional=True)],
+    cmdclass={"build_ext": _OptionalBuildExt},
+)

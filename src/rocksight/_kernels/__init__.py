@@ -1,0 +1,223 @@
+"""Compiled kernels (``kernels.c``), loaded with ctypes when the install built them.
+
+``pip install`` builds ``kernels.c`` into ``_native*.so`` beside this file as an
+optional extension (``setup.py``): plain C, no Python or numpy headers, so a C
+compiler alone is enough. Where it was not built (no compiler), or with
+``ROCKSIGHT_NO_KERNELS=1`` in the environment, :func:`available` is False and
+every caller takes its numpy / scipy path, which gives the same results
+(``tests/geometry/test_kernels.py`` runs both).
+
+Each function here returns None when the kernels are not available or the
+kernel declined (out of memory, a grid too large for its keys): the caller then
+takes its own path. Inputs are checked by the callers (``geometry.neighbors``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+_LIB = None  # the loaded library, False once looked for and not found
+_INT32_MAX = np.iinfo(np.int32).max
+
+
+def library_path() -> Path | None:
+    """The built library beside this file (``_native`` + an extension-module suffix), or None."""
+    from importlib.machinery import EXTENSION_SUFFIXES
+
+    here = Path(__file__).resolve().parent
+    for suffix in EXTENSION_SUFFIXES:
+        found = here / f"_native{suffix}"
+        if found.exists():
+            return found
+    return None
+
+
+def _load():
+    global _LIB
+    if _LIB is None:
+        _LIB = False
+        path = None if os.environ.get("ROCKSIGHT_NO_KERNELS") else library_path()
+        if path is not None:
+            try:
+                _LIB = _bind(path)
+            except (OSError, AttributeError):  # a library from another build: the numpy path
+                _LIB = False
+    return _LIB or None
+
+
+def _bind(path: Path):
+    import ctypes
+
+    lib = ctypes.CDLL(str(path))
+    p, i64, f64 = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
+    if lib.rs_version() != 1:
+        raise AttributeError("kernel version")
+    lib.rs_radius_csr.argtypes = [p, i64, f64, p, ctypes.POINTER(ctypes.c_void_p)]
+    lib.rs_radius_csr.restype = i64
+    lib.rs_free.argtypes = [p]
+    lib.rs_free.restype = None
+    lib.rs_csr_rows.argtypes = [p, i64, p, p, p]
+    lib.rs_csr_rows.restype = None
+    lib.rs_knn_d2.argtypes = [p, i64, p, i64, i64, f64, p]
+    lib.rs_knn_d2.restype = ctypes.c_int
+    lib.rs_moment_sums.argtypes = [p, i64, p, p, p, p]
+    lib.rs_moment_sums.restype = None
+    lib.rs_pair_sums.argtypes = [p, p, i64, p, i64, i64, p, p]
+    lib.rs_pair_sums.restype = None
+    lib.rs_components.argtypes = [i64, p, p, i64, p]
+    lib.rs_components.restype = i64
+    f32 = ctypes.c_float
+    lib.rs_growth_edges.argtypes = [p, p, i64, p, i64, f32, ctypes.c_int, f32, p, p, f64, p]
+    lib.rs_growth_edges.restype = None
+    lib.ctypes = ctypes
+    return lib
+
+
+def available() -> bool:
+    """True when the compiled kernels are loaded (built, and not switched off by ``ROCKSIGHT_NO_KERNELS``)."""
+    return _load() is not None
+
+
+def _ptr(a: np.ndarray) -> int:
+    return a.ctypes.data
+
+
+def radius_csr(xyz: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Every pair ``i < j`` within ``radius``, rows ascending and each row's ``j`` ascending.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, C-contiguous, finite
+    radius : float, > 0
+
+    Returns
+    -------
+    indptr : (N+1,) int32 (int64 beyond 2^31 - 1 pairs), the CSR row pointer
+    pairs : (M, 2) int32, column-major (each column contiguous)
+    or None (no kernels, N >= 2^31 - 1, or the kernel declined)
+    """
+    lib = _load()
+    n = len(xyz)
+    if lib is None or n >= _INT32_MAX:
+        return None
+    indptr = np.empty(n + 1, dtype=np.int64)
+    out = lib.ctypes.c_void_p()
+    m = lib.rs_radius_csr(_ptr(xyz), n, float(radius), _ptr(indptr), lib.ctypes.byref(out))
+    if m < 0:
+        return None
+    try:
+        ij = np.empty((2, m), dtype=np.int32)
+        if m:
+            lib.rs_csr_rows(_ptr(indptr), n, out.value, _ptr(ij[0]), _ptr(ij[1]))
+    finally:
+        lib.rs_free(out.value)
+    return (indptr.astype(np.int32) if m <= _INT32_MAX else indptr), ij.T
+
+
+def knn_sq_distances(xyz: np.ndarray, query: np.ndarray, k: int, cell: float) -> np.ndarray | None:
+    """(Q, k) float64: the ``k`` smallest squared distances from each query point to ``xyz``, ascending.
+
+    The squared distance is summed x, y, z in that order, as scipy's cKDTree
+    sums it, so ``sqrt`` of it is the distance ``cKDTree.query`` returns.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, C-contiguous, finite
+    query : (Q, 3) float64, C-contiguous, finite
+    k : int, 1 <= k <= N
+    cell : float, > 0, the search grid's cell (any gives the same answer; about the k-th distance is fastest)
+    """
+    lib = _load()
+    if lib is None:
+        return None
+    d2 = np.empty((len(query), k))
+    if lib.rs_knn_d2(_ptr(xyz), len(xyz), _ptr(query), len(query), int(k), float(cell), _ptr(d2)) != 0:
+        return None
+    return d2
+
+
+def moment_sums(centred: np.ndarray, indptr: np.ndarray, indices: np.ndarray) -> np.ndarray | None:
+    """(N, 10) float64: ``(A + I) @ [x, y, z, xx, yy, zz, xy, xz, yz, 1]`` of the centred points.
+
+    ``A = U + U^T``, ``U`` the CSR upper triangle ``indptr`` / ``indices``;
+    summed as ``neighbors.neighbourhood_sums`` sums it (``U @ v``, then
+    ``U^T @ v``, then ``+ v``), so the same bits.
+    """
+    lib = _load()
+    if lib is None or indices.dtype != np.int32:
+        return None
+    n = len(centred)
+    indptr = np.ascontiguousarray(indptr, dtype=np.int64)
+    indices = np.ascontiguousarray(indices)
+    out = np.empty((n, 10))
+    scratch = np.empty((n, 10))
+    lib.rs_moment_sums(_ptr(centred), n, _ptr(indptr), _ptr(indices), _ptr(out), _ptr(scratch))
+    return out
+
+
+def pair_sums(i: np.ndarray, j: np.ndarray, values: np.ndarray) -> np.ndarray | None:
+    """(N,) or (N, C) float64: ``bincount(i, values[j]) + bincount(j, values[i])``, each in pair order.
+
+    Parameters
+    ----------
+    i, j : (M,) int, the pairs' ends
+    values : (N,) or (N, C) float64
+    """
+    lib = _load()
+    if lib is None or len(values) >= _INT32_MAX:
+        return None
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    n = len(v)
+    ncol = 1 if v.ndim == 1 else v.shape[1]
+    i = np.ascontiguousarray(i, dtype=np.int32)
+    j = np.ascontiguousarray(j, dtype=np.int32)
+    out = np.empty(v.shape)
+    scratch = np.empty(v.shape)
+    lib.rs_pair_sums(_ptr(i), _ptr(j), len(i), _ptr(v), n, ncol, _ptr(out), _ptr(scratch))
+    return out
+
+
+def components(n_points: int, u: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+    """(N,) int32: connected components numbered in the order of their smallest point, or None."""
+    lib = _load()
+    if lib is None or n_points >= _INT32_MAX:
+        return None
+    u = np.ascontiguousarray(u, dtype=np.int32)
+    v = np.ascontiguousarray(v, dtype=np.int32)
+    labels = np.empty(n_points, dtype=np.int32)
+    if lib.rs_components(n_points, _ptr(u), _ptr(v), len(u), _ptr(labels)) < 0:
+        return None
+    return labels
+
+
+def growth_edges(pairs: np.ndarray, table: np.ndarray, cos_min: np.float32, eps_c: np.float32 | None,
+                 active: np.ndarray | None, xyz: np.ndarray | None, d2_max: float) -> np.ndarray | None:
+    """(M,) bool: ``segmentation.growing.growth_edges``' three criteria, the same float32 / float64 expressions.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int
+    table : (N, 3) or (N, 6) float32, the unit normals, then the chromaticities when ``eps_c`` is given
+    cos_min : float32, cos(eps_theta)
+    eps_c : float32 or None (no colour test)
+    active : (N,) bool or None
+    xyz : (N, 3) float64 or None (no distance test)
+    d2_max : float, eps_d^2
+    """
+    lib = _load()
+    if lib is None or len(table) >= _INT32_MAX or table.dtype != np.float32 or table.shape[1] != (3 if eps_c is None else 6):
+        return None
+    pairs = np.asarray(pairs)
+    i = np.ascontiguousarray(pairs[:, 0], dtype=np.int32)
+    j = np.ascontiguousarray(pairs[:, 1], dtype=np.int32)
+    table = np.ascontiguousarray(table)
+    act = None if active is None else np.ascontiguousarray(active, dtype=bool)
+    pts = None if xyz is None else np.ascontiguousarray(xyz, dtype=np.float64)
+    keep = np.empty(len(i), dtype=bool)
+    lib.rs_growth_edges(_ptr(i), _ptr(j), len(i), _ptr(table), table.shape[1], float(cos_min), eps_c is not None,
+                        float(eps_c if eps_c is not None else 0.0), None if act is None else _ptr(act),
+                        None if pts is None else _ptr(pts), float(d2_max), _ptr(keep))
+    return keep

@@ -1,0 +1,550 @@
+/* rocksight's compiled kernels: plain C (no Python.h, no numpy headers), loaded with ctypes.
+ *
+ * Built at install time as an optional setuptools extension (setup.py); without a compiler the
+ * install still succeeds and rocksight takes its numpy / scipy path, which gives the same results
+ * (tests/geometry/test_kernels.py compares both). Every kernel here reproduces the floating-point
+ * operations of that path in the same order, so their outputs are the same bits:
+ *
+ * rs_radius_csr   all pairs i < j with |p_i - p_j|^2 <= r^2 (the squared distance summed x, y, z in
+ *                 that order, as scipy's cKDTree does), as a CSR upper triangle: rows ascending, each
+ *                 row's j ascending (the canonical order neighbors.radius_pairs gives on both paths).
+ *                 A hashed voxel grid of cell r: each point looks at its 27 cells.
+ * rs_knn_d2       the k smallest squared distances from query points to the cloud (self included),
+ *                 ascending: a hashed voxel grid searched in growing shells.
+ * rs_moment_sums  (A + I) @ [x, y, z, xx, yy, zz, xy, xz, yz, 1] over the CSR upper triangle U, as
+ *                 scipy's csr_matvecs (U @ v), then csc_matvecs (U^T @ v), then + v compute it.
+ * rs_pair_sums    bincount(i, v[j]) + bincount(j, v[i]) over the pairs, each bincount in pair order.
+ * rs_components   connected components numbered by their smallest point (union-find).
+ * rs_growth_edges the region-growth criteria (2.12-2.14) on each pair, in float32 as
+ *                 segmentation.growing.growth_edges evaluates them.
+ *
+ * Compiled with -ffp-contract=off (no fused multiply-add: the same roundings as numpy's).
+ */
+#include <float.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#if defined(_WIN32)
+#define RS_EXPORT __declspec(dllexport)
+#else
+#define RS_EXPORT __attribute__((visibility("default")))
+#endif
+
+/* setuptools builds this as an extension module and, on some platforms, exports PyInit_<name>:
+ * a symbol of that name keeps the link happy. It is never called (ctypes loads the library). */
+RS_EXPORT void *PyInit__native(void) { return 0; }
+
+/* 1: this build's kernels; 0 where float arithmetic is carried in a wider type (FLT_EVAL_METHOD != 0,
+ * e.g. x87): their roundings would not be numpy's, so rocksight does not use them. */
+RS_EXPORT int rs_version(void) { return FLT_EVAL_METHOD == 0 ? 1 : 0; }
+
+/* ------------------------------------------------------------------ hashed voxel grid */
+
+typedef struct {
+    int64_t n_cells;
+    int64_t capacity;   /* hash slots, a power of two */
+    int64_t *slot_key;  /* cell key in each slot (-1: empty) */
+    int64_t *slot_cell; /* cell id in each slot */
+    int64_t *cell_start; /* (n_cells + 1) start of each cell's points in `order` */
+    int64_t *cell_key;   /* (n_cells) */
+    int64_t *order;      /* (n) point indices, grouped by cell, ascending within a cell */
+    int64_t *point_cell; /* (n) cell id of each point */
+    int64_t *coord;      /* (3n) integer cell coordinates of each point */
+    int64_t dims[3];
+    double lo[3];
+    double h;
+} Grid;
+
+static inline uint64_t mix64(uint64_t x) {
+    x ^= x >> 33;
+    x *= 0xff51afd7ed558ccdULL;
+    x ^= x >> 33;
+    x *= 0xc4ceb9fe1a85ec53ULL;
+    x ^= x >> 33;
+    return x;
+}
+
+static inline int64_t grid_find(const Grid *g, int64_t key) {
+    uint64_t mask = (uint64_t)g->capacity - 1;
+    uint64_t s = mix64((uint64_t)key) & mask;
+    for (;;) {
+        int64_t k = g->slot_key[s];
+        if (k == key) return g->slot_cell[s];
+        if (k < 0) return -1;
+        s = (s + 1) & mask;
+    }
+}
+
+static void grid_free(Grid *g) {
+    free(g->slot_key);
+    free(g->slot_cell);
+    free(g->cell_start);
+    free(g->cell_key);
+    free(g->order);
+    free(g->point_cell);
+    free(g->coord);
+    memset(g, 0, sizeof(*g));
+}
+
+/* 0 on success; 1: out of memory; 2: the grid's keys would overflow (the caller falls back). */
+static int grid_build(Grid *g, const double *xyz, int64_t n, double h) {
+    memset(g, 0, sizeof(*g));
+    g->h = h;
+    for (int d = 0; d < 3; ++d) {
+        double lo = xyz[d], hi = xyz[d];
+        for (int64_t i = 1; i < n; ++i) {
+            double v = xyz[3 * i + d];
+            if (v < lo) lo = v;
+            if (v > hi) hi = v;
+        }
+        g->lo[d] = lo;
+        double cells = floor((hi - lo) / h) + 3.0;
+        if (!(cells < 2e6)) return 2;
+        g->dims[d] = (int64_t)cells;
+    }
+    if ((double)g->dims[0] * (double)g->dims[1] * (double)g->dims[2] >= 4e18) return 2;
+    int64_t cap = 16;
+    while (cap < 2 * n) cap <<= 1;
+    g->capacity = cap;
+    g->slot_key = (int64_t *)malloc(sizeof(int64_t) * cap);
+    g->slot_cell = (int64_t *)malloc(sizeof(int64_t) * cap);
+    g->point_cell = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
+    g->coord = (int64_t *)malloc(sizeof(int64_t) * 3 * (n ? n : 1));
+    g->cell_key = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
+    g->order = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
+    if (!g->slot_key || !g->slot_cell || !g->point_cell || !g->coord || !g->cell_key || !g->order) return 1;
+    for (int64_t s = 0; s < cap; ++s) g->slot_key[s] = -1;
+    uint64_t mask = (uint64_t)cap - 1;
+    int64_t n_cells = 0, last_key = -1;
+    for (int64_t i = 0; i < n; ++i) {
+        int64_t c[3];
+        for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor((xyz[3 * i + d] - g->lo[d]) / h) + 1; /* >= 1 */
+        g->coord[3 * i] = c[0];
+        g->coord[3 * i + 1] = c[1];
+        g->coord[3 * i + 2] = c[2];
+        int64_t key = c[0] + g->dims[0] * (c[1] + g->dims[1] * c[2]);
+        if (i && key == last_key) { /* scan-ordered clouds: often the previous point's cell */
+            g->point_cell[i] = g->point_cell[i - 1];
+            continue;
+        }
+        last_key = key;
+        uint64_t s = mix64((uint64_t)key) & mask;
+        for (;;) {
+            if (g->slot_key[s] == key) break;
+            if (g->slot_key[s] < 0) {
+                g->slot_key[s] = key;
+                g->slot_cell[s] = n_cells;
+                g->cell_key[n_cells] = key;
+                ++n_cells;
+                break;
+            }
+            s = (s + 1) & mask;
+        }
+        g->point_cell[i] = g->slot_cell[s];
+    }
+    g->n_cells = n_cells;
+    g->cell_start = (int64_t *)calloc((size_t)n_cells + 1, sizeof(int64_t));
+    if (!g->cell_start) return 1;
+    for (int64_t i = 0; i < n; ++i) g->cell_start[g->point_cell[i] + 1]++;
+    for (int64_t c = 0; c < n_cells; ++c) g->cell_start[c + 1] += g->cell_start[c];
+    int64_t *fill = (int64_t *)malloc(sizeof(int64_t) * (n_cells ? n_cells : 1));
+    if (!fill) return 1;
+    memcpy(fill, g->cell_start, sizeof(int64_t) * n_cells);
+    for (int64_t i = 0; i < n; ++i) g->order[fill[g->point_cell[i]]++] = i; /* ascending within a cell */
+    free(fill);
+    return 0;
+}
+
+static inline double sq_dist(const double *a, const double *b) {
+    /* scipy's sqeuclidean_distance_double for 3 coordinates: ((0 + dx^2) + dy^2) + dz^2 */
+    double dx = a[0] - b[0], dy = a[1] - b[1], dz = a[2] - b[2];
+    double s = dx * dx;
+    s += dy * dy;
+    s += dz * dz;
+    return s;
+}
+
+/* ------------------------------------------------------------------ radius pairs */
+
+/* Returns the number of pairs (>= 0), or -1 out of memory, -2 grid overflow (use the other path).
+ * indptr: (n + 1) int64, written. *out_indices: malloc'd int32 (free with rs_free).
+ *
+ * Each pair of neighbouring cells is searched once (the cell itself and its 13 neighbours at a
+ * lexicographically positive offset), on coordinates copied in cell order; the pairs found are then
+ * put in the canonical order by two stable counting sorts (by j, then by i). */
+RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t *indptr, int32_t **out_indices) {
+    *out_indices = NULL;
+    memset(indptr, 0, sizeof(int64_t) * (size_t)(n + 1));
+    if (n <= 0) return 0;
+    Grid g;
+    double h = r * (1.0 + 1e-6); /* a pair within r is at most one cell apart whatever the rounding */
+    int rc = grid_build(&g, xyz, n, h);
+    if (rc) {
+        grid_free(&g);
+        return rc == 1 ? -1 : -2;
+    }
+    const double r2 = r * r;
+    int64_t cap = 8 * n + 16, m = 0;
+    double *sx = (double *)malloc(sizeof(double) * 3 * (size_t)n);
+    int32_t *lo_of = (int32_t *)malloc(sizeof(int32_t) * cap);
+    int32_t *hi_of = (int32_t *)malloc(sizeof(int32_t) * cap);
+    int32_t *tmp = NULL, *out = NULL;
+    int64_t *fill = NULL;
+    if (!sx || !lo_of || !hi_of) goto oom;
+    for (int64_t s = 0; s < n; ++s) memcpy(sx + 3 * s, xyz + 3 * g.order[s], sizeof(double) * 3);
+    for (int64_t c = 0; c < g.n_cells; ++c) {
+        int64_t key = g.cell_key[c];
+        int64_t a0 = g.cell_start[c], a1 = g.cell_start[c + 1];
+        for (int t = 13; t < 27; ++t) { /* offsets (dx, dy, dz) with t = 9 (dz+1) + 3 (dy+1) + dx+1 >= 13 */
+            int dx = t % 3 - 1, dy = (t / 3) % 3 - 1, dz = t / 9 - 1;
+            int64_t other = t == 13 ? c : grid_find(&g, key + dx + g.dims[0] * (dy + g.dims[1] * dz));
+            if (other < 0) continue;
+            int64_t b0 = g.cell_start[other], b1 = g.cell_start[other + 1];
+            int64_t most = (a1 - a0) * (b1 - b0); /* room for every candidate: written without a branch */
+            if (m + most > cap) {
+                while (m + most > cap) cap *= 2;
+                int32_t *l2 = (int32_t *)realloc(lo_of, sizeof(int32_t) * cap);
+                if (l2) lo_of = l2;
+                int32_t *h2 = (int32_t *)realloc(hi_of, sizeof(int32_t) * cap);
+                if (h2) hi_of = h2;
+                if (!l2 || !h2) goto oom;
+            }
+            for (int64_t a = a0; a < a1; ++a) {
+                const double px = sx[3 * a], py = sx[3 * a + 1], pz = sx[3 * a + 2];
+                const int32_t ia = (int32_t)g.order[a];
+                for (int64_t b = (t == 13 ? a + 1 : b0); b < b1; ++b) {
+                    /* as sq_dist: ((0 + dx^2) + dy^2) + dz^2 */
+                    double dx = px - sx[3 * b], dy = py - sx[3 * b + 1], dz = pz - sx[3 * b + 2];
+                    double d2 = dx * dx;
+                    d2 += dy * dy;
+                    d2 += dz * dz;
+                    int32_t ib = (int32_t)g.order[b];
+                    lo_of[m] = ia < ib ? ia : ib;
+                    hi_of[m] = ia < ib ? ib : ia;
+                    m += (d2 <= r2);
+                }
+            }
+        }
+    }
+    free(sx);
+    sx = NULL;
+    /* by j: the i of each pair into j's bucket (counts in indptr's storage, borrowed) */
+    tmp = (int32_t *)malloc(sizeof(int32_t) * (m ? m : 1));
+    out = (int32_t *)malloc(sizeof(int32_t) * (m ? m : 1));
+    fill = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n + 1));
+    if (!tmp || !out || !fill) goto oom;
+    memset(fill, 0, sizeof(int64_t) * (size_t)(n + 1));
+    for (int64_t e = 0; e < m; ++e) fill[hi_of[e] + 1]++;
+    for (int64_t i = 0; i < n; ++i) fill[i + 1] += fill[i];
+    for (int64_t e = 0; e < m; ++e) indptr[lo_of[e] + 1]++;
+    for (int64_t i = 0; i < n; ++i) indptr[i + 1] += indptr[i];
+    {
+        int64_t *pos = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n + 1));
+        if (!pos) goto oom;
+        memcpy(pos, fill, sizeof(int64_t) * (size_t)(n + 1));
+        for (int64_t e = 0; e < m; ++e) tmp[pos[hi_of[e]]++] = lo_of[e];
+        free(hi_of);
+        hi_of = NULL;
+        free(lo_of);
+        lo_of = NULL;
+        /* then by i, stably: walking j ascending puts each row's j in ascending order */
+        memcpy(pos, indptr, sizeof(int64_t) * (size_t)(n + 1));
+        for (int64_t j = 0; j < n; ++j)
+            for (int64_t e = fill[j]; e < fill[j + 1]; ++e) out[pos[tmp[e]]++] = (int32_t)j;
+        free(pos);
+    }
+    free(tmp);
+    free(fill);
+    grid_free(&g);
+    *out_indices = out;
+    return m;
+oom:
+    free(sx);
+    free(lo_of);
+    free(hi_of);
+    free(tmp);
+    free(out);
+    free(fill);
+    grid_free(&g);
+    return -1;
+}
+
+RS_EXPORT void rs_free(void *p) { free(p); }
+
+/* Copies the CSR's column indices into `j` and writes each pair's row into `i` (both (m,) int32). */
+RS_EXPORT void rs_csr_rows(const int64_t *indptr, int64_t n, const int32_t *indices, int32_t *i, int32_t *j) {
+    for (int64_t r = 0; r < n; ++r)
+        for (int64_t s = indptr[r]; s < indptr[r + 1]; ++s) i[s] = (int32_t)r;
+    memcpy(j, indices, sizeof(int32_t) * (size_t)indptr[n]);
+}
+
+/* ------------------------------------------------------------------ k nearest (distances only) */
+
+/* Keeps best[0..*found) the (at most k) smallest values seen, as a max-heap (best[0] the largest). */
+static inline void keep_smallest(double *best, int64_t *found, int64_t k, double v) {
+    int64_t w;
+    if (*found < k) { /* sift up */
+        w = (*found)++;
+        while (w > 0) {
+            int64_t up = (w - 1) >> 1;
+            if (best[up] >= v) break;
+            best[w] = best[up];
+            w = up;
+        }
+        best[w] = v;
+        return;
+    }
+    if (!(v < best[0])) return;
+    w = 0; /* replace the largest, sift down */
+    for (;;) {
+        int64_t a = 2 * w + 1, b = a + 1, big = w;
+        double top = v;
+        if (a < k && best[a] > top) { big = a; top = best[a]; }
+        if (b < k && best[b] > top) { big = b; }
+        if (big == w) break;
+        best[w] = best[big];
+        w = big;
+    }
+    best[w] = v;
+}
+
+static int cmp_f64(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* The k smallest squared distances from p to the points of grid g (into best, a max-heap), searched
+ * in shells of growing Chebyshev distance up to max_shell (-1: no limit). A cell whose box is farther
+ * than the k-th distance found so far is skipped; the search stops when the next shell is farther than
+ * it. Returns 1 when done, 0 when max_shell was reached first. */
+static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_t k, int64_t max_shell,
+                       double *best) {
+    const double h = g->h, slack = 1.0 + 1e-9; /* box distances compared with a margin for rounding */
+    int64_t c[3], found = 0;
+    double off[3]; /* the query's place in its cell, in cells: [0, 1) */
+    for (int d = 0; d < 3; ++d) {
+        double f = (p[d] - g->lo[d]) / h, fl = floor(f);
+        c[d] = (int64_t)fl + 1;
+        off[d] = f - fl;
+    }
+    for (int64_t L = 0;; ++L) {
+        if (max_shell >= 0 && L > max_shell) return 0;
+        for (int64_t z = c[2] - L; z <= c[2] + L; ++z) {
+            if (z < 0 || z >= g->dims[2]) continue;
+            double gz = z < c[2] ? (double)(c[2] - z - 1) + off[2] : z > c[2] ? (double)(z - c[2]) - off[2] : 0.0;
+            for (int64_t y = c[1] - L; y <= c[1] + L; ++y) {
+                if (y < 0 || y >= g->dims[1]) continue;
+                double gy = y < c[1] ? (double)(c[1] - y - 1) + off[1] : y > c[1] ? (double)(y - c[1]) - off[1] : 0.0;
+                int edge = (z == c[2] - L || z == c[2] + L || y == c[1] - L || y == c[1] + L);
+                int64_t step = edge ? 1 : 2 * L; /* inside the shell's faces: only its two x ends */
+                for (int64_t x = c[0] - L; x <= c[0] + L; x += step) {
+                    if (x < 0 || x >= g->dims[0]) continue;
+                    if (found == k) { /* the cell's box farther than the k-th found: skip it */
+                        double gx = x < c[0] ? (double)(c[0] - x - 1) + off[0] : x > c[0] ? (double)(x - c[0]) - off[0] : 0.0;
+                        if ((gx * gx + gy * gy + gz * gz) * h * h > best[0] * slack) continue;
+                    }
+                    int64_t cell = grid_find(g, x + g->dims[0] * (y + g->dims[1] * z));
+                    if (cell < 0) continue;
+                    for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s)
+                        keep_smallest(best, &found, k, sq_dist(p, xyz + 3 * g->order[s]));
+                }
+            }
+        }
+        /* anything outside the searched block is farther than L cells (less a rounding margin) */
+        double reach = ((double)L - 1e-3) * h;
+        if (found == k && reach > 0 && best[0] <= reach * reach) return 1;
+        if (L > g->dims[0] + g->dims[1] + g->dims[2]) return 1; /* searched everything */
+    }
+}
+
+#define RS_LEVELS 8
+
+/* For each of the q query points, the k smallest squared distances to the n points (ascending) into
+ * d2 (q, k). k <= n. h: a first guess of the cell size (the answer does not depend on it: the grid is
+ * rebuilt once so that a query's cell holds about 2k points). Grids of 4x, 16x, ... coarser cells are
+ * built when first needed: a query starts in the finest grid whose cell around it holds k / 4 points,
+ * and one not done within 2 shells there (an isolated point) is searched again in the next coarser one.
+ * Returns 0, -1 out of memory, -2 grid overflow. */
+RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64_t q, int64_t k, double h,
+                        double *d2) {
+    if (k <= 0 || q <= 0) return 0;
+    Grid g[RS_LEVELS];
+    memset(g, 0, sizeof(g));
+    int rc = grid_build(&g[0], xyz, n, h);
+    if (!rc && g[0].n_cells > 1) { /* the population of the queries' cells (a sample): resize the cells once */
+        int64_t sample = q < 512 ? q : 512, *pop = (int64_t *)malloc(sizeof(int64_t) * sample);
+        if (!pop) rc = 1;
+        else {
+            for (int64_t a = 0; a < sample; ++a) {
+                const double *p = query + 3 * (a * q / sample);
+                int64_t c[3];
+                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor((p[d] - g[0].lo[d]) / h) + 1;
+                int64_t cell = grid_find(&g[0], c[0] + g[0].dims[0] * (c[1] + g[0].dims[1] * c[2]));
+                pop[a] = cell < 0 ? 0 : g[0].cell_start[cell + 1] - g[0].cell_start[cell];
+            }
+            for (int64_t a = 1; a < sample; ++a) { /* insertion sort of a small sample, for its median */
+                int64_t v = pop[a], w = a;
+                while (w > 0 && pop[w - 1] > v) { pop[w] = pop[w - 1]; --w; }
+                pop[w] = v;
+            }
+            double median = (double)pop[sample / 2], target = 2.0 * (double)k + 1.0;
+            free(pop);
+            double scale = sqrt(target / (median > 1.0 ? median : 1.0)); /* a surface: population ~ h^2 */
+            if (scale < 0.05) scale = 0.05;
+            if (scale > 8.0) scale = 8.0;
+            if (scale < 0.7 || scale > 1.4) {
+                grid_free(&g[0]);
+                h *= scale;
+                rc = grid_build(&g[0], xyz, n, h);
+            }
+        }
+    }
+    double *best = (double *)malloc(sizeof(double) * (size_t)k);
+    if (!best) rc = 1;
+    int levels = 1;
+    for (int64_t a = 0; a < q && !rc; ++a) {
+        const double *p = query + 3 * a;
+        /* start in the finest grid whose cell around p holds k / 4 points or more (sparse parts: coarser) */
+        for (int level = 0;; ++level) {
+            if (level == levels) {
+                rc = grid_build(&g[level], xyz, n, g[level - 1].h * 4.0);
+                if (rc) break;
+                levels = level + 1;
+            }
+            const Grid *G = &g[level];
+            int top = level == RS_LEVELS - 1 || G->n_cells == 1;
+            if (!top) {
+                int64_t c[3];
+                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor((p[d] - G->lo[d]) / G->h) + 1;
+                int64_t cell = grid_find(G, c[0] + G->dims[0] * (c[1] + G->dims[1] * c[2]));
+                if (cell < 0 || 4 * (G->cell_start[cell + 1] - G->cell_start[cell]) < k) continue;
+            }
+            if (knn_in_grid(G, xyz, p, k, top ? -1 : 2, best)) break;
+        }
+        qsort(best, (size_t)k, sizeof(double), cmp_f64); /* ascending */
+        memcpy(d2 + k * a, best, sizeof(double) * (size_t)k);
+    }
+    free(best);
+    for (int level = 0; level < RS_LEVELS; ++level) grid_free(&g[level]);
+    return rc == 0 ? 0 : rc == 1 ? -1 : -2;
+}
+
+/* ------------------------------------------------------------------ neighbourhood sums */
+
+/* out (n, 10) = (U @ v + U^T @ v) + v, v = [x, y, z, xx, yy, zz, xy, xz, yz, 1] of the centred
+ * points c (n, 3); U the CSR upper triangle (indptr int64, indices int32). `down` (n, 10) scratch. */
+RS_EXPORT void rs_moment_sums(const double *c, int64_t n, const int64_t *indptr, const int32_t *indices,
+                              double *out, double *down) {
+    double *mom = (double *)malloc(sizeof(double) * 10 * (size_t)(n ? n : 1));
+    if (!mom) return;
+    for (int64_t i = 0; i < n; ++i) {
+        double x = c[3 * i], y = c[3 * i + 1], z = c[3 * i + 2];
+        double *m = mom + 10 * i;
+        m[0] = x; m[1] = y; m[2] = z;
+        m[3] = x * x; m[4] = y * y; m[5] = z * z;
+        m[6] = x * y; m[7] = x * z; m[8] = y * z;
+        m[9] = 1.0;
+    }
+    memset(out, 0, sizeof(double) * 10 * (size_t)n);
+    memset(down, 0, sizeof(double) * 10 * (size_t)n);
+    for (int64_t i = 0; i < n; ++i) {
+        double up[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+        const double *mi = mom + 10 * i;
+        for (int64_t s = indptr[i]; s < indptr[i + 1]; ++s) {
+            int64_t j = indices[s];
+            const double *mj = mom + 10 * j;
+            double *dj = down + 10 * j;
+            for (int t = 0; t < 10; ++t) {
+                up[t] += mj[t];
+                dj[t] += mi[t];
+            }
+        }
+        for (int t = 0; t < 10; ++t) out[10 * i + t] = up[t];
+    }
+    for (int64_t e = 0; e < 10 * n; ++e) {
+        out[e] += down[e];
+        out[e] += mom[e];
+    }
+    free(mom);
+}
+
+/* out (n, ncol) = bincount(i, v[j]) + bincount(j, v[i]) for each column of v (n, ncol), each bincount
+ * summed in pair order (numpy's). `scratch` (n, ncol). */
+RS_EXPORT void rs_pair_sums(const int32_t *pi, const int32_t *pj, int64_t m, const double *v, int64_t n,
+                            int64_t ncol, double *out, double *scratch) {
+    memset(out, 0, sizeof(double) * (size_t)(n * ncol));
+    memset(scratch, 0, sizeof(double) * (size_t)(n * ncol));
+    for (int64_t s = 0; s < m; ++s) {
+        int64_t a = pi[s], b = pj[s];
+        for (int64_t t = 0; t < ncol; ++t) {
+            out[a * ncol + t] += v[b * ncol + t];
+            scratch[b * ncol + t] += v[a * ncol + t];
+        }
+    }
+    for (int64_t e = 0; e < n * ncol; ++e) out[e] += scratch[e];
+}
+
+/* ------------------------------------------------------------------ connected components */
+
+static inline int64_t uf_find(int64_t *parent, int64_t x) {
+    while (parent[x] != x) {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    return x;
+}
+
+/* labels (n,) int32: components of the graph of the m edges (u, v), numbered 0, 1, ... in the order of
+ * their smallest point. Returns the number of components, or -1 out of memory. */
+RS_EXPORT int64_t rs_components(int64_t n, const int32_t *u, const int32_t *v, int64_t m, int32_t *labels) {
+    int64_t *parent = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n ? n : 1));
+    if (!parent) return -1;
+    for (int64_t i = 0; i < n; ++i) parent[i] = i;
+    for (int64_t e = 0; e < m; ++e) {
+        int64_t a = uf_find(parent, u[e]), b = uf_find(parent, v[e]);
+        if (a == b) continue;
+        if (a < b) parent[b] = a; else parent[a] = b; /* the smaller index is the root */
+    }
+    int64_t count = 0;
+    for (int64_t i = 0; i < n; ++i) {
+        int64_t root = uf_find(parent, i);
+        if (root == i) labels[i] = (int32_t)count++;
+        else labels[i] = labels[root]; /* root < i: already numbered */
+    }
+    free(parent);
+    return count;
+}
+
+/* ------------------------------------------------------------------ growth criteria */
+
+/* keep (m,) uint8: which pairs pass the growth criteria, each evaluated as growth_edges' numpy:
+ * |(a0 b0 + a1 b1) + a2 b2| >= cos_min on the float32 normals (2.14); with colour (ncol 6),
+ * not ((|a3 - b3| + |a4 - b4|) + |a5 - b5| > eps_c) on the float32 chromaticities (2.13, NaN passes);
+ * active[i] and active[j] when active is given; ((dx^2 + dy^2) + dz^2 <= d2_max) in float64 when xyz
+ * is given (2.12). table (n, ncol) float32. */
+RS_EXPORT void rs_growth_edges(const int32_t *pi, const int32_t *pj, int64_t m, const float *table, int64_t ncol,
+                               float cos_min, int use_color, float eps_c, const uint8_t *active,
+                               const double *xyz, double d2_max, uint8_t *keep) {
+    for (int64_t e = 0; e < m; ++e) {
+        const int64_t i = pi[e], j = pj[e];
+        const float *a = table + ncol * i, *b = table + ncol * j;
+        float p0 = a[0] * b[0], p1 = a[1] * b[1], p2 = a[2] * b[2];
+        float dot = (p0 + p1) + p2;
+        int ok = fabsf(dot) >= cos_min;
+        if (use_color) {
+            float dc = (fabsf(a[3] - b[3]) + fabsf(a[4] - b[4])) + fabsf(a[5] - b[5]);
+            ok &= !(dc > eps_c);
+        }
+        if (active) ok &= (active[i] != 0) & (active[j] != 0);
+        if (xyz) {
+            const double *u = xyz + 3 * i, *v = xyz + 3 * j;
+            double dx = u[0] - v[0], dy = u[1] - v[1], dz = u[2] - v[2];
+            double d2 = dx * dx + dy * dy;
+            d2 += dz * dz;
+            ok &= d2 <= d2_max;
+        }
+        keep[e] = (uint8_t)ok;
+    }
+}

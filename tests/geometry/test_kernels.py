@@ -1,0 +1,137 @@
+"""The compiled kernels (rocksight._kernels) against the numpy / scipy path they replace: the same bits.
+
+Each comparison runs the function twice, with the kernels and with them switched off (as
+``ROCKSIGHT_NO_KERNELS=1`` does), and asserts exact equality; the kernel-side tests are skipped
+where the install could not build them (no C compiler), the numpy-side ones always run.
+"""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from rocksight import _kernels
+from rocksight.geometry import features, neighbors
+from rocksight.segmentation import growing
+
+needs_kernels = pytest.mark.skipif(not _kernels.available(), reason="compiled kernels not built here")
+
+
+@pytest.fixture
+def numpy_path(monkeypatch):
+    """Within the test, every caller takes its numpy / scipy path (the kernels look unbuilt)."""
+    monkeypatch.setattr(_kernels, "_LIB", False)
+    assert not _kernels.available()
+
+
+def _clouds():
+    rng = np.random.default_rng(3)
+    surface = rng.uniform(0, 4, (6000, 3)) * [1, 1, 0.02]  # a rough plane, scan-like density
+    blob = rng.normal(0, 0.05, (3000, 3)) + [2, 2, 0.5]  # a dense cluster
+    far = rng.uniform(-50, 50, (40, 3))  # isolated points: many empty cells
+    grid = np.stack(np.meshgrid(*[np.arange(8.0)] * 3, indexing="ij"), -1).reshape(-1, 3)  # exact distances
+    offset = rng.uniform(0, 1, (2000, 3)) + 6.0e5  # UTM-like coordinates
+    dup = np.repeat(rng.uniform(0, 1, (300, 3)), 3, axis=0)  # every point three times
+    return {"scene": (np.vstack([surface, blob, far]), 0.08), "grid": (grid, 1.0), "utm": (offset, 0.1),
+            "duplicates": (dup, 0.05)}
+
+
+@pytest.mark.parametrize("name", list(_clouds()))
+def test_radius_pairs_are_the_trees_pairs_in_canonical_order(name, request):
+    xyz, r = _clouds()[name]
+    tree_pairs = cKDTree(xyz).query_pairs(r, output_type="ndarray")
+    expected = tree_pairs[np.lexsort((tree_pairs[:, 1], tree_pairs[:, 0]))]
+    results = {}
+    for path in ("kernels", "numpy"):
+        if path == "kernels" and not _kernels.available():
+            continue
+        if path == "numpy":
+            request.getfixturevalue("numpy_path")
+        graph = neighbors.radius_graph(xyz, r)
+        np.testing.assert_array_equal(graph.pairs, expected)
+        np.testing.assert_array_equal(graph.row_starts, np.r_[0, np.cumsum(np.bincount(expected[:, 0],
+                                                                                        minlength=len(xyz)))])
+        results[path] = graph
+    if name == "grid":  # pairs at exactly the radius are in (<=), as in the tree
+        assert len(expected) == 3 * 7 * 8 * 8
+
+
+@needs_kernels
+@pytest.mark.parametrize("name", list(_clouds()))
+def test_knn_distances_are_the_trees(name):
+    xyz, _ = _clouds()[name]
+    xyz = np.ascontiguousarray(xyz)
+    query = xyz[:: max(1, len(xyz) // 500)].copy()
+    for k in (1, 4, 31):
+        d2 = _kernels.knn_sq_distances(xyz, query, k, 0.37)
+        dist, _ = cKDTree(xyz).query(query, k=k)
+        np.testing.assert_array_equal(np.sqrt(d2), np.asarray(dist).reshape(len(query), k))
+
+
+@needs_kernels
+@pytest.mark.parametrize("name", list(_clouds()))
+def test_features_and_scales_are_the_same_bits_on_both_paths(name, monkeypatch):
+    xyz, r = _clouds()[name]
+    got = {}
+    for path in ("kernels", "numpy"):
+        if path == "numpy":
+            monkeypatch.setattr(_kernels, "_LIB", False)
+        scales = neighbors.spacing_and_kth_distance(xyz, 30, rng=np.random.default_rng(1), sample=700)
+        f = features.covariance_features(xyz, r)
+        got[path] = (scales, f)
+    assert got["kernels"][0] == got["numpy"][0]
+    for field in ("density", "normals", "eigenvalues", "roughness"):
+        np.testing.assert_array_equal(getattr(got["kernels"][1], field), getattr(got["numpy"][1], field))
+
+
+@needs_kernels
+def test_components_and_growth_edges_are_the_numpy_paths(monkeypatch):
+    rng = np.random.default_rng(5)
+    xyz, r = _clouds()["scene"]
+    xyz = xyz[:6000]  # the rough plane
+    pairs = neighbors.radius_pairs(xyz, r)
+    normals = rng.normal(size=(len(xyz), 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    normals[rng.random(len(xyz)) < 0.8] = [0, 0, 1]  # many pairs pass
+    color = features.chromaticity(100 + rng.integers(0, 20, (len(xyz), 3)))
+    color[rng.random(len(xyz)) < 0.05] = np.nan  # unknown colour passes (2.13)
+    active = rng.random(len(xyz)) < 0.9
+    cases = [dict(color=color, max_distance=0.9 * r, active=active), dict(color=None, max_distance=np.inf, active=None)]
+    for case in cases:
+        kw = dict(max_color_difference=0.08, max_normal_angle=np.radians(12.0), max_distance=case["max_distance"],
+                  active=case["active"])
+        with_kernels = growing.growth_edges(pairs, xyz, case["color"], normals, **kw)
+        labels_kernels = neighbors.connected_components(len(xyz), neighbors.select_pairs(pairs, with_kernels))
+        with monkeypatch.context() as m:
+            m.setattr(_kernels, "_LIB", False)
+            without = growing.growth_edges(pairs, xyz, case["color"], normals, **kw)
+            labels_numpy = neighbors.connected_components(len(xyz), neighbors.select_pairs(pairs, without))
+        assert 0.05 < with_kernels.mean() < 0.95
+        np.testing.assert_array_equal(with_kernels, without)
+        np.testing.assert_array_equal(labels_kernels, labels_numpy)
+        assert 10 < labels_kernels.max() < len(xyz) - 10
+
+
+@needs_kernels
+def test_segmenter_labels_are_the_same_on_both_paths(monkeypatch):
+    from rocksight.config import RocksightConfig
+    from rocksight.segmentation.factory import make_segmenter
+    from rocksight.simulation import simulate_scene
+
+    scene = simulate_scene("S2", seed=1)
+    segmenter = make_segmenter(RocksightConfig())
+    fast = segmenter.segment(scene.cloud)
+    monkeypatch.setattr(_kernels, "_LIB", False)
+    slow = segmenter.segment(scene.cloud)
+    assert fast.label.sum() > 1000
+    np.testing.assert_array_equal(fast.label, slow.label)
+    np.testing.assert_array_equal(fast.cluster, slow.cluster)
+
+
+def test_environment_variable_switches_the_kernels_off(monkeypatch):
+    monkeypatch.setattr(_kernels, "_LIB", None)
+    monkeypatch.setenv("ROCKSIGHT_NO_KERNELS", "1")
+    assert not _kernels.available()
+    assert _kernels.radius_csr(np.zeros((3, 3)), 1.0) is None
+    monkeypatch.delenv("ROCKSIGHT_NO_KERNELS")
+    monkeypatch.setattr(_kernels, "_LIB", None)
+    assert _kernels.available() == (_kernels.library_path() is not None)
