@@ -23,6 +23,8 @@ from collections import deque
 
 import numpy as np
 
+from rocksight import _kernels
+
 from rocksight.geometry.neighbors import (
     cKDTree,
     connected_components,
@@ -65,6 +67,10 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     table = np.ascontiguousarray(np.hstack(per_point))
     if np.isfinite(d2_max):
         xyz = np.ascontiguousarray(xyz, dtype=np.float64)
+    found = _kernels.growth_edges(pairs, table, cos_min, eps_c if use_color else None, active,
+                                  xyz if np.isfinite(d2_max) else None, d2_max)  # compiled: the same expressions
+    if found is not None:
+        return found
     # Chunks small enough for the gathered rows to stay in cache; np.take, several times faster than
     # fancy indexing for row gathers.
     for start in range(0, m, chunk):
