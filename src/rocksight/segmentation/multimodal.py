@@ -10,7 +10,7 @@ import numpy as np
 
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
-from rocksight.geometry.neighbors import (cKDTree, kd_tree, near_target_mask, radius_graph, select_pairs,
+from rocksight.geometry.neighbors import (cKDTree, near_target_mask, radius_graph, search_tree, select_pairs,
                                           spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
@@ -336,7 +336,7 @@ class RockSegmenter:
         return np.flatnonzero(keep)
 
     def _features(self, xyz: np.ndarray, th: dict, warnings: list) -> tuple[PointFeatures, np.ndarray, float]:
-        tree = kd_tree(xyz)
+        tree = search_tree(xyz)  # None with the compiled kernels (they need no tree)
         spacing, kth = spacing_and_kth_distance(xyz, self.radius_neighbours, tree=tree)
         r = self.radius if self.radius > 0 else kth
         if not r > 0:
