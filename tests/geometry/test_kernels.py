@@ -109,6 +109,13 @@ def test_components_and_growth_edges_are_the_numpy_paths(monkeypatch):
         np.testing.assert_array_equal(with_kernels, without)
         np.testing.assert_array_equal(labels_kernels, labels_numpy)
         assert 10 < labels_kernels.max() < len(xyz) - 10
+    heights = rng.normal(size=len(xyz))
+    summed = neighbors.pair_sums(pairs, len(xyz), heights)
+    monkeypatch.setattr(_kernels, "_LIB", False)
+    np.testing.assert_array_equal(summed, neighbors.pair_sums(pairs, len(xyz), heights))
+    near = np.linalg.norm(xyz[:300, None] - xyz[None], axis=2) <= r  # the first 300 points by brute force
+    near[np.arange(300), np.arange(300)] = False
+    np.testing.assert_allclose(summed[:300], near @ heights, rtol=1e-12, atol=1e-12)
 
 
 @needs_kernels

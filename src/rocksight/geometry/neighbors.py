@@ -468,6 +468,31 @@ def neighbourhood_sums(pairs: np.ndarray, n_points: int, values: np.ndarray, *,
     return out
 
 
+def pair_sums(pairs: np.ndarray, n_points: int, values: np.ndarray) -> np.ndarray:
+    """(N,) float64: for each point, the sum of ``values`` over its neighbours in ``pairs`` (itself excluded).
+
+    ``np.bincount(i, values[j]) + np.bincount(j, values[i])``, each bincount
+    summed in pair order; the compiled kernel (when built) sums in the same
+    order, so the same bits.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int, each unordered pair once
+    n_points : int
+    values : (N,) float64
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.shape != (n_points,):
+        raise ValueError(f"values must have shape ({n_points},), got {values.shape}")
+    pairs = np.asarray(pairs)
+    if len(pairs) and pairs.dtype == np.int32:
+        found = _kernels.pair_sums(pairs[:, 0], pairs[:, 1], values)
+        if found is not None:
+            return found
+    a, b = pairs[:, 0], pairs[:, 1]
+    return (np.bincount(a, weights=np.take(values, b), minlength=n_points)
+            + np.bincount(b, weights=np.take(values, a), minlength=n_points))
+
 def connected_components(n_points: int, pairs: np.ndarray) -> np.ndarray:
     """(N,) int32 (int64 beyond 2^31 points): the connected component of each point in the graph of ``pairs``.
 
