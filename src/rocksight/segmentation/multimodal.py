@@ -10,8 +10,8 @@ import numpy as np
 
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
-from rocksight.geometry.neighbors import (cKDTree, near_target_mask, radius_graph, search_tree, select_pairs,
-                                          spacing_and_kth_distance)
+from rocksight.geometry.neighbors import (cKDTree, near_target_mask, pair_sums, radius_graph, search_tree,
+                                          select_pairs, spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
                                              percentiles, table_rows)
@@ -440,8 +440,7 @@ class RockSegmenter:
         # of "protruding" points for growth to follow across the ground
         # (feats.density counts the point and its neighbours: 1 + its degree in the graph)
         h = model.height
-        a, b = pairs[:, 0], pairs[:, 1]
-        total = np.bincount(a, weights=np.take(h, b), minlength=n) + np.bincount(b, weights=np.take(h, a), minlength=n)
+        total = pair_sums(pairs, n, h)  # the neighbours' heights summed (compiled when built; the same bits)
         support = (h + total) / feats.density <= self.support_sigmas * noise
         protrusion = self.min_protrusion if self.min_protrusion > 0 else max(3.0 * noise, th["radius"])
         th["ground_noise"] = noise
