@@ -20,14 +20,16 @@ system); on a machine shared with other jobs the wall time swings with their loa
 CPU time much less (compare with the load averages printed). "warm" runs with a bytecode
 cache written by a first run (as after `pip install`); "cold bytecode" with none (as
 with PYTHONDONTWRITEBYTECODE=1): every rocksight module compiled at every start.
-"typer path" gives the output as ``-oOUT``, a form the typer-free parser of plain calls
+"numpy path" runs the same command with ``ROCKSIGHT_NO_KERNELS=1``: without the compiled
+kernels (``rocksight._kernels``, built by ``pip install`` when a C compiler is there), as on a
+machine that has none; its labels must be the same, which is checked. "typer path" gives the output as ``-oOUT``, a form the typer-free parser of plain calls
 (rocksight.cli.direct) leaves to typer: what building the typer app costs is the
 difference. ``--other-src DIR`` adds the same command run from another source tree (e.g.
 a ``git archive`` of an older commit, for a paired before / after); it must write the
 same labels, which is checked. Also printed: the CPU time of each phase of one warm
 process (interpreter start, imports, parsing and reading, segmenting, writing) and of
 each segmenter stage (its stage clock read as process CPU time), which say where the
-time goes.
+time goes, with the kernels and without them. PCL runs one thread; so does rocksight.
 """
 
 from __future__ import annotations
@@ -188,9 +190,16 @@ def main() -> None:
         warm["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")  # a bytecode cache of its own, dropped at the end
         segment = exe + ["segment", cloud, "-o", str(tmp / "o.ply")]
         ours = "rocksight segment, warm bytecode"
+        slow = "rocksight segment, numpy path (no kernels), warm"
+        no_kernels = dict(warm, ROCKSIGHT_NO_KERNELS="1")
+        kernels = subprocess.run([sys.executable, "-c", "from rocksight import _kernels as k; "
+                                  "print(k.available(), k.library_path())"], check=True, capture_output=True,
+                                 text=True, env=warm).stdout.strip()
+        print(f"compiled kernels loaded, library: {kernels}")
         runs = [(ours, segment, warm)]
         if pcl is not None:
             runs.append(("PCL RegionGrowing (C++, -O2)", [str(pcl), cloud, str(tmp / "pcl.labels")], warm))
+        runs.append((slow, exe + ["segment", cloud, "-o", str(tmp / "numpy.ply")], no_kernels))
         if args.other_src:
             other = _env(warm, args.other_src)
             other["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache_other")
@@ -213,16 +222,19 @@ def main() -> None:
                 wall[name].append(w)
                 cpu[name].append(c)
         out = subprocess.run(segment, check=True, capture_output=True, text=True, env=warm).stdout.strip()
-        phases = subprocess.run([sys.executable, "-c", _PHASES, "segment", cloud, "-o", str(tmp / "o.ply"),
-                                 "--summary", str(tmp / "summary.json")],
-                                check=True, capture_output=True, text=True, env=warm).stdout
+        phases, stages = {}, {}
         import json
 
-        stages = json.loads((tmp / "summary.json").read_text())["timings_s"]
+        for path, env in (("kernels", warm), ("numpy path", no_kernels)):
+            phases[path] = subprocess.run([sys.executable, "-c", _PHASES, "segment", cloud, "-o", str(tmp / "p.ply"),
+                                           "--summary", str(tmp / "summary.json")],
+                                          check=True, capture_output=True, text=True, env=env).stdout
+            stages[path] = json.loads((tmp / "summary.json").read_text())["timings_s"]
+        import numpy as np
+
+        same_numpy = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "numpy.ply")))
         same = None
         if args.other_src:
-            import numpy as np
-
             a, b = _labels(tmp / "o.ply"), _labels(tmp / "other.ply")
             same = all(np.array_equal(x, y) for x, y in zip(a, b))  # False (not an error) on a length change
     load_after = os.getloadavg()
@@ -232,15 +244,20 @@ def main() -> None:
               f"CPU median {statistics.median(cpu[name]):.3f} s (min {min(cpu[name]):.3f}) over {len(wall[name])} runs")
     if pcl is not None:
         theirs = "PCL RegionGrowing (C++, -O2)"
-        print(f"ratio rocksight / PCL (medians): wall {statistics.median(wall[ours]) / statistics.median(wall[theirs]):.2f}, "
-              f"CPU {statistics.median(cpu[ours]) / statistics.median(cpu[theirs]):.2f} (target <= 0.5); "
-              f"paired per round, CPU: " + ", ".join(f"{a / b:.2f}" for a, b in zip(cpu[ours], cpu[theirs])))
+        for name in (ours, slow):
+            print(f"ratio {'kernels' if name == ours else 'numpy path'} / PCL (medians): wall "
+                  f"{statistics.median(wall[name]) / statistics.median(wall[theirs]):.2f}, "
+                  f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[theirs]):.2f} (target <= 0.5); "
+                  f"paired per round, CPU: " + ", ".join(f"{a / b:.2f}" for a, b in zip(cpu[name], cpu[theirs])))
+    print(f"the numpy path wrote the same labels and clusters: {same_numpy}")
     if same is not None:
         print(f"--other-src wrote the same labels and clusters: {same}")
-    print("one warm `rocksight segment` process, CPU per phase:")
-    print(phases.rstrip().split("\n", 1)[-1] if phases.startswith(out) else phases.rstrip())
-    print("its segmenter stages (CPU, from --summary): "
-          + ", ".join(f"{k} {v:.3f}" for k, v in stages.items() if k not in ("read", "segment", "write")))
+    for path in phases:
+        print(f"one warm `rocksight segment` process ({path}), CPU per phase:")
+        text = phases[path]
+        print(text.rstrip().split("\n", 1)[-1] if text.startswith(out[:20]) else text.rstrip())
+        print("  its segmenter stages (CPU, from --summary): "
+              + ", ".join(f"{k} {v:.3f}" for k, v in stages[path].items() if k not in ("read", "segment", "write")))
     print(f"load average after: {load_after[0]:.1f} (5 min {load_after[1]:.1f})")
 
 

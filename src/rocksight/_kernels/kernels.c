@@ -43,18 +43,21 @@ RS_EXPORT int rs_version(void) { return FLT_EVAL_METHOD == 0 ? 1 : 0; }
 /* ------------------------------------------------------------------ hashed voxel grid */
 
 typedef struct {
+    int64_t key;  /* cell key (-1: empty slot) */
+    int64_t cell; /* cell id */
+} Slot;
+
+typedef struct {
     int64_t n_cells;
-    int64_t capacity;   /* hash slots, a power of two */
-    int64_t *slot_key;  /* cell key in each slot (-1: empty) */
-    int64_t *slot_cell; /* cell id in each slot */
+    int64_t capacity;    /* hash slots, a power of two, at most half full */
+    Slot *slots;
     int64_t *cell_start; /* (n_cells + 1) start of each cell's points in `order` */
     int64_t *cell_key;   /* (n_cells) */
     int64_t *order;      /* (n) point indices, grouped by cell, ascending within a cell */
     int64_t *point_cell; /* (n) cell id of each point */
-    int64_t *coord;      /* (3n) integer cell coordinates of each point */
     int64_t dims[3];
     double lo[3];
-    double h;
+    double h, inv_h;
 } Grid;
 
 static inline uint64_t mix64(uint64_t x) {
@@ -70,79 +73,87 @@ static inline int64_t grid_find(const Grid *g, int64_t key) {
     uint64_t mask = (uint64_t)g->capacity - 1;
     uint64_t s = mix64((uint64_t)key) & mask;
     for (;;) {
-        int64_t k = g->slot_key[s];
-        if (k == key) return g->slot_cell[s];
+        int64_t k = g->slots[s].key;
+        if (k == key) return g->slots[s].cell;
         if (k < 0) return -1;
         s = (s + 1) & mask;
     }
 }
 
+/* The cell coordinate of value v along dimension d: floor((v - lo) * inv_h) + 1, computed the same way
+ * everywhere (the kNN's box distances use the same fraction); >= 1 for the grid's own points. */
+static inline double grid_fraction(const Grid *g, int d, double v) { return (v - g->lo[d]) * g->inv_h; }
+
 static void grid_free(Grid *g) {
-    free(g->slot_key);
-    free(g->slot_cell);
+    free(g->slots);
     free(g->cell_start);
     free(g->cell_key);
     free(g->order);
     free(g->point_cell);
-    free(g->coord);
     memset(g, 0, sizeof(*g));
 }
 
-/* 0 on success; 1: out of memory; 2: the grid's keys would overflow (the caller falls back). */
-static int grid_build(Grid *g, const double *xyz, int64_t n, double h) {
+static int grid_grow(Grid *g) {
+    int64_t cap = g->capacity * 2;
+    Slot *slots = (Slot *)malloc(sizeof(Slot) * (size_t)cap);
+    if (!slots) return 1;
+    for (int64_t s = 0; s < cap; ++s) slots[s].key = -1;
+    uint64_t mask = (uint64_t)cap - 1;
+    for (int64_t c = 0; c < g->n_cells; ++c) {
+        uint64_t s = mix64((uint64_t)g->cell_key[c]) & mask;
+        while (slots[s].key >= 0) s = (s + 1) & mask;
+        slots[s].key = g->cell_key[c];
+        slots[s].cell = c;
+    }
+    free(g->slots);
+    g->slots = slots;
+    g->capacity = cap;
+    return 0;
+}
+
+/* 0 on success; 1: out of memory; 2: the grid's keys would overflow (the caller falls back).
+ * bounds: (6,) the points' minimum and maximum per coordinate. */
+static int grid_build(Grid *g, const double *xyz, int64_t n, double h, const double *bounds) {
     memset(g, 0, sizeof(*g));
     g->h = h;
+    g->inv_h = 1.0 / h;
     for (int d = 0; d < 3; ++d) {
-        double lo = xyz[d], hi = xyz[d];
-        for (int64_t i = 1; i < n; ++i) {
-            double v = xyz[3 * i + d];
-            if (v < lo) lo = v;
-            if (v > hi) hi = v;
-        }
-        g->lo[d] = lo;
-        double cells = floor((hi - lo) / h) + 3.0;
+        g->lo[d] = bounds[d];
+        double cells = floor((bounds[3 + d] - bounds[d]) * g->inv_h) + 3.0;
         if (!(cells < 2e6)) return 2;
         g->dims[d] = (int64_t)cells;
     }
     if ((double)g->dims[0] * (double)g->dims[1] * (double)g->dims[2] >= 4e18) return 2;
-    int64_t cap = 16;
-    while (cap < 2 * n) cap <<= 1;
-    g->capacity = cap;
-    g->slot_key = (int64_t *)malloc(sizeof(int64_t) * cap);
-    g->slot_cell = (int64_t *)malloc(sizeof(int64_t) * cap);
+    g->capacity = 1024;
+    g->slots = (Slot *)malloc(sizeof(Slot) * (size_t)g->capacity);
     g->point_cell = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
-    g->coord = (int64_t *)malloc(sizeof(int64_t) * 3 * (n ? n : 1));
     g->cell_key = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
     g->order = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
-    if (!g->slot_key || !g->slot_cell || !g->point_cell || !g->coord || !g->cell_key || !g->order) return 1;
-    for (int64_t s = 0; s < cap; ++s) g->slot_key[s] = -1;
-    uint64_t mask = (uint64_t)cap - 1;
-    int64_t n_cells = 0, last_key = -1;
+    if (!g->slots || !g->point_cell || !g->cell_key || !g->order) return 1;
+    for (int64_t s = 0; s < g->capacity; ++s) g->slots[s].key = -1;
+    int64_t n_cells = 0, last_key = -1, last_cell = -1;
     for (int64_t i = 0; i < n; ++i) {
-        int64_t c[3];
-        for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor((xyz[3 * i + d] - g->lo[d]) / h) + 1; /* >= 1 */
-        g->coord[3 * i] = c[0];
-        g->coord[3 * i + 1] = c[1];
-        g->coord[3 * i + 2] = c[2];
-        int64_t key = c[0] + g->dims[0] * (c[1] + g->dims[1] * c[2]);
-        if (i && key == last_key) { /* scan-ordered clouds: often the previous point's cell */
-            g->point_cell[i] = g->point_cell[i - 1];
-            continue;
-        }
-        last_key = key;
-        uint64_t s = mix64((uint64_t)key) & mask;
-        for (;;) {
-            if (g->slot_key[s] == key) break;
-            if (g->slot_key[s] < 0) {
-                g->slot_key[s] = key;
-                g->slot_cell[s] = n_cells;
+        const double *p = xyz + 3 * i;
+        int64_t cx = (int64_t)grid_fraction(g, 0, p[0]) + 1, cy = (int64_t)grid_fraction(g, 1, p[1]) + 1,
+                cz = (int64_t)grid_fraction(g, 2, p[2]) + 1; /* a cast is floor: the fractions are >= 0 */
+        int64_t key = cx + g->dims[0] * (cy + g->dims[1] * cz);
+        if (key != last_key) { /* scan-ordered clouds: often the previous point's cell */
+            uint64_t mask = (uint64_t)g->capacity - 1;
+            uint64_t s = mix64((uint64_t)key) & mask;
+            while (g->slots[s].key >= 0 && g->slots[s].key != key) s = (s + 1) & mask;
+            if (g->slots[s].key < 0) {
+                g->slots[s].key = key;
+                g->slots[s].cell = n_cells;
                 g->cell_key[n_cells] = key;
-                ++n_cells;
-                break;
+                g->n_cells = ++n_cells;
+                last_cell = n_cells - 1;
+                if (2 * n_cells > g->capacity && grid_grow(g)) return 1;
+            } else {
+                last_cell = g->slots[s].cell;
             }
-            s = (s + 1) & mask;
+            last_key = key;
         }
-        g->point_cell[i] = g->slot_cell[s];
+        g->point_cell[i] = last_cell;
     }
     g->n_cells = n_cells;
     g->cell_start = (int64_t *)calloc((size_t)n_cells + 1, sizeof(int64_t));
@@ -155,6 +166,16 @@ static int grid_build(Grid *g, const double *xyz, int64_t n, double h) {
     for (int64_t i = 0; i < n; ++i) g->order[fill[g->point_cell[i]]++] = i; /* ascending within a cell */
     free(fill);
     return 0;
+}
+
+static void point_bounds(const double *xyz, int64_t n, double *bounds) {
+    for (int d = 0; d < 3; ++d) bounds[d] = bounds[3 + d] = n ? xyz[d] : 0.0;
+    for (int64_t i = 1; i < n; ++i)
+        for (int d = 0; d < 3; ++d) {
+            double v = xyz[3 * i + d];
+            if (v < bounds[d]) bounds[d] = v;
+            if (v > bounds[3 + d]) bounds[3 + d] = v;
+        }
 }
 
 static inline double sq_dist(const double *a, const double *b) {
@@ -179,8 +200,9 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
     memset(indptr, 0, sizeof(int64_t) * (size_t)(n + 1));
     if (n <= 0) return 0;
     Grid g;
-    double h = r * (1.0 + 1e-6); /* a pair within r is at most one cell apart whatever the rounding */
-    int rc = grid_build(&g, xyz, n, h);
+    double h = r * (1.0 + 1e-6), bounds[6]; /* a pair within r is at most one cell apart whatever the rounding */
+    point_bounds(xyz, n, bounds);
+    int rc = grid_build(&g, xyz, n, h, bounds);
     if (rc) {
         grid_free(&g);
         return rc == 1 ? -1 : -2;
@@ -321,11 +343,13 @@ static int cmp_f64(const void *a, const void *b) {
  * it. Returns 1 when done, 0 when max_shell was reached first. */
 static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_t k, int64_t max_shell,
                        double *best) {
-    const double h = g->h, slack = 1.0 + 1e-9; /* box distances compared with a margin for rounding */
+    /* box distances are compared with a margin, (h / 1000)^2, far above their rounding (the cell
+     * fractions' relative error, ~1e-16, times coordinates up to ~1e9 cells from the grid's corner) */
+    const double h = g->h, margin = 1e-6 * h * h;
     int64_t c[3], found = 0;
     double off[3]; /* the query's place in its cell, in cells: [0, 1) */
     for (int d = 0; d < 3; ++d) {
-        double f = (p[d] - g->lo[d]) / h, fl = floor(f);
+        double f = grid_fraction(g, d, p[d]), fl = floor(f);
         c[d] = (int64_t)fl + 1;
         off[d] = f - fl;
     }
@@ -343,7 +367,7 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
                     if (x < 0 || x >= g->dims[0]) continue;
                     if (found == k) { /* the cell's box farther than the k-th found: skip it */
                         double gx = x < c[0] ? (double)(c[0] - x - 1) + off[0] : x > c[0] ? (double)(x - c[0]) - off[0] : 0.0;
-                        if ((gx * gx + gy * gy + gz * gz) * h * h > best[0] * slack) continue;
+                        if ((gx * gx + gy * gy + gz * gz) * h * h > best[0] + margin) continue;
                     }
                     int64_t cell = grid_find(g, x + g->dims[0] * (y + g->dims[1] * z));
                     if (cell < 0) continue;
@@ -372,7 +396,9 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
     if (k <= 0 || q <= 0) return 0;
     Grid g[RS_LEVELS];
     memset(g, 0, sizeof(g));
-    int rc = grid_build(&g[0], xyz, n, h);
+    double bounds[6];
+    point_bounds(xyz, n, bounds);
+    int rc = grid_build(&g[0], xyz, n, h, bounds);
     if (!rc && g[0].n_cells > 1) { /* the population of the queries' cells (a sample): resize the cells once */
         int64_t sample = q < 512 ? q : 512, *pop = (int64_t *)malloc(sizeof(int64_t) * sample);
         if (!pop) rc = 1;
@@ -380,7 +406,7 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
             for (int64_t a = 0; a < sample; ++a) {
                 const double *p = query + 3 * (a * q / sample);
                 int64_t c[3];
-                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor((p[d] - g[0].lo[d]) / h) + 1;
+                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor(grid_fraction(&g[0], d, p[d])) + 1;
                 int64_t cell = grid_find(&g[0], c[0] + g[0].dims[0] * (c[1] + g[0].dims[1] * c[2]));
                 pop[a] = cell < 0 ? 0 : g[0].cell_start[cell + 1] - g[0].cell_start[cell];
             }
@@ -397,7 +423,7 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
             if (scale < 0.7 || scale > 1.4) {
                 grid_free(&g[0]);
                 h *= scale;
-                rc = grid_build(&g[0], xyz, n, h);
+                rc = grid_build(&g[0], xyz, n, h, bounds);
             }
         }
     }
@@ -409,7 +435,7 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
         /* start in the finest grid whose cell around p holds k / 4 points or more (sparse parts: coarser) */
         for (int level = 0;; ++level) {
             if (level == levels) {
-                rc = grid_build(&g[level], xyz, n, g[level - 1].h * 4.0);
+                rc = grid_build(&g[level], xyz, n, g[level - 1].h * 4.0, bounds);
                 if (rc) break;
                 levels = level + 1;
             }
@@ -417,7 +443,7 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
             int top = level == RS_LEVELS - 1 || G->n_cells == 1;
             if (!top) {
                 int64_t c[3];
-                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor((p[d] - G->lo[d]) / G->h) + 1;
+                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor(grid_fraction(G, d, p[d])) + 1;
                 int64_t cell = grid_find(G, c[0] + G->dims[0] * (c[1] + G->dims[1] * c[2]));
                 if (cell < 0 || 4 * (G->cell_start[cell + 1] - G->cell_start[cell]) < k) continue;
             }
