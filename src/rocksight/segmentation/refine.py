@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rocksight.geometry.neighbors import cKDTree, connected_components
+from rocksight.geometry.neighbors import connected_components, radius_pairs
 
 
 def drop_small_clusters(cluster: np.ndarray, min_size: float, weights: np.ndarray | None = None,
@@ -82,7 +82,7 @@ def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, 
     key = ((cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]) * k + cluster[inside]
     _, first = np.unique(key, return_index=True)
     reps = inside[first]
-    pairs = cKDTree(xyz[reps]).query_pairs(distance + h, output_type="ndarray")
+    pairs = radius_pairs(xyz[reps], distance + h)  # (compiled when built; only the set of pairs matters here)
     a = cluster[reps[pairs[:, 0]]]
     b = cluster[reps[pairs[:, 1]]]
     cross = a != b
