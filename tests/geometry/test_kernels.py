@@ -142,3 +142,25 @@ def test_environment_variable_switches_the_kernels_off(monkeypatch):
     monkeypatch.delenv("ROCKSIGHT_NO_KERNELS")
     monkeypatch.setattr(_kernels, "_LIB", None)
     assert _kernels.available() == (_kernels.library_path() is not None)
+
+
+@needs_kernels
+def test_cluster_hops_are_the_numpy_paths(monkeypatch):
+    from rocksight.segmentation.multimodal import RockSegmenter
+
+    rng = np.random.default_rng(8)
+    xyz, r = _clouds()["scene"]
+    xyz = xyz[:6000]
+    edges = neighbors.radius_pairs(xyz, r)
+    clusters = np.full(len(xyz), -1, dtype=np.int32)
+    clusters[rng.choice(len(xyz), 60, replace=False)] = rng.integers(0, 7, 60)  # a few seeds of 7 ids
+    allowed = rng.random(len(xyz)) < 0.7
+    got = {}
+    for path in ("kernels", "numpy"):
+        if path == "numpy":
+            monkeypatch.setattr(_kernels, "_LIB", False)
+        got[path] = [RockSegmenter._hop(clusters, edges, allowed, hops) for hops in (0, 1, 3)]
+    for a, b in zip(got["kernels"], got["numpy"]):
+        np.testing.assert_array_equal(a, b)
+    assert (got["kernels"][2] >= 0).sum() > 2 * (got["kernels"][1] >= 0).sum() > 2 * 60  # it grows each hop
+    assert not (got["kernels"][2][~allowed & (clusters < 0)] >= 0).any()  # only allowed points join

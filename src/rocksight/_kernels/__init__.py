@@ -72,6 +72,8 @@ def _bind(path: Path):
     f32 = ctypes.c_float
     lib.rs_growth_edges.argtypes = [p, p, i64, p, i64, f32, ctypes.c_int, f32, p, p, f64, p]
     lib.rs_growth_edges.restype = None
+    lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, p]
+    lib.rs_hop.restype = None
     lib.ctypes = ctypes
     return lib
 
@@ -221,3 +223,31 @@ def growth_edges(pairs: np.ndarray, table: np.ndarray, cos_min: np.float32, eps_
                         float(eps_c if eps_c is not None else 0.0), None if act is None else _ptr(act),
                         None if pts is None else _ptr(pts), float(d2_max), _ptr(keep))
     return keep
+
+
+def hop(clusters: np.ndarray, edges: np.ndarray, allowed: np.ndarray, hops: int) -> np.ndarray | None:
+    """(N,) int32: ``clusters`` grown ``hops`` neighbour hops along ``edges`` into ``allowed`` unlabelled points.
+
+    ``segmentation.multimodal.RockSegmenter._hop``'s rule (a point reached from
+    several clusters in one hop joins the largest id); integers only, so the same result.
+
+    Parameters
+    ----------
+    clusters : (N,) int32, -1 for none
+    edges : (K, 2) int, each edge once (followed both ways)
+    allowed : (N,) bool
+    hops : int
+    """
+    lib = _load()
+    n = len(clusters)
+    if lib is None or n >= _INT32_MAX or np.asarray(clusters).dtype != np.int32:
+        return None
+    edges = np.asarray(edges)
+    u = np.ascontiguousarray(edges[:, 0], dtype=np.int32)
+    v = np.ascontiguousarray(edges[:, 1], dtype=np.int32)
+    ok = np.ascontiguousarray(allowed, dtype=bool)
+    src = np.ascontiguousarray(clusters)
+    out = np.empty(n, dtype=np.int32)
+    scratch = np.empty(n, dtype=np.int32)  # (held by a name: a temporary's memory would be freed before the call)
+    lib.rs_hop(n, _ptr(u), _ptr(v), len(u), _ptr(ok), max(int(hops), 0), _ptr(src), _ptr(out), _ptr(scratch))
+    return out

@@ -17,6 +17,7 @@
  * rs_components   connected components numbered by their smallest point (union-find).
  * rs_growth_edges the region-growth criteria (2.12-2.14) on each pair, in float32 as
  *                 segmentation.growing.growth_edges evaluates them.
+ * rs_hop          clusters grown a few neighbour hops into allowed unlabelled points (integers only).
  *
  * Compiled with -ffp-contract=off (no fused multiply-add: the same roundings as numpy's).
  */
@@ -572,5 +573,28 @@ RS_EXPORT void rs_growth_edges(const int32_t *pi, const int32_t *pj, int64_t m, 
             ok &= d2 <= d2_max;
         }
         keep[e] = (uint8_t)ok;
+    }
+}
+
+/* ------------------------------------------------------------------ cluster hops */
+
+/* out (n,) int32: `clusters` grown `hops` hops along the edges (u, v), both directions, into points
+ * with allowed[p] != 0 that have no cluster (< 0) yet; a point reached from several clusters in one
+ * hop joins the largest id. target (n,) int32 scratch. */
+RS_EXPORT void rs_hop(int64_t n, const int32_t *u, const int32_t *v, int64_t m, const uint8_t *allowed,
+                      int64_t hops, const int32_t *clusters, int32_t *out, int32_t *target) {
+    memcpy(out, clusters, sizeof(int32_t) * (size_t)n);
+    for (int64_t step = 0; step < hops; ++step) {
+        int any = 0;
+        for (int64_t i = 0; i < n; ++i) target[i] = -1;
+        for (int64_t e = 0; e < m; ++e) {
+            int32_t a = u[e], b = v[e];
+            int32_t ca = out[a], cb = out[b];
+            if (allowed[b] && ca >= 0 && cb < 0 && ca > target[b]) { target[b] = ca; any = 1; }
+            if (allowed[a] && cb >= 0 && ca < 0 && cb > target[a]) { target[a] = cb; any = 1; }
+        }
+        if (!any) break;
+        for (int64_t i = 0; i < n; ++i)
+            if (target[i] >= 0) out[i] = target[i];
     }
 }
