@@ -10,6 +10,7 @@ import numpy as np
 
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
+from rocksight import _kernels
 from rocksight.geometry.neighbors import (cKDTree, near_target_mask, pair_sums, radius_graph, search_tree,
                                           select_pairs, spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
@@ -562,6 +563,9 @@ class RockSegmenter:
     @staticmethod
     def _hop(clusters, edges, allowed, hops: int):
         """``clusters`` grown ``hops`` neighbour hops along ``edges`` (K, 2) into ``allowed`` unlabelled points."""
+        found = _kernels.hop(clusters, edges, allowed, hops)  # compiled when built: the same rule (integers)
+        if found is not None:
+            return found
         src = np.concatenate([edges[:, 0], edges[:, 1]])
         dst = np.concatenate([edges[:, 1], edges[:, 0]])
         into = np.take(allowed, dst)
