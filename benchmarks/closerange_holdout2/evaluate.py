@@ -65,6 +65,25 @@ def score(view, pose, footprint):
     return out
 
 
+def run_pose(a, d, name, extra=()):
+    """Run `rocksight pose` on view directory d; (pose dict, wall s, CPU s of the child)."""
+    cmd = [a.rocksight, "pose", str(d / "cloud.ply"), "-o", str(d / name), "--hand-eye", str(d / "T_base_cam.txt"),
+           *extra]
+    if a.config:
+        cmd += ["--config", str(a.config)]
+    (d / name).unlink(missing_ok=True)
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    t = time.perf_counter() - t
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+    if r.returncode != 0 or not (d / name).exists():
+        tail = (r.stderr.strip().splitlines() or [""])[-1]
+        return dict(status=f"exit{r.returncode}", message=tail), t, cpu
+    return json.loads((d / name).read_text()), t, cpu
+
+
 def _mean_se(x):
     x = np.asarray(x, float)
     if len(x) == 0:
@@ -81,6 +100,8 @@ def main(argv=None) -> int:
     ap.add_argument("--config", type=Path, default=None)
     ap.add_argument("--cache", type=Path, default=None, help="keep views here; reuse views already there")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--oracle", action="store_true",
+                    help="also run pose with the TRUE rock labels (--labels truth_labels.ply): planner alone")
     ap.add_argument("--rocksight", default=str(ROOT / ".venv" / "bin" / "rocksight"))
     a = ap.parse_args(argv)
 
@@ -127,23 +148,14 @@ def main(argv=None) -> int:
                 gen.save(view, d)
             tg = time.perf_counter() - tg
             cg = time.process_time() - cg
-            cmd = [a.rocksight, "pose", str(d / "cloud.ply"), "-o", str(d / "pose.json"), "--hand-eye",
-                   str(d / "T_base_cam.txt")]
-            if a.config:
-                cmd += ["--config", str(a.config)]
-            ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-            t = time.perf_counter()
-            (d / "pose.json").unlink(missing_ok=True)
-            r = subprocess.run(cmd, capture_output=True, text=True)
-            t = time.perf_counter() - t
-            ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-            cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
-            if r.returncode != 0 or not (d / "pose.json").exists():
-                tail = (r.stderr.strip().splitlines() or [""])[-1]
-                pose = dict(status=f"exit{r.returncode}", message=tail)
-            else:
-                pose = json.loads((d / "pose.json").read_text())
+            if a.oracle and not (d / "truth_labels.ply").exists():
+                gen.save(view, d)
+            pose, t, cpu = run_pose(a, d, "pose.json")
             s = score(view, pose, a.footprint)
+            if a.oracle:
+                po, _, _ = run_pose(a, d, "pose_true_labels.json", ["--labels", str(d / "truth_labels.ply")])
+                so = score(view, po, a.footprint)
+                s.update({f"oracle_{k}": v for k, v in so.items()})
             info = view.info
             rows.append(dict(sensor=sensor, seed=seed, shape=info["shape"], size=info["size"],
                              lithology=info["lithology"], distance=info["distance"], tilt_deg=info["tilt_deg"],
@@ -153,7 +165,9 @@ def main(argv=None) -> int:
             print(f"{sensor:<7}{seed:>5} {info['shape']:<14}{info['size']:>5.2f}{info['distance']:>6.2f}"
                   f"{info['tilt_deg']:>6.1f}{len(view.xyz):>8}{100 * info['rock_share_of_points']:>6.1f} | "
                   f"{s['status']!s:<12}{s['lands_on']!s:<12}{s['pos_cm']:>7.3f}{s['normal_deg']:>8.2f}{s['normal_plane_deg']:>6.2f}"
-                  f"{cg:>6.1f}{cpu:>6.1f}", flush=True)
+                  f"{cg:>6.1f}{cpu:>6.1f}"
+                  + (f"  | true labels: {s['oracle_status']} on {s['oracle_lands_on']} {s['oracle_pos_cm']:.3f} cm "
+                     f"{s['oracle_normal_deg']:.2f} deg" if a.oracle else ""), flush=True)
     wall = time.perf_counter() - t_all
     print()
     print("per sensor: hit = status ok and on the target rock; position and normal errors over hits, "
@@ -186,6 +200,18 @@ def main(argv=None) -> int:
                      f"{sm['normal_within_1deg']} <= 1.0; against the footprint's plane {npl_m:.2f} +- {npl_se:.2f})")
         print(line)
         print(f"          statuses {sm['statuses']}  chosen point lands on {sm['lands_on']}")
+    if a.oracle:
+        print("with the TRUE rock labels (`pose --labels truth_labels.ply`: segmentation taken out):")
+        for sensor in a.sensors:
+            g = [r for r in rows if r["sensor"] == sensor]
+            hits = [r for r in g if r["oracle_hit"]]
+            pm, ps = _mean_se([r["oracle_pos_cm"] for r in hits])
+            nm, ns = _mean_se([r["oracle_normal_deg"] for r in hits])
+            summary[sensor]["true_labels"] = dict(hits=len(hits), pos_cm_mean=pm, pos_cm_se=ps, normal_deg_mean=nm,
+                                                  normal_deg_se=ns,
+                                                  statuses=dict(Counter(r["oracle_status"] for r in g)))
+            print(f"  {sensor:<7} hit {len(hits):>2}/{len(g):<2}  pos {pm:.3f} +- {ps:.3f} cm  normal {nm:.2f} +- {ns:.2f} deg"
+                  f"  statuses {summary[sensor]['true_labels']['statuses']}")
     print("views without a hit (status, where the chosen point lands, message, candidate rejection reasons):")
     for r in rows:
         if not r["hit"]:

@@ -1006,14 +1006,18 @@ def generate(sensor: str, seed: int) -> View:
 
 
 # ----------------------------------------------------------------------------------------------- files
-def _write_ply(path, xyz, rgb):
+def _write_ply(path, xyz, rgb, label=None):
     n = len(xyz)
     head = ("ply\nformat binary_little_endian 1.0\n"
             f"element vertex {n}\nproperty float x\nproperty float y\nproperty float z\n"
-            "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n").encode()
-    rec = np.empty(n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")])
+            "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+            + ("property uchar label\n" if label is not None else "") + "end_header\n").encode()
+    dt = [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")]
+    rec = np.empty(n, dtype=dt + ([("label", "u1")] if label is not None else []))
     rec["x"], rec["y"], rec["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     rec["r"], rec["g"], rec["b"] = rgb[:, 0], rgb[:, 1], rgb[:, 2]
+    if label is not None:
+        rec["label"] = label
     tmp = Path(str(path) + ".tmp")
     with open(tmp, "wb") as fh:
         fh.write(head)
@@ -1022,10 +1026,13 @@ def _write_ply(path, xyz, rgb):
 
 
 def save(view: View, out: Path, truth=True) -> None:
-    """cloud.ply, T_base_cam.txt, labels.npy, artefact.npy, view.json and (truth) scene.npz."""
+    """cloud.ply, T_base_cam.txt, labels.npy, artefact.npy, view.json and (truth) scene.npz plus
+    truth_labels.ply (the cloud with ``label`` 1 on the target rock: `rocksight pose --labels` input)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _write_ply(out / "cloud.ply", view.xyz, view.rgb)
+    if truth:
+        _write_ply(out / "truth_labels.ply", view.xyz, view.rgb, (view.labels == ROCK).astype(np.uint8))
     np.savetxt(out / "T_base_cam.txt", view.T_base_cam, fmt="%.9f")
     np.savetxt(out / "T_world_cam.txt", view.T_world_cam, fmt="%.9f")
     np.save(out / "labels.npy", view.labels)
