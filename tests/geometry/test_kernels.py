@@ -164,3 +164,24 @@ def test_cluster_hops_are_the_numpy_paths(monkeypatch):
         np.testing.assert_array_equal(a, b)
     assert (got["kernels"][2] >= 0).sum() > 2 * (got["kernels"][1] >= 0).sum() > 2 * 60  # it grows each hop
     assert not (got["kernels"][2][~allowed & (clusters < 0)] >= 0).any()  # only allowed points join
+
+
+@needs_kernels
+def test_pair_masks_are_the_numpy_paths(monkeypatch):
+    rng = np.random.default_rng(9)
+    pairs = neighbors.radius_pairs(_clouds()["scene"][0][:6000], 0.08)
+    bits = rng.integers(0, 4, 6000).astype(np.uint8)
+    where = rng.random(len(pairs)) < 0.5
+    cases = [dict(both=1), dict(both=1, either=2), dict(both=2, either=1, where=where), dict(either=3),
+             dict(both=1, where=where)]
+    fast = [neighbors.pair_mask(pairs, bits, **case) for case in cases]
+    fast.append(neighbors.pair_mask(pairs, bits == 1, both=1))  # a bool mask is bit 1
+    monkeypatch.setattr(_kernels, "_LIB", False)
+    slow = [neighbors.pair_mask(pairs, bits, **case) for case in cases]
+    slow.append(neighbors.pair_mask(pairs, bits == 1, both=1))
+    for a, b in zip(fast, slow):
+        np.testing.assert_array_equal(a, b)
+        assert 0 < a.sum() < len(pairs)
+    bi, bj = bits[pairs[:, 0]], bits[pairs[:, 1]]
+    np.testing.assert_array_equal(fast[1], (bi & bj & 1 > 0) & ((bi | bj) & 2 > 0))
+    np.testing.assert_array_equal(fast[5], (bi == 1) & (bj == 1))

@@ -74,6 +74,8 @@ def _bind(path: Path):
     lib.rs_growth_edges.restype = None
     lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, p]
     lib.rs_hop.restype = None
+    lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
+    lib.rs_pair_mask.restype = None
     lib.ctypes = ctypes
     return lib
 
@@ -251,3 +253,19 @@ def hop(clusters: np.ndarray, edges: np.ndarray, allowed: np.ndarray, hops: int)
     scratch = np.empty(n, dtype=np.int32)  # (held by a name: a temporary's memory would be freed before the call)
     lib.rs_hop(n, _ptr(u), _ptr(v), len(u), _ptr(ok), max(int(hops), 0), _ptr(src), _ptr(out), _ptr(scratch))
     return out
+
+
+def pair_mask(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
+              where: np.ndarray | None) -> np.ndarray | None:
+    """(M,) bool: ``neighbors.pair_mask`` (the bits of ``both`` at both ends, of ``either`` at one end at least)."""
+    lib = _load()
+    pairs = np.asarray(pairs)
+    if lib is None or pairs.dtype != np.int32 or bits.dtype != np.uint8 or not (0 <= both < 256 and 0 <= either < 256):
+        return None
+    i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+    table = np.ascontiguousarray(bits)
+    mask = None if where is None else np.ascontiguousarray(where, dtype=bool)
+    keep = np.empty(len(i), dtype=bool)
+    lib.rs_pair_mask(_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
+                     None if mask is None else _ptr(mask), _ptr(keep))
+    return keep

@@ -18,6 +18,7 @@
  * rs_growth_edges the region-growth criteria (2.12-2.14) on each pair, in float32 as
  *                 segmentation.growing.growth_edges evaluates them.
  * rs_hop          clusters grown a few neighbour hops into allowed unlabelled points (integers only).
+ * rs_pair_mask    which pairs have given bits at both ends / at either end (booleans only).
  *
  * Compiled with -ffp-contract=off (no fused multiply-add: the same roundings as numpy's).
  */
@@ -596,5 +597,20 @@ RS_EXPORT void rs_hop(int64_t n, const int32_t *u, const int32_t *v, int64_t m, 
         if (!any) break;
         for (int64_t i = 0; i < n; ++i)
             if (target[i] >= 0) out[i] = target[i];
+    }
+}
+
+/* ------------------------------------------------------------------ pair masks */
+
+/* keep (m,) uint8: (bits[i] & bits[j] & both) == both, and ((bits[i] | bits[j]) & either) == either,
+ * and where[e] when where is given. */
+RS_EXPORT void rs_pair_mask(const int32_t *pi, const int32_t *pj, int64_t m, const uint8_t *bits, int both,
+                            int either, const uint8_t *where, uint8_t *keep) {
+    const uint8_t b = (uint8_t)both, a = (uint8_t)either;
+    for (int64_t e = 0; e < m; ++e) {
+        uint8_t x = bits[pi[e]], y = bits[pj[e]];
+        int ok = ((x & y & b) == b) & (((x | y) & a) == a);
+        if (where) ok &= where[e] != 0;
+        keep[e] = (uint8_t)ok;
     }
 }

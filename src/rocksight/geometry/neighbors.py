@@ -493,6 +493,31 @@ def pair_sums(pairs: np.ndarray, n_points: int, values: np.ndarray) -> np.ndarra
     return (np.bincount(a, weights=np.take(values, b), minlength=n_points)
             + np.bincount(b, weights=np.take(values, a), minlength=n_points))
 
+def pair_mask(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: int = 0,
+              where: np.ndarray | None = None) -> np.ndarray:
+    """(M,) bool: the pairs whose ends carry every bit of ``both`` at both ends and of ``either`` at one at least.
+
+    One gather per end of a per-point bit field (several boolean point masks
+    packed in one uint8) instead of one per mask, fused with the logic in the
+    compiled kernel when it is built (the same booleans).
+
+    Parameters
+    ----------
+    pairs : (M, 2) int
+    bits : (N,) uint8 (a bool array is one bit, 1)
+    both, either : int, bit masks in 0..255
+    where : (M,) bool, optional, and-ed in (e.g. the pairs passing the growth criteria)
+    """
+    bits = np.asarray(bits)
+    if bits.dtype == bool:
+        bits = bits.view(np.uint8)
+    found = _kernels.pair_mask(pairs, bits, both, either, where)
+    if found is not None:
+        return found
+    bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
+    keep = ((bi & bj & both) == both) & (((bi | bj) & either) == either)
+    return keep & where if where is not None else keep
+
 def connected_components(n_points: int, pairs: np.ndarray) -> np.ndarray:
     """(N,) int32 (int64 beyond 2^31 points): the connected component of each point in the graph of ``pairs``.
 
