@@ -11,8 +11,8 @@ import numpy as np
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
 from rocksight import _kernels
-from rocksight.geometry.neighbors import (cKDTree, near_target_mask, pair_sums, radius_graph, search_tree,
-                                          select_pairs, spacing_and_kth_distance)
+from rocksight.geometry.neighbors import (cKDTree, near_target_mask, pair_mask, pair_sums, radius_graph,
+                                          search_tree, select_pairs, spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
                                              percentiles, table_rows)
@@ -404,7 +404,7 @@ class RockSegmenter:
         th["eps_d"] = eps_d
         th["eps_c"] = self.max_color_difference if color is not None else None
         th["eps_theta"] = self.max_normal_angle
-        keep = passing & np.take(active, pairs[:, 0]) & np.take(active, pairs[:, 1]) if self.support_surface else passing
+        keep = pair_mask(pairs, active, both=1, where=passing) if self.support_surface else passing
         return connected_regions(len(xyz), pairs, keep), passing
 
     def _seed_rounds(self, xyz, feats: PointFeatures, candidate, components, spacing, th: dict):
@@ -505,7 +505,7 @@ class RockSegmenter:
         both ends in the support, ascending, when the caller has them).
         """
         if ground is None:
-            ground = np.flatnonzero(np.take(support, pairs[:, 0]) & np.take(support, pairs[:, 1]))
+            ground = np.flatnonzero(pair_mask(pairs, support, both=1))
         ground = ground[::max(1, ground.size // _TURN_SAMPLE)]
         floor = float(np.median(np.arccos(np.clip(pair_cos(normals, pairs, ground), 0, 1)))) if ground.size else 0.0
         limit = max(self.max_normal_angle, self.turn_noise_factor * floor)
@@ -544,8 +544,7 @@ class RockSegmenter:
         allowed = ~support & (clusters < 0) & in_color_range(color, self.color_min, self.color_max)
         reach = (clusters >= 0) | allowed
         bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
-        bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
-        edges = select_pairs(pairs, (bi & bj & 1).view(bool) & ((bi | bj) & 2).astype(bool))
+        edges = select_pairs(pairs, pair_mask(pairs, bits, both=1, either=2))
         eps_d = self.max_distance if self.max_distance > 0 else th["radius"]
         if eps_d < th["radius"]:
             near = np.einsum("ij,ij->i", xyz[edges[:, 0]] - xyz[edges[:, 1]], xyz[edges[:, 0]] - xyz[edges[:, 1]])
@@ -613,8 +612,7 @@ class RockSegmenter:
         reach = (clusters >= 0) | allowed
         # only passing pairs between rock/foot candidates with at least one foot candidate can matter
         bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
-        bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
-        edges = select_pairs(pairs, passing & (bi & bj & 1).view(bool) & ((bi | bj) & 2).astype(bool))
+        edges = select_pairs(pairs, pair_mask(pairs, bits, both=1, either=2, where=passing))
         unknown = None if color is None else np.isnan(color[:, 0])
         if unknown is not None and unknown.any() and len(edges):
             # a pair with an end of unknown colour passed (2.13) on geometry alone, so (2.13) cannot stop
@@ -723,8 +721,7 @@ class RockSegmenter:
         cand[ci[(llr <= _LLR_MIN) | (maha > _CHI2_2DOF_99)]] = False
         # flood from each cluster through candidates of that cluster only
         bits = cand.view(np.uint8) | ((cand | rock).view(np.uint8) << 1)
-        bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
-        e = select_pairs(pairs, ((bi | bj) & 1).view(bool) & (bi & bj & 2).astype(bool))
+        e = select_pairs(pairs, pair_mask(pairs, bits, both=2, either=1))
         src = np.concatenate([e[:, 0], e[:, 1]])
         dst = np.concatenate([e[:, 1], e[:, 0]])
         into = cand[dst]
