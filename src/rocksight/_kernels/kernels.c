@@ -334,11 +334,6 @@ static inline void keep_smallest(double *best, int64_t *found, int64_t k, double
     best[w] = v;
 }
 
-static int cmp_f64(const void *a, const void *b) {
-    double x = *(const double *)a, y = *(const double *)b;
-    return (x > y) - (x < y);
-}
-
 /* The k smallest squared distances from p to the points of grid g (into best, a max-heap), searched
  * in shells of growing Chebyshev distance up to max_shell (-1: no limit). A cell whose box is farther
  * than the k-th distance found so far is skipped; the search stops when the next shell is farther than
@@ -389,7 +384,7 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
 
 /* For each of the q query points, the k smallest squared distances to the n points (ascending) into
  * d2 (q, k). k <= n. h: a first guess of the cell size (the answer does not depend on it: the grid is
- * rebuilt once so that a query's cell holds about 2k points). Grids of 4x, 16x, ... coarser cells are
+ * rebuilt once so that a query's cell holds about k points). Grids of 4x, 16x, ... coarser cells are
  * built when first needed: a query starts in the finest grid whose cell around it holds k / 4 points,
  * and one not done within 2 shells there (an isolated point) is searched again in the next coarser one.
  * Returns 0, -1 out of memory, -2 grid overflow. */
@@ -417,7 +412,7 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
                 while (w > 0 && pop[w - 1] > v) { pop[w] = pop[w - 1]; --w; }
                 pop[w] = v;
             }
-            double median = (double)pop[sample / 2], target = 2.0 * (double)k + 1.0;
+            double median = (double)pop[sample / 2], target = (double)k + 1.0;
             free(pop);
             double scale = sqrt(target / (median > 1.0 ? median : 1.0)); /* a surface: population ~ h^2 */
             if (scale < 0.05) scale = 0.05;
@@ -451,7 +446,12 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
             }
             if (knn_in_grid(G, xyz, p, k, top ? -1 : 2, best)) break;
         }
-        qsort(best, (size_t)k, sizeof(double), cmp_f64); /* ascending */
+        for (int64_t u = 1; u < k; ++u) { /* ascending (insertion sort: k is small) */
+            double v = best[u];
+            int64_t w = u;
+            while (w > 0 && best[w - 1] > v) { best[w] = best[w - 1]; --w; }
+            best[w] = v;
+        }
         memcpy(d2 + k * a, best, sizeof(double) * (size_t)k);
     }
     free(best);
