@@ -194,3 +194,42 @@ def test_adaptive_ransac_finds_the_plane_and_draws_few_hypotheses_when_inliers_d
     assert _angle(plane.normal, np.array([0.0, 0.0, 1.0])) < 0.5 or _angle(plane.normal, [0.0, 0.0, -1.0]) < 0.5
     assert plane.inlier_ratio > 0.85
     assert counter.drawn == 3 * 29  # log(1e-3) / log(1 - 0.6^3) -> 29 triples settle it
+
+
+def test_kernel_normal_is_nearer_the_footprint_truth_than_the_footprint_scale_fit_on_a_noisy_curved_rock():
+    # A 6 cm-radius cap (a cobble) with 1.5 mm noise: the Gaussian-weighted quadric draws on the points round
+    # the footprint, so over 8 draws it is nearer the true mean normal than the quadratic within the footprint.
+    from rocksight.sampling.surface import _kernel_normal
+
+    rng = np.random.default_rng(11)
+    errs_foot, errs_kernel = [], []
+    for _ in range(8):
+        pts, c = _sphere_cap(rng, 0.06, 12000, 0.0015)
+        d = np.array([0.25, -0.2, -1.0])
+        point = c + 0.06 * d / np.linalg.norm(d)
+        truth = (point - c) / 0.06
+        start = truth + [0.04, 0.03, 0.0]
+        start /= np.linalg.norm(start)
+        n1, se1 = _quadratic_mean_normal(pts, point, start, R, R)
+        n, se, cut = _kernel_normal(pts, point, start, se1, R, R)
+        assert se == se1 and 1.5 * R < cut <= 2.0 * R  # the gate's error is the footprint-scale one
+        errs_foot.append(_angle(n1, truth))
+        errs_kernel.append(_angle(n, truth))
+    assert np.mean(errs_kernel) < 0.8 * np.mean(errs_foot)
+    assert np.mean(errs_kernel) < 1.0
+
+
+def test_kernel_normal_widens_on_a_sparse_scan_and_falls_back_without_points():
+    from rocksight.sampling.surface import _kernel_normal
+
+    rng = np.random.default_rng(2)
+    uv = rng.uniform(-0.06, 0.06, (80, 2))  # about 14 points within the 1.9R cut, fewer than KERNEL_MIN_POINTS
+    tilt = np.radians(20.0)
+    pts = np.column_stack([uv[:, 0], uv[:, 1], 0.7 + np.tan(tilt) * uv[:, 0] + rng.normal(0, 0.001, len(uv))])
+    point = np.array([0.0, 0.0, 0.7])
+    truth = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
+    n, se, cut = _kernel_normal(pts, point, np.array([0.0, 0.0, -1.0]), float("nan"), R, 2 * R)
+    assert cut > 2.0 * R and _angle(n, truth) < 3.0 and np.isfinite(se)  # the start was 20 deg off
+    start = np.array([0.0, 0.0, -1.0])
+    n, se, cut = _kernel_normal(pts[:5], point, start, 0.01, R, R)  # too few points: the given estimate
+    assert np.array_equal(n, start) and se == 0.01
