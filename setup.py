@@ -7,6 +7,8 @@ rocksight uses its numpy / scipy path, which gives the same results, more slowly
 """
 
 import sys
+import zlib
+from pathlib import Path
 
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
@@ -28,12 +30,16 @@ class _OptionalBuildExt(build_ext):
             print(f"rocksight: compiled kernels not built ({error}); using the numpy path", file=sys.stderr)
 
 
+_SOURCE = "src/rocksight/_kernels/kernels.c"
 # no fused multiply-add: the kernels round as numpy does (their results are compared bit for bit)
 _FLAGS = [] if sys.platform == "win32" else ["-O2", "-ffp-contract=off", "-fvisibility=hidden"]
+# the source's hash, built in: rocksight does not load a library built from another kernels.c (a stale
+# editable build after a pull), it takes the numpy path until `pip install -e .` builds it again
+_HASH = f"{zlib.crc32(Path(__file__).resolve().parent.joinpath(_SOURCE).read_bytes()):08x}"
 
 setup(
-    ext_modules=[Extension("rocksight._kernels._native", ["src/rocksight/_kernels/kernels.c"],
-                           extra_compile_args=_FLAGS, libraries=[] if sys.platform == "win32" else ["m"],
-                           optional=True)],
+    ext_modules=[Extension("rocksight._kernels._native", [_SOURCE], extra_compile_args=_FLAGS,
+                           define_macros=[("RS_SOURCE_HASH", f'"{_HASH}"')],
+                           libraries=[] if sys.platform == "win32" else ["m"], optional=True)],
     cmdclass={"build_ext": _OptionalBuildExt},
 )

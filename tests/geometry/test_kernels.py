@@ -185,3 +185,17 @@ def test_pair_masks_are_the_numpy_paths(monkeypatch):
     bi, bj = bits[pairs[:, 0]], bits[pairs[:, 1]]
     np.testing.assert_array_equal(fast[1], (bi & bj & 1 > 0) & ((bi | bj) & 2 > 0))
     np.testing.assert_array_equal(fast[5], (bi == 1) & (bj == 1))
+
+
+@needs_kernels
+def test_a_library_built_from_another_source_is_not_used(tmp_path):
+    import shutil
+
+    built = _kernels.library_path()
+    shutil.copy(built, tmp_path / built.name)
+    source = (built.parent / "kernels.c").read_bytes()
+    (tmp_path / "kernels.c").write_bytes(source)
+    assert _kernels._bind(tmp_path / built.name).rs_version() == 1  # its own source: loaded
+    (tmp_path / "kernels.c").write_bytes(source + b"\n/* edited after the build */\n")
+    with pytest.raises(AttributeError, match="another kernels.c"):
+        _kernels._bind(tmp_path / built.name)

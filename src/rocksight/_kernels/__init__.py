@@ -3,7 +3,9 @@
 ``pip install`` builds ``kernels.c`` into ``_native*.so`` beside this file as an
 optional extension (``setup.py``): plain C, no Python or numpy headers, so a C
 compiler alone is enough. Where it was not built (no compiler), or with
-``ROCKSIGHT_NO_KERNELS=1`` in the environment, :func:`available` is False and
+``ROCKSIGHT_NO_KERNELS=1`` in the environment, or when the library was built
+from another ``kernels.c`` than the one beside it (an editable install after a
+pull: ``pip install -e .`` builds it again), :func:`available` is False and
 every caller takes its numpy / scipy path, which gives the same results
 (``tests/geometry/test_kernels.py`` runs both).
 
@@ -55,6 +57,13 @@ def _bind(path: Path):
     p, i64, f64 = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
     if lib.rs_version() != 1:
         raise AttributeError("kernel version")
+    lib.rs_source_hash.restype = ctypes.c_char_p
+    source = path.parent / "kernels.c"
+    if source.exists():  # a library built from another kernels.c (an editable install after a pull): not used
+        import zlib
+
+        if lib.rs_source_hash().decode() != f"{zlib.crc32(source.read_bytes()):08x}":
+            raise AttributeError("the library was built from another kernels.c: pip install -e . rebuilds it")
     lib.rs_radius_csr.argtypes = [p, i64, f64, p, ctypes.POINTER(ctypes.c_void_p)]
     lib.rs_radius_csr.restype = i64
     lib.rs_free.argtypes = [p]

@@ -42,6 +42,12 @@ RS_EXPORT void *PyInit__native(void) { return 0; }
  * e.g. x87): their roundings would not be numpy's, so rocksight does not use them. */
 RS_EXPORT int rs_version(void) { return FLT_EVAL_METHOD == 0 ? 1 : 0; }
 
+/* This file's CRC-32 in hex, given by setup.py at build time ("" if not given). */
+#ifndef RS_SOURCE_HASH
+#define RS_SOURCE_HASH ""
+#endif
+RS_EXPORT const char *rs_source_hash(void) { return RS_SOURCE_HASH; }
+
 /* ------------------------------------------------------------------ hashed voxel grid */
 
 typedef struct {
