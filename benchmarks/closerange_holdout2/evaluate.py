@@ -160,11 +160,13 @@ def main(argv=None) -> int:
             rows.append(dict(sensor=sensor, seed=seed, shape=info["shape"], size=info["size"],
                              lithology=info["lithology"], distance=info["distance"], tilt_deg=info["tilt_deg"],
                              points=len(view.xyz), rock_share=info["rock_share_of_points"],
-                             second_rock=info["second_rock"] is not None, gen_s=tg, gen_cpu_s=cg, pose_wall_s=t, pose_cpu_s=cpu,
+                             second_rock=info["second_rock"] is not None, gen_s=tg, gen_cpu_s=cg, pose_wall_s=t,
+                             pose_cpu_s=cpu,
                              **s))
             print(f"{sensor:<7}{seed:>5} {info['shape']:<14}{info['size']:>5.2f}{info['distance']:>6.2f}"
                   f"{info['tilt_deg']:>6.1f}{len(view.xyz):>8}{100 * info['rock_share_of_points']:>6.1f} | "
-                  f"{s['status']!s:<12}{s['lands_on']!s:<12}{s['pos_cm']:>7.3f}{s['normal_deg']:>8.2f}{s['normal_plane_deg']:>6.2f}"
+                  f"{s['status']!s:<12}{s['lands_on']!s:<12}{s['pos_cm']:>7.3f}{s['normal_deg']:>8.2f}"
+                  f"{s['normal_plane_deg']:>6.2f}"
                   f"{cg:>6.1f}{cpu:>6.1f}"
                   + (f"  | true labels: {s['oracle_status']} on {s['oracle_lands_on']} {s['oracle_pos_cm']:.3f} cm "
                      f"{s['oracle_normal_deg']:.2f} deg" if a.oracle else ""), flush=True)
@@ -181,7 +183,8 @@ def main(argv=None) -> int:
         nrm_m, nrm_se = _mean_se([r["normal_deg"] for r in hits])
         npl_m, npl_se = _mean_se([r["normal_plane_deg"] for r in hits])
         on_rock = [r for r in g if r["lands_on"] == "rock"]
-        summary[sensor] = dict(views=len(g), hits=len(hits), hit_rate=p, hit_rate_se=float(np.sqrt(p * (1 - p) / len(g))),
+        summary[sensor] = dict(views=len(g), hits=len(hits), hit_rate=p,
+                               hit_rate_se=float(np.sqrt(p * (1 - p) / len(g))),
                                on_target_any_status=len(on_rock),
                                pos_cm_mean=pos_m, pos_cm_se=pos_se,
                                pos_cm_max=max((r["pos_cm"] for r in hits), default=None),
@@ -195,7 +198,8 @@ def main(argv=None) -> int:
         sm = summary[sensor]
         line = f"  {sensor:<7} hit {len(hits):>2}/{len(g):<2} ({100 * p:.0f} +- {100 * sm['hit_rate_se']:.0f} %)"
         if hits:
-            line += (f"  pos {pos_m:.3f} +- {pos_se:.3f} cm (max {sm['pos_cm_max']:.3f}, {sm['pos_within_0p5cm']} <= 0.5)"
+            line += (f"  pos {pos_m:.3f} +- {pos_se:.3f} cm (max {sm['pos_cm_max']:.3f}, "
+                     f"{sm['pos_within_0p5cm']} <= 0.5)"
                      f"  normal {nrm_m:.2f} +- {nrm_se:.2f} deg (max {sm['normal_deg_max']:.2f}, "
                      f"{sm['normal_within_1deg']} <= 1.0; against the footprint's plane {npl_m:.2f} +- {npl_se:.2f})")
         print(line)
@@ -210,7 +214,8 @@ def main(argv=None) -> int:
             summary[sensor]["true_labels"] = dict(hits=len(hits), pos_cm_mean=pm, pos_cm_se=ps, normal_deg_mean=nm,
                                                   normal_deg_se=ns,
                                                   statuses=dict(Counter(r["oracle_status"] for r in g)))
-            print(f"  {sensor:<7} hit {len(hits):>2}/{len(g):<2}  pos {pm:.3f} +- {ps:.3f} cm  normal {nm:.2f} +- {ns:.2f} deg"
+            print(f"  {sensor:<7} hit {len(hits):>2}/{len(g):<2}  pos {pm:.3f} +- {ps:.3f} cm  "
+                  f"normal {nm:.2f} +- {ns:.2f} deg"
                   f"  statuses {summary[sensor]['true_labels']['statuses']}")
     print("views without a hit (status, where the chosen point lands, message, candidate rejection reasons):")
     for r in rows:

@@ -500,7 +500,8 @@ def build_scene(rng):
         mat.bands = None
     rv, rf, rinfo = build_rock(rng, shape, size)
     if "foliation_normal" in rinfo:
-        mat.bands = (np.array(rinfo["foliation_normal"]), rinfo["layer_spacing"] * rng.integers(1, 4), rng.uniform(0.05, 0.25))
+        mat.bands = (np.array(rinfo["foliation_normal"]), rinfo["layer_spacing"] * rng.integers(1, 4),
+                     rng.uniform(0.05, 0.25))
     R = _tilted_up_rotation(rng, {"block": 30, "layered_block": 30}.get(shape, 18))
     rv = rv @ R.T
     bury = rng.uniform(*{"cobble": (0.15, 0.5), "vesicular": (0.1, 0.4), "slab": (0.1, 0.5),
@@ -808,7 +809,7 @@ def sense_rgbd(rng, scene, light, T_world_cam, info):
     win = _odd(7 * sc)
     f, d = _pixel_rays(W, H, hfov)
     R, c = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    t, tri, L, glare, alb_all = _render(scene, light, T_world_cam, d)
+    t, tri, _, glare, alb_all = _render(scene, light, T_world_cam, d)
     du = _unit(d)
     z = np.where(tri >= 0, t * du[:, 2], np.nan)
     valid = (tri >= 0) & (z > 0.2) & (z < 4.0)
@@ -827,7 +828,6 @@ def sense_rgbd(rng, scene, light, T_world_cam, info):
     wn = rng.normal(size=(H, W))
     corr = _box(wn, win) * win
     noise_px = sc * sig_d * (0.7 * corr + 0.3 * wn).ravel() / np.sqrt(0.49 + 0.09)
-    zt = z.copy()
     zn = f * base / (f * base / np.where(valid, z, 1.0) + noise_px)
     zn = np.round(zn * 1000) / 1000                       # 1 mm depth units
     # flying pixels: across a depth edge the sensor reports something in between
@@ -849,7 +849,8 @@ def sense_rgbd(rng, scene, light, T_world_cam, info):
     labels = scene.face_class[tri[keep]]
     info.update(sensor_model=dict(kind="active IR stereo depth + colour", width=W, height=H,
                                   hfov_deg=float(np.degrees(hfov)), baseline=float(base),
-                                  disparity_noise_native_px=float(sig_d), window_px=win, flying=int(art.ravel()[keep].sum())))
+                                  disparity_noise_native_px=float(sig_d), window_px=win,
+                                  flying=int(art.ravel()[keep].sum())))
     return pts[inside], rgb[inside], labels[inside], art.ravel()[keep][inside]
 
 
@@ -865,7 +866,7 @@ def sense_stereo(rng, scene, light, T_world_cam, info):
     sig_d = rng.uniform(0.15, 0.5)                      # native px (outdoor natural texture, SGM-like)
     f, d = _pixel_rays(W, H, hfov)
     R, c = T_world_cam[:3, :3], T_world_cam[:3, 3]
-    t, tri, L, glare, _ = _render(scene, light, T_world_cam, d)
+    t, tri, L, _, _ = _render(scene, light, T_world_cam, d)
     img, _ = expose(rng, L.reshape(H, W, 3), (tri >= 0).reshape(H, W))
     du = _unit(d)
     hit = tri >= 0
@@ -979,7 +980,8 @@ def sense_lidar(rng, scene, light, T_world_cam, info):
     rgb, inside = _colour_points(rng, scene, light, T_world_cam, pts, W, H, hfov, 0.0, rng.uniform(0.1, 0.5))
     info.update(sensor_model=dict(kind="spinning multi-beam LiDAR", channels=nch, vfov_deg=float(np.degrees(vfov)),
                                   columns=ncol, range_noise=float(sig_r), aperture=float(aperture),
-                                  divergence_deg=float(np.degrees(diverg)), colour_camera_hfov_deg=float(np.degrees(hfov)),
+                                  divergence_deg=float(np.degrees(diverg)),
+                                  colour_camera_hfov_deg=float(np.degrees(hfov)),
                                   mixed=int(art.sum())))
     return pts[inside], rgb[inside], lab[inside], art[inside]
 

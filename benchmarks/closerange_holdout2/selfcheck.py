@@ -54,7 +54,7 @@ def check(sensor, seed):
     pick = rock[on][:: max(1, on.sum() // 40)]
     facing = []
     for i in pick:
-        q, cls = v.truth_along_ray(x[i])
+        q, _ = v.truth_along_ray(x[i])
         n = v.truth_normal(q, 0.015)
         facing.append(n @ (-q / np.linalg.norm(q)) > 0)
     if np.mean(facing) < 0.9:
