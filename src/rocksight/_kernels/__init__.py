@@ -166,8 +166,7 @@ def moment_sums(centred: np.ndarray, indptr: np.ndarray, indices: np.ndarray) ->
     indptr = np.ascontiguousarray(indptr, dtype=np.int64)
     indices = np.ascontiguousarray(indices)
     out = np.empty((n, 10))
-    scratch = np.empty((n, 10))
-    lib.rs_moment_sums(_ptr(centred), n, _ptr(indptr), _ptr(indices), _ptr(out), _ptr(scratch))
+    lib.rs_moment_sums(_ptr(centred), n, _ptr(indptr), _ptr(indices), _ptr(out), None)
     return out
 
 

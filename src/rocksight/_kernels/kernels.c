@@ -216,7 +216,7 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
         return rc == 1 ? -1 : -2;
     }
     const double r2 = r * r;
-    int64_t cap = 8 * n + 16, m = 0;
+    int64_t cap = 24 * n + 16, m = 0; /* pages never written cost nothing: room for ~48 neighbours each */
     double *sx = (double *)malloc(sizeof(double) * 3 * (size_t)n);
     int32_t *lo_of = (int32_t *)malloc(sizeof(int32_t) * cap);
     int32_t *hi_of = (int32_t *)malloc(sizeof(int32_t) * cap);
@@ -467,41 +467,41 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
 
 /* ------------------------------------------------------------------ neighbourhood sums */
 
+static inline void moments_of(const double *c, double *m) {
+    double x = c[0], y = c[1], z = c[2];
+    m[0] = x; m[1] = y; m[2] = z;
+    m[3] = x * x; m[4] = y * y; m[5] = z * z;
+    m[6] = x * y; m[7] = x * z; m[8] = y * z;
+    m[9] = 1.0;
+}
+
 /* out (n, 10) = (U @ v + U^T @ v) + v, v = [x, y, z, xx, yy, zz, xy, xz, yz, 1] of the centred
- * points c (n, 3); U the CSR upper triangle (indptr int64, indices int32). `down` (n, 10) scratch. */
+ * points c (n, 3); U the CSR upper triangle (indptr int64, indices int32, rows ascending). As scipy:
+ * (U v)_i summed along row i, (U^T v)_i over the rows i' < i in ascending order, then the two added,
+ * then v_i. One pass over the rows in ascending order: out[j] collects (U^T v)_j from the rows before
+ * j, so it is complete when row j is reached. `unused` is not touched (kept for the signature). */
 RS_EXPORT void rs_moment_sums(const double *c, int64_t n, const int64_t *indptr, const int32_t *indices,
-                              double *out, double *down) {
-    double *mom = (double *)malloc(sizeof(double) * 10 * (size_t)(n ? n : 1));
-    if (!mom) return;
-    for (int64_t i = 0; i < n; ++i) {
-        double x = c[3 * i], y = c[3 * i + 1], z = c[3 * i + 2];
-        double *m = mom + 10 * i;
-        m[0] = x; m[1] = y; m[2] = z;
-        m[3] = x * x; m[4] = y * y; m[5] = z * z;
-        m[6] = x * y; m[7] = x * z; m[8] = y * z;
-        m[9] = 1.0;
-    }
+                              double *out, double *unused) {
+    (void)unused;
     memset(out, 0, sizeof(double) * 10 * (size_t)n);
-    memset(down, 0, sizeof(double) * 10 * (size_t)n);
     for (int64_t i = 0; i < n; ++i) {
-        double up[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
-        const double *mi = mom + 10 * i;
+        double up[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0}, mi[10], mj[10];
+        moments_of(c + 3 * i, mi);
         for (int64_t s = indptr[i]; s < indptr[i + 1]; ++s) {
             int64_t j = indices[s];
-            const double *mj = mom + 10 * j;
-            double *dj = down + 10 * j;
+            double *dj = out + 10 * j;
+            moments_of(c + 3 * j, mj);
             for (int t = 0; t < 10; ++t) {
                 up[t] += mj[t];
                 dj[t] += mi[t];
             }
         }
-        for (int t = 0; t < 10; ++t) out[10 * i + t] = up[t];
+        double *oi = out + 10 * i;
+        for (int t = 0; t < 10; ++t) {
+            double total = up[t] + oi[t];
+            oi[t] = total + mi[t];
+        }
     }
-    for (int64_t e = 0; e < 10 * n; ++e) {
-        out[e] += down[e];
-        out[e] += mom[e];
-    }
-    free(mom);
 }
 
 /* out (n, ncol) = bincount(i, v[j]) + bincount(j, v[i]) for each column of v (n, ncol), each bincount
