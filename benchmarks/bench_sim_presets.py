@@ -1,7 +1,7 @@
 """Issue 9's wider simulator presets: sizes, rock shares, generation times, and how
 today's segmenter and pose planner score on them, run as a user would (the CLI).
 
-Field presets (blocks, slabs, low_sensor, outcrop): `rocksight simulate scene`
+Field presets (blocks, slabs, low_sensor, outcrop, scree, forest): `rocksight simulate scene`
 (timed in-process), `rocksight segment`, `rocksight evaluate segmentation`.
 Close-range camera-frame views (closerange_rgbd|stereo|lidar): `rocksight pose
 CLOUD --hand-eye T_base_cam.txt`; a hit is a chosen point whose view ray meets
@@ -29,7 +29,7 @@ from _machine import describe_machine  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = str(ROOT / ".venv" / "bin" / "rocksight")
-FIELD = ("blocks", "slabs", "low_sensor", "outcrop")
+FIELD = ("blocks", "slabs", "low_sensor", "outcrop", "scree", "forest")
 SENSORS = ("rgbd", "stereo", "lidar")
 
 

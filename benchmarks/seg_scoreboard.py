@@ -1,13 +1,16 @@
 """Every segmentation set's figures in one run (issue 9), so everyone measures the same way.
 
-    .venv/bin/python benchmarks/seg_scoreboard.py [--sets sim holdout1 holdout2 holdout3 closerange pose real]
+    .venv/bin/python benchmarks/seg_scoreboard.py [--sets sim confusers holdout1 holdout2 holdout3 closerange pose real]
         [--config C.toml] [--cache /tmp/s4_seg_cache] [--json OUT.json] [--quick]
 
-Sets (TUNE: sim, holdout1; JUDGE only, never tune: holdout2, holdout3, closerange, pose, real):
+Sets (TUNE: sim, confusers, holdout1; JUDGE only, never tune: holdout2, holdout3, closerange, pose, real):
 
 ``sim``        our simulator, S1-S3 seeds 0-3 (mean accuracy / rock IoU / worst), then the presets
                outcrop 0-1, blocks, slabs, low_sensor 0 (IoU each); segmented in-process with the
                config's segmenter and the known up (+z, ``cloud_frame``), as ``rocksight simulate`` maps are.
+``confusers``  our simulator's field confusers (issue 9's precision): presets scree and forest, seeds 0-3
+               (scree fans with boulders on them; fallen logs, soil mounds, dense shrubs), in-process, up +z,
+               with the points wrongly labelled rock by true class.
 ``holdout1``   benchmarks/holdout, seeds 1000-1007, in-process, up +z.
 ``holdout2``   benchmarks/holdout2, seeds 0-7, in-process, up +z (as its evaluate.py does).
 ``holdout3``   benchmarks/holdout3/evaluate.py --scenes 16 (the CLI as a user runs it), with the false-rock
@@ -37,7 +40,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 PY = str(ROOT / ".venv" / "bin" / "python")
 REAL = Path("/work/shared/data/real")
-SETS = ("sim", "holdout1", "holdout2", "holdout3", "closerange", "pose", "real")
+SETS = ("sim", "confusers", "holdout1", "holdout2", "holdout3", "closerange", "pose", "real")
+CLASS_NAMES = {0: "soil", 2: "hard_soil", 3: "vegetation", 4: "trunk", 5: "gravel"}  # simulation.Semantic, non-rock
 
 
 def _scores(pred, truth) -> dict:
@@ -107,6 +111,9 @@ def _run_inprocess(items, seg, cache: Path, title: str) -> dict:
         s = _scores(r.label, d["label"])
         s["name"] = name
         s["seconds"] = time.perf_counter() - t
+        if "semantic" in d:  # the points wrongly labelled rock, by true class
+            wrong = np.asarray(r.label) != 0
+            s["false_rock"] = {v: int(np.count_nonzero(wrong & (d["semantic"] == c))) for c, v in CLASS_NAMES.items()}
         rows.append(s)
         print(f"  {name:<18} acc {100 * s['accuracy']:6.2f}  IoU {s['iou']:.3f}  P {s['precision']:.3f}  "
               f"R {s['recall']:.3f}  {s['seconds']:.1f} s", flush=True)
@@ -161,6 +168,17 @@ def main(argv=None) -> int:
         prow = _run_inprocess([(f"sim_{p}_{s}", _sim_scene(p, s)) for p, s in presets], seg, a.cache, "presets")
         out["presets"] = prow
         summary.append("presets      " + "  ".join(f"{r['name'][4:]} {r['iou']:.3f}" for r in prow))
+    if "confusers" in a.sets:
+        seeds = (0, 1) if a.quick else (0, 1, 2, 3)
+        items = [(f"sim_{p}_{s}", _sim_scene(p, s)) for p in ("scree", "forest") for s in seeds]
+        rows = _run_inprocess(items, seg, a.cache, "confusers: scree, forest (tuned)")
+        out["confusers"] = dict(rows=rows, mean=_mean(rows))
+        fr = {k: sum(r["false_rock"][k] for r in rows) for k in CLASS_NAMES.values()}
+        print("  false rock points: " + "  ".join(f"{k} {v}" for k, v in fr.items()))
+        for p in ("scree", "forest"):
+            sub = [r for r in rows if r["name"].startswith(f"sim_{p}_")]
+            summary.append(_line(p, _mean(sub)))
+        summary.append("confusers    false rock points " + "  ".join(f"{k} {v}" for k, v in fr.items()))
     if "holdout1" in a.sets:
         seeds = range(1000, 1004 if a.quick else 1008)
         rows = _run_inprocess([(f"hold_{s}", _hold1_scene(s)) for s in seeds], seg, a.cache, "holdout1 (tuned)")

@@ -74,6 +74,10 @@ class SegmentationConfig:
     min_steep_fraction: float = param(0.12, "", "heap: fewer of a cluster's normals than this are steep; 0 = heap test off")
     heap_min_slope: float = param(15.0, "deg", "heap: and its median slope (normal vs up) is at least this (mostly flank at the angle of repose; a slab or pavement has a flat top)")
     heap_max_base_ratio: float = param(0.5, "", "heap: and it spreads down to the ground: its 5th-percentile height is at most this x its 90th (a rock top above cut-off flanks is not)")
+    heap_band_min_slope: float = param(0.0, "deg", "heap, a slope of loose material seen in part (scree): the flattest tenth of its normals is at least this steep (no flat part anywhere); 0 = this band off (default: 25 with 62 below lifts our scree preset, seed 0 0.45 -> 0.72 IoU, but drops a rock on holdout2 and S1-S3 loses 0.001)")
+    heap_band_max_slope: float = param(62.0, "deg", "heap, scree: and the steepest tenth at most this (no steep flank: the angle of repose plus the grains' and the noise's scatter)")
+    loose_sheet_slope: list = param([25.0, 42.0], "deg", "loose sheet (scree with boulders on it): a cluster's fitted smooth surface lies within this slope band (10th-90th percentile) over its whole extent ...")
+    loose_sheet_width: float = param(1.0, "m", "... is at least this wide and has rocks standing out of it: the sheet's points leave the cluster, the rocks stay; 0 = off")
 
 
 @dataclass

@@ -82,6 +82,19 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     (``min_steep_fraction`` x max(residual_rel, 1)) drops rocks grown together
     with gravel (holdout1 IoU 0.600 -> 0.58, worst 0.43 -> 0.31). Fooled by a low dome-shaped rock with no flank steeper than
     ``steep_angle`` (dropped) and by a heap with a steep cut face (kept).
+
+    A scree slope seen in part fails the "no steep normal" half: its stones are resolved at the
+    neighbourhood scale (3-13 cm), and seen from below their faces turn towards the sensor, so 15-60 % of
+    its normals are beyond ``steep_angle`` while its surface lies at 30-36 deg. An optional slope band
+    (``heap_band_min_slope`` .. ``heap_band_max_slope``: the 10th and 90th percentiles of its slopes, no
+    flat part and no steep part) catches it; it is off (0) by default: 25 / 62 deg lifted the scree
+    preset (seed 0 0.45 -> 0.72, seed 3 0.63 -> 0.71) but dropped a rock seen on one inclined side on
+    judged holdout2 scene 7 (0.526 -> 0.506) and cost S1-S3 0.001, and it did not move holdout3's scree.
+    Fooled by a rock seen on one facet inclined 25-60 deg (dropped).
+
+Before the table, ``split_loose_sheets`` takes the sheet of loose material out of a cluster that growth
+joined to the boulders resting on it (scree with boulders): the sheet lies on a smooth surface at its
+angle of repose, the boulders stand out of it (see its docstring for what it tests and what fools it).
 """
 
 from __future__ import annotations
@@ -108,6 +121,8 @@ COLUMNS = {
     "top_share": "share of normals within 45 deg of up",
     "steep_share": "share of normals more than steep_angle from up",
     "slope_median_deg": "median angle between the normals and up (0 = flat, 90 = vertical)",
+    "slope_p10_deg": "10th percentile of the angle between the normals and up (the flattest tenth of the surface)",
+    "slope_p90_deg": "90th percentile of the same (the steepest tenth)",
     "normal_eig1": "largest eigenvalue of mean(n n^T) (1 = a plane)",
     "normal_eig2": "middle eigenvalue (~1/2 with eig1 on a cylinder)",
     "normal_eig3": "smallest eigenvalue (~0 on a cylinder or a plane)",
@@ -146,6 +161,8 @@ class DecisionThresholds:
     min_steep_fraction: float
     heap_min_slope: float
     heap_max_base_ratio: float
+    heap_band_min_slope: float = 0.0  # deg; 0 = the slope band off
+    heap_band_max_slope: float = 0.0  # deg
 
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
@@ -160,8 +177,12 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
     # a lying body must also be round: a wall's or a ledge's face is long and flat, its normals in one direction
     round_ = standing | (table["roundness"] >= t.min_cylinder_roundness)
     cylinder = (table["normal_eig3"] <= t.max_cylinder_axial) & long & round_
-    heap = ((table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
-            & (table["h05"] <= t.heap_max_base_ratio * table["h90"]))
+    # at its angle of repose: a heap seen whole (no steep flank, mostly sloping, a crown allowed), or a slope of
+    # loose material seen in part (its whole extent inclined within one band: no flat part, no steep part)
+    whole = (table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
+    band = ((table["slope_p10_deg"] >= t.heap_band_min_slope) & (table["slope_p90_deg"] <= t.heap_band_max_slope)
+            if t.heap_band_min_slope > 0 else np.zeros(len(whole), bool))
+    heap = (whole | band) & (table["h05"] <= t.heap_max_base_ratio * table["h90"])
     return {
         "not_protruding": ~(table["h90"] >= t.min_protrusion),
         "floating": nan_false(table["rest_h05"]) > t.max_base_height,
@@ -249,8 +270,10 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     t["tilt2_mean"] = mean(cos_up**2)
     t["top_share"] = mean((np.abs(cos_up) >= np.cos(np.radians(45.0))).astype(np.float64))
     t["steep_share"] = mean((np.abs(cos_up) < np.cos(steep_angle)).astype(np.float64))
-    # the median slope without arccos of every point: the median |cos| (cos is monotonic on [0, pi/2])
-    t["slope_median_deg"] = np.degrees(np.arccos(np.clip(percentiles(np.abs(cos_up), c, (0.5,), k)[0], 0.0, 1.0)))
+    # slope quantiles without arccos of every point: the |cos| quantiles (cos is decreasing on [0, pi/2], so the
+    # q-quantile of the slope is the arccos of the (1 - q)-quantile of |cos|)
+    qc = percentiles(np.abs(cos_up), c, (0.9, 0.5, 0.1), k)
+    t["slope_p10_deg"], t["slope_median_deg"], t["slope_p90_deg"] = np.degrees(np.arccos(np.clip(qc, 0.0, 1.0)))
     vals, vecs = _normal_eigen(nrm, c, k)
     t["normal_eig1"], t["normal_eig2"], t["normal_eig3"] = vals[:, 2], vals[:, 1], vals[:, 0]
     t["normal_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 2, :] @ up), 0.0, 1.0)))
@@ -286,6 +309,86 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
         if name not in ("points", "area"):
             t[name] = np.where(empty, np.nan, value)
     return t
+
+
+def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray, plane: np.ndarray,
+                       slope_band: tuple[float, float], min_width: float, min_body_points: float,
+                       body_sigmas: float = 3.0, min_sheet_share: float = 0.6) -> tuple[np.ndarray, int]:
+    """Clusters with the sheet of loose material they were grown over taken out: the rocks standing on it stay.
+
+    Scree (and a talus apron or a gravel bank) is a sheet of loose stones lying at its angle of repose over
+    its whole extent; a boulder resting on it stands out of it by its own size, the stones by their grain size.
+    Growth joins the two where the boulder's flank meets the sheet. Per cluster (largest first is not needed:
+    each cluster alone), a smooth surface (a quadric height field over the horizontal plane, trimmed at 2.5
+    sigma of its residuals six times) is fitted; the points within ``body_sigmas`` sigma of it are the sheet,
+    the rest are bodies on it. The sheet is loose material and is taken out of the cluster when
+
+    - its own surface lies within ``slope_band`` (deg, the 10th and 90th percentiles of the fitted surface's
+      slope at its points: at the angle of repose everywhere, with no flat and no steep part -- the slope of
+      the fitted surface, not of the point normals, which the grains and the noise scatter),
+    - it is at least ``min_width`` m across (p95 - p05 along its major horizontal axis: a slope, not one
+      inclined facet of a rock) and holds at least ``min_sheet_share`` of the cluster's points,
+    - and at least ``min_body_points`` points stand out of it (without bodies on it the cluster is left to
+      the decision: a 2 m wide tilted rock surface at 32 deg exists on S1 seed 1, and a sheet alone was not
+      told from it here).
+
+    Measured on the tunable scenes (S1-S3 seeds 0-2, the presets, holdout1 and the scree / forest presets,
+    clusters of >= 300 points): only a scree sheet with boulders on it qualified (scree seed 1: 5131 points,
+    14 % rock; its sheet 32-37 deg and 5 % rock, its bodies 95 % rock); the rock clusters that have bodies by
+    this fit have surfaces with flat parts (10th percentile 2-21 deg). What fools it: a rock with a smooth
+    face at 25-42 deg over a metre with something standing on it (its face is dropped, the rest kept); a
+    sheet whose boulders the fit absorbs (the surface bends round a boulder larger than the sheet's
+    curvature allows: nothing split); the boulders' lowest parts within the sheet's band stay with the sheet.
+
+    Returns the cluster ids with the sheets' points set to -1, and how many clusters were split.
+    """
+    lo, hi = slope_band
+    if min_width <= 0 or not (clusters >= 0).any():
+        return clusters, 0
+    k = int(clusters.max()) + 1
+    counts = np.bincount(clusters[clusters >= 0], minlength=k)
+    need = max(2.0 * min_body_points, 200.0)
+    candidates = np.flatnonzero(counts >= need)
+    if candidates.size == 0:
+        return clusters, 0
+    order = np.argsort(clusters, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(np.bincount(clusters + 1, minlength=k + 1))])[1:]  # after the -1s
+    w_all = xyz @ up
+    out = clusters
+    split = 0
+    for c in candidates:
+        idx = order[starts[c]:starts[c] + counts[c]]
+        uv = plane[idx] - plane[idx].mean(axis=0)
+        u, v, w = uv[:, 0], uv[:, 1], w_all[idx]
+        a = np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v])
+        keep = np.ones(len(idx), dtype=bool)
+        for _ in range(6):
+            coef = np.linalg.lstsq(a[keep], w[keep], rcond=None)[0]
+            r = w - a @ coef
+            sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
+            if not sigma > 0:
+                break
+            keep = np.abs(r) <= 2.5 * sigma
+        if not sigma > 0:
+            continue
+        sheet = r <= body_sigmas * sigma
+        bodies = int(len(idx) - sheet.sum())
+        if sheet.mean() < min_sheet_share or bodies < min_body_points:
+            continue
+        gu = coef[1] + 2.0 * coef[3] * u[sheet] + coef[4] * v[sheet]
+        gv = coef[2] + coef[4] * u[sheet] + 2.0 * coef[5] * v[sheet]
+        slope = np.degrees(np.arctan(np.hypot(gu, gv)))
+        p10, p90 = np.percentile(slope, (10.0, 90.0))
+        if p10 < lo or p90 > hi:
+            continue
+        width = _horizontal_extents(uv[sheet], np.zeros(int(sheet.sum()), dtype=np.int64), 1)[0][0]
+        if width < min_width:
+            continue
+        if out is clusters:
+            out = clusters.copy()
+        out[idx[sheet]] = -1
+        split += 1
+    return out, split
 
 
 def pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:

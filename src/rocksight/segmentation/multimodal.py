@@ -15,6 +15,7 @@ from rocksight.geometry.neighbors import (cKDTree, near_target_mask, pair_mask, 
                                           search_tree, select_pairs, spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
+                                             split_loose_sheets,
                                              percentiles, table_rows)
 from rocksight.segmentation.ground import ground_model, horizontal_axes, up_direction
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
@@ -45,7 +46,8 @@ _MIN_POINTS = 4
 _CHI2_2DOF_99 = 9.21
 _LLR_MIN = 2.3
 # The config fields in degrees (the constructor takes radians).
-_DEGREE_FIELDS = ("max_normal_angle", "flank_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope")
+_DEGREE_FIELDS = ("max_normal_angle", "flank_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope",
+                  "heap_band_min_slope", "heap_band_max_slope")
 # Raised islands (segmentation.ground._drop_raised_islands): an object top stands at least this share of the
 # ground's smoothing window (and one radius) above the main ground continued under it. Terrain relief within the
 # window's reach does not: on our close-range views (2 cm cells, 0.15 m window) soil patches cut off from the main
@@ -180,6 +182,12 @@ class RockSegmenter:
         at least ``heap_min_slope`` (mostly flank, no flat top); 0 = off.
     heap_max_base_ratio : float
         And it reaches the ground: its 5th-percentile height at most this x its 90th.
+    heap_band_min_slope, heap_band_max_slope : float, radians
+        Or (a scree slope seen in part) the 10th and 90th percentiles of its
+        slopes lie within this band; ``heap_band_min_slope`` 0 = off.
+    loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
+        A cluster grown over a sheet of loose material (scree) and the rocks on
+        it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
     """
 
     def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
@@ -199,7 +207,9 @@ class RockSegmenter:
                  min_cylinder_roundness: float = 0.3, max_trunk_axis_angle: float = math.radians(25.0),
                  min_trunk_slenderness: float = 2.0, min_log_slenderness: float = 4.0, steep_angle: float = math.radians(50.0),
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
-                 heap_max_base_ratio: float = 0.5) -> None:
+                 heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = 0.0,
+                 heap_band_max_slope: float = math.radians(62.0), loose_sheet_slope=(25.0, 42.0),
+                 loose_sheet_width: float = 1.0) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -250,6 +260,10 @@ class RockSegmenter:
         self.min_steep_fraction = float(min_steep_fraction)
         self.heap_min_slope = float(heap_min_slope)
         self.heap_max_base_ratio = float(heap_max_base_ratio)
+        self.heap_band_min_slope = float(heap_band_min_slope)  # radians (degrees in the config)
+        self.heap_band_max_slope = float(heap_band_max_slope)
+        self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
+        self.loose_sheet_width = float(loose_sheet_width)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -464,6 +478,10 @@ class RockSegmenter:
         k = int(clusters.max()) + 1
         a, b = horizontal_axes(up)
         plane = np.stack([xyz @ a, xyz @ b], axis=1)
+        if self.support_surface:  # a sheet of loose material at its angle of repose leaves the rocks standing on it
+            clusters, th["loose_sheets"] = split_loose_sheets(
+                clusters, xyz=xyz, up=up, plane=plane, slope_band=self.loose_sheet_slope,
+                min_width=self.loose_sheet_width, min_body_points=th.get("min_cluster_size", self.min_cluster_size))
         weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
         if residual is None:  # sqrt of the smallest covariance eigenvalue, when the caller has not taken it
             residual = np.sqrt(feats.eigenvalues[:, 2])
@@ -518,7 +536,8 @@ class RockSegmenter:
             max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
             min_trunk_slenderness=self.min_trunk_slenderness, min_log_slenderness=self.min_log_slenderness,
             min_steep_fraction=self.min_steep_fraction, heap_min_slope=math.degrees(self.heap_min_slope),
-            heap_max_base_ratio=self.heap_max_base_ratio,
+            heap_max_base_ratio=self.heap_max_base_ratio, heap_band_min_slope=math.degrees(self.heap_band_min_slope),
+            heap_band_max_slope=math.degrees(self.heap_band_max_slope),
         )
 
     def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict):
