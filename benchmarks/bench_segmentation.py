@@ -8,7 +8,8 @@ sizes are crops of one scene. Printed: the machine, then per size the median wal
 of ``RockSegmenter.segment`` over ``--repeat`` runs (one run above 200k points), the median CPU time of the
 process over the same runs (on a machine shared with other jobs the wall time swings with their load,
 the CPU time much less: compare the two, and the load average printed with the machine), its per-stage times, and
-the peak traced memory (tracemalloc: numpy buffers included) of one run.
+the peak traced memory (tracemalloc: numpy buffers included) of one run. ``ROCKSIGHT_NO_KERNELS=1`` times the
+numpy path (no compiled kernels).
 """
 
 from __future__ import annotations
@@ -32,7 +33,12 @@ from _machine import describe_machine
 
 def _machine() -> str:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    return f"{describe_machine()}; load average {load:.1f}"
+    from rocksight import _kernels
+
+    kernels = ("compiled kernels loaded (their own C buffers, up to ~16 bytes per neighbour pair while the radius "
+               "graph is built, are not in tracemalloc's peak)" if _kernels.available()
+               else "numpy path (no compiled kernels)")
+    return f"{describe_machine()}; load average {load:.1f}; {kernels}"
 
 
 def _tiles(n_points: int) -> ColoredCloud:
