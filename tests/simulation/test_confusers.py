@@ -70,7 +70,9 @@ def test_boulders_rest_on_the_scree_and_are_rock(scree_scene):
 
 @pytest.fixture(scope="module")
 def forest_scene():
-    spec = preset_spec("forest").replace(extent=(10.0, 10.0), n_logs=(3, 3), n_soil_mounds=(3, 3), n_trees=(1, 1),
+    spec = preset_spec("forest").replace(extent=(10.0, 10.0), n_logs=(3, 3), log_radius=(0.08, 0.3),
+                                         log_length=(1.5, 4.0), n_soil_mounds=(3, 3),
+                                         soil_mound_max_slope_deg=33.0, soil_mound_clods=(0.003, 0.008), n_trees=(1, 1),
                                          n_shrubs=(2, 2), n_rocks=(2, 3), grass_density=0.5, meadow_cover=0.0)
     return build_scene(np.random.default_rng(2), spec), spec
 
@@ -120,3 +122,15 @@ def test_soil_mounds_are_smooth_soil_domes(forest_scene):
 
 def test_presets_listed():
     assert "scree" in PRESETS and "forest" in PRESETS
+
+
+@pytest.mark.parametrize("max_slope", [28.0, 40.0])
+def test_soil_mound_flanks_keep_under_their_steepest_slope(max_slope):
+    spec = preset_spec("forest").replace(extent=(8.0, 8.0), n_logs=(0, 0), n_soil_mounds=(3, 3), n_trees=(0, 0),
+                                         n_shrubs=(0, 0), n_rocks=(1, 2), soil_mound_max_slope_deg=max_slope,
+                                         grass_density=0.0, meadow_cover=0.0)
+    scene = build_scene(np.random.default_rng(4), spec)
+    mounds = scene.info["soil_mounds"]
+    assert mounds
+    for m in mounds:  # the raised cosine's steepest flank, pi H / 2 R (before the crown's small shift)
+        assert 0.5 * np.pi * m["height"] / m["radius"] <= np.tan(np.radians(max_slope)) + 1e-9

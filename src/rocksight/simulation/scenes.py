@@ -455,14 +455,15 @@ class _Surface:
         return z
 
 
-def _soil_mound(rng, parts: _Parts, terrain: Heightfield, center, radius: float, height: float, soil: np.ndarray):
+def _soil_mound(rng, parts: _Parts, terrain: Heightfield, center, radius: float, height: float, soil: np.ndarray,
+                max_slope_deg: float = 33.2, clods: tuple[float, float] = (0.003, 0.008)):
     """A smooth soil dome continuous with the ground (raised-cosine profile: level at the toe and the crown,
     steepest half-way, pi H / 2 R); returns its overlay height function and its toe radius."""
     center = np.asarray(center, dtype=np.float64)
-    radius = max(radius, 2.4 * height)  # flanks no steeper than ~35 deg (pi H / 2 R), loose soil's repose
+    radius = max(radius, 0.5 * np.pi * height / np.tan(np.radians(max_slope_deg)))  # steepest flank pi H / 2 R
     wobble = NoiseField.random(rng, 2.5, dim=2, octaves=2)
-    clods = NoiseField.random(rng, 0.25, dim=2, octaves=2)
-    clod_amp = rng.uniform(0.003, 0.008)
+    clod_amp = rnd.uniform(rng, clods)
+    clods = NoiseField.random(rng, 0.25 if clod_amp < 0.01 else 0.4, dim=2, octaves=2)
     skew = rng.uniform(-0.2, 0.2, 2)  # an off-centre crown
 
     def rise(xy):
@@ -996,7 +997,8 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         if pos is None:
             continue
         height = rnd.uniform(rng, spec.soil_mound_height)
-        overlay, radius = _soil_mound(rng, parts, terrain, pos, radius, height, soil)
+        overlay, radius = _soil_mound(rng, parts, terrain, pos, radius, height, soil,
+                                      rnd.uniform(rng, spec.soil_mound_max_slope_deg), spec.soil_mound_clods)
         overlays.append(overlay)
         layout.piles.append((pos[0], pos[1], radius))
         layout.trunks.append((pos[0], pos[1], radius))

@@ -40,9 +40,11 @@ scree
     resting on each; gravel heaps and a few ordinary rocks around.
 forest
     S3's walk under trees with what a forest floor holds: 2-5 fallen logs
-    (weathered grey or barked, lying on the ground, class trunk), 2-5 smooth
-    soil mounds (0.2-0.6 m high, class soil), 8-14 shrubs, 3-6 trees, dense
-    grass, few rocks.
+    (weathered grey or barked, lying on the ground, class trunk; 0.16-0.8 m
+    thick, 0.8-4 m long: whole trunks and sawn or broken sections as short as
+    one diameter), 2-5 soil mounds (0.2-0.6 m high, class soil; flanks up to
+    28-40 deg, smooth to lumpy like a fresh spoil heap), 8-14 shrubs, 3-6
+    trees, dense grass, few rocks.
 """
 
 from __future__ import annotations
@@ -155,6 +157,8 @@ class SceneSpec:
     n_soil_mounds: IntRange = (0, 0)  # smooth soil domes (class soil): spoil heaps, ant and mole hills
     soil_mound_height: Range = (0.2, 0.6)  # m
     soil_mound_radius: Range = (0.5, 1.5)  # m, toe radius
+    soil_mound_max_slope_deg: Range = (33.2, 33.2)  # deg, steepest flank (the toe widens to keep under it)
+    soil_mound_clods: Range = (0.003, 0.008)  # m, relief of clods and lumps on it (a fresh spoil heap is lumpy)
     # --- light and camera -----------------------------------------------------
     sun_elevation_deg: Range = (45.0, 70.0)
     sun_azimuth_deg: Range = (0.0, 360.0)
@@ -246,6 +250,10 @@ class SceneSpec:
         if min(self.scree_height[0], self.scree_stone_size[0], self.scree_boulder_size[0], self.log_radius[0],
                self.log_length[0], self.soil_mound_height[0], self.soil_mound_radius[0]) <= 0:
             raise ValueError("scree, log and soil-mound sizes must be positive")
+        if not 0 < self.soil_mound_max_slope_deg[0] <= self.soil_mound_max_slope_deg[1] < 80:
+            raise ValueError(f"soil_mound_max_slope_deg must lie in (0, 80), got {self.soil_mound_max_slope_deg}")
+        if self.soil_mound_clods[0] < 0:
+            raise ValueError("soil_mound_clods must be >= 0")
         if self.cliff:
             if not 0 < self.cliff_dip_deg[0] <= self.cliff_dip_deg[1] <= 90:
                 raise ValueError(f"cliff_dip_deg must lie in (0, 90], got {self.cliff_dip_deg}")
@@ -399,7 +407,9 @@ _CONFUSERS = {
                          n_shrubs=(2, 5), view_layout="along", view_distance=(2.0, 3.5),
                          view_pitch_deg=(-24.0, -8.0), view_yaw_jitter_deg=12.0, n_viewpoints=(4, 6),
                          n_points=100_000),
-    "forest": _S3.replace(name="forest", n_logs=(2, 5), n_soil_mounds=(2, 5), n_shrubs=(8, 14),
+    "forest": _S3.replace(name="forest", n_logs=(2, 5), log_radius=(0.08, 0.4), log_length=(0.8, 4.0),
+                          n_soil_mounds=(2, 5), soil_mound_max_slope_deg=(28.0, 40.0), soil_mound_clods=(0.003, 0.03),
+                          n_shrubs=(8, 14),
                           shrub_size=(0.5, 1.6), n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12),
                           rock_cover=(0.04, 0.1), n_outcrops=(0, 1), grass_density=(2.0, 5.0),
                           meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_points=100_000),
