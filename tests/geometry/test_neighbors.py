@@ -168,7 +168,7 @@ def test_the_segmenter_imports_no_scipy_package_and_the_tree_still_does_everythi
     import sys
 
     code = ("import sys\nimport rocksight.pipeline, rocksight.segmentation.multimodal\n"
-            "print(sorted(m for m in ('scipy._lib._util', 'scipy.sparse', 'scipy.spatial', 'scipy.ndimage') "
+            "print(sorted(m for m in ('scipy', 'scipy._lib._util', 'scipy.sparse', 'scipy.spatial', 'scipy.ndimage') "
             "if m in sys.modules))\n"
             "import numpy as np\nfrom rocksight.geometry.neighbors import cKDTree, _COPY_IF_NEEDED\n"
             "t = cKDTree(np.random.default_rng(0).random((200, 3)))\n"

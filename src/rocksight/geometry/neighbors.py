@@ -107,10 +107,24 @@ def scipy_submodule(package: str, name: str, *, deferred: tuple[str, ...] = (),
     provided = provided or {}
     placed: dict[str, types.ModuleType] = {}
     try:
-        spec = importlib.util.find_spec(package)
-        stub = types.ModuleType(package)  # a bare package: its path, not its __init__
-        stub.__path__ = list(spec.submodule_search_locations)
-        placed[package] = stub
+        # bare packages (their paths, not their __init__) for the package and every parent not yet imported:
+        # find_spec of "a.b" would import "a" (scipy's own __init__: its test runner, subprocess, ...)
+        parts = package.split(".")
+        for depth in range(1, len(parts) + 1):
+            name_here = ".".join(parts[:depth])
+            if name_here in sys.modules:
+                continue
+            if depth == 1:
+                locations = list(importlib.util.find_spec(name_here).submodule_search_locations)
+            else:
+                locations = [os.path.join(where, parts[depth - 1]) for where in
+                             sys.modules[".".join(parts[:depth - 1])].__path__]
+                if not any(os.path.isdir(where) for where in locations):
+                    raise ImportError(name_here)
+            stub = types.ModuleType(name_here)
+            stub.__path__ = locations
+            placed[name_here] = stub
+            sys.modules[name_here] = stub
         for other in (*deferred, *provided):
             if other not in sys.modules:
                 placed[other] = _DeferredModule(other, provided.get(other))
@@ -133,6 +147,9 @@ def scipy_submodule(package: str, name: str, *, deferred: tuple[str, ...] = (),
                     delattr(sys.modules[parent], leaf)
     except Exception:  # noqa: BLE001 - any failure: the ordinary (slower) import
         sys.modules.pop(full, None)
+        for key, module in placed.items():
+            if sys.modules.get(key) is module:
+                del sys.modules[key]
         return importlib.import_module(full)
 
 
