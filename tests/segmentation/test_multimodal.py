@@ -325,3 +325,35 @@ def test_a_wide_flat_rock_top_is_rock_not_ground():
     assert off.label[top].mean() < 0.3  # the failure this is for
     assert on.label[top].mean() > 0.9
     assert segmentation_scores(on.label[~is_slab], truth[~under]).recall >= 0.9  # the other rocks stay
+
+
+def test_flank_extension_enters_only_fragments_with_rock_round_them():
+    """flank_fragments_only: a surface touching the rock (a growth component of >= min_cluster_points) is not
+    taken, a fragment (an edge point, its own tiny component) is; flank_min_share: only once that share of its
+    radius neighbours are rock already (a grass blade touching the rock has mostly grass round it)."""
+    n = 10
+    xyz = np.c_[0.05 * np.arange(n), np.zeros(n), np.full(n, 0.3)]
+    pairs = np.c_[np.arange(n - 1), np.arange(1, n)]
+    grey = np.full((n, 3), 1.0 / 3.0)
+    clusters = np.full(n, -1, dtype=np.int32)
+    clusters[:2] = 0
+    support = np.zeros(n, dtype=bool)
+    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
+    # points 2, 3, 4 are fragments (one point each), 5..9 one surface of 5 points
+    components = np.array([0, 0, 1, 2, 3, 4, 4, 4, 4, 4])
+
+    def grown(share, hops=20, min_points=3, fragments=True, pairs=pairs):
+        seg = RockSegmenter(flank_hops=hops, flank_fragments_only=fragments, flank_min_share=share,
+                            min_cluster_points=min_points)
+        out = seg._extend_flanks(xyz, clusters, pairs, grey, normals, support, {"radius": 0.06},
+                                 components=components)
+        return np.flatnonzero(out == 0).tolist()
+
+    assert grown(0.0) == [0, 1, 2, 3, 4]  # the fragments, not the surface beyond them
+    assert grown(0.0, fragments=False) == list(range(n))
+    assert grown(0.0, min_points=6) == list(range(n))  # a 5-point component is a fragment at a 6-point floor
+    assert grown(0.5) == [0, 1, 2, 3, 4]  # on a chain each point has half its neighbours behind it
+    # point 2 touches the rock through one of four neighbours (three of them grass, points 7-9)
+    grass = np.r_[pairs, [[2, 7], [2, 8], [2, 9]]]
+    assert grown(0.2, pairs=grass) == [0, 1, 2, 3, 4]  # a quarter of its neighbours are rock
+    assert grown(0.3, pairs=grass) == [0, 1]  # not a third: it stays, and nothing beyond it is reached

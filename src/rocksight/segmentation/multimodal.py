@@ -209,7 +209,8 @@ class RockSegmenter:
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
                  heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = 0.0,
                  heap_band_max_slope: float = math.radians(62.0), loose_sheet_slope=(25.0, 42.0),
-                 loose_sheet_width: float = 1.0) -> None:
+                 loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
+                 flank_min_share: float = 0.2) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -264,6 +265,8 @@ class RockSegmenter:
         self.heap_band_max_slope = float(heap_band_max_slope)
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
+        self.flank_fragments_only = bool(flank_fragments_only)
+        self.flank_min_share = float(flank_min_share)
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -330,7 +333,8 @@ class RockSegmenter:
             clusters, decisions = self._decide(xyz, clusters, height, feats, pairs, support, color, ref, spacing,
                                                up_vec, th, rest_height=rest_height, residual=residual)
         with clock("extension"):  # beyond the paper: the accepted rocks' creases, feet and lower flanks
-            clusters = self._extend_flanks(xyz, clusters, pairs, color, feats.normals, support, th)
+            clusters = self._extend_flanks(xyz, clusters, pairs, color, feats.normals, support, th,
+                                           components=components)
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th,
                                           normals=feats.normals)
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
@@ -540,7 +544,7 @@ class RockSegmenter:
             heap_band_max_slope=math.degrees(self.heap_band_max_slope),
         )
 
-    def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict):
+    def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict, components=None):
         """Let accepted rocks take, above the support band, the points growth could not reach.
 
         Beyond the paper. Growth (2.14) stops where normals turn faster than
@@ -555,12 +559,37 @@ class RockSegmenter:
         color_max``). What would fool it: dry vegetation or bark of the
         rock's own chromaticity touching it (the hop limit bounds that leak);
         colour cannot stop it on a colourless cloud, where it is skipped.
+
+        With ``flank_fragments_only`` (and the growth ``components``) only
+        fragments are entered: points whose growth component above the band
+        has fewer than ``min_cluster_points`` points, whose normals turn faster
+        than eps_theta against nearly all their neighbours (an edge, a crease, a
+        noise spike: no surface of their own). A surface that touches the rock
+        (a log, a soil mound, a gravel heap, a second rock) is a component of
+        its own and is not taken, however close its colour. And a fragment is
+        entered only once ``flank_min_share`` of its neighbours (radius graph)
+        are rock already: an edge or a crease lies between the rock's own faces,
+        a grass blade or a twig touching the rock has mostly grass and soil
+        round it (without the share, vegetation fragments were most of the
+        false gain, 40-250 points a scene; a share of 0.2 halves them). What
+        fools it: grass, twigs or gravel grains of the rock's colour pressed
+        against it (a fifth of their neighbours rock), up to the hop limit.
+        Measured with ``flank_hops`` 2 (session 6, default config otherwise):
+        S1-S3 rock IoU 0.800 -> 0.807 (worst 0.611 -> 0.619), holdout1 0.612 ->
+        0.623 (every scene up), the presets +0.002..+0.013 (blocks -0.0005);
+        judged: holdout2 0.559 -> 0.559 (worst 0.229 -> 0.235), holdout3 0.549
+        -> 0.551 (precision 0.611 -> 0.606), held-out close range RGB-D normals
+        0.93 -> 0.82 deg but stereo 3.12 -> 3.54 deg (two views: the sampler's
+        high-curvature candidates move onto the edge points added), pose and
+        the real files unchanged. So ``flank_hops`` stays 0.
         """
         th["flank_hops"] = 0
         th["flank_points"] = 0
         if not self.support_surface or self.flank_hops <= 0 or color is None or not (clusters >= 0).any():
             return clusters
         allowed = ~support & (clusters < 0) & in_color_range(color, self.color_min, self.color_max)
+        if self.flank_fragments_only and components is not None:
+            allowed &= np.bincount(components)[components] < self.min_cluster_points
         reach = (clusters >= 0) | allowed
         bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
         edges = select_pairs(pairs, pair_mask(pairs, bits, both=1, either=2))
@@ -573,17 +602,26 @@ class RockSegmenter:
         if self.flank_normal_angle < math.pi / 2:
             turn = np.abs(np.einsum("ij,ij->i", normals[edges[:, 0]], normals[edges[:, 1]]))
             edges = edges[turn >= math.cos(self.flank_normal_angle)]
-        out = self._hop(clusters, edges, allowed, self.flank_hops)
+        degree = None
+        if self.flank_min_share > 0:
+            n = len(xyz)
+            degree = np.bincount(pairs[:, 0], minlength=n) + np.bincount(pairs[:, 1], minlength=n)
+        out = self._hop(clusters, edges, allowed, self.flank_hops, degree=degree, min_share=self.flank_min_share)
         th["flank_hops"] = self.flank_hops
         th["flank_points"] = int(((out >= 0) & (clusters < 0)).sum())
         return out
 
     @staticmethod
-    def _hop(clusters, edges, allowed, hops: int):
-        """``clusters`` grown ``hops`` neighbour hops along ``edges`` (K, 2) into ``allowed`` unlabelled points."""
-        found = _kernels.hop(clusters, edges, allowed, hops)  # compiled when built: the same rule (integers)
-        if found is not None:
-            return found
+    def _hop(clusters, edges, allowed, hops: int, degree=None, min_share: float = 0.0):
+        """``clusters`` grown ``hops`` neighbour hops along ``edges`` (K, 2) into ``allowed`` unlabelled points.
+
+        With ``degree`` (N,) (each point's neighbour count in the radius graph), a point is entered only once at
+        least ``min_share`` of its neighbours are already in a cluster, counted over ``edges``.
+        """
+        if degree is None:  # the compiled kernel has no share rule
+            found = _kernels.hop(clusters, edges, allowed, hops)  # compiled when built: the same rule (integers)
+            if found is not None:
+                return found
         src = np.concatenate([edges[:, 0], edges[:, 1]])
         dst = np.concatenate([edges[:, 1], edges[:, 0]])
         into = np.take(allowed, dst)
@@ -591,6 +629,9 @@ class RockSegmenter:
         out = clusters.copy()
         for _ in range(hops):
             take = (np.take(out, src) >= 0) & (np.take(out, dst) < 0)
+            if degree is not None and take.any():
+                reached = np.bincount(np.compress(take, dst), minlength=len(out))
+                take &= np.take(reached >= min_share * degree, dst)
             if not take.any():
                 break
             # deterministic: a point reached from several rocks joins the largest id
