@@ -192,9 +192,9 @@ def main() -> None:
         ours = "rocksight segment, warm bytecode"
         slow = "rocksight segment, numpy path (no kernels), warm"
         no_kernels = dict(warm, ROCKSIGHT_NO_KERNELS="1")
-        kernels = subprocess.run([sys.executable, "-c", "from rocksight import _kernels as k; "
-                                  "print(k.available(), k.library_path())"], check=True, capture_output=True,
-                                 text=True, env=warm).stdout.strip()
+        probe = "from rocksight import _kernels as k; print(k.available(), k.library_path())"
+        kernels = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True, text=True,
+                                 env=warm).stdout.strip()
         print(f"compiled kernels loaded, library: {kernels}")
         runs = [(ours, segment, warm)]
         if pcl is not None:
@@ -252,9 +252,8 @@ def main() -> None:
     print(f"the numpy path wrote the same labels and clusters: {same_numpy}")
     if same is not None:
         print(f"--other-src wrote the same labels and clusters: {same}")
-    for path in phases:
+    for path, text in phases.items():
         print(f"one warm `rocksight segment` process ({path}), CPU per phase:")
-        text = phases[path]
         print(text.rstrip().split("\n", 1)[-1] if text.startswith(out[:20]) else text.rstrip())
         print("  its segmenter stages (CPU, from --summary): "
               + ", ".join(f"{k} {v:.3f}" for k, v in stages[path].items() if k not in ("read", "segment", "write")))

@@ -95,10 +95,11 @@ def test_components_and_growth_edges_are_the_numpy_paths(monkeypatch):
     color = features.chromaticity(100 + rng.integers(0, 20, (len(xyz), 3)))
     color[rng.random(len(xyz)) < 0.05] = np.nan  # unknown colour passes (2.13)
     active = rng.random(len(xyz)) < 0.9
-    cases = [dict(color=color, max_distance=0.9 * r, active=active), dict(color=None, max_distance=np.inf, active=None)]
+    cases = [{"color": color, "max_distance": 0.9 * r, "active": active},
+             {"color": None, "max_distance": np.inf, "active": None}]
     for case in cases:
-        kw = dict(max_color_difference=0.08, max_normal_angle=np.radians(12.0), max_distance=case["max_distance"],
-                  active=case["active"])
+        kw = {"max_color_difference": 0.08, "max_normal_angle": np.radians(12.0),
+              "max_distance": case["max_distance"], "active": case["active"]}
         with_kernels = growing.growth_edges(pairs, xyz, case["color"], normals, **kw)
         labels_kernels = neighbors.connected_components(len(xyz), neighbors.select_pairs(pairs, with_kernels))
         with monkeypatch.context() as m:
@@ -172,8 +173,8 @@ def test_pair_masks_are_the_numpy_paths(monkeypatch):
     pairs = neighbors.radius_pairs(_clouds()["scene"][0][:6000], 0.08)
     bits = rng.integers(0, 4, 6000).astype(np.uint8)
     where = rng.random(len(pairs)) < 0.5
-    cases = [dict(both=1), dict(both=1, either=2), dict(both=2, either=1, where=where), dict(either=3),
-             dict(both=1, where=where)]
+    cases = [{"both": 1}, {"both": 1, "either": 2}, {"both": 2, "either": 1, "where": where}, {"either": 3},
+             {"both": 1, "where": where}]
     fast = [neighbors.pair_mask(pairs, bits, **case) for case in cases]
     fast.append(neighbors.pair_mask(pairs, bits == 1, both=1))  # a bool mask is bit 1
     monkeypatch.setattr(_kernels, "_LIB", False)

@@ -24,7 +24,6 @@ from collections import deque
 import numpy as np
 
 from rocksight import _kernels
-
 from rocksight.geometry.neighbors import (
     cKDTree,
     connected_components,
