@@ -259,3 +259,27 @@ def test_a_rock_is_struck_before_a_nearer_soil_patch_taken_for_rock(arm):
     # The patch alone is still struck: the order prefers, it does not drop.
     alone = SamplingPlanner(arm).plan(patch, np.zeros(len(patch), int), T_base_cam=T_BASE_CAM)
     assert alone.status == "ok" and alone.cluster == 0
+
+
+def _rock_and_apron(seed=7, rock_noise=0.004):
+    """One cluster: a noisy boulder (its footprint normals fail the 1 deg gate) and a clean, flat soil apron
+    that grew into it (it passes every gate), as in a sparse close-range scan."""
+    rng = np.random.default_rng(seed)
+    rock = _boulder(rng, np.array([0.55, 0.05, -0.02]), 0.10, n=6000, noise=rock_noise)
+    r = np.sqrt(rng.uniform(0.11**2, 0.22**2, 8000))
+    a = rng.uniform(0, 2 * np.pi, 8000)
+    apron_base = np.column_stack([0.55 + r * np.cos(a), 0.05 + r * np.sin(a), rng.normal(-0.05, 0.0002, 8000)])
+    xyz = np.vstack([rock, transform_points(invert(T_BASE_CAM), apron_base)])
+    return xyz, np.zeros(len(xyz), int), len(rock)
+
+
+def test_a_seat_next_to_a_candidate_is_on_the_upper_part_of_a_cluster_grown_into_the_soil(arm):
+    # Every footprint on the rock fails the normal gate; the curvature candidates at the rock's foot have
+    # seats on the flat apron that pass. Seats are taken on the cluster's upper part only, as the seatable
+    # spots are, so the relaxed search strikes the rock instead of a gated seat on the soil.
+    xyz, ids, n_rock = _rock_and_apron()
+    plan = SamplingPlanner(arm).plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    assert plan.status == "ok"
+    assert plan.index < n_rock, plan.message          # on the boulder
+    struck = transform_points(T_BASE_CAM, xyz[plan.index])
+    assert struck[2] > -0.05 + 0.04, struck

@@ -43,7 +43,7 @@ import numpy as np
 from rocksight.geometry.features import covariance_features
 from rocksight.geometry.neighbors import radius_graph
 
-__all__ = ["Candidates", "curvature", "voxel_centroids", "rank_candidates", "rank_seatable"]
+__all__ = ["Candidates", "curvature", "voxel_centroids", "rank_candidates", "rank_seatable", "upper_floor"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -187,6 +187,15 @@ def _snap(xyz: np.ndarray, centres: np.ndarray, inverse: np.ndarray, kept: np.nd
     return index
 
 
+def upper_floor(xyz: np.ndarray, up: np.ndarray, upper_share: float = 0.5) -> float:
+    """Height along ``up`` (m, unit vector) above which a point is in the cluster's upper part: ``upper_share`` of
+    the way from the 10th to the 95th percentile of the heights of ``xyz`` (N, 3). A rock stands out of the
+    ground, so its cluster's upper part is rock even when growth has let soil round its foot into the
+    cluster; fooled by a cluster that is mostly soil with a raised soil mound or a pebble on top."""
+    lo, hi = np.percentile(np.asarray(xyz, dtype=np.float64) @ np.asarray(up, dtype=np.float64), [10.0, 95.0])
+    return float(lo + upper_share * (hi - lo))
+
+
 def rank_seatable(
     xyz: np.ndarray,
     *,
@@ -223,11 +232,11 @@ def rank_seatable(
     centroid = xyz.mean(axis=0)
     centres, kappa, density, valid, normals, inverse = curvature(xyz, radius, return_density=True)
     height = centres @ up
-    lo, hi = np.percentile(xyz @ up, [10.0, 95.0])
+    floor = upper_floor(xyz, up, upper_share)
     interior = valid & (density >= np.median(density))
     view = (np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)) - centres
     cos_view = np.abs(np.einsum("ij,ij->i", normals, view)) / np.maximum(np.linalg.norm(view, axis=1), 1e-12)
-    ok = np.flatnonzero(interior & (height >= lo + upper_share * (hi - lo)) & (cos_view >= np.cos(max_view_angle)))
+    ok = np.flatnonzero(interior & (height >= floor) & (cos_view >= np.cos(max_view_angle)))
     # the flatter half of them, most frontal first (the least depth noise and incidence bias)
     ok = ok[kappa[ok] <= np.median(kappa[ok])] if len(ok) else ok
     order = ok[np.argsort(-cos_view[ok], kind="stable")]

@@ -74,7 +74,7 @@ from rocksight.errors import InputError
 from rocksight.geometry.ransac import fit_plane_lsq
 from rocksight.geometry.transforms import check_transform, invert, rotate_vectors, transform_points
 from rocksight.sampling.arm import Arm
-from rocksight.sampling.candidates import rank_candidates, rank_seatable
+from rocksight.sampling.candidates import rank_candidates, rank_seatable, upper_floor
 from rocksight.sampling.frames import standoff_transform, target_transform
 from rocksight.sampling.surface import apply_gates, surface_at
 from rocksight.sampling.temporal import TemporalFilter
@@ -461,8 +461,13 @@ class SamplingPlanner:
                     T_cloud_cam = invert(T_cam_cloud)
                     centre = transform_points(T_cam_cloud, temporal.update(transform_points(T_cloud_cam, centre)))
                 if mode == "seats":
+                    seats = self._seats(pts, centre, camera_centre)
+                    if self.candidate_policy == "seatable":
+                        # Seats on the cluster's upper part only, as the seatable spots: on a cluster grown into
+                        # the soil round the rock, a seat next to a candidate on the rock's foot is soil.
+                        seats = seats[pts[seats] @ cache.up >= cache.floor(cluster, pts)]
                     trials += [(rank, int(s), kappa, pts[s], f"seat {100 * np.linalg.norm(pts[s] - centre):.1f} cm "
-                                f"from candidate {rank}") for s in self._seats(pts, centre, camera_centre)]
+                                f"from candidate {rank}") for s in seats]
                 else:
                     trials.append((rank, int(j), kappa, centre, ""))
             passed = []
@@ -635,6 +640,7 @@ class _PlanCache:
         self.xyz, self.finite, self.single_view, self.reach = xyz, finite, single_view, float(reach)
         self.clusters: dict[int, tuple] = {}
         self.seatables: dict[int, object] = {}
+        self.floors: dict[int, float] = {}
         self.patches: dict[tuple, object] = {}
         self.up = np.array([0.0, 0.0, 1.0])  # gravity's up in the camera frame (set by ``plan``)
         self._range = None
@@ -648,6 +654,13 @@ class _PlanCache:
             ranges = (self._range[members], self._range[keep]) if self._range is not None else (None, None)
             got = (pts, self.xyz[keep], rank(pts)) + ranges
             self.clusters[int(cluster)] = got
+        return got
+
+    def floor(self, cluster: int, pts: np.ndarray) -> float:
+        """The height along ``up`` above which a point of the cluster is in its upper part (``upper_floor``)."""
+        got = self.floors.get(int(cluster))
+        if got is None:
+            got = self.floors[int(cluster)] = upper_floor(pts, self.up)
         return got
 
     def seatable(self, cluster: int, pts: np.ndarray, rank):
