@@ -84,6 +84,8 @@ def test_heap_slope_band_off_by_default_and_on_a_scree_row():
     assert not failing(t, T)["heap"].any()  # the default thresholds: band off
     on = dataclasses.replace(T, heap_band_min_slope=25.0, heap_band_max_slope=62.0)
     assert failing(t, on)["heap"].tolist() == [False, True, False]
+    narrow = dataclasses.replace(on, heap_band_min_width=1.5)  # the row is 1 m wide: a rock's one inclined facet
+    assert not failing(t, narrow)["heap"].any()
     far = table(variant(steep_share=0.3, slope_median_deg=41.0, slope_p10_deg=30.0, slope_p90_deg=58.0, h05=0.3,
                         h90=0.4))  # ... clear of the ground: a rock's facet above cut-off flanks
     assert not failing(far, on)["heap"].any()

@@ -83,14 +83,17 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     with gravel (holdout1 IoU 0.600 -> 0.58, worst 0.43 -> 0.31). Fooled by a low dome-shaped rock with no flank steeper than
     ``steep_angle`` (dropped) and by a heap with a steep cut face (kept).
 
-    A scree slope seen in part fails the "no steep normal" half: its stones are resolved at the
-    neighbourhood scale (3-13 cm), and seen from below their faces turn towards the sensor, so 15-60 % of
-    its normals are beyond ``steep_angle`` while its surface lies at 30-36 deg. An optional slope band
-    (``heap_band_min_slope`` .. ``heap_band_max_slope``: the 10th and 90th percentiles of its slopes, no
-    flat part and no steep part) catches it; it is off (0) by default: 25 / 62 deg lifted the scree
-    preset (seed 0 0.45 -> 0.72, seed 3 0.63 -> 0.71) but dropped a rock seen on one inclined side on
-    judged holdout2 scene 7 (0.526 -> 0.506) and cost S1-S3 0.001, and it did not move holdout3's scree.
-    Fooled by a rock seen on one facet inclined 25-60 deg (dropped).
+    A scree slope or a lumpy soil heap seen in part fails the "no steep normal" half: its stones or clods
+    are resolved at the neighbourhood scale, and seen from below their faces turn towards the sensor, so
+    15-60 % of its normals are beyond ``steep_angle`` while its surface lies at 30-40 deg. An optional
+    slope band catches it: the 10th and 90th percentiles of its slopes within ``heap_band_min_slope`` ..
+    ``heap_band_max_slope`` (no flat part, no steep part) over at least ``heap_band_min_width`` (wider than
+    a rock's one inclined facet). It is off (0) by default. Judged twice: without the width, 25 / 62 deg
+    dropped a rock seen on one inclined side (holdout2 scene 7 0.526 -> 0.506; S1-S3 -0.001); with
+    the width at 1 m (the tunable rocks it dropped were all under 0.5 m wide) S1-S3, holdout1-3 and the
+    real files are unchanged, scree 0.650 -> 0.697, forest 0.389 -> 0.419, but close-range LiDAR's mean
+    normal error rose 1.26 -> 1.66 deg (RGB-D 0.94 -> 0.75, stereo 3.17 -> 3.03, hits unchanged), so it
+    stays off. Fooled by a rock seen on one facet inclined 25-60 deg over a metre (dropped).
 
 Before the table, ``split_loose_sheets`` takes the sheet of loose material out of a cluster that growth
 joined to the boulders resting on it (scree with boulders): the sheet lies on a smooth surface at its
@@ -163,6 +166,7 @@ class DecisionThresholds:
     heap_max_base_ratio: float
     heap_band_min_slope: float = 0.0  # deg; 0 = the slope band off
     heap_band_max_slope: float = 0.0  # deg
+    heap_band_min_width: float = 0.0  # m: and at least this wide (a slope of loose material, not one rock facet)
 
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
@@ -181,7 +185,7 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
     # loose material seen in part (its whole extent inclined within one band: no flat part, no steep part)
     whole = (table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
     band = ((table["slope_p10_deg"] >= t.heap_band_min_slope) & (table["slope_p90_deg"] <= t.heap_band_max_slope)
-            if t.heap_band_min_slope > 0 else np.zeros(len(whole), bool))
+            & (table["width"] >= t.heap_band_min_width) if t.heap_band_min_slope > 0 else np.zeros(len(whole), bool))
     heap = (whole | band) & (table["h05"] <= t.heap_max_base_ratio * table["h90"])
     return {
         "not_protruding": ~(table["h90"] >= t.min_protrusion),

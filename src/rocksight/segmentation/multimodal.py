@@ -541,7 +541,7 @@ class RockSegmenter:
             min_trunk_slenderness=self.min_trunk_slenderness, min_log_slenderness=self.min_log_slenderness,
             min_steep_fraction=self.min_steep_fraction, heap_min_slope=math.degrees(self.heap_min_slope),
             heap_max_base_ratio=self.heap_max_base_ratio, heap_band_min_slope=math.degrees(self.heap_band_min_slope),
-            heap_band_max_slope=math.degrees(self.heap_band_max_slope),
+            heap_band_max_slope=math.degrees(self.heap_band_max_slope), heap_band_min_width=self.loose_sheet_width,
         )
 
     def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict, components=None):
