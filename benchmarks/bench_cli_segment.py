@@ -29,7 +29,9 @@ a ``git archive`` of an older commit, for a paired before / after); it must writ
 same labels, which is checked. Also printed: the CPU time of each phase of one warm
 process (interpreter start, imports, parsing and reading, segmenting, writing) and of
 each segmenter stage (its stage clock read as process CPU time), which say where the
-time goes, with the kernels and without them. PCL runs one thread; so does rocksight.
+time goes, with the kernels and without them. PCL runs one thread; so does rocksight: ``rocksight
+segment`` sets ``OPENBLAS_NUM_THREADS=1`` before numpy loads unless a BLAS thread count is set
+(rocksight.cli.SINGLE_BLAS_THREAD); the "BLAS threads" row runs it with two, as before, for the difference.
 """
 
 from __future__ import annotations
@@ -87,6 +89,7 @@ _PHASES = r"""
 import sys, time, types
 stamps = [("interpreter start", time.process_time())]
 import rocksight.cli, rocksight.cli.direct  # noqa: F401
+rocksight.cli._single_blas_thread(sys.argv[1:])  # as main() does, before numpy loads
 stamps.append(("import rocksight.cli", time.process_time()))
 import rocksight.pipeline, rocksight.io.ply  # noqa: F401
 stamps.append(("import numpy, scipy kernels, the segmenter, readers", time.process_time()))
@@ -200,6 +203,8 @@ def main() -> None:
         if pcl is not None:
             runs.append(("PCL RegionGrowing (C++, -O2)", [str(pcl), cloud, str(tmp / "pcl.labels")], warm))
         runs.append((slow, exe + ["segment", cloud, "-o", str(tmp / "numpy.ply")], no_kernels))
+        blas = "rocksight segment, BLAS threads (OPENBLAS_NUM_THREADS=2)"
+        runs.append((blas, exe + ["segment", cloud, "-o", str(tmp / "blas.ply")], dict(warm, OPENBLAS_NUM_THREADS="2")))
         if args.other_src:
             other = _env(warm, args.other_src)
             other["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache_other")
@@ -233,6 +238,7 @@ def main() -> None:
         import numpy as np
 
         same_numpy = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "numpy.ply")))
+        same_blas = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "blas.ply")))
         same = None
         if args.other_src:
             a, b = _labels(tmp / "o.ply"), _labels(tmp / "other.ply")
@@ -250,6 +256,7 @@ def main() -> None:
                   f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[theirs]):.2f} (target <= 0.5); "
                   f"paired per round, CPU: " + ", ".join(f"{a / b:.2f}" for a, b in zip(cpu[name], cpu[theirs])))
     print(f"the numpy path wrote the same labels and clusters: {same_numpy}")
+    print(f"with two BLAS threads, the same labels and clusters: {same_blas}")
     if same is not None:
         print(f"--other-src wrote the same labels and clusters: {same}")
     for path, text in phases.items():

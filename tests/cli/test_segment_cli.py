@@ -160,3 +160,24 @@ def test_a_cloud_in_millimetres_warns_and_still_segments(tmp_path, boulders, cap
     assert "warning" in err and "metres" in err
     seg = read_cloud(tmp_path / "out.ply")
     assert segmentation_scores(seg.attributes["label"], truth).rock_iou > 0.8
+
+
+@pytest.mark.parametrize("argv, env, expected", [
+    (["segment", "in.ply"], {}, "1"),  # segment: one BLAS thread
+    (["segment", "in.ply"], {"OPENBLAS_NUM_THREADS": "3"}, "3"),  # the user's choice stands
+    (["segment", "in.ply"], {"OMP_NUM_THREADS": "2"}, "None"),
+    (["map", "bag"], {}, "None"),  # other commands: untouched
+    ([], {}, "None"),
+])
+def test_segment_runs_with_one_blas_thread_unless_told(argv, env, expected):
+    import os
+    import subprocess
+    import sys
+
+    script = ("import os, sys; from rocksight.cli import _single_blas_thread; _single_blas_thread(sys.argv[1:]); "
+              "print(os.environ.get('OPENBLAS_NUM_THREADS'), 'numpy' in sys.modules)")
+    clean = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                              "MKL_NUM_THREADS")}
+    done = subprocess.run([sys.executable, "-c", script, *argv], env={**clean, **env}, capture_output=True,
+                          text=True, check=True)
+    assert done.stdout.split() == [expected, "False"]  # set before numpy is loaded (it reads it then)

@@ -73,9 +73,26 @@ def fail(message: str) -> None:
     raise InputError(message)
 
 
+# Commands whose numpy work is many small LAPACK calls (the segmenter's per-cluster plane fits): a BLAS
+# thread pool only adds wake-ups and spinning to them (``rocksight segment`` on a 113k-point scene: about
+# 0.15 s CPU, the same labels and clusters), so they run with one BLAS thread unless the user set one.
+SINGLE_BLAS_THREAD = ("segment",)
+_BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _single_blas_thread(args: list[str]) -> None:
+    """One BLAS thread for the commands of :data:`SINGLE_BLAS_THREAD`, read when numpy loads: before it only."""
+    import os
+
+    if args[:1] and args[0] in SINGLE_BLAS_THREAD and "numpy" not in sys.modules \
+            and not any(name in os.environ for name in _BLAS_THREAD_VARIABLES):
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: runs the app, turns errors into one line and an exit code."""
     args = sys.argv[1:] if argv is None else list(argv)
+    _single_blas_thread(args)
     try:
         from rocksight.cli.direct import dispatch
 
