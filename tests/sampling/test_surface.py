@@ -196,15 +196,31 @@ def test_adaptive_ransac_finds_the_plane_and_draws_few_hypotheses_when_inliers_d
     assert counter.drawn == 3 * 29  # log(1e-3) / log(1 - 0.6^3) -> 29 triples settle it
 
 
+def _raster_cap(rng, radius, noise, centre=(0.0, 0.0, 0.8), pixel=0.0012):
+    """A depth camera's view of a sphere: rays of a pixel raster (``pixel`` rad apart) from the origin, first
+    hits on the sphere, noise along the ray."""
+    c = np.asarray(centre)
+    g = np.arange(-0.12, 0.12, pixel)
+    u, v = (w.ravel() for w in np.meshgrid(g, g))
+    d = np.column_stack([u, v, np.ones_like(u)])
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    b = d @ c
+    disc = b * b - (c @ c - radius * radius)
+    hit = disc > 0
+    t = b[hit] - np.sqrt(disc[hit])
+    return d[hit] * (t + rng.normal(0, noise, len(t)))[:, None], c
+
+
 def test_kernel_normal_is_nearer_the_footprint_truth_than_the_footprint_scale_fit_on_a_noisy_curved_rock():
-    # A 6 cm-radius cap (a cobble) with 1.5 mm noise: the Gaussian-weighted quadric draws on the points round
-    # the footprint, so over 8 draws it is nearer the true mean normal than the quadratic within the footprint.
+    # A 6 cm-radius cobble seen by a depth camera (a raster) with 1.5 mm noise: the Gaussian-weighted quadric
+    # draws on the pixels round the footprint, so over 8 draws it is nearer the true mean normal than the
+    # quadratic within the footprint.
     from rocksight.sampling.surface import _kernel_normal
 
     rng = np.random.default_rng(11)
     errs_foot, errs_kernel = [], []
     for _ in range(8):
-        pts, c = _sphere_cap(rng, 0.06, 12000, 0.0015)
+        pts, c = _raster_cap(rng, 0.06, 0.0015)
         d = np.array([0.25, -0.2, -1.0])
         point = c + 0.06 * d / np.linalg.norm(d)
         truth = (point - c) / 0.06
@@ -219,17 +235,25 @@ def test_kernel_normal_is_nearer_the_footprint_truth_than_the_footprint_scale_fi
     assert np.mean(errs_kernel) < 1.0
 
 
-def test_kernel_normal_widens_on_a_sparse_scan_and_falls_back_without_points():
-    from rocksight.sampling.surface import _kernel_normal
+def test_kernel_normal_keeps_the_given_estimate_off_a_raster_and_without_points():
+    # Scan lines (a LiDAR's rings or rosette) and irregular samples (a map) are not a raster: the given
+    # (Lepski) estimate is returned, with its fit radius.
+    from rocksight.sampling.surface import _kernel_normal, _line_sampled
 
     rng = np.random.default_rng(2)
-    uv = rng.uniform(-0.06, 0.06, (80, 2))  # about 14 points within the 1.9R cut, fewer than KERNEL_MIN_POINTS
     tilt = np.radians(20.0)
-    pts = np.column_stack([uv[:, 0], uv[:, 1], 0.7 + np.tan(tilt) * uv[:, 0] + rng.normal(0, 0.001, len(uv))])
     point = np.array([0.0, 0.0, 0.7])
-    truth = np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
-    n, se, cut = _kernel_normal(pts, point, np.array([0.0, 0.0, -1.0]), float("nan"), R, 2 * R)
-    assert cut > 2.0 * R and _angle(n, truth) < 3.0 and np.isfinite(se)  # the start was 20 deg off
     start = np.array([0.0, 0.0, -1.0])
+    lines = np.column_stack([np.tile(np.linspace(-0.05, 0.05, 60), 6), np.repeat(np.linspace(-0.03, 0.03, 6), 60)])
+    scattered = rng.uniform(-0.05, 0.05, (600, 2))
+    grid = np.column_stack([w.ravel() for w in np.meshgrid(np.arange(-0.05, 0.05, 0.002), np.arange(-0.05, 0.05, 0.002))])
+    assert _line_sampled(*lines.T) and _line_sampled(*scattered.T) and not _line_sampled(*grid.T)
+    for uv in (lines, scattered):
+        pts = np.column_stack([uv, 0.7 + np.tan(tilt) * uv[:, 0] + rng.normal(0, 0.001, len(uv))])
+        n, se, cut = _kernel_normal(pts, point, start, 0.01, R, R, scale=2 * R)
+        assert np.array_equal(n, start) and se == 0.01 and cut == 2 * R
+    pts = np.column_stack([grid, 0.7 + np.tan(tilt) * grid[:, 0] + rng.normal(0, 0.001, len(grid))])
+    n, se, cut = _kernel_normal(pts, point, start, 0.01, R, R, scale=2 * R)
+    assert _angle(n, np.array([np.sin(tilt), 0.0, -np.cos(tilt)])) < 1.0 and se == 0.01  # the raster: fitted
     n, se, cut = _kernel_normal(pts[:5], point, start, 0.01, R, R)  # too few points: the given estimate
     assert np.array_equal(n, start) and se == 0.01
