@@ -74,14 +74,14 @@ def test_what_is_not_a_loose_sheet_with_rocks_on_it(case):
     assert n == 0 and np.array_equal(out, clusters)
 
 
-def test_heap_slope_band_off_by_default_and_on_a_scree_row():
+def test_heap_slope_band_catches_a_scree_row_not_a_boulder():
     # a patch of scree seen from below: every normal 30-58 deg from up (no flat part, no steep flank), but
     # the grains' scatter puts 30 % of them beyond the steep angle, so the whole-heap test misses it
     scree = variant(steep_share=0.3, slope_median_deg=41.0, slope_p10_deg=30.0, slope_p90_deg=58.0, h05=0.04,
                     h90=0.4)
     rock = variant(h05=0.04, h90=0.4)  # a boulder: flat top and steep flanks (10th 15 deg, 90th 80 deg)
     t = table(BOULDER, scree, rock)
-    assert not failing(t, T)["heap"].any()  # the default thresholds: band off
+    assert not failing(t, T)["heap"].any()  # the band off (DecisionThresholds' own default)
     on = dataclasses.replace(T, heap_band_min_slope=25.0, heap_band_max_slope=62.0)
     assert failing(t, on)["heap"].tolist() == [False, True, False]
     narrow = dataclasses.replace(on, heap_band_min_width=1.5)  # the row is 1 m wide: a rock's one inclined facet

@@ -85,15 +85,15 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
 
     A scree slope or a lumpy soil heap seen in part fails the "no steep normal" half: its stones or clods
     are resolved at the neighbourhood scale, and seen from below their faces turn towards the sensor, so
-    15-60 % of its normals are beyond ``steep_angle`` while its surface lies at 30-40 deg. An optional
+    15-60 % of its normals are beyond ``steep_angle`` while its surface lies at 30-40 deg. A
     slope band catches it: the 10th and 90th percentiles of its slopes within ``heap_band_min_slope`` ..
     ``heap_band_max_slope`` (no flat part, no steep part) over at least ``heap_band_min_width`` (wider than
-    a rock's one inclined facet). It is off (0) by default. Judged twice: without the width, 25 / 62 deg
-    dropped a rock seen on one inclined side (holdout2 scene 7 0.526 -> 0.506; S1-S3 -0.001); with
-    the width at 1 m (the tunable rocks it dropped were all under 0.5 m wide) S1-S3, holdout1-3 and the
-    real files are unchanged, scree 0.650 -> 0.697, forest 0.389 -> 0.419, but close-range LiDAR's mean
-    normal error rose 1.26 -> 1.66 deg (RGB-D 0.94 -> 0.75, stereo 3.17 -> 3.03, hits unchanged), so it
-    stays off. Fooled by a rock seen on one facet inclined 25-60 deg over a metre (dropped).
+    a rock's one inclined facet). Judged twice: without the width, 25 / 62 deg dropped a rock seen on one
+    inclined side (holdout2 scene 7 0.526 -> 0.506; S1-S3 -0.001): not kept. With the width at 1 m (the
+    tunable rocks the band took were all under 0.5 m wide) every judged scene is unchanged (S1-S3,
+    holdout1-3 and the real files scene by scene, close range per sensor at the same commit) while
+    scree goes 0.650 -> 0.697 and forest 0.389 -> 0.419: on by default. Fooled by a rock seen on one
+    facet inclined 25-60 deg over a metre (dropped) and by a heap with a flat crown seen in part (kept).
 
 Before the table, ``split_loose_sheets`` takes the sheet of loose material out of a cluster that growth
 joined to the boulders resting on it (scree with boulders): the sheet lies on a smooth surface at its

@@ -207,7 +207,7 @@ class RockSegmenter:
                  min_cylinder_roundness: float = 0.3, max_trunk_axis_angle: float = math.radians(25.0),
                  min_trunk_slenderness: float = 2.0, min_log_slenderness: float = 4.0, steep_angle: float = math.radians(50.0),
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
-                 heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = 0.0,
+                 heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = math.radians(25.0),
                  heap_band_max_slope: float = math.radians(62.0), loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
                  flank_min_share: float = 0.2) -> None:
