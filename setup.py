@@ -40,6 +40,6 @@ _HASH = f"{zlib.crc32(Path(__file__).resolve().parent.joinpath(_SOURCE).read_byt
 setup(
     ext_modules=[Extension("rocksight._kernels._native", [_SOURCE], extra_compile_args=_FLAGS,
                            define_macros=[("RS_SOURCE_HASH", f'"{_HASH}"')],
-                           libraries=[] if sys.platform == "win32" else ["m"], optional=True)],
+                           libraries=[] if sys.platform == "win32" else ["m", "pthread"], optional=True)],
     cmdclass={"build_ext": _OptionalBuildExt},
 )

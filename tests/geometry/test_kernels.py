@@ -68,6 +68,39 @@ def test_knn_distances_are_the_trees(name):
 
 
 @needs_kernels
+@pytest.mark.parametrize("name", [*_clouds(), "two points"])
+def test_pairs_distances_and_sums_are_the_same_bits_on_any_number_of_threads(name):
+    xyz, r = _clouds()[name] if name != "two points" else (np.array([[0.0, 0, 0], [0.5, 0, 0]]), 1.0)
+    xyz = np.ascontiguousarray(xyz)
+    out = {}
+    try:
+        for threads in (1, 2, 3, 8):
+            assert _kernels.set_threads(threads, 0)  # threads on every size (the default: 20 000 points or more)
+            indptr, pairs = _kernels.radius_csr(xyz, r)
+            centred = np.ascontiguousarray(xyz - xyz.mean(axis=0))
+            sums = _kernels.moment_sums(centred, indptr, np.ascontiguousarray(pairs[:, 1]))
+            out[threads] = (indptr, pairs, _kernels.knn_sq_distances(xyz, xyz, min(9, len(xyz)), 0.37), sums)
+    finally:
+        _kernels.set_threads(_kernels.default_threads())
+    for threads in (2, 3, 8):
+        for one, many in zip(out[1], out[threads]):
+            np.testing.assert_array_equal(many, one)
+    if name == "two points":  # fewer cells than threads
+        np.testing.assert_array_equal(out[1][1], [[0, 1]])
+        np.testing.assert_array_equal(out[1][2], [[0.0, 0.25], [0.0, 0.25]])
+        np.testing.assert_array_equal(out[1][3][:, [0, 3, 9]], [[0.0, 0.125, 2], [0.0, 0.125, 2]])
+
+
+def test_thread_count_comes_from_the_environment(monkeypatch):
+    monkeypatch.setenv("ROCKSIGHT_THREADS", "1")
+    assert _kernels.default_threads() == 1
+    monkeypatch.setenv("ROCKSIGHT_THREADS", "64")
+    assert _kernels.default_threads() == 8  # kernels.c's RS_MAX_THREADS
+    monkeypatch.setenv("ROCKSIGHT_THREADS", "many")  # not a number: the CPUs this process may use, 1 to 4
+    assert 1 <= _kernels.default_threads() <= 4
+
+
+@needs_kernels
 @pytest.mark.parametrize("name", list(_clouds()))
 def test_features_and_scales_are_the_same_bits_on_both_paths(name, monkeypatch):
     xyz, r = _clouds()[name]

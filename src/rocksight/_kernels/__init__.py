@@ -12,6 +12,10 @@ every caller takes its numpy / scipy path, which gives the same results
 Each function here returns None when the kernels are not available or the
 kernel declined (out of memory, a grid too large for its keys): the caller then
 takes its own path. Inputs are checked by the callers (``geometry.neighbors``).
+
+The radius pairs and the k-NN distances run on :func:`default_threads` threads
+(``ROCKSIGHT_THREADS=1``: one) on clouds of 20 000 points or more; the results are
+the same bits on any number (tests/geometry/test_kernels.py compares 1 and 2).
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ import numpy as np
 
 _LIB = None  # the loaded library, False once looked for and not found
 _INT32_MAX = np.iinfo(np.int32).max
+_MAX_THREADS = 8  # kernels.c's RS_MAX_THREADS
+_THREAD_MIN_POINTS = 20_000  # smaller inputs: one thread (a thread's start costs more than it saves)
 
 
 def library_path() -> Path | None:
@@ -85,8 +91,36 @@ def _bind(path: Path):
     lib.rs_hop.restype = None
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
     lib.rs_pair_mask.restype = None
+    lib.rs_set_threads.argtypes = [ctypes.c_int, i64]
+    lib.rs_set_threads.restype = None
+    lib.rs_set_threads(default_threads(), _THREAD_MIN_POINTS)
     lib.ctypes = ctypes
     return lib
+
+
+def default_threads() -> int:
+    """The threads the kernels use: ``ROCKSIGHT_THREADS`` if set, else the CPUs this process may run on (at most 4)."""
+    stated = os.environ.get("ROCKSIGHT_THREADS", "").strip()
+    if stated.isdigit() and int(stated) > 0:
+        return min(int(stated), _MAX_THREADS)
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, 4))
+
+
+def set_threads(threads: int, min_points: int = 20_000) -> bool:
+    """Let the kernels use ``threads`` threads on inputs of ``min_points`` points or more (fewer: one).
+
+    The results are the same bits whatever the number (each pair's and each query's arithmetic is one
+    thread's, in the same order). Returns False when the kernels are not loaded.
+    """
+    lib = _load()
+    if lib is None:
+        return False
+    lib.rs_set_threads(max(1, min(int(threads), _MAX_THREADS)), max(0, int(min_points)))
+    return True
 
 
 def available() -> bool:

@@ -21,12 +21,21 @@
  * rs_pair_mask    which pairs have given bits at both ends / at either end (booleans only).
  *
  * Compiled with -ffp-contract=off (no fused multiply-add: the same roundings as numpy's).
+ *
+ * Threads (rs_set_threads; POSIX only): rs_radius_csr splits its cells, rs_knn_d2 its queries and
+ * rs_moment_sums its rows among up to RS_MAX_THREADS threads. Each pair's distance, each query's k
+ * distances and each row's sums are computed by one thread exactly as by one (the pairs are put in
+ * their canonical order afterwards), so the outputs are the same bits whatever the number of threads.
  */
 #include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#if !defined(_WIN32)
+#include <pthread.h>
+#define RS_THREADS 1
+#endif
 
 #if defined(_WIN32)
 #define RS_EXPORT __declspec(dllexport)
@@ -47,6 +56,44 @@ RS_EXPORT int rs_version(void) { return FLT_EVAL_METHOD == 0 ? 1 : 0; }
 #define RS_SOURCE_HASH ""
 #endif
 RS_EXPORT const char *rs_source_hash(void) { return RS_SOURCE_HASH; }
+
+/* ------------------------------------------------------------------ threads */
+
+#define RS_MAX_THREADS 8
+static int rs_threads = 1;           /* threads a kernel may use */
+static int64_t rs_thread_min = 20000; /* below this many points (or queries), one thread */
+
+/* Sets the threads the kernels may use (1 .. RS_MAX_THREADS) and the size under which they use one. */
+RS_EXPORT void rs_set_threads(int threads, int64_t min_points) {
+    rs_threads = threads < 1 ? 1 : threads > RS_MAX_THREADS ? RS_MAX_THREADS : threads;
+    rs_thread_min = min_points < 0 ? 0 : min_points;
+}
+
+static int threads_for(int64_t size) {
+#ifdef RS_THREADS
+    return size < rs_thread_min ? 1 : rs_threads;
+#else
+    (void)size;
+    return 1;
+#endif
+}
+
+/* Runs work(jobs + t * size) for t < count: t = 0 on this thread, the others on new threads (on this one
+ * too when a thread cannot be made). */
+static void run_jobs(void *(*work)(void *), char *jobs, size_t size, int count) {
+#ifdef RS_THREADS
+    pthread_t tid[RS_MAX_THREADS];
+    int made[RS_MAX_THREADS] = {0};
+    for (int t = 1; t < count; ++t) made[t] = pthread_create(&tid[t], NULL, work, jobs + t * size) == 0;
+    work(jobs);
+    for (int t = 1; t < count; ++t) {
+        if (made[t]) pthread_join(tid[t], NULL);
+        else work(jobs + t * size);
+    }
+#else
+    for (int t = 0; t < count; ++t) work(jobs + t * size);
+#endif
+}
 
 /* ------------------------------------------------------------------ hashed voxel grid */
 
@@ -197,12 +244,79 @@ static inline double sq_dist(const double *a, const double *b) {
 
 /* ------------------------------------------------------------------ radius pairs */
 
+typedef struct {
+    const Grid *g;
+    const double *sx; /* coordinates in cell order */
+    double r2;
+    int64_t c0, c1;   /* the cells searched */
+    int32_t *lo_of, *hi_of;
+    int64_t m, cap;
+    int oom;
+} RadiusJob;
+
+/* The pairs within r of the cells [c0, c1) and their 13 neighbours at a lexicographically positive offset
+ * (each pair of neighbouring cells searched once), as (lo, hi), in the order found. */
+static void *radius_cells(void *arg) {
+    RadiusJob *job = (RadiusJob *)arg;
+    const Grid *g = job->g;
+    const double *sx = job->sx;
+    const double r2 = job->r2;
+    int64_t cap = job->cap, m = 0;
+    int32_t *lo_of = (int32_t *)malloc(sizeof(int32_t) * cap);
+    int32_t *hi_of = (int32_t *)malloc(sizeof(int32_t) * cap);
+    if (!lo_of || !hi_of) goto oom;
+    for (int64_t c = job->c0; c < job->c1; ++c) {
+        int64_t key = g->cell_key[c];
+        int64_t a0 = g->cell_start[c], a1 = g->cell_start[c + 1];
+        for (int t = 13; t < 27; ++t) { /* offsets (dx, dy, dz) with t = 9 (dz+1) + 3 (dy+1) + dx+1 >= 13 */
+            int dx = t % 3 - 1, dy = (t / 3) % 3 - 1, dz = t / 9 - 1;
+            int64_t other = t == 13 ? c : grid_find(g, key + dx + g->dims[0] * (dy + g->dims[1] * dz));
+            if (other < 0) continue;
+            int64_t b0 = g->cell_start[other], b1 = g->cell_start[other + 1];
+            int64_t most = (a1 - a0) * (b1 - b0); /* room for every candidate: written without a branch */
+            if (m + most > cap) {
+                while (m + most > cap) cap *= 2;
+                int32_t *l2 = (int32_t *)realloc(lo_of, sizeof(int32_t) * cap);
+                if (l2) lo_of = l2;
+                int32_t *h2 = (int32_t *)realloc(hi_of, sizeof(int32_t) * cap);
+                if (h2) hi_of = h2;
+                if (!l2 || !h2) goto oom;
+            }
+            for (int64_t a = a0; a < a1; ++a) {
+                const double px = sx[3 * a], py = sx[3 * a + 1], pz = sx[3 * a + 2];
+                const int32_t ia = (int32_t)g->order[a];
+                for (int64_t b = (t == 13 ? a + 1 : b0); b < b1; ++b) {
+                    /* as sq_dist: ((0 + dx^2) + dy^2) + dz^2 */
+                    double dx = px - sx[3 * b], dy = py - sx[3 * b + 1], dz = pz - sx[3 * b + 2];
+                    double d2 = dx * dx;
+                    d2 += dy * dy;
+                    d2 += dz * dz;
+                    int32_t ib = (int32_t)g->order[b];
+                    lo_of[m] = ia < ib ? ia : ib;
+                    hi_of[m] = ia < ib ? ib : ia;
+                    m += (d2 <= r2);
+                }
+            }
+        }
+    }
+    job->lo_of = lo_of;
+    job->hi_of = hi_of;
+    job->m = m;
+    return NULL;
+oom:
+    free(lo_of);
+    free(hi_of);
+    job->lo_of = job->hi_of = NULL;
+    job->oom = 1;
+    return NULL;
+}
+
 /* Returns the number of pairs (>= 0), or -1 out of memory, -2 grid overflow (use the other path).
  * indptr: (n + 1) int64, written. *out_indices: malloc'd int32 (free with rs_free).
  *
- * Each pair of neighbouring cells is searched once (the cell itself and its 13 neighbours at a
- * lexicographically positive offset), on coordinates copied in cell order; the pairs found are then
- * put in the canonical order by two stable counting sorts (by j, then by i). */
+ * Each pair of neighbouring cells is searched once (radius_cells), on coordinates copied in cell order,
+ * the cells split among the threads in runs of about equal point counts; the pairs found are then put in
+ * the canonical order by two stable counting sorts (by j, then by i), whatever order they were found in. */
 RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t *indptr, int32_t **out_indices) {
     *out_indices = NULL;
     memset(indptr, 0, sizeof(int64_t) * (size_t)(n + 1));
@@ -215,70 +329,61 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
         grid_free(&g);
         return rc == 1 ? -1 : -2;
     }
-    const double r2 = r * r;
-    int64_t cap = 24 * n + 16, m = 0; /* pages never written cost nothing: room for ~48 neighbours each */
-    double *sx = (double *)malloc(sizeof(double) * 3 * (size_t)n);
-    int32_t *lo_of = (int32_t *)malloc(sizeof(int32_t) * cap);
-    int32_t *hi_of = (int32_t *)malloc(sizeof(int32_t) * cap);
+    RadiusJob jobs[RS_MAX_THREADS];
+    int count = threads_for(n), oom = 0;
+    if (count > g.n_cells) count = (int)g.n_cells;
+    int64_t m = 0;
     int32_t *tmp = NULL, *out = NULL;
     int64_t *fill = NULL;
-    if (!sx || !lo_of || !hi_of) goto oom;
+    memset(jobs, 0, sizeof(jobs));
+    double *sx = (double *)malloc(sizeof(double) * 3 * (size_t)n);
+    if (!sx) goto oom;
     for (int64_t s = 0; s < n; ++s) memcpy(sx + 3 * s, xyz + 3 * g.order[s], sizeof(double) * 3);
-    for (int64_t c = 0; c < g.n_cells; ++c) {
-        int64_t key = g.cell_key[c];
-        int64_t a0 = g.cell_start[c], a1 = g.cell_start[c + 1];
-        for (int t = 13; t < 27; ++t) { /* offsets (dx, dy, dz) with t = 9 (dz+1) + 3 (dy+1) + dx+1 >= 13 */
-            int dx = t % 3 - 1, dy = (t / 3) % 3 - 1, dz = t / 9 - 1;
-            int64_t other = t == 13 ? c : grid_find(&g, key + dx + g.dims[0] * (dy + g.dims[1] * dz));
-            if (other < 0) continue;
-            int64_t b0 = g.cell_start[other], b1 = g.cell_start[other + 1];
-            int64_t most = (a1 - a0) * (b1 - b0); /* room for every candidate: written without a branch */
-            if (m + most > cap) {
-                while (m + most > cap) cap *= 2;
-                int32_t *l2 = (int32_t *)realloc(lo_of, sizeof(int32_t) * cap);
-                if (l2) lo_of = l2;
-                int32_t *h2 = (int32_t *)realloc(hi_of, sizeof(int32_t) * cap);
-                if (h2) hi_of = h2;
-                if (!l2 || !h2) goto oom;
-            }
-            for (int64_t a = a0; a < a1; ++a) {
-                const double px = sx[3 * a], py = sx[3 * a + 1], pz = sx[3 * a + 2];
-                const int32_t ia = (int32_t)g.order[a];
-                for (int64_t b = (t == 13 ? a + 1 : b0); b < b1; ++b) {
-                    /* as sq_dist: ((0 + dx^2) + dy^2) + dz^2 */
-                    double dx = px - sx[3 * b], dy = py - sx[3 * b + 1], dz = pz - sx[3 * b + 2];
-                    double d2 = dx * dx;
-                    d2 += dy * dy;
-                    d2 += dz * dz;
-                    int32_t ib = (int32_t)g.order[b];
-                    lo_of[m] = ia < ib ? ia : ib;
-                    hi_of[m] = ia < ib ? ib : ia;
-                    m += (d2 <= r2);
-                }
-            }
-        }
+    for (int t = 0, c = 0; t < count; ++t) { /* cells [c0, c1): the points up to (t + 1) n / count */
+        RadiusJob *job = &jobs[t];
+        job->g = &g;
+        job->sx = sx;
+        job->r2 = r * r;
+        job->c0 = c;
+        int64_t until = t == count - 1 ? n : (t + 1) * n / count;
+        while (c < g.n_cells && g.cell_start[c] < until) ++c;
+        job->c1 = t == count - 1 ? g.n_cells : c;
+        /* pages never written cost nothing: room for ~48 neighbours of each point */
+        job->cap = 24 * (g.cell_start[job->c1] - g.cell_start[job->c0]) + 16;
+    }
+    run_jobs(radius_cells, (char *)jobs, sizeof(RadiusJob), count);
+    for (int t = 0; t < count; ++t) {
+        oom |= jobs[t].oom;
+        m += jobs[t].m;
     }
     free(sx);
     sx = NULL;
+    if (oom) goto oom;
     /* by j: the i of each pair into j's bucket (counts in indptr's storage, borrowed) */
     tmp = (int32_t *)malloc(sizeof(int32_t) * (m ? m : 1));
     out = (int32_t *)malloc(sizeof(int32_t) * (m ? m : 1));
     fill = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n + 1));
     if (!tmp || !out || !fill) goto oom;
     memset(fill, 0, sizeof(int64_t) * (size_t)(n + 1));
-    for (int64_t e = 0; e < m; ++e) fill[hi_of[e] + 1]++;
-    for (int64_t i = 0; i < n; ++i) fill[i + 1] += fill[i];
-    for (int64_t e = 0; e < m; ++e) indptr[lo_of[e] + 1]++;
-    for (int64_t i = 0; i < n; ++i) indptr[i + 1] += indptr[i];
+    for (int t = 0; t < count; ++t)
+        for (int64_t e = 0; e < jobs[t].m; ++e) {
+            fill[jobs[t].hi_of[e] + 1]++;
+            indptr[jobs[t].lo_of[e] + 1]++;
+        }
+    for (int64_t i = 0; i < n; ++i) {
+        fill[i + 1] += fill[i];
+        indptr[i + 1] += indptr[i];
+    }
     {
         int64_t *pos = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n + 1));
         if (!pos) goto oom;
         memcpy(pos, fill, sizeof(int64_t) * (size_t)(n + 1));
-        for (int64_t e = 0; e < m; ++e) tmp[pos[hi_of[e]]++] = lo_of[e];
-        free(hi_of);
-        hi_of = NULL;
-        free(lo_of);
-        lo_of = NULL;
+        for (int t = 0; t < count; ++t) {
+            for (int64_t e = 0; e < jobs[t].m; ++e) tmp[pos[jobs[t].hi_of[e]]++] = jobs[t].lo_of[e];
+            free(jobs[t].hi_of);
+            free(jobs[t].lo_of);
+            jobs[t].hi_of = jobs[t].lo_of = NULL;
+        }
         /* then by i, stably: walking j ascending puts each row's j in ascending order */
         memcpy(pos, indptr, sizeof(int64_t) * (size_t)(n + 1));
         for (int64_t j = 0; j < n; ++j)
@@ -292,8 +397,10 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
     return m;
 oom:
     free(sx);
-    free(lo_of);
-    free(hi_of);
+    for (int t = 0; t < RS_MAX_THREADS; ++t) {
+        free(jobs[t].lo_of);
+        free(jobs[t].hi_of);
+    }
     free(tmp);
     free(out);
     free(fill);
@@ -388,6 +495,55 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
 
 #define RS_LEVELS 8
 
+typedef struct {
+    Grid *g;           /* RS_LEVELS grids: [0] shared (read only), the coarser ones this job's own */
+    const double *xyz, *query;
+    int64_t n, k, a0, a1; /* the queries [a0, a1) */
+    const double *bounds;
+    double *d2;
+    int rc;
+} KnnJob;
+
+/* The k smallest squared distances of the queries [a0, a1), ascending, into d2. */
+static void *knn_queries(void *arg) {
+    KnnJob *job = (KnnJob *)arg;
+    Grid *g = job->g;
+    const int64_t k = job->k;
+    int rc = 0, levels = 1;
+    double *best = (double *)malloc(sizeof(double) * (size_t)k);
+    if (!best) rc = 1;
+    for (int64_t a = job->a0; a < job->a1 && !rc; ++a) {
+        const double *p = job->query + 3 * a;
+        /* start in the finest grid whose cell around p holds k / 4 points or more (sparse parts: coarser) */
+        for (int level = 0;; ++level) {
+            if (level == levels) {
+                rc = grid_build(&g[level], job->xyz, job->n, g[level - 1].h * 4.0, job->bounds);
+                if (rc) break;
+                levels = level + 1;
+            }
+            const Grid *G = &g[level];
+            int top = level == RS_LEVELS - 1 || G->n_cells == 1;
+            if (!top) {
+                int64_t c[3];
+                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor(grid_fraction(G, d, p[d])) + 1;
+                int64_t cell = grid_find(G, c[0] + G->dims[0] * (c[1] + G->dims[1] * c[2]));
+                if (cell < 0 || 4 * (G->cell_start[cell + 1] - G->cell_start[cell]) < k) continue;
+            }
+            if (knn_in_grid(G, job->xyz, p, k, top ? -1 : 2, best)) break;
+        }
+        for (int64_t u = 1; u < k; ++u) { /* ascending (insertion sort: k is small) */
+            double v = best[u];
+            int64_t w = u;
+            while (w > 0 && best[w - 1] > v) { best[w] = best[w - 1]; --w; }
+            best[w] = v;
+        }
+        memcpy(job->d2 + k * a, best, sizeof(double) * (size_t)k);
+    }
+    free(best);
+    job->rc = rc;
+    return NULL;
+}
+
 /* For each of the q query points, the k smallest squared distances to the n points (ascending) into
  * d2 (q, k). k <= n. h: a first guess of the cell size (the answer does not depend on it: the grid is
  * rebuilt once so that a query's cell holds about k points). Grids of 4x, 16x, ... coarser cells are
@@ -430,38 +586,21 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
             }
         }
     }
-    double *best = (double *)malloc(sizeof(double) * (size_t)k);
-    if (!best) rc = 1;
-    int levels = 1;
-    for (int64_t a = 0; a < q && !rc; ++a) {
-        const double *p = query + 3 * a;
-        /* start in the finest grid whose cell around p holds k / 4 points or more (sparse parts: coarser) */
-        for (int level = 0;; ++level) {
-            if (level == levels) {
-                rc = grid_build(&g[level], xyz, n, g[level - 1].h * 4.0, bounds);
-                if (rc) break;
-                levels = level + 1;
-            }
-            const Grid *G = &g[level];
-            int top = level == RS_LEVELS - 1 || G->n_cells == 1;
-            if (!top) {
-                int64_t c[3];
-                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor(grid_fraction(G, d, p[d])) + 1;
-                int64_t cell = grid_find(G, c[0] + G->dims[0] * (c[1] + G->dims[1] * c[2]));
-                if (cell < 0 || 4 * (G->cell_start[cell + 1] - G->cell_start[cell]) < k) continue;
-            }
-            if (knn_in_grid(G, xyz, p, k, top ? -1 : 2, best)) break;
-        }
-        for (int64_t u = 1; u < k; ++u) { /* ascending (insertion sort: k is small) */
-            double v = best[u];
-            int64_t w = u;
-            while (w > 0 && best[w - 1] > v) { best[w] = best[w - 1]; --w; }
-            best[w] = v;
-        }
-        memcpy(d2 + k * a, best, sizeof(double) * (size_t)k);
+    /* the queries split among the threads; each its own coarser grids (built when it needs them) */
+    Grid own[RS_MAX_THREADS][RS_LEVELS];
+    KnnJob jobs[RS_MAX_THREADS];
+    int count = rc ? 0 : threads_for(q);
+    memset(own, 0, sizeof(own));
+    for (int t = 0; t < count; ++t) {
+        own[t][0] = g[0];
+        jobs[t] = (KnnJob){own[t], xyz, query, n, k, t * q / count, (t + 1) * q / count, bounds, d2, 0};
     }
-    free(best);
-    for (int level = 0; level < RS_LEVELS; ++level) grid_free(&g[level]);
+    if (count) run_jobs(knn_queries, (char *)jobs, sizeof(KnnJob), count);
+    for (int t = 0; t < count; ++t) {
+        if (jobs[t].rc && !rc) rc = jobs[t].rc;
+        for (int level = 1; level < RS_LEVELS; ++level) grid_free(&own[t][level]);
+    }
+    grid_free(&g[0]);
     return rc == 0 ? 0 : rc == 1 ? -1 : -2;
 }
 
@@ -475,25 +614,44 @@ static inline void moments_of(const double *c, double *m) {
     m[9] = 1.0;
 }
 
-/* out (n, 10) = (U @ v + U^T @ v) + v, v = [x, y, z, xx, yy, zz, xy, xz, yz, 1] of the centred
- * points c (n, 3); U the CSR upper triangle (indptr int64, indices int32, rows ascending). As scipy:
- * (U v)_i summed along row i, (U^T v)_i over the rows i' < i in ascending order, then the two added,
- * then v_i. One pass over the rows in ascending order: out[j] collects (U^T v)_j from the rows before
- * j, so it is complete when row j is reached. `unused` is not touched (kept for the signature). */
-RS_EXPORT void rs_moment_sums(const double *c, int64_t n, const int64_t *indptr, const int32_t *indices,
-                              double *out, double *unused) {
-    (void)unused;
-    memset(out, 0, sizeof(double) * 10 * (size_t)n);
-    for (int64_t i = 0; i < n; ++i) {
+typedef struct {
+    const double *c;
+    const int64_t *indptr;
+    const int32_t *indices;
+    double *out;
+    int64_t j0, j1; /* the rows written */
+} MomentJob;
+
+/* The rows [j0, j1) of rs_moment_sums: the rows before j1 read in ascending order, each adding its
+ * moments to the rows j in [j0, j1) it holds, so each such row collects (U^T v)_j in ascending order and
+ * is complete when it is reached. */
+static void *moment_rows(void *arg) {
+    MomentJob *job = (MomentJob *)arg;
+    const double *c = job->c;
+    const int64_t *indptr = job->indptr;
+    const int32_t *indices = job->indices;
+    double *out = job->out;
+    const int64_t j0 = job->j0, j1 = job->j1;
+    memset(out + 10 * j0, 0, sizeof(double) * 10 * (size_t)(j1 - j0));
+    for (int64_t i = 0; i < j1; ++i) {
         double up[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0}, mi[10], mj[10];
         moments_of(c + 3 * i, mi);
+        if (i < j0) { /* an earlier row: only its part of the column sums */
+            for (int64_t s = indptr[i]; s < indptr[i + 1]; ++s) {
+                int64_t j = indices[s];
+                if (j < j0 || j >= j1) continue;
+                double *dj = out + 10 * j;
+                for (int t = 0; t < 10; ++t) dj[t] += mi[t];
+            }
+            continue;
+        }
         for (int64_t s = indptr[i]; s < indptr[i + 1]; ++s) {
             int64_t j = indices[s];
-            double *dj = out + 10 * j;
             moments_of(c + 3 * j, mj);
-            for (int t = 0; t < 10; ++t) {
-                up[t] += mj[t];
-                dj[t] += mi[t];
+            for (int t = 0; t < 10; ++t) up[t] += mj[t];
+            if (j < j1) {
+                double *dj = out + 10 * j;
+                for (int t = 0; t < 10; ++t) dj[t] += mi[t];
             }
         }
         double *oi = out + 10 * i;
@@ -502,6 +660,23 @@ RS_EXPORT void rs_moment_sums(const double *c, int64_t n, const int64_t *indptr,
             oi[t] = total + mi[t];
         }
     }
+    return NULL;
+}
+
+/* out (n, 10) = (U @ v + U^T @ v) + v, v = [x, y, z, xx, yy, zz, xy, xz, yz, 1] of the centred
+ * points c (n, 3); U the CSR upper triangle (indptr int64, indices int32, rows ascending). As scipy:
+ * (U v)_i summed along row i, (U^T v)_i over the rows i' < i in ascending order, then the two added,
+ * then v_i. The rows are split among the threads (moment_rows); each row's sums are one thread's, in
+ * that order. `unused` is not touched (kept for the signature). */
+RS_EXPORT void rs_moment_sums(const double *c, int64_t n, const int64_t *indptr, const int32_t *indices,
+                              double *out, double *unused) {
+    (void)unused;
+    MomentJob jobs[RS_MAX_THREADS];
+    int count = threads_for(n);
+    for (int t = 0; t < count; ++t) {
+        jobs[t] = (MomentJob){c, indptr, indices, out, t * n / count, (t + 1) * n / count};
+    }
+    run_jobs(moment_rows, (char *)jobs, sizeof(MomentJob), count);
 }
 
 /* out (n, ncol) = bincount(i, v[j]) + bincount(j, v[i]) for each column of v (n, ncol), each bincount
