@@ -363,16 +363,22 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
     for c in candidates:
         idx = order[starts[c]:starts[c] + counts[c]]
         uv = plane[idx] - plane[idx].mean(axis=0)
+        if float(np.hypot(*np.ptp(uv, axis=0))) < min_width:
+            continue  # a sheet's width (p95 - p05 along an axis) cannot exceed the cluster's horizontal span
         u, v, w = uv[:, 0], uv[:, 1], w_all[idx]
         a = np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v])
         keep = np.ones(len(idx), dtype=bool)
         for _ in range(6):
-            coef = np.linalg.lstsq(a[keep], w[keep], rcond=None)[0]
+            ak = a[keep]
+            coef = np.linalg.solve(ak.T @ ak, ak.T @ w[keep])  # normal equations: well posed on centred metres
             r = w - a @ coef
             sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
             if not sigma > 0:
                 break
-            keep = np.abs(r) <= 2.5 * sigma
+            again = np.abs(r) <= 2.5 * sigma
+            if np.array_equal(again, keep):
+                break  # the same points give the same fit
+            keep = again
         if not sigma > 0:
             continue
         sheet = r <= body_sigmas * sigma
