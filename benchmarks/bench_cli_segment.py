@@ -29,9 +29,12 @@ a ``git archive`` of an older commit, for a paired before / after); it must writ
 same labels, which is checked. Also printed: the CPU time of each phase of one warm
 process (interpreter start, imports, parsing and reading, segmenting, writing) and of
 each segmenter stage (its stage clock read as process CPU time), which say where the
-time goes, with the kernels and without them. PCL runs one thread; so does rocksight: ``rocksight
-segment`` sets ``OPENBLAS_NUM_THREADS=1`` before numpy loads unless a BLAS thread count is set
-(rocksight.cli.SINGLE_BLAS_THREAD); the "BLAS threads" row runs it with two, as before, for the difference.
+time goes, with the kernels and without them. Threads: PCL runs one. rocksight's compiled radius
+pairs, k-NN distances and moment sums run on the CPUs the process may use (at most 4; the same bits on
+any number), so its CPU time can exceed its wall time; the "one kernel thread" row runs them on one
+(``ROCKSIGHT_THREADS=1``). Its numpy work runs with one BLAS thread (``rocksight segment`` sets
+``OPENBLAS_NUM_THREADS=1`` before numpy loads unless a BLAS thread count is set,
+rocksight.cli.SINGLE_BLAS_THREAD); the "BLAS threads" row runs it with two, as before, for the difference.
 """
 
 from __future__ import annotations
@@ -195,23 +198,26 @@ def main() -> None:
         ours = "rocksight segment, warm bytecode"
         slow = "rocksight segment, numpy path (no kernels), warm"
         no_kernels = dict(warm, ROCKSIGHT_NO_KERNELS="1")
-        probe = "from rocksight import _kernels as k; print(k.available(), k.library_path())"
+        probe = "from rocksight import _kernels as k; print(k.available(), k.library_path(), 'threads', k.default_threads())"
         kernels = subprocess.run([sys.executable, "-c", probe], check=True, capture_output=True, text=True,
                                  env=warm).stdout.strip()
-        print(f"compiled kernels loaded, library: {kernels}")
+        print(f"compiled kernels loaded, library, threads: {kernels}")
         runs = [(ours, segment, warm)]
         if pcl is not None:
             runs.append(("PCL RegionGrowing (C++, -O2)", [str(pcl), cloud, str(tmp / "pcl.labels")], warm))
         runs.append((slow, exe + ["segment", cloud, "-o", str(tmp / "numpy.ply")], no_kernels))
         blas = "rocksight segment, BLAS threads (OPENBLAS_NUM_THREADS=2)"
         runs.append((blas, exe + ["segment", cloud, "-o", str(tmp / "blas.ply")], dict(warm, OPENBLAS_NUM_THREADS="2")))
+        one = "rocksight segment, one kernel thread (ROCKSIGHT_THREADS=1)"
+        runs.append((one, exe + ["segment", cloud, "-o", str(tmp / "one.ply")], dict(warm, ROCKSIGHT_THREADS="1")))
         if args.other_src:
             other = _env(warm, args.other_src)
             other["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache_other")
             runs.append(("the same from --other-src, warm", exe + ["segment", cloud, "-o", str(tmp / "other.ply")],
                          other))
         runs += [("rocksight segment, typer path (-oOUT), warm", exe + ["segment", cloud, f"-o{tmp / 't.ply'}"], warm),
-                 ("imports of segment only, warm", [sys.executable, "-c", _SEGMENT_IMPORTS], warm),
+                 ("imports of segment only, warm", [sys.executable, "-c", _SEGMENT_IMPORTS],
+                  dict(warm, OPENBLAS_NUM_THREADS="1")),  # as `rocksight segment` loads numpy
                  ("python -c pass", [sys.executable, "-c", "pass"], warm)]
         if args.all_rows:
             runs += [("rocksight segment, cold bytecode", segment, cold),
@@ -239,6 +245,7 @@ def main() -> None:
 
         same_numpy = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "numpy.ply")))
         same_blas = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "blas.ply")))
+        same_one = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "one.ply")))
         same = None
         if args.other_src:
             a, b = _labels(tmp / "o.ply"), _labels(tmp / "other.ply")
@@ -250,13 +257,14 @@ def main() -> None:
               f"CPU median {statistics.median(cpu[name]):.3f} s (min {min(cpu[name]):.3f}) over {len(wall[name])} runs")
     if pcl is not None:
         theirs = "PCL RegionGrowing (C++, -O2)"
-        for name in (ours, slow):
-            print(f"ratio {'kernels' if name == ours else 'numpy path'} / PCL (medians): wall "
+        for name in (ours, one, slow):
+            print(f"ratio {'kernels' if name == ours else 'one kernel thread' if name == one else 'numpy path'} / PCL "
+                  f"(medians): wall "
                   f"{statistics.median(wall[name]) / statistics.median(wall[theirs]):.2f}, "
                   f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[theirs]):.2f} (target <= 0.5); "
                   f"paired per round, CPU: " + ", ".join(f"{a / b:.2f}" for a, b in zip(cpu[name], cpu[theirs])))
     print(f"the numpy path wrote the same labels and clusters: {same_numpy}")
-    print(f"with two BLAS threads, the same labels and clusters: {same_blas}")
+    print(f"with two BLAS threads, the same labels and clusters: {same_blas}; with one kernel thread: {same_one}")
     if same is not None:
         print(f"--other-src wrote the same labels and clusters: {same}")
     for path, text in phases.items():
