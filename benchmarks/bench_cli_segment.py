@@ -29,10 +29,10 @@ a ``git archive`` of an older commit, for a paired before / after); it must writ
 same labels, which is checked. Also printed: the CPU time of each phase of one warm
 process (interpreter start, imports, parsing and reading, segmenting, writing) and of
 each segmenter stage (its stage clock read as process CPU time), which say where the
-time goes, with the kernels and without them. Threads: PCL runs one. rocksight's compiled radius
-pairs, k-NN distances and moment sums run on the CPUs the process may use (at most 4; the same bits on
-any number), so its CPU time can exceed its wall time; the "one kernel thread" row runs them on one
-(``ROCKSIGHT_THREADS=1``). Its numpy work runs with one BLAS thread (``rocksight segment`` sets
+time goes, with the kernels and without them. Threads: PCL runs one, and so does rocksight by
+default; the "two kernel threads" row runs its compiled radius pairs, k-NN distances and moment sums
+on two (``ROCKSIGHT_THREADS=2``; the same bits on any number), where CPU time can exceed wall time.
+Its numpy work runs with one BLAS thread (``rocksight segment`` sets
 ``OPENBLAS_NUM_THREADS=1`` before numpy loads unless a BLAS thread count is set,
 rocksight.cli.SINGLE_BLAS_THREAD); the "BLAS threads" row runs it with two, as before, for the difference.
 """
@@ -208,8 +208,8 @@ def main() -> None:
         runs.append((slow, exe + ["segment", cloud, "-o", str(tmp / "numpy.ply")], no_kernels))
         blas = "rocksight segment, BLAS threads (OPENBLAS_NUM_THREADS=2)"
         runs.append((blas, exe + ["segment", cloud, "-o", str(tmp / "blas.ply")], dict(warm, OPENBLAS_NUM_THREADS="2")))
-        one = "rocksight segment, one kernel thread (ROCKSIGHT_THREADS=1)"
-        runs.append((one, exe + ["segment", cloud, "-o", str(tmp / "one.ply")], dict(warm, ROCKSIGHT_THREADS="1")))
+        one = "rocksight segment, two kernel threads (ROCKSIGHT_THREADS=2)"
+        runs.append((one, exe + ["segment", cloud, "-o", str(tmp / "one.ply")], dict(warm, ROCKSIGHT_THREADS="2")))
         if args.other_src:
             other = _env(warm, args.other_src)
             other["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache_other")
@@ -258,13 +258,13 @@ def main() -> None:
     if pcl is not None:
         theirs = "PCL RegionGrowing (C++, -O2)"
         for name in (ours, one, slow):
-            print(f"ratio {'kernels' if name == ours else 'one kernel thread' if name == one else 'numpy path'} / PCL "
+            print(f"ratio {'kernels' if name == ours else 'two kernel threads' if name == one else 'numpy path'} / PCL "
                   f"(medians): wall "
                   f"{statistics.median(wall[name]) / statistics.median(wall[theirs]):.2f}, "
                   f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[theirs]):.2f} (target <= 0.5); "
                   f"paired per round, CPU: " + ", ".join(f"{a / b:.2f}" for a, b in zip(cpu[name], cpu[theirs])))
     print(f"the numpy path wrote the same labels and clusters: {same_numpy}")
-    print(f"with two BLAS threads, the same labels and clusters: {same_blas}; with one kernel thread: {same_one}")
+    print(f"with two BLAS threads, the same labels and clusters: {same_blas}; with two kernel threads: {same_one}")
     if same is not None:
         print(f"--other-src wrote the same labels and clusters: {same}")
     for path, text in phases.items():

@@ -96,8 +96,10 @@ def test_thread_count_comes_from_the_environment(monkeypatch):
     assert _kernels.default_threads() == 1
     monkeypatch.setenv("ROCKSIGHT_THREADS", "64")
     assert _kernels.default_threads() == 8  # kernels.c's RS_MAX_THREADS
-    monkeypatch.setenv("ROCKSIGHT_THREADS", "many")  # not a number: the CPUs this process may use, 1 to 4
-    assert 1 <= _kernels.default_threads() <= 4
+    monkeypatch.setenv("ROCKSIGHT_THREADS", "many")  # not a number: the default, one
+    assert _kernels.default_threads() == 1
+    monkeypatch.delenv("ROCKSIGHT_THREADS")
+    assert _kernels.default_threads() == 1
 
 
 @needs_kernels

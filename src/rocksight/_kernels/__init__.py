@@ -13,9 +13,12 @@ Each function here returns None when the kernels are not available or the
 kernel declined (out of memory, a grid too large for its keys): the caller then
 takes its own path. Inputs are checked by the callers (``geometry.neighbors``).
 
-The radius pairs and the k-NN distances run on :func:`default_threads` threads
-(``ROCKSIGHT_THREADS=1``: one) on clouds of 20 000 points or more; the results are
-the same bits on any number (tests/geometry/test_kernels.py compares 1 and 2).
+The radius pairs, the k-NN distances and the moment sums can run on several
+threads on clouds of 20 000 points or more (``ROCKSIGHT_THREADS=N``, or
+:func:`set_threads`); the results are the same bits on any number
+(tests/geometry/test_kernels.py compares 1, 2, 3 and 8). The default is one: on
+this project's shared 2-core machine two gave no reliable gain in a whole
+``rocksight segment`` (wall -33 ms at load 1, +35 ms at load 2, S1 113k points).
 """
 
 from __future__ import annotations
@@ -99,15 +102,11 @@ def _bind(path: Path):
 
 
 def default_threads() -> int:
-    """The threads the kernels use: ``ROCKSIGHT_THREADS`` if set, else the CPUs this process may run on (at most 4)."""
+    """The threads the kernels use: ``ROCKSIGHT_THREADS`` if set (at most 8), else 1."""
     stated = os.environ.get("ROCKSIGHT_THREADS", "").strip()
     if stated.isdigit() and int(stated) > 0:
         return min(int(stated), _MAX_THREADS)
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):  # not on Linux
-        cpus = os.cpu_count() or 1
-    return max(1, min(cpus, 4))
+    return 1
 
 
 def set_threads(threads: int, min_points: int = 20_000) -> bool:

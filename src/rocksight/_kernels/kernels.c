@@ -22,7 +22,7 @@
  *
  * Compiled with -ffp-contract=off (no fused multiply-add: the same roundings as numpy's).
  *
- * Threads (rs_set_threads; POSIX only): rs_radius_csr splits its cells, rs_knn_d2 its queries and
+ * Threads (rs_set_threads, default 1; POSIX only): rs_radius_csr splits its cells, rs_knn_d2 its queries and
  * rs_moment_sums its rows among up to RS_MAX_THREADS threads. Each pair's distance, each query's k
  * distances and each row's sums are computed by one thread exactly as by one (the pairs are put in
  * their canonical order afterwards), so the outputs are the same bits whatever the number of threads.
