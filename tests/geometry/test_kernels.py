@@ -235,3 +235,19 @@ def test_a_library_built_from_another_source_is_not_used(tmp_path):
     (tmp_path / "kernels.c").write_bytes(source + b"\n/* edited after the build */\n")
     with pytest.raises(AttributeError, match="another kernels.c"):
         _kernels._bind(tmp_path / built.name)
+
+
+def test_the_install_built_the_kernels_where_there_is_a_compiler():
+    """With a C compiler on the machine, ``pip install`` must have built (and this source must load) the kernels.
+
+    The build is optional, so a failed one is silent at install time; this is where it shows (a stale
+    editable build after a pull also lands here: ``pip install -e .`` rebuilds it)."""
+    import os
+    import shutil
+
+    if os.environ.get("ROCKSIGHT_NO_KERNELS"):
+        pytest.skip("ROCKSIGHT_NO_KERNELS is set")
+    if not any(shutil.which(cc) for cc in ("cc", "gcc", "clang")):
+        pytest.skip("no C compiler here: the numpy path is the install's")
+    assert _kernels.library_path() is not None, "no compiled kernels beside rocksight/_kernels: pip install -e ."
+    assert _kernels.available(), "the compiled kernels were built from another kernels.c: pip install -e ."
