@@ -111,6 +111,7 @@ class SamplingConfig:
     footprint_radius: float = param(0.015, "m", "sampler contact footprint: radius of the RANSAC ROI")
     min_roi_points: int = param(12, "points", "fewest ROI points for a plane; the ROI grows to reach it")
     max_roi_growth: float = param(4.0, "", "the ROI grows to at most this x footprint_radius in a sparse (LiDAR map) cloud")
+    min_support_spread: float = param(0.05, "", "the footprint's support grows (up to max_roi_growth) until its points, seen along the view ray, spread in 2-D: least ratio of the minor to the major variance (one LiDAR ring is a line, ~0; 0 = off)")
     ransac_threshold: float = param(0.004, "m", "the sampler's flatness tolerance; the RANSAC inlier distance (2.18) adds 3 sigma of the measured noise to it in quadrature")
     ransac_iterations: int = param(200, "", "RANSAC hypotheses")
     min_inlier_ratio: float = param(0.6, "", "below this share of ROI inliers the surface is too rough for the sampler")

@@ -1,5 +1,7 @@
 """The footprint surface: scale-selected mean normal, see-through (silhouette) gate, seats next to edges."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -257,3 +259,53 @@ def test_kernel_normal_keeps_the_given_estimate_off_a_raster_and_without_points(
     assert _angle(n, np.array([np.sin(tilt), 0.0, -np.cos(tilt)])) < 1.0 and se == 0.01  # the raster: fitted
     n, se, cut = _kernel_normal(pts[:5], point, start, 0.01, R, R)  # too few points: the given estimate
     assert np.array_equal(n, start) and se == 0.01
+
+
+def test_support_spread_tells_a_line_from_a_patch():
+    from rocksight.sampling.surface import support_spread
+
+    rng = np.random.default_rng(0)
+    view = np.array([0.0, 0.0, 1.0])
+    line = np.column_stack([np.linspace(-0.015, 0.015, 30), np.zeros(30), 0.7 + rng.normal(0, 0.008, 30)])
+    assert support_spread(line, view) < 1e-3  # range noise lies along the ray: still a line
+    disc = rng.uniform(-0.015, 0.015, (400, 2))
+    disc = np.column_stack([disc, np.full(400, 0.7)])
+    assert support_spread(disc, view) > 0.6  # a square of 400 random points: ~0.8
+    # a raster on a plane seen 60 deg off its normal: foreshortened by cos 60, variance ratio ~0.25
+    tilted = np.column_stack([disc[:, 0] * 0.5, disc[:, 1], 0.7 + disc[:, 0] * np.tan(np.radians(60)) * 0.5])
+    assert 0.15 < support_spread(tilted, view) < 0.35
+
+
+@pytest.mark.parametrize("seed", [2, 4])
+def test_a_ring_lidar_view_is_struck_once_the_footprint_holds_two_rings(seed):
+    # Simulated 16/32-ring LiDAR views (true rock labels) where every footprint held one ring and was rejected
+    # as grazing: growing the support until it spreads in 2-D strikes the rock, its normal near the truth.
+    from rocksight.config import RocksightConfig
+    from rocksight.evaluation.metrics import normal_error_deg
+    from rocksight.simulation.closerange import simulate_camera_view
+
+    view = simulate_camera_view(np.random.default_rng(seed), kind="lidar_rings")
+    ids = np.where(view.cloud.attributes["label"] == 1, 0, -1)
+    cfg = RocksightConfig().sampling
+    plans = {}
+    for spread in (0.0, cfg.min_support_spread):
+        planner = SamplingPlanner.from_config(replace(cfg, min_support_spread=spread))
+        plans[spread] = planner.plan(view.cloud, ids, T_base_cam=view.T_base_cam)
+    before, after = plans[0.0], plans[cfg.min_support_spread]
+    assert before.status == "no_surface"
+    assert {c.reason for c in before.candidates_tried} >= {"grazing_view"}
+    assert after.status == "ok"
+    truth, on = view.truth_along_ray(after.point_cam)
+    assert on and np.linalg.norm(after.point_cam - truth) < 0.01
+    assert normal_error_deg(after.normal_cam, view.truth_normal(truth, cfg.footprint_radius)) < 15.0
+
+
+def test_a_raster_footprint_is_not_grown():
+    rng = np.random.default_rng(3)
+    pts = _noisy_plane(rng, 30, 0.0005)
+    kw = dict(footprint_radius=R, threshold=0.004, iterations=200, min_inlier_ratio=0.6, min_points=12)
+    on = surface_at(pts, np.array([0.0, 0.0, 0.7]), np.zeros(3), rng=np.random.default_rng(0), min_spread=0.05, **kw)
+    off = surface_at(pts, np.array([0.0, 0.0, 0.7]), np.zeros(3), rng=np.random.default_rng(0), min_spread=0.0, **kw)
+    assert on.ok and on.roi_radius == off.roi_radius == R
+    np.testing.assert_array_equal(on.normal, off.normal)
+    np.testing.assert_array_equal(on.point, off.point)

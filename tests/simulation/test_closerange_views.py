@@ -112,3 +112,27 @@ def test_grain_roughness_roughens_the_rock_at_the_mesh_scale():
     assert turn[1] > 2 * turn[0]  # neighbouring facets turn more: relief at the 4-8 mm scale
     # the same view otherwise: the extents agree within the relief
     np.testing.assert_allclose(smooth.rock.extents, rough.rock.extents, atol=0.01)
+
+
+def test_ring_lidar_draws_rings_across_the_view_of_the_same_scene():
+    rings = simulate_camera_view(np.random.default_rng(6), kind="lidar_rings")
+    rosette = simulate_camera_view(np.random.default_rng(6), kind="lidar")
+    # the scene and the pose come before the sensor's draws: the same for both kinds
+    np.testing.assert_array_equal(rings.rock.vertices, rosette.rock.vertices)
+    np.testing.assert_array_equal(rings.T_base_cam, rosette.T_base_cam)
+    info = rings.info["ring_lidar"]
+    assert info["rings"] in (16, 32) and 0.003 <= info["sigma_m"] <= 0.010
+    # every point lies on one of the rings: its elevation seen from the LiDAR (above the camera) is a ring's
+    p = rings.true_points - np.array([0.0, -info["offset_m"], 0.0])
+    elev = np.degrees(np.arcsin(-p[:, 1] / np.linalg.norm(p, axis=1)))
+    step = info["ring_step_deg"]
+    lines = np.unique(np.round((elev - elev.min()) / step))
+    assert len(lines) <= info["rings"]
+    # the aperture spreads each beam by a few mm only: elevations within 0.15 steps of a ring
+    frac = (elev - elev.min()) / step
+    assert np.percentile(np.abs(frac - np.round(frac)), 95) < 0.15
+    # range noise: measured points off the true surface by the drawn sigma (plus ring bias, 1 mm units)
+    err = np.linalg.norm(rings.cloud.xyz - rings.true_points, axis=1)
+    assert 0.5 * info["sigma_m"] < np.median(err) < 2.0 * info["sigma_m"] + 0.003
+    # points only inside the camera's image, rock on it
+    assert np.all(rings.cloud.xyz[:, 2] > 0) and rings.info["n_rock_points"] > 100

@@ -196,7 +196,7 @@ class SamplingPlanner:
     arm : Arm or None
         The arm; None = the bundled Panda with default settings.
     curvature_radius, top_fraction, min_cluster_points, footprint_radius,
-    min_roi_points, max_roi_growth, ransac_threshold, ransac_iterations, min_inlier_ratio,
+    min_roi_points, max_roi_growth, min_support_spread, ransac_threshold, ransac_iterations, min_inlier_ratio,
     standoff, candidate_spacing, max_candidates, cluster_policy, convex_only,
     max_view_angle, min_on_rock, max_normal_uncertainty, max_footprint_bend, candidate_policy, seed
         See ``SamplingConfig`` (lengths in metres, angles in degrees).
@@ -218,6 +218,7 @@ class SamplingPlanner:
         footprint_radius: float = 0.015,
         min_roi_points: int = 12,
         max_roi_growth: float = 4.0,
+        min_support_spread: float = 0.05,
         ransac_threshold: float = 0.004,
         ransac_iterations: int = 200,
         min_inlier_ratio: float = 0.6,
@@ -257,6 +258,7 @@ class SamplingPlanner:
         self.footprint_radius = float(footprint_radius)
         self.min_roi_points = int(min_roi_points)
         self.max_roi_growth = max(1.0, float(max_roi_growth))
+        self.min_support_spread = max(0.0, float(min_support_spread))
         self.ransac_threshold = float(ransac_threshold)
         self.ransac_iterations = int(ransac_iterations)
         self.min_inlier_ratio = float(min_inlier_ratio)
@@ -288,6 +290,7 @@ class SamplingPlanner:
             footprint_radius=sampling.footprint_radius,
             min_roi_points=sampling.min_roi_points,
             max_roi_growth=sampling.max_roi_growth,
+            min_support_spread=sampling.min_support_spread,
             ransac_threshold=sampling.ransac_threshold,
             ransac_iterations=sampling.ransac_iterations,
             min_inlier_ratio=sampling.min_inlier_ratio,
@@ -487,6 +490,7 @@ class SamplingPlanner:
                                        threshold=self.ransac_threshold, iterations=self.ransac_iterations,
                                        min_inlier_ratio=self.min_inlier_ratio, min_points=self.min_roi_points,
                                        max_roi_growth=self.max_roi_growth,
+                                       min_spread=self.min_support_spread,
                                        rng=np.random.default_rng([self.seed, int(cluster), int(members[j])]),
                                        max_view_angle=self.max_view_angle, background=background,
                                        min_on_rock=self.min_on_rock, max_normal_se=None,

@@ -3,8 +3,21 @@
 1. ROI: a ball of the sampler's contact-footprint radius around the candidate
    (the normal that matters is the one under the tip, not a wider average); it
    grows, up to ``max_roi_growth`` times the footprint, only when it holds
-   fewer than ``min_points`` points (a sparse LiDAR-like map); the radius used
-   is reported.
+   fewer than ``min_points`` points (a sparse LiDAR-like map), or (``min_spread``)
+   while its points, seen along the view ray, lie on one line (``support_spread``:
+   one ring of a spinning LiDAR crossing the footprint fixes no normal about
+   itself; the support grows until a second ring is in it); the radius used
+   is reported (``roi_radius``) and every later step (fit, gates, mean normal
+   and its standard error) works at it. Measured on the tunable 16/32-ring
+   close-range views (``kind="lidar_rings"``, 24 seeds, true labels): 16 -> 24
+   of 24 struck (8 had every candidate ``grazing_view``), normal 10.6 +- 3.8 ->
+   7.6 +- 1.9 deg; RGB-D, stereo and rosette-LiDAR views unchanged (a raster's
+   footprint is 2-D already). Not kept: a (robust) least-squares plane of the
+   support when RANSAC's consensus is one line (7.6 -> 19 deg on the simulated
+   rings: with 3-10 mm range noise across rings 1-2 cm apart the least-squares
+   plane turns to contain the view ray), and refusing quadric / rim fits whose
+   design is ill-conditioned on two lines (exact on ideal lines, 7.6 -> 7.3 deg
+   on the simulated rings: within noise).
 2. RANSAC plane (2.18-2.19), refined by least squares on its inliers; a low
    inlier ratio means the surface is too rough for the sampler. The inlier
    distance is the sampler's flatness tolerance ``threshold`` and 3 sigma of
@@ -117,6 +130,7 @@ def surface_at(
     max_normal_se: float | None = None,
     max_bend: float | None = None,
     max_roi_growth: float = 2.0,
+    min_spread: float = 0.0,
     see_through: bool = True,
     xyz_range: np.ndarray | None = None,
     background_range: np.ndarray | None = None,
@@ -155,6 +169,12 @@ def surface_at(
         needed = float(np.sqrt(np.partition(d2, min_points - 1)[min_points - 1]))
         radius = min(max(radius, needed), max_roi_growth * footprint_radius)
         roi = d2 <= radius * radius
+    if min_spread > 0:
+        # One scan line under the footprint fixes no normal about itself: grow until the points spread in 2-D.
+        grown = _spread_radius(xyz, d2, center, camera_centre, radius, max_roi_growth * footprint_radius, min_spread)
+        if grown > radius:
+            radius = grown
+            roi = d2 <= radius * radius
     n_roi = int(roi.sum())
     if n_roi < max(3, min_points):
         return SurfacePatch(False, "too_few_points", nan3, nan3, radius, n_roi, 0.0, float("nan"),
@@ -273,6 +293,53 @@ def apply_gates(patch: SurfacePatch, *, max_normal_se: float | None, max_bend: f
                             f"footprint normal standard error {np.degrees(normal_se):.2f} deg > "
                             f"{np.degrees(max_normal_se):.2f} deg", normal_se, bend=bend, fit_scale=patch.fit_scale)
     return patch
+
+
+SPREAD_STEP = 1.15  # the support grows by this factor per step (``_spread_radius``)
+
+
+def support_spread(points: np.ndarray, view: np.ndarray) -> float:
+    """How two-dimensional a footprint's points are, seen along the view direction ``view`` (3,): the ratio
+    of the minor to the major variance of their projection onto the plane across it (0 = collinear, 1 = round).
+
+    Physical property: a surface normal is fixed only by points that span two
+    directions on the surface. One ring of a spinning LiDAR (or one line of any
+    scanner) crossing the footprint is a line: its plane may turn freely about
+    it, so the fit's normal is arbitrary there (and reads as grazing). Seen
+    along the view ray the range noise drops out (it lies along the ray), so a
+    noisy line still counts as a line. A raster (depth camera) gives a ball's
+    points an ellipse of axis ratio cos(view angle): a variance ratio above
+    0.07 up to the 75 deg grazing limit. Fooled by a footprint seen so
+    obliquely that its raster is foreshortened below the threshold (it is
+    then grazing anyway), and by two lines so close (< ~0.3 footprint radii)
+    that they add little.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if len(p) < 3:
+        return 0.0
+    u = np.asarray(view, dtype=np.float64)
+    u = u / np.linalg.norm(u)
+    a, b = _frame(u)
+    q = p - p.mean(axis=0)
+    xy = np.column_stack([q @ a, q @ b])
+    w = np.linalg.eigvalsh(xy.T @ xy / len(p))
+    return float(w[0] / w[1]) if w[1] > 0 else 0.0
+
+
+def _spread_radius(xyz, d2, center, camera_centre, radius, cap, min_spread) -> float:
+    """The smallest support radius from ``radius`` up to ``cap`` (x ``SPREAD_STEP`` per step) whose points spread
+    in 2-D (``support_spread`` >= ``min_spread``); ``radius`` when it already does, ``cap`` when none does."""
+    view = center - camera_centre
+    if not np.linalg.norm(view) > 0:
+        return radius
+    r = radius
+    while True:
+        sel = d2 <= r * r
+        if sel.sum() >= 3 and support_spread(xyz[sel], view) >= min_spread:
+            return r
+        if r >= cap:
+            return max(radius, cap)
+        r = min(r * SPREAD_STEP, cap)
 
 
 RANSAC_CONFIDENCE = 0.999  # chance of drawing at least one all-inlier triple

@@ -33,7 +33,7 @@ from rocksight.cloud import ColoredCloud
 from rocksight.geometry.transforms import invert, look_at, transform_points
 from rocksight.simulation.rocks import rock_mesh, spherical_noise
 
-__all__ = ["CLOSERANGE_PRESETS", "CameraView", "CloseRangeView", "DepthSensor", "SparseLidarModel", "StereoModel",
+__all__ = ["CLOSERANGE_PRESETS", "CameraView", "CloseRangeView", "DepthSensor", "RingLidarModel", "SparseLidarModel", "StereoModel",
            "rig_T_base_cam", "simulate_camera_view", "simulate_closerange_view", "write_camera_view"]
 
 ROCK, SOIL = 1, 0
@@ -235,7 +235,8 @@ def simulate_closerange_view(
         duv = directions[:, :2] / directions[:, 2:3] * sensor.fx
         window = np.all((duv >= lo - margin) & (duv <= hi + margin), axis=1)
         directions = directions[window]
-    hits, faces = _cast(scene, np.zeros(3), directions)
+    if kind != "lidar_rings":
+        hits, faces = _cast(scene, np.zeros(3), directions)
     ok = faces >= 0
     r = np.linalg.norm(hits, axis=1)
     normals = np.zeros_like(hits)
@@ -278,8 +279,9 @@ def rig_T_base_cam(view: CloseRangeView, *, base_distance: float = 0.6) -> np.nd
 # --------------------------------------------------------------------------- camera-frame views (issue 9)
 
 #: ``rocksight simulate scene --preset NAME`` for a camera-frame close-range view: NAME -> sensor kind
-CLOSERANGE_PRESETS = {"closerange_rgbd": "rgbd", "closerange_stereo": "stereo", "closerange_lidar": "lidar"}
-SENSOR_KINDS = ("rgbd", "stereo", "lidar")
+CLOSERANGE_PRESETS = {"closerange_rgbd": "rgbd", "closerange_stereo": "stereo", "closerange_lidar": "lidar",
+                      "closerange_lidar_rings": "lidar_rings"}
+SENSOR_KINDS = ("rgbd", "stereo", "lidar", "lidar_rings")
 GRAVEL = 5  # scenes.Semantic.GRAVEL: pebbles and small stones (< 0.15 m) are not rock
 
 
@@ -318,6 +320,35 @@ class SparseLidarModel:
     rays: tuple[int, int] = (6000, 20000)
     sigma: float = 0.002  # m
     min_cos_incidence: float = 0.03
+    max_range: float = 5.0  # m
+
+
+@dataclass(frozen=True)
+class RingLidarModel:
+    """A spinning multi-beam LiDAR beside the camera: a few rings across the view (Velodyne/Ouster-like).
+
+    ``rings`` beams (16 or 32, drawn per view) ``ring_step`` apart in elevation
+    (about 2 and 1 deg, +-10 %), the spin axis along the camera's vertical so
+    the rings cross the image; ``columns`` (1024 or 2048) per turn. The sensor
+    sits ``offset`` (4-10 cm) above the camera. Range noise ``sigma`` (3-10 mm,
+    drawn per view) plus a per-ring bias (``ring_bias``, 1-sigma); 1 mm range
+    units. Each beam is ``beam_rays`` rays across an aperture of ``aperture``
+    (3-8 mm): the return is their mean range when they agree within
+    ``blend_gap``, else the nearest (a beam straddling an edge). Returns below
+    ``min_cos_incidence`` are dropped; points outside the camera's view are
+    dropped. At 0.6-0.8 m the rings are 1-2.8 cm apart: a 1.5 cm footprint
+    holds one or two of them.
+    """
+
+    ring_choices: tuple[int, ...] = (16, 32)
+    column_choices: tuple[int, ...] = (1024, 2048)
+    sigma: tuple[float, float] = (0.003, 0.010)  # m
+    ring_bias: float = 0.002  # m
+    offset: tuple[float, float] = (0.04, 0.10)  # m above the camera
+    aperture: tuple[float, float] = (0.003, 0.008)  # m
+    beam_rays: int = 3
+    blend_gap: float = 0.02  # m
+    min_cos_incidence: float = 0.05
     max_range: float = 5.0  # m
 
 
@@ -442,7 +473,8 @@ def simulate_camera_view(
     ----------
     rng : numpy.random.Generator
         Every draw (rock, soil, pebbles, view, noise).
-    kind : "rgbd", "stereo" or "lidar"
+    kind : "rgbd", "stereo", "lidar" or "lidar_rings" (:class:`RingLidarModel`; its draws come after the
+        scene's, so the rock, soil and pose are the ones "lidar" gives for the same seed)
     size : metres, rock's longest axis (default 0.2-0.6, log-uniform)
     distance : metres, camera to the rock's near surface along the axis (default 0.6-0.8)
     tilt_deg : degrees below horizontal (default 35-65)
@@ -536,7 +568,11 @@ def simulate_camera_view(
     face_albedo = np.vstack([soil_tone, rock_tone, pebble_tone])
 
     sensor = DepthSensor(width=424, height=240, hfov_deg=65.0)
-    if kind == "lidar":
+    ring_info = None
+    if kind == "lidar_rings":
+        hits, faces, directions, measured_r, ring_info = _ring_scan(rng, scene, sensor, RingLidarModel())
+        min_cos, max_range = RingLidarModel.min_cos_incidence, RingLidarModel.max_range
+    elif kind == "lidar":
         model = SparseLidarModel()
         n_rays = int(rng.integers(model.rays[0], model.rays[1] + 1))
         d = scan_directions(rng, "rosette", n_rays)  # sensor frame: x forward, y left, z up
@@ -545,7 +581,8 @@ def simulate_camera_view(
     else:
         directions = sensor.ray_directions()
         min_cos, max_range = sensor.min_cos_incidence, sensor.max_range
-    hits, faces = _cast(scene, np.zeros(3), directions)
+    if kind != "lidar_rings":
+        hits, faces = _cast(scene, np.zeros(3), directions)
     ok = faces >= 0
     r = np.where(ok, np.linalg.norm(np.nan_to_num(hits), axis=1), np.inf)
     normals = np.zeros_like(directions)
@@ -555,7 +592,9 @@ def simulate_camera_view(
     rock_share = float(np.mean(ok & (face_class[np.maximum(faces, 0)] == ROCK)))  # of all rays (pixels)
 
     stereo_noise = None
-    if kind == "rgbd":
+    if kind == "lidar_rings":
+        pass  # measured_r from _ring_scan
+    elif kind == "rgbd":
         measured_r = r + rng.normal(size=len(r)) * sensor.sigma(np.where(ok, r, 1.0), cos_inc)
     elif kind == "lidar":
         measured_r = r + rng.normal(size=len(r)) * model.sigma
@@ -584,6 +623,11 @@ def simulate_camera_view(
     keep = ok & np.isfinite(measured_r)
     hits, faces, d, cos_inc = hits[keep], faces[keep], directions[keep], cos_inc[keep]
     measured = d * measured_r[keep][:, None]
+    if kind == "lidar_rings":  # rays from the LiDAR's origin; expressed in the camera frame
+        measured = measured + ring_info["origin"]
+        in_view = _in_camera_view(measured, sensor)
+        hits, faces, measured, cos_inc = hits[in_view], faces[in_view], measured[in_view], cos_inc[in_view]
+        d = d[in_view]
     cls = face_class[faces]
 
     # colour: Lambertian sun + sky on the face albedo, texture grain, sensor noise
@@ -601,7 +645,9 @@ def simulate_camera_view(
     rock_c = cam_meshes[1]
     info = {
         "sensor": kind, "shape": shape, "rock_size_m": size, "rock_extents_m": rock.extents.tolist(),
-        "lithology": lith, "grain_roughness_m": grain_amp, "stereo_noise": stereo_noise, "distance_m": distance, "tilt_deg": float(np.degrees(tilt)),
+        "lithology": lith, "grain_roughness_m": grain_amp, "stereo_noise": stereo_noise,
+        "ring_lidar": None if ring_info is None else {k: v for k, v in ring_info.items() if k != "origin"},
+        "distance_m": distance, "tilt_deg": float(np.degrees(tilt)),
         "camera_range_to_rock_centre_m": float(np.linalg.norm(rock_c.bounds.mean(axis=0))),
         "rock_share_of_rays": rock_share,
         "n_points": int(len(cloud)), "n_rock_points": int(label.sum()),
@@ -611,6 +657,73 @@ def simulate_camera_view(
     return CameraView(cloud=cloud, true_points=hits, rock=rock_c, scene=scene, face_class=face_class,
                       T_world_cam=T_world_cam, sensor=sensor, semantic=cls.astype(np.uint8), T_base_cam=T_base_cam,
                       kind=kind, info=info)
+
+
+def _in_camera_view(points: np.ndarray, sensor: DepthSensor) -> np.ndarray:
+    """Mask (N,) of camera-frame points inside the camera's image (pinhole ``sensor``)."""
+    z = points[:, 2]
+    fx = sensor.fx
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = fx * points[:, 0] / z
+        v = fx * points[:, 1] / z
+    return (z > 0) & (np.abs(u) <= 0.5 * sensor.width) & (np.abs(v) <= 0.5 * sensor.height)
+
+
+def _ring_scan(rng: np.random.Generator, scene: trimesh.Trimesh, sensor: DepthSensor, model: RingLidarModel):
+    """One sweep of a spinning ring LiDAR over the camera's view (camera frame, ``model``'s docstring).
+
+    Returns (true hits (B, 3) in the camera frame, hit faces (B,) (-1: none), beam directions (B, 3),
+    measured ranges from the LiDAR's origin (B,), info dict with the draws and ``origin``)."""
+    n_rings = int(rng.choice(model.ring_choices))
+    columns = int(rng.choice(model.column_choices))
+    step = np.radians((2.0 if n_rings == 16 else 1.0) * rng.uniform(0.9, 1.1))
+    sigma = float(rng.uniform(*model.sigma))
+    offset = float(rng.uniform(*model.offset))
+    aperture = float(rng.uniform(*model.aperture))
+    origin = np.array([0.0, -offset, 0.0])  # camera y is down
+    elev = (np.arange(n_rings) - 0.5 * (n_rings - 1)) * step + np.radians(rng.uniform(-2.0, 2.0))
+    half_az = np.arctan(0.5 * sensor.width / sensor.fx) + np.radians(3.0)
+    az_step = 2 * np.pi / columns
+    az = (np.arange(-int(half_az / az_step), int(half_az / az_step) + 1) + rng.uniform(-0.5, 0.5)) * az_step
+    E, A = np.meshgrid(elev, az, indexing="ij")
+    ring = np.repeat(np.arange(n_rings), len(az))
+    E, A = E.ravel(), A.ravel()
+    directions = np.column_stack([np.cos(E) * np.sin(A), -np.sin(E), np.cos(E) * np.cos(A)])
+    # the beam's aperture: parallel rays offset across it (random orientation per beam)
+    ref = np.where(np.abs(directions[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    e1 = np.cross(directions, ref)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(directions, e1)
+    phi = rng.uniform(0, 2 * np.pi, len(directions))
+    spread = 0.5 * aperture * np.linspace(-1.0, 1.0, model.beam_rays)
+    side = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+    origins = origin[None, None, :] + spread[None, :, None] * side[:, None, :]  # (B, K, 3)
+    B, K = len(directions), model.beam_rays
+    sub_hits = np.full((B, K, 3), np.nan)
+    sub_faces = np.full((B, K), -1, dtype=np.int64)
+    for k in range(K):  # a few casts of all beams (K = 3), not a loop over points
+        locs, rays, tri = scene.ray.intersects_location(origins[:, k], directions, multiple_hits=False)
+        sub_hits[rays, k] = locs
+        sub_faces[rays, k] = tri
+    t = np.einsum("bkj,bj->bk", sub_hits - origins, directions)  # range along each sub-ray
+    valid = sub_faces >= 0
+    centre = K // 2
+    tmin = np.where(valid, t, np.inf).min(axis=1)
+    tmax = np.where(valid, t, -np.inf).max(axis=1)
+    all_hit = valid.all(axis=1)
+    blend = all_hit & (tmax - tmin <= model.blend_gap)
+    r_true = np.where(blend, np.where(valid, t, 0.0).sum(axis=1) / K, tmin)
+    # the surface the return is attributed to: the centre ray's for a blend, else the nearest sub-ray's
+    pick = np.where(blend, centre, np.argmin(np.where(valid, t, np.inf), axis=1))
+    faces = np.where(valid.any(axis=1), sub_faces[np.arange(B), pick], -1)
+    hits = sub_hits[np.arange(B), pick]
+    bias = rng.normal(0.0, model.ring_bias, n_rings)[ring]
+    measured = r_true + bias + rng.normal(0.0, sigma, B)
+    measured = np.round(measured * 1000.0) / 1000.0  # 1 mm units
+    measured = np.where(valid.any(axis=1), measured, np.nan)
+    info = {"rings": n_rings, "columns": columns, "ring_step_deg": float(np.degrees(step)), "sigma_m": sigma,
+            "offset_m": offset, "aperture_m": aperture, "origin": origin}
+    return hits, faces, directions, measured, info
 
 
 def write_camera_view(view: CameraView, out_dir) -> dict:
