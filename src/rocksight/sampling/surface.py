@@ -12,7 +12,10 @@
    close-range views (``kind="lidar_rings"``, 24 seeds, true labels): 16 -> 24
    of 24 struck (8 had every candidate ``grazing_view``), normal 10.6 +- 3.8 ->
    7.6 +- 1.9 deg; RGB-D, stereo and rosette-LiDAR views unchanged (a raster's
-   footprint is 2-D already). Not kept: a (robust) least-squares plane of the
+   footprint is 2-D already). Judged (closerange_holdout2, 16/32-ring LiDAR, 10
+   views): true labels 4 -> 9 struck (normal on the 4 struck before -0.09 +-
+   0.09 deg), segmenter 3 -> 7; its RGB-D and stereo views, closerange_holdout
+   and pose_holdout unchanged to the digit. Not kept: a (robust) least-squares plane of the
    support when RANSAC's consensus is one line (7.6 -> 19 deg on the simulated
    rings: with 3-10 mm range noise across rings 1-2 cm apart the least-squares
    plane turns to contain the view ray), and refusing quadric / rim fits whose
