@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rocksight.segmentation.decision import (COLUMNS, CRITERIA, DecisionThresholds, cluster_table, decide,
-                                             failing, table_rows)
+                                             failing, grains_unresolved, table_rows)
 
 T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=20.0, ground_turn_deg=6.0,
                        max_cylinder_axial=0.08, min_cylinder_roundness=0.3, max_trunk_axis_angle=25.0,
@@ -105,6 +105,23 @@ def test_heap_test_off_and_unmeasured_turn_never_fails():
     heap = CASES["heap"][1]
     assert decide(table(heap), off)[0].tolist() == [True]
     assert decide(table(variant(turn_median_deg=np.nan)), T)[0].tolist() == [True]
+
+
+def test_the_whole_heap_test_applies_only_where_the_grains_are_not_resolved():
+    """A smooth rounded body at 25-30 deg with no steep flank is a heap at a field map's 1-2 cm resolution (its
+    2 cm grains are under three steps), and one body at a close-range camera's 3 mm (grains there span seven
+    steps: separate pebbles, not one smooth cluster); the slope band (scree seen in part) is not gated."""
+    assert grains_unresolved(0.0095, 0.02) and grains_unresolved(0.007, 0.02)
+    assert not grains_unresolved(0.003, 0.02) and not grains_unresolved(0.0053, 0.02)
+    assert grains_unresolved(0.003, 0.0) and grains_unresolved(float("nan"), 0.02)  # off / spacing unknown
+    dome = CASES["heap"][1]
+    scree = variant(steep_share=0.3, slope_p10_deg=28.0, slope_median_deg=34.0, slope_p90_deg=55.0, width=1.5, h05=0.05)
+    band = {"heap_band_min_slope": 25.0, "heap_band_max_slope": 62.0, "heap_band_min_width": 1.0}
+    for spacing, dome_fails in ((0.012, True), (0.003, False), (float("nan"), True)):
+        t = DecisionThresholds(**{**T.as_dict(), **band, "heap_grain_size": 0.02, "resolution": spacing})
+        assert failing(table(dome, scree), t)["heap"].tolist() == [dome_fails, True], spacing
+    off = DecisionThresholds(**{**T.as_dict(), "heap_grain_size": 0.0, "resolution": 0.003})
+    assert failing(table(dome), off)["heap"].tolist() == [True]
 
 
 def test_table_measures_a_cylinder_and_a_dome():

@@ -357,3 +357,18 @@ def test_flank_extension_enters_only_fragments_with_rock_round_them():
     grass = np.r_[pairs, [[2, 7], [2, 8], [2, 9]]]
     assert grown(0.2, pairs=grass) == [0, 1, 2, 3, 4]  # a quarter of its neighbours are rock
     assert grown(0.3, pairs=grass) == [0, 1]  # not a third: it stays, and nothing beyond it is reached
+
+
+def test_sampling_resolution_is_the_nominal_step_on_a_grid_and_a_random_sampling():
+    """The heap's grain gate reads the resolution (sqrt of the area per point), not the nearest-neighbour distance:
+    a random sampling at a nominal 12 mm has its nearest neighbours ~6 mm apart, a grid at 12 mm 12 mm; both
+    must read ~12 mm (a field map), so neither passes for a close-range view's 3 mm."""
+    rng = np.random.default_rng(0)
+    g = np.arange(0.0, 1.2, 0.012)
+    gx, gy = np.meshgrid(g, g)
+    grid = np.column_stack([gx.ravel(), gy.ravel(), 0.001 * rng.normal(size=gx.size)])
+    rand = np.column_stack([rng.uniform(0, 1.2, gx.size), rng.uniform(0, 1.2, gx.size), np.zeros(gx.size)])
+    for xyz in (grid, rand):
+        th = RockSegmenter().segment(ColoredCloud(xyz, np.full((len(xyz), 3), 120, np.uint8))).thresholds
+        assert 0.010 <= th["resolution"] <= 0.014, th["resolution"]
+    assert th["spacing"] < 0.008  # the random sampling's nearest neighbour: what the gate must not read

@@ -83,6 +83,19 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     with gravel (holdout1 IoU 0.600 -> 0.58, worst 0.43 -> 0.31). Fooled by a low dome-shaped rock with no flank steeper than
     ``steep_angle`` (dropped) and by a heap with a steep cut face (kept).
 
+    The heap seen whole describes loose material whose grains the cloud does not resolve (a field map at
+    1-2 cm spacing: gravel of 2 cm is under three spacings, averaged into a smooth cone). Where they are
+    resolved (``grains_unresolved``: ``heap_grain_size`` spans at least ``GRAIN_RESOLVED_SPACINGS`` sampling
+    steps, sqrt of the area per point: a close-range RGB-D or stereo view at ~3 mm; not a sparse close-range
+    LiDAR, ~10 mm between its rings, nor a field map, >= 12 mm), each pebble is a body of its own, grown as its own
+    cluster or showing its own steep faces, so a smooth coherent cluster at the angle of repose is one body,
+    a rounded rock (on the tunable close-range presets every no_rock miss was a rounded rock grown whole,
+    often with the soil at its foot, and dropped here: steep share 0.03-0.11, median slope 15-27 deg), and
+    the test is not applied. The slope band below is not gated (it is written for grains resolved). Fooled
+    by a mound of sand or fine soil, or a heap of gravel finer than ``heap_grain_size``, at close range
+    (kept), and by a rounded rock in a cloud coarser than a third of ``heap_grain_size`` (still dropped, as
+    before: the close-range LiDAR's rounded rocks).
+
     A scree slope or a lumpy soil heap seen in part fails the "no steep normal" half: its stones or clods
     are resolved at the neighbourhood scale, and seen from below their faces turn towards the sensor, so
     15-60 % of its normals are beyond ``steep_angle`` while its surface lies at 30-40 deg. A
@@ -167,9 +180,31 @@ class DecisionThresholds:
     heap_band_min_slope: float = 0.0  # deg; 0 = the slope band off
     heap_band_max_slope: float = 0.0  # deg
     heap_band_min_width: float = 0.0  # m: and at least this wide (a slope of loose material, not one rock facet)
+    heap_grain_size: float = 0.0  # m: the heap seen whole only where resolution > this / GRAIN_RESOLVED_SPACINGS; 0 = always
+    resolution: float = float("nan")  # m: the cloud's sampling resolution, sqrt of the surface area per point
 
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
+
+
+# A grain is resolved (its own faces carry their own normals, growth can tell it from its neighbours) when it spans
+# at least this many sampling steps.
+GRAIN_RESOLVED_SPACINGS = 3.0
+
+
+def grains_unresolved(resolution: float, grain_size: float) -> bool:
+    """True where loose material of ``grain_size`` (m) is not resolved at the cloud's sampling ``resolution`` (m).
+
+    ``resolution`` is the square root of the surface area per point (``RockSegmenter`` takes it from the
+    median distance to the k-th neighbour: a grid's step and a random sampling's nominal spacing alike, where
+    the nearest-neighbour distance would halve the latter). A heap seen whole is a smooth cone at its angle of
+    repose only while its grains are below the resolution; when they span ``GRAIN_RESOLVED_SPACINGS`` steps they
+    are separate bodies (pebbles grown as clusters of their own, or steep grain faces in the normals).
+    ``grain_size`` 0, or an unknown resolution: always unresolved (the test applies).
+    """
+    if not grain_size > 0 or not np.isfinite(resolution):
+        return True
+    return bool(GRAIN_RESOLVED_SPACINGS * resolution > grain_size)
 
 
 def failing(table: dict, t: DecisionThresholds) -> dict:
@@ -184,6 +219,7 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
     # at its angle of repose: a heap seen whole (no steep flank, mostly sloping, a crown allowed), or a slope of
     # loose material seen in part (its whole extent inclined within one band: no flat part, no steep part)
     whole = (table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
+    whole &= grains_unresolved(t.resolution, t.heap_grain_size)
     band = ((table["slope_p10_deg"] >= t.heap_band_min_slope) & (table["slope_p90_deg"] <= t.heap_band_max_slope)
             & (table["width"] >= t.heap_band_min_width) if t.heap_band_min_slope > 0 else np.zeros(len(whole), bool))
     heap = (whole | band) & (table["h05"] <= t.heap_max_base_ratio * table["h90"])

@@ -185,6 +185,10 @@ class RockSegmenter:
     heap_band_min_slope, heap_band_max_slope : float, radians
         Or (a scree slope seen in part) the 10th and 90th percentiles of its
         slopes lie within this band; ``heap_band_min_slope`` 0 = off.
+    heap_grain_size : float, metres
+        The heap seen whole is tested only where the sampling resolution (sqrt of
+        the surface area per point) exceeds a third of this (its grains are not
+        resolved); 0 = always.
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
@@ -208,7 +212,8 @@ class RockSegmenter:
                  min_trunk_slenderness: float = 2.0, min_log_slenderness: float = 4.0, steep_angle: float = math.radians(50.0),
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
                  heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = math.radians(25.0),
-                 heap_band_max_slope: float = math.radians(62.0), loose_sheet_slope=(25.0, 42.0),
+                 heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
+                 loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
                  flank_min_share: float = 0.2) -> None:
         if radius < 0 or radius_neighbours < 3:
@@ -263,6 +268,7 @@ class RockSegmenter:
         self.heap_max_base_ratio = float(heap_max_base_ratio)
         self.heap_band_min_slope = float(heap_band_min_slope)  # radians (degrees in the config)
         self.heap_band_max_slope = float(heap_band_max_slope)
+        self.heap_grain_size = float(heap_grain_size)  # metres
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
         self.flank_fragments_only = bool(flank_fragments_only)
@@ -363,6 +369,9 @@ class RockSegmenter:
         graph = radius_graph(xyz, r, tree=tree)
         th["spacing"] = spacing
         th["radius"] = r
+        # the sampling resolution: sqrt of the surface area per point, from the k-th neighbour distance (a grid's
+        # step or a random sampling's nominal spacing alike; the median nearest neighbour halves the latter)
+        th["resolution"] = float(kth) * math.sqrt(math.pi / self.radius_neighbours) if kth > 0 else float("nan")
         if spacing > 0.5 or (0 < spacing < 1e-4):
             warnings.append(f"median point spacing is {spacing:.3g}: if the cloud is not in metres, convert it; the "
                             "metric thresholds (merge_distance, seed_separation, ground_window) are floored at "
@@ -542,6 +551,7 @@ class RockSegmenter:
             min_steep_fraction=self.min_steep_fraction, heap_min_slope=math.degrees(self.heap_min_slope),
             heap_max_base_ratio=self.heap_max_base_ratio, heap_band_min_slope=math.degrees(self.heap_band_min_slope),
             heap_band_max_slope=math.degrees(self.heap_band_max_slope), heap_band_min_width=self.loose_sheet_width,
+            heap_grain_size=self.heap_grain_size, resolution=th["resolution"],
         )
 
     def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict, components=None):
