@@ -235,8 +235,7 @@ def simulate_closerange_view(
         duv = directions[:, :2] / directions[:, 2:3] * sensor.fx
         window = np.all((duv >= lo - margin) & (duv <= hi + margin), axis=1)
         directions = directions[window]
-    if kind != "lidar_rings":
-        hits, faces = _cast(scene, np.zeros(3), directions)
+    hits, faces = _cast(scene, np.zeros(3), directions)
     ok = faces >= 0
     r = np.linalg.norm(hits, axis=1)
     normals = np.zeros_like(hits)
