@@ -259,15 +259,20 @@ def test_the_cluster_size_floor_is_an_area_at_the_point_spacing():
     assert segmentation_scores(result.label, truth).precision >= 0.95  # measured 1.0 (recall 0.91)
 
 
-def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_hops():
-    """_extend_flanks: colour pairs only (no normal test), seed colour, above the band, at most flank_hops."""
-    n = 10
+def _flank_chain(n: int = 10):
+    """A chain of ``n`` grey points 5 cm apart, 0.3 m up, each paired with the next; the first two are cluster 0,
+    none is in the ground band: (n, xyz, pairs, grey colours, clusters, support)."""
     xyz = np.c_[0.05 * np.arange(n), np.zeros(n), np.full(n, 0.3)]
     pairs = np.c_[np.arange(n - 1), np.arange(1, n)]
     grey = np.full((n, 3), 1.0 / 3.0)
     clusters = np.full(n, -1, dtype=np.int32)
     clusters[:2] = 0
-    support = np.zeros(n, dtype=bool)
+    return n, xyz, pairs, grey, clusters, np.zeros(n, dtype=bool)
+
+
+def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_hops():
+    """_extend_flanks: colour pairs only (no normal test), seed colour, above the band, at most flank_hops."""
+    n, xyz, pairs, grey, clusters, support = _flank_chain()
     th = {"radius": 0.06}
     normals = np.tile([0.0, 0.0, 1.0], (n, 1))
 
@@ -331,13 +336,7 @@ def test_flank_extension_enters_only_fragments_with_rock_round_them():
     """flank_fragments_only: a surface touching the rock (a growth component of >= min_cluster_points) is not
     taken, a fragment (an edge point, its own tiny component) is; flank_min_share: only once that share of its
     radius neighbours are rock already (a grass blade touching the rock has mostly grass round it)."""
-    n = 10
-    xyz = np.c_[0.05 * np.arange(n), np.zeros(n), np.full(n, 0.3)]
-    pairs = np.c_[np.arange(n - 1), np.arange(1, n)]
-    grey = np.full((n, 3), 1.0 / 3.0)
-    clusters = np.full(n, -1, dtype=np.int32)
-    clusters[:2] = 0
-    support = np.zeros(n, dtype=bool)
+    n, xyz, pairs, grey, clusters, support = _flank_chain()
     normals = np.tile([0.0, 0.0, 1.0], (n, 1))
     # points 2, 3, 4 are fragments (one point each), 5..9 one surface of 5 points
     components = np.array([0, 0, 1, 2, 3, 4, 4, 4, 4, 4])

@@ -423,20 +423,21 @@ def _lsq(A, h):
     return np.linalg.solve(N, As.T @ h) / scale
 
 
-def _trimmed_quadratic(q, a, b, normal, rounds=2):
-    """Least-squares height field h = c0 + c1 x + c2 y + c3 x^2 + c4 xy + c5 y^2 of the offsets ``q`` (M, 3).
-
-    Points whose residual exceeds 3 robust sigmas (1.4826 MAD) are dropped and
-    the fit repeated: flying pixels and the odd soil point do not tilt it.
-    Returns (coef (6,), covariance (6, 6), robust sigma of the residuals, points kept) or None.
-    """
+def _trimmed_lsq(q, a, b, normal, w, rounds):
+    """(A, h, coef, kept mask) of the height field h = c0 + c1 x + c2 y + c3 x^2 + c4 xy + c5 y^2 of the offsets
+    ``q`` in the frame (a, b, normal), weights ``w`` (or None), refitted ``rounds`` times without the points
+    beyond 3 robust sigmas (1.4826 MAD) of the last fit's residuals; None below 12 points."""
     x, y, h = q @ a, q @ b, q @ normal
     A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
     keep = np.ones(len(h), dtype=bool)
     for _ in range(rounds + 1):
         if keep.sum() < 12:
             return None
-        coef = _lsq(A[keep], h[keep])
+        if w is None:
+            coef = _lsq(A[keep], h[keep])
+        else:
+            sw = np.sqrt(w[keep])
+            coef = _lsq(A[keep] * sw[:, None], h[keep] * sw)
         r = h - A @ coef
         sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
         new = np.abs(r) <= max(3.0 * sigma, 1e-6)
@@ -445,6 +446,20 @@ def _trimmed_quadratic(q, a, b, normal, rounds=2):
         keep = new
     if keep.sum() < 12:
         return None
+    return A, h, coef, keep
+
+
+def _trimmed_quadratic(q, a, b, normal, rounds=2):
+    """Least-squares height field h = c0 + c1 x + c2 y + c3 x^2 + c4 xy + c5 y^2 of the offsets ``q`` (M, 3).
+
+    Points whose residual exceeds 3 robust sigmas (1.4826 MAD) are dropped and
+    the fit repeated: flying pixels and the odd soil point do not tilt it.
+    Returns (coef (6,), covariance (6, 6), robust sigma of the residuals, points kept) or None.
+    """
+    fit = _trimmed_lsq(q, a, b, normal, None, rounds)
+    if fit is None:
+        return None
+    A, h, coef, keep = fit
     Ak = A[keep]
     r = h[keep] - Ak @ coef
     var = float(r @ r) / max(1, keep.sum() - 6)
@@ -469,18 +484,10 @@ def _quadratic_mean_normal(points, point, normal, footprint, fit_radius):
     if fit is None:
         return None
     c, cov, _, _ = fit
-    g = np.linspace(-footprint, footprint, GRID)
-    gx, gy = (v.ravel() for v in np.meshgrid(g, g))
-    hh = c[0] + c[1] * gx + c[2] * gy + c[3] * gx * gx + c[4] * gx * gy + c[5] * gy * gy
-    cell = gx * gx + gy * gy + hh * hh <= footprint * footprint
-    if cell.sum() < 9:
+    gradient = _footprint_gradient(c, cov, footprint)
+    if gradient is None:
         return None
-    gx, gy = gx[cell], gy[cell]
-    m = float(cell.sum())
-    Jx = np.array([0.0, m, 0.0, 2 * gx.sum(), gy.sum(), 0.0]) / m  # mean h_x = Jx . c
-    Jy = np.array([0.0, 0.0, m, 0.0, gx.sum(), 2 * gy.sum()]) / m
-    tx, ty = float(Jx @ c), float(Jy @ c)
-    se = float(np.sqrt(max(0.0, Jx @ cov @ Jx + Jy @ cov @ Jy)))
+    tx, ty, se = gradient
     n = -tx * a - ty * b + normal
     return n / np.linalg.norm(n), se
 
@@ -534,23 +541,10 @@ def _weighted_quadratic(q, w, a, b, normal, rounds=2):
     weighted residual variance: white noise of one level over the support.
     Returns (coef (6,), covariance (6, 6)) or None.
     """
-    x, y, h = q @ a, q @ b, q @ normal
-    A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
-    keep = np.ones(len(h), dtype=bool)
-    coef = None
-    for _ in range(rounds + 1):
-        if keep.sum() < 12:
-            return None
-        sw = np.sqrt(w[keep])
-        coef = _lsq(A[keep] * sw[:, None], h[keep] * sw)
-        r = h - A @ coef
-        sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
-        new = np.abs(r) <= max(3.0 * sigma, 1e-6)
-        if np.array_equal(new, keep):
-            break
-        keep = new
-    if keep.sum() < 12:
+    fit = _trimmed_lsq(q, a, b, normal, w, rounds)
+    if fit is None:
         return None
+    A, h, coef, keep = fit
     Ak, wk = A[keep], w[keep]
     r = h[keep] - Ak @ coef
     n_eff = float(wk.sum() ** 2 / (wk @ wk))  # Kish's effective number of points
