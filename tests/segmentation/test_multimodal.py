@@ -371,3 +371,44 @@ def test_sampling_resolution_is_the_nominal_step_on_a_grid_and_a_random_sampling
         th = RockSegmenter().segment(ColoredCloud(xyz, np.full((len(xyz), 3), 120, np.uint8))).thresholds
         assert 0.010 <= th["resolution"] <= 0.014, th["resolution"]
     assert th["spacing"] < 0.008  # the random sampling's nearest neighbour: what the gate must not read
+
+
+@pytest.fixture(scope="module")
+def stereo_view_7():
+    closerange = pytest.importorskip("rocksight.simulation.closerange")
+    view = closerange.simulate_camera_view(np.random.default_rng(7), kind="stereo")
+    up = view.T_world_cam[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world up in the camera frame
+    return view, up
+
+
+def test_soil_sheet_grown_off_a_close_range_rocks_foot_is_shed(stereo_view_7):  # opt-in: shed_soil=True
+    """At ~3 mm spacing growth follows the smooth soil that rises beside the rock (no neighbour pair fails the colour
+    or normal test at the contact); the rock sheds its low points of its soil's colour, not its own."""
+    view, up = stereo_view_7
+    cloud, truth = ColoredCloud(view.cloud.xyz, view.cloud.rgb), view.cloud.attributes["label"]
+    off = RockSegmenter(shed_soil=False).segment(cloud, up=up)
+    on = RockSegmenter(shed_soil=True).segment(cloud, up=up)
+    s_off, s_on = segmentation_scores(off.label, truth), segmentation_scores(on.label, truth)
+    assert off.thresholds["shed_points"] == 0
+    assert s_off.precision < 0.3  # measured 0.221: 52k soil points grown with the rock
+    assert s_on.precision >= 0.9 and s_on.rock_iou >= 0.9  # measured 0.922 / 0.920
+    assert s_on.recall >= s_off.recall - 0.002  # the rock keeps its points (0.998 both)
+    assert np.all(on.label <= off.label)  # shedding only removes
+    shed = (off.label == 1) & (on.label == 0)
+    assert on.thresholds["shed_points"] == shed.sum() and truth[shed].mean() <= 0.01
+    # no colour: nothing to tell the soil from the rock by
+    grey = RockSegmenter(shed_soil=True).segment(ColoredCloud(view.cloud.xyz, None), up=up)
+    assert grey.thresholds["shed_points"] == 0
+
+
+def test_soil_of_the_rocks_colour_sheds_nothing(stereo_view_7):
+    view, up = stereo_view_7
+    truth = view.cloud.attributes["label"]
+    rgb = view.cloud.rgb.copy()
+    rock = np.flatnonzero(truth == 1)
+    soil = np.flatnonzero(truth != 1)
+    rgb[soil] = rgb[np.random.default_rng(0).choice(rock, soil.size)]  # the soil painted with the rock's colours
+    cloud = ColoredCloud(view.cloud.xyz, rgb)
+    on = RockSegmenter(shed_soil=True).segment(cloud, up=up)
+    off = RockSegmenter(shed_soil=False).segment(cloud, up=up)
+    assert on.thresholds["shed_points"] == 0 and np.array_equal(on.label, off.label)

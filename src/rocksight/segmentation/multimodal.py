@@ -155,6 +155,14 @@ class RockSegmenter:
         Bhattacharyya coefficient (0 = disjoint, 1 = identical) of a rock's
         colour model and its surrounding soil's above which the rock is left
         as it is (colour cannot tell them apart there); 0 = reclaim off.
+    shed_soil : bool
+        Beyond the paper: each accepted rock sheds its low points of its
+        soil's colour, not its own (``_shed_soil``): the smooth soil sheet
+        growth followed off the rock's foot. Needs colour and
+        ``max_color_overlap`` > 0. Off by default: the kept clusters are far
+        more rock-only at close range, but the planner then picks footprints
+        with larger normal errors on the held-out close-range views (see the
+        config field's help).
     max_base_height : float, metres
         Rocks rest on the ground: a cluster whose 5th-percentile height above
         the support surface exceeds this (a canopy, leaves, a branch) is dropped;
@@ -215,7 +223,7 @@ class RockSegmenter:
                  heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
-                 flank_min_share: float = 0.2) -> None:
+                 flank_min_share: float = 0.2, shed_soil: bool = False) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -253,6 +261,7 @@ class RockSegmenter:
             raise ValueError("reclaim_distance must be >= 0 and max_color_overlap in [0, 1]")
         self.reclaim_distance = float(reclaim_distance)
         self.max_color_overlap = float(max_color_overlap)
+        self.shed_soil = bool(shed_soil)
         self.max_base_height = float(max_base_height)
         self.min_cluster_area = float(min_cluster_area)
         self.min_cluster_points = int(min_cluster_points)
@@ -344,6 +353,7 @@ class RockSegmenter:
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th,
                                           normals=feats.normals)
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
+            clusters = self._shed_soil(xyz, clusters, pairs, color, height, support, th)
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         _final_ids(decisions, clusters)
@@ -803,6 +813,75 @@ class RockSegmenter:
                 break
             out[dst[take]] = out[src[take]]
         th["reclaimed_points"] = int(((out >= 0) & (clusters < 0)).sum())
+        return out
+
+    def _shed_soil(self, xyz, clusters, pairs, color, height, support, th: dict) -> np.ndarray:
+        """Each accepted rock sheds its low points whose colour is its soil's, not its own (beyond the paper).
+
+        Physical property: a rock and the soil it rests on differ in colour
+        (lithology), and growth at mm spacing can follow a smooth soil sheet
+        off the rock's foot (the soil rises a centimetre or two beside the
+        rock, above the support band, and its normals turn no faster than the
+        rock's: no neighbour pair fails 2.13/2.14 at the contact, the colour
+        changes over many pairs). Per accepted cluster two Gaussians in
+        chromaticity (r, g): the rock's from its own upper part (height above
+        the support surface >= half its 90th-percentile height, which a soil
+        sheet a few cm high does not reach), the soil's from the support-band
+        points of known colour between ``reclaim_distance`` and 3 x that from
+        the cluster (nearest cluster point decides which). The cluster's points
+        below its upper part whose log-likelihood ratio soil : rock exceeds
+        ``_LLR_MIN`` and that are connected to each other over at least
+        ``min_cluster_area`` (a sheet, not a stain) leave it. A cluster is left
+        as it is when the two models overlap (Bhattacharyya coefficient > ``max_color_overlap``) or either
+        has fewer than 20 points; all are, on a colourless cloud.
+        What fools it: a rock whose lower flank differs in colour from its top
+        toward the soil's (a weathering rind, a wet or soil-stained foot: it
+        loses that flank); soil of the rock's own colour (the sheet stays).
+        """
+        th["shed_points"] = 0
+        if (not self.shed_soil or not self.support_surface or self.max_color_overlap <= 0 or color is None
+                or not (clusters >= 0).any()):
+            return clusters
+        k = int(clusters.max()) + 1
+        rock = clusters >= 0
+        chroma = color[:, :2]
+        known = ~np.isnan(chroma[:, 0])
+        reach = self.reclaim_distance if self.reclaim_distance > 0 else 3.0 * th["radius"]
+        rock_idx = np.flatnonzero(rock)
+        c = clusters[rock_idx]
+        h90 = _component_percentile(height[rock_idx], c, 0.9, k)
+        top = np.zeros(len(xyz), dtype=bool)
+        top[rock_idx] = height[rock_idx] >= 0.5 * h90[c]
+        top &= known
+        # the soil round each cluster: support points of known colour in a band beyond its foot
+        soil_idx = np.flatnonzero(~rock & support & known)
+        soil_idx = soil_idx[near_target_mask(xyz[soil_idx], xyz[rock_idx], 3.0 * reach)]
+        if soil_idx.size == 0:
+            return clusters
+        tree = cKDTree(xyz[rock_idx], balanced_tree=False, compact_nodes=False)
+        dist, near = tree.query(xyz[soil_idx], k=1, distance_upper_bound=3.0 * reach)
+        band = np.isfinite(dist) & (dist > reach)
+        soil_idx, soil_of = soil_idx[band], c[near[band]]
+        m_rock, c_rock, n_rock = _gaussians(chroma[top], clusters[top], k)
+        m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
+        ok = (n_rock >= 20) & (n_soil >= 20)
+        ok &= _bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
+        if not ok.any():
+            return clusters
+        low = rock_idx[ok[c] & ~top[rock_idx] & known[rock_idx]]
+        o = clusters[low]
+        llr = _log_gauss(chroma[low], m_soil[o], c_soil[o])[0] - _log_gauss(chroma[low], m_rock[o], c_rock[o])[0]
+        # only a sheet: soil-coloured points connected to each other over at least min_cluster_area (a stain,
+        # a shadowed or weathered patch of the rock's flank is smaller)
+        shed = np.zeros(len(xyz), dtype=bool)
+        shed[low[llr > _LLR_MIN]] = True
+        comp = connected_regions(len(xyz), pairs, pair_mask(pairs, shed, both=1))
+        size = np.bincount(comp[shed])
+        step = th["resolution"] if np.isfinite(th["resolution"]) else th["spacing"]
+        shed[shed] = size[comp[shed]] * step**2 >= self.min_cluster_area
+        out = clusters.copy()
+        out[shed] = -1
+        th["shed_points"] = int(shed.sum())
         return out
 
     def _refine(self, xyz, regions, ref, spacing, th: dict, residual=None) -> np.ndarray:
