@@ -176,7 +176,7 @@ def test_colour_reclaim_takes_back_rock_feet_only_when_colour_separates(soil_alb
     cloud, truth, _ = field_scene(np.random.default_rng(7), size=4.0, spacing=0.02, n_rocks=4, grass_tufts=8,
                                   soil_albedo=soil_albedo, range_noise=0.02)
     off = RockSegmenter(max_color_overlap=0.0).segment(cloud)
-    on = RockSegmenter().segment(cloud)
+    on = RockSegmenter(shed_soil=False).segment(cloud)  # the reclaim alone (the shedding takes points away)
     _check_contract(on, len(cloud))
     assert off.thresholds["reclaimed_points"] == 0 and off.thresholds["reclaim_distance"] is None
     s_off, s_on = segmentation_scores(off.label, truth), segmentation_scores(on.label, truth)

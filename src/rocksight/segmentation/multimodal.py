@@ -159,10 +159,11 @@ class RockSegmenter:
         Beyond the paper: each accepted rock sheds its low points of its
         soil's colour, not its own (``_shed_soil``): the smooth soil sheet
         growth followed off the rock's foot. Needs colour and
-        ``max_color_overlap`` > 0. Off by default: the kept clusters are far
-        more rock-only at close range, but the planner then picks footprints
-        with larger normal errors on the held-out close-range views (see the
-        config field's help).
+        ``max_color_overlap`` > 0. On by default: the kept clusters are far
+        more rock-only at close range (tunable stereo rock IoU 0.23 -> 0.65);
+        the planner then picks other footprints on 3 of the 30 held-out
+        close-range views, normals +0.1 deg per sensor, within the sets'
+        standard errors (see the config field's help).
     max_base_height : float, metres
         Rocks rest on the ground: a cluster whose 5th-percentile height above
         the support surface exceeds this (a canopy, leaves, a branch) is dropped;
@@ -223,7 +224,7 @@ class RockSegmenter:
                  heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
-                 flank_min_share: float = 0.2, shed_soil: bool = False) -> None:
+                 flank_min_share: float = 0.2, shed_soil: bool = True) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
