@@ -40,7 +40,6 @@ def test_radius_pairs_are_the_trees_pairs_in_canonical_order(name, request):
     xyz, r = _clouds()[name]
     tree_pairs = cKDTree(xyz).query_pairs(r, output_type="ndarray")
     expected = tree_pairs[np.lexsort((tree_pairs[:, 1], tree_pairs[:, 0]))]
-    results = {}
     for path in ("kernels", "numpy"):
         if path == "kernels" and not _kernels.available():
             continue
@@ -50,7 +49,6 @@ def test_radius_pairs_are_the_trees_pairs_in_canonical_order(name, request):
         np.testing.assert_array_equal(graph.pairs, expected)
         np.testing.assert_array_equal(graph.row_starts, np.r_[0, np.cumsum(np.bincount(expected[:, 0],
                                                                                         minlength=len(xyz)))])
-        results[path] = graph
     if name == "grid":  # pairs at exactly the radius are in (<=), as in the tree
         assert len(expected) == 3 * 7 * 8 * 8
 
