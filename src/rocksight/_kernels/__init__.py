@@ -109,7 +109,7 @@ def default_threads() -> int:
     return 1
 
 
-def set_threads(threads: int, min_points: int = 20_000) -> bool:
+def set_threads(threads: int, min_points: int = _THREAD_MIN_POINTS) -> bool:
     """Let the kernels use ``threads`` threads on inputs of ``min_points`` points or more (fewer: one).
 
     The results are the same bits whatever the number (each pair's and each query's arithmetic is one
