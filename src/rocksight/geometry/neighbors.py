@@ -510,6 +510,7 @@ def pair_sums(pairs: np.ndarray, n_points: int, values: np.ndarray) -> np.ndarra
     return (np.bincount(a, weights=np.take(values, b), minlength=n_points)
             + np.bincount(b, weights=np.take(values, a), minlength=n_points))
 
+
 def pair_mask(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: int = 0,
               where: np.ndarray | None = None) -> np.ndarray:
     """(M,) bool: the pairs whose ends carry every bit of ``both`` at both ends and of ``either`` at one at least.
@@ -534,6 +535,7 @@ def pair_mask(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: int
     bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
     keep = ((bi & bj & both) == both) & (((bi | bj) & either) == either)
     return keep & where if where is not None else keep
+
 
 def connected_components(n_points: int, pairs: np.ndarray) -> np.ndarray:
     """(N,) int32 (int64 beyond 2^31 points): the connected component of each point in the graph of ``pairs``.
