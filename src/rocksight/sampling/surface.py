@@ -611,10 +611,12 @@ def _kernel_normal(xyz, point, normal, normal_se, footprint, radius, scale=None)
     sel = d2 <= cut * cut
     a, b = _frame(normal)
     given = (normal, normal_se, float(radius if scale is None else scale))
-    if sel.sum() >= 12 and _line_sampled(q[sel] @ a, q[sel] @ b):
+    if sel.sum() < 12:
+        return given  # too few points for the quadric
+    qs = q[sel]
+    if _line_sampled(qs @ a, qs @ b):
         return given  # scan lines, not a raster: the given (Lepski) estimate
-    fit = _weighted_quadratic(q[sel], np.exp(-0.5 * d2[sel] / (sigma * sigma)), a, b, normal) \
-        if sel.sum() >= 12 else None
+    fit = _weighted_quadratic(qs, np.exp(-0.5 * d2[sel] / (sigma * sigma)), a, b, normal)
     mean = None if fit is None else _footprint_gradient(fit[0], fit[1], float(footprint))
     if mean is None:
         return given
