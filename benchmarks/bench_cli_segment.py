@@ -243,13 +243,13 @@ def main() -> None:
             stages[path] = json.loads((tmp / "summary.json").read_text())["timings_s"]
         import numpy as np
 
-        same_numpy = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "numpy.ply")))
-        same_blas = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "blas.ply")))
-        same_one = all(np.array_equal(x, y) for x, y in zip(_labels(tmp / "o.ply"), _labels(tmp / "one.ply")))
-        same = None
-        if args.other_src:
-            a, b = _labels(tmp / "o.ply"), _labels(tmp / "other.ply")
-            same = all(np.array_equal(x, y) for x, y in zip(a, b))  # False (not an error) on a length change
+        ours_labels = _labels(tmp / "o.ply")  # read once, compared with each other run's
+
+        def same_as_ours(name: str) -> bool:  # False (not an error) on a length change
+            return all(np.array_equal(x, y) for x, y in zip(ours_labels, _labels(tmp / name)))
+
+        same_numpy, same_blas, same_one = (same_as_ours(f"{name}.ply") for name in ("numpy", "blas", "one"))
+        same = same_as_ours("other.ply") if args.other_src else None
     load_after = os.getloadavg()
     print(f"scene {args.preset} seed 0: {out}")
     for name in wall:
