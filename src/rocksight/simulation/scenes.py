@@ -980,8 +980,8 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     # scree fans and soil mounds (none in the paper's presets: no draw then); what comes later sits on them
     overlays: list = []
     fans, mounds = [], []
+    stand = np.asarray(layout.keep_clear)[:, :2] if layout.keep_clear else np.zeros((0, 2))
     for _ in range(rnd.integers(rng, spec.n_scree_fans) if spec.n_scree_fans[1] else 0):
-        stand = np.asarray(layout.keep_clear)[:, :2] if layout.keep_clear else np.zeros((0, 2))
         away = -stand.mean(axis=0) if len(stand) else rng.normal(size=2)
         if np.linalg.norm(away) < 0.3:
             away = rng.normal(size=2)
