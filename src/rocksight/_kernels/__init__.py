@@ -81,7 +81,7 @@ def _bind(path: Path):
     lib.rs_csr_rows.restype = None
     lib.rs_knn_d2.argtypes = [p, i64, p, i64, i64, f64, p]
     lib.rs_knn_d2.restype = ctypes.c_int
-    lib.rs_moment_sums.argtypes = [p, i64, p, p, p, p]
+    lib.rs_moment_sums.argtypes = [p, i64, p, p, p]
     lib.rs_moment_sums.restype = None
     lib.rs_pair_sums.argtypes = [p, p, i64, p, i64, i64, p, p]
     lib.rs_pair_sums.restype = None
@@ -199,7 +199,7 @@ def moment_sums(centred: np.ndarray, indptr: np.ndarray, indices: np.ndarray) ->
     indptr = np.ascontiguousarray(indptr, dtype=np.int64)
     indices = np.ascontiguousarray(indices)
     out = np.empty((n, 10))
-    lib.rs_moment_sums(_ptr(centred), n, _ptr(indptr), _ptr(indices), _ptr(out), None)
+    lib.rs_moment_sums(_ptr(centred), n, _ptr(indptr), _ptr(indices), _ptr(out))
     return out
 
 

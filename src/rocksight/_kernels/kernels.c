@@ -667,10 +667,9 @@ static void *moment_rows(void *arg) {
  * points c (n, 3); U the CSR upper triangle (indptr int64, indices int32, rows ascending). As scipy:
  * (U v)_i summed along row i, (U^T v)_i over the rows i' < i in ascending order, then the two added,
  * then v_i. The rows are split among the threads (moment_rows); each row's sums are one thread's, in
- * that order. `unused` is not touched (kept for the signature). */
+ * that order. */
 RS_EXPORT void rs_moment_sums(const double *c, int64_t n, const int64_t *indptr, const int32_t *indices,
-                              double *out, double *unused) {
-    (void)unused;
+                              double *out) {
     MomentJob jobs[RS_MAX_THREADS];
     int count = threads_for(n);
     for (int t = 0; t < count; ++t) {
