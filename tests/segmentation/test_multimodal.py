@@ -381,7 +381,7 @@ def stereo_view_7():
     return view, up
 
 
-def test_soil_sheet_grown_off_a_close_range_rocks_foot_is_shed(stereo_view_7):  # opt-in: shed_soil=True
+def test_soil_sheet_grown_off_a_close_range_rocks_foot_is_shed(stereo_view_7):  # shed_soil set both ways
     """At ~3 mm spacing growth follows the smooth soil that rises beside the rock (no neighbour pair fails the colour
     or normal test at the contact); the rock sheds its low points of its soil's colour, not its own."""
     view, up = stereo_view_7

@@ -358,10 +358,10 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
 
     Scree (and a talus apron or a gravel bank) is a sheet of loose stones lying at its angle of repose over
     its whole extent; a boulder resting on it stands out of it by its own size, the stones by their grain size.
-    Growth joins the two where the boulder's flank meets the sheet. Per cluster (largest first is not needed:
-    each cluster alone), a smooth surface (a quadric height field over the horizontal plane, trimmed at 2.5
-    sigma of its residuals six times) is fitted; the points within ``body_sigmas`` sigma of it are the sheet,
-    the rest are bodies on it. The sheet is loose material and is taken out of the cluster when
+    Growth joins the two where the boulder's flank meets the sheet. For each cluster alone a smooth surface (a
+    quadric height field over the horizontal plane, trimmed at 2.5 sigma of its residuals six times) is fitted; the
+    points within ``body_sigmas`` sigma of it are the sheet, the rest are bodies on it. The sheet is loose
+    material and is taken out of the cluster when
 
     - its own surface lies within ``slope_band`` (deg, the 10th and 90th percentiles of the fitted surface's
       slope at its points: at the angle of repose everywhere, with no flat and no steep part -- the slope of

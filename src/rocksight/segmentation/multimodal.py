@@ -166,7 +166,8 @@ class RockSegmenter:
         standard errors (see the config field's help).
     max_base_height : float, metres
         Rocks rest on the ground: a cluster whose 5th-percentile height above
-        the support surface exceeds this (a canopy, leaves, a branch) is dropped;
+        the surface it rests on (the support surface, raised islands included:
+        ``rest_h05``) exceeds this (a canopy, leaves, a branch) is dropped;
         floored at 4 x the neighbourhood radius (a cloud not in metres).
     min_cluster_points : int, points
         Fewest points a cluster may have whatever the sampling
