@@ -263,8 +263,8 @@ def surface_at(
                              bend=bend, fit_scale=float(footprint_radius))
         return apply_gates(patch, max_normal_se=None, max_bend=max_bend)
     # 6. A lower-variance estimate of the same mean normal: a Gaussian-weighted quadric (step 6).
-    pool = nearby if np.linalg.norm(point - center) + KERNEL_CUTOFF * KERNEL_SIGMA * max(radius, footprint_radius) \
-        <= reach else xyz
+    widest = max(max(SCALES), KERNEL_CUTOFF * KERNEL_SIGMA)  # the scale chain's and the kernel's reach
+    pool = nearby if np.linalg.norm(point - center) + widest * max(radius, footprint_radius) <= reach else xyz
     chain_normal, chain_se, chain_scale = _select_scale(pool, point, normal, normal_se, footprint_radius, radius)
     normal, normal_se, scale = _kernel_normal(pool, point, chain_normal, chain_se, footprint_radius, radius,
                                               scale=chain_scale)
