@@ -221,6 +221,65 @@ def test_pair_masks_are_the_numpy_paths(monkeypatch):
     np.testing.assert_array_equal(fast[5], (bi == 1) & (bj == 1))
 
 
+def _tree_nearest_labels(targets, labels, query, bound):
+    """What the segmenter asked before nearest_labels: cKDTree on the query points near_target_mask keeps."""
+    keep = np.flatnonzero(neighbors.near_target_mask(query, targets, bound))
+    dist, label = np.full(len(query), np.inf), np.full(len(query), -1)
+    d, near = cKDTree(targets, balanced_tree=False, compact_nodes=False).query(query[keep], k=1,
+                                                                             distance_upper_bound=bound)
+    hit = np.isfinite(d)
+    dist[keep], label[keep[hit]] = d, labels[near[hit]]
+    return dist, label
+
+
+@pytest.mark.parametrize("path", ["kernels", "numpy"])
+@pytest.mark.parametrize("name", [*_clouds(), "quantised"])
+def test_nearest_labels_are_the_trees(name, path, request):
+    if path == "kernels" and not _kernels.available():
+        pytest.skip("compiled kernels not built here")
+    if path == "numpy":
+        request.getfixturevalue("numpy_path")
+    rng = np.random.default_rng(11)
+    if name == "quantised":  # coordinates on a 5 cm lattice: many targets of different labels equally near
+        xyz = np.round(rng.uniform(-1, 1, (3000, 3)) * 20) / 20
+        r = 0.3
+    else:
+        xyz, r = _clouds()[name]
+    pick = rng.random(len(xyz)) < 0.4
+    targets, query = xyz[pick], xyz[~pick] + rng.normal(0, 0.3 * r, (int((~pick).sum()), 3))
+    labels = rng.integers(0, 4, len(targets))
+    hits = []
+    for bound in (0.5 * r, 3.0 * r):
+        expected = _tree_nearest_labels(targets, labels, query, bound)
+        got = neighbors.nearest_labels(targets, labels, query, bound)
+        np.testing.assert_array_equal(got[0], expected[0])
+        np.testing.assert_array_equal(got[1], expected[1])
+        hits.append(int((got[1] >= 0).sum()))
+    assert 0 < hits[0] < hits[1]  # some beyond the bound, fewer beyond the wider one
+    if name == "quantised" and path == "kernels":  # the ties the kernel hands to the tree occur here
+        d2, lab = _kernels.nearest_label(np.ascontiguousarray(targets), labels.astype(np.int32), query, 3.0 * r)
+        assert (lab == -2).sum() > 10
+        np.testing.assert_array_equal(np.sqrt(d2), expected[0])
+    assert neighbors.nearest_labels(targets[:0], labels[:0], query, r)[1].max() == -1  # no targets
+
+
+@needs_kernels
+def test_nearest_labels_are_the_same_bits_on_any_number_of_threads():
+    xyz, r = _clouds()["scene"]
+    targets, query = np.ascontiguousarray(xyz[::3]), np.ascontiguousarray(xyz[1::3])
+    labels = (np.arange(len(targets)) % 7).astype(np.int32)
+    out = []
+    try:
+        for threads in (1, 2, 3):
+            assert _kernels.set_threads(threads, 0)
+            out.append(_kernels.nearest_label(targets, labels, query, 2.0 * r))
+    finally:
+        _kernels.set_threads(_kernels.default_threads())
+    for d2, lab in out[1:]:
+        np.testing.assert_array_equal(d2, out[0][0])
+        np.testing.assert_array_equal(lab, out[0][1])
+
+
 @needs_kernels
 def test_a_library_built_from_another_source_is_not_used(tmp_path):
     import shutil

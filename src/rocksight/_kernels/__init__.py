@@ -94,6 +94,8 @@ def _bind(path: Path):
     lib.rs_hop.restype = None
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
     lib.rs_pair_mask.restype = None
+    lib.rs_nearest_label.argtypes = [p, i64, p, p, i64, f64, p, p]
+    lib.rs_nearest_label.restype = ctypes.c_int
     lib.rs_set_threads.argtypes = [ctypes.c_int, i64]
     lib.rs_set_threads.restype = None
     lib.rs_set_threads(default_threads(), _THREAD_MIN_POINTS)
@@ -310,3 +312,31 @@ def pair_mask(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
     lib.rs_pair_mask(_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
                      None if mask is None else _ptr(mask), _ptr(keep))
     return keep
+
+
+def nearest_label(xyz: np.ndarray, labels: np.ndarray, query: np.ndarray,
+                  bound: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """(Q,) squared distance to each query's nearest point closer than ``bound``, (Q,) int32 that point's label.
+
+    inf and -1 where no point is closer than ``bound``; -2 where points of different labels are at the
+    same smallest squared distance (the caller settles those). The squared distance is summed x, y, z,
+    and ``bound`` squared, as scipy's cKDTree does, so ``sqrt`` of it is what ``cKDTree.query(query, k=1,
+    distance_upper_bound=bound)`` returns and the label is that of the point it returns.
+
+    Parameters
+    ----------
+    xyz : (N, 3) float64, C-contiguous, finite
+    labels : (N,) int32, >= 0
+    query : (Q, 3) float64, C-contiguous, finite
+    bound : float, > 0, finite
+    """
+    lib = _load()
+    if lib is None or len(xyz) >= _INT32_MAX:
+        return None
+    lab = np.ascontiguousarray(labels, dtype=np.int32)
+    d2 = np.empty(len(query))
+    out = np.empty(len(query), dtype=np.int32)
+    if lib.rs_nearest_label(_ptr(xyz), len(xyz), _ptr(lab), _ptr(query), len(query), float(bound), _ptr(d2),
+                            _ptr(out)) != 0:
+        return None
+    return d2, out

@@ -19,11 +19,13 @@
  *                 segmentation.growing.growth_edges evaluates them.
  * rs_hop          clusters grown a few neighbour hops into allowed unlabelled points (integers only).
  * rs_pair_mask    which pairs have given bits at both ends / at either end (booleans only).
+ * rs_nearest_label the label of each query's nearest point within a bound, and its squared distance (as
+ *                 cKDTree.query(k=1, distance_upper_bound) finds them; a tie between labels is reported).
  *
  * Compiled with -ffp-contract=off (no fused multiply-add: the same roundings as numpy's).
  *
- * Threads (rs_set_threads, default 1; POSIX only): rs_radius_csr splits its cells, rs_knn_d2 its queries and
- * rs_moment_sums its rows among up to RS_MAX_THREADS threads. Each pair's distance, each query's k
+ * Threads (rs_set_threads, default 1; POSIX only): rs_radius_csr splits its cells, rs_knn_d2 and
+ * rs_nearest_label their queries and rs_moment_sums its rows among up to RS_MAX_THREADS threads. Each pair's distance, each query's k
  * distances and each row's sums are computed by one thread exactly as by one (the pairs are put in
  * their canonical order afterwards), so the outputs are the same bits whatever the number of threads.
  */
@@ -793,4 +795,191 @@ RS_EXPORT void rs_pair_mask(const int32_t *pi, const int32_t *pj, int64_t m, con
         if (where) ok &= where[e] != 0;
         keep[e] = (uint8_t)ok;
     }
+}
+
+/* ------------------------------------------------------------------ nearest labelled point */
+
+#define RS_LEAF 8
+
+typedef struct {
+    double lo[3], hi[3]; /* the tight box of the node's points */
+    int32_t a0, a1;      /* its points: [a0, a1) of the tree's order */
+    int32_t left, right; /* children (-1: a leaf) */
+} KdNode;
+
+typedef struct {
+    KdNode *nodes;
+    int64_t n_nodes;
+    double *sx;   /* (n, 3) coordinates in tree order */
+    int32_t *sl;  /* (n,) labels in tree order */
+    int32_t *perm;
+} KdTree;
+
+/* Puts the k-th smallest (by coordinate d) of perm[a0, a1) at k, smaller ones before, larger after. */
+static void kd_select(int32_t *perm, const double *xyz, int d, int64_t a0, int64_t a1, int64_t k) {
+    while (a1 - a0 > 1) {
+        int64_t mid = a0 + (a1 - a0) / 2;
+        double x0 = xyz[3 * perm[a0] + d], x1 = xyz[3 * perm[mid] + d], x2 = xyz[3 * perm[a1 - 1] + d];
+        double pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
+        int64_t i = a0, j = a1 - 1;
+        while (i <= j) { /* Hoare partition around the pivot's value */
+            while (xyz[3 * perm[i] + d] < pivot) ++i;
+            while (xyz[3 * perm[j] + d] > pivot) --j;
+            if (i <= j) {
+                int32_t t = perm[i];
+                perm[i] = perm[j];
+                perm[j] = t;
+                ++i;
+                --j;
+            }
+        }
+        if (k <= j) a1 = j + 1;
+        else if (k >= i) a0 = i;
+        else return;
+    }
+}
+
+/* Builds the node over perm[a0, a1) and its subtree; returns its index. */
+static int32_t kd_build_node(KdTree *t, const double *xyz, int64_t a0, int64_t a1) {
+    int32_t id = (int32_t)t->n_nodes++;
+    KdNode *node = &t->nodes[id];
+    for (int d = 0; d < 3; ++d) node->lo[d] = node->hi[d] = xyz[3 * t->perm[a0] + d];
+    for (int64_t a = a0 + 1; a < a1; ++a)
+        for (int d = 0; d < 3; ++d) {
+            double v = xyz[3 * t->perm[a] + d];
+            if (v < node->lo[d]) node->lo[d] = v;
+            if (v > node->hi[d]) node->hi[d] = v;
+        }
+    node->a0 = (int32_t)a0;
+    node->a1 = (int32_t)a1;
+    node->left = node->right = -1;
+    int d = 0;
+    for (int e = 1; e < 3; ++e)
+        if (node->hi[e] - node->lo[e] > node->hi[d] - node->lo[d]) d = e;
+    if (a1 - a0 <= RS_LEAF || !(node->hi[d] > node->lo[d])) return id; /* few points, or all in one place */
+    int64_t mid = a0 + (a1 - a0) / 2;
+    kd_select(t->perm, xyz, d, a0, a1, mid);
+    int32_t left = kd_build_node(t, xyz, a0, mid);
+    int32_t right = kd_build_node(t, xyz, mid, a1);
+    t->nodes[id].left = left;
+    t->nodes[id].right = right;
+    return id;
+}
+
+/* The squared distance from p to a node's box, each gap rounded as the coordinates' differences are
+ * (and summed x, y, z in that order): never more than the squared distance to any point inside it. */
+static inline double kd_box_d2(const KdNode *node, const double *p) {
+    double s = 0.0;
+    for (int d = 0; d < 3; ++d) {
+        double g = p[d] < node->lo[d] ? p[d] - node->lo[d] : p[d] > node->hi[d] ? p[d] - node->hi[d] : 0.0;
+        s += g * g;
+    }
+    return s;
+}
+
+typedef struct {
+    const KdTree *t;
+    const double *query;
+    double bound2;
+    int64_t a0, a1;
+    double *out_d2;
+    int32_t *out_label;
+} NearestJob;
+
+static void *nearest_queries(void *arg) {
+    NearestJob *job = (NearestJob *)arg;
+    const KdTree *t = job->t;
+    const KdNode *nodes = t->nodes;
+    int32_t stack[256];
+    double stack_d2[256];
+    for (int64_t a = job->a0; a < job->a1; ++a) {
+        const double *p = job->query + 3 * a;
+        double lim = job->bound2; /* accepted: d2 < lim (the bound, then the best found) */
+        int found = 0, tie = 0;
+        int32_t label = -1;
+        int top = 0;
+        double r2 = kd_box_d2(&nodes[0], p);
+        if (r2 < lim) { stack[0] = 0; stack_d2[0] = r2; top = 1; }
+        while (top) {
+            --top;
+            int32_t id = stack[top];
+            double bd2 = stack_d2[top];
+            if (found ? bd2 > lim : bd2 >= lim) continue; /* (equal to the best: it may hold a tie) */
+            const KdNode *node = &nodes[id];
+            if (node->left < 0) {
+                for (int32_t s = node->a0; s < node->a1; ++s) {
+                    const double *q = t->sx + 3 * (int64_t)s;
+                    /* as sq_dist: ((0 + dx^2) + dy^2) + dz^2, p first as cKDTree has it */
+                    double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+                    double d2 = dx * dx;
+                    d2 += dy * dy;
+                    d2 += dz * dz;
+                    if (d2 < lim) {
+                        lim = d2;
+                        label = t->sl[s];
+                        found = 1;
+                        tie = 0;
+                    } else if (found && d2 == lim && t->sl[s] != label) {
+                        tie = 1;
+                    }
+                }
+                continue;
+            }
+            double dl = kd_box_d2(&nodes[node->left], p), dr = kd_box_d2(&nodes[node->right], p);
+            int32_t near = dl <= dr ? node->left : node->right, far = dl <= dr ? node->right : node->left;
+            double dn = dl <= dr ? dl : dr, df = dl <= dr ? dr : dl;
+            if (top + 2 > 256) { top = -1; break; } /* cannot happen (depth < 40): declined below */
+            if (found ? df <= lim : df < lim) { stack[top] = far; stack_d2[top] = df; ++top; }
+            if (found ? dn <= lim : dn < lim) { stack[top] = near; stack_d2[top] = dn; ++top; }
+        }
+        if (top < 0) { job->out_label[a] = -3; continue; }
+        job->out_d2[a] = found ? lim : INFINITY;
+        job->out_label[a] = found ? (tie ? -2 : label) : -1;
+    }
+    return NULL;
+}
+
+/* For each of the q query points, among the n points (labels (n,) int32 >= 0) whose squared distance to
+ * it is below bound^2 (d2 summed x, y, z as scipy's cKDTree sums it, bound^2 computed as it does): the
+ * smallest d2 into out_d2 and that point's label into out_label; -1 and inf where there is none; -2
+ * where points of different labels share the smallest d2 (which of them cKDTree returns depends on its
+ * tree: the caller asks it). A kd-tree of tight boxes, searched nearest box first; a box is skipped only
+ * when its distance (never above its points') exceeds the best, so every tie is seen. Queries split
+ * among the threads. Returns 0, -1 out of memory. */
+RS_EXPORT int rs_nearest_label(const double *xyz, int64_t n, const int32_t *labels, const double *query, int64_t q,
+                               double bound, double *out_d2, int32_t *out_label) {
+    if (q <= 0) return 0;
+    double bound2 = bound * bound;
+    if (n <= 0) {
+        for (int64_t a = 0; a < q; ++a) { out_d2[a] = INFINITY; out_label[a] = -1; }
+        return 0;
+    }
+    KdTree t;
+    memset(&t, 0, sizeof(t));
+    t.nodes = (KdNode *)malloc(sizeof(KdNode) * (size_t)(2 * (n / (RS_LEAF / 2) + 2)));
+    t.perm = (int32_t *)malloc(sizeof(int32_t) * (size_t)n);
+    t.sx = (double *)malloc(sizeof(double) * 3 * (size_t)n);
+    t.sl = (int32_t *)malloc(sizeof(int32_t) * (size_t)n);
+    int rc = 0;
+    if (!t.nodes || !t.perm || !t.sx || !t.sl) rc = -1;
+    else {
+        for (int64_t i = 0; i < n; ++i) t.perm[i] = (int32_t)i;
+        kd_build_node(&t, xyz, 0, n);
+        for (int64_t s = 0; s < n; ++s) {
+            memcpy(t.sx + 3 * s, xyz + 3 * (int64_t)t.perm[s], sizeof(double) * 3);
+            t.sl[s] = labels[t.perm[s]];
+        }
+        NearestJob jobs[RS_MAX_THREADS];
+        int count = threads_for(q);
+        for (int k = 0; k < count; ++k)
+            jobs[k] = (NearestJob){&t, query, bound2, k * q / count, (k + 1) * q / count, out_d2, out_label};
+        run_jobs(nearest_queries, (char *)jobs, sizeof(NearestJob), count);
+        for (int64_t a = 0; a < q && !rc; ++a)
+            if (out_label[a] == -3) rc = -1;
+    }
+    free(t.nodes);
+    free(t.perm);
+    free(t.sx);
+    free(t.sl);
+    return rc;
 }

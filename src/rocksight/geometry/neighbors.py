@@ -388,6 +388,54 @@ def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) ->
     return np.isin(cq @ strides, np.unique(near))
 
 
+def nearest_labels(targets: np.ndarray, labels: np.ndarray, query: np.ndarray,
+                   bound: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Q,) distance to each query point's nearest target closer than ``bound`` and (Q,) int that target's label.
+
+    inf and -1 where no target is closer than ``bound``. The answer of
+    ``cKDTree(targets, balanced_tree=False, compact_nodes=False).query(query,
+    k=1, distance_upper_bound=bound)`` (``labels[index]`` of the target it
+    returns), asked only for the query points :func:`near_target_mask` keeps.
+    With the compiled kernels a kd-tree of their own finds it (about 3x
+    faster on field scans); where targets of different labels are at exactly
+    the same smallest distance, which of them cKDTree returns depends on its
+    tree, so those few points are asked of that cKDTree: the same labels
+    either way.
+
+    Parameters
+    ----------
+    targets : (T, 3) float64, finite
+    labels : (T,) int, >= 0
+    query : (Q, 3) float64, finite
+    bound : float, > 0, finite, same units
+    """
+    targets = np.ascontiguousarray(targets, dtype=np.float64)
+    query = np.ascontiguousarray(query, dtype=np.float64)
+    labels = np.asarray(labels)
+    dist = np.full(len(query), np.inf)
+    label = np.full(len(query), -1, dtype=np.int64)
+    if len(query) == 0 or len(targets) == 0:
+        return dist, label
+    found = None
+    if np.isfinite(bound) and bound > 0 and labels.size and labels.min() >= 0 and labels.max() < 2**31 - 1:
+        found = _kernels.nearest_label(targets, labels, query, bound)
+    if found is not None:
+        d2, lab = found
+        np.sqrt(d2, out=dist)
+        label[:] = lab
+        ask = np.flatnonzero(lab == -2)  # a tie between labels: cKDTree's own choice
+    else:
+        ask = np.flatnonzero(near_target_mask(query, targets, bound))  # the others have none in reach
+    if ask.size:
+        tree = cKDTree(targets, balanced_tree=False, compact_nodes=False)
+        d, near = tree.query(query[ask], k=1, distance_upper_bound=bound)
+        hit = np.isfinite(d)
+        dist[ask] = d
+        label[ask] = -1
+        label[ask[hit]] = labels[near[hit]]
+    return dist, label
+
+
 def adjacency_from_pairs(pairs: np.ndarray, n_points: int, weights: np.ndarray | None = None) -> sparse.csr_matrix:
     """(N, N) symmetric CSR matrix with ``weights`` (default 1.0) on both ``(i, j)`` and ``(j, i)``.
 
