@@ -11,8 +11,8 @@ import numpy as np
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
 from rocksight import _kernels
-from rocksight.geometry.neighbors import (cKDTree, near_target_mask, pair_mask, pair_sums, radius_graph,
-                                          search_tree, select_pairs, spacing_and_kth_distance)
+from rocksight.geometry.neighbors import (cKDTree, near_target_mask, nearest_labels, pair_mask, pair_sums,
+                                          radius_graph, search_tree, select_pairs, spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
                                              split_loose_sheets,
@@ -857,13 +857,9 @@ class RockSegmenter:
         top &= known
         # the soil round each cluster: support points of known colour in a band beyond its foot
         soil_idx = np.flatnonzero(~rock & support & known)
-        soil_idx = soil_idx[near_target_mask(xyz[soil_idx], xyz[rock_idx], 3.0 * reach)]
-        if soil_idx.size == 0:
-            return clusters
-        tree = cKDTree(xyz[rock_idx], balanced_tree=False, compact_nodes=False)
-        dist, near = tree.query(xyz[soil_idx], k=1, distance_upper_bound=3.0 * reach)
+        dist, near_c = nearest_labels(xyz[rock_idx], c, xyz[soil_idx], 3.0 * reach)  # its nearest cluster
         band = np.isfinite(dist) & (dist > reach)
-        soil_idx, soil_of = soil_idx[band], c[near[band]]
+        soil_idx, soil_of = soil_idx[band], near_c[band]
         m_rock, c_rock, n_rock = _gaussians(chroma[top], clusters[top], k)
         m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
         ok = (n_rock >= 20) & (n_soil >= 20)
