@@ -117,6 +117,30 @@ def test_features_and_scales_are_the_same_bits_on_both_paths(name, monkeypatch):
 
 
 @needs_kernels
+def test_compiled_eigen_solve_is_the_numpy_one_with_its_eigh_rows():
+    rng = np.random.default_rng(5)
+    line = np.c_[np.linspace(0, 1, 400), np.zeros(400), np.zeros(400)] + rng.normal(0, 1e-9, (400, 3))
+    xyz = np.vstack([_clouds()["scene"][0], line + 10.0])  # points on a line: lambda2 ~ lambda3, eigh's rows
+    graph = neighbors.radius_graph(xyz, 0.08)
+    sums = features._compiled_sums(np.ascontiguousarray(xyz - xyz.mean(axis=0)), graph)
+    values, normals = features._compiled_eigen(sums)
+    mean = sums[:, :9] / sums[:, 9:]
+    mx, my, mz = mean[:, 0], mean[:, 1], mean[:, 2]
+    expected = features._eigen3(mean[:, 3] - mx * mx, mean[:, 4] - my * my, mean[:, 5] - mz * mz,
+                                mean[:, 6] - mx * my, mean[:, 7] - mx * mz, mean[:, 8] - my * mz)
+    np.testing.assert_array_equal(values, expected[0])
+    np.testing.assert_array_equal(normals, expected[1])
+    ill = _kernels.eigen_finish(*_eigen_cos(sums))[2]
+    assert 10 < ill.sum() < len(xyz) // 2  # both branches ran
+
+
+def _eigen_cos(sums):
+    work, safe, det = _kernels.eigen_prep(sums)
+    phi = np.arccos(np.clip(det / (2.0 * safe**3), -1.0, 1.0)) / 3.0
+    return work, np.cos(phi), np.cos(phi + 2.0 * np.pi / 3.0)
+
+
+@needs_kernels
 def test_components_and_growth_edges_are_the_numpy_paths(monkeypatch):
     rng = np.random.default_rng(5)
     xyz, r = _clouds()["scene"]

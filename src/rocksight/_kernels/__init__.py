@@ -96,6 +96,10 @@ def _bind(path: Path):
     lib.rs_pair_mask.restype = None
     lib.rs_nearest_label.argtypes = [p, i64, p, p, i64, f64, p, p]
     lib.rs_nearest_label.restype = ctypes.c_int
+    lib.rs_eigen_prep.argtypes = [p, i64, p, p, p]
+    lib.rs_eigen_prep.restype = None
+    lib.rs_eigen_finish.argtypes = [p, i64, p, p, p, p, p]
+    lib.rs_eigen_finish.restype = None
     lib.rs_set_threads.argtypes = [ctypes.c_int, i64]
     lib.rs_set_threads.restype = None
     lib.rs_set_threads(default_threads(), _THREAD_MIN_POINTS)
@@ -340,3 +344,32 @@ def nearest_label(xyz: np.ndarray, labels: np.ndarray, query: np.ndarray,
                             _ptr(out)) != 0:
         return None
     return d2, out
+
+
+def eigen_prep(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The first part of ``geometry.features._eigen3`` on the (N, 10) moment sums, the same bits.
+
+    Returns (N, 8) [a00, a11, a22, a01, a02, a12, q, p] (the covariance's distinct entries, its mean
+    eigenvalue q and p), (N,) p where p > 0 else 1, and (N,) det(M - q I).
+    """
+    lib = _load()
+    if lib is None:
+        return None
+    sums = np.ascontiguousarray(sums, dtype=np.float64)
+    n = len(sums)
+    work, safe, det = np.empty((n, 8)), np.empty(n), np.empty(n)
+    lib.rs_eigen_prep(_ptr(sums), n, _ptr(work), _ptr(safe), _ptr(det))
+    return work, safe, det
+
+
+def eigen_finish(work: np.ndarray, cos1: np.ndarray, cos3: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rest of ``_eigen3`` from :func:`eigen_prep`'s work and numpy's cos(phi), cos(phi + 2 pi / 3).
+
+    Returns (N, 3) l1, l2, l3, (N, 3) the unit v3, (N,) bool the rows numpy's eigh solves again.
+    """
+    lib = _load()
+    n = len(work)
+    cos1, cos3 = np.ascontiguousarray(cos1, dtype=np.float64), np.ascontiguousarray(cos3, dtype=np.float64)
+    values, v3, ill = np.empty((n, 3)), np.empty((n, 3)), np.empty(n, dtype=bool)
+    lib.rs_eigen_finish(_ptr(work), n, _ptr(cos1), _ptr(cos3), _ptr(values), _ptr(v3), _ptr(ill))
+    return values, v3, ill

@@ -983,3 +983,66 @@ RS_EXPORT int rs_nearest_label(const double *xyz, int64_t n, const int32_t *labe
     free(t.sl);
     return rc;
 }
+
+/* ------------------------------------------------------------------ 3x3 eigen solve (around numpy's cos) */
+
+/* The first part of geometry.features._eigen3 on each row of the moment sums (n, 10): the covariance
+ * entries (mean of the products less the products of the means), q, p, and what numpy then takes to
+ * arccos. work (n, 8) receives a00, a11, a22, a01, a02, a12, q, p; safe (n,) p where p > 0 else 1 (numpy
+ * then cubes it: its power is not C's pow); det (n,) the determinant of M - q I. numpy's expressions, in
+ * its order. */
+RS_EXPORT void rs_eigen_prep(const double *sums, int64_t n, double *work, double *safe, double *det) {
+    for (int64_t i = 0; i < n; ++i) {
+        const double *s = sums + 10 * i;
+        double cnt = s[9], m[9];
+        for (int t = 0; t < 9; ++t) m[t] = s[t] / cnt;
+        double mx = m[0], my = m[1], mz = m[2];
+        double a00 = m[3] - mx * mx, a11 = m[4] - my * my, a22 = m[5] - mz * mz;
+        double a01 = m[6] - mx * my, a02 = m[7] - mx * mz, a12 = m[8] - my * mz;
+        double q = ((a00 + a11) + a22) / 3.0;
+        double b00 = a00 - q, b11 = a11 - q, b22 = a22 - q;
+        double p2 = ((b00 * b00 + b11 * b11) + b22 * b22) + 2.0 * ((a01 * a01 + a02 * a02) + a12 * a12);
+        double p = sqrt(p2 / 6.0);
+        double *w = work + 8 * i;
+        w[0] = a00; w[1] = a11; w[2] = a22; w[3] = a01; w[4] = a02; w[5] = a12; w[6] = q; w[7] = p;
+        safe[i] = p > 0 ? p : 1.0;
+        det[i] = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02)) + a02 * (a01 * a12 - b11 * a02);
+    }
+}
+
+/* numpy's maximum(x, lo): NaN propagates */
+static inline double np_maximum(double x, double lo) { return x != x ? x : (x > lo ? x : lo); }
+
+/* The rest of _eigen3 from rs_eigen_prep's work and numpy's cos(phi), cos(phi + 2 pi / 3): values (n, 3)
+ * l1, l2, l3; v3 (n, 3) the normalised largest cross product of the rows of M - l3 I; ill (n,) where
+ * numpy's eigh solves the row again. The same expressions in the same order. */
+RS_EXPORT void rs_eigen_finish(const double *work, int64_t n, const double *cos1, const double *cos3, double *values,
+                               double *v3, uint8_t *ill) {
+    for (int64_t i = 0; i < n; ++i) {
+        const double *w = work + 8 * i;
+        double a00 = w[0], a11 = w[1], a22 = w[2], a01 = w[3], a02 = w[4], a12 = w[5], q = w[6], p = w[7];
+        double l1 = q + (2.0 * p) * cos1[i];
+        double l3 = q + (2.0 * p) * cos3[i];
+        double l2 = (3.0 * q - l1) - l3;
+        double c0 = a00 - l3, c1 = a11 - l3, c2 = a22 - l3;
+        double x01 = a01 * a12 - a02 * c1, y01 = a02 * a01 - c0 * a12, z01 = c0 * c1 - a01 * a01;
+        double x02 = a01 * c2 - a02 * a12, y02 = a02 * a02 - c0 * c2, z02 = -y01;
+        double x12 = c1 * c2 - a12 * a12, y12 = -x02, z12 = x01;
+        double n01 = (x01 * x01 + y01 * y01) + z01 * z01;
+        double n02 = (x02 * x02 + y02 * y02) + z02 * z02;
+        double n12 = (x12 * x12 + y12 * y12) + z12 * z12;
+        int first = (n01 >= n02) & (n01 >= n12);
+        int second = !first & (n02 >= n12);
+        double vx = first ? x01 : second ? x02 : x12;
+        double vy = first ? y01 : second ? y02 : y12;
+        double vz = first ? z01 : second ? z02 : z12;
+        double n2 = first ? n01 : second ? n02 : n12;
+        double gap = (l2 - l3) * (l1 - l3);
+        double g = 1e-6 * np_maximum(gap, 0.0), l = np_maximum(l1, 1e-300);
+        ill[i] = (uint8_t)(!(n2 > g * g) | !(gap > 1e-12 * (l * l)));
+        double norm = sqrt(n2 > 0 ? n2 : 1.0);
+        double *val = values + 3 * i, *v = v3 + 3 * i;
+        val[0] = l1; val[1] = l2; val[2] = l3;
+        v[0] = vx / norm; v[1] = vy / norm; v[2] = vz / norm;
+    }
+}

@@ -99,15 +99,19 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
         sums = _moment_sums(centred, graph)
     count = sums[:, 9]  # exact: a sum of ones
     density = count.astype(np.int64)
-    values = np.empty((n, 3))
-    normals = np.empty((n, 3))
-    # In chunks that keep the eigen solver's ~40 temporaries in cache (2x faster, and no 40 x N floats)
-    for s in range(0, n, _CHUNK):
-        mean = sums[s:s + _CHUNK, :9] / count[s:s + _CHUNK, None]
-        mx, my, mz = mean[:, 0], mean[:, 1], mean[:, 2]
-        values[s:s + _CHUNK], normals[s:s + _CHUNK] = _eigen3(
-            mean[:, 3] - mx * mx, mean[:, 4] - my * my, mean[:, 5] - mz * mz,
-            mean[:, 6] - mx * my, mean[:, 7] - mx * mz, mean[:, 8] - my * mz)
+    solved = _compiled_eigen(sums)
+    if solved is not None:
+        values, normals = solved
+    else:
+        values = np.empty((n, 3))
+        normals = np.empty((n, 3))
+        # In chunks that keep the eigen solver's ~40 temporaries in cache (2x faster, and no 40 x N floats)
+        for s in range(0, n, _CHUNK):
+            mean = sums[s:s + _CHUNK, :9] / count[s:s + _CHUNK, None]
+            mx, my, mz = mean[:, 0], mean[:, 1], mean[:, 2]
+            values[s:s + _CHUNK], normals[s:s + _CHUNK] = _eigen3(
+                mean[:, 3] - mx * mx, mean[:, 4] - my * my, mean[:, 5] - mz * mz,
+                mean[:, 6] - mx * my, mean[:, 7] - mx * mz, mean[:, 8] - my * mz)
     np.clip(values, 0.0, None, out=values)  # lambda1 >= lambda2 >= lambda3 >= 0, v3
     normals[normals[:, 2] < 0] *= -1.0
     degenerate = density < 3
@@ -142,6 +146,25 @@ def _compiled_sums(centred: np.ndarray, graph: RadiusGraph) -> np.ndarray | None
             or starts[-1] != len(pairs)):
         return None
     return _kernels.moment_sums(np.ascontiguousarray(centred), starts, pairs[:, 1])
+
+
+def _compiled_eigen(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`_eigen3` of the covariances of the moment sums by the compiled kernels, the same bits, or None.
+
+    The kernels do its arithmetic (the same expressions in the same order); the
+    power, arccos and cos stay numpy's, whose results differ from C's libm on
+    some CPUs (numpy's own SIMD routines).
+    """
+    prep = _kernels.eigen_prep(sums)
+    if prep is None:
+        return None
+    work, safe, det = prep
+    r = np.clip(det / (2.0 * safe**3), -1.0, 1.0)
+    phi = np.arccos(r) / 3.0
+    values, v3, ill = _kernels.eigen_finish(work, np.cos(phi), np.cos(phi + 2.0 * np.pi / 3.0))
+    if ill.any():
+        _eigh_rows(*(work[:, j] for j in range(6)), ill, values, v3)
+    return values, v3
 
 
 def symmetric_eigen3(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -207,15 +230,20 @@ def _eigen3(a00, a11, a22, a01, a02, a12) -> tuple[np.ndarray, np.ndarray]:
     ill = ~(n2 > (1e-6 * np.maximum(gap, 0.0)) ** 2) | ~(gap > 1e-12 * np.maximum(l1, 1e-300) ** 2)
     v3 /= np.sqrt(np.where(n2 > 0, n2, 1.0))[:, None]
     if ill.any():
-        cov = np.empty((int(ill.sum()), 3, 3))
-        cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2] = a00[ill], a11[ill], a22[ill]
-        cov[:, 0, 1] = cov[:, 1, 0] = a01[ill]
-        cov[:, 0, 2] = cov[:, 2, 0] = a02[ill]
-        cov[:, 1, 2] = cov[:, 2, 1] = a12[ill]
-        w, v = np.linalg.eigh(cov)
-        values[ill] = w[:, ::-1]
-        v3[ill] = v[:, :, 0]
+        _eigh_rows(a00, a11, a22, a01, a02, a12, ill, values, v3)
     return values, v3
+
+
+def _eigh_rows(a00, a11, a22, a01, a02, a12, ill, values, v3) -> None:
+    """``values[ill]``, ``v3[ill]`` solved again by ``numpy.linalg.eigh`` (the ill-conditioned rows)."""
+    cov = np.empty((int(ill.sum()), 3, 3))
+    cov[:, 0, 0], cov[:, 1, 1], cov[:, 2, 2] = a00[ill], a11[ill], a22[ill]
+    cov[:, 0, 1] = cov[:, 1, 0] = a01[ill]
+    cov[:, 0, 2] = cov[:, 2, 0] = a02[ill]
+    cov[:, 1, 2] = cov[:, 2, 1] = a12[ill]
+    w, v = np.linalg.eigh(cov)
+    values[ill] = w[:, ::-1]
+    v3[ill] = v[:, :, 0]
 
 
 def chromaticity(rgb: np.ndarray) -> np.ndarray:
