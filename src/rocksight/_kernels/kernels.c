@@ -799,7 +799,7 @@ RS_EXPORT void rs_pair_mask(const int32_t *pi, const int32_t *pj, int64_t m, con
 
 /* ------------------------------------------------------------------ nearest labelled point */
 
-#define RS_LEAF 8
+#define RS_LEAF 32
 
 typedef struct {
     double lo[3], hi[3]; /* the tight box of the node's points */
@@ -892,12 +892,26 @@ static void *nearest_queries(void *arg) {
     const KdNode *nodes = t->nodes;
     int32_t stack[256];
     double stack_d2[256];
+    int32_t last = -1; /* the previous query's nearest point (tree order): scan-ordered queries are close */
     for (int64_t a = job->a0; a < job->a1; ++a) {
         const double *p = job->query + 3 * a;
         double lim = job->bound2; /* accepted: d2 < lim (the bound, then the best found) */
         int found = 0, tie = 0;
-        int32_t label = -1;
+        int32_t label = -1, best = -1;
         int top = 0;
+        if (last >= 0) { /* a first bound from a real point: a point only, so every tie is still seen */
+            const double *q = t->sx + 3 * (int64_t)last;
+            double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+            double d2 = dx * dx;
+            d2 += dy * dy;
+            d2 += dz * dz;
+            if (d2 < lim) {
+                lim = d2;
+                label = t->sl[last];
+                best = last;
+                found = 1;
+            }
+        }
         double r2 = kd_box_d2(&nodes[0], p);
         if (r2 < lim) { stack[0] = 0; stack_d2[0] = r2; top = 1; }
         while (top) {
@@ -917,6 +931,7 @@ static void *nearest_queries(void *arg) {
                     if (d2 < lim) {
                         lim = d2;
                         label = t->sl[s];
+                        best = s;
                         found = 1;
                         tie = 0;
                     } else if (found && d2 == lim && t->sl[s] != label) {
@@ -933,6 +948,7 @@ static void *nearest_queries(void *arg) {
             if (found ? dn <= lim : dn < lim) { stack[top] = near; stack_d2[top] = dn; ++top; }
         }
         if (top < 0) { job->out_label[a] = -3; continue; }
+        last = best;
         job->out_d2[a] = found ? lim : INFINITY;
         job->out_label[a] = found ? (tie ? -2 : label) : -1;
     }
