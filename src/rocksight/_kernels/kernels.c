@@ -248,32 +248,56 @@ static inline double sq_dist(const double *a, const double *b) {
 
 typedef struct {
     const Grid *g;
-    const double *sx; /* coordinates in cell order */
+    const double *sx;     /* coordinates in cell order */
+    const int64_t *by_key; /* the cell ids in ascending key order */
+    const int64_t *skey;   /* their keys */
     double r2;
-    int64_t c0, c1;   /* the cells searched */
+    int64_t c0, c1;   /* the cells searched: by_key[c0, c1) */
     int32_t *lo_of, *hi_of;
     int64_t m, cap;
     int oom;
 } RadiusJob;
 
-/* The pairs within r of the cells [c0, c1) and their 13 neighbours at a lexicographically positive offset
- * (each pair of neighbouring cells searched once), as (lo, hi), in the order found. */
+/* The pairs within r of the cells by_key[c0, c1) and their 13 neighbours at a lexicographically positive
+ * offset (each pair of neighbouring cells searched once), as (lo, hi), in the order found. The cells are
+ * visited in key order, so the neighbours in each of the 4 rows of cells above (dy = 1, or dz = 1) are
+ * found by pointers that only move forward through the sorted keys (no hash lookups). */
 static void *radius_cells(void *arg) {
     RadiusJob *job = (RadiusJob *)arg;
     const Grid *g = job->g;
     const double *sx = job->sx;
+    const int64_t *by_key = job->by_key, *skey = job->skey;
+    const int64_t nc = g->n_cells, d0 = g->dims[0], d01 = g->dims[0] * g->dims[1];
+    const int64_t row_off[4] = {d0, d01 - d0, d01, d01 + d0}; /* (dy, dz) = (1, 0), (-1, 1), (0, 1), (1, 1) */
     const double r2 = job->r2;
-    int64_t cap = job->cap, m = 0;
+    int64_t cap = job->cap, m = 0, ptr[4];
     int32_t *lo_of = (int32_t *)malloc(sizeof(int32_t) * cap);
     int32_t *hi_of = (int32_t *)malloc(sizeof(int32_t) * cap);
     if (!lo_of || !hi_of) goto oom;
-    for (int64_t c = job->c0; c < job->c1; ++c) {
-        int64_t key = g->cell_key[c];
-        int64_t a0 = g->cell_start[c], a1 = g->cell_start[c + 1];
-        for (int t = 13; t < 27; ++t) { /* offsets (dx, dy, dz) with t = 9 (dz+1) + 3 (dy+1) + dx+1 >= 13 */
-            int dx = t % 3 - 1, dy = (t / 3) % 3 - 1, dz = t / 9 - 1;
-            int64_t other = t == 13 ? c : grid_find(g, key + dx + g->dims[0] * (dy + g->dims[1] * dz));
-            if (other < 0) continue;
+    for (int w = 0; w < 4; ++w) { /* the first sorted key >= the first cell's row start (binary search) */
+        int64_t lo = 0, hi = nc, want = job->c0 < job->c1 ? skey[job->c0] + row_off[w] - 1 : 0;
+        while (lo < hi) {
+            int64_t mid = lo + (hi - lo) / 2;
+            if (skey[mid] < want) lo = mid + 1; else hi = mid;
+        }
+        ptr[w] = lo;
+    }
+    for (int64_t u = job->c0; u < job->c1; ++u) {
+        const int64_t c = by_key[u], key = skey[u];
+        const int64_t a0 = g->cell_start[c], a1 = g->cell_start[c + 1];
+        int64_t others[14], n_other = 0;
+        others[n_other++] = c;                                             /* itself */
+        if (u + 1 < nc && skey[u + 1] == key + 1) others[n_other++] = by_key[u + 1]; /* dx = 1 */
+        for (int w = 0; w < 4; ++w) {
+            const int64_t base = key + row_off[w];
+            int64_t v = ptr[w];
+            while (v < nc && skey[v] < base - 1) ++v;
+            ptr[w] = v;
+            for (; v < nc && skey[v] <= base + 1; ++v) others[n_other++] = by_key[v]; /* dx = -1, 0, 1 */
+        }
+        for (int64_t o = 0; o < n_other; ++o) {
+            const int64_t other = others[o];
+            const int self = o == 0;
             int64_t b0 = g->cell_start[other], b1 = g->cell_start[other + 1];
             int64_t most = (a1 - a0) * (b1 - b0); /* room for every candidate: written without a branch */
             if (m + most > cap) {
@@ -287,7 +311,7 @@ static void *radius_cells(void *arg) {
             for (int64_t a = a0; a < a1; ++a) {
                 const double px = sx[3 * a], py = sx[3 * a + 1], pz = sx[3 * a + 2];
                 const int32_t ia = (int32_t)g->order[a];
-                for (int64_t b = (t == 13 ? a + 1 : b0); b < b1; ++b) {
+                for (int64_t b = (self ? a + 1 : b0); b < b1; ++b) {
                     /* as sq_dist: ((0 + dx^2) + dy^2) + dz^2 */
                     double dx = px - sx[3 * b], dy = py - sx[3 * b + 1], dz = pz - sx[3 * b + 2];
                     double d2 = dx * dx;
@@ -311,6 +335,42 @@ oom:
     job->lo_of = job->hi_of = NULL;
     job->oom = 1;
     return NULL;
+}
+
+/* by_key (n_cells): the cell ids in ascending key order; skey: their keys (an LSD radix sort, 16 bits a pass). */
+static int sort_cells_by_key(const Grid *g, int64_t *by_key, int64_t *skey) {
+    const int64_t nc = g->n_cells;
+    int64_t *tmp_id = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nc ? nc : 1));
+    int64_t *tmp_key = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nc ? nc : 1));
+    int64_t *count = (int64_t *)malloc(sizeof(int64_t) * 65537);
+    if (!tmp_id || !tmp_key || !count) {
+        free(tmp_id);
+        free(tmp_key);
+        free(count);
+        return 1;
+    }
+    int64_t top = 0;
+    for (int64_t c = 0; c < nc; ++c) {
+        by_key[c] = c;
+        skey[c] = g->cell_key[c];
+        if (skey[c] > top) top = skey[c];
+    }
+    for (int shift = 0; shift < 64 && (top >> shift) > 0; shift += 16) {
+        memset(count, 0, sizeof(int64_t) * 65537);
+        for (int64_t c = 0; c < nc; ++c) count[((skey[c] >> shift) & 0xffff) + 1]++;
+        for (int b = 0; b < 65536; ++b) count[b + 1] += count[b];
+        for (int64_t c = 0; c < nc; ++c) {
+            int64_t at = count[(skey[c] >> shift) & 0xffff]++;
+            tmp_id[at] = by_key[c];
+            tmp_key[at] = skey[c];
+        }
+        memcpy(by_key, tmp_id, sizeof(int64_t) * (size_t)nc);
+        memcpy(skey, tmp_key, sizeof(int64_t) * (size_t)nc);
+    }
+    free(tmp_id);
+    free(tmp_key);
+    free(count);
+    return 0;
 }
 
 /* Returns the number of pairs (>= 0), or -1 out of memory, -2 grid overflow (use the other path).
@@ -339,19 +399,27 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
     int64_t *fill = NULL;
     memset(jobs, 0, sizeof(jobs));
     double *sx = (double *)malloc(sizeof(double) * 3 * (size_t)n);
-    if (!sx) goto oom;
+    int64_t *by_key = (int64_t *)malloc(sizeof(int64_t) * (size_t)g.n_cells);
+    int64_t *skey = (int64_t *)malloc(sizeof(int64_t) * (size_t)g.n_cells);
+    if (!sx || !by_key || !skey || sort_cells_by_key(&g, by_key, skey)) goto oom;
     for (int64_t s = 0; s < n; ++s) memcpy(sx + 3 * s, xyz + 3 * g.order[s], sizeof(double) * 3);
-    for (int t = 0, c = 0; t < count; ++t) { /* cells [c0, c1): the points up to (t + 1) n / count */
+    int64_t u = 0, done = 0;
+    for (int t = 0; t < count; ++t) { /* by_key[c0, c1): the points up to (t + 1) n / count */
         RadiusJob *job = &jobs[t];
         job->g = &g;
         job->sx = sx;
+        job->by_key = by_key;
+        job->skey = skey;
         job->r2 = r * r;
-        job->c0 = c;
-        int64_t until = t == count - 1 ? n : (t + 1) * n / count;
-        while (c < g.n_cells && g.cell_start[c] < until) ++c;
-        job->c1 = t == count - 1 ? g.n_cells : c;
+        job->c0 = u;
+        int64_t until = t == count - 1 ? n : (t + 1) * n / count, first = done;
+        while (u < g.n_cells && done < until) {
+            done += g.cell_start[by_key[u] + 1] - g.cell_start[by_key[u]];
+            ++u;
+        }
+        job->c1 = t == count - 1 ? g.n_cells : u;
         /* pages never written cost nothing: room for ~48 neighbours of each point */
-        job->cap = 24 * (g.cell_start[job->c1] - g.cell_start[job->c0]) + 16;
+        job->cap = 24 * (done - first) + 16;
     }
     run_jobs(radius_cells, (char *)jobs, sizeof(RadiusJob), count);
     for (int t = 0; t < count; ++t) {
@@ -359,7 +427,10 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
         m += jobs[t].m;
     }
     free(sx);
+    free(by_key);
+    free(skey);
     sx = NULL;
+    by_key = skey = NULL;
     if (oom) goto oom;
     /* by j: the i of each pair into j's bucket (counts in indptr's storage, borrowed) */
     tmp = (int32_t *)malloc(sizeof(int32_t) * (m ? m : 1));
@@ -399,6 +470,8 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
     return m;
 oom:
     free(sx);
+    free(by_key);
+    free(skey);
     for (int t = 0; t < RS_MAX_THREADS; ++t) {
         free(jobs[t].lo_of);
         free(jobs[t].hi_of);
