@@ -327,7 +327,10 @@ class SceneBuilder:
         rng = self.rng
         half = self.half
         for _ in range(tries):
-            if region is None:
+            if region is None and rng.random() < 0.6:   # most rocks where the robot stands and looks
+                a, r = rng.uniform(0, 2 * np.pi), rng.uniform(radius + 1.5, radius + 8.0)
+                xy = self.sensor_xy + r * np.array([np.cos(a), np.sin(a)])
+            elif region is None:
                 xy = rng.uniform(-half * 0.92, half * 0.92, 2)
             else:
                 xy = region()
@@ -738,8 +741,8 @@ class SceneBuilder:
         elif stype == "talus_slope":
             self.ledges(main_litho, cliff=True)
             up = -t.down
-            for _ in range(int(rng.uniform(0.05, 0.12) * area)):
-                s = np.exp(rng.uniform(np.log(0.28), np.log(1.3)))
+            for _ in range(int(rng.uniform(0.1, 0.2) * area)):
+                s = np.exp(rng.uniform(np.log(0.28), np.log(1.5)))
                 self.block(s, main_litho, kind="talus", bury=rng.uniform(0.0, 0.2))
             self.stones(int(area * rng.uniform(20, 40)), 0.03, 0.16,
                         lambda n: rng.uniform(-H, H, (n, 2)), C["gravel"],
@@ -789,7 +792,7 @@ class SceneBuilder:
             for _ in range(rng.integers(0, 3)):
                 self.shrub()
         elif stype == "tors":
-            for _ in range(rng.integers(1, 4)):
+            for _ in range(rng.integers(2, 5)):
                 self.tor(main_litho)
             for _ in range(int(rng.uniform(0.02, 0.05) * area)):
                 self.boulder(rng.uniform(0.3, 1.2), main_litho, roughness=0.06)
@@ -853,6 +856,26 @@ def spinning_dirs(rng, beams, az_step, pitch, yaw, phase):
     return d @ (rot_z(yaw) @ Ry).T
 
 
+def align_z(n):
+    """Rotation taking +z onto the unit vector n (the body standing on a slope follows it)."""
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(z, n)
+    c = float(z @ n)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def ground_normal(terrain, xy, reach=0.8):
+    """The terrain's mean normal under a body of about 2 x reach, from central differences."""
+    e = np.array([[reach, 0], [-reach, 0], [0, reach], [0, -reach]]) + xy
+    h = terrain.base(e)
+    g = np.array([(h[0] - h[1]) / (2 * reach), (h[2] - h[3]) / (2 * reach)])
+    n = np.array([-g[0], -g[1], 1.0])
+    return n / np.linalg.norm(n)
+
+
 def rosette_dirs(rng, n, fov_deg, pitch, yaw, t0):
     """Livox-like non-repetitive pattern: two counter-rotating Risley prisms."""
     t = t0 + np.arange(n) / 100000.0
@@ -903,7 +926,13 @@ class Scanner:
         d2 = d + perp * self.diverg
         d2 /= np.linalg.norm(d2, axis=1, keepdims=True)
         r2, t2 = self.first_hit(o, d2)
-        edge = (t2 >= 0) & (np.abs(r2 - r1) > 0.03) & (rng.random(len(d)) < self.p_mix)
+        # a mixed return needs two surfaces in the footprint: another object, or a depth step of the
+        # same one (a continuous surface seen at grazing incidence only smears the range slightly)
+        other = (self.fcls[t1] != self.fcls[np.maximum(t2, 0)]) | (
+            self.finst[t1] != self.finst[np.maximum(t2, 0)])
+        jump = np.abs(r2 - r1)
+        edge = ((t2 >= 0) & (jump > 0.03) & (other | (jump > 0.25))
+                & (rng.random(len(d)) < self.p_mix))
         u = rng.uniform(0, 1, len(d))
         r = np.where(edge, r1 + u * (r2 - r1), r1)
         second = edge & (u > 0.5)
@@ -1002,7 +1031,8 @@ def generate(seed: int, with_mesh: bool = False) -> Scene:
     n_target = int(rng.integers(80000, 150001))
     sigma = rng.uniform(0.01, 0.03)
     height = rng.uniform(0.4, 1.5)
-    coloured = rng.random() > 0.25
+    coloured = seed % 4 != 3            # every fourth scene has no camera colour (geometry only)
+    rng.random()
     diverg = rng.uniform(0.0015, 0.004)
     p_mix = rng.uniform(0.3, 0.7)
     sc = Scanner(mesh, fcls, finst, fmat, sb.b.materials, rng, sb.half, sigma, diverg, p_mix)
@@ -1014,13 +1044,15 @@ def generate(seed: int, with_mesh: bool = False) -> Scene:
     parts, total, rev = [], 0, 0
     voxel = rng.uniform(0.015, 0.03)
     yaw0 = rng.uniform(0, 2 * np.pi)
+    pitch0 = np.radians(rng.uniform(-8, 8)) if kind != "rosette" else np.radians(rng.uniform(8, 25))
     if kind == "rosette":   # a forward-looking sensor is pointed at the rocks, as a user would
         rock_v = mesh.triangles_center[finst >= 0]
-        rock_v = rock_v[np.all(np.abs(rock_v[:, :2]) < sb.half, axis=1)]
+        near = np.linalg.norm(rock_v[:, :2] - origins[0, :2], axis=1)
+        rock_v = rock_v[np.all(np.abs(rock_v[:, :2]) < sb.half, axis=1) & (near < 9)]
         if len(rock_v):
             aim = rock_v.mean(axis=0)[:2] - origins[0, :2]
             yaw0 = np.arctan2(aim[1], aim[0]) + np.radians(rng.normal(0, 15))
-    pitch0 = np.radians(rng.uniform(-8, 8)) if kind != "rosette" else np.radians(rng.uniform(12, 30))
+    tilts = [align_z(ground_normal(sb.terrain, p)) for p in path]
     drift = [(rot_z(np.radians(rng.normal(0, 0.08))), rng.normal(0, 0.01, 3)) for _ in path]
     while total < n_target and rev < 60:
         k = rev % len(path)
@@ -1030,6 +1062,7 @@ def generate(seed: int, with_mesh: bool = False) -> Scene:
         else:
             d = spinning_dirs(rng, BEAMS[kind], AZ_STEP[kind], pitch0 + rng.normal(0, 0.002),
                               yaw0 + rng.uniform(0, 2 * np.pi), phase=rng.uniform(0, AZ_STEP[kind]))
+        d = d @ tilts[k].T
         hit = sc.scan(o, d)
         if coloured:
             hit["rgb"] = cam.colour(hit["true"], hit["tri"], hit["d"], exposures[k])
