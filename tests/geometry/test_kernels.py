@@ -305,6 +305,37 @@ def test_nearest_labels_are_the_same_bits_on_any_number_of_threads():
 
 
 @needs_kernels
+def test_grouped_quantiles_are_the_decisions_percentiles():
+    from rocksight.segmentation.decision import percentiles
+
+    rng = np.random.default_rng(13)
+    fallbacks = 0
+    for trial in range(60):
+        n, k = int(rng.integers(0, 12000)), int(rng.integers(1, 30))
+        values = rng.normal(size=n)
+        if trial % 3 == 0:
+            values = np.round(values * 3) / 3  # many ties
+        if trial % 5 == 0:  # zeros of one sign, and in every 10th both signs
+            values[rng.random(n) < 0.1] = -0.0 if trial % 10 == 0 else 0.0
+            values[rng.random(n) < 0.05 * (trial % 10 == 0)] = 0.0
+        if trial % 7 == 0:
+            values[rng.random(n) < 0.2] = np.nan  # NaN last
+        labels = rng.integers(0, k, n).astype(np.int32 if trial % 2 else np.int64)
+        if trial % 4 == 0:
+            labels = np.minimum(labels, 1)  # labels of 4096 values or more: the selection path of percentiles
+        qs = (0.0, 0.05, 0.5, 0.9, 1.0)[trial % 3:]
+        got = _kernels.grouped_quantiles(values, labels, qs, k)
+        if got is None:  # only where numpy's choice depends on its sort (np.round makes zeros of both signs)
+            fallbacks += 1
+            zero = values == 0
+            assert np.isnan(values).any() or len(set(np.signbit(values[zero]))) == 2
+            continue
+        np.testing.assert_array_equal(got.view(np.uint64), percentiles(values, labels, qs, k).view(np.uint64))
+    assert 0 < fallbacks < 40  # 60 trials: most with NaN or both zeros fall back, the others are compared
+    assert _kernels.grouped_quantiles(np.ones(3), np.array([0, 1, 5]), (0.5,), 3) is None  # a label beyond k
+
+
+@needs_kernels
 def test_a_library_built_from_another_source_is_not_used(tmp_path):
     import shutil
 

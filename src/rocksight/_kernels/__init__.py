@@ -100,6 +100,8 @@ def _bind(path: Path):
     lib.rs_eigen_prep.restype = None
     lib.rs_eigen_finish.argtypes = [p, i64, p, p, p, p, p]
     lib.rs_eigen_finish.restype = None
+    lib.rs_grouped_quantiles.argtypes = [p, p, ctypes.c_int, i64, i64, p, i64, p]
+    lib.rs_grouped_quantiles.restype = ctypes.c_int
     lib.rs_set_threads.argtypes = [ctypes.c_int, i64]
     lib.rs_set_threads.restype = None
     lib.rs_set_threads(default_threads(), _THREAD_MIN_POINTS)
@@ -373,3 +375,29 @@ def eigen_finish(work: np.ndarray, cos1: np.ndarray, cos3: np.ndarray) -> tuple[
     values, v3, ill = np.empty((n, 3)), np.empty((n, 3)), np.empty(n, dtype=bool)
     lib.rs_eigen_finish(_ptr(work), n, _ptr(cos1), _ptr(cos3), _ptr(values), _ptr(v3), _ptr(ill))
     return values, v3, ill
+
+
+def grouped_quantiles(values: np.ndarray, labels: np.ndarray, qs, k: int) -> np.ndarray | None:
+    """``segmentation.decision.percentiles`` by selection in C: the same elements, or None.
+
+    (len(qs), k) float64: per label 0..k-1 the element of rank floor(q (n - 1)) of its ``n`` values in
+    ascending order (NaN last), NaN where a label has none. None (the caller's numpy path) without the
+    kernels, for anything but 1-D values with as many labels in [0, k) and qs in [0, 1], and where numpy's
+    answer depends on its sort: the element is a NaN, or a zero where the label holds zeros of both signs.
+    """
+    lib = _load()
+    if lib is None:
+        return None
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    labels = np.asarray(labels)
+    if labels.dtype != np.int32:
+        labels = labels.astype(np.int64, copy=False)
+    labels = np.ascontiguousarray(labels)
+    q = np.ascontiguousarray(qs, dtype=np.float64).reshape(-1)
+    if values.ndim != 1 or labels.shape != values.shape or not ((q >= 0.0) & (q <= 1.0)).all() or k < 0:
+        return None
+    out = np.full((len(q), int(k)), np.nan)
+    if lib.rs_grouped_quantiles(_ptr(values), _ptr(labels), labels.dtype == np.int64, len(values), int(k), _ptr(q),
+                                len(q), _ptr(out)):
+        return None
+    return out

@@ -1135,3 +1135,103 @@ RS_EXPORT void rs_eigen_finish(const double *work, int64_t n, const double *cos1
         v[0] = vx / norm; v[1] = vy / norm; v[2] = vz / norm;
     }
 }
+
+/* ------------------------------------------------------------------ quantiles per label */
+
+/* A double's bits as an unsigned key in numpy's ascending order (NaN last: every NaN the largest key);
+ * -0.0 just below +0.0, which numpy holds equal (the caller checks that case). */
+static inline uint64_t order_key(double v) {
+    uint64_t b;
+    memcpy(&b, &v, sizeof(b));
+    if (v != v) return UINT64_MAX;
+    return (b >> 63) ? ~b : b | 0x8000000000000000ULL;
+}
+
+static inline double from_key(uint64_t key) {
+    uint64_t b = (key >> 63) ? key & 0x7fffffffffffffffULL : ~key;
+    double v;
+    memcpy(&v, &b, sizeof(v));
+    return v;
+}
+
+/* Puts the k-th smallest of a[0, n) at k (smaller before, larger after). */
+static void select_u64(uint64_t *a, int64_t n, int64_t k) {
+    int64_t lo = 0, hi = n;
+    while (hi - lo > 1) {
+        int64_t mid = lo + (hi - lo) / 2;
+        uint64_t x0 = a[lo], x1 = a[mid], x2 = a[hi - 1];
+        uint64_t pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
+        int64_t i = lo, j = hi - 1;
+        while (i <= j) {
+            while (a[i] < pivot) ++i;
+            while (a[j] > pivot) --j;
+            if (i <= j) {
+                uint64_t t = a[i];
+                a[i] = a[j];
+                a[j] = t;
+                ++i;
+                --j;
+            }
+        }
+        if (k <= j) hi = j + 1;
+        else if (k >= i) lo = i;
+        else return;
+    }
+}
+
+/* out (nq, k) row-major: for each label g < k holding values, the element of rank floor(qs[j] (m - 1)) of
+ * its m values in ascending order (numpy's order, NaN last), as decision.percentiles selects it (its rank
+ * computed as numpy computes it); labels with no value are left as they are. labels (n,) int32 (wide 0)
+ * or int64 (wide 1). Returns 0; 1 where numpy's answer would depend on its sort (the element is a NaN, or
+ * a zero where the label holds zeros of both signs) or a label is outside [0, k): the caller takes numpy's
+ * path; -1 out of memory. */
+RS_EXPORT int rs_grouped_quantiles(const double *values, const void *labels, int wide, int64_t n, int64_t k,
+                                   const double *qs, int64_t nq, double *out) {
+    int64_t *start = (int64_t *)calloc((size_t)k + 1, sizeof(int64_t));
+    int64_t *fill = (int64_t *)malloc(sizeof(int64_t) * (size_t)(k ? k : 1));
+    uint64_t *keys = (uint64_t *)malloc(sizeof(uint64_t) * (size_t)(n ? n : 1));
+    const int32_t *l32 = (const int32_t *)labels;
+    const int64_t *l64 = (const int64_t *)labels;
+    int rc = 0;
+    if (!start || !fill || !keys) {
+        rc = -1;
+        goto done;
+    }
+    for (int64_t i = 0; i < n; ++i) {
+        int64_t g = wide ? l64[i] : l32[i];
+        if (g < 0 || g >= k) {
+            rc = 1;
+            goto done;
+        }
+        start[g + 1]++;
+    }
+    for (int64_t g = 0; g < k; ++g) start[g + 1] += start[g];
+    memcpy(fill, start, sizeof(int64_t) * (size_t)k);
+    for (int64_t i = 0; i < n; ++i) keys[fill[wide ? l64[i] : l32[i]]++] = order_key(values[i]);
+    const uint64_t neg_zero = order_key(-0.0), pos_zero = order_key(0.0);
+    for (int64_t g = 0; g < k && !rc; ++g) {
+        int64_t m = start[g + 1] - start[g];
+        if (m == 0) continue;
+        uint64_t *a = keys + start[g];
+        for (int64_t j = 0; j < nq && !rc; ++j) {
+            double fr = floor(qs[j] * (double)(m - 1)); /* numpy: floor(q * (counts - 1)) */
+            int64_t r = (int64_t)fr;
+            if (!(fr >= 0.0) || r >= m) { rc = 1; break; }
+            select_u64(a, m, r);
+            uint64_t key = a[r];
+            if (key == UINT64_MAX) { rc = 1; break; } /* a NaN: which one numpy keeps depends on its sort */
+            if (key == neg_zero || key == pos_zero) { /* the other zero there too: likewise */
+                uint64_t other = key == neg_zero ? pos_zero : neg_zero;
+                for (int64_t e = 0; e < m; ++e)
+                    if (a[e] == other) { rc = 1; break; }
+                if (rc) break;
+            }
+            out[j * k + g] = from_key(key);
+        }
+    }
+done:
+    free(start);
+    free(fill);
+    free(keys);
+    return rc;
+}
