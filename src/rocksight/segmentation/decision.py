@@ -119,6 +119,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rocksight import _kernels
+
 # The decision's criteria in the order a reason is reported (the first failing one is the reason).
 CRITERIA = ("not_protruding", "floating", "incoherent", "cylinder", "heap")
 
@@ -537,8 +539,12 @@ def percentiles(values: np.ndarray, labels: np.ndarray, qs, k: int) -> np.ndarra
     """(len(qs), k): the ``q`` quantiles (0..1, lower) of ``values`` within each label 0..k-1 (nan where empty).
 
     The element of rank floor(q (n - 1)) of each label's values in ascending order (NaN last): the large labels'
-    by selection, the others' by one sort of their values (the same elements either way).
+    by selection, the others' by one sort of their values (the same elements either way); by the compiled
+    kernels when built (``rocksight._kernels.grouped_quantiles``: the same elements, several times faster).
     """
+    fast = _kernels.grouped_quantiles(values, labels, qs, k)
+    if fast is not None:
+        return fast
     values = np.asarray(values)
     labels = np.asarray(labels)
     counts = np.bincount(labels, minlength=k)
