@@ -998,7 +998,10 @@ class Camera:
         direct = self.sun_int * np.clip(cos_s, 0, None) * lit
         sky = self.amb * (0.55 + 0.45 * n[:, 2])
         L = alb * (direct[:, None] * self.cast + sky[:, None] * self.sky)
-        v = np.clip(exposure * L, 0, 1) ** (1 / 2.2)
+        # auto-exposure: the frame's median luminance to mid-grey, times this station's error
+        lum = L @ np.array([0.2126, 0.7152, 0.0722])
+        gain = 0.18 * exposure / max(float(np.median(lum)), 1e-6)
+        v = np.clip(gain * L, 0, 1) ** (1 / 2.2)
         v = v * 255 + rng.normal(0, 2.5, v.shape)
         return np.clip(np.round(v), 0, 255).astype(np.uint8)
 
