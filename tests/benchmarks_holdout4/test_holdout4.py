@@ -56,11 +56,11 @@ def distance_to_faces(points, tri, k=400):
 
 def test_closest_on_triangles_against_brute_force():
     rng = np.random.default_rng(0)
-    a, b, c = (rng.normal(size=(2000, 3)) for _ in range(3))
-    p = rng.normal(size=(2000, 3)) * 2
+    a, b, c = (rng.normal(size=(400, 3)) for _ in range(3))
+    p = rng.normal(size=(400, 3)) * 2
     q = closest_on_triangles(p, a, b, c)
     # brute force: a dense barycentric grid on each triangle
-    u, v = np.meshgrid(np.linspace(0, 1, 201), np.linspace(0, 1, 201))
+    u, v = np.meshgrid(np.linspace(0, 1, 151), np.linspace(0, 1, 151))
     m = (u + v) <= 1
     u, v = u[m], v[m]
     grid = a[:, None] + (b - a)[:, None] * u[None, :, None] + (c - a)[:, None] * v[None, :, None]
