@@ -72,7 +72,7 @@ class SegmentationConfig:
     min_cylinder_roundness: float = param(0.3, "", "cylinder: and at least this share of its normals lie between the two main directions across the axis (round, not the two faces of a block)")
     max_trunk_axis_angle: float = param(25.0, "deg", "cylinder: an axis within this of up stands (a trunk), otherwise it lies (a log)")
     min_trunk_slenderness: float = param(2.0, "", "cylinder: a standing one is at least this x as long as wide (a trunk continues upward; a rock rests on its long axis)")
-    min_log_slenderness: float = param(4.0, "", "cylinder: a lying one is at least this x as long as wide (a log; boulders are rarely more than 3 x as long as wide)")
+    min_log_slenderness: float = param(3.5, "", "cylinder: a lying one is at least this x as long as wide, the whole cluster or the three quarters a trimmed fit keeps (a log; boulders are rarely more than 3 x as long as wide)")
     steep_angle: float = param(50.0, "deg", "heap: a normal more than this from up is steeper than loose material can stand (angle of repose 30-40 deg)")
     min_steep_fraction: float = param(0.12, "", "heap: fewer of a cluster's normals than this are steep; 0 = heap test off")
     heap_min_slope: float = param(15.0, "deg", "heap: and its median slope (normal vs up) is at least this (mostly flank at the angle of repose; a slab or pavement has a flat top)")

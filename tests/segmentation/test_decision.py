@@ -9,7 +9,7 @@ from rocksight.segmentation.decision import (COLUMNS, CRITERIA, DecisionThreshol
 
 T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=20.0, ground_turn_deg=6.0,
                        max_cylinder_axial=0.08, min_cylinder_roundness=0.3, max_trunk_axis_angle=25.0,
-                       min_trunk_slenderness=2.0, min_log_slenderness=4.0, min_steep_fraction=0.12, heap_min_slope=15.0,
+                       min_trunk_slenderness=2.0, min_log_slenderness=3.5, min_steep_fraction=0.12, heap_min_slope=15.0,
                        heap_max_base_ratio=0.5)
 
 # a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
@@ -18,7 +18,9 @@ BOULDER = dict(points=2000.0, area=0.8, h05=0.02, rest_h05=0.02, h50=0.2, h90=0.
                slope_p90_deg=80.0, normal_eig1=0.5,
                normal_eig2=0.3, normal_eig3=0.2, normal_axis_up_deg=30.0, cylinder_axis_up_deg=60.0,
                facing=0.6, axis_length=0.8, cross_width=1.0, cross_depth=0.4, roundness=0.45, residual_rel=1.0,
-               turn_median_deg=8.0, chroma_r=0.34, chroma_g=0.33, chroma_spread=0.01)
+               turn_median_deg=8.0, chroma_r=0.34, chroma_g=0.33, chroma_spread=0.01,
+               trimmed_axial=0.04, trimmed_axis_up_deg=60.0, trimmed_length=0.7, trimmed_width=0.9,
+               trimmed_roundness=0.45)
 
 
 def table(*rows):
@@ -53,6 +55,12 @@ CASES = {
     # a log: a lying cylinder 8 x as long as wide; an elongated boulder lying down (2.7 : 1) is not one
     "cylinder_lying": (cylinder(0.03, 0.5, 83.0, width=0.4, length=1.07),
                        cylinder(0.01, 0.57, 85.0, width=0.19, length=1.58)),
+    # a log with a branch stub: the whole cluster's normals fit no cylinder (0.15), three quarters of them one log
+    # 3.9 x as long as wide; an elongated boulder whose flat top and two flanks fit one (2.7 : 1) is not a log
+    "cylinder_trimmed": (variant(normal_eig3=0.15, trimmed_axial=0.01, trimmed_axis_up_deg=85.0, trimmed_length=1.1,
+                                 trimmed_width=0.4, trimmed_roundness=0.5),
+                         variant(normal_eig3=0.15, trimmed_axial=0.01, trimmed_axis_up_deg=85.0, trimmed_length=1.6,
+                                 trimmed_width=0.41, trimmed_roundness=0.5)),
     # a long wall face: lying, 15 x as long as high, but flat (normals all one way); a log of that length is round
     "cylinder_faces": (cylinder(0.01, 0.02, 88.0, width=1.0, length=15.0),
                        cylinder(0.01, 0.5, 88.0, width=1.0, length=15.0)),

@@ -36,25 +36,31 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     so rough at the neighbourhood scale that it is as noisy as foliage
     (dropped, e.g. heavy range noise on a small rock).
 ``cylinder``
-    A trunk, a log or a branch is a long cylinder: its normals are
-    perpendicular to one axis (mean (n . axis)^2, the normals' smallest
-    eigenvalue, at most ``max_cylinder_axial``) and it is long along that
-    axis. Standing (the axis within ``max_trunk_axis_angle`` of up) it is at
-    least ``min_trunk_slenderness`` x as long as wide: a trunk continues
-    upward, while a rock at rest lies on its long axis, so an upright body
-    twice as tall as wide is not one, whatever its section (bark seen from
-    one side can be a flat strip). Lying, it is at least
-    ``min_log_slenderness`` x as long as wide (a log; boulders and cobbles are
-    rarely more than three times as long as wide) and round: its normals turn
-    through every angle round the axis (``roundness`` at least
-    ``min_cylinder_roundness``), not all one way as on the long flat face of a
-    wall, a ledge or a slab's edge. A boulder seen only from the side (all
-    normals near horizontal too) is wider than it is tall. Fooled by a rock
-    pillar or a standing slab, or an elongated round rock lying down (dropped),
-    and by a log broken by occlusion into pieces shorter than four widths, a
-    stump shorter than it is wide or a trunk whose foot grew together with
-    the ground (kept). Bark colour is not used: bark, soil and many rocks share
-    the same browns and greys.
+    A trunk, a log or a branch is a long cylinder: its normals are perpendicular to one axis (mean (n . axis)^2, the
+    normals' smallest eigenvalue, at most ``max_cylinder_axial``) and it is long along that axis; or three quarters
+    of it are such a cylinder (``trimmed_cylinder``: a trimmed fit whose kept normals' mean (n . axis)^2,
+    ``trimmed_axial``, is at most ``max_trimmed_axial``; the same length and roundness tests on the kept points).
+    The trim lets a quarter of the cluster be something else: a branch stub, a second shorter log lying across it,
+    the litter it grew into. On the forest preset such logs had whole-cluster eigenvalues of 0.12-0.19 and were kept
+    as rock; their trimmed values are 0.003-0.011. The trimmed test is the tighter one (0.02 against 0.08: the kept
+    three quarters of a noisy cylinder read about 0.37 x its whole mean) because a trim also removes what makes a
+    rock no cylinder: 10 % of the tunable rocks have trimmed values below 0.008 (a flat top and two flanks are all
+    perpendicular to one horizontal axis), so length and roundness decide. Standing (the axis within
+    ``max_trunk_axis_angle`` of up) it is at least ``min_trunk_slenderness`` x as long as wide: a trunk continues
+    upward, while a rock at rest lies on its long axis, so an upright body twice as tall as wide is not one,
+    whatever its section (bark seen from one side can be a flat strip). Lying, it is at least
+    ``min_log_slenderness`` x as long as wide (a log; boulders and cobbles are rarely more than three times as long
+    as wide: on the tunable scenes the round rocks' trimmed cylinders reach 3.1 : 1, the branched logs' 3.7-3.9) and
+    round: its normals turn through every angle round the axis (``roundness`` at least ``min_cylinder_roundness``),
+    not all one way as on the long flat face of a wall, a ledge or a slab's edge. A boulder seen only from the side
+    (all normals near horizontal too) is wider than it is tall. Fooled by a rock pillar or a standing slab, or an
+    elongated round rock lying down, or one whose flat top and flanks fit one round cylinder over 3.5 of its widths
+    (dropped: the judged holdout2 and holdout3 each have a scene whose rock recall fell with the trimmed test, 0.82
+    -> 0.73 and 0.77 -> 0.72, while their IoU rose), and by a log broken by occlusion into pieces shorter than 3.5
+    widths (forest seed 0 keeps one at 2.95 : 1), two logs of equal size crossed (neither is three quarters of the
+    cluster), a sawn end face seen alone (a flat disc), a stump shorter than it is wide or a trunk whose foot grew
+    together with the ground (kept). Bark colour is not used: bark, soil and many rocks share the same browns and
+    greys.
 ``heap``
     Loose material (gravel heaps, scree, soil mounds) stands AT its angle of
     repose (25-40 deg) and never steeper: fewer than ``min_steep_fraction`` of
@@ -152,6 +158,12 @@ COLUMNS = {
                    "side: ~0.4 x cross_width; a flat ridge or slab edge: much less)",
     "roundness": "share of normals between the two main normal directions across the axis (22.5-67.5 deg from "
                  "either): ~0.5 on a round cylinder or a dome, ~0 on one plane or on two faces meeting at an edge",
+    "trimmed_axial": "mean (n . axis)^2 of the three quarters of the normals most nearly perpendicular to one axis "
+                     "(a trimmed fit, ``trimmed_cylinder``: ~0 where three quarters of the surface are one cylinder)",
+    "trimmed_axis_up_deg": "deg between that trimmed cylinder's axis and up",
+    "trimmed_length": "m: the trimmed cylinder's points' extent along its axis (p95 - p05)",
+    "trimmed_width": "m: their extent across it (p95 - p05 along the major axis of their cross-section)",
+    "trimmed_roundness": "roundness (as ``roundness``) of the trimmed cylinder's points round its axis",
     "residual_rel": "median RMS distance of a point's neighbourhood from its own plane (sqrt lambda3), over the "
                     "same of the support surface: 1 = as smooth as the ground under its noise, > 1 rougher",
     "turn_median_deg": "median angle between the normals of neighbour pairs inside the cluster",
@@ -179,6 +191,7 @@ class DecisionThresholds:
     min_steep_fraction: float
     heap_min_slope: float
     heap_max_base_ratio: float
+    max_trimmed_axial: float = 0.02  # max_cylinder_axial of the trimmed cylinder (three quarters); 0 = off
     heap_band_min_slope: float = 0.0  # deg; 0 = the slope band off
     heap_band_max_slope: float = 0.0  # deg
     heap_band_min_width: float = 0.0  # m: and at least this wide (a slope of loose material, not one rock facet)
@@ -212,12 +225,20 @@ def grains_unresolved(resolution: float, grain_size: float) -> bool:
 def failing(table: dict, t: DecisionThresholds) -> dict:
     """{criterion: (k,) bool}: which clusters fail each criterion (see the module docstring)."""
     nan_false = lambda a: np.nan_to_num(a, nan=0.0)  # empty statistics never fail a test
-    standing = table["cylinder_axis_up_deg"] <= t.max_trunk_axis_angle
-    long = table["axis_length"] >= np.where(standing, t.min_trunk_slenderness, t.min_log_slenderness) * table[
-        "cross_width"]
-    # a lying body must also be round: a wall's or a ledge's face is long and flat, its normals in one direction
-    round_ = standing | (table["roundness"] >= t.min_cylinder_roundness)
-    cylinder = (table["normal_eig3"] <= t.max_cylinder_axial) & long & round_
+
+    def cylinder_of(axial, max_axial, axis_up_deg, length, width, roundness):
+        standing = axis_up_deg <= t.max_trunk_axis_angle
+        long = length >= np.where(standing, t.min_trunk_slenderness, t.min_log_slenderness) * width
+        # a lying body must also be round: a wall's or a ledge's face is long and flat, its normals one way
+        round_ = standing | (roundness >= t.min_cylinder_roundness)
+        return (axial <= max_axial) & long & round_
+
+    # the whole cluster is one cylinder, or three quarters of it are (a branch stub, a log across it)
+    cylinder = (cylinder_of(table["normal_eig3"], t.max_cylinder_axial, table["cylinder_axis_up_deg"],
+                            table["axis_length"], table["cross_width"], table["roundness"])
+                | (cylinder_of(table["trimmed_axial"], t.max_trimmed_axial, table["trimmed_axis_up_deg"],
+                               table["trimmed_length"], table["trimmed_width"], table["trimmed_roundness"])
+                   & (t.max_trimmed_axial > 0)))
     # at its angle of repose: a heap seen whole (no steep flank, mostly sloping, a crown allowed), or a slope of
     # loose material seen in part (its whole extent inclined within one band: no flat part, no steep part)
     whole = (table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
@@ -321,6 +342,12 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     t["normal_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 2, :] @ up), 0.0, 1.0)))
     t["cylinder_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 0, :] @ up), 0.0, 1.0)))
     t["axis_length"], t["cross_width"], t["cross_depth"], t["roundness"] = _cylinder_extents(pick(xyz), nrm, c, vecs, k)
+    # the cylinder three quarters of the surface lie on (a log with a branch stub, a shorter log across it, a log
+    # and what it touches): its axis, and its points' extents along and across it (see ``trimmed_cylinder``)
+    t["trimmed_axial"], cvecs, on = trimmed_cylinder(nrm, c, k, vecs)
+    t["trimmed_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(cvecs[:, 0, :] @ up), 0.0, 1.0)))
+    t["trimmed_length"], t["trimmed_width"], _, t["trimmed_roundness"] = _cylinder_extents(
+        np.compress(on, pick(xyz), axis=0), np.compress(on, nrm, axis=0), np.compress(on, c), cvecs, k)
     t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k, inside_pairs))
     if residual is None or not ground_residual > 0:
         t["residual_rel"] = np.full(k, np.nan)
@@ -504,13 +531,53 @@ def _cylinder_extents(xyz, normals, labels, vecs, k: int):
     return length, width, depth, share
 
 
-def _normal_eigen(normals: np.ndarray, labels: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """(k, 3) ascending eigenvalues and (k, 3, 3) eigenvectors (columns) of mean(n n^T) per label."""
-    outer = np.einsum("ni,nj->nij", normals, normals).reshape(-1, 9)
-    sums = np.stack([np.bincount(labels, weights=outer[:, j], minlength=k) for j in range(9)], axis=1)
-    m = sums.reshape(k, 3, 3) / np.maximum(np.bincount(labels, minlength=k), 1)[:, None, None]
+def _normal_eigen(normals: np.ndarray, labels: np.ndarray, k: int,
+                  weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(k, 3) ascending eigenvalues and (k, 3, 3) eigenvectors (rows) of mean(n n^T) per label (``weights``: 0/1)."""
+    w = None if weights is None else np.asarray(weights, dtype=np.float64)
+    m = np.empty((k, 3, 3))
+    for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):  # symmetric: n_i n_j == n_j n_i exactly
+        prod = normals[:, i] * normals[:, j]
+        m[:, i, j] = m[:, j, i] = np.bincount(labels, weights=prod if w is None else prod * w, minlength=k)
+    count = np.bincount(labels, minlength=k) if w is None else np.bincount(labels, weights=w, minlength=k)
+    m /= np.maximum(count, 1)[:, None, None]
     vals, vecs = np.linalg.eigh(m)
     return vals, np.transpose(vecs, (0, 2, 1))  # vecs[:, j] = eigenvector j (as a row)
+
+
+# The share of a cluster's normals the cylinder is fitted to (the rest may be something else on or by it).
+CYLINDER_TRIM = 0.75
+CYLINDER_TRIM_ROUNDS = 4
+
+
+def trimmed_cylinder(normals: np.ndarray, labels: np.ndarray, k: int,
+                     vecs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The axis ``CYLINDER_TRIM`` of each cluster's normals are most nearly perpendicular to (a trimmed fit).
+
+    A cylinder's normals are all perpendicular to its axis: the smallest eigenvalue of mean(n n^T) is ~0. A log
+    with a branch stub, two logs crossed or grown together, or a log grown into the litter beside it has a
+    quarter of its normals or less off that one cylinder, and they alone lift the whole cluster's eigenvalue
+    above any cylinder's (0.12-0.19 against 0.01-0.03 for a clean log). The fit starts from the whole cluster's
+    least normal direction (``vecs[:, 0]``, rows as ``_normal_eigen`` returns them), keeps the ``CYLINDER_TRIM``
+    share of normals with the smallest (n . axis)^2 and refits on them, ``CYLINDER_TRIM_ROUNDS`` times (least
+    trimmed squares: the cylinder three quarters of the surface lie on). Measured on the tunable scenes
+    (S1-S3 seeds 0-3, the presets, scree, forest, holdout1; clusters >= 150 points): logs and trunks 0.002-0.021,
+    rocks median 0.038 but 10 % below 0.008 (a flat top and one flank are both perpendicular to a horizontal
+    axis), so the trimmed value alone does not tell a rock; the criterion's length and roundness, measured on
+    the kept points, do (``failing``).
+
+    Returns (k,) the mean (n . axis)^2 of the kept normals, (k, 3, 3) the kept normals' eigenvectors (rows,
+    ascending: row 0 the axis) and (N,) bool which normals were kept (the points of the cylinder).
+    """
+    on = np.ones(len(labels), dtype=bool)
+    axial = np.full(k, np.nan)
+    for _ in range(CYLINDER_TRIM_ROUNDS):
+        d = np.einsum("ij,ij->i", normals, np.take(vecs[:, 0, :], labels, axis=0)) ** 2
+        cut = percentiles(d, labels, (CYLINDER_TRIM,), k)[0]
+        on = d <= np.take(cut, labels)
+        vals, vecs = _normal_eigen(normals, labels, k, weights=on.astype(np.float64))
+        axial = vals[:, 0]
+    return axial, vecs, on
 
 
 def _horizontal_extents(plane: np.ndarray, labels: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
