@@ -13,6 +13,7 @@ Do not tune on this set: see README.md.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
@@ -169,7 +170,8 @@ def main(argv=None):
     cache = args.cache or tmp.name
     results = []
     hdr = (f"{'seed':>4} {'scene':<19}{'sensor':<9}{'pts':>7} {'rock%':>6} {'acc%':>6} {'IoU':>6} "
-           f"{'P':>6} {'R':>6} {'seg_s':>6}  false rock (% of class) | missed rock by kind")
+           f"{'P':>6} {'R':>6} {'seg_s':>6} {'up°':>5}  false rock (% of class) | missed rock by kind")
+    print("(sensor /g: no colour; up°: angle between the segmenter's up and the true +z, from --summary)")
     print(hdr)
     for seed in seeds:
         t0 = time.time()
@@ -194,14 +196,23 @@ def main(argv=None):
         if len(pred) != len(gt["cls"]):
             raise SystemExit(f"output has {len(pred)} points, input {len(gt['cls'])}")
         r = score(gt["cls"], gt["inst"], gt["kinds"], pred)
-        r.update(seed=seed, meta=meta, segment_wall_s=t_seg, generate_wall_s=t_gen)
+        r.update(seed=seed, meta=meta, segment_wall_s=t_seg, generate_wall_s=t_gen,
+                 input_sha1=hashlib.sha1(ply.read_bytes()).hexdigest()[:16])
+        try:   # the summary says which "up" the segmenter used and where it came from
+            sj = json.loads(summ.read_text())
+            up = np.asarray(sj.get("up"), float)
+            r["up_source"] = sj.get("up_source")
+            r["up_error_deg"] = float(np.degrees(np.arccos(np.clip(up[2] / np.linalg.norm(up), -1, 1))))
+        except (OSError, ValueError, TypeError, IndexError):
+            r["up_source"], r["up_error_deg"] = None, float("nan")
         results.append(r)
         fr = ", ".join(f"{k} {v['labelled_rock'] * 100:.0f}" for k, v in r["false_rock_by_class"].items()
                        if v["labelled_rock"] >= 0.005)
         mk = ", ".join(f"{k} {v['missed'] * 100:.0f}%" for k, v in r["missed_rock_by_kind"].items())
         print(f"{seed:>4} {meta['scene_type']:<19}{meta['sensor'] + ('' if meta['coloured'] else '/g'):<9}"
               f"{r['points']:>7} {r['rock_share'] * 100:6.1f} {r['accuracy'] * 100:6.2f} {r['iou']:6.3f} "
-              f"{r['precision']:6.3f} {r['recall']:6.3f} {t_seg:6.1f}  {fr or '-'} | {mk}", flush=True)
+              f"{r['precision']:6.3f} {r['recall']:6.3f} {t_seg:6.1f} {r['up_error_deg']:5.1f}  {fr or '-'} | {mk}",
+              flush=True)
         if args.png:
             Path(args.png).mkdir(parents=True, exist_ok=True)
             picture(Path(args.png) / f"h4_s{seed:03d}.png", gt["xyz"], gt["cls"], pred,
