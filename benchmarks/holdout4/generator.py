@@ -212,8 +212,11 @@ class Terrain:
         self.mounds = []
         for _ in range(n_mounds):
             c = rng.uniform(-0.85, 0.85, 2) * half
-            self.mounds.append((c, rng.uniform(0.35, 1.4), rng.uniform(0.2, 0.7),
-                                Noise(rng, 2, 1.0, 4.0, n=12)))
+            # loose soil stands at its angle of repose at most: the profile's steepest slope is
+            # 1.25 h / r, so h <= 0.45 r keeps it near 30 deg, the lumps add up to ~10 deg
+            r = rng.uniform(0.5, 1.6)
+            h = min(rng.uniform(0.2, 0.7), 0.45 * r)
+            self.mounds.append((c, r, h, Noise(rng, 2, 0.8, 2.5, n=12)))
         self.litter = Noise(rng, 2, 0.05, 0.4, n=16)
         self.gravelf = Noise(rng, 2, 0.05, 0.4, n=16)
 
@@ -225,7 +228,7 @@ class Terrain:
         h = np.zeros(len(xy))
         for c, r, hh, lump in self.mounds:
             d2 = np.sum((xy - c) ** 2, axis=1) / r ** 2
-            bump = hh * np.exp(-1.6 * d2 ** 1.3) * (1 + 0.15 * lump(xy))
+            bump = hh * np.exp(-1.6 * d2 ** 1.3) * (1 + 0.08 * lump(xy))
             h = np.maximum(h, np.where(d2 < 4, bump, 0.0))
         return h
 
