@@ -66,12 +66,23 @@ def test_writer_failing_midway_leaves_no_partial_file(tmp_path, cloud, monkeypat
     if existing:
         target.write_bytes(b"old content")
 
-    def failing_write(self, stream):
-        with open(stream, "wb") as f:
-            f.write(b"ply\nformat binary_little_endian 1.0\n" + bytes(1000))  # half a file
-        raise RuntimeError("disk on fire")
+    real_open = open
 
-    monkeypatch.setattr(rocksight.io.ply.plyfile.PlyData, "write", failing_write)
+    class FailingFile:  # the PLY writer's file: its first write stops halfway
+        def __init__(self, path, mode, **kwargs):
+            self.f = real_open(path, mode, **kwargs)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+        def write(self, data):
+            self.f.write(data[: len(data) // 2])  # half a file
+            raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(rocksight.io.ply, "open", FailingFile, raising=False)
     with pytest.raises(RuntimeError, match="disk on fire"):
         write_cloud(target, cloud)
     assert sorted(p.name for p in tmp_path.iterdir()) == (["out.ply"] if existing else [])

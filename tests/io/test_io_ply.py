@@ -87,6 +87,36 @@ def test_non_finite_points_are_kept_in_place(tmp_path, cloud, binary):
     np.testing.assert_array_equal(back.rgb, cloud.rgb)
 
 
+def test_binary_writer_writes_plyfiles_bytes_without_importing_it(tmp_path):
+    import subprocess
+    import sys
+
+    from rocksight.io.ply import write_ply
+
+    n = 7
+    rng = np.random.default_rng(4)
+    cloud = ColoredCloud(rng.normal(size=(n, 3)) * 1e5, rng.integers(0, 256, (n, 3)).astype(np.uint8),
+                         rng.normal(size=(n, 3)),
+                         attributes={"i8": np.arange(n, dtype=np.int8) - 3, "u2": np.arange(n, dtype=np.uint16),
+                                     "i2": -np.arange(n, dtype=np.int16), "u4": np.arange(n, dtype=np.uint32),
+                                     "f4": np.linspace(0, 1, n, dtype=np.float32), "label": np.ones(n, np.uint8)})
+    types = {"char": "i1", "uchar": "u1", "short": "<i2", "ushort": "<u2", "int": "<i4", "uint": "<u4",
+             "float": "<f4", "double": "<f8"}
+    for case in (cloud, ColoredCloud(cloud.xyz[:0])):  # every property type (double coordinates); no points
+        ours, theirs = tmp_path / "ours.ply", tmp_path / "theirs.ply"
+        write_ply(ours, case)
+        header = _header(ours)
+        dtype = [(line.split()[2], types[line.split()[1]]) for line in header.splitlines() if line.startswith("property")]
+        table = np.frombuffer(ours.read_bytes()[len(header) + len("end_header\n"):], dtype=dtype)
+        plyfile.PlyData([plyfile.PlyElement.describe(table, "vertex")], byte_order="<",
+                        comments=["written by rocksight"]).write(str(theirs))
+        assert ours.read_bytes() == theirs.read_bytes()
+        if len(case):  # large coordinates: doubles
+            assert "property double x" in header and "property char i8" in header
+    code = "import sys, rocksight.pipeline, rocksight.io.ply, rocksight.cli.direct; print('plyfile' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+
+
 def test_wide_integers_bool_and_matrix_attributes_are_narrowed(tmp_path):
     n = 6
     cloud = ColoredCloud(

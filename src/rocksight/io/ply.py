@@ -6,8 +6,10 @@ stopping there: faces and other elements after the vertices are never read, so
 a large mesh costs no more than its vertices. Layouts this fast path does not
 handle (a list property in the vertex element, or a list element stored before
 the vertices in a binary file) fall back to plyfile, which reads everything.
-Writing uses plyfile (binary) or plyfile's header plus ``write_rows`` (ASCII;
-plyfile's own ASCII writer calls ``np.savetxt`` once per row).
+Binary writing is a header and one ``tofile`` of the vertex table, the bytes
+plyfile writes (a test compares them), without importing plyfile (a few
+milliseconds of every ``rocksight segment``); ASCII uses plyfile's header plus
+``write_rows`` (plyfile's own ASCII writer calls ``np.savetxt`` once per row).
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import plyfile
 
 from rocksight.cloud import COLOUR_SEEN, ColoredCloud
 from rocksight.errors import InputError
@@ -44,6 +45,10 @@ _PLY_TYPES = {
     "double": "f8", "float64": "f8",
 }  # fmt: skip
 _MAX_HEADER_LINES = 100_000
+# numpy type code -> the PLY type name plyfile writes for it
+_PLY_NAMES = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int", "u4": "uint", "f4": "float",
+              "f8": "double"}
+_COMMENT = "written by rocksight"
 
 
 class _Element:
@@ -173,6 +178,8 @@ def _read_ascii(f, vertex: _Element, skip_lines: int, path: Path) -> np.ndarray:
 
 def _read_vertices_plyfile(path: Path) -> np.ndarray:
     """Fallback for layouts the fast path skips; list properties of the vertex element are dropped."""
+    import plyfile
+
     try:
         ply = plyfile.PlyData.read(str(path))
     except (plyfile.PlyParseError, ValueError, TypeError, OSError, EOFError, MemoryError) as error:
@@ -249,8 +256,18 @@ def write_ply(path: Path, cloud: ColoredCloud, *, binary: bool = True) -> None:
     table = np.empty(len(cloud), dtype=[(name, "<" + values.dtype.str[1:]) for name, values in fields])
     for name, values in fields:
         table[name] = values
+    names = [_PLY_NAMES.get(table.dtype[name].str[1:]) for name in table.dtype.names]
+    if binary and all(names):  # plyfile's header and bytes
+        header = ["ply", "format binary_little_endian 1.0", f"comment {_COMMENT}", f"element vertex {len(table)}"]
+        header += [f"property {kind} {name}" for kind, name in zip(names, table.dtype.names)]
+        with open(path, "wb") as f:
+            f.write(("\n".join([*header, "end_header"]) + "\n").encode("ascii"))
+            f.write(table.tobytes())
+        return
+    import plyfile
+
     element = plyfile.PlyElement.describe(table, "vertex")
-    ply = plyfile.PlyData([element], text=not binary, byte_order="<", comments=["written by rocksight"])
+    ply = plyfile.PlyData([element], text=not binary, byte_order="<", comments=[_COMMENT])
     if binary:
         ply.write(str(path))
         return
