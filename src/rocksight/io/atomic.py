@@ -6,7 +6,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -26,7 +25,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     directory = path.parent if str(path.parent) else Path(".")
     if not directory.is_dir():
         raise InputError("output folder does not exist", directory)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}", dir=directory)
+    fd, tmp = _new_file(directory, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -37,6 +36,26 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+# tempfile.mkstemp's flags: created here, by no one else, never through a symbolic link
+_NEW_FILE_FLAGS = (os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NOINHERIT", 0)
+                   | getattr(os, "O_BINARY", 0))
+
+
+def _new_file(directory: Path, *, prefix: str, suffix: str) -> tuple[int, str]:
+    """A new file of a random name in ``directory``, made as ``tempfile.mkstemp`` makes it (mode 0600).
+
+    Not tempfile itself: importing it (with random, shutil, bz2, lzma) costs a few
+    milliseconds of every ``rocksight segment`` that nothing else there needs.
+    """
+    for _ in range(1000):
+        name = os.path.join(directory, f"{prefix}{os.urandom(6).hex()}{suffix}")
+        try:
+            return os.open(name, _NEW_FILE_FLAGS, 0o600), name
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name in {directory}")
 
 
 def _umask() -> int:
