@@ -105,6 +105,16 @@ def test_chromaticity_sums_to_one_and_handles_black():
     np.testing.assert_allclose(chromaticity(np.array([[50.0, 100.0, 150.0]])), chromaticity(np.array([[25, 50, 75]])))
 
 
+def test_chromaticity_of_8_bit_colour_is_the_float_paths_bits():
+    rng = np.random.default_rng(8)
+    rgb = rng.integers(0, 256, (5000, 3)).astype(np.uint8)
+    rgb[::7] = 0  # black: the neutral grey
+    rgb[::11, 1:] = 0
+    fast, general = chromaticity(rgb), chromaticity(rgb.astype(np.float64))  # the uint8 path and the other
+    np.testing.assert_array_equal(fast.view(np.uint64), general.view(np.uint64))
+    np.testing.assert_array_equal(fast[::7], np.full((len(fast[::7]), 3), 1.0 / 3.0))
+
+
 def test_closed_form_eigen_matches_eigh_including_degenerate_matrices():
     rng = np.random.default_rng(4)
     a = rng.normal(size=(2000, 3, 3))

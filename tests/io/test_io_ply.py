@@ -53,6 +53,18 @@ def test_large_coordinates_are_written_as_double_and_kept_to_a_micrometre(tmp_pa
     assert np.abs(back.xyz - cloud.xyz).max() < 1e-6
 
 
+def test_coordinate_type_is_decided_by_the_finite_coordinates_only():
+    from rocksight.io._common import coordinate_dtype
+
+    rng = np.random.default_rng(6)
+    assert coordinate_dtype(rng.normal(size=(50, 3))) == np.float32
+    assert coordinate_dtype(rng.normal(size=(50, 3)) * 3e3) == np.float64  # float32 moves them > 0.1 mm
+    assert coordinate_dtype(np.array([[-1.0e4 - 1e-3, 0.0, 0.0]])) == np.float64  # |x| > 1e4 m
+    assert coordinate_dtype(np.array([[np.inf, 0.5, 0.25], [np.nan, 1.0, 2.0]])) == np.float32  # non-finite ignored
+    assert coordinate_dtype(np.array([[np.nan, 2e4, 0.0]])) == np.float64
+    assert coordinate_dtype(np.full((2, 3), np.nan)) == np.float32
+
+
 def test_float32_rounding_above_tolerance_switches_to_double(tmp_path):
     # 9000 m: |coord| < 1e4 but float32 spacing there is ~1e-3 m > 1e-4 m
     xyz = np.array([[9000.00001, 1.0, 2.0], [9000.00051, 1.5, 2.5]])

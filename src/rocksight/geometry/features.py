@@ -256,9 +256,18 @@ def chromaticity(rgb: np.ndarray) -> np.ndarray:
     ----------
     rgb : (N, 3) uint8 or float (any scale; only ratios matter)
     """
-    rgb = np.asarray(rgb, dtype=np.float64)
+    rgb = np.asarray(rgb)
     if rgb.ndim != 2 or rgb.shape[1] != 3:
         raise ValueError(f"rgb must have shape (N, 3), got {rgb.shape}")
+    if rgb.dtype == np.uint8:  # (a cloud's colour) integer sums: exact in any order, the same bits as below
+        f = rgb.astype(np.float64)
+        total = f[:, 0] + f[:, 1]
+        total += f[:, 2]
+        with np.errstate(invalid="ignore"):
+            out = f / total[:, None]  # 0 / 0 (black) -> NaN, replaced by the neutral grey
+        out[total == 0] = 1.0 / 3.0
+        return out
+    rgb = rgb.astype(np.float64)
     total = rgb.sum(axis=1, keepdims=True)
     out = np.full(rgb.shape, 1.0 / 3.0)
     np.divide(rgb, total, out=out, where=total > 0)

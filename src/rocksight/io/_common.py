@@ -139,13 +139,15 @@ def coordinate_dtype(xyz: np.ndarray) -> type[np.floating]:
     float64 is chosen when any finite |coordinate| exceeds 1e4 m or rounding to
     float32 would move any coordinate by more than 1e-4 m.
     """
-    finite = xyz[np.isfinite(xyz)]
+    xyz = np.asarray(xyz, dtype=np.float64)
+    ok = np.isfinite(xyz)
+    finite = xyz.reshape(-1) if ok.all() else xyz[ok]  # (a view when all are finite)
     if finite.size == 0:
         return np.float32
-    if np.abs(finite).max() > FLOAT32_MAX_COORD:
+    if max(finite.max(), -finite.min()) > FLOAT32_MAX_COORD:  # max |coordinate|, without an |x| array
         return np.float64
-    error = np.abs(finite.astype(np.float32).astype(np.float64) - finite).max()
-    return np.float64 if error > FLOAT32_MAX_ERROR else np.float32
+    moved = finite.astype(np.float32) - finite  # float64: the rounding of each coordinate
+    return np.float64 if max(moved.max(), -moved.min()) > FLOAT32_MAX_ERROR else np.float32
 
 
 def narrow_for_file(values: np.ndarray, name: str, path: Path, fmt: str) -> np.ndarray:
