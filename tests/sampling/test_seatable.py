@@ -117,3 +117,81 @@ def test_seatable_plan_stays_on_the_rock_when_soil_grew_into_its_cluster(block):
     assert np.all(np.abs(base - CENTRE) <= HALF + 0.002)
     curvature = SamplingPlanner(Arm(), candidate_policy="curvature").plan(xyz, leaky, T_base_cam=T_BASE_CAM)
     assert curvature.status == "ok"
+
+
+SLOPE = np.radians(12.0)  # the ground rises away from the robot
+ROCK_C = np.array([0.5, -0.12])  # the boulder's centre on the ground (base x, y)
+ROCK_R = 0.07
+
+
+def _ground_z(x):
+    return np.tan(SLOPE) * (x - 0.5) - 0.05
+
+
+def _sloped_view(rng, n=40000, noise=0.0008):
+    """A low boulder on ground sloping up away from the camera, with the uphill soil sheet next to it grown into
+    its cluster (the segmenter's failure at close range). Camera frame; ids 0 the cluster (boulder + sheet),
+    -1 the rest of the ground; also the boulder mask and its centre (base frame)."""
+    v = rng.normal(size=(4 * n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    centre = np.array([ROCK_C[0], ROCK_C[1], _ground_z(ROCK_C[0]) - 0.01])
+    cap = centre + ROCK_R * v
+    cap = cap[(cap[:, 2] > _ground_z(cap[:, 0])) & (np.einsum("ij,ij->i", v, T_BASE_CAM[:3, 3] - cap) > 0)][:n]
+    g = np.column_stack([rng.uniform(0.2, 1.1, 3 * n), rng.uniform(-0.5, 0.5, 3 * n)])
+    g = g[np.hypot(*(g - ROCK_C).T) > ROCK_R + 0.005]
+    ground = np.column_stack([g, _ground_z(g[:, 0])])
+    sheet = (g[:, 0] > 0.5) & (g[:, 0] < 0.9) & (g[:, 1] > -0.25) & (g[:, 1] < 0.25)
+    true = np.vstack([cap, ground[sheet], ground[~sheet]])
+    ids = np.concatenate([np.zeros(len(cap) + sheet.sum(), int), -np.ones((~sheet).sum(), int)])
+    ray = true - T_BASE_CAM[:3, 3]
+    measured = true + rng.normal(0, noise, (len(true), 1)) * ray / np.linalg.norm(ray, axis=1, keepdims=True)
+    rock = np.zeros(len(true), bool)
+    rock[:len(cap)] = True
+    return transform_points(invert(T_BASE_CAM), measured), ids, rock, centre
+
+
+def test_support_plane_follows_the_sloping_ground():
+    from rocksight.sampling.candidates import support_floor, support_plane
+
+    xyz, ids, rock, centre = _sloped_view(np.random.default_rng(3))
+    up_cam = rotate_vectors(invert(T_BASE_CAM), np.array([0.0, 0.0, 1.0]))
+    plane = support_plane(xyz[ids == 0], xyz[ids < 0], up_cam)
+    assert plane is not None
+    assert np.degrees(np.arctan(np.hypot(*plane.coef[1:]))) == pytest.approx(12.0, abs=0.5)
+    h = plane.height(xyz[ids == 0])
+    sheet = h[~rock[ids == 0]]
+    assert np.abs(np.median(sheet)) < 0.002 and np.percentile(np.abs(sheet), 95) < 0.004  # the sheet lies on it
+    # the boulder's top: its radius above its centre, 1 cm below the ground, 0.6 cm for the slope under it
+    top = ROCK_R - 0.01
+    assert np.percentile(h[rock[ids == 0]], 99) == pytest.approx(top, abs=0.008)
+    assert support_floor(h) == pytest.approx(0.5 * top, abs=0.005)
+    # along gravity alone, the uphill end of the sheet stands higher than the boulder's top
+    along = transform_points(T_BASE_CAM, xyz[ids == 0])[:, 2]
+    assert along[~rock[ids == 0]].max() > along[rock[ids == 0]].max()
+    assert support_plane(xyz[ids == 0], xyz[ids < 0][:20], up_cam) is None  # too little ground: no support
+
+
+def test_planner_strikes_the_part_standing_out_of_the_ground():
+    xyz, ids, rock, centre = _sloped_view(np.random.default_rng(3))
+    arm = Arm()
+    plan = SamplingPlanner(arm, standing_only=True).plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    assert plan.status == "ok"
+    p = transform_points(T_BASE_CAM, plan.point_cam)
+    assert abs(np.linalg.norm(p - centre) - ROCK_R) < 0.004  # on the boulder's surface
+    assert any(c.reason == "low_on_cluster" for c in plan.candidates_tried)
+    # without the test, heights along gravity: the flat, frontal uphill sheet is the cluster's "upper half"
+    old = SamplingPlanner(arm).plan(xyz, ids, T_base_cam=T_BASE_CAM)  # the default
+    q = transform_points(T_BASE_CAM, old.point_cam)
+    assert old.status == "ok" and np.linalg.norm(q - centre) > ROCK_R + 0.01
+    assert all(c.reason != "low_on_cluster" for c in old.candidates_tried)
+
+
+def test_standing_only_reaches_the_planner_from_the_config():
+    from dataclasses import replace
+
+    from rocksight.config import RocksightConfig
+
+    cfg = RocksightConfig()
+    assert SamplingPlanner.from_config(cfg, arm=Arm()).standing_only is False
+    on = replace(cfg, sampling=replace(cfg.sampling, standing_only=True))
+    assert SamplingPlanner.from_config(on, arm=Arm()).standing_only is True

@@ -43,7 +43,8 @@ import numpy as np
 from rocksight.geometry.features import covariance_features
 from rocksight.geometry.neighbors import radius_graph
 
-__all__ = ["Candidates", "curvature", "voxel_centroids", "rank_candidates", "rank_seatable", "upper_floor"]
+__all__ = ["Candidates", "SupportPlane", "curvature", "voxel_centroids", "rank_candidates", "rank_seatable",
+           "support_floor", "support_plane", "upper_floor"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,6 +197,96 @@ def upper_floor(xyz: np.ndarray, up: np.ndarray, upper_share: float = 0.5) -> fl
     return float(lo + upper_share * (hi - lo))
 
 
+TOP_PERCENTILE = 99.0  # the cluster's top above its support: a rock may be a few per cent of a cluster grown into the soil
+
+
+STANDING_SHARE = 0.5  # the part of a cluster standing out of the ground: above this share of its top
+
+
+def support_floor(heights: np.ndarray, upper_share: float = STANDING_SHARE) -> float:
+    """Height above the support surface (m) above which a point is on the part of its cluster standing out of
+    the ground: ``upper_share`` of the cluster's top (``TOP_PERCENTILE`` of its heights) ``heights`` (N,) above the support.
+
+    Physical property: a rock rests on the ground and rises above it, so the upper part of its cluster,
+    measured from the ground, is rock; a soil sheet or a gravel spread grown together with it lies on the
+    ground (within the ground's own undulation of the support plane) whatever the ground's slope, where a
+    height span along gravity alone counts the uphill soil as the cluster's upper part. Fooled by a soil
+    mound or a pebble heap higher than half the rock (it passes), and by a rock buried flush with the ground
+    (its top is then near zero and only its upper half counts, as before)."""
+    return float(upper_share * max(0.0, float(np.percentile(np.asarray(heights, dtype=np.float64), TOP_PERCENTILE))))
+
+
+SUPPORT_MARGIN = 0.25  # m: the support surface is fitted to the ground within this of the cluster's horizontal extent
+SUPPORT_MIN_POINTS = 50  # ground points needed to fit it
+
+
+@dataclass(frozen=True)
+class SupportPlane:
+    """The ground a cluster rests on, as a plane ``h = c0 + c1 x + c2 y`` over the horizontal frame (``a``, ``b``)
+    through ``origin`` (heights along gravity's ``up``); ``height`` gives points' heights above it (m)."""
+
+    origin: np.ndarray
+    up: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    coef: np.ndarray
+
+    def height(self, xyz: np.ndarray) -> np.ndarray:
+        """Height (N,) in metres of ``xyz`` (N, 3) above the support surface, along ``up``."""
+        q = np.asarray(xyz, dtype=np.float64) - self.origin
+        return q @ self.up - (self.coef[0] + self.coef[1] * (q @ self.a) + self.coef[2] * (q @ self.b))
+
+
+def support_plane(pts: np.ndarray, ground: np.ndarray, up: np.ndarray, *, margin: float = SUPPORT_MARGIN,
+                  min_points: int = SUPPORT_MIN_POINTS, rounds: int = 3) -> SupportPlane | None:
+    """The support surface under a cluster: a plane fitted to the ground points round it, or None.
+
+    ``pts`` (N, 3) are the cluster's points, ``ground`` (G, 3) the cloud's points in no cluster, ``up`` gravity's
+    up (unit, same frame). The ground points within ``margin`` of the cluster's horizontal extent (its 95th
+    percentile radius about its centroid) are fitted by a plane in height over the horizontal frame, refitted
+    ``rounds`` times without the points beyond 2.5 robust sigmas (pebbles, grass, the odd point of another rock).
+    The plane follows the ground's slope, so heights above it are what stands out of the ground, not what lies
+    uphill. None when fewer than ``min_points`` ground points are near (a cluster that fills the view).
+    Fooled by ground that bends by more than the cluster's relief within the margin (a rock on a hump or
+    in a gully), and by a cluster standing on other clusters' points only (a rock pile).
+    """
+    pts = np.asarray(pts, dtype=np.float64)
+    ground = np.asarray(ground, dtype=np.float64)
+    up = np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    if len(pts) == 0 or len(ground) < min_points:
+        return None
+    ref = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    a = ref - (ref @ up) * up
+    a /= np.linalg.norm(a)
+    b = np.cross(up, a)
+    origin = pts.mean(axis=0)
+    q = pts - origin
+    reach = float(np.percentile(np.hypot(q @ a, q @ b), 95.0)) + float(margin)
+    g = ground - origin
+    gx, gy = g @ a, g @ b
+    near = gx * gx + gy * gy <= reach * reach
+    if near.sum() < min_points:
+        return None
+    gx, gy, gh = gx[near], gy[near], g[near] @ up
+    A = np.column_stack([np.ones_like(gx), gx, gy])
+    keep = np.ones(len(gh), dtype=bool)
+    coef = None
+    for _ in range(rounds + 1):
+        if keep.sum() < min_points:
+            break
+        coef = np.linalg.lstsq(A[keep], gh[keep], rcond=None)[0]
+        r = gh - A @ coef
+        sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
+        new = np.abs(r) <= max(2.5 * sigma, 1e-4)
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    if coef is None:
+        return None
+    return SupportPlane(origin=origin, up=up, a=a, b=b, coef=coef)
+
+
 def rank_seatable(
     xyz: np.ndarray,
     *,
@@ -206,6 +297,7 @@ def rank_seatable(
     viewpoint: np.ndarray | None = None,
     max_view_angle: float = np.radians(60.0),
     upper_share: float = 0.5,
+    support: SupportPlane | None = None,
 ) -> Candidates:
     """The cluster's seatable candidates (see the module docstring).
 
@@ -221,6 +313,9 @@ def rank_seatable(
         left out (seen too obliquely: the depth, and so the normal, is least reliable there)
     upper_share : float in [0, 1): candidates lie above this share of the cluster's height span
         (10th to 95th percentile of the heights along ``up``)
+    support : SupportPlane, optional
+        The ground the cluster rests on (``support_plane``): heights are then measured above it and the
+        span runs from the ground to the cluster's 95th-percentile height (``support_floor``)
 
     Returns
     -------
@@ -231,8 +326,12 @@ def rank_seatable(
     up = up / np.linalg.norm(up)
     centroid = xyz.mean(axis=0)
     centres, kappa, density, valid, normals, inverse = curvature(xyz, radius, return_density=True)
-    height = centres @ up
-    floor = upper_floor(xyz, up, upper_share)
+    if support is None:
+        height = centres @ up
+        floor = upper_floor(xyz, up, upper_share)
+    else:
+        height = support.height(centres)
+        floor = support_floor(support.height(xyz), upper_share)
     interior = valid & (density >= np.median(density))
     view = (np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)) - centres
     cos_view = np.abs(np.einsum("ij,ij->i", normals, view)) / np.maximum(np.linalg.norm(view, axis=1), 1e-12)

@@ -45,6 +45,10 @@ Search stages (``plan``), each only when the one before found no surface:
    violate them (the larger of normal SE / its gate and bend / its gate): the
    best-determined footprint first, not merely the first.
 
+With the seatable policy and ``standing_only`` (opt-in), a candidate of any stage that is not on
+the part of its cluster standing out of the ground (below half the cluster's top above the support
+surface fitted to the ground round it) is refused as ``low_on_cluster``.
+
 Every candidate of every stage is in ``candidates_tried`` with its reason.
 
 Work is shared between the stages (``_PlanCache``): a cluster's curvature
@@ -74,7 +78,7 @@ from rocksight.errors import InputError
 from rocksight.geometry.ransac import fit_plane_lsq
 from rocksight.geometry.transforms import check_transform, invert, rotate_vectors, transform_points
 from rocksight.sampling.arm import Arm
-from rocksight.sampling.candidates import rank_candidates, rank_seatable, upper_floor
+from rocksight.sampling.candidates import rank_candidates, rank_seatable, support_floor, support_plane, upper_floor
 from rocksight.sampling.frames import standoff_transform, target_transform
 from rocksight.sampling.surface import apply_gates, surface_at
 from rocksight.sampling.temporal import TemporalFilter
@@ -90,6 +94,7 @@ REASONS = {
     "partial_footprint": "the footprint is not seen all round (occluded or at the rock's edge)",
     "normal_uncertain": "the footprint's mean normal is too uncertain (noise or relief under the sampler)",
     "creased_footprint": "an edge or a strong bend under the sampler: its plane and mean normal disagree",
+    "low_on_cluster": "not on the part of the cluster standing out of the ground (soil or gravel grown with the rock)",
     "out_of_work_radius": "beyond the arm's work radius",
     "no_ik_solution": "no inverse-kinematics solution",
     "joint_limit": "inverse kinematics only solvable outside the joint limits",
@@ -206,6 +211,14 @@ class SamplingPlanner:
     min_relief : float, metres
         Clusters whose ``cluster_relief`` is below this are tried after the others
         (see the cluster order above).
+    standing_only : bool
+        With the seatable policy, every candidate of every stage (seatable, curvature, seats, relaxed)
+        whose height above the support surface (the ground round its cluster,
+        ``candidates.support_plane``) is below half the cluster's top (``candidates.support_floor``) is
+        refused (``low_on_cluster``): the rock rises above the ground it rests on, a soil sheet or gravel
+        grown into its cluster does not. The seatable spots' own upper-half rule, along gravity, counts
+        the uphill soil of a sloping sheet as the cluster's upper part; this one measures from the ground.
+        No effect when fewer than ``candidates.SUPPORT_MIN_POINTS`` ground points are near the cluster.
     """
 
     def __init__(
@@ -234,6 +247,7 @@ class SamplingPlanner:
         candidate_policy: str = "seatable",
         up_base=(0.0, 0.0, 1.0),
         min_relief: float = 0.04,
+        standing_only: bool = False,
         seed: int = 0,
     ):
         if candidate_policy not in ("seatable", "curvature"):
@@ -274,6 +288,7 @@ class SamplingPlanner:
         self.max_bend = (None if max_footprint_bend is None or max_footprint_bend <= 0
                          else float(np.radians(max_footprint_bend)))
         self.min_relief = float(min_relief)
+        self.standing_only = bool(standing_only)
         self.seed = int(seed)
 
     @classmethod
@@ -305,6 +320,7 @@ class SamplingPlanner:
             max_footprint_bend=sampling.max_footprint_bend,
             candidate_policy=sampling.candidate_policy,
             min_relief=sampling.min_relief,
+            standing_only=sampling.standing_only,
             up_base=cfg.gravity.base_up if hasattr(cfg, "gravity") else (0.0, 0.0, 1.0),
             seed=sampling.seed,
         )
@@ -364,7 +380,8 @@ class SamplingPlanner:
         # Per-plan cache: a cluster's candidates and background, and each footprint's fit (before the soft
         # gates), are computed once and shared by the search stages.
         cache = _PlanCache(xyz=xyz, finite=finite, single_view=T_world_cam is None,
-                           reach=self.max_roi_growth * self.footprint_radius)
+                           reach=self.max_roi_growth * self.footprint_radius,
+                           ground=finite & (ids < 0) if self.standing_only else None)
         search = dict(xyz=xyz, order=order, finite=finite, camera_centre=camera_centre, T_cam_cloud=T_cam_cloud,
                       T_base_cam=T_base_cam, frames=frames, cache=cache)
         plan = None
@@ -473,10 +490,22 @@ class SamplingPlanner:
                                 f"from candidate {rank}") for s in seats]
                 else:
                     trials.append((rank, int(j), kappa, centre, ""))
+            low = set()
+            if self.candidate_policy == "seatable" and self.standing_only and cache.support(cluster, pts) is not None:
+                # The rock rises above the ground it rests on; a soil sheet or gravel grown with it does not.
+                heights, floor = cache.standing(cluster, pts)
+                low = {t[1] for t in trials if heights[t[1]] < floor}
             passed = []
             for rank, j, kappa, centre, seat in trials:
                 report = dict(cluster=int(cluster), rank=rank, index=int(members[j]),
                               point_cam=tuple(float(v) for v in centre), kappa=float(kappa))
+                if j in low:
+                    heights, floor = cache.standing(cluster, pts)
+                    reports.append(CandidateReport(**report, accepted=False, reason="low_on_cluster",
+                                                   detail=(seat + "; " if seat else "") +
+                                                   f"{100 * heights[j]:.1f} cm above the ground, the cluster's "
+                                                   f"upper part starts at {100 * floor:.1f} cm"))
+                    continue
                 # 4. The plane under the sampler's footprint, normal towards the sensor (2.18-2.20),
                 #    fitted once per footprint; the soft gates are applied per stage.
                 #    The crease gate goes into the fit (a creased footprint skips the finer normal
@@ -640,8 +669,12 @@ class _PlanCache:
     the soft gates.
     """
 
-    def __init__(self, *, xyz: np.ndarray, finite: np.ndarray, single_view: bool, reach: float):
+    def __init__(self, *, xyz: np.ndarray, finite: np.ndarray, single_view: bool, reach: float,
+                 ground: np.ndarray | None = None):
         self.xyz, self.finite, self.single_view, self.reach = xyz, finite, single_view, float(reach)
+        self.ground = ground  # mask (N,) of the points in no cluster (the support's candidates), or None
+        self.supports: dict[int, object] = {}
+        self.standings: dict[int, tuple] = {}
         self.clusters: dict[int, tuple] = {}
         self.seatables: dict[int, object] = {}
         self.floors: dict[int, float] = {}
@@ -658,6 +691,24 @@ class _PlanCache:
             ranges = (self._range[members], self._range[keep]) if self._range is not None else (None, None)
             got = (pts, self.xyz[keep], rank(pts)) + ranges
             self.clusters[int(cluster)] = got
+        return got
+
+    def support(self, cluster: int, pts: np.ndarray):
+        """The support surface under the cluster (``candidates.support_plane``), or None (not asked for, or too
+        little ground round the cluster)."""
+        key = int(cluster)
+        if key not in self.supports:
+            self.supports[key] = (None if self.ground is None else
+                                  support_plane(pts, self.xyz[self.ground], self.up))
+        return self.supports[key]
+
+    def standing(self, cluster: int, pts: np.ndarray) -> tuple[np.ndarray, float]:
+        """(heights (M,) of the cluster's points above its support surface, m; the height above which a point
+        is on the part of the cluster standing out of the ground, ``support_floor``); needs ``support``."""
+        got = self.standings.get(int(cluster))
+        if got is None:
+            h = self.support(cluster, pts).height(pts)
+            got = self.standings[int(cluster)] = (h, support_floor(h))
         return got
 
     def floor(self, cluster: int, pts: np.ndarray) -> float:
