@@ -953,11 +953,66 @@ static inline double kd_box_d2(const KdNode *node, const double *p) {
 typedef struct {
     const KdTree *t;
     const double *query;
+    const int64_t *order; /* the queries in the order answered (near ones together) */
     double bound2;
-    int64_t a0, a1;
+    int64_t a0, a1;       /* order[a0, a1) */
     double *out_d2;
     int32_t *out_label;
 } NearestJob;
+
+/* order (q,): the queries sorted by the cell of a grid of cell h they lie in (cells in raster order; an LSD
+ * radix sort, stable), so that queries answered one after the other are near each other whatever the
+ * input order (the tree's nodes and leaves they visit are then warm, and each starts from a close bound).
+ * The identity where the grid would be too large. 0, or 1 out of memory. */
+static int query_order(const double *query, int64_t q, double h, int64_t *order) {
+    double bounds[6];
+    point_bounds(query, q, bounds);
+    double cells[3], total = 1.0;
+    for (int d = 0; d < 3; ++d) {
+        cells[d] = floor((bounds[3 + d] - bounds[d]) / h) + 1.0;
+        total *= cells[d];
+    }
+    for (int64_t a = 0; a < q; ++a) order[a] = a;
+    if (!(h > 0) || !(total < 4e18)) return 0;
+    uint64_t *key = (uint64_t *)malloc(sizeof(uint64_t) * (size_t)q);
+    uint64_t *key2 = (uint64_t *)malloc(sizeof(uint64_t) * (size_t)q);
+    int64_t *order2 = (int64_t *)malloc(sizeof(int64_t) * (size_t)q);
+    int64_t *count = (int64_t *)malloc(sizeof(int64_t) * 65537);
+    int rc = 0;
+    if (!key || !key2 || !order2 || !count) {
+        rc = 1;
+        goto done;
+    }
+    uint64_t top = 0, d0 = (uint64_t)cells[0], d1 = (uint64_t)cells[1];
+    for (int64_t a = 0; a < q; ++a) {
+        const double *p = query + 3 * a;
+        uint64_t c[3];
+        for (int d = 0; d < 3; ++d) {
+            double f = floor((p[d] - bounds[d]) / h);
+            c[d] = f < 0 ? 0 : (uint64_t)f;
+        }
+        key[a] = c[0] + d0 * (c[1] + d1 * c[2]);
+        if (key[a] > top) top = key[a];
+    }
+    for (int shift = 0; shift < 64 && (top >> shift) > 0; shift += 16) {
+        memset(count, 0, sizeof(int64_t) * 65537);
+        for (int64_t a = 0; a < q; ++a) count[((key[a] >> shift) & 0xffff) + 1]++;
+        for (int b = 0; b < 65536; ++b) count[b + 1] += count[b];
+        for (int64_t a = 0; a < q; ++a) {
+            int64_t at = count[(key[a] >> shift) & 0xffff]++;
+            key2[at] = key[a];
+            order2[at] = order[a];
+        }
+        memcpy(key, key2, sizeof(uint64_t) * (size_t)q);
+        memcpy(order, order2, sizeof(int64_t) * (size_t)q);
+    }
+done:
+    free(key);
+    free(key2);
+    free(order2);
+    free(count);
+    return rc;
+}
 
 static void *nearest_queries(void *arg) {
     NearestJob *job = (NearestJob *)arg;
@@ -965,8 +1020,9 @@ static void *nearest_queries(void *arg) {
     const KdNode *nodes = t->nodes;
     int32_t stack[256];
     double stack_d2[256];
-    int32_t last = -1; /* the previous query's nearest point (tree order): scan-ordered queries are close */
-    for (int64_t a = job->a0; a < job->a1; ++a) {
+    int32_t last = -1; /* the previous query's nearest point (tree order): the queries come sorted by place */
+    for (int64_t u = job->a0; u < job->a1; ++u) {
+        const int64_t a = job->order[u];
         const double *p = job->query + 3 * a;
         double lim = job->bound2; /* accepted: d2 < lim (the bound, then the best found) */
         int found = 0, tie = 0;
@@ -1058,13 +1114,20 @@ RS_EXPORT int rs_nearest_label(const double *xyz, int64_t n, const int32_t *labe
             memcpy(t.sx + 3 * s, xyz + 3 * (int64_t)t.perm[s], sizeof(double) * 3);
             t.sl[s] = labels[t.perm[s]];
         }
-        NearestJob jobs[RS_MAX_THREADS];
-        int count = threads_for(q);
-        for (int k = 0; k < count; ++k)
-            jobs[k] = (NearestJob){&t, query, bound2, k * q / count, (k + 1) * q / count, out_d2, out_label};
-        run_jobs(nearest_queries, (char *)jobs, sizeof(NearestJob), count);
-        for (int64_t a = 0; a < q && !rc; ++a)
-            if (out_label[a] == -3) rc = -1;
+        int64_t *order = (int64_t *)malloc(sizeof(int64_t) * (size_t)q);
+        if (!order || query_order(query, q, 0.25 * bound, order)) {
+            free(order);
+            rc = -1;
+        } else {
+            NearestJob jobs[RS_MAX_THREADS];
+            int count = threads_for(q);
+            for (int k = 0; k < count; ++k)
+                jobs[k] = (NearestJob){&t, query, order, bound2, k * q / count, (k + 1) * q / count, out_d2, out_label};
+            run_jobs(nearest_queries, (char *)jobs, sizeof(NearestJob), count);
+            free(order);
+            for (int64_t a = 0; a < q && !rc; ++a)
+                if (out_label[a] == -3) rc = -1;
+        }
     }
     free(t.nodes);
     free(t.perm);
