@@ -69,6 +69,7 @@ class SegmentationConfig:
     min_cluster_points: int = param(20, "points", "fewest points of a cluster whatever the sampling (the floor of min_cluster_area)")
     turn_noise_factor: float = param(1.5, "", "incoherent: a cluster's median neighbour normal turn may reach max(max_normal_angle, this x the ground's median turn) (grass, twigs, foliage exceed it)")
     max_cylinder_axial: float = param(0.08, "", "cylinder (trunk, log, branch): mean (n.axis)^2 of its normals is at most this (normals within ~16 deg RMS of perpendicular to one axis)")
+    max_trimmed_axial: float = param(0.02, "", "cylinder, or three quarters of it (a log with a branch stub or a shorter log across it): the trimmed fit's mean (n.axis)^2 over the three quarters of the normals most nearly perpendicular to one axis is at most this, with the same length and roundness tests on those points; 0 = the whole-cluster test only")
     min_cylinder_roundness: float = param(0.3, "", "cylinder: and at least this share of its normals lie between the two main directions across the axis (round, not the two faces of a block)")
     max_trunk_axis_angle: float = param(25.0, "deg", "cylinder: an axis within this of up stands (a trunk), otherwise it lies (a log)")
     min_trunk_slenderness: float = param(2.0, "", "cylinder: a standing one is at least this x as long as wide (a trunk continues upward; a rock rests on its long axis)")

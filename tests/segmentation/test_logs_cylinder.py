@@ -86,3 +86,14 @@ def test_boulders_an_elongated_boulder_and_a_block_are_not_cylinders():
     # the block's top and long side fit one cylinder along it, but its normals lie in two directions, not round it
     assert t["trimmed_roundness"][2] < 0.3 and t["roundness"][2] < 0.3
     assert not failing(t, T)["cylinder"].any()
+
+
+def test_the_trimmed_test_off_leaves_the_whole_cluster_test():
+    rng = np.random.default_rng(7)
+    log, log_n = _log(rng, 3000, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 2.0, 0.15)
+    stub, stub_n = _log(rng, 1000, (1.4, 0.1, 0.0), (0.5, 1.0, 0.0), 0.9, 0.1)
+    clean, clean_n = _log(rng, 3000, (5.0, 0.0, 0.0), (1.0, 0.0, 0.0), 2.0, 0.15)
+    t = _table([(np.vstack([log, stub]), np.vstack([log_n, stub_n]), 0), (clean, clean_n, 1)])
+    off = DecisionThresholds(**{**T.as_dict(), "max_trimmed_axial": 0.0})
+    assert failing(t, T)["cylinder"].tolist() == [True, True]
+    assert failing(t, off)["cylinder"].tolist() == [False, True]  # the clean log passes the whole-cluster test

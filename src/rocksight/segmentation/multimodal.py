@@ -176,11 +176,12 @@ class RockSegmenter:
         A kept cluster must hold together as a surface: the median angle
         between the normals of its neighbour pairs at most eps_theta, or this
         many times the ground's own median turn under range noise.
-    max_cylinder_axial, min_cylinder_roundness : float
+    max_cylinder_axial, max_trimmed_axial, min_cylinder_roundness : float
     max_trunk_axis_angle : float, radians
     min_trunk_slenderness, min_log_slenderness : float
         A trunk, log or branch is a long round cylinder: mean (n . axis)^2 at
-        most ``max_cylinder_axial``, normals round the axis (roundness at least
+        most ``max_cylinder_axial`` (or, over the three quarters of its normals a
+        trimmed fit keeps, ``max_trimmed_axial``), normals round the axis (roundness at least
         ``min_cylinder_roundness``), and at least ``min_trunk_slenderness`` x
         as long as wide when its axis is within ``max_trunk_axis_angle`` of up,
         ``min_log_slenderness`` x when it lies (see ``segmentation.decision``).
@@ -217,7 +218,7 @@ class RockSegmenter:
                  ground_window: float = 0.15, raised_islands: bool = True,
                  support_sigmas: float = 2.5, flank_hops: int = 0, flank_normal_angle: float = math.radians(90.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
-                 min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08,
+                 min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08, max_trimmed_axial: float = 0.02,
                  min_cylinder_roundness: float = 0.3, max_trunk_axis_angle: float = math.radians(25.0),
                  min_trunk_slenderness: float = 2.0, min_log_slenderness: float = 4.0, steep_angle: float = math.radians(50.0),
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
@@ -269,6 +270,7 @@ class RockSegmenter:
         self.min_cluster_points = int(min_cluster_points)
         self.turn_noise_factor = float(turn_noise_factor)
         self.max_cylinder_axial = float(max_cylinder_axial)
+        self.max_trimmed_axial = float(max_trimmed_axial)
         self.min_cylinder_roundness = float(min_cylinder_roundness)
         self.max_trunk_axis_angle = float(max_trunk_axis_angle)
         self.min_trunk_slenderness = float(min_trunk_slenderness)
@@ -557,7 +559,8 @@ class RockSegmenter:
             min_protrusion=th["min_protrusion"],
             max_base_height=max(self.max_base_height, 4.0 * th["radius"]),  # floor: follows the cloud's scale
             turn_limit_deg=math.degrees(limit), ground_turn_deg=math.degrees(floor),
-            max_cylinder_axial=self.max_cylinder_axial, min_cylinder_roundness=self.min_cylinder_roundness,
+            max_cylinder_axial=self.max_cylinder_axial, max_trimmed_axial=self.max_trimmed_axial,
+            min_cylinder_roundness=self.min_cylinder_roundness,
             max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
             min_trunk_slenderness=self.min_trunk_slenderness, min_log_slenderness=self.min_log_slenderness,
             min_steep_fraction=self.min_steep_fraction, heap_min_slope=math.degrees(self.heap_min_slope),
