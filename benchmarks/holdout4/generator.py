@@ -235,11 +235,11 @@ class Terrain:
     def base(self, xy):
         z = xy @ self.g + self.relief * self.fbm(xy) + 0.012 * self.micro(xy)
         if self.ditch is not None:
-            p0, nrm, depth, width, wig = self.ditch
+            _, nrm, depth, width, wig = self.ditch
             d = self._line(self.ditch, xy) + 0.6 * wig(xy @ np.array([nrm[1], -nrm[0]])[:, None])
             z = z - depth * np.exp(-(d / width) ** 2)
         if self.track is not None:
-            p0, nrm, gauge, depth, wig = self.track
+            _, nrm, gauge, depth, wig = self.track
             d = self._line(self.track, xy) + 0.3 * wig(xy @ np.array([nrm[1], -nrm[0]])[:, None])
             rut = np.exp(-((np.abs(d) - gauge / 2) / 0.14) ** 2)
             z = z - depth * rut - 0.03 * (np.abs(d) < gauge / 2 + 0.3)
@@ -309,10 +309,6 @@ def superellipsoid(rng, semi, eps, subdiv=4):
     fine = Noise(rng, 3, 2.0, 8.0, n=16, beta=1.0)
     v = v * (1 + 0.02 * fine(d))[:, None]
     return v * np.asarray(semi), np.asarray(ico.faces)
-
-
-def place(V, R, t):
-    return V @ R.T + t
 
 
 # ---------------------------------------------------------------------------------------------
@@ -722,7 +718,7 @@ class SceneBuilder:
                       "tors": rng.choice(["granite", "pink_granite", "gneiss"]),
                       "talus_slope": rng.choice(["basalt", "quartzite", "greywacke", "limestone"]),
                       }.get(stype, rng.choice(lith))
-        other = lambda: rng.choice(lith)  # noqa: E731
+        other = lambda: rng.choice(lith)
         area = (2 * self.half) ** 2
         H = self.half
 
@@ -1012,7 +1008,6 @@ class Camera:
 # ---------------------------------------------------------------------------------------------
 
 def _stations(rng, sensor, sb, n_target):
-    t = sb.terrain
     half = sb.half
     if sensor == "mapped":
         n = rng.integers(3, 7)

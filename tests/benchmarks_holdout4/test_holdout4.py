@@ -9,8 +9,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks" / "holdout4"))
 
 pytest.importorskip("embreex")
-import generator as gen  # noqa: E402
-from scipy.spatial import cKDTree  # noqa: E402
+import generator as gen
+from scipy.spatial import cKDTree
 
 SEED = 5   # a tors scene, spinning 32-beam (the quickest to build)
 
@@ -116,3 +116,30 @@ def test_labels_lie_on_their_meshes(scenes):
         sel = other[sc.cls[other] == c][:500]
         d = distance_to_faces(sc.true_xyz[sel], tri[sc.face_cls == c])
         assert np.quantile(d, 0.99) < 2e-4, gen.CLASSES[c]
+
+
+def test_evaluator_reads_ply_and_scores(tmp_path):
+    import evaluate as ev
+    rng = np.random.default_rng(2)
+    xyz = rng.normal(size=(50, 3))
+    rgb = rng.integers(0, 256, (50, 3)).astype(np.uint8)
+    gen.write_ply(tmp_path / "a.ply", xyz, rgb)
+    p = ev.read_ply(tmp_path / "a.ply")
+    assert np.allclose(np.column_stack([p["x"], p["y"], p["z"]]), xyz, atol=1e-6)
+    assert np.array_equal(np.column_stack([p["red"], p["green"], p["blue"]]), rgb)
+    (tmp_path / "b.ply").write_text("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\n"
+                                    "property uchar label\nend_header\n1.5 1\n-2 0\n")
+    q = ev.read_ply(tmp_path / "b.ply")
+    assert q["x"].tolist() == [1.5, -2.0] and q["label"].tolist() == [1, 0]
+    # 4 rock points (instances 0, 1 of kinds block, talus), 6 others (soil, stump)
+    cls = np.array([0, 0, 0, 0, 1, 1, 1, 1, 7, 7])
+    inst = np.array([0, 0, 1, 1, -1, -1, -1, -1, -1, -1])
+    kinds = np.array([gen.K["block"], gen.K["talus"]])
+    pred = np.array([1, 1, 0, 0, 0, 0, 0, 1, 1, 0], bool)
+    r = ev.score(cls, inst, kinds, pred)
+    assert r["accuracy"] == pytest.approx(0.6)
+    assert r["iou"] == pytest.approx(2 / 6) and r["precision"] == 0.5 and r["recall"] == 0.5
+    assert r["false_rock_by_class"]["soil"]["labelled_rock"] == 0.25
+    assert r["false_rock_by_class"]["stump"]["share_of_false_rock"] == 0.5
+    assert r["missed_rock_by_kind"]["block"]["missed"] == 0.0
+    assert r["missed_rock_by_kind"]["talus"] == {"points": 2, "missed": 1.0, "instances": 1, "lost_whole": 1}
