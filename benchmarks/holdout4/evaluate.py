@@ -158,7 +158,19 @@ def main(argv=None):
     py = sys.executable
     mod = subprocess.run([py, "-c", "import rocksight; print(rocksight.__file__)"], capture_output=True,
                          text=True)
-    print(f"rocksight module: {mod.stdout.strip() or mod.stderr.strip()}")
+    where = mod.stdout.strip()
+    commit = ""
+    if where:   # the checkout it lives in, if any, and whether its sources carry uncommitted edits
+        src = str(Path(where).parent)
+        head = subprocess.run(["git", "-C", src, "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True)
+        if head.returncode == 0:
+            dirty = subprocess.run(["git", "-C", src, "status", "--porcelain", "--", "."],
+                                   capture_output=True, text=True).stdout.strip()
+            commit = f" (git {head.stdout.strip()}{', uncommitted edits in it' if dirty else ''})"
+        else:
+            commit = " (not a git checkout)"
+    print(f"rocksight module: {where or mod.stderr.strip()}{commit}")
     try:
         from _machine import describe_machine
         print(describe_machine())
