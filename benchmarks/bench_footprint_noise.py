@@ -1,0 +1,128 @@
+"""What the footprint-normal error of a close-range view is made of: the fit, or the sensor's noise (issue 9).
+
+    python benchmarks/bench_footprint_noise.py [--kind stereo] [--views 8] [--footprints 15] [--first-seed 0]
+
+For tunable close-range views (``simulate_camera_view``, the true rock mask), random footprints on the rock
+that ``surface_at`` accepts are fitted on several versions of the same view's points, and the reported normal
+is scored against the true mean normal of the rock inside the footprint ball (``truth_normal``):
+
+- ``truth``: the noise-free surface points (each pixel's true hit): the error of the estimator itself on
+  this relief (a quadric's misfit, grain relief the fit cannot follow);
+- ``white``: the truth plus independent noise along each ray, of the view's own robust level;
+- ``measured``: the view's points as simulated;
+- stereo only: the view's disparity noise re-drawn on the truth, with its per-view level and correlation
+  span (``stereo_noise`` in the view's info): ``quant`` (disparity quantisation alone), ``white_disp``
+  (the same level, uncorrelated, quantised), ``corr`` (correlated, as the simulator does), ``corr+quant``.
+
+Measured 2026-12-17 (this script's defaults: 8 views, seeds 0-7, 15 footprints each, 2-core Xeon @ 2.60 GHz
+shared, HEAD bf0a9ca, about 60 s): stereo truth 1.62, quant 1.64, white_disp 1.75, corr 2.85, corr+quant
+2.85, measured 2.90 deg: the stereo error is the correlation of the disparity noise (1.5-3.5 px, 3-7 mm, a
+third to half of the footprint radius, so a footprint holds only a few independent noise cells), not the
+fit, the quantisation or the edge fattening; fits of other radii, weights and polynomial orders (2-4) were
+all 3.0-5.2 deg on the measured points (/tmp studies, not kept). RGB-D (independent noise): truth 1.80,
+measured 1.92 (``white`` 2.53 is higher: one robust level for the whole view overstates the noise of the
+frontal spots): there the error is the fit's misfit to the relief, which cubic / quartic fits lower by
+about 0.2 deg on RGB-D while they lose 0.2-0.6 deg on stereo (they follow the correlated noise).
+Prints the machine, then the mean error of each version.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import describe_machine  # noqa: E402
+
+from rocksight.sampling.surface import surface_at  # noqa: E402
+from rocksight.simulation.closerange import StereoModel, simulate_camera_view  # noqa: E402
+
+FOOTPRINT = 0.015
+
+
+def _angle(a, b) -> float:
+    return float(np.degrees(np.arccos(np.clip(a @ b, -1.0, 1.0))))
+
+
+def _versions(view, rng) -> dict[str, np.ndarray]:
+    """The view's points in several noise versions (see the module docstring), (N, 3) each."""
+    from scipy import ndimage
+
+    tp = view.true_points
+    dirs = tp / np.linalg.norm(tp, axis=1, keepdims=True)
+    err = np.linalg.norm(view.cloud.xyz, axis=1) - np.linalg.norm(tp, axis=1)
+    sigma = 1.4826 * float(np.median(np.abs(err - np.median(err))))
+    out = {"truth": tp, "white": tp + dirs * rng.normal(0.0, sigma, len(tp))[:, None],
+           "measured": view.cloud.xyz.astype(np.float64)}
+    if view.kind == "stereo":
+        st, sens, noise = StereoModel(), view.sensor, view.info["stereo_noise"]
+        h, w = sens.height, sens.width
+        u = np.clip(np.floor(tp[:, 0] / tp[:, 2] * sens.fx + 0.5 * w).astype(int), 0, w - 1)
+        v = np.clip(np.floor(tp[:, 1] / tp[:, 2] * sens.fx + 0.5 * h).astype(int), 0, h - 1)
+        fb = st.f_full * st.baseline
+        disp = fb / tp[:, 2]
+        white = rng.normal(size=(h, w))
+        corr = ndimage.gaussian_filter(white, noise["correlation_px"])
+        corr *= noise["sigma_disparity_px"] / corr.std()
+
+        def cloud(field, quantised):
+            d = disp + field[v, u]
+            if quantised:
+                d = np.round(d * st.subpixel) / st.subpixel
+            return dirs * (fb / d / dirs[:, 2])[:, None]
+
+        out.update({"quant": cloud(np.zeros((h, w)), True),
+                    "white_disp": cloud(white * noise["sigma_disparity_px"], True),
+                    "corr": cloud(corr, False), "corr+quant": cloud(corr, True)})
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--kind", default="stereo", choices=["rgbd", "stereo"])
+    ap.add_argument("--views", type=int, default=8)
+    ap.add_argument("--footprints", type=int, default=15, help="accepted footprints per view")
+    ap.add_argument("--first-seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    print(describe_machine())
+    errors: dict[str, list[float]] = {}
+    for seed in range(args.first_seed, args.first_seed + args.views):
+        view = simulate_camera_view(np.random.default_rng(seed), kind=args.kind)
+        rng = np.random.default_rng(1000 + seed)
+        versions = _versions(view, rng)
+        rock = np.flatnonzero(view.cloud.attributes["label"] == 1)
+        other = np.flatnonzero(view.cloud.attributes["label"] != 1)
+        done = 0
+        for k in rng.permutation(len(rock))[: 3 * args.footprints]:
+            if done >= args.footprints:
+                break
+            row = {}
+            for name, xyz in versions.items():
+                pts = xyz[rock]
+                patch = surface_at(pts, pts[k], np.zeros(3), footprint_radius=FOOTPRINT, threshold=0.004,
+                                   iterations=200, min_inlier_ratio=0.6, min_points=12,
+                                   rng=np.random.default_rng(int(rock[k])), background=xyz[other],
+                                   max_normal_se=None, max_bend=np.radians(8.0), min_spread=0.05,
+                                   max_roi_growth=4.0)
+                if not patch.ok:
+                    break
+                truth, on_rock = view.truth_along_ray(patch.point)
+                if not on_rock:
+                    break
+                row[name] = _angle(patch.normal, view.truth_normal(truth, FOOTPRINT))
+            if len(row) == len(versions):
+                done += 1
+                for name, e in row.items():
+                    errors.setdefault(name, []).append(e)
+        print(f"view {args.kind} {seed}: {done} footprints", flush=True)
+    n = len(next(iter(errors.values()), []))
+    print(f"{args.kind}, {n} footprints, mean normal error (deg): "
+          + "  ".join(f"{name} {np.mean(v):.2f}" for name, v in errors.items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
