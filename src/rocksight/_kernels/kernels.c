@@ -244,6 +244,17 @@ static inline double sq_dist(const double *a, const double *b) {
     return s;
 }
 
+/* Software prefetch of what a loop over pairs will read RS_AHEAD pairs later (their ends' rows lie at
+ * random in memory); it changes no result. */
+#define RS_AHEAD 24
+#if defined(__GNUC__)
+#define RS_PREFETCH(p) __builtin_prefetch(p)
+#define RS_PREFETCH_W(p) __builtin_prefetch(p, 1)
+#else
+#define RS_PREFETCH(p) ((void)0)
+#define RS_PREFETCH_W(p) ((void)0)
+#endif
+
 /* ------------------------------------------------------------------ radius pairs */
 
 typedef struct {
@@ -438,11 +449,18 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
     fill = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n + 1));
     if (!tmp || !out || !fill) goto oom;
     memset(fill, 0, sizeof(int64_t) * (size_t)(n + 1));
-    for (int t = 0; t < count; ++t)
-        for (int64_t e = 0; e < jobs[t].m; ++e) {
-            fill[jobs[t].hi_of[e] + 1]++;
-            indptr[jobs[t].lo_of[e] + 1]++;
+    for (int t = 0; t < count; ++t) {
+        const int32_t *hi_of = jobs[t].hi_of, *lo_of = jobs[t].lo_of;
+        const int64_t mt = jobs[t].m;
+        for (int64_t e = 0; e < mt; ++e) {
+            if (e + RS_AHEAD < mt) {
+                RS_PREFETCH_W(fill + hi_of[e + RS_AHEAD] + 1);
+                RS_PREFETCH_W(indptr + lo_of[e + RS_AHEAD] + 1);
+            }
+            fill[hi_of[e] + 1]++;
+            indptr[lo_of[e] + 1]++;
         }
+    }
     for (int64_t i = 0; i < n; ++i) {
         fill[i + 1] += fill[i];
         indptr[i + 1] += indptr[i];
@@ -452,7 +470,13 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
         if (!pos) goto oom;
         memcpy(pos, fill, sizeof(int64_t) * (size_t)(n + 1));
         for (int t = 0; t < count; ++t) {
-            for (int64_t e = 0; e < jobs[t].m; ++e) tmp[pos[jobs[t].hi_of[e]]++] = jobs[t].lo_of[e];
+            const int32_t *hi_of = jobs[t].hi_of, *lo_of = jobs[t].lo_of;
+            const int64_t mt = jobs[t].m;
+            for (int64_t e = 0; e < mt; ++e) {
+                if (e + 2 * RS_AHEAD < mt) RS_PREFETCH(pos + hi_of[e + 2 * RS_AHEAD]);
+                if (e + RS_AHEAD < mt) RS_PREFETCH_W(tmp + pos[hi_of[e + RS_AHEAD]]);
+                tmp[pos[hi_of[e]]++] = lo_of[e];
+            }
             free(jobs[t].hi_of);
             free(jobs[t].lo_of);
             jobs[t].hi_of = jobs[t].lo_of = NULL;
@@ -460,7 +484,11 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
         /* then by i, stably: walking j ascending puts each row's j in ascending order */
         memcpy(pos, indptr, sizeof(int64_t) * (size_t)(n + 1));
         for (int64_t j = 0; j < n; ++j)
-            for (int64_t e = fill[j]; e < fill[j + 1]; ++e) out[pos[tmp[e]]++] = (int32_t)j;
+            for (int64_t e = fill[j]; e < fill[j + 1]; ++e) {
+                if (e + 2 * RS_AHEAD < m) RS_PREFETCH(pos + tmp[e + 2 * RS_AHEAD]);
+                if (e + RS_AHEAD < m) RS_PREFETCH_W(out + pos[tmp[e + RS_AHEAD]]);
+                out[pos[tmp[e]]++] = (int32_t)j;
+            }
         free(pos);
     }
     free(tmp);
@@ -708,6 +736,7 @@ static void *moment_rows(void *arg) {
     double *out = job->out;
     const int64_t j0 = job->j0, j1 = job->j1;
     memset(out + 10 * j0, 0, sizeof(double) * 10 * (size_t)(j1 - j0));
+    const int64_t s_last = indptr[j1];
     for (int64_t i = 0; i < j1; ++i) {
         double up[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0}, mi[10], mj[10];
         moments_of(c + 3 * i, mi);
@@ -722,6 +751,12 @@ static void *moment_rows(void *arg) {
         }
         for (int64_t s = indptr[i]; s < indptr[i + 1]; ++s) {
             int64_t j = indices[s];
+            if (s + RS_AHEAD < s_last) { /* a later pair's point and row (this row's or the next ones') */
+                int64_t ja = indices[s + RS_AHEAD];
+                RS_PREFETCH(c + 3 * ja);
+                RS_PREFETCH(out + 10 * ja);
+                RS_PREFETCH(out + 10 * ja + 8);
+            }
             moments_of(c + 3 * j, mj);
             for (int t = 0; t < 10; ++t) up[t] += mj[t];
             if (j < j1) {
@@ -812,6 +847,10 @@ RS_EXPORT void rs_growth_edges(const int32_t *pi, const int32_t *pj, int64_t m, 
                                const double *xyz, double d2_max, uint8_t *keep) {
     for (int64_t e = 0; e < m; ++e) {
         const int64_t i = pi[e], j = pj[e];
+        if (e + RS_AHEAD < m) { /* a later pair's far end (the pairs come grouped by their near end) */
+            RS_PREFETCH(table + ncol * (int64_t)pj[e + RS_AHEAD]);
+            if (xyz) RS_PREFETCH(xyz + 3 * (int64_t)pj[e + RS_AHEAD]);
+        }
         const float *a = table + ncol * i, *b = table + ncol * j;
         float p0 = a[0] * b[0], p1 = a[1] * b[1], p2 = a[2] * b[2];
         float dot = (p0 + p1) + p2;
