@@ -67,3 +67,26 @@ def test_estimated_up_stays_z_when_a_face_dominates_but_the_ground_shows():
     iso /= np.linalg.norm(iso, axis=1, keepdims=True)
     mixed = np.vstack([n[:700], iso[:300]])
     assert up_direction(mixed, centroid=np.array([0.0, 5.0, 1.0]))[1] < -0.9
+
+
+def test_estimated_up_stays_z_on_a_slope_of_blocks_seen_side_on():
+    """Talus: the blocks' steep faces outnumber every level normal, but the scene lies on its slope (z-up frame)."""
+    from rocksight.segmentation.ground import up_direction
+
+    rng = np.random.default_rng(5)
+    slope = np.radians(16.0)
+    n_pts = 4000
+    u, v = rng.uniform(0.0, 9.0, n_pts), rng.uniform(0.0, 4.0, n_pts)
+    # a strip of slope falling away from the sensor (z < 0 everywhere, as in a map whose origin is the robot)
+    points = np.column_stack([2.0 + u, v, -0.5 - np.tan(slope) * u + rng.normal(0, 0.15, n_pts)])
+    faces = rng.normal([0.93, -0.35, 0.08], 0.2, size=(n_pts, 3))  # block faces turned to the sensor
+    level = rng.normal([np.sin(slope), 0.0, np.cos(slope)], 0.1, size=(n_pts, 3))
+    normals = np.where((rng.uniform(size=n_pts) < 0.09)[:, None], level, faces)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    assert np.mean(np.abs(normals[:, 2]) >= np.cos(np.radians(30.0))) < 0.2  # the z-share rule does not see it
+    assert up_direction(normals, centroid=points.mean(axis=0))[2] < 0.5  # from the normals alone: the faces win
+    np.testing.assert_allclose(up_direction(normals, centroid=points.mean(axis=0), points=points), [0, 0, 1])
+    # the same scene turned on its side about x (its sheet's thin axis near y, not z): the dominant axis decides
+    R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    up = up_direction(normals @ R.T, centroid=(points @ R.T).mean(axis=0), points=points @ R.T)
+    assert abs(up[2]) < 0.5

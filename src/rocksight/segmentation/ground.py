@@ -68,11 +68,14 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
     is given). With ``points`` (N, 3), a cloud that looks like a camera
     (optical: z forward, y down) frame -- every point in front of the
     origin -- takes "up" from the normals near the image vertical (see the
-    code), oriented towards -y.
+    code), oriented towards -y. A cloud that is no camera frame and whose points
+    lie as a thin sheet on z (``_lies_flat_on_z``: a terrain patch, its steep
+    block faces outnumbering its level ones) keeps +z.
     """
     if len(normals) == 0:
         return np.array([0.0, 0.0, 1.0])
     w = np.ones(len(normals)) if weights is None else weights
+    in_front = False
     if points is not None and len(points) == len(normals):
         # A camera (optical) frame: every point in front of the origin (z > 0, inside a 60 deg cone), and
         # a good share of normals near the image's vertical (y down). There the dominant normal axis can be
@@ -95,8 +98,32 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
     z_share = float(np.sum(w * (np.abs(normals[:, 2]) >= np.cos(np.radians(30.0)))) / max(w.sum(), 1e-12))
     if abs(axis[2]) >= np.cos(np.radians(45.0)) or z_share >= 1.5 * (1.0 - np.cos(np.radians(30.0))):
         return np.array([0.0, 0.0, 1.0])
+    if points is not None and len(points) == len(normals) and not in_front and _lies_flat_on_z(points):
+        return np.array([0.0, 0.0, 1.0])
     towards = -np.asarray(centroid, dtype=np.float64) if centroid is not None else np.array([0.0, 0.0, 1.0])
     return axis if axis @ towards >= 0 else -axis
+
+
+def _lies_flat_on_z(points: np.ndarray, max_ratio: float = 0.5) -> bool:
+    """True when the points spread as a terrain patch lying on z: their least-spread axis within 45 deg of z
+    and their spread along it at most ``max_ratio`` x that along the middle axis.
+
+    The steep faces of blocks lying on a slope can outnumber every other normal (a talus slope seen side-on:
+    the dominant normal axis horizontal, few normals near z), yet the scene itself lies on the slope: its
+    points are a thin sheet whose thin axis is the slope's normal. A cloud whose frame is unknown and that
+    is not a camera frame is z-up by convention (REP-103 sensor and map frames, LAS); that the scene also lies
+    flat on z confirms it, where a dominant wall normal would make the scene a wall of that thin extent.
+    Fooled by a rock face filling a gravity-aligned scene seen with little ground in front (the face is the
+    thin sheet, its normal the dominant axis: up follows the face, as before) and by a cloud in an unknown
+    frame that is neither z-up nor a camera's, lying on z by chance.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if len(p) < 10:
+        return False
+    values, vectors = np.linalg.eigh(np.cov((p - p.mean(axis=0)).T))
+    values = np.maximum(values, 0.0)
+    return bool(abs(vectors[2, 0]) >= np.cos(np.radians(45.0)) and np.sqrt(values[0]) <= max_ratio * np.sqrt(values[1]))
 
 
 def horizontal_axes(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
