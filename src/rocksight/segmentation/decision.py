@@ -341,13 +341,14 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     t["normal_eig1"], t["normal_eig2"], t["normal_eig3"] = vals[:, 2], vals[:, 1], vals[:, 0]
     t["normal_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 2, :] @ up), 0.0, 1.0)))
     t["cylinder_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(vecs[:, 0, :] @ up), 0.0, 1.0)))
-    t["axis_length"], t["cross_width"], t["cross_depth"], t["roundness"] = _cylinder_extents(pick(xyz), nrm, c, vecs, k)
+    pts = pick(xyz)
+    t["axis_length"], t["cross_width"], t["cross_depth"], t["roundness"] = _cylinder_extents(pts, nrm, c, vecs, k)
     # the cylinder three quarters of the surface lie on (a log with a branch stub, a shorter log across it, a log
     # and what it touches): its axis, and its points' extents along and across it (see ``trimmed_cylinder``)
     t["trimmed_axial"], cvecs, on = trimmed_cylinder(nrm, c, k, vecs)
     t["trimmed_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(cvecs[:, 0, :] @ up), 0.0, 1.0)))
     t["trimmed_length"], t["trimmed_width"], _, t["trimmed_roundness"] = _cylinder_extents(
-        np.compress(on, pick(xyz), axis=0), np.compress(on, nrm, axis=0), np.compress(on, c), cvecs, k)
+        np.compress(on, pts, axis=0), np.compress(on, nrm, axis=0), np.compress(on, c), cvecs, k)
     t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k, inside_pairs))
     if residual is None or not ground_residual > 0:
         t["residual_rel"] = np.full(k, np.nan)
