@@ -297,7 +297,6 @@ def rank_seatable(
     viewpoint: np.ndarray | None = None,
     max_view_angle: float = np.radians(60.0),
     upper_share: float = 0.5,
-    support: SupportPlane | None = None,
 ) -> Candidates:
     """The cluster's seatable candidates (see the module docstring).
 
@@ -313,9 +312,6 @@ def rank_seatable(
         left out (seen too obliquely: the depth, and so the normal, is least reliable there)
     upper_share : float in [0, 1): candidates lie above this share of the cluster's height span
         (10th to 95th percentile of the heights along ``up``)
-    support : SupportPlane, optional
-        The ground the cluster rests on (``support_plane``): heights are then measured above it and the
-        span runs from the ground to the cluster's 95th-percentile height (``support_floor``)
 
     Returns
     -------
@@ -326,12 +322,8 @@ def rank_seatable(
     up = up / np.linalg.norm(up)
     centroid = xyz.mean(axis=0)
     centres, kappa, density, valid, normals, inverse = curvature(xyz, radius, return_density=True)
-    if support is None:
-        height = centres @ up
-        floor = upper_floor(xyz, up, upper_share)
-    else:
-        height = support.height(centres)
-        floor = support_floor(support.height(xyz), upper_share)
+    height = centres @ up
+    floor = upper_floor(xyz, up, upper_share)
     interior = valid & (density >= np.median(density))
     view = (np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)) - centres
     cos_view = np.abs(np.einsum("ij,ij->i", normals, view)) / np.maximum(np.linalg.norm(view, axis=1), 1e-12)
