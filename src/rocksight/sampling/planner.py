@@ -499,8 +499,7 @@ class SamplingPlanner:
             for rank, j, kappa, centre, seat in trials:
                 report = dict(cluster=int(cluster), rank=rank, index=int(members[j]),
                               point_cam=tuple(float(v) for v in centre), kappa=float(kappa))
-                if j in low:
-                    heights, floor = cache.standing(cluster, pts)
+                if j in low:  # heights, floor: the cluster's (above)
                     reports.append(CandidateReport(**report, accepted=False, reason="low_on_cluster",
                                                    detail=(seat + "; " if seat else "") +
                                                    f"{100 * heights[j]:.1f} cm above the ground, the cluster's "
@@ -672,7 +671,7 @@ class _PlanCache:
     def __init__(self, *, xyz: np.ndarray, finite: np.ndarray, single_view: bool, reach: float,
                  ground: np.ndarray | None = None):
         self.xyz, self.finite, self.single_view, self.reach = xyz, finite, single_view, float(reach)
-        self.ground = ground  # mask (N,) of the points in no cluster (the support's candidates), or None
+        self.ground = None if ground is None else xyz[ground]  # (G, 3): the points in no cluster, or None
         self.supports: dict[int, object] = {}
         self.standings: dict[int, tuple] = {}
         self.clusters: dict[int, tuple] = {}
@@ -699,7 +698,7 @@ class _PlanCache:
         key = int(cluster)
         if key not in self.supports:
             self.supports[key] = (None if self.ground is None else
-                                  support_plane(pts, self.xyz[self.ground], self.up))
+                                  support_plane(pts, self.ground, self.up))
         return self.supports[key]
 
     def standing(self, cluster: int, pts: np.ndarray) -> tuple[np.ndarray, float]:
