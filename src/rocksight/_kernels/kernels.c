@@ -34,6 +34,9 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 #if !defined(_WIN32)
 #include <pthread.h>
 #define RS_THREADS 1
@@ -95,6 +98,24 @@ static void run_jobs(void *(*work)(void *), char *jobs, size_t size, int count) 
 #else
     for (int t = 0; t < count; ++t) work(jobs + t * size);
 #endif
+}
+
+/* ------------------------------------------------------------------ large buffers */
+
+/* malloc; for blocks of 4 MB or more, on 2 MB boundaries with transparent huge pages asked for (Linux, as
+ * numpy asks for its large arrays): first touched in far fewer page faults. Freed (and grown) as malloc's. */
+static void *big_alloc(size_t size) {
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    const size_t huge = (size_t)2 << 20;
+    if (size >= 2 * huge) {
+        void *p = NULL;
+        size_t whole = (size + huge - 1) / huge * huge;
+        if (posix_memalign(&p, huge, whole) != 0) return NULL;
+        madvise(p, whole, MADV_HUGEPAGE);
+        return p;
+    }
+#endif
+    return malloc(size);
 }
 
 /* ------------------------------------------------------------------ hashed voxel grid */
@@ -282,8 +303,8 @@ static void *radius_cells(void *arg) {
     const int64_t row_off[4] = {d0, d01 - d0, d01, d01 + d0}; /* (dy, dz) = (1, 0), (-1, 1), (0, 1), (1, 1) */
     const double r2 = job->r2;
     int64_t cap = job->cap, m = 0, ptr[4];
-    int32_t *lo_of = (int32_t *)malloc(sizeof(int32_t) * cap);
-    int32_t *hi_of = (int32_t *)malloc(sizeof(int32_t) * cap);
+    int32_t *lo_of = (int32_t *)big_alloc(sizeof(int32_t) * cap);
+    int32_t *hi_of = (int32_t *)big_alloc(sizeof(int32_t) * cap);
     if (!lo_of || !hi_of) goto oom;
     for (int w = 0; w < 4; ++w) { /* the first sorted key >= the first cell's row start (binary search) */
         int64_t lo = 0, hi = nc, want = job->c0 < job->c1 ? skey[job->c0] + row_off[w] - 1 : 0;
@@ -444,8 +465,8 @@ RS_EXPORT int64_t rs_radius_csr(const double *xyz, int64_t n, double r, int64_t 
     by_key = skey = NULL;
     if (oom) goto oom;
     /* by j: the i of each pair into j's bucket (counts in indptr's storage, borrowed) */
-    tmp = (int32_t *)malloc(sizeof(int32_t) * (m ? m : 1));
-    out = (int32_t *)malloc(sizeof(int32_t) * (m ? m : 1));
+    tmp = (int32_t *)big_alloc(sizeof(int32_t) * (m ? m : 1));
+    out = (int32_t *)big_alloc(sizeof(int32_t) * (m ? m : 1));
     fill = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n + 1));
     if (!tmp || !out || !fill) goto oom;
     memset(fill, 0, sizeof(int64_t) * (size_t)(n + 1));
@@ -1291,7 +1312,7 @@ RS_EXPORT int rs_grouped_quantiles(const double *values, const void *labels, int
                                    const double *qs, int64_t nq, double *out) {
     int64_t *start = (int64_t *)calloc((size_t)k + 1, sizeof(int64_t));
     int64_t *fill = (int64_t *)malloc(sizeof(int64_t) * (size_t)(k ? k : 1));
-    uint64_t *keys = (uint64_t *)malloc(sizeof(uint64_t) * (size_t)(n ? n : 1));
+    uint64_t *keys = (uint64_t *)big_alloc(sizeof(uint64_t) * (size_t)(n ? n : 1));
     const int32_t *l32 = (const int32_t *)labels;
     const int64_t *l64 = (const int64_t *)labels;
     int rc = 0;
