@@ -273,7 +273,7 @@ def _flank_chain(n: int = 10):
 def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_hops():
     """_extend_flanks: colour pairs only (no normal test), seed colour, above the band, at most flank_hops."""
     n, xyz, pairs, grey, clusters, support = _flank_chain()
-    th = {"radius": 0.06}
+    th = {"radius": 0.06, "resolution": 0.015}  # a field map's sampling: the edges are blurred
     normals = np.tile([0.0, 0.0, 1.0], (n, 1))
 
     def grown(hops, color=grey, support=support, normals=normals, angle=90.0):
@@ -294,10 +294,30 @@ def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_ho
     assert grown(20, grey, band).tolist() == [0, 1, 2]
     turned = normals.copy()
     turned[5:] = (np.sin(math.radians(60.0)), 0.0, np.cos(math.radians(60.0)))  # 60 deg from its neighbour
-    assert grown(20, normals=turned).tolist() == list(range(n))  # no normal test by default
+    assert grown(20, normals=turned).tolist() == list(range(n))  # 90 deg: no normal test
     assert grown(20, normals=turned, angle=45.0).tolist() == [0, 1, 2, 3, 4]
+    seg = RockSegmenter(flank_hops=20)  # the default turns at most 40 deg: the 60 deg turn stops it
+    assert np.flatnonzero(seg._extend_flanks(xyz, clusters, pairs, grey, turned, support, dict(th)) == 0).tolist() \
+        == [0, 1, 2, 3, 4]
     assert RockSegmenter()._extend_flanks(xyz, clusters, pairs, None, normals, support, dict(th)) is clusters
 
+
+def test_flank_extension_runs_only_where_the_sampling_blurs_the_edges():
+    """flank_min_resolution: at a depth camera's 3 mm the edges are resolved (no extension), at a field map's
+    15 mm they are blurred over the neighbourhood (extended); 0 = always; an unknown resolution: never."""
+    n, xyz, pairs, grey, clusters, support = _flank_chain()
+    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
+
+    def grown(resolution, gate=0.007):
+        seg = RockSegmenter(flank_hops=2, flank_min_resolution=gate)
+        th = {"radius": 0.06, "resolution": resolution}
+        return np.flatnonzero(seg._extend_flanks(xyz, clusters, pairs, grey, normals, support, th) == 0).tolist()
+
+    assert grown(0.015) == [0, 1, 2, 3]  # two hops
+    assert grown(0.003) == [0, 1]
+    assert grown(float("nan")) == [0, 1]
+    assert grown(0.003, gate=0.0) == [0, 1, 2, 3]
+    assert grown(0.0071) == [0, 1, 2, 3] and grown(0.0069) == [0, 1]
 
 
 def _wide_slab(rng, centre=(1.0, 1.0), half=0.9, height=0.25, run=0.35, spacing=0.012, noise=0.003):
@@ -344,7 +364,7 @@ def test_flank_extension_enters_only_fragments_with_rock_round_them():
     def grown(share, hops=20, min_points=3, fragments=True, pairs=pairs):
         seg = RockSegmenter(flank_hops=hops, flank_fragments_only=fragments, flank_min_share=share,
                             min_cluster_points=min_points)
-        out = seg._extend_flanks(xyz, clusters, pairs, grey, normals, support, {"radius": 0.06},
+        out = seg._extend_flanks(xyz, clusters, pairs, grey, normals, support, {"radius": 0.06, "resolution": 0.015},
                                  components=components)
         return np.flatnonzero(out == 0).tolist()
 

@@ -142,6 +142,17 @@ class RockSegmenter:
         unlabelled points of seed colour: the creases, edges and noisy faces
         where its normals turn too fast for growth (see ``_extend_flanks``);
         0 = none.
+    flank_normal_angle : float, radians
+        The flank hops' pairs turn by at most this (a blurred crease, not a
+        stone pressed against the rock); pi/2 = no normal test.
+    flank_fragments_only : bool
+    flank_min_share : float
+        The flank hops enter only fragments, once this share of their
+        neighbours are rock (see ``_extend_flanks``).
+    flank_min_resolution : float, metres
+        The flank hops run only where the sampling resolution (sqrt of the
+        area per point) is coarser than this: where the neighbourhood blurs
+        the rock's edges; 0 = always.
     foot_hops : int
         Neighbour hops an accepted rock may grow back into the support band
         (its foot); 0 = none.
@@ -216,7 +227,7 @@ class RockSegmenter:
                  merge_distance: float = 0.10, merge_texture_ratio: float = 0.0, support_surface: bool = True,
                  min_protrusion: float = 0.0,
                  ground_window: float = 0.15, raised_islands: bool = True,
-                 support_sigmas: float = 2.5, flank_hops: int = 0, flank_normal_angle: float = math.radians(90.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
+                 support_sigmas: float = 2.5, flank_hops: int = 2, flank_normal_angle: float = math.radians(40.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08, max_trimmed_axial: float = 0.02,
                  min_cylinder_roundness: float = 0.3, max_trunk_axis_angle: float = math.radians(25.0),
@@ -226,7 +237,8 @@ class RockSegmenter:
                  heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
-                 flank_min_share: float = 0.2, shed_soil: bool = True) -> None:
+                 flank_min_share: float = 0.4, flank_min_resolution: float = 0.007,
+                 shed_soil: bool = True) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -286,6 +298,7 @@ class RockSegmenter:
         self.loose_sheet_width = float(loose_sheet_width)
         self.flank_fragments_only = bool(flank_fragments_only)
         self.flank_min_share = float(flank_min_share)
+        self.flank_min_resolution = float(flank_min_resolution)  # metres
 
     @classmethod
     def from_config(cls, cfg) -> RockSegmenter:
@@ -599,19 +612,39 @@ class RockSegmenter:
         false gain, 40-250 points a scene; a share of 0.2 halves them). What
         fools it: grass, twigs or gravel grains of the rock's colour pressed
         against it (a fifth of their neighbours rock), up to the hop limit.
-        Measured with ``flank_hops`` 2 (session 6, default config otherwise):
-        S1-S3 rock IoU 0.800 -> 0.807 (worst 0.611 -> 0.619), holdout1 0.612 ->
-        0.623 (every scene up), the presets +0.002..+0.013 (blocks -0.0005);
-        judged: holdout2 0.559 -> 0.559 (worst 0.229 -> 0.235), holdout3 0.549
-        -> 0.551 (precision 0.611 -> 0.606), held-out close range RGB-D normals
-        0.93 -> 0.82 deg but stereo 3.12 -> 3.54 deg (two views: the sampler's
-        high-curvature candidates move onto the edge points added), pose and
-        the real files unchanged. So ``flank_hops`` stays 0.
+        A fragment is entered only through pairs whose normals differ by at
+        most ``flank_normal_angle`` (40 deg): a crease blurred by the
+        neighbourhood turns gradually from the rock's face, a stone pressed
+        against the rock meets it at a sharp angle (at 90 deg, no normal test,
+        the confusers' gravel false rock rose by 348 points (+4.8 %), at 40 deg
+        by 132). What fools it: a stone or a root whose face continues the
+        rock's face within that angle.
+
+        Only where the rock's edges are not resolved: the sampling resolution
+        (sqrt of the area per point) coarser than ``flank_min_resolution``
+        (7 mm). The physical property: the neighbourhood radius is about three
+        resolution steps, so at a field map's 14-16 mm each edge is blurred over
+        several centimetres and the fragments along it are the rock's own; at a
+        depth camera's 2.5-4 mm at arm's length growth reaches the edges itself
+        (close-range stereo rock recall 0.99 without the extension) and the
+        fragments left are the sensor's artefacts at the depth step (stereo
+        edge fattening, flying pixels: about half of the points the extension
+        added there were soil). What fools it: a dense map of small rocks
+        (resolution under 7 mm, edges still blurred: not extended) and a sparse
+        close-range LiDAR view (extended: its few fragments, 0-13 a view on our
+        tunable views, are taken).
+        Session 6, ``flank_hops`` 2 on every cloud, share 0.2, no normal test:
+        S1-S3 0.800 -> 0.807, holdout1 0.612 -> 0.623, but held-out close-range
+        stereo normals 3.12 -> 3.54 deg (the sampler's candidates moved onto the
+        added edge points); on our tunable stereo views 2.42 -> 2.95 deg (16
+        views, session 7), which the resolution gate removes.
         """
         th["flank_hops"] = 0
         th["flank_points"] = 0
         if not self.support_surface or self.flank_hops <= 0 or color is None or not (clusters >= 0).any():
             return clusters
+        if self.flank_min_resolution > 0 and not th.get("resolution", float("nan")) > self.flank_min_resolution:
+            return clusters  # the edges are resolved: growth reaches them, the fragments left are sensor artefacts
         allowed = ~support & (clusters < 0) & in_color_range(color, self.color_min, self.color_max)
         if self.flank_fragments_only and components is not None:
             allowed &= np.bincount(components)[components] < self.min_cluster_points
