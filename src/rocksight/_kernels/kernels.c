@@ -102,12 +102,12 @@ static void run_jobs(void *(*work)(void *), char *jobs, size_t size, int count) 
 
 /* ------------------------------------------------------------------ large buffers */
 
-/* malloc; for blocks of 4 MB or more, on 2 MB boundaries with transparent huge pages asked for (Linux, as
+/* malloc; for blocks of 2 MB or more, on 2 MB boundaries with transparent huge pages asked for (Linux, as
  * numpy asks for its large arrays): first touched in far fewer page faults. Freed (and grown) as malloc's. */
 static void *big_alloc(size_t size) {
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
     const size_t huge = (size_t)2 << 20;
-    if (size >= 2 * huge) {
+    if (size >= huge) {
         void *p = NULL;
         size_t whole = (size + huge - 1) / huge * huge;
         if (posix_memalign(&p, huge, whole) != 0) return NULL;
@@ -165,9 +165,7 @@ static inline double grid_fraction(const Grid *g, int d, double v) { return (v -
 static void grid_free(Grid *g) {
     free(g->slots);
     free(g->cell_start);
-    free(g->cell_key);
-    free(g->order);
-    free(g->point_cell);
+    free(g->point_cell); /* one block with cell_key and order */
     memset(g, 0, sizeof(*g));
 }
 
@@ -204,10 +202,11 @@ static int grid_build(Grid *g, const double *xyz, int64_t n, double h, const dou
     if ((double)g->dims[0] * (double)g->dims[1] * (double)g->dims[2] >= 4e18) return 2;
     g->capacity = 1024;
     g->slots = (Slot *)malloc(sizeof(Slot) * (size_t)g->capacity);
-    g->point_cell = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
-    g->cell_key = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
-    g->order = (int64_t *)malloc(sizeof(int64_t) * (n ? n : 1));
-    if (!g->slots || !g->point_cell || !g->cell_key || !g->order) return 1;
+    const int64_t rows = n ? n : 1;
+    g->point_cell = (int64_t *)big_alloc(sizeof(int64_t) * 3 * (size_t)rows); /* point_cell, cell_key, order */
+    if (!g->slots || !g->point_cell) return 1;
+    g->cell_key = g->point_cell + rows;
+    g->order = g->point_cell + 2 * rows;
     for (int64_t s = 0; s < g->capacity; ++s) g->slots[s].key = -1;
     int64_t n_cells = 0, last_key = -1, last_cell = -1;
     for (int64_t i = 0; i < n; ++i) {
