@@ -181,3 +181,23 @@ def test_segment_runs_with_one_blas_thread_unless_told(argv, env, expected):
     done = subprocess.run([sys.executable, "-c", script, *argv], env={**clean, **env}, capture_output=True,
                           text=True, check=True)
     assert done.stdout.split() == [expected, "False"]  # set before numpy is loaded (it reads it then)
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="glibc's malloc only")
+def test_segment_keeps_freed_memory_for_reuse():
+    """Blocks of growing size, each freed before the next: with the setting the heap reuses what was freed."""
+    import subprocess
+    import sys
+
+    script = ("import resource, sys; from rocksight.cli import _keep_freed_memory; _keep_freed_memory(sys.argv[1:])\n"
+              "before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+              "for mb in (3, 5, 8, 12, 16, 20):\n"
+              "    block = bytearray(mb << 20); block[::4096] = b'x' * len(block[::4096]); del block\n"
+              "print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)")
+    faults = {}
+    for argv in (["segment", "in.ply"], ["map", "bag"]):  # another command: untouched
+        done = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True, check=True)
+        faults[argv[0]] = int(done.stdout)
+    pages = (3 + 5 + 8 + 12 + 16 + 20) << 8  # 4 kB pages touched in all
+    assert faults["map"] > 0.8 * pages  # every block on fresh pages
+    assert faults["segment"] < 0.6 * faults["map"]  # freed memory used again

@@ -89,10 +89,35 @@ def _single_blas_thread(args: list[str]) -> None:
         os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 
+# Commands that allocate and free many large arrays in one short process (the segmenter's features, pairs
+# and masks, 1-15 MB each): glibc gives blocks above 128 kB fresh pages from the kernel each time, and
+# trims the heap as they are freed, so every one is faulted in page by page again (S1 113k: 19k page
+# faults a process). For these, blocks up to 32 MB come from the heap and it is not trimmed: freed memory
+# is used again (12k faults, ~10 ms CPU less; the same results). Linux with glibc only; a no-op elsewhere.
+KEEP_FREED_MEMORY = ("segment",)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters
+
+
+def _keep_freed_memory(args: list[str]) -> None:
+    """glibc's malloc keeps freed memory for reuse in the commands of :data:`KEEP_FREED_MEMORY`."""
+    if not (args[:1] and args[0] in KEEP_FREED_MEMORY and sys.platform.startswith("linux")):
+        return
+    try:
+        import ctypes
+
+        mallopt = ctypes.CDLL(None).mallopt  # glibc's (musl has none: AttributeError)
+        mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+        mallopt(_M_MMAP_THRESHOLD, 32 << 20)
+        mallopt(_M_TRIM_THRESHOLD, 1 << 30)
+    except (OSError, AttributeError):
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: runs the app, turns errors into one line and an exit code."""
     args = sys.argv[1:] if argv is None else list(argv)
     _single_blas_thread(args)
+    _keep_freed_memory(args)
     try:
         from rocksight.cli.direct import dispatch
 
