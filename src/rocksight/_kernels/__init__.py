@@ -18,7 +18,9 @@ threads on clouds of 20 000 points or more (``ROCKSIGHT_THREADS=N``, or
 :func:`set_threads`); the results are the same bits on any number
 (tests/geometry/test_kernels.py compares 1, 2, 3 and 8). The default is one: on
 this project's shared 2-core machine two gave no reliable gain in a whole
-``rocksight segment`` (wall -33 ms at load 1, +35 ms at load 2, S1 113k points).
+``rocksight segment`` (S1 113k points, paired runs: wall -33 ms at load 1, +35 ms at load 2; later
+-3 ms median at load 1.1, 9 of 14 rounds faster, +20 ms CPU; -18 ms at load 2.7, 10 of 12; never on an
+idle machine, where the threaded kernels' ~0.1 s could halve).
 """
 
 from __future__ import annotations
