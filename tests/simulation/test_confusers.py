@@ -134,3 +134,24 @@ def test_soil_mound_flanks_keep_under_their_steepest_slope(max_slope):
     assert mounds
     for m in mounds:  # the raised cosine's steepest flank, pi H / 2 R (before the crown's small shift)
         assert 0.5 * np.pi * m["height"] / m["radius"] <= np.tan(np.radians(max_slope)) + 1e-9
+
+
+def test_talus_blocks_sink_into_the_scree_by_their_burial():
+    """The talus preset's knob: the same draws with 40 % instead of 5 % of each block's height sunk leave the
+    blocks on the fan standing out of it by 0.6 / 0.95 of what they did."""
+    assert "talus" in PRESETS
+    spec = preset_spec("talus").replace(n_scree_fans=(1, 1), scree_boulders=(4, 4), n_rocks=(2, 2),
+                                        n_gravel_piles=(0, 0), n_shrubs=(0, 0), n_trees=(0, 0), grass_density=0.0)
+    assert 20.0 <= spec.scree_repose_deg[0] and spec.scree_boulder_size[1] >= 1.5
+    stand = np.array([[-2.5, -2.0], [0.0, -3.0], [2.5, -2.0]])
+    heights = {}
+    for burial in (0.05, 0.4):
+        scene = build_scene(np.random.default_rng(7), spec.replace(scree_boulder_burial=(burial, burial + 1e-4)),
+                            keep_clear_xy=stand)
+        (fan,) = scene.info["scree_fans"]
+        assert spec.scree_repose_deg[0] <= fan["slope_deg"] <= spec.scree_repose_deg[1] and fan["boulders"] == 4
+        heights[burial] = np.array([r["height_above_ground"] for r in scene.rocks[:4]])  # the fan comes first
+    ratio = heights[0.4] / heights[0.05]
+    assert np.all(ratio < 0.85) and np.all(ratio > 0.4)
+    with pytest.raises(ValueError):
+        spec.replace(scree_boulder_burial=(0.5, 1.0))

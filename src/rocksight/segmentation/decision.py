@@ -383,7 +383,8 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
 
 def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray, plane: np.ndarray,
                        slope_band: tuple[float, float], min_width: float, min_body_points: float,
-                       body_sigmas: float = 3.0, min_sheet_share: float = 0.6) -> tuple[np.ndarray, int]:
+                       body_sigmas: float = 3.0, min_sheet_share: float = 0.6,
+                       sheet_tile: float = 1.0) -> tuple[np.ndarray, int]:
     """Clusters with the sheet of loose material they were grown over taken out: the rocks standing on it stay.
 
     Scree (and a talus apron or a gravel bank) is a sheet of loose stones lying at its angle of repose over
@@ -409,6 +410,21 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
     face at 25-42 deg over a metre with something standing on it (its face is dropped, the rest kept); a
     sheet whose boulders the fit absorbs (the surface bends round a boulder larger than the sheet's
     curvature allows: nothing split); the boulders' lowest parts within the sheet's band stay with the sheet.
+
+    Which points leave with a sheet so found is measured against the sheet's local surface: one quadric over
+    a 2-5 m fan with lobes, a toe and lumps leaves residuals of 2.5-4 cm, so a block sunk 10-45 % in the scree
+    stands out of it by little more than that and its lower half went with the sheet. Over ``sheet_tile`` m (a
+    square of the horizontal plane) the sheet is a plane within its grains' scatter: a plane trimmed as the
+    quadric is (2.5 sigma, six times) is fitted to the quadric's residuals in each tile that holds at least
+    ``LOCAL_SHEET_MIN_POINTS`` of the quadric's inliers, and there a point is a body when it stands
+    ``body_sigmas`` sigma (of the local planes' residuals) out of its tile's plane; in a tile without a plane
+    the quadric decides. Physical property: a boulder stands out of the slope right round it by more than the
+    slope's grains do; the sheet's stones do not. Which clusters are split is decided by the quadric alone,
+    as before. Measured on the tunable talus preset (blocks 0.3-1.5 m, 10-45 % sunk, 20-36 deg), seeds 0-3:
+    221 rock points more, 10 fewer, gravel +61 / -41; on scree seeds 0-1 rock +109, gravel +109 / -390 (the
+    local sigma, 1.2-2.7 cm against the quadric's 1.5-3.9 cm, passes fewer stones as bodies). Fooled by: a
+    block covering most of a tile (its plane follows the block, which goes with the sheet: talus seed 0 lost
+    10 flank points so) and a sheet stone standing out more than its grains' scatter (a body, as before).
 
     Returns the cluster ids with the sheets' points set to -1, and how many clusters were split.
     """
@@ -460,11 +476,64 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
         width = _horizontal_extents(uv[sheet], np.zeros(int(sheet.sum()), dtype=np.int64), 1)[0][0]
         if width < min_width:
             continue
+        if sheet_tile > 0:
+            has, up_ = _stands_out_locally(uv, r, keep, body_sigmas, sheet_tile)
+            sheet = np.where(has, ~up_, sheet)
         if out is clusters:
             out = clusters.copy()
         out[idx[sheet]] = -1
         split += 1
     return out, split
+
+
+# A tile's plane is fitted only where it holds at least this many of the sheet's points (three unknowns).
+LOCAL_SHEET_MIN_POINTS = 30
+
+
+def _stands_out_locally(uv: np.ndarray, r: np.ndarray, keep: np.ndarray, sigmas: float,
+                        tile: float) -> tuple[np.ndarray, np.ndarray]:
+    """(n,) bool twice: points whose tile has a plane, and points more than ``sigmas`` sigma above their tile's
+    trimmed plane through the residuals ``r`` (bodies on the sheet).
+
+    ``uv`` (n, 2) horizontal coordinates (m), ``r`` (n,) residuals of the quadric (m), ``keep`` its trimmed
+    inliers (the start of the tiles' trimming). Tiles of ``tile`` m; a tile with fewer than
+    ``LOCAL_SHEET_MIN_POINTS`` inliers has no plane (its points: False in both). Sigma is the MAD of all tiles'
+    inlier residuals.
+    """
+    key = np.floor(uv / tile).astype(np.int64)
+    key -= key.min(axis=0)
+    t = key[:, 0] * (int(key[:, 1].max()) + 1) + key[:, 1]
+    _, t = np.unique(t, return_inverse=True)
+    nt = int(t.max()) + 1
+    a = np.column_stack([np.ones(len(r)), uv[:, 0], uv[:, 1]])
+    inl = keep.copy()
+    out = np.zeros(len(r), dtype=bool)
+    for _ in range(6):
+        wk = inl.astype(np.float64)
+        m = np.empty((nt, 3, 3))
+        b = np.empty((nt, 3))
+        for i in range(3):
+            b[:, i] = np.bincount(t, wk * a[:, i] * r, nt)
+            for j in range(i, 3):
+                m[:, i, j] = m[:, j, i] = np.bincount(t, wk * a[:, i] * a[:, j], nt)
+        fitted = m[:, 0, 0] >= LOCAL_SHEET_MIN_POINTS
+        m[~fitted] = np.eye(3)
+        b[~fitted] = 0.0
+        m += 1e-9 * m[:, :1, :1] * np.eye(3)  # a tile whose points lie on one line (a scan line): still solvable
+        coef = np.linalg.solve(m, b[..., None])[..., 0]
+        res = r - np.einsum("ij,ij->i", a, coef[t])
+        has = fitted[t]
+        ref = res[inl & has]
+        if ref.size == 0:
+            return out, out
+        sigma = 1.4826 * float(np.median(np.abs(ref - np.median(ref))))
+        if not sigma > 0:
+            return out, out
+        again = has & (np.abs(res) <= 2.5 * sigma)
+        if np.array_equal(again, inl):
+            break
+        inl = again
+    return has, has & (res > sigmas * sigma)
 
 
 def pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:

@@ -575,7 +575,7 @@ def _scree_fan(rng, parts: _Parts, layout: _Layout, terrain: Heightfield, spec: 
         size = (longest, longest * rng.uniform(0.5, 0.9), longest * rng.uniform(0.4, 0.8))
         lith = lithologies[int(rng.integers(len(lithologies)))]
         rocks.append(_rock(rng, parts, surface, len(rocks), p, size, rng.uniform(0.01, 0.035),
-                           rng.uniform(0.05, 0.2), np.arctan(slope), lith, rng.uniform(0.0, 0.15), soil, False, tint,
+                           rnd.uniform(rng, spec.scree_boulder_burial), np.arctan(slope), lith, rng.uniform(0.0, 0.15), soil, False, tint,
                            kind="block" if rng.uniform() < 0.5 else None))
         layout.rocks.append((float(p[0]), float(p[1]), 0.25 * (size[0] + size[1])))
         n_boulders += 1

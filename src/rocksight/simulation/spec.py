@@ -38,6 +38,11 @@ scree
     class gravel) coming down into the area from the side away from the
     robot, 0.3-2.6 m high where they enter it, with 2-5 boulders (rock)
     resting on each; gravel heaps and a few ordinary rocks around.
+talus
+    A talus slope as a field team meets it: the scree preset's fans on
+    20-36 deg slopes with 3-6 blocks of 0.3-1.5 m on each, 10-45 % of their
+    height sunk in the stones, seen from below and side-on at robot height;
+    fewer ordinary rocks and heaps around.
 forest
     S3's walk under trees with what a forest floor holds: 2-5 fallen logs
     (weathered grey or barked, lying on the ground, class trunk; 0.16-0.8 m
@@ -150,6 +155,7 @@ class SceneSpec:
     scree_stone_size: Range = (0.03, 0.13)  # m, stone size, log-uniform
     scree_boulders: IntRange = (2, 5)  # boulders (class rock) resting on each fan
     scree_boulder_size: Range = (0.35, 1.1)  # m, longest axis
+    scree_boulder_burial: Range = (0.05, 0.2)  # share of a boulder's height sunk into the scree
     n_logs: IntRange = (0, 0)  # fallen logs (class trunk) lying on the ground
     log_radius: Range = (0.08, 0.3)  # m
     log_length: Range = (1.2, 4.0)  # m
@@ -250,6 +256,8 @@ class SceneSpec:
         if min(self.scree_height[0], self.scree_stone_size[0], self.scree_boulder_size[0], self.log_radius[0],
                self.log_length[0], self.soil_mound_height[0], self.soil_mound_radius[0]) <= 0:
             raise ValueError("scree, log and soil-mound sizes must be positive")
+        if not 0 <= self.scree_boulder_burial[0] <= self.scree_boulder_burial[1] < 1:
+            raise ValueError(f"scree_boulder_burial must lie in [0, 1), got {self.scree_boulder_burial}")
         if not 0 < self.soil_mound_max_slope_deg[0] <= self.soil_mound_max_slope_deg[1] < 80:
             raise ValueError(f"soil_mound_max_slope_deg must lie in (0, 80), got {self.soil_mound_max_slope_deg}")
         if self.soil_mound_clods[0] < 0:
@@ -407,6 +415,14 @@ _CONFUSERS = {
                          n_shrubs=(2, 5), view_layout="along", view_distance=(2.0, 3.5),
                          view_pitch_deg=(-24.0, -8.0), view_yaw_jitter_deg=12.0, n_viewpoints=(4, 6),
                          n_points=100_000),
+    # a talus slope as a field team meets it: blocks 0.3-1.5 m, up to 45 % sunk in the scree, on 20-36 deg
+    "talus": _S1.replace(name="talus", extent=(11.0, 11.0), n_scree_fans=(1, 2), n_rocks=(2, 8),
+                         rock_cover=(0.04, 0.1), n_outcrops=(0, 0), n_gravel_piles=(0, 2),
+                         gravel_pile_radius=(0.5, 1.4), gravel_pile_height=(0.15, 0.45), n_trees=(0, 1),
+                         n_shrubs=(1, 4), scree_repose_deg=(20.0, 36.0), scree_boulders=(3, 6),
+                         scree_boulder_size=(0.3, 1.5), scree_boulder_burial=(0.1, 0.45), view_layout="along",
+                         view_distance=(2.0, 3.5), view_pitch_deg=(-24.0, -8.0), view_yaw_jitter_deg=12.0,
+                         n_viewpoints=(4, 6), n_points=100_000),
     "forest": _S3.replace(name="forest", n_logs=(2, 5), log_radius=(0.08, 0.4), log_length=(0.8, 4.0),
                           n_soil_mounds=(2, 5), soil_mound_max_slope_deg=(28.0, 40.0), soil_mound_clods=(0.003, 0.03),
                           n_shrubs=(8, 14),
