@@ -8,8 +8,9 @@ Sets (TUNE: sim, confusers, holdout1; JUDGE only, never tune: holdout2, holdout3
 ``sim``        our simulator, S1-S3 seeds 0-3 (mean accuracy / rock IoU / worst), then the presets
                outcrop 0-1, blocks, slabs, low_sensor 0 (IoU each); segmented in-process with the
                config's segmenter and the known up (+z, ``cloud_frame``), as ``rocksight simulate`` maps are.
-``confusers``  our simulator's field confusers (issue 9's precision): presets scree and forest, seeds 0-3
-               (scree fans with boulders on them; fallen logs, soil mounds, dense shrubs), in-process, up +z,
+``confusers``  our simulator's field confusers (issue 9): presets scree, talus and forest, seeds 0-3
+               (scree fans with boulders on them; blocks sunk in steeper scree; fallen logs, soil mounds,
+               dense shrubs), in-process, up +z,
                with the points wrongly labelled rock by true class.
 ``holdout1``   benchmarks/holdout, seeds 1000-1007, in-process, up +z.
 ``holdout2``   benchmarks/holdout2, seeds 0-7, in-process, up +z (as its evaluate.py does).
@@ -170,12 +171,12 @@ def main(argv=None) -> int:
         summary.append("presets      " + "  ".join(f"{r['name'][4:]} {r['iou']:.3f}" for r in prow))
     if "confusers" in a.sets:
         seeds = (0, 1) if a.quick else (0, 1, 2, 3)
-        items = [(f"sim_{p}_{s}", _sim_scene(p, s)) for p in ("scree", "forest") for s in seeds]
-        rows = _run_inprocess(items, seg, a.cache, "confusers: scree, forest (tuned)")
+        items = [(f"sim_{p}_{s}", _sim_scene(p, s)) for p in ("scree", "talus", "forest") for s in seeds]
+        rows = _run_inprocess(items, seg, a.cache, "confusers: scree, talus, forest (tuned)")
         out["confusers"] = dict(rows=rows, mean=_mean(rows))
         fr = {k: sum(r["false_rock"][k] for r in rows) for k in CLASS_NAMES.values()}
         print("  false rock points: " + "  ".join(f"{k} {v}" for k, v in fr.items()))
-        for p in ("scree", "forest"):
+        for p in ("scree", "talus", "forest"):
             sub = [r for r in rows if r["name"].startswith(f"sim_{p}_")]
             summary.append(_line(p, _mean(sub)))
         summary.append("confusers    false rock points " + "  ".join(f"{k} {v}" for k, v in fr.items()))
