@@ -368,40 +368,46 @@ oom:
     return NULL;
 }
 
-/* by_key (n_cells): the cell ids in ascending key order; skey: their keys (an LSD radix sort, 16 bits a pass). */
-static int sort_cells_by_key(const Grid *g, int64_t *by_key, int64_t *skey) {
-    const int64_t nc = g->n_cells;
-    int64_t *tmp_id = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nc ? nc : 1));
-    int64_t *tmp_key = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nc ? nc : 1));
+/* key (n,) sorted ascending and id (n,) moved with it: an LSD radix sort, 16 bits a pass, stable (equal keys
+ * keep their order), as many passes as the largest key needs. 0, or 1 out of memory (both then untouched). */
+static int radix_sort_pairs(uint64_t *key, int64_t *id, int64_t n) {
+    uint64_t *tmp_key = (uint64_t *)malloc(sizeof(uint64_t) * (size_t)(n ? n : 1));
+    int64_t *tmp_id = (int64_t *)malloc(sizeof(int64_t) * (size_t)(n ? n : 1));
     int64_t *count = (int64_t *)malloc(sizeof(int64_t) * 65537);
-    if (!tmp_id || !tmp_key || !count) {
-        free(tmp_id);
-        free(tmp_key);
-        free(count);
-        return 1;
+    int rc = 0;
+    if (!tmp_key || !tmp_id || !count) {
+        rc = 1;
+        goto done;
     }
-    int64_t top = 0;
-    for (int64_t c = 0; c < nc; ++c) {
-        by_key[c] = c;
-        skey[c] = g->cell_key[c];
-        if (skey[c] > top) top = skey[c];
-    }
+    uint64_t top = 0;
+    for (int64_t a = 0; a < n; ++a)
+        if (key[a] > top) top = key[a];
     for (int shift = 0; shift < 64 && (top >> shift) > 0; shift += 16) {
         memset(count, 0, sizeof(int64_t) * 65537);
-        for (int64_t c = 0; c < nc; ++c) count[((skey[c] >> shift) & 0xffff) + 1]++;
+        for (int64_t a = 0; a < n; ++a) count[((key[a] >> shift) & 0xffff) + 1]++;
         for (int b = 0; b < 65536; ++b) count[b + 1] += count[b];
-        for (int64_t c = 0; c < nc; ++c) {
-            int64_t at = count[(skey[c] >> shift) & 0xffff]++;
-            tmp_id[at] = by_key[c];
-            tmp_key[at] = skey[c];
+        for (int64_t a = 0; a < n; ++a) {
+            int64_t at = count[(key[a] >> shift) & 0xffff]++;
+            tmp_key[at] = key[a];
+            tmp_id[at] = id[a];
         }
-        memcpy(by_key, tmp_id, sizeof(int64_t) * (size_t)nc);
-        memcpy(skey, tmp_key, sizeof(int64_t) * (size_t)nc);
+        memcpy(key, tmp_key, sizeof(uint64_t) * (size_t)n);
+        memcpy(id, tmp_id, sizeof(int64_t) * (size_t)n);
     }
-    free(tmp_id);
+done:
     free(tmp_key);
+    free(tmp_id);
     free(count);
-    return 0;
+    return rc;
+}
+
+/* by_key (n_cells): the cell ids in ascending key order; skey: their keys (the keys are >= 0). */
+static int sort_cells_by_key(const Grid *g, int64_t *by_key, int64_t *skey) {
+    for (int64_t c = 0; c < g->n_cells; ++c) {
+        by_key[c] = c;
+        skey[c] = g->cell_key[c];
+    }
+    return radix_sort_pairs((uint64_t *)skey, by_key, g->n_cells);
 }
 
 /* Returns the number of pairs (>= 0), or -1 out of memory, -2 grid overflow (use the other path).
@@ -1033,16 +1039,9 @@ static int query_order(const double *query, int64_t q, double h, int64_t *order)
     }
     for (int64_t a = 0; a < q; ++a) order[a] = a;
     if (!(h > 0) || !(total < 4e18)) return 0;
-    uint64_t *key = (uint64_t *)malloc(sizeof(uint64_t) * (size_t)q);
-    uint64_t *key2 = (uint64_t *)malloc(sizeof(uint64_t) * (size_t)q);
-    int64_t *order2 = (int64_t *)malloc(sizeof(int64_t) * (size_t)q);
-    int64_t *count = (int64_t *)malloc(sizeof(int64_t) * 65537);
-    int rc = 0;
-    if (!key || !key2 || !order2 || !count) {
-        rc = 1;
-        goto done;
-    }
-    uint64_t top = 0, d0 = (uint64_t)cells[0], d1 = (uint64_t)cells[1];
+    uint64_t *key = (uint64_t *)malloc(sizeof(uint64_t) * (size_t)(q ? q : 1));
+    if (!key) return 1;
+    uint64_t d0 = (uint64_t)cells[0], d1 = (uint64_t)cells[1];
     for (int64_t a = 0; a < q; ++a) {
         const double *p = query + 3 * a;
         uint64_t c[3];
@@ -1051,25 +1050,9 @@ static int query_order(const double *query, int64_t q, double h, int64_t *order)
             c[d] = f < 0 ? 0 : (uint64_t)f;
         }
         key[a] = c[0] + d0 * (c[1] + d1 * c[2]);
-        if (key[a] > top) top = key[a];
     }
-    for (int shift = 0; shift < 64 && (top >> shift) > 0; shift += 16) {
-        memset(count, 0, sizeof(int64_t) * 65537);
-        for (int64_t a = 0; a < q; ++a) count[((key[a] >> shift) & 0xffff) + 1]++;
-        for (int b = 0; b < 65536; ++b) count[b + 1] += count[b];
-        for (int64_t a = 0; a < q; ++a) {
-            int64_t at = count[(key[a] >> shift) & 0xffff]++;
-            key2[at] = key[a];
-            order2[at] = order[a];
-        }
-        memcpy(key, key2, sizeof(uint64_t) * (size_t)q);
-        memcpy(order, order2, sizeof(int64_t) * (size_t)q);
-    }
-done:
+    int rc = radix_sort_pairs(key, order, q);
     free(key);
-    free(key2);
-    free(order2);
-    free(count);
     return rc;
 }
 
