@@ -611,7 +611,7 @@ class RockSegmenter:
         round it (without the share, vegetation fragments were most of the
         false gain, 40-250 points a scene; a share of 0.2 halves them). What
         fools it: grass, twigs or gravel grains of the rock's colour pressed
-        against it (a fifth of their neighbours rock), up to the hop limit.
+        against it (``flank_min_share`` of their neighbours rock), up to the hop limit.
         A fragment is entered only through pairs whose normals differ by at
         most ``flank_normal_angle`` (40 deg): a crease blurred by the
         neighbourhood turns gradually from the rock's face, a stone pressed
