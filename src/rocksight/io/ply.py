@@ -6,7 +6,7 @@ stopping there: faces and other elements after the vertices are never read, so
 a large mesh costs no more than its vertices. Layouts this fast path does not
 handle (a list property in the vertex element, or a list element stored before
 the vertices in a binary file) fall back to plyfile, which reads everything.
-Binary writing is a header and one ``tofile`` of the vertex table, the bytes
+Binary writing is a header and one write of the vertex table's bytes, the bytes
 plyfile writes (a test compares them), without importing plyfile (a few
 milliseconds of every ``rocksight segment``); ASCII uses plyfile's header plus
 ``write_rows`` (plyfile's own ASCII writer calls ``np.savetxt`` once per row).
