@@ -64,12 +64,20 @@ def test_sunk_blocks_stay_rock_where_one_quadric_misses_the_sheet(seed):
 
 
 def test_which_clusters_split_is_unchanged_by_the_local_planes():
-    # no boulders: the sheet alone is left to the decision with and without the local planes
-    xyz, is_rock = _talus(2)
-    sheet = xyz[~is_rock]
+    # two clusters in one call: a talus (split, its bodies measured against the local planes when they are on) and
+    # a sheet with no boulders beside it (no bodies: left to the decision); the quadric alone decides which split,
+    # and the local planes touch only the split cluster's points
+    talus, is_rock = _talus(0)
+    bare, bare_rock = _talus(2)
+    bare = bare[~bare_rock] + [6.0, 0.0, 0.0]
+    xyz = np.vstack([talus, bare])
+    clusters = np.r_[np.zeros(len(talus), np.int64), np.ones(len(bare), np.int64)]
     for tile in (0.0, 1.0):
-        out, n = _split(sheet, sheet_tile=tile)
-        assert n == 0 and (out == 0).all()
+        out, n = split_loose_sheets(clusters, xyz=xyz, up=UP, plane=xyz[:, :2], slope_band=(25.0, 42.0),
+                                    min_width=1.0, min_body_points=100.0, sheet_tile=tile)
+        assert n == 1
+        assert (out[len(talus):] == 1).all()
+        assert np.mean(out[:len(talus)][~is_rock] == -1) > 0.98
 
 
 def test_stands_out_locally_on_a_tilted_plane_with_a_step():
