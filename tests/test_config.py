@@ -129,3 +129,31 @@ def test_lidar_only_and_planner_keys_reach_their_components(tmp_path):
     assert LOdometry.from_config(config.mapping, calib).hold_matches is False
     assert SamplingPlanner.from_config(config, arm=Arm()).min_relief == pytest.approx(0.07)
     assert SamplingPlanner.from_config(RocksightConfig(), arm=Arm()).min_relief == pytest.approx(0.04)
+
+
+@pytest.mark.parametrize("section, component", [
+    ("segmentation", "rocksight.segmentation.multimodal.RockSegmenter"),
+    ("baseline", "rocksight.segmentation.baseline.RegionGrowingBaseline"),
+    ("gravity", "rocksight.segmentation.gravity.GravityFrame"),
+])
+def test_constructor_defaults_are_the_config_defaults(section, component):
+    # a component built without the config (RockSegmenter() in a script or a test) must behave as the CLI's:
+    # every constructor default equals its config field's default (min_log_slenderness once read 4.0 against 3.5)
+    import importlib
+    import inspect
+
+    import numpy as np
+
+    module, name = component.rsplit(".", 1)
+    cls = getattr(importlib.import_module(module), name)
+    built = cls.from_config(getattr(RocksightConfig(), section))
+    plain = cls()
+    for key, p in inspect.signature(cls.__init__).parameters.items():
+        if key == "self" or p.default is inspect.Parameter.empty or not hasattr(built, key):
+            continue
+        a, b = getattr(plain, key), getattr(built, key)
+        if isinstance(a, str) or isinstance(b, str) or isinstance(a, bool):
+            assert a == b, key
+        else:
+            np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=1e-12,
+                                       err_msg=key)
