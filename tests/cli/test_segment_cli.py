@@ -199,5 +199,7 @@ def test_segment_keeps_freed_memory_for_reuse():
         done = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True, check=True)
         faults[argv[0]] = int(done.stdout)
     pages = (3 + 5 + 8 + 12 + 16 + 20) << 8  # 4 kB pages touched in all
-    assert faults["map"] > 0.8 * pages  # every block on fresh pages
+    if not faults["map"] > 0.8 * pages:  # every block on fresh 4 kB pages: the experiment's premise
+        pytest.skip(f"blocks freed and made again fault {faults['map']} of {pages} pages here (transparent huge "
+                    "pages set to always, or another allocator): nothing to compare with")
     assert faults["segment"] < 0.6 * faults["map"]  # freed memory used again
