@@ -698,12 +698,9 @@ def _ring_scan(rng: np.random.Generator, scene: trimesh.Trimesh, sensor: DepthSe
     side = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
     origins = origin[None, None, :] + spread[None, :, None] * side[:, None, :]  # (B, K, 3)
     B, K = len(directions), model.beam_rays
-    sub_hits = np.full((B, K, 3), np.nan)
-    sub_faces = np.full((B, K), -1, dtype=np.int64)
-    for k in range(K):  # a few casts of all beams (K = 3), not a loop over points
-        locs, rays, tri = scene.ray.intersects_location(origins[:, k], directions, multiple_hits=False)
-        sub_hits[rays, k] = locs
-        sub_faces[rays, k] = tri
+    cast = [_cast(scene, origins[:, k], directions) for k in range(K)]  # a few casts of all beams (K = 3)
+    sub_hits = np.stack([c[0] for c in cast], axis=1)  # (B, K, 3), NaN: no hit
+    sub_faces = np.stack([c[1] for c in cast], axis=1)  # (B, K), -1: no hit
     t = np.einsum("bkj,bj->bk", sub_hits - origins, directions)  # range along each sub-ray
     valid = sub_faces >= 0
     centre = K // 2
