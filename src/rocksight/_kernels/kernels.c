@@ -1071,11 +1071,7 @@ static void *nearest_queries(void *arg) {
         int32_t label = -1, best = -1;
         int top = 0;
         if (last >= 0) { /* a first bound from a real point: a point only, so every tie is still seen */
-            const double *q = t->sx + 3 * (int64_t)last;
-            double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-            double d2 = dx * dx;
-            d2 += dy * dy;
-            d2 += dz * dz;
+            double d2 = sq_dist(p, t->sx + 3 * (int64_t)last);
             if (d2 < lim) {
                 lim = d2;
                 label = t->sl[last];
@@ -1093,12 +1089,7 @@ static void *nearest_queries(void *arg) {
             const KdNode *node = &nodes[id];
             if (node->left < 0) {
                 for (int32_t s = node->a0; s < node->a1; ++s) {
-                    const double *q = t->sx + 3 * (int64_t)s;
-                    /* as sq_dist: ((0 + dx^2) + dy^2) + dz^2, p first as cKDTree has it */
-                    double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-                    double d2 = dx * dx;
-                    d2 += dy * dy;
-                    d2 += dz * dz;
+                    double d2 = sq_dist(p, t->sx + 3 * (int64_t)s); /* p first, as cKDTree has it */
                     if (d2 < lim) {
                         lim = d2;
                         label = t->sl[s];
