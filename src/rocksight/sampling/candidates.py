@@ -42,6 +42,7 @@ import numpy as np
 
 from rocksight.geometry.features import covariance_features
 from rocksight.geometry.neighbors import radius_graph
+from rocksight.sampling.surface import _frame
 
 __all__ = ["Candidates", "SupportPlane", "curvature", "voxel_centroids", "rank_candidates", "rank_seatable",
            "support_floor", "support_plane", "upper_floor"]
@@ -256,10 +257,7 @@ def support_plane(pts: np.ndarray, ground: np.ndarray, up: np.ndarray, *, margin
     up = up / np.linalg.norm(up)
     if len(pts) == 0 or len(ground) < min_points:
         return None
-    ref = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    a = ref - (ref @ up) * up
-    a /= np.linalg.norm(a)
-    b = np.cross(up, a)
+    a, b = _frame(up)
     origin = pts.mean(axis=0)
     q = pts - origin
     reach = float(np.percentile(np.hypot(q @ a, q @ b), 95.0)) + float(margin)
