@@ -262,7 +262,7 @@ def write_ply(path: Path, cloud: ColoredCloud, *, binary: bool = True) -> None:
         header += [f"property {kind} {name}" for kind, name in zip(names, table.dtype.names)]
         with open(path, "wb") as f:
             f.write(("\n".join([*header, "end_header"]) + "\n").encode("ascii"))
-            f.write(table.tobytes())
+            f.write(table.view(np.uint8))  # its bytes, not a copy of them
         return
     import plyfile
 
