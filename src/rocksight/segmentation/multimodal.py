@@ -366,7 +366,7 @@ class RockSegmenter:
                                                up_vec, th, rest_height=rest_height, residual=residual)
         with clock("extension"):  # beyond the paper: the accepted rocks' creases, feet and lower flanks
             clusters = self._extend_flanks(xyz, clusters, pairs, color, feats.normals, support, th,
-                                           components=components)
+                                           components=components, density=feats.density)
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th,
                                           normals=feats.normals)
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
@@ -582,7 +582,8 @@ class RockSegmenter:
             heap_grain_size=self.heap_grain_size, resolution=th["resolution"],
         )
 
-    def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict, components=None):
+    def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict, components=None,
+                       density=None):
         """Let accepted rocks take, above the support band, the points growth could not reach.
 
         Beyond the paper. Growth (2.14) stops where normals turn faster than
@@ -606,7 +607,8 @@ class RockSegmenter:
         (a log, a soil mound, a gravel heap, a second rock) is a component of
         its own and is not taken, however close its colour. And a fragment is
         entered only once ``flank_min_share`` of its neighbours (radius graph)
-        are rock already: an edge or a crease lies between the rock's own faces,
+        are rock already (the neighbour count is ``density`` - 1, the features'
+        rho; counted from ``pairs`` when not given): an edge or a crease lies between the rock's own faces,
         a grass blade or a twig touching the rock has mostly grass and soil
         round it (without the share, vegetation fragments were most of the
         false gain, 40-250 points a scene; a share of 0.2 halves them). What
@@ -661,9 +663,10 @@ class RockSegmenter:
             turn = np.abs(np.einsum("ij,ij->i", normals[edges[:, 0]], normals[edges[:, 1]]))
             edges = edges[turn >= math.cos(self.flank_normal_angle)]
         degree = None
-        if self.flank_min_share > 0:
+        if self.flank_min_share > 0:  # each point's neighbour count in the radius graph: its density less itself
             n = len(xyz)
-            degree = np.bincount(pairs[:, 0], minlength=n) + np.bincount(pairs[:, 1], minlength=n)
+            degree = (density - 1 if density is not None
+                      else np.bincount(pairs[:, 0], minlength=n) + np.bincount(pairs[:, 1], minlength=n))
         out = self._hop(clusters, edges, allowed, self.flank_hops, degree=degree, min_share=self.flank_min_share)
         th["flank_hops"] = self.flank_hops
         th["flank_points"] = int(((out >= 0) & (clusters < 0)).sum())
