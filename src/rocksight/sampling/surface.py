@@ -153,6 +153,10 @@ def surface_at(
     min_inlier_ratio : float
     min_points : int
     rng : numpy.random.Generator
+    max_roi_growth, min_spread : float
+        The ROI grows up to ``max_roi_growth`` footprint radii for too few points
+        and, with ``min_spread`` > 0, until its points spread in 2-D
+        (``support_spread`` >= ``min_spread``; step 1); 0 = no spread test.
     see_through : bool
         Apply the see-through (silhouette) test of step 7: right for a single
         view from ``camera_centre``, not for a map accumulated from many
