@@ -8,11 +8,11 @@ Each missed rock point (true rock, labelled non-rock) is counted
 - by its height above the support surface (``segmentation.ground``), in cm;
 - by whether its rock is kept at all: "whole" when under 20 % of its rock instance is labelled rock (instances: the
   connected components of the true rock points in the radius graph), "edge" otherwise;
-- by the stage that lost it: ``band`` (in the support band: no part in seeding or growth, not taken back by the
-  foot recovery or the colour reclaim), ``unseeded_frag`` (above the band, its growth component under
-  ``min_cluster_points``: an edge, a crease, a noise spike), ``unseeded`` (a larger growth component no seed fell
-  in), ``refine_drop`` (grown, dropped by the size floor), ``rej:<criterion>`` (grown, rejected by the decision; ``split_sheet`` when the
-  loose-sheet split took it out), ``shed`` (accepted, shed as soil by ``_shed_soil``).
+- by the stage that lost it: ``band`` (in the support band: no part in seeding or growth, not taken back by the foot
+  recovery or the colour reclaim), ``unseeded_frag`` (above the band, its growth component under
+  ``min_cluster_points``: an edge, a crease, a noise spike), ``unseeded`` (a larger growth component no seed fell in),
+  ``refine_drop`` (grown, dropped by the size floor), ``rej:<criterion>`` (grown, rejected by the decision;
+  ``split_sheet`` when the loose-sheet split took it out), ``shed`` (accepted, shed as soil by ``_shed_soil``).
 The stages are read by wrapping the segmenter's step methods for the run (the labels are the segmenter's own).
 """
 
