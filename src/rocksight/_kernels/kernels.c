@@ -162,6 +162,14 @@ static inline int64_t grid_find(const Grid *g, int64_t key) {
  * everywhere (the kNN's box distances use the same fraction); >= 1 for the grid's own points. */
 static inline double grid_fraction(const Grid *g, int d, double v) { return (v - g->lo[d]) * g->inv_h; }
 
+/* The number of the grid's points in the cell around p (0: a cell the grid does not hold). */
+static inline int64_t grid_population(const Grid *g, const double *p) {
+    int64_t c[3];
+    for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor(grid_fraction(g, d, p[d])) + 1;
+    int64_t cell = grid_find(g, c[0] + g->dims[0] * (c[1] + g->dims[1] * c[2]));
+    return cell < 0 ? 0 : g->cell_start[cell + 1] - g->cell_start[cell];
+}
+
 static void grid_free(Grid *g) {
     free(g->slots);
     free(g->cell_start);
@@ -652,12 +660,7 @@ static void *knn_queries(void *arg) {
             }
             const Grid *G = &g[level];
             int top = level == RS_LEVELS - 1 || G->n_cells == 1;
-            if (!top) {
-                int64_t c[3];
-                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor(grid_fraction(G, d, p[d])) + 1;
-                int64_t cell = grid_find(G, c[0] + G->dims[0] * (c[1] + G->dims[1] * c[2]));
-                if (cell < 0 || 4 * (G->cell_start[cell + 1] - G->cell_start[cell]) < k) continue;
-            }
+            if (!top && 4 * grid_population(G, p) < k) continue;
             if (knn_in_grid(G, job->xyz, p, k, top ? -1 : 2, best)) break;
         }
         for (int64_t u = 1; u < k; ++u) { /* ascending (insertion sort: k is small) */
@@ -691,13 +694,7 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
         int64_t sample = q < 512 ? q : 512, *pop = (int64_t *)malloc(sizeof(int64_t) * sample);
         if (!pop) rc = 1;
         else {
-            for (int64_t a = 0; a < sample; ++a) {
-                const double *p = query + 3 * (a * q / sample);
-                int64_t c[3];
-                for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor(grid_fraction(&g[0], d, p[d])) + 1;
-                int64_t cell = grid_find(&g[0], c[0] + g[0].dims[0] * (c[1] + g[0].dims[1] * c[2]));
-                pop[a] = cell < 0 ? 0 : g[0].cell_start[cell + 1] - g[0].cell_start[cell];
-            }
+            for (int64_t a = 0; a < sample; ++a) pop[a] = grid_population(&g[0], query + 3 * (a * q / sample));
             for (int64_t a = 1; a < sample; ++a) { /* insertion sort of a small sample, for its median */
                 int64_t v = pop[a], w = a;
                 while (w > 0 && pop[w - 1] > v) { pop[w] = pop[w - 1]; --w; }
