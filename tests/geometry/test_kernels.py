@@ -66,6 +66,18 @@ def test_knn_distances_are_the_trees(name):
 
 
 @needs_kernels
+def test_knn_distances_of_queries_outside_the_cloud_are_the_trees():
+    """Queries beyond the points' box (below a flat cloud, far off): cells the grid does not hold."""
+    rng = np.random.default_rng(4)
+    xyz = np.ascontiguousarray(rng.uniform(-3, 3, (2000, 3)) * [1, 1, 0.05])
+    query = np.ascontiguousarray(np.vstack([rng.uniform(-5, 5, (500, 3)), [[100.0, 0, 0], [0, 0, -200.0]]]))
+    for k, cell in ((1, 3.0), (8, 3.0), (30, 0.01), (30, 0.2)):
+        d2 = _kernels.knn_sq_distances(xyz, query, k, cell)
+        dist, _ = cKDTree(xyz).query(query, k=k)
+        np.testing.assert_array_equal(np.sqrt(d2), np.asarray(dist).reshape(len(query), k))
+
+
+@needs_kernels
 @pytest.mark.parametrize("name", [*_clouds(), "two points"])
 def test_pairs_distances_and_sums_are_the_same_bits_on_any_number_of_threads(name):
     xyz, r = _clouds()[name] if name != "two points" else (np.array([[0.0, 0, 0], [0.5, 0, 0]]), 1.0)

@@ -162,10 +162,15 @@ static inline int64_t grid_find(const Grid *g, int64_t key) {
  * everywhere (the kNN's box distances use the same fraction); >= 1 for the grid's own points. */
 static inline double grid_fraction(const Grid *g, int d, double v) { return (v - g->lo[d]) * g->inv_h; }
 
-/* The number of the grid's points in the cell around p (0: a cell the grid does not hold). */
+/* The number of the grid's points in the cell around p (0: a cell the grid does not hold, or p outside
+ * the grid, whose cell coordinates would give another cell's key, or an empty slot's -1). */
 static inline int64_t grid_population(const Grid *g, const double *p) {
     int64_t c[3];
-    for (int d = 0; d < 3; ++d) c[d] = (int64_t)floor(grid_fraction(g, d, p[d])) + 1;
+    for (int d = 0; d < 3; ++d) {
+        double f = floor(grid_fraction(g, d, p[d]));
+        if (!(f >= -1.0 && f < (double)(g->dims[d] - 1))) return 0;
+        c[d] = (int64_t)f + 1;
+    }
     int64_t cell = grid_find(g, c[0] + g->dims[0] * (c[1] + g->dims[1] * c[2]));
     return cell < 0 ? 0 : g->cell_start[cell + 1] - g->cell_start[cell];
 }
@@ -600,6 +605,11 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
         c[d] = (int64_t)fl + 1;
         off[d] = f - fl;
     }
+    int64_t span = 0; /* the shells that cover the grid (a query may lie outside it) */
+    for (int d = 0; d < 3; ++d) {
+        int64_t e = c[d] > g->dims[d] - 1 - c[d] ? c[d] : g->dims[d] - 1 - c[d];
+        if (e > span) span = e;
+    }
     for (int64_t L = 0;; ++L) {
         if (max_shell >= 0 && L > max_shell) return 0;
         for (int64_t z = c[2] - L; z <= c[2] + L; ++z) {
@@ -626,7 +636,7 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
         /* anything outside the searched block is farther than L cells (less a rounding margin) */
         double reach = ((double)L - 1e-3) * h;
         if (found == k && reach > 0 && best[0] <= reach * reach) return 1;
-        if (L > g->dims[0] + g->dims[1] + g->dims[2]) return 1; /* searched everything */
+        if (L >= span) return 1; /* searched every cell (all the points: found == k) */
     }
 }
 
