@@ -26,7 +26,11 @@ shadows):
   outside it, with boulders (rock) resting on them; fallen logs (class trunk:
   weathered grey or barked, lying on the ground, with branch stubs); smooth
   soil mounds (class soil: spoil heaps, ant and mole hills). Whatever is placed
-  after them (rocks, grass, shrubs, loose stones) sits on their surface.
+  after them (rocks, grass, shrubs, loose stones) sits on their surface;
+- tree stumps (class trunk) when the spec asks for them: short upright cut
+  cylinders (sawn, broken or rotted top; barked or weathered grey; root flare;
+  moss), drawn last from their own random stream so every other draw of the
+  scene is unchanged by them; the grass blades under them are taken out.
 """
 
 from __future__ import annotations
@@ -652,6 +656,97 @@ def _log(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray) 
             "yaw": float(yaw), "weathered": float(weathered)}
 
 
+def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray) -> dict:
+    """A tree stump (class trunk): a short upright cylinder standing in ``ground``, 0.2-0.9 m across.
+
+    Its sides are barked (furrows) or weathered silver-grey with cracks, its foot sometimes flares into
+    buttress roots that run out onto the ground, and its top is a sawn cut (flat, tilted a few degrees),
+    broken (ragged splinters round the rim) or rotted (dished, dark); moss on the top and the shaded side.
+    """
+    r0 = 0.5 * rnd.uniform(rng, spec.stump_diameter)
+    height = rnd.uniform(rng, spec.stump_height)
+    kind = ("sawn", "broken", "rotted")[int(rng.integers(3))]
+    m = 32
+    theta = 2 * np.pi * np.arange(m) / m
+    cx, cy = float(center[0]), float(center[1])
+    dirs = np.column_stack([np.cos(theta), np.sin(theta)])
+    # buttress roots: a few lobes round the foot, decaying with height above it
+    flare = rng.uniform(0.0, 0.7) if rng.uniform() < 0.6 else 0.0
+    n_roots = int(rng.integers(3, 7))
+    at = rng.uniform(0, 2 * np.pi, n_roots)
+    gap = np.abs(np.angle(np.exp(1j * (theta[:, None] - at[None, :]))))
+    lobes = np.max(np.exp(-0.5 * (gap / rng.uniform(0.15, 0.35)) ** 2), axis=1)
+    decay = rng.uniform(0.05, 0.15)
+    # the top: height above the foot per angle (a tilted plane, plus splinters when broken)
+    tilt = np.deg2rad(rng.uniform(0.0, 8.0))
+    tilt_dir = rng.uniform(0, 2 * np.pi)
+    top_rim = height + r0 * np.tan(tilt) * np.cos(theta - tilt_dir)
+    if kind == "broken":
+        spikes = NoiseField.random(rng, 0.15, dim=2, octaves=3)(np.column_stack([np.cos(theta), np.sin(theta)]))
+        top_rim = top_rim + r0 * rng.uniform(0.2, 0.6) * np.clip(spikes + 0.3, 0.0, None)
+    foot_xy = np.array([cx, cy]) + (1 + flare) * r0 * dirs
+    foot = np.minimum(ground.height(foot_xy), float(ground.height(np.array([[cx, cy]]))[0])) - 0.04
+    ground_c = float(ground.height(np.array([[cx, cy]]))[0])
+    top_rim = np.maximum(ground_c + top_rim, foot + 0.05)
+    k = max(int(np.max(top_rim - foot) / 0.03), 6)
+    u = np.linspace(0.0, 1.0, k)[:, None]
+    z = foot[None, :] + u * (top_rim - foot)[None, :]
+    above = np.clip(z - ground_c, 0.0, None)
+    weathered = rng.uniform(0.0, 1.0)
+    ridges = int(rng.integers(8, 17))
+    furrow = np.abs(np.sin(0.5 * ridges * theta)) ** 0.6
+    checks = smoothstep(0.08, 0.0, np.min(np.abs(np.angle(np.exp(1j * (theta[:, None] - rng.uniform(0, 2 * np.pi, 5)[None, :])))), axis=1))
+    relief = (1 - weathered) * rng.uniform(0.03, 0.06) * (1 - furrow) + weathered * 0.04 * checks
+    knots = NoiseField.random(rng, 0.25, dim=2, octaves=2)(np.column_stack([np.repeat(u[:, 0], m) * height, np.tile(theta, k) * r0]))
+    radius = r0 * (1 - relief)[None, :] * (1 + 0.02 * knots.reshape(k, m)) * (1 + flare * lobes[None, :] * np.exp(-above / decay))
+    side = np.concatenate([cx + radius[..., None] * dirs[None, :, :1], cy + radius[..., None] * dirs[None, :, 1:]], axis=2)
+    verts = np.concatenate([side, z[..., None]], axis=2).reshape(-1, 3)
+    idx = np.arange(k * m).reshape(k, m)
+    a, b = idx[:-1], np.roll(idx, -1, axis=1)[:-1]
+    c, d = np.roll(idx, -1, axis=1)[1:], idx[1:]
+    faces = np.concatenate([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
+                            np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
+    grey = np.array([0.38, 0.37, 0.34]) * np.exp(rng.normal(0, 0.1))
+    color = (1 - weathered) * bark + weathered * grey
+    shade = (0.7 + 0.3 * furrow) * (1 - weathered) + weathered * (1 - 0.5 * checks)
+    moss_side = rng.uniform(0, 2 * np.pi)
+    moss = smoothstep(0.3, 0.9, np.cos(theta - moss_side))[None, :] * np.exp(-above / 0.3) * rng.uniform(0.0, 0.7)
+    albedo = color * shade[None, :, None] * (1 - 0.5 * moss[..., None]) + 0.5 * moss[..., None] * np.array([0.20, 0.25, 0.14])
+    parts.add(verts, faces, albedo.reshape(-1, 3), Semantic.TRUNK, Material.BARK)
+    # the top: polar rings from the rim to the centre; sawn flat, broken splintered, rotted dished
+    n_ring = max(int(r0 / 0.03), 3)
+    rho = np.linspace(1.0, 0.0, n_ring + 1)[:-1, None]
+    rim_r = radius[-1][None, :]
+    plane = ground_c + height + rho * r0 * np.tan(tilt) * np.cos(theta - tilt_dir)[None, :]
+    rim_z = top_rim[None, :]
+    if kind == "rotted":
+        dip = rng.uniform(0.3, 1.0) * r0
+        cap_z = rho * rim_z + (1 - rho) * plane - dip * (1 - rho**2)
+    else:
+        cap_z = rho**2 * rim_z + (1 - rho**2) * plane
+        if kind == "broken":
+            cap_z = cap_z + 0.02 * r0 * rng.normal(size=cap_z.shape)
+    cap_xy = np.array([cx, cy]) + (rho * rim_r)[..., None] * dirs[None, :, :]
+    cap = np.vstack([np.concatenate([cap_xy, cap_z[..., None]], axis=2).reshape(-1, 3),
+                     [cx, cy, float(np.mean(cap_z[-1]) if kind != "rotted" else ground_c + height - dip)]])
+    ridx = np.arange(n_ring * m).reshape(n_ring, m)
+    a, b = ridx[:-1], np.roll(ridx, -1, axis=1)[:-1]
+    c, d = np.roll(ridx, -1, axis=1)[1:], ridx[1:]
+    cap_faces = np.concatenate([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
+                                np.column_stack([a.ravel(), c.ravel(), d.ravel()]),
+                                np.column_stack([ridx[-1], np.roll(ridx[-1], -1), np.full(m, n_ring * m)])])
+    wood = {"sawn": np.array([0.52, 0.42, 0.28]), "broken": np.array([0.45, 0.37, 0.26]),
+            "rotted": np.array([0.20, 0.14, 0.09])}[kind]
+    wood = (1 - weathered) * wood + weathered * grey * 1.1
+    rings = 1 + 0.08 * np.sin(2 * np.pi * np.repeat(rho[:, 0], m) * r0 / rng.uniform(0.004, 0.012))
+    cap_moss = rng.uniform(0.0, 0.8) * (kind != "sawn" or weathered > 0.5)
+    cap_alb = wood * rings[:, None] * (1 - 0.5 * cap_moss) + 0.5 * cap_moss * np.array([0.20, 0.25, 0.14])
+    cap_alb = np.vstack([cap_alb, wood[None, :]])
+    parts.add(cap, cap_faces, cap_alb, Semantic.TRUNK, Material.BARK)
+    return {"x": cx, "y": cy, "radius": float(r0), "height": float(height), "kind": kind, "flare": float(flare),
+            "weathered": float(weathered)}
+
+
 def _cliff_band(rng, parts: _Parts, layout: _Layout, terrain: Heightfield, spec: SceneSpec, rocks: list,
                 lithology: str, tint: np.ndarray, soil: np.ndarray) -> dict:
     """The cliff band of ``spec.cliff``: face, ledge grass and shrubs, talus, fallen blocks,
@@ -1165,12 +1260,14 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     xy = xy[_outside(xy, layout.rocks, 0.75) & _outside(xy, layout.keep_clear, 0.5)
             & (np.abs(xy) < [ex / 2, ey / 2]).all(axis=1)]
     tufts = xy
+    grass_part = None
     if len(xy):
         dry = rng.uniform(size=len(xy)) < rnd.uniform(rng, spec.dry_grass)
         colors = np.where(dry[:, None], _STRAW[rng.integers(len(_STRAW), size=len(xy))],
                           _GREENS[rng.integers(len(_GREENS), size=len(xy))])
         heights = rng.uniform(0.06, 0.35, len(xy))
         v, f, alb = _blades(rng, ground, xy, heights, colors)
+        grass_part = len(parts.faces)
         parts.add(v, f, alb, Semantic.VEGETATION, Material.GRASS)
 
     # shrubs
@@ -1194,6 +1291,37 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         layout.rocks.append((pos[0], pos[1], 0.4 * size))  # keep later objects off the shrub
         shrubs.append({"x": pos[0], "y": pos[1], "size": float(size)})
 
+    # tree stumps (none in the paper's presets): their own stream, so every draw above is unchanged by them;
+    # placed clear of everything, and the grass blades they stand on are taken out
+    stumps = []
+    n_stumps = spec.n_stumps
+    if n_stumps[1]:
+        srng = rng.spawn(1)[0]
+        for _ in range(rnd.integers(srng, n_stumps)):
+            r = 0.5 * spec.stump_diameter[1]
+            pos = None
+            for _try in range(40):
+                x, y = srng.uniform(-ex / 2 + 0.6, ex / 2 - 0.6), srng.uniform(-ey / 2 + 0.6, ey / 2 - 0.6)
+                if all(layout._clear(items, x, y, r, 1.0) for items in (layout.rocks, layout.trunks, layout.piles,
+                                                                          layout.keep_clear)):
+                    pos = (x, y)
+                    break
+            if pos is None:
+                continue
+            bark = _BARK[srng.integers(len(_BARK))] * np.exp(srng.normal(0, 0.1))
+            w = rnd.uniform(srng, spec.trunk_rock_similarity)
+            bark = (1 - w) * bark + w * lithology_color(srng, lithologies[int(srng.integers(n_lith))], tint)
+            info_stump = _stump(srng, parts, ground, spec, np.asarray(pos), bark)
+            layout.trunks.append((pos[0], pos[1], 1.7 * info_stump["radius"]))
+            stumps.append(info_stump)
+        if stumps and grass_part is not None:
+            gv = parts.vertices[grass_part]
+            inside = ~_outside(gv[:, :2], [(s["x"], s["y"], s["radius"] * (1 + s["flare"])) for s in stumps], 1.05)
+            offset = sum(len(v) for v in parts.vertices[:grass_part])
+            keep = ~inside[parts.faces[grass_part] - offset].any(axis=1)
+            for name in ("faces", "semantic", "material", "instance"):
+                getattr(parts, name)[grass_part] = getattr(parts, name)[grass_part][keep]
+
     info = {
         "lithologies": lithologies,
         "lithology_weights": lith_weights.tolist(),
@@ -1215,6 +1343,8 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         "soil_mounds": mounds,
         "logs": logs,
     }
+    if n_stumps[1]:
+        info["stumps"] = stumps
     return parts.build(terrain, rocks, info)
 
 

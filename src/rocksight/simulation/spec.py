@@ -49,7 +49,17 @@ forest
     thick, 0.8-4 m long: whole trunks and sawn or broken sections as short as
     one diameter), 2-5 soil mounds (0.2-0.6 m high, class soil; flanks up to
     28-40 deg, smooth to lumpy like a fresh spoil heap), 8-14 shrubs, 3-6
-    trees, dense grass, few rocks.
+    trees, dense grass, few rocks, and 2-5 tree stumps (class trunk: upright
+    cut cylinders 0.2-0.9 m across, 0.1-0.8 m high, sawn flat, broken ragged
+    or rotted and dished, barked or weathered grey, some with buttress roots
+    flaring at the foot, moss; drawn from their own stream, so the rest of the
+    forest scene is what it was before they existed).
+river_bar
+    A river gravel bar at robot height (spinning LiDAR 0.5-0.8 m up, nearly
+    level): rounded boulders 0.3-1.4 m among a dense bed of pebbles and low
+    cobble bars, 3-6 pieces of grey driftwood (bark gone, weathered 0.85-1,
+    colour blended towards the rocks': whole trunks and broken pieces 0.4-3.5
+    m long), sometimes a stump left by a flood, few shrubs and little grass.
 """
 
 from __future__ import annotations
@@ -160,6 +170,9 @@ class SceneSpec:
     log_radius: Range = (0.08, 0.3)  # m
     log_length: Range = (1.2, 4.0)  # m
     log_weathering: Range = (0.3, 1.0)  # 0: fresh bark colour, 1: silver-grey, bark gone
+    n_stumps: IntRange = (0, 0)  # tree stumps (class trunk), drawn from their own stream after everything else
+    stump_diameter: Range = (0.2, 0.9)  # m
+    stump_height: Range = (0.1, 0.8)  # m above the ground, to the cut
     n_soil_mounds: IntRange = (0, 0)  # smooth soil domes (class soil): spoil heaps, ant and mole hills
     soil_mound_height: Range = (0.2, 0.6)  # m
     soil_mound_radius: Range = (0.5, 1.5)  # m, toe radius
@@ -254,8 +267,9 @@ class SceneSpec:
         if not 0 < self.scree_repose_deg[0] <= self.scree_repose_deg[1] < 60:
             raise ValueError(f"scree_repose_deg must lie in (0, 60), got {self.scree_repose_deg}")
         if min(self.scree_height[0], self.scree_stone_size[0], self.scree_boulder_size[0], self.log_radius[0],
-               self.log_length[0], self.soil_mound_height[0], self.soil_mound_radius[0]) <= 0:
-            raise ValueError("scree, log and soil-mound sizes must be positive")
+               self.log_length[0], self.soil_mound_height[0], self.soil_mound_radius[0], self.stump_diameter[0],
+               self.stump_height[0]) <= 0:
+            raise ValueError("scree, log, stump and soil-mound sizes must be positive")
         if not 0 <= self.scree_boulder_burial[0] <= self.scree_boulder_burial[1] < 1:
             raise ValueError(f"scree_boulder_burial must lie in [0, 1), got {self.scree_boulder_burial}")
         if not 0 < self.soil_mound_max_slope_deg[0] <= self.soil_mound_max_slope_deg[1] < 80:
@@ -428,7 +442,19 @@ _CONFUSERS = {
                           n_shrubs=(8, 14),
                           shrub_size=(0.5, 1.6), n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12),
                           rock_cover=(0.04, 0.1), n_outcrops=(0, 1), grass_density=(2.0, 5.0),
-                          meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_points=100_000),
+                          meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_stumps=(2, 5), n_points=100_000),
+    # a river gravel bar at robot height: boulders among a cobble-and-pebble bed, grey driftwood (whole
+    # trunks and broken pieces, bark gone), a stump or root plate left by the last flood, little vegetation
+    "river_bar": _S1.replace(name="river_bar", extent=(11.0, 11.0), terrain_relief=(0.02, 0.08),
+                             n_rocks=(4, 14), rock_size=(0.3, 1.4), rock_cover=(0.08, 0.18), n_outcrops=(0, 0),
+                             rock_roughness=(0.005, 0.02), n_gravel_piles=(2, 5), gravel_pile_radius=(0.5, 1.5),
+                             gravel_pile_height=(0.05, 0.2), scattered_gravel=(20.0, 40.0), n_hard_soil=(0, 1),
+                             n_logs=(3, 6), log_radius=(0.05, 0.3), log_length=(0.4, 3.5), log_weathering=(0.85, 1.0),
+                             trunk_rock_similarity=(0.6, 0.95), n_stumps=(0, 2), n_trees=(0, 1), trees_inside=0.2,
+                             n_shrubs=(1, 4), grass_density=(0.2, 1.0), meadow_cover=(0.0, 0.0),
+                             soil_rock_similarity=(0.5, 0.9), lidar_height=(0.5, 0.8), scan_pattern="spinning",
+                             view_layout="along", view_distance=(2.0, 4.0), view_pitch_deg=(-14.0, -4.0),
+                             n_viewpoints=(4, 6), n_points=100_000),
 }
 
 _PRESETS: dict[str, SceneSpec] = {"S1": _S1, "S2": _S2, "S3": _S3, **_HARD, **_WIDER, **_CONFUSERS}
