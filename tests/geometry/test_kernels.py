@@ -237,6 +237,53 @@ def test_cluster_hops_are_the_numpy_paths(monkeypatch):
 
 
 @needs_kernels
+def test_cluster_hops_with_the_share_rule_are_the_numpy_paths(monkeypatch):
+    from rocksight.segmentation.multimodal import RockSegmenter
+
+    rng = np.random.default_rng(18)
+    xyz, r = _clouds()["scene"]
+    xyz = xyz[:6000]
+    edges = neighbors.radius_pairs(xyz, r)
+    degree = np.bincount(edges[:, 0], minlength=len(xyz)) + np.bincount(edges[:, 1], minlength=len(xyz))
+    clusters = np.full(len(xyz), -1, dtype=np.int32)
+    clusters[rng.choice(len(xyz), 600, replace=False)] = rng.integers(0, 7, 600)
+    allowed = rng.random(len(xyz)) < 0.8
+    got = {}
+    for path in ("kernels", "numpy"):
+        if path == "numpy":
+            monkeypatch.setattr(_kernels, "_LIB", False)
+        got[path] = [RockSegmenter._hop(clusters, edges, allowed, hops, degree=degree, min_share=share)
+                     for hops in (1, 3) for share in (0.0, 0.1, 0.25)]
+    for a, b in zip(got["kernels"], got["numpy"]):
+        np.testing.assert_array_equal(a, b)
+    one, three = got["kernels"][:3], got["kernels"][3:]
+    # the share holds points back: fewer join at a higher share, and more hops reach further
+    assert (one[0] >= 0).sum() > (one[1] >= 0).sum() > (one[2] >= 0).sum() > 600
+    assert (three[1] >= 0).sum() > (one[1] >= 0).sum()
+
+
+@needs_kernels
+def test_label_pairs_are_the_numpy_paths(monkeypatch):
+    rng = np.random.default_rng(19)
+    pairs = neighbors.radius_pairs(_clouds()["scene"][0][:6000], 0.08)
+    flag = rng.random(6000) < 0.6
+    for k, offset in ((1, 0), (5, 0), (5, 195), (5, 19995)):  # the numpy path's codes: uint8, int16 and int64
+        labels = rng.integers(-1, k, 6000).astype(np.int32)
+        labels[labels >= 0] += offset
+        fast = neighbors.label_pairs(pairs, labels, flag)
+        with monkeypatch.context() as m:
+            m.setattr(_kernels, "_LIB", False)
+            slow = neighbors.label_pairs(pairs, labels, flag)
+        for a, b in zip(fast, slow):
+            np.testing.assert_array_equal(a, b)
+        li, lj = labels[pairs[:, 0]], labels[pairs[:, 1]]
+        np.testing.assert_array_equal(fast[0], np.flatnonzero((li == lj) & (li >= 0)))
+        np.testing.assert_array_equal(fast[1], li[fast[0]])
+        np.testing.assert_array_equal(fast[2], np.flatnonzero(flag[pairs[:, 0]] & flag[pairs[:, 1]]))
+        assert fast[0].size > 0 and fast[2].size > 0
+
+
+@needs_kernels
 def test_pair_masks_are_the_numpy_paths(monkeypatch):
     rng = np.random.default_rng(9)
     pairs = neighbors.radius_pairs(_clouds()["scene"][0][:6000], 0.08)

@@ -92,10 +92,12 @@ def _bind(path: Path):
     f32 = ctypes.c_float
     lib.rs_growth_edges.argtypes = [p, p, i64, p, i64, f32, ctypes.c_int, f32, p, p, f64, p]
     lib.rs_growth_edges.restype = None
-    lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, p]
+    lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, f64, p, p, p]
     lib.rs_hop.restype = None
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
     lib.rs_pair_mask.restype = None
+    lib.rs_label_pairs.argtypes = [p, p, i64, p, p, i64, p, p, ctypes.c_int, p, p, p]
+    lib.rs_label_pairs.restype = None
     lib.rs_nearest_label.argtypes = [p, i64, p, p, i64, f64, p, p]
     lib.rs_nearest_label.restype = ctypes.c_int
     lib.rs_eigen_prep.argtypes = [p, i64, p, p, p]
@@ -278,11 +280,14 @@ def growth_edges(pairs: np.ndarray, table: np.ndarray, cos_min: np.float32, eps_
     return keep
 
 
-def hop(clusters: np.ndarray, edges: np.ndarray, allowed: np.ndarray, hops: int) -> np.ndarray | None:
+def hop(clusters: np.ndarray, edges: np.ndarray, allowed: np.ndarray, hops: int, degree: np.ndarray | None = None,
+        min_share: float = 0.0) -> np.ndarray | None:
     """(N,) int32: ``clusters`` grown ``hops`` neighbour hops along ``edges`` into ``allowed`` unlabelled points.
 
     ``segmentation.multimodal.RockSegmenter._hop``'s rule (a point reached from
-    several clusters in one hop joins the largest id); integers only, so the same result.
+    several clusters in one hop joins the largest id; with ``degree``, only once
+    ``min_share`` of its neighbours reach it): integers, and the share's float64
+    product as numpy forms it, so the same result.
 
     Parameters
     ----------
@@ -290,6 +295,8 @@ def hop(clusters: np.ndarray, edges: np.ndarray, allowed: np.ndarray, hops: int)
     edges : (K, 2) int, each edge once (followed both ways)
     allowed : (N,) bool
     hops : int
+    degree : (N,) int, optional: each point's neighbour count in the radius graph
+    min_share : float, with ``degree``
     """
     lib = _load()
     n = len(clusters)
@@ -302,7 +309,10 @@ def hop(clusters: np.ndarray, edges: np.ndarray, allowed: np.ndarray, hops: int)
     src = np.ascontiguousarray(clusters)
     out = np.empty(n, dtype=np.int32)
     scratch = np.empty(n, dtype=np.int32)  # (held by a name: a temporary's memory would be freed before the call)
-    lib.rs_hop(n, _ptr(u), _ptr(v), len(u), _ptr(ok), max(int(hops), 0), _ptr(src), _ptr(out), _ptr(scratch))
+    reached = None if degree is None else np.empty(n, dtype=np.int32)
+    deg = None if degree is None else np.ascontiguousarray(degree, dtype=np.int64)
+    lib.rs_hop(n, _ptr(u), _ptr(v), len(u), _ptr(ok), max(int(hops), 0), _ptr(src), None if deg is None else _ptr(deg),
+               float(min_share), _ptr(out), _ptr(scratch), None if reached is None else _ptr(reached))
     return out
 
 
@@ -320,6 +330,34 @@ def pair_mask(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
     lib.rs_pair_mask(_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
                      None if mask is None else _ptr(mask), _ptr(keep))
     return keep
+
+
+def label_pairs(pairs: np.ndarray, labels: np.ndarray,
+                flag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``neighbors.label_pairs`` by one pass over the pairs to count and one to fill (the same indices), or None.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int32
+    labels : (N,) int, -1 for none (below 2^31 - 1)
+    flag : (N,) bool
+    """
+    lib = _load()
+    pairs = np.asarray(pairs)
+    n = len(labels)
+    if lib is None or pairs.dtype != np.int32 or n >= _INT32_MAX:
+        return None
+    i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+    lab = np.ascontiguousarray(labels, dtype=np.int32)
+    ok = np.ascontiguousarray(flag, dtype=bool)
+    code = np.empty(n, dtype=np.int64)
+    counts = np.zeros(2, dtype=np.int64)
+    args = (_ptr(i), _ptr(j), len(i), _ptr(lab), _ptr(ok), n, _ptr(code), _ptr(counts))
+    lib.rs_label_pairs(*args, 0, None, None, None)
+    same, same_label = np.empty(counts[0], dtype=np.int64), np.empty(counts[0], dtype=np.int32)
+    both = np.empty(counts[1], dtype=np.int64)
+    lib.rs_label_pairs(*args, 1, _ptr(same), _ptr(same_label), _ptr(both))
+    return same, same_label, both
 
 
 def nearest_label(xyz: np.ndarray, labels: np.ndarray, query: np.ndarray,

@@ -908,18 +908,32 @@ RS_EXPORT void rs_growth_edges(const int32_t *pi, const int32_t *pj, int64_t m, 
 
 /* out (n,) int32: `clusters` grown `hops` hops along the edges (u, v), both directions, into points
  * with allowed[p] != 0 that have no cluster (< 0) yet; a point reached from several clusters in one
- * hop joins the largest id. target (n,) int32 scratch. */
+ * hop joins the largest id. With degree (n,) (each point's neighbour count), a point is entered only
+ * when the edges reaching it from clustered points in that hop number at least min_share x its degree
+ * (the comparison in float64, as numpy's). target, reached (n,) int32 scratch (reached: with degree). */
 RS_EXPORT void rs_hop(int64_t n, const int32_t *u, const int32_t *v, int64_t m, const uint8_t *allowed,
-                      int64_t hops, const int32_t *clusters, int32_t *out, int32_t *target) {
+                      int64_t hops, const int32_t *clusters, const int64_t *degree, double min_share, int32_t *out,
+                      int32_t *target, int32_t *reached) {
     memcpy(out, clusters, sizeof(int32_t) * (size_t)n);
     for (int64_t step = 0; step < hops; ++step) {
         int any = 0;
         for (int64_t i = 0; i < n; ++i) target[i] = -1;
+        if (degree) {
+            memset(reached, 0, sizeof(int32_t) * (size_t)n);
+            for (int64_t e = 0; e < m; ++e) {
+                int32_t a = u[e], b = v[e];
+                int32_t ca = out[a], cb = out[b];
+                if (allowed[b] && ca >= 0 && cb < 0) reached[b]++;
+                if (allowed[a] && cb >= 0 && ca < 0) reached[a]++;
+            }
+        }
         for (int64_t e = 0; e < m; ++e) {
             int32_t a = u[e], b = v[e];
             int32_t ca = out[a], cb = out[b];
-            if (allowed[b] && ca >= 0 && cb < 0 && ca > target[b]) { target[b] = ca; any = 1; }
-            if (allowed[a] && cb >= 0 && ca < 0 && cb > target[a]) { target[a] = cb; any = 1; }
+            if (allowed[b] && ca >= 0 && cb < 0 && ca > target[b]
+                && (!degree || (double)reached[b] >= min_share * (double)degree[b])) { target[b] = ca; any = 1; }
+            if (allowed[a] && cb >= 0 && ca < 0 && cb > target[a]
+                && (!degree || (double)reached[a] >= min_share * (double)degree[a])) { target[a] = cb; any = 1; }
         }
         if (!any) break;
         for (int64_t i = 0; i < n; ++i)
@@ -940,6 +954,30 @@ RS_EXPORT void rs_pair_mask(const int32_t *pi, const int32_t *pj, int64_t m, con
         if (where) ok &= where[e] != 0;
         keep[e] = (uint8_t)ok;
     }
+}
+
+/* The pairs (i, j) grouped by their ends' labels (label (n,) int32, -1 for none) and flags (flag (n,) uint8):
+ * counts[0] the pairs whose two ends hold the same label >= 0, counts[1] those whose two ends are both
+ * flagged; with fill, also their indices (ascending) into same and both (sized by a first call without)
+ * and the label into same_label. `code` (n,) int64 scratch: 2 (label + 1) + flag, one gather a pair end. */
+RS_EXPORT void rs_label_pairs(const int32_t *pi, const int32_t *pj, int64_t m, const int32_t *label,
+                              const uint8_t *flag, int64_t n, int64_t *code, int64_t *counts, int fill, int64_t *same,
+                              int32_t *same_label, int64_t *both) {
+    for (int64_t p = 0; p < n; ++p) code[p] = 2 * ((int64_t)label[p] + 1) + (flag[p] != 0);
+    int64_t ns = 0, nb = 0;
+    for (int64_t e = 0; e < m; ++e) {
+        if (e + RS_AHEAD < m) RS_PREFETCH(code + pj[e + RS_AHEAD]);
+        const int64_t x = code[pi[e]], y = code[pj[e]];
+        const int in_same = ((x | 1) == (y | 1)) & (x >= 2), in_both = (int)(x & y & 1);
+        if (fill) {
+            if (in_same) { same[ns] = e; same_label[ns] = (int32_t)((x >> 1) - 1); }
+            if (in_both) both[nb] = e;
+        }
+        ns += in_same;
+        nb += in_both;
+    }
+    counts[0] = ns;
+    counts[1] = nb;
 }
 
 /* ------------------------------------------------------------------ nearest labelled point */

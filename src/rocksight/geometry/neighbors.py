@@ -585,6 +585,34 @@ def pair_mask(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: int
     return keep & where if where is not None else keep
 
 
+def label_pairs(pairs: np.ndarray, labels: np.ndarray, flag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pairs whose two ends share a label, and those whose two ends are both flagged, in one gather per end.
+
+    Parameters
+    ----------
+    pairs : (M, 2) int
+    labels : (N,) int, a label per point (e.g. a cluster id), -1 for none
+    flag : (N,) bool
+
+    Returns
+    -------
+    same : (K,) int64, ascending: the indices of the pairs whose two ends hold the same label >= 0
+    label : (K,) int, that label (int32 by the compiled kernel, the narrowest type that holds it otherwise)
+    both : (G,) int64, ascending: the indices of the pairs whose two ends are both flagged
+    """
+    found = _kernels.label_pairs(pairs, labels, flag)
+    if found is not None:
+        return found
+    labels = np.asarray(labels)
+    k = int(labels.max()) + 1 if labels.size else 0
+    # code = 2 (label + 1) + flag, in the narrowest type: one gather per pair end for both questions
+    dtype = np.uint8 if k <= 126 else np.int16 if k < 2**14 - 1 else np.int64
+    code = (labels + 1).astype(dtype) * dtype(2) + np.asarray(flag).astype(dtype)
+    ga, gb = np.take(code, pairs[:, 0]), np.take(code, pairs[:, 1])
+    same = np.flatnonzero(((ga | 1) == (gb | 1)) & (ga >= 2))
+    return same, (np.take(ga, same) >> 1) - 1, np.flatnonzero(ga & gb & 1)
+
+
 def connected_components(n_points: int, pairs: np.ndarray) -> np.ndarray:
     """(N,) int32 (int64 beyond 2^31 points): the connected component of each point in the graph of ``pairs``.
 
