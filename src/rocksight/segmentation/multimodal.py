@@ -11,8 +11,9 @@ import numpy as np
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
 from rocksight import _kernels
-from rocksight.geometry.neighbors import (cKDTree, near_target_mask, nearest_labels, pair_mask, pair_sums,
-                                          radius_graph, search_tree, select_pairs, spacing_and_kth_distance)
+from rocksight.geometry.neighbors import (cKDTree, label_pairs, near_target_mask, nearest_labels, pair_mask,
+                                          pair_sums, radius_graph, search_tree, select_pairs,
+                                          spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
                                              split_loose_sheets,
@@ -527,14 +528,9 @@ class RockSegmenter:
             residual = np.sqrt(feats.eigenvalues[:, 2])
         ground_residual = float(np.median(residual[support])) if support.any() else float("nan")
         # one gather per pair end for both the pairs inside a cluster (the table's turn) and the ground's pairs
-        # (the turn limit's noise floor): code = 2 (cluster + 1) + support
-        dtype = np.uint8 if k <= 126 else np.int16 if k < 2**14 - 1 else np.int64  # the narrowest gather
-        code = (clusters + 1).astype(dtype) * dtype(2) + support.astype(dtype)
-        ga, gb = np.take(code, pairs[:, 0]), np.take(code, pairs[:, 1])
-        same = np.flatnonzero(((ga | 1) == (gb | 1)) & (ga >= 2))
-        inside_pairs = (same, (np.take(ga, same) >> 1) - 1)
-        ground = np.flatnonzero(ga & gb & 1)
-        del ga, gb
+        # (the turn limit's noise floor)
+        same, same_cluster, ground = label_pairs(pairs, clusters, support)
+        inside_pairs = (same, same_cluster)
         table = cluster_table(clusters, xyz=xyz, height=height, normals=feats.normals, up=up, plane=plane, pairs=pairs,
                               color=color, weights=weights, spacing=spacing, steep_angle=self.steep_angle,
                               residual=residual, ground_residual=ground_residual, rest_height=rest_height,
@@ -679,10 +675,9 @@ class RockSegmenter:
         With ``degree`` (N,) (each point's neighbour count in the radius graph), a point is entered only once at
         least ``min_share`` of its neighbours are already in a cluster, counted over ``edges``.
         """
-        if degree is None:  # the compiled kernel has no share rule
-            found = _kernels.hop(clusters, edges, allowed, hops)  # compiled when built: the same rule (integers)
-            if found is not None:
-                return found
+        found = _kernels.hop(clusters, edges, allowed, hops, degree, min_share)  # compiled when built: the same rule
+        if found is not None:
+            return found
         src = np.concatenate([edges[:, 0], edges[:, 1]])
         dst = np.concatenate([edges[:, 1], edges[:, 0]])
         into = np.take(allowed, dst)
