@@ -1,7 +1,5 @@
 """``python -m rocksight`` is the ``rocksight`` command."""
 
-import sys
+from rocksight.cli import _entry
 
-from rocksight.cli import main
-
-sys.exit(main())
+_entry()

@@ -203,3 +203,33 @@ def test_segment_keeps_freed_memory_for_reuse():
         pytest.skip(f"blocks freed and made again fault {faults['map']} of {pages} pages here (transparent huge "
                     "pages set to always, or another allocator): nothing to compare with")
     assert faults["segment"] < 0.6 * faults["map"]  # freed memory used again
+
+
+@pytest.mark.parametrize("argv, frozen", [(["segment", "in.ply"], True), (["map", "bag"], False), ([], False)])
+def test_segment_process_freezes_its_objects_before_exit(argv, frozen):
+    """The exit's garbage collection skips what the imports made (gc.freeze), after `segment` only."""
+    import subprocess
+    import sys
+
+    script = ("import gc, sys; import numpy; from rocksight.cli import _freeze_at_exit; _freeze_at_exit(sys.argv[1:]); "
+              "print(gc.get_freeze_count() > 1000)")
+    done = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True, check=True)
+    assert done.stdout.split() == [str(frozen)]
+
+
+def test_segment_as_a_process_keeps_its_exit_codes_and_output(tmp_path, boulders):
+    """`python -m rocksight segment` (the console script's path): 0 and the cloud written; bad input: 2, one line."""
+    import subprocess
+    import sys
+
+    cloud, _ = boulders
+    write_cloud(tmp_path / "in.ply", cloud)
+    ok = subprocess.run([sys.executable, "-m", "rocksight", "segment", str(tmp_path / "in.ply"), "-o",
+                         str(tmp_path / "out.ply")], capture_output=True, text=True)
+    assert ok.returncode == 0 and "rock" in ok.stdout
+    assert len(read_cloud(tmp_path / "out.ply")) == len(cloud)
+    (tmp_path / "bad.ply").write_text("not a cloud")
+    bad = subprocess.run([sys.executable, "-m", "rocksight", "segment", str(tmp_path / "bad.ply"), "-o",
+                          str(tmp_path / "bad_out.ply")], capture_output=True, text=True)
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "bad.ply" in bad.stderr
+    assert not (tmp_path / "bad_out.ply").exists()

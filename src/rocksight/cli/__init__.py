@@ -148,5 +148,23 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+# Commands whose process ends when they return, every output written and closed (atomic writes): the
+# interpreter's exit then runs a garbage collection over every object the imports made (numpy, the segmenter's
+# modules, ...), about 25 ms CPU in a `rocksight segment` process. Frozen (gc.freeze) they are not traversed;
+# their memory goes back with the process as before, and no finaliser of ours waits on that collection.
+FREEZE_AT_EXIT = ("segment",)
+
+
+def _freeze_at_exit(args: list[str]) -> None:
+    """Before the process exits after a command of :data:`FREEZE_AT_EXIT`: no final traversal of its objects."""
+    if args[:1] and args[0] in FREEZE_AT_EXIT:
+        import gc
+
+        gc.freeze()
+
+
 def _entry() -> None:
-    sys.exit(main())
+    """The ``rocksight`` command (and ``python -m rocksight``): :func:`main` on ``sys.argv``, then exit."""
+    code = main()
+    _freeze_at_exit(sys.argv[1:])
+    sys.exit(code)
