@@ -189,6 +189,16 @@ def _read_vertices_plyfile(path: Path) -> np.ndarray:
     return data[keep]
 
 
+def _float64_columns(data: np.ndarray, names) -> np.ndarray:
+    """(N, len(names)) float64: the fields ``names`` of the structured ``data``, each cast into its column.
+
+    The values of ``column_stack`` of each field's ``astype(float64)``, without the per-field copies."""
+    out = np.empty((len(data), len(names)))
+    for j, name in enumerate(names):
+        out[:, j] = data[name]
+    return out
+
+
 def read_ply(path: Path) -> ColoredCloud:
     """Read a PLY point cloud (ASCII, binary little- or big-endian).
 
@@ -207,7 +217,7 @@ def read_ply(path: Path) -> ColoredCloud:
     xyz_names = find_triplet(names, (("x", "y", "z"),))
     if xyz_names is None:
         raise InputError(f"PLY vertex element has no x, y, z properties (found: {', '.join(names)})", path)
-    xyz = np.column_stack([data[n].astype(np.float64) for n in xyz_names]) if len(data) else np.empty((0, 3))
+    xyz = _float64_columns(data, xyz_names)
     used = set(xyz_names)
     rgb = normals = None
     extra = {}
@@ -224,7 +234,7 @@ def read_ply(path: Path) -> ColoredCloud:
     normal_names = find_triplet(names, NORMAL_NAMES)
     if normal_names is not None:
         used.update(normal_names)
-        normals = np.column_stack([data[n].astype(np.float64) for n in normal_names])
+        normals = _float64_columns(data, normal_names)
     attributes = {n: native(data[n]) for n in names if n not in used}
     return make_cloud(path, xyz, rgb, normals, {**attributes, **extra})
 
