@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rocksight import _kernels
 # scipy.ndimage's filters through their compiled kernels, without scipy._lib's imports (same results; any other
 # scipy.ndimage name is scipy's own): see geometry.image_filters
 from rocksight.geometry import image_filters as _filters
@@ -311,14 +312,21 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     iv = np.floor((v - v.min()) / cell).astype(np.int64)
     nu, nv = int(iu.max()) + 1, int(iv.max()) + 1
     flat = iv * nu + iu
-    # per-cell low (10th percentile) and median height
-    order = _cell_major_order(flat, z, nu * nv)
-    fs, zs = flat[order], z[order]
-    starts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
-    counts = np.diff(np.r_[starts, len(fs)])
-    cells = fs[starts]
-    low = zs[starts + np.floor(0.1 * (counts - 1)).astype(np.int64)]
-    mid = zs[starts + np.floor(0.5 * (counts - 1)).astype(np.int64)]
+    # per-cell low (10th percentile) and median height: the elements of rank floor(q (n - 1)) of each cell's sorted
+    # heights, by selection in the compiled kernels when built (the same elements), else from one sort
+    fast = _kernels.grouped_quantiles(z, flat, (0.1, 0.5), nu * nv)
+    if fast is not None:
+        per_cell = np.bincount(flat, minlength=nu * nv)
+        cells = np.flatnonzero(per_cell)
+        counts, low, mid = per_cell[cells], fast[0, cells], fast[1, cells]
+    else:
+        order = _cell_major_order(flat, z, nu * nv)
+        fs, zs = flat[order], z[order]
+        starts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
+        counts = np.diff(np.r_[starts, len(fs)])
+        cells = fs[starts]
+        low = zs[starts + np.floor(0.1 * (counts - 1)).astype(np.int64)]
+        mid = zs[starts + np.floor(0.5 * (counts - 1)).astype(np.int64)]
     grid_low = np.full(nu * nv, np.nan)
     grid_low[cells] = low
     grid_low = grid_low.reshape(nv, nu)
