@@ -422,3 +422,24 @@ def test_the_install_built_the_kernels_where_there_is_a_compiler():
         pytest.skip("no C compiler here: the numpy path is the install's")
     assert _kernels.library_path() is not None, "no compiled kernels beside rocksight/_kernels: pip install -e ."
     assert _kernels.available(), "the compiled kernels were built from another kernels.c: pip install -e ."
+
+
+@needs_kernels
+def test_ground_model_cell_quantiles_are_the_numpy_paths(monkeypatch):
+    """segmentation.ground's per-cell low and median heights by the kernels' selection: the same surface."""
+    from rocksight.segmentation.ground import ground_model
+
+    rng = np.random.default_rng(21)
+    xy = rng.uniform(0, 6, (20000, 2))
+    z = 0.1 * np.sin(xy[:, 0]) + 0.01 * rng.standard_normal(len(xy))
+    z[np.hypot(xy[:, 0] - 3, xy[:, 1] - 3) < 0.6] += 0.4  # a block on it
+    z[:50] = 0.0  # equal heights (zeros) in some cells
+    xyz = np.column_stack([xy, z])
+    normals = np.tile([0.0, 0.0, 1.0], (len(xyz), 1))
+    fast = ground_model(xyz, normals, cell=0.08, window=0.5, up=np.array([0.0, 0.0, 1.0]))
+    monkeypatch.setattr(_kernels, "_LIB", False)
+    slow = ground_model(xyz, normals, cell=0.08, window=0.5, up=np.array([0.0, 0.0, 1.0]))
+    np.testing.assert_array_equal(fast.height, slow.height)
+    np.testing.assert_array_equal(fast.rest_height, slow.rest_height)
+    assert fast.noise == slow.noise
+    assert fast.height[np.hypot(xy[:, 0] - 3, xy[:, 1] - 3) < 0.3].min() > 0.3  # the block stands out
