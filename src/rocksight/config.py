@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -262,6 +261,8 @@ def load_config(path: str | Path | None = None) -> RocksightConfig:
     config = RocksightConfig()
     if path is None:
         return config
+    import tomllib  # (here: only a config file needs it, and its import is a few ms of every process)
+
     path = Path(path)
     try:
         values = tomllib.loads(path.read_text(encoding="utf-8"))
