@@ -4,7 +4,6 @@ renamed into place, so a failure never leaves a half-written file."""
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -71,6 +70,8 @@ def write_text_atomic(path: str | Path, text: str) -> None:
 
 def write_json_atomic(path: str | Path, data: Any) -> None:
     """Write ``data`` as indented JSON (numpy scalars and arrays converted)."""
+    import json  # (here: a process that writes no JSON, e.g. `rocksight segment` without --summary, skips it)
+
     write_text_atomic(path, json.dumps(data, indent=2, default=_json_default) + "\n")
 
 
