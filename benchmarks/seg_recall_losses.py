@@ -8,6 +8,8 @@ Each missed rock point (true rock, labelled non-rock) is counted
 - by its height above the support surface (``segmentation.ground``), in cm;
 - by whether its rock is kept at all: "whole" when under 20 % of its rock instance is labelled rock (instances: the
   connected components of the true rock points in the radius graph), "edge" otherwise;
+- the rocks lost whole (of at least ``min_cluster_points`` points), counted by the stage that lost most of their
+  points, with their median points, horizontal extent and 90th-percentile height above the support;
 - by the stage that lost it: ``band`` (in the support band: no part in seeding or growth, not taken back by the foot
   recovery or the colour reclaim), ``unseeded_frag`` (above the band, its growth component under
   ``min_cluster_points``: an edge, a crease, a noise spike), ``unseeded`` (a larger growth component no seed fell in),
@@ -83,10 +85,19 @@ def losses(d: dict, seg, store: dict) -> dict:
     cause[miss & (before_shed >= 0) & (final < 0)] = "shed"
     cause[miss & (cause == "")] = "other"
     hb = np.digitize(height, HEIGHT_EDGES)
+    # each rock lost whole (of at least min_cluster_points points), by the cause of most of its points: its
+    # points, horizontal extent (m) and 90th-percentile height above the support (m)
+    lost_rocks = []
+    for i in np.flatnonzero(~kept & (size >= seg.min_cluster_points)):
+        m = np.flatnonzero(truth & (inst == i))
+        c, _ = Counter(cause[m]).most_common(1)[0]
+        p = d["xyz"][m]
+        lost_rocks.append((c, len(m), float(np.hypot(np.ptp(p[:, 0]), np.ptp(p[:, 1]))),
+                           float(np.percentile(height[m], 90))))
     return dict(rock=int(truth.sum()), missed=int(miss.sum()), false_rock=int((pred & ~truth).sum()),
                 whole=int(whole.sum()), edge=int((miss & ~whole).sum()),
                 height={n: int((miss & (hb == i)).sum()) for i, n in enumerate(HEIGHT_NAMES)},
-                cause_whole=Counter(cause[whole]), cause_edge=Counter(cause[miss & ~whole]))
+                cause_whole=Counter(cause[whole]), cause_edge=Counter(cause[miss & ~whole]), lost_rocks=lost_rocks)
 
 
 def main(argv=None) -> int:
@@ -109,7 +120,7 @@ def main(argv=None) -> int:
     a.cache.mkdir(parents=True, exist_ok=True)
     print(describe_machine())
     total = dict(rock=0, missed=0, false_rock=0, whole=0, edge=0, height=Counter(), cause_whole=Counter(),
-                 cause_edge=Counter())
+                 cause_edge=Counter(), lost_rocks=[])
     print(f"{'scene':<14} {'rock':>7} {'missed':>7} {'whole':>6} {'edge':>6} | height (cm) " + " ".join(
         f"{n:>6}" for n in HEIGHT_NAMES) + " | top causes")
     for name in a.scenes:
@@ -126,11 +137,19 @@ def main(argv=None) -> int:
             total[key2] += o[key2]
         for key2 in ("height", "cause_whole", "cause_edge"):
             total[key2].update(o[key2])
+        total["lost_rocks"] += o["lost_rocks"]
     print(f"\ntotal: {total['missed']} of {total['rock']} rock points missed ({100 * total['missed'] / max(total['rock'], 1):.1f} %), "
           f"{total['false_rock']} false rock; whole rocks lost {total['whole']}, edges of kept rocks {total['edge']}")
     print("by height (cm): " + "  ".join(f"{n} {total['height'][n]}" for n in HEIGHT_NAMES))
     print("whole rocks lost, by cause: " + "  ".join(f"{c} {v}" for c, v in total["cause_whole"].most_common()))
     print("edges of kept rocks, by cause: " + "  ".join(f"{c} {v}" for c, v in total["cause_edge"].most_common()))
+    rocks = total["lost_rocks"]
+    print(f"rocks lost whole (>= {seg.min_cluster_points} points): {len(rocks)}; by the cause of most of their points "
+          "(rocks, points; median points, extent m, h90 m):")
+    for c, k in Counter(r[0] for r in rocks).most_common():
+        sel = np.array([r[1:] for r in rocks if r[0] == c])
+        print(f"  {c:<18} {k:4d} rocks {int(sel[:, 0].sum()):7d} points; median {np.median(sel[:, 0]):6.0f} points, "
+              f"{np.median(sel[:, 1]):.2f} m, h90 {np.median(sel[:, 2]):.3f} m")
     return 0
 
 

@@ -75,7 +75,7 @@ def _non_default(value):
 @pytest.mark.parametrize("section, component, degrees", [
     ("segmentation", "rocksight.segmentation.multimodal.RockSegmenter",
      ("max_normal_angle", "flank_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope",
-      "heap_band_min_slope", "heap_band_max_slope")),
+      "heap_band_min_slope", "heap_band_max_slope", "foot_min_tilt")),
     ("baseline", "rocksight.segmentation.baseline.RegionGrowingBaseline", ("smoothness_angle",)),
     ("gravity", "rocksight.segmentation.gravity.GravityFrame", ()),
 ])

@@ -48,7 +48,7 @@ _CHI2_2DOF_99 = 9.21
 _LLR_MIN = 2.3
 # The config fields in degrees (the constructor takes radians).
 _DEGREE_FIELDS = ("max_normal_angle", "flank_normal_angle", "max_trunk_axis_angle", "steep_angle", "heap_min_slope",
-                  "heap_band_min_slope", "heap_band_max_slope")
+                  "heap_band_min_slope", "heap_band_max_slope", "foot_min_tilt")
 # Raised islands (segmentation.ground._drop_raised_islands): an object top stands at least this share of the
 # ground's smoothing window (and one radius) above the main ground continued under it. Terrain relief within the
 # window's reach does not: on our close-range views (2 cm cells, 0.15 m window) soil patches cut off from the main
@@ -157,6 +157,12 @@ class RockSegmenter:
     foot_hops : int
         Neighbour hops an accepted rock may grow back into the support band
         (its foot); 0 = none.
+    foot_min_tilt : float, radians
+        The foot hops also enter support points below the ground's median
+        (down to the band's lower edge) whose normal is tilted from up by
+        more than this and by more than 90 % of the band's normals are: the
+        flank going on under the burial line (see ``_recover_feet``); 0 = off.
+        Needs colour.
     reclaim_distance : float, metres
         Beyond the paper: how far from an accepted rock the local two-class
         colour model (``_reclaim_by_color``) may reclaim support-band points
@@ -239,7 +245,7 @@ class RockSegmenter:
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
                  flank_min_share: float = 0.4, flank_min_resolution: float = 0.007,
-                 shed_soil: bool = True) -> None:
+                 shed_soil: bool = True, foot_min_tilt: float = math.radians(40.0)) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -273,6 +279,7 @@ class RockSegmenter:
         self.flank_hops = int(flank_hops)
         self.flank_normal_angle = float(flank_normal_angle)
         self.foot_hops = int(foot_hops)
+        self.foot_min_tilt = float(foot_min_tilt)  # radians (degrees in the config)
         if reclaim_distance < 0 or not 0.0 <= max_color_overlap <= 1.0:
             raise ValueError("reclaim_distance must be >= 0 and max_color_overlap in [0, 1]")
         self.reclaim_distance = float(reclaim_distance)
@@ -714,11 +721,36 @@ class RockSegmenter:
         worst scene unchanged; the real river bar's boulders keep their lower
         flanks). What fools it: sloping ground (a bank, a ditch wall) or a
         steep soil collar against the rock, up to the hop limit.
+
+        With colour, the foot also goes on below the ground's median
+        (``foot_min_tilt``): range noise puts half of the rock-ground
+        contact's points under the median (h < 0), and those of the rock keep
+        the tilt of its flank, steeper than ``foot_min_tilt`` (40 deg) and than
+        90 % of the band's normals, while the ground beside it lies level: the
+        missed rock points in the band next to kept rocks tilt 27-65 deg
+        (median, four tunable scenes), the soil within 15 cm of them 8-22 deg.
+        At 40 deg the ground at the contact, whose normals the neighbourhood
+        blurs towards the rock's face (about half-way, under 40 deg), stays
+        out: without the angle test the tall blocks of ``blocks`` seed 1 took
+        a ring of it (soil false rock +465 points, at 40 deg +64). Down to the
+        band's lower edge (``support_sigmas`` noise sigmas under the
+        surface), through the same passing pairs and hop limit. What fools
+        it: a steep soil bank or collar, or gravel, of the rock's colour
+        against it, and ground normals turned by sparse, noisy sampling, up to
+        the hop limit.
         """
         if not self.support_surface or self.foot_hops <= 0 or not (clusters >= 0).any():
             th["foot_hops"] = 0
             return clusters
         allowed = support & (height >= 0.0)
+        if color is not None and self.foot_min_tilt > 0:
+            # the flank under the burial line: a rock's foot goes on below the ground's median, where range noise
+            # puts half of the contact's points, and there it keeps the flank's tilt, which ground lacks
+            flank = _tilted_beyond_ground(normals, th["up"], support)
+            if flank is not None:
+                flank &= np.abs(normals @ np.asarray(th["up"], dtype=np.float64)) < math.cos(self.foot_min_tilt)
+                lower_edge = -self.support_sigmas * th.get("ground_noise", 0.0)  # set by _support
+                allowed |= support & flank & (height >= lower_edge)
         if color is None:  # no colour: only foot points tilted beyond the ground's own normals (none if unknown)
             tilted = _tilted_beyond_ground(normals, th["up"], support)
             if tilted is None:
