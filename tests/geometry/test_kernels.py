@@ -66,6 +66,21 @@ def test_knn_distances_are_the_trees(name):
 
 
 @needs_kernels
+def test_knn_distances_in_sparse_parts_are_the_trees():
+    """A dense patch in a halo thinning outwards (a scan's far range): most queries search the coarser grids."""
+    rng = np.random.default_rng(5)
+    r = 0.2 * np.exp(rng.uniform(0, 5, 6000))  # 0.2-30 m from the centre, ever sparser
+    angle = rng.uniform(0, 2 * np.pi, len(r))
+    halo = np.column_stack([r * np.cos(angle), r * np.sin(angle), 0.02 * rng.standard_normal(len(r))])
+    xyz = np.ascontiguousarray(np.vstack([rng.uniform(-1, 1, (20000, 3)) * [1, 1, 0.01], halo]))
+    query = np.ascontiguousarray(np.vstack([xyz[::25], rng.uniform(-40, 40, (300, 3))]))
+    for k, cell in ((1, 0.02), (4, 0.02), (31, 0.02), (31, 1.0)):
+        d2 = _kernels.knn_sq_distances(xyz, query, k, cell)
+        dist, _ = cKDTree(xyz).query(query, k=k)
+        np.testing.assert_array_equal(np.sqrt(d2), np.asarray(dist).reshape(len(query), k))
+
+
+@needs_kernels
 def test_knn_distances_of_queries_outside_the_cloud_are_the_trees():
     """Queries beyond the points' box (below a flat cloud, far off): cells the grid does not hold."""
     rng = np.random.default_rng(4)

@@ -258,6 +258,64 @@ static int grid_build(Grid *g, const double *xyz, int64_t n, double h, const dou
     return 0;
 }
 
+/* g: the grid of 4x coarser cells over the points of `fine` (the same corner lo; h 4x fine's), built from
+ * fine's cells, not its points: each fine cell's points join the coarse cell holding it (its coordinates
+ * over 4, exactly the coarse cell of each of its points: (v - lo) / (4 h) is (v - lo) / h over 4 in floating
+ * point too, a power of two), in fine's order; point_cell is not filled. 0, 1 out of memory, 2 overflow. */
+static int grid_coarsen(Grid *g, const Grid *fine, int64_t n, const double *bounds) {
+    memset(g, 0, sizeof(*g));
+    g->h = fine->h * 4.0;
+    g->inv_h = 1.0 / g->h;
+    for (int d = 0; d < 3; ++d) {
+        g->lo[d] = bounds[d];
+        double cells = floor((bounds[3 + d] - bounds[d]) * g->inv_h) + 3.0;
+        if (!(cells < 2e6)) return 2;
+        g->dims[d] = (int64_t)cells;
+    }
+    if ((double)g->dims[0] * (double)g->dims[1] * (double)g->dims[2] >= 4e18) return 2;
+    const int64_t nf = fine->n_cells, rows = n ? n : 1;
+    g->capacity = 1024;
+    g->slots = (Slot *)malloc(sizeof(Slot) * (size_t)g->capacity);
+    g->point_cell = (int64_t *)big_alloc(sizeof(int64_t) * 3 * (size_t)rows); /* point_cell, cell_key, order */
+    int64_t *of = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nf ? nf : 1)); /* the coarse cell of each fine one */
+    if (!g->slots || !g->point_cell || !of) { free(of); return 1; }
+    g->cell_key = g->point_cell + rows;
+    g->order = g->point_cell + 2 * rows;
+    for (int64_t s = 0; s < g->capacity; ++s) g->slots[s].key = -1;
+    const int64_t f0 = fine->dims[0], f1 = fine->dims[1];
+    for (int64_t c = 0; c < nf; ++c) {
+        int64_t key = fine->cell_key[c];
+        int64_t cx = key % f0, cy = (key / f0) % f1, cz = key / (f0 * f1); /* fine's coordinates, >= 1 */
+        key = ((cx - 1) / 4 + 1) + g->dims[0] * (((cy - 1) / 4 + 1) + g->dims[1] * ((cz - 1) / 4 + 1));
+        uint64_t mask = (uint64_t)g->capacity - 1;
+        uint64_t s = mix64((uint64_t)key) & mask;
+        while (g->slots[s].key >= 0 && g->slots[s].key != key) s = (s + 1) & mask;
+        if (g->slots[s].key < 0) {
+            g->slots[s].key = key;
+            g->slots[s].cell = g->n_cells;
+            g->cell_key[g->n_cells] = key;
+            of[c] = g->n_cells++;
+            if (2 * g->n_cells > g->capacity && grid_grow(g)) { free(of); return 1; }
+        } else {
+            of[c] = g->slots[s].cell;
+        }
+    }
+    g->cell_start = (int64_t *)calloc((size_t)g->n_cells + 1, sizeof(int64_t));
+    int64_t *fill = (int64_t *)malloc(sizeof(int64_t) * (size_t)(g->n_cells ? g->n_cells : 1));
+    if (!g->cell_start || !fill) { free(of); free(fill); return 1; }
+    for (int64_t c = 0; c < nf; ++c) g->cell_start[of[c] + 1] += fine->cell_start[c + 1] - fine->cell_start[c];
+    for (int64_t c = 0; c < g->n_cells; ++c) g->cell_start[c + 1] += g->cell_start[c];
+    memcpy(fill, g->cell_start, sizeof(int64_t) * (size_t)g->n_cells);
+    for (int64_t c = 0; c < nf; ++c) {
+        const int64_t a0 = fine->cell_start[c], count = fine->cell_start[c + 1] - a0;
+        memcpy(g->order + fill[of[c]], fine->order + a0, sizeof(int64_t) * (size_t)count);
+        fill[of[c]] += count;
+    }
+    free(fill);
+    free(of);
+    return 0;
+}
+
 static void point_bounds(const double *xyz, int64_t n, double *bounds) {
     for (int d = 0; d < 3; ++d) bounds[d] = bounds[3 + d] = n ? xyz[d] : 0.0;
     for (int64_t i = 1; i < n; ++i)
@@ -664,7 +722,7 @@ static void *knn_queries(void *arg) {
         /* start in the finest grid whose cell around p holds k / 4 points or more (sparse parts: coarser) */
         for (int level = 0;; ++level) {
             if (level == levels) {
-                rc = grid_build(&g[level], job->xyz, job->n, g[level - 1].h * 4.0, job->bounds);
+                rc = grid_coarsen(&g[level], &g[level - 1], job->n, job->bounds);
                 if (rc) break;
                 levels = level + 1;
             }
