@@ -54,6 +54,10 @@ forest
     or rotted and dished, barked or weathered grey, some with buttress roots
     flaring at the foot, moss; drawn from their own stream, so the rest of the
     forest scene is what it was before they existed).
+forest_sparse
+    The forest preset's floor (stumps, logs, mounds, shrubs, trees) seen
+    by a spinning LiDAR from only 2-3 stations 0.4-0.9 m up, with 2 cm range
+    noise: a small stump is then off its circle by 0.1-0.2 of its radius.
 river_bar
     A river gravel bar at robot height (spinning LiDAR 0.5-0.8 m up, nearly
     level): rounded boulders 0.3-1.4 m among a dense bed of pebbles and low
@@ -443,6 +447,14 @@ _CONFUSERS = {
                           shrub_size=(0.5, 1.6), n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12),
                           rock_cover=(0.04, 0.1), n_outcrops=(0, 1), grass_density=(2.0, 5.0),
                           meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_stumps=(2, 5), n_points=100_000),
+    # the forest's stumps and logs in a sparse, noisy scan: 2 cm range noise, 2-3 stations of a spinning LiDAR
+    "forest_sparse": _S3.replace(name="forest_sparse", n_logs=(2, 5), log_radius=(0.08, 0.4), log_length=(0.8, 4.0),
+                                 n_soil_mounds=(2, 5), soil_mound_max_slope_deg=(28.0, 40.0),
+                                 soil_mound_clods=(0.003, 0.03), n_shrubs=(8, 14), shrub_size=(0.5, 1.6),
+                                 n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12), rock_cover=(0.04, 0.1),
+                                 n_outcrops=(0, 1), grass_density=(2.0, 5.0), meadow_cover=(0.05, 0.15),
+                                 n_gravel_piles=(0, 1), n_stumps=(2, 5), range_noise=0.02, scan_pattern="spinning",
+                                 n_viewpoints=(2, 3), lidar_height=(0.4, 0.9), n_points=100_000),
     # a river gravel bar at robot height: boulders among a cobble-and-pebble bed, grey driftwood (whole
     # trunks and broken pieces, bark gone), a stump or root plate left by the last flood, little vegetation
     "river_bar": _S1.replace(name="river_bar", extent=(11.0, 11.0), terrain_relief=(0.02, 0.08),
