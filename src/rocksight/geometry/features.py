@@ -116,7 +116,7 @@ def covariance_features(xyz: np.ndarray, radius: float, *, graph: RadiusGraph | 
     normals[normals[:, 2] < 0] *= -1.0
     degenerate = density < 3
     normals[degenerate] = (0.0, 0.0, 1.0)
-    total = values.sum(axis=1)
+    total = values[:, 0] + values[:, 1] + values[:, 2]  # sum(axis=1)'s order and bits, ~7x faster on (N, 3)
     roughness = np.divide(values[:, 2], total, out=np.zeros(n), where=total > 0)
     return PointFeatures(float(radius), density, normals, values, roughness)
 
