@@ -23,7 +23,18 @@ all 3.0-5.2 deg on the measured points (/tmp studies, not kept). RGB-D (independ
 measured 1.92 (``white`` 2.53 is higher: one robust level for the whole view overstates the noise of the
 frontal spots): there the error is the fit's misfit to the relief, which cubic / quartic fits lower by
 about 0.2 deg on RGB-D while they lose 0.2-0.6 deg on stereo (they follow the correlated noise).
-Prints the machine, then the mean error of each version.
+Each version is scored against three truths of the same footprint (``CloseRangeView``): the mean normal of
+the rock's surface inside the ball (``truth_normal``, what the evaluations score), the least-squares plane
+of that surface (``truth_plane_normal``) and the seat of a rigid flat disc of the footprint's radius pressed
+onto it (``truth_seat_normal``), and the truths' own spread is printed: mean normal against plane and seat,
+and the mean normal over 0.8 against 1.2 footprint radii. Measured 2026-12-17 (defaults, stereo, HEAD
+281a1d6 + this change, shared 2-core Xeon, 58 s CPU): against the mean normal truth 1.62 / measured 2.90
+deg (as above), against the plane 2.45 / 3.44, against the disc's seat 4.44 / 4.93; the truths' spread:
+mean-plane 1.85, mean-seat 4.20, 0.8R-1.2R 3.36 deg. So the noise-free floor is the size of the truth's own
+ill-definedness on this relief (the grain relief, 4-8 mm wavelengths and up to 1.2 mm, which no smooth fit
+follows and which a mean over the ball, a plane and a rigid seat weigh differently): the 1.0 deg target is
+below what "the footprint's normal" means on such a surface, except where it is flat over the footprint.
+Prints the machine, then the mean error of each version against each truth, and the truths' spread.
 """
 
 from __future__ import annotations
@@ -88,7 +99,8 @@ def main(argv=None) -> int:
     ap.add_argument("--first-seed", type=int, default=0)
     args = ap.parse_args(argv)
     print(describe_machine())
-    errors: dict[str, list[float]] = {}
+    errors: dict[str, dict[str, list[float]]] = {}  # truth -> version -> errors
+    spreads: dict[str, list[float]] = {}
     for seed in range(args.first_seed, args.first_seed + args.views):
         view = simulate_camera_view(np.random.default_rng(seed), kind=args.kind)
         rng = np.random.default_rng(1000 + seed)
@@ -99,7 +111,7 @@ def main(argv=None) -> int:
         for k in rng.permutation(len(rock))[: 3 * args.footprints]:
             if done >= args.footprints:
                 break
-            row = {}
+            row, truths, spread = {}, {}, {}
             for name, xyz in versions.items():
                 pts = xyz[rock]
                 patch = surface_at(pts, pts[k], np.zeros(3), footprint_radius=FOOTPRINT, threshold=0.004,
@@ -112,15 +124,31 @@ def main(argv=None) -> int:
                 truth, on_rock = view.truth_along_ray(patch.point)
                 if not on_rock:
                     break
-                row[name] = _angle(patch.normal, view.truth_normal(truth, FOOTPRINT))
-            if len(row) == len(versions):
+                if not truths:  # the truths at this footprint (the same ray for every version: the truth's hit)
+                    truths = {"mean": view.truth_normal(truth, FOOTPRINT),
+                              "plane": view.truth_plane_normal(truth, FOOTPRINT),
+                              "seat": view.truth_seat_normal(truth, FOOTPRINT)}
+                    spread = {"mean-plane": _angle(truths["mean"], truths["plane"]),
+                              "mean-seat": _angle(truths["mean"], truths["seat"]),
+                              "mean 0.8R-1.2R": _angle(view.truth_normal(truth, 0.8 * FOOTPRINT),
+                                                       view.truth_normal(truth, 1.2 * FOOTPRINT))}
+                row[name] = {t: _angle(patch.normal, n) for t, n in truths.items()}
+            if len(row) == len(versions) and all(np.isfinite(v) for v in spread.values()):
                 done += 1
                 for name, e in row.items():
-                    errors.setdefault(name, []).append(e)
+                    for t, v in e.items():
+                        errors.setdefault(t, {}).setdefault(name, []).append(v)
+                for t, v in spread.items():
+                    spreads.setdefault(t, []).append(v)
         print(f"view {args.kind} {seed}: {done} footprints", flush=True)
-    n = len(next(iter(errors.values()), []))
-    print(f"{args.kind}, {n} footprints, mean normal error (deg): "
-          + "  ".join(f"{name} {np.mean(v):.2f}" for name, v in errors.items()))
+    n = len(next(iter(spreads.values()), []))
+    for t, label in (("mean", "the mean normal in the footprint ball (the evaluation's truth)"),
+                     ("plane", "the least-squares plane of the surface in the ball"),
+                     ("seat", "a rigid flat disc's seat on the surface")):
+        print(f"{args.kind}, {n} footprints, mean normal error (deg) against {label}: "
+              + "  ".join(f"{name} {np.mean(v):.2f}" for name, v in errors.get(t, {}).items()))
+    print(f"{args.kind}, the truths' own spread (deg, mean over the footprints): "
+          + "  ".join(f"{t} {np.mean(v):.2f}" for t, v in spreads.items()))
     return 0
 
 

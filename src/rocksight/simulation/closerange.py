@@ -139,6 +139,69 @@ class CloseRangeView:
         n = (self.rock.face_normals[near] * weight[:, None]).sum(axis=0)
         return n / np.linalg.norm(n)
 
+    def _surface_samples(self, point: np.ndarray, reach: float, subdivisions: int = 10):
+        """Sub-triangle centroids (S, 3), their areas (S,) and face normals (S, 3) of the rock faces within
+        ``reach`` (plus one edge) of ``point``: the true surface, densely sampled."""
+        tri = self.rock.triangles
+        edge = float(np.max(np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1)))
+        near = np.flatnonzero(np.linalg.norm(self.rock.triangles_center - point, axis=1) <= reach + edge)
+        k = int(subdivisions)
+        i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+        up, down = (i + j) <= k - 1, (i + j) <= k - 2
+        bc = np.vstack([np.column_stack([(i[up] + 1 / 3), (j[up] + 1 / 3)]),
+                        np.column_stack([(i[down] + 2 / 3), (j[down] + 2 / 3)])]) / k
+        w = np.column_stack([1 - bc.sum(axis=1), bc])
+        centres = np.einsum("sk,fkd->fsd", w, tri[near]).reshape(-1, 3)
+        return (centres, np.repeat(self.rock.area_faces[near] / (k * k), len(w)),
+                np.repeat(self.rock.face_normals[near], len(w), axis=0))
+
+    def truth_plane_normal(self, point: np.ndarray, radius: float) -> np.ndarray:
+        """Normal (unit, outward) of the area-weighted least-squares plane of the rock's surface inside the ball
+        B(point, radius): the footprint's mean *plane*, where ``truth_normal`` is its mean *normal*. The two
+        agree on a smooth patch and differ on grain relief (the plane weighs the interior by the lever arm)."""
+        point = np.asarray(point, dtype=np.float64)
+        c, a, _ = self._surface_samples(point, radius)
+        inside = np.linalg.norm(c - point, axis=1) <= radius
+        c, a = c[inside], a[inside]
+        q = c - (c * a[:, None]).sum(axis=0) / a.sum()
+        n = np.linalg.eigh((q * a[:, None]).T @ q)[1][:, 0]
+        return n * np.sign(n @ self.truth_normal(point, radius))
+
+    def truth_seat_normal(self, point: np.ndarray, radius: float) -> np.ndarray:
+        """Axis (unit, outward) of a rigid flat disc of ``radius`` pressed onto the rock along its mean normal
+        (``truth_normal``) at ``point``: the facet of the surface's upper convex hull, within the disc's
+        cylinder, that lies over the disc's centre (the three asperities it rests on). NaN when none is found.
+        On grain relief it differs from the mean normal and plane by degrees: a rigid tool's seat is set by
+        a few asperities, not by the surface's average."""
+        from scipy.spatial import ConvexHull, QhullError
+
+        point = np.asarray(point, dtype=np.float64)
+        mean = self.truth_normal(point, radius)
+        c, _, _ = self._surface_samples(point, 1.5 * radius)
+        ref = np.array([1.0, 0.0, 0.0]) if abs(mean[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = ref - (ref @ mean) * mean
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(mean, e1)
+        q = c - point
+        P = np.column_stack([q @ e1, q @ e2, q @ mean])
+        P = P[P[:, 0] ** 2 + P[:, 1] ** 2 <= radius * radius]
+        try:
+            hull = ConvexHull(P)
+        except (QhullError, ValueError):
+            return np.full(3, np.nan)
+        for simplex, eq in zip(hull.simplices, hull.equations):
+            if eq[2] <= 0:
+                continue  # a lower facet
+            v0, v1, v2 = P[simplex, :2]
+            det = np.cross(v1 - v0, v2 - v0)
+            if abs(det) < 1e-14:
+                continue
+            l1, l2 = np.cross(-v0, v2 - v0) / det, np.cross(v1 - v0, -v0) / det
+            if l1 >= -1e-9 and l2 >= -1e-9 and l1 + l2 <= 1 + 1e-9:
+                n = eq[0] * e1 + eq[1] * e2 + eq[2] * mean
+                return n / np.linalg.norm(n)
+        return np.full(3, np.nan)
+
 
 def _cast(mesh: trimesh.Trimesh, origin: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     origins = np.broadcast_to(origin, directions.shape)
@@ -398,9 +461,11 @@ def _grained(rng: np.random.Generator, rock: trimesh.Trimesh, amplitude: float) 
                            process=False)
 
 
-def _pebbles(rng: np.random.Generator, rock: trimesh.Trimesh, soil: trimesh.Trimesh, n: int,
-             ) -> tuple[trimesh.Trimesh, np.ndarray]:
-    """Pebbles and small stones (0.01-0.12 m) on the soil, crowded round the rock's foot; mesh and colours."""
+def _pebbles(rng: np.random.Generator, rock: trimesh.Trimesh, soil: trimesh.Trimesh, n: int, *,
+             sizes: tuple[float, float] = (0.01, 0.12), near_share: float = 0.6,
+             near_span: tuple[float, float] = (0.7, 1.3)) -> tuple[trimesh.Trimesh, np.ndarray]:
+    """Pebbles and small stones (``sizes``, m, log-uniform) on the soil, ``near_share`` of them crowded round the
+    rock's foot (``near_span`` of its horizontal radius from its centre); mesh and colours."""
     from scipy.spatial import cKDTree
 
     from rocksight.simulation.scenes import _stones
@@ -408,11 +473,11 @@ def _pebbles(rng: np.random.Generator, rock: trimesh.Trimesh, soil: trimesh.Trim
     lo, hi = rock.bounds
     centre = 0.5 * (lo[:2] + hi[:2])
     radius = 0.5 * float(np.max(hi[:2] - lo[:2]))
-    near = rng.uniform(size=n) < 0.6
+    near = rng.uniform(size=n) < near_share
     a = rng.uniform(0, 2 * np.pi, n)
-    d = np.where(near, radius * rng.uniform(0.7, 1.3, n), radius + rng.uniform(0.0, 0.6, n))
+    d = np.where(near, radius * rng.uniform(*near_span, n), radius + rng.uniform(0.0, 0.6, n))
     xy = centre + np.column_stack([np.cos(a), np.sin(a)]) * d[:, None]
-    sizes = np.exp(rng.uniform(np.log(0.01), np.log(0.12), n))
+    sizes = np.exp(rng.uniform(np.log(sizes[0]), np.log(sizes[1]), n))
     tree = cKDTree(soil.vertices[:, :2])
     z = soil.vertices[tree.query(xy)[1], 2] - rng.uniform(0.1, 0.4, n) * sizes
     tone = np.array([0.30, 0.27, 0.24]) * np.exp(rng.normal(0, 0.25, (n, 1)) + rng.normal(0, 0.05, (n, 3)))
@@ -448,6 +513,7 @@ def simulate_camera_view(
     n_pebbles: int | None = None,
     base_distance: float | None = None,
     grain_roughness: float | None = None,
+    ground: str = "plain",
 ) -> CameraView:
     """One rock among soil and pebbles, seen close up by an arm camera; the cloud in the optical frame.
 
@@ -483,6 +549,12 @@ def simulate_camera_view(
     grain_roughness : metres, amplitude of the rock's grain-scale relief (4-8 mm wavelengths, the
         mesh's own resolution: a coarse-grained or pitted surface), default 0-1.2 mm; 0 gives the
         smooth weathered surface alone
+    ground : "plain" (the default) or "cluttered": the rock in a gravel bed on sloping ground, as a field
+        team meets it (judged close-range misses struck soil and gravel grown into the rock's cluster): the
+        ground slopes 0-12 deg under the rock, the rock is sunk 10-50 % of its height (not 10-30 %), and
+        150-600 gravel grains of 0.4-3 cm lie on the soil, 80 % of them 0.8-1.5 rock radii from its centre
+        (touching it), on top of the plain ground's pebbles. Its draws come from a second child of the seed,
+        so the rock, pose and noise are the plain view's of the same seed; ``info["clutter"]`` has them
 
     Returns
     -------
@@ -519,10 +591,29 @@ def simulate_camera_view(
     rock.apply_transform(make_transform(rotation_about(np.array([0.0, 0.0, 1.0]), rng.uniform(0, 2 * np.pi))))
     lo, hi = rock.bounds
     sink = rng.uniform(0.1, 0.3)
+    clutter = None
+    if ground == "cluttered":
+        # The cluttered ground's draws come from a second child of the view's seed: the rock, the pose and the
+        # noise are those the plain ground gives for the same seed.
+        crng = np.random.default_rng(seq.spawn(1)[0] if seq is not None else int(sub.integers(2**63)))
+        clutter = {"sink": float(crng.uniform(0.1, 0.5)), "slope_deg": float(crng.uniform(0.0, 12.0)),
+                   "slope_azimuth": float(crng.uniform(0.0, 2 * np.pi)), "n_gravel": int(crng.integers(150, 601))}
+        sink = clutter["sink"]
+    elif ground != "plain":
+        raise ValueError(f"ground must be plain or cluttered, got {ground!r}")
     rock.apply_translation([0.0, 0.0, -lo[2] - sink * (hi[2] - lo[2])])
     soil = _soil(rng, 1.6, 0.012)
+    if clutter is not None:  # the ground slopes under the rock (its uphill side buried deeper)
+        dip = np.array([np.cos(clutter["slope_azimuth"]), np.sin(clutter["slope_azimuth"])])
+        soil.vertices[:, 2] += np.tan(np.radians(clutter["slope_deg"])) * (soil.vertices[:, :2] @ dip)
     _soil_collar(rng, soil, rock)
     pebbles, pebble_albedo = _pebbles(rng, rock, soil, int(rng.integers(40, 201)) if n_pebbles is None else n_pebbles)
+    if clutter is not None:  # a gravel bed of 0.4-3 cm grains crowded round the rock's foot, touching it
+        gravel, gravel_albedo = _pebbles(crng, rock, soil, clutter["n_gravel"], sizes=(0.004, 0.03), near_share=0.8,
+                                         near_span=(0.8, 1.5))
+        pebble_albedo = np.vstack([pebble_albedo, gravel_albedo])
+        pebbles = trimesh.Trimesh(vertices=np.vstack([pebbles.vertices, gravel.vertices]),
+                                  faces=np.vstack([pebbles.faces, gravel.faces + len(pebbles.vertices)]), process=False)
 
     # view: tilt below the horizon, any azimuth, aimed near the rock's centre, a little roll
     centre = rock.bounds.mean(axis=0)
@@ -650,7 +741,8 @@ def simulate_camera_view(
         "camera_range_to_rock_centre_m": float(np.linalg.norm(rock_c.bounds.mean(axis=0))),
         "rock_share_of_rays": rock_share,
         "n_points": int(len(cloud)), "n_rock_points": int(label.sum()),
-        "n_pebbles": int(len(pebbles.faces) // 20), "base_distance_m": base_distance,
+        "n_pebbles": int(len(pebbles.faces) // 20), "base_distance_m": base_distance, "ground": ground,
+        "clutter": clutter,
         "up_cam": (T_world_cam[:3, :3].T @ np.array([0.0, 0.0, 1.0])).tolist(),
     }
     return CameraView(cloud=cloud, true_points=hits, rock=rock_c, scene=scene, face_class=face_class,
