@@ -263,6 +263,12 @@ def main() -> None:
                   f"{statistics.median(wall[name]) / statistics.median(wall[theirs]):.2f}, "
                   f"CPU {statistics.median(cpu[name]) / statistics.median(cpu[theirs]):.2f} (target <= 0.5); "
                   f"paired per round, CPU: " + ", ".join(f"{a / b:.2f}" for a, b in zip(cpu[name], cpu[theirs])))
+    if args.other_src:
+        theirs = "the same from --other-src, warm"
+        diffs = sorted((a - b) * 1e3 for a, b in zip(cpu[ours], cpu[theirs]))
+        print(f"this tree - --other-src, paired per round: CPU median {statistics.median(diffs):+.0f} ms "
+              f"({sum(d < 0 for d in diffs)} of {len(diffs)} rounds less; sorted: "
+              + ", ".join(f"{d:+.0f}" for d in diffs) + ")")
     print(f"the numpy path wrote the same labels and clusters: {same_numpy}")
     print(f"with two BLAS threads, the same labels and clusters: {same_blas}; with two kernel threads: {same_one}")
     if same is not None:
