@@ -10,7 +10,8 @@ from rocksight.segmentation.decision import (COLUMNS, CRITERIA, DecisionThreshol
 T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=20.0, ground_turn_deg=6.0,
                        max_cylinder_axial=0.08, min_cylinder_roundness=0.3, max_trunk_axis_angle=25.0,
                        min_trunk_slenderness=2.0, min_log_slenderness=3.5, min_steep_fraction=0.12, heap_min_slope=15.0,
-                       heap_max_base_ratio=0.5)
+                       heap_max_base_ratio=0.5, max_round_axial=0.012, max_circle_rms=0.06,
+                       max_circle_noise=2.0)
 
 # a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
 BOULDER = dict(points=2000.0, area=0.8, h05=0.02, rest_h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
@@ -20,7 +21,8 @@ BOULDER = dict(points=2000.0, area=0.8, h05=0.02, rest_h05=0.02, h50=0.2, h90=0.
                facing=0.6, axis_length=0.8, cross_width=1.0, cross_depth=0.4, roundness=0.45, residual_rel=1.0,
                turn_median_deg=8.0, chroma_r=0.34, chroma_g=0.33, chroma_spread=0.01,
                trimmed_axial=0.04, trimmed_axis_up_deg=60.0, trimmed_length=0.7, trimmed_width=0.9,
-               trimmed_roundness=0.45)
+               trimmed_roundness=0.45, trimmed_radius=0.5, trimmed_circle_rms=0.12,
+               trimmed_circle_noise=10.0)
 
 
 def table(*rows):
@@ -67,6 +69,28 @@ CASES = {
     # standing, the section does not matter: a strip of bark seen from one side is flat
     "cylinder_strip": (cylinder(0.02, 0.02, 8.0, width=0.44, length=0.8),
                        cylinder(0.02, 0.02, 8.0, width=0.44, length=2.3)),
+    # a stump: standing, three quarters of it round at one radius (0.45 m across, 0.3 m tall: no slenderness);
+    # a rounded boulder whose upright trimmed fit is as tight and round has a radius that changes with height
+    "cylinder_stump": (variant(trimmed_axial=0.005, trimmed_axis_up_deg=8.0, trimmed_length=0.5, trimmed_width=0.6,
+                               trimmed_roundness=0.9, trimmed_radius=0.32, trimmed_circle_rms=0.126,
+                               trimmed_circle_noise=6.6),
+                       variant(trimmed_axial=0.004, trimmed_axis_up_deg=2.0, trimmed_length=0.3, trimmed_width=0.45,
+                               trimmed_roundness=0.55, trimmed_radius=0.24, trimmed_circle_rms=0.038,
+                               trimmed_circle_noise=1.8)),
+    # ... and a boulder seen side-on with a standing trimmed fit round at one radius but not tight (0.023)
+    # a small stump in a noisy scan: off its circle by 0.15 of its radius, but that is 1.6 x the ground's noise
+    "cylinder_stumpnoisy": (variant(trimmed_axial=0.005, trimmed_axis_up_deg=2.0, trimmed_length=0.4,
+                                    trimmed_width=0.3, trimmed_roundness=0.5, trimmed_radius=0.15,
+                                    trimmed_circle_rms=0.15, trimmed_circle_noise=2.3),
+                            variant(trimmed_axial=0.005, trimmed_axis_up_deg=2.0, trimmed_length=0.4,
+                                    trimmed_width=0.3, trimmed_roundness=0.5, trimmed_radius=0.15,
+                                    trimmed_circle_rms=0.15, trimmed_circle_noise=1.6)),
+    "cylinder_stumploose": (variant(trimmed_axial=0.023, trimmed_axis_up_deg=9.0, trimmed_length=0.22,
+                                    trimmed_width=0.38, trimmed_roundness=0.53, trimmed_radius=0.17,
+                                    trimmed_circle_rms=0.039, trimmed_circle_noise=1.3),
+                            variant(trimmed_axial=0.007, trimmed_axis_up_deg=9.0, trimmed_length=0.22,
+                                    trimmed_width=0.38, trimmed_roundness=0.53, trimmed_radius=0.17,
+                                    trimmed_circle_rms=0.039)),
     # a gravel heap at its angle of repose: no steep flank, mostly flank (median slope 30 deg) ...
     "heap": (variant(steep_share=0.03, slope_median_deg=6.0, tilt2_mean=0.97),  # ... a slab: flat top, short flanks
              variant(steep_share=0.03, slope_median_deg=30.0, tilt2_mean=0.75)),

@@ -61,6 +61,26 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     cluster), a sawn end face seen alone (a flat disc), a stump shorter than it is wide or a trunk whose foot grew
     together with the ground (kept). Bark colour is not used: bark, soil and many rocks share the same browns and
     greys.
+
+    A stump is the short case of the standing cylinder: wood is round at one radius about its upright axis over its
+    whole height, however short it is cut, while a rock at rest has no upright side of one radius (a rounded
+    boulder's horizontal radius changes with height, so only a narrow girth of it stands vertical; a block's
+    upright faces meet at edges). So a standing cluster needs no slenderness when three quarters of it are such a
+    cylinder: the trimmed fit's axis within ``max_trunk_axis_angle`` of up, its kept normals' mean (n . axis)^2 at
+    most ``max_round_axial`` (tighter than ``max_trimmed_axial``), their roundness at least
+    ``min_cylinder_roundness`` and the kept points within ``max_circle_rms`` x the radius of one circle round the
+    axis (``circle_fit``, ``trimmed_circle_rms``) or within ``max_circle_noise`` x the ground's noise of it (a small
+    stump in a noisy scan: 2 cm of range noise on a 0.1 m radius is 0.15 of it; ``trimmed_circle_noise``), on
+    ``ROUND_MIN_POINTS`` points or more. Measured on the tunable scenes (S1-S3, the presets, holdout1, forest
+    and river_bar with stumps, the forest at 2 cm range noise from 2-3 stations; clusters of >= 80 points):
+    stumps 0.0015-0.007 axial at 1 cm noise, 0.003-0.014 at 2 cm, circle RMS 0.028-0.045 of the radius at 1 cm
+    and 1.5-1.9 x the ground's noise at 2 cm; every rock cluster standing that way at 0.023 axial and above, or
+    under 0.3 roundness (block faces, outcrop walls), or off the circle (an upright rounded block, 0.004 axial,
+    0.90 roundness, circle RMS 0.126 of its radius, 6.6 x the noise). On ideal ellipsoids seen side-on the axial
+    is 0.04-0.09 and the circle RMS 0.045-0.055: the axial test does most of the work, the circle the rest.
+    Fooled by a rock pillar or a
+    rounded block with upright sides of one radius (dropped), by a stump grown together with the ground or litter
+    round it, a tilted or split stump, or one seen as a few dozen points (kept).
 ``heap``
     Loose material (gravel heaps, scree, soil mounds) stands AT its angle of
     repose (25-40 deg) and never steeper: fewer than ``min_steep_fraction`` of
@@ -164,6 +184,13 @@ COLUMNS = {
     "trimmed_length": "m: the trimmed cylinder's points' extent along its axis (p95 - p05)",
     "trimmed_width": "m: their extent across it (p95 - p05 along the major axis of their cross-section)",
     "trimmed_roundness": "roundness (as ``roundness``) of the trimmed cylinder's points round its axis",
+    "trimmed_radius": "m: radius of the circle the trimmed cylinder's points lie on across its axis (an algebraic "
+                      "circle fit to their cross-section, ``circle_fit``)",
+    "trimmed_circle_rms": "RMS distance of those points from that circle over its radius (~0 on one round cylinder "
+                          "at one radius: a log, a stump; larger where the radius changes along the axis)",
+    "trimmed_circle_noise": "the same RMS in metres over the support surface's noise (its median neighbourhood "
+                            "residual, as ``residual_rel``): ~1.5 where a cylinder's points are off their circle by "
+                            "the range noise alone (nan without a ground residual)",
     "residual_rel": "median RMS distance of a point's neighbourhood from its own plane (sqrt lambda3), over the "
                     "same of the support surface: 1 = as smooth as the ground under its noise, > 1 rougher",
     "turn_median_deg": "median angle between the normals of neighbour pairs inside the cluster",
@@ -192,6 +219,9 @@ class DecisionThresholds:
     heap_min_slope: float
     heap_max_base_ratio: float
     max_trimmed_axial: float = 0.02  # max_cylinder_axial of the trimmed cylinder (three quarters); 0 = off
+    max_round_axial: float = 0.0  # a standing trimmed cylinder this tight and round at one radius: no slenderness; 0 = off
+    max_circle_rms: float = 0.0  # ... its points' RMS off one circle round the axis, over the radius, at most this
+    max_circle_noise: float = 0.0  # ... or that RMS in metres at most this x the ground's noise (a noisy scan)
     heap_band_min_slope: float = 0.0  # deg; 0 = the slope band off
     heap_band_max_slope: float = 0.0  # deg
     heap_band_min_width: float = 0.0  # m: and at least this wide (a slope of loose material, not one rock facet)
@@ -201,6 +231,11 @@ class DecisionThresholds:
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
 
+
+# The fewest points of a cluster the standing-round test is applied to: below this its trimmed fit and circle are
+# noise (on the tunable scenes a 40-point fragment of a rock, S2 seed 2, passed them by chance; the stumps the test
+# took had 236 points and more).
+ROUND_MIN_POINTS = 100
 
 # A grain is resolved (its own faces carry their own normals, growth can tell it from its neighbours) when it spans
 # at least this many sampling steps.
@@ -239,6 +274,14 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
                 | (cylinder_of(table["trimmed_axial"], t.max_trimmed_axial, table["trimmed_axis_up_deg"],
                                table["trimmed_length"], table["trimmed_width"], table["trimmed_roundness"])
                    & (t.max_trimmed_axial > 0)))
+    # or it stands, and three quarters of it are round at one radius about that upright axis, however short: a
+    # stump (a rock at rest has no upright side of one radius: its horizontal radius changes with height)
+    cylinder |= ((table["trimmed_axis_up_deg"] <= t.max_trunk_axis_angle) & (table["trimmed_axial"] <= t.max_round_axial)
+                 & (table["trimmed_roundness"] >= t.min_cylinder_roundness)
+                 & ((table["trimmed_circle_rms"] <= t.max_circle_rms)
+                    | (table["trimmed_circle_noise"] <= t.max_circle_noise))
+                 & (table["points"] >= ROUND_MIN_POINTS)
+                 & (t.max_round_axial > 0))
     # at its angle of repose: a heap seen whole (no steep flank, mostly sloping, a crown allowed), or a slope of
     # loose material seen in part (its whole extent inclined within one band: no flat part, no steep part)
     whole = (table["steep_share"] < t.min_steep_fraction) & (table["slope_median_deg"] >= t.heap_min_slope)
@@ -349,6 +392,9 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     t["trimmed_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(cvecs[:, 0, :] @ up), 0.0, 1.0)))
     t["trimmed_length"], t["trimmed_width"], _, t["trimmed_roundness"] = _cylinder_extents(
         np.compress(on, pts, axis=0), np.compress(on, nrm, axis=0), np.compress(on, c), cvecs, k)
+    t["trimmed_radius"], t["trimmed_circle_rms"] = circle_fit(np.compress(on, pts, axis=0), np.compress(on, c), cvecs, k)
+    t["trimmed_circle_noise"] = (t["trimmed_circle_rms"] * t["trimmed_radius"] / ground_residual
+                                 if ground_residual > 0 else np.full(k, np.nan))
     t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k, inside_pairs))
     if residual is None or not ground_residual > 0:
         t["residual_rel"] = np.full(k, np.nan)
@@ -648,6 +694,42 @@ def trimmed_cylinder(normals: np.ndarray, labels: np.ndarray, k: int,
         vals, vecs = _normal_eigen(normals, labels, k, weights=on.astype(np.float64))
         axial = vals[:, 0]
     return axial, vecs, on
+
+
+def circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(k,) radius and (k,) relative RMS of one circle fitted to each cluster's points across its axis.
+
+    The points are projected on the plane across the axis ``vecs[:, 0]`` (rows as ``_normal_eigen`` returns
+    them) and centred on their cluster's mean there; an algebraic circle (x^2 + y^2 + D x + E y + F = 0, least
+    squares, one 3 x 3 solve per cluster) gives the centre and radius, then the RMS of the points' distances
+    from the centre minus the radius, over the radius. On a round cylinder of one radius (a log or a stump
+    seen from one side, bark and noise included) that is a few per cent; on a body whose radius about the axis
+    changes along it (a rounded boulder) or whose section is no circle (a block's corner, a slab's edge) it is
+    larger. A flat face fits a huge circle with a small relative RMS: the radius says so (compare it with the
+    cluster's width), and so does the roundness of its normals. Fewer than 3 points: NaN.
+    """
+    e1, e2 = (np.take(vecs[:, j, :], labels, axis=0) for j in (2, 1))
+    n = np.bincount(labels, minlength=k).astype(np.float64)
+    w = np.maximum(n, 1.0)
+    x, y = np.einsum("ij,ij->i", xyz, e1), np.einsum("ij,ij->i", xyz, e2)
+    x = x - np.take(np.bincount(labels, weights=x, minlength=k) / w, labels)
+    y = y - np.take(np.bincount(labels, weights=y, minlength=k) / w, labels)
+    r2 = x * x + y * y
+    s = lambda v: np.bincount(labels, weights=v, minlength=k)  # noqa: E731
+    sxx, sxy, syy, sx, sy = s(x * x), s(x * y), s(y * y), s(x), s(y)
+    a = np.stack([np.stack([sxx, sxy, sx], 1), np.stack([sxy, syy, sy], 1), np.stack([sx, sy, n], 1)], 1)
+    b = -np.stack([s(x * r2), s(y * r2), s(r2)], 1)
+    ok = n >= 3
+    sol = np.full((k, 3), np.nan)
+    if ok.any():
+        a_ok = a[ok] + np.eye(3)[None] * 1e-12 * np.maximum(sxx[ok] + syy[ok], 1e-12)[:, None, None]
+        sol[ok] = np.linalg.solve(a_ok, b[ok][..., None])[..., 0]
+    cx, cy = -0.5 * sol[:, 0], -0.5 * sol[:, 1]
+    radius = np.sqrt(np.maximum(cx**2 + cy**2 - sol[:, 2], 0.0))
+    d = np.hypot(x - np.take(cx, labels), y - np.take(cy, labels)) - np.take(radius, labels)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.sqrt(s(d * d) / w) / radius
+    return np.where(ok, radius, np.nan), np.where(ok, rms, np.nan)
 
 
 def _horizontal_extents(plane: np.ndarray, labels: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

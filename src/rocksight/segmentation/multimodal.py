@@ -203,6 +203,12 @@ class RockSegmenter:
         ``min_cylinder_roundness``), and at least ``min_trunk_slenderness`` x
         as long as wide when its axis is within ``max_trunk_axis_angle`` of up,
         ``min_log_slenderness`` x when it lies (see ``segmentation.decision``).
+    max_round_axial, max_circle_rms, max_circle_noise : float
+        Or it stands and is round at one radius, however short (a stump): the
+        trimmed fit's mean (n . axis)^2 at most ``max_round_axial`` and its
+        points' RMS off one circle round the axis at most ``max_circle_rms`` x
+        its radius or ``max_circle_noise`` x the ground's noise (0 = off; see
+        ``segmentation.decision``).
     steep_angle : float, radians
     min_steep_fraction : float
     heap_min_slope : float, radians
@@ -237,6 +243,7 @@ class RockSegmenter:
                  support_sigmas: float = 2.5, flank_hops: int = 2, flank_normal_angle: float = math.radians(40.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08, max_trimmed_axial: float = 0.02,
+                 max_round_axial: float = 0.012, max_circle_rms: float = 0.06, max_circle_noise: float = 2.0,
                  min_cylinder_roundness: float = 0.3, max_trunk_axis_angle: float = math.radians(25.0),
                  min_trunk_slenderness: float = 2.0, min_log_slenderness: float = 3.5, steep_angle: float = math.radians(50.0),
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
@@ -291,6 +298,8 @@ class RockSegmenter:
         self.turn_noise_factor = float(turn_noise_factor)
         self.max_cylinder_axial = float(max_cylinder_axial)
         self.max_trimmed_axial = float(max_trimmed_axial)
+        self.max_round_axial, self.max_circle_rms = float(max_round_axial), float(max_circle_rms)
+        self.max_circle_noise = float(max_circle_noise)
         self.min_cylinder_roundness = float(min_cylinder_roundness)
         self.max_trunk_axis_angle = float(max_trunk_axis_angle)
         self.min_trunk_slenderness = float(min_trunk_slenderness)
@@ -576,6 +585,8 @@ class RockSegmenter:
             max_base_height=max(self.max_base_height, 4.0 * th["radius"]),  # floor: follows the cloud's scale
             turn_limit_deg=math.degrees(limit), ground_turn_deg=math.degrees(floor),
             max_cylinder_axial=self.max_cylinder_axial, max_trimmed_axial=self.max_trimmed_axial,
+            max_round_axial=self.max_round_axial, max_circle_rms=self.max_circle_rms,
+            max_circle_noise=self.max_circle_noise,
             min_cylinder_roundness=self.min_cylinder_roundness,
             max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
             min_trunk_slenderness=self.min_trunk_slenderness, min_log_slenderness=self.min_log_slenderness,
