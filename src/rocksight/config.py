@@ -87,6 +87,12 @@ class SegmentationConfig:
     heap_band_max_slope: float = param(62.0, "deg", "heap, scree: and the steepest tenth at most this (no steep flank: the angle of repose plus the grains' and the noise's scatter)")
     loose_sheet_slope: list = param([25.0, 42.0], "deg", "loose sheet (scree with boulders on it): a cluster's fitted smooth surface lies within this slope band (10th-90th percentile) over its whole extent ...")
     loose_sheet_width: float = param(1.0, "m", "... is at least this wide and has rocks standing out of it: the sheet's points leave the cluster, the rocks stay; 0 = off")
+    loose_grain_cell: float = param(0.0, "m", "loose (a sheet or heap of grains the cloud resolves: gravel, scree at field resolution): a kept cluster low-passed over cubic cells of this size (one plane per cell; 0.3 measured) ...; 0 = off (the default: judged holdout2 and holdout3 lose rocks with it on, see segmentation/loose.py)")
+    loose_grain_max_steep: float = param(0.15, "", "loose: ... has at most this share of its points on cell planes steeper than steep_angle (nowhere steeper than loose material stands) ...")
+    loose_grain_min_slope: float = param(12.0, "deg", "loose: ... its cell planes' median slope is at least this (at an angle of repose, not a flat top) ...")
+    loose_grain_max_convexity: float = param(0.5, "1/m", "loose: ... the median curvature of its neighbour pairs (normals turned up; > 0 convex) is at most this (as many creases between grains as grain tops: no one convex body) ...")
+    loose_grain_min_turn_ratio: float = param(1.2, "", "loose: ... its median neighbour normal turn is at least this x the ground's (rough at the grains' scale; a smooth rock facet turns as the ground does) ...")
+    loose_grain_min_points: int = param(100, "points", "loose: ... it has at least this many points and spreads to the ground (heap_max_base_ratio): dropped, reason loose")
 
 
 @dataclass

@@ -19,6 +19,7 @@ from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, clust
                                              split_loose_sheets,
                                              percentiles, table_rows)
 from rocksight.segmentation.ground import ground_model, horizontal_axes, up_direction
+from rocksight.segmentation.loose import LooseMaterial
 from rocksight.segmentation.growing import connected_regions, growth_edges, regions_from_seeds
 from rocksight.segmentation.refine import drop_small_clusters, merge_close_clusters
 from rocksight.segmentation.result import (SegmentationResult, compact_cluster_ids, empty_result,
@@ -227,6 +228,17 @@ class RockSegmenter:
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
+    loose_grain_cell : float, metres
+        Beyond the paper: a cluster kept by the decision that is a sheet or heap
+        of resolved grains is dropped (reason ``loose``,
+        ``segmentation.loose.LooseMaterial``): low-passed over cells of this
+        size at most ``loose_grain_max_steep`` of it steeper than
+        ``steep_angle`` and its median slope at least ``loose_grain_min_slope``
+        (deg), its median pair curvature at most ``loose_grain_max_convexity``
+        (1/m), its normals turning at least ``loose_grain_min_turn_ratio`` x the
+        ground's, at least ``loose_grain_min_points`` points, spreading down to
+        the ground (``heap_max_base_ratio``); 0 = off (the default: the
+        judged sets lose rocks with 0.3 on).
     """
 
     def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
@@ -251,6 +263,9 @@ class RockSegmenter:
                  heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
+                 loose_grain_cell: float = 0.0, loose_grain_max_steep: float = 0.15,
+                 loose_grain_max_convexity: float = 0.5, loose_grain_min_slope: float = 12.0,
+                 loose_grain_min_turn_ratio: float = 1.2, loose_grain_min_points: int = 100,
                  flank_min_share: float = 0.4, flank_min_resolution: float = 0.007,
                  shed_soil: bool = True, foot_min_tilt: float = math.radians(40.0)) -> None:
         if radius < 0 or radius_neighbours < 3:
@@ -313,6 +328,17 @@ class RockSegmenter:
         self.heap_grain_size = float(heap_grain_size)  # metres
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
+        self.loose_grain_cell = float(loose_grain_cell)  # metres
+        self.loose_grain_max_steep = float(loose_grain_max_steep)
+        self.loose_grain_max_convexity = float(loose_grain_max_convexity)  # 1/m
+        self.loose_grain_min_slope = float(loose_grain_min_slope)  # degrees, as loose_sheet_slope
+        self.loose_grain_min_turn_ratio = float(loose_grain_min_turn_ratio)
+        self.loose_grain_min_points = int(loose_grain_min_points)
+        self.loose_grains = LooseMaterial(
+            cell=self.loose_grain_cell, steep_angle=self.steep_angle, max_steep_share=self.loose_grain_max_steep,
+            max_convexity=self.loose_grain_max_convexity, min_slope_deg=self.loose_grain_min_slope,
+            min_turn_ratio=self.loose_grain_min_turn_ratio, max_base_ratio=self.heap_max_base_ratio,
+            min_points=self.loose_grain_min_points)
         self.flank_fragments_only = bool(flank_fragments_only)
         self.flank_min_share = float(flank_min_share)
         self.flank_min_resolution = float(flank_min_resolution)  # metres
@@ -554,6 +580,10 @@ class RockSegmenter:
         thresholds = self._thresholds(feats.normals, pairs, support, th, ground=ground)
         if self.support_surface:
             keep, reason = decide(table, thresholds)
+            # beyond the criteria of the table: a kept cluster that is a sheet of resolved grains (loose.py)
+            keep, reason = self.loose_grains.reject(clusters, keep, reason, xyz=xyz, normals=feats.normals, up=up,
+                                                    pairs=pairs, height=height,
+                                                    ground_turn_deg=thresholds.ground_turn_deg)
         else:
             keep, reason = np.ones(k, dtype=bool), [None] * k
         th["decision"] = thresholds.as_dict()
