@@ -61,7 +61,7 @@ def test_a_colourless_boulder_keeps_its_foot():
     assert np.mean(with_feet[rock]) > 0.95
 
 
-def test_with_colour_the_foot_goes_on_below_the_ground_median_only_where_it_is_steeper_than_the_ground():
+def test_the_foot_goes_on_below_the_ground_median_only_where_it_is_steeper_than_the_ground():
     # a chain: a rock point, then band points below the ground's median tilted 60 and 50 deg (the flank under
     # the burial line), one tilted 30 deg (ground blurred by the rock's face: beyond the band's 90th percentile
     # but under foot_min_tilt), then level ground below the median
@@ -77,15 +77,17 @@ def test_with_colour_the_foot_goes_on_below_the_ground_median_only_where_it_is_s
     tilt = np.radians(np.r_[70.0, 60.0, 50.0, 30.0, np.linspace(0.0, 5.0, n - 4)])
     normals = np.c_[np.sin(tilt), np.zeros(n), np.cos(tilt)]
 
-    def feet(hops, chain_tilt=normals, heights=height, **kw):
+    def feet(hops, chain_tilt=normals, heights=height, color=grey, **kw):
         seg = RockSegmenter(foot_hops=hops, **kw)
-        out = seg._recover_feet(clusters, pairs, np.ones(n - 1, bool), grey, heights, support, dict(th),
+        out = seg._recover_feet(clusters, pairs, np.ones(n - 1, bool), color, heights, support, dict(th),
                                 normals=chain_tilt)
         return np.flatnonzero(out == 0).tolist()
 
     assert feet(3) == [0, 1, 2]  # the two steep points; the 30 deg one is under foot_min_tilt (40 deg)
     assert feet(3, foot_min_tilt=0.0) == [0]  # off: nothing below the ground's median, as before
     assert feet(3, foot_min_tilt=np.radians(25.0)) == [0, 1, 2, 3]
+    assert feet(3, color=None) == [0, 1, 2]  # colourless: the same flank points (tilted beyond the band's too)
+    assert feet(3, color=None, foot_min_tilt=0.0) == [0]
     steep = np.c_[np.ones(n), np.zeros(n), np.zeros(n)]  # every normal horizontal: none beyond the band's own
     assert feet(40, chain_tilt=steep) == [0]
     deep = height.copy()

@@ -163,7 +163,6 @@ class RockSegmenter:
         (down to the band's lower edge) whose normal is tilted from up by
         more than this and by more than 90 % of the band's normals are: the
         flank going on under the burial line (see ``_recover_feet``); 0 = off.
-        Needs colour.
     reclaim_distance : float, metres
         Beyond the paper: how far from an accepted rock the local two-class
         colour model (``_reclaim_by_color``) may reclaim support-band points
@@ -763,8 +762,8 @@ class RockSegmenter:
         flanks). What fools it: sloping ground (a bank, a ditch wall) or a
         steep soil collar against the rock, up to the hop limit.
 
-        With colour, the foot also goes on below the ground's median
-        (``foot_min_tilt``): range noise puts half of the rock-ground
+        The foot also goes on below the ground's median (``foot_min_tilt``),
+        with colour or without: range noise puts half of the rock-ground
         contact's points under the median (h < 0), and those of the rock keep
         the tilt of its flank, steeper than ``foot_min_tilt`` (40 deg) and than
         90 % of the band's normals, while the ground beside it lies level: the
@@ -775,16 +774,21 @@ class RockSegmenter:
         out: without the angle test the tall blocks of ``blocks`` seed 1 took
         a ring of it (soil false rock +465 points, at 40 deg +64). Down to the
         band's lower edge (``support_sigmas`` noise sigmas under the
-        surface), through the same passing pairs and hop limit. What fools
-        it: a steep soil bank or collar, or gravel, of the rock's colour
-        against it, and ground normals turned by sparse, noisy sampling, up to
-        the hop limit.
+        surface), through the same passing pairs and hop limit. On a
+        colourless cloud every foot point is tilted beyond the ground's normals
+        already, and the rule adds the depth under the median for those
+        steeper than 40 deg (colourless S1, S2, S3 seed 0, S1 seed 2, holdout1
+        1000 and 1004, blocks seed 1: mean IoU 0.786 -> 0.795, no scene lower;
+        the real river bar's boulders gain 216 foot points, the cobble bed
+        none). What fools it: a steep soil bank or collar, or gravel, of the
+        rock's colour against it, and ground normals turned by sparse, noisy
+        sampling, up to the hop limit.
         """
         if not self.support_surface or self.foot_hops <= 0 or not (clusters >= 0).any():
             th["foot_hops"] = 0
             return clusters
         allowed = support & (height >= 0.0)
-        if color is not None and self.foot_min_tilt > 0:
+        if self.foot_min_tilt > 0:
             # the flank under the burial line: a rock's foot goes on below the ground's median, where range noise
             # puts half of the contact's points, and there it keeps the flank's tilt, which ground lacks
             flank = _tilted_beyond_ground(normals, th["up"], support)
