@@ -200,9 +200,9 @@ static int grid_grow(Grid *g) {
     return 0;
 }
 
-/* 0 on success; 1: out of memory; 2: the grid's keys would overflow (the caller falls back).
- * bounds: (6,) the points' minimum and maximum per coordinate. */
-static int grid_build(Grid *g, const double *xyz, int64_t n, double h, const double *bounds) {
+/* An empty grid of cells h over the box bounds (6,) (the points' minimum and maximum per coordinate), room
+ * for n points: 0, 1 out of memory, 2 the grid's keys would overflow. */
+static int grid_init(Grid *g, int64_t n, double h, const double *bounds) {
     memset(g, 0, sizeof(*g));
     g->h = h;
     g->inv_h = 1.0 / h;
@@ -221,31 +221,42 @@ static int grid_build(Grid *g, const double *xyz, int64_t n, double h, const dou
     g->cell_key = g->point_cell + rows;
     g->order = g->point_cell + 2 * rows;
     for (int64_t s = 0; s < g->capacity; ++s) g->slots[s].key = -1;
-    int64_t n_cells = 0, last_key = -1, last_cell = -1;
+    return 0;
+}
+
+/* The cell of key, a new one (the next id) if the grid has none yet; -1 out of memory. */
+static inline int64_t grid_cell_of(Grid *g, int64_t key) {
+    uint64_t mask = (uint64_t)g->capacity - 1;
+    uint64_t s = mix64((uint64_t)key) & mask;
+    while (g->slots[s].key >= 0 && g->slots[s].key != key) s = (s + 1) & mask;
+    if (g->slots[s].key >= 0) return g->slots[s].cell;
+    const int64_t cell = g->n_cells++;
+    g->slots[s].key = key;
+    g->slots[s].cell = cell;
+    g->cell_key[cell] = key;
+    if (2 * g->n_cells > g->capacity && grid_grow(g)) return -1;
+    return cell;
+}
+
+/* 0 on success; 1: out of memory; 2: the grid's keys would overflow (the caller falls back).
+ * bounds: (6,) the points' minimum and maximum per coordinate. */
+static int grid_build(Grid *g, const double *xyz, int64_t n, double h, const double *bounds) {
+    int rc = grid_init(g, n, h, bounds);
+    if (rc) return rc;
+    int64_t last_key = -1, last_cell = -1;
     for (int64_t i = 0; i < n; ++i) {
         const double *p = xyz + 3 * i;
         int64_t cx = (int64_t)grid_fraction(g, 0, p[0]) + 1, cy = (int64_t)grid_fraction(g, 1, p[1]) + 1,
                 cz = (int64_t)grid_fraction(g, 2, p[2]) + 1; /* a cast is floor: the fractions are >= 0 */
         int64_t key = cx + g->dims[0] * (cy + g->dims[1] * cz);
         if (key != last_key) { /* scan-ordered clouds: often the previous point's cell */
-            uint64_t mask = (uint64_t)g->capacity - 1;
-            uint64_t s = mix64((uint64_t)key) & mask;
-            while (g->slots[s].key >= 0 && g->slots[s].key != key) s = (s + 1) & mask;
-            if (g->slots[s].key < 0) {
-                g->slots[s].key = key;
-                g->slots[s].cell = n_cells;
-                g->cell_key[n_cells] = key;
-                g->n_cells = ++n_cells;
-                last_cell = n_cells - 1;
-                if (2 * n_cells > g->capacity && grid_grow(g)) return 1;
-            } else {
-                last_cell = g->slots[s].cell;
-            }
+            last_cell = grid_cell_of(g, key);
+            if (last_cell < 0) return 1;
             last_key = key;
         }
         g->point_cell[i] = last_cell;
     }
-    g->n_cells = n_cells;
+    const int64_t n_cells = g->n_cells;
     g->cell_start = (int64_t *)calloc((size_t)n_cells + 1, sizeof(int64_t));
     if (!g->cell_start) return 1;
     for (int64_t i = 0; i < n; ++i) g->cell_start[g->point_cell[i] + 1]++;
@@ -263,42 +274,18 @@ static int grid_build(Grid *g, const double *xyz, int64_t n, double h, const dou
  * over 4, exactly the coarse cell of each of its points: (v - lo) / (4 h) is (v - lo) / h over 4 in floating
  * point too, a power of two), in fine's order; point_cell is not filled. 0, 1 out of memory, 2 overflow. */
 static int grid_coarsen(Grid *g, const Grid *fine, int64_t n, const double *bounds) {
-    memset(g, 0, sizeof(*g));
-    g->h = fine->h * 4.0;
-    g->inv_h = 1.0 / g->h;
-    for (int d = 0; d < 3; ++d) {
-        g->lo[d] = bounds[d];
-        double cells = floor((bounds[3 + d] - bounds[d]) * g->inv_h) + 3.0;
-        if (!(cells < 2e6)) return 2;
-        g->dims[d] = (int64_t)cells;
-    }
-    if ((double)g->dims[0] * (double)g->dims[1] * (double)g->dims[2] >= 4e18) return 2;
-    const int64_t nf = fine->n_cells, rows = n ? n : 1;
-    g->capacity = 1024;
-    g->slots = (Slot *)malloc(sizeof(Slot) * (size_t)g->capacity);
-    g->point_cell = (int64_t *)big_alloc(sizeof(int64_t) * 3 * (size_t)rows); /* point_cell, cell_key, order */
+    int rc = grid_init(g, n, fine->h * 4.0, bounds);
+    if (rc) return rc;
+    const int64_t nf = fine->n_cells;
     int64_t *of = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nf ? nf : 1)); /* the coarse cell of each fine one */
-    if (!g->slots || !g->point_cell || !of) { free(of); return 1; }
-    g->cell_key = g->point_cell + rows;
-    g->order = g->point_cell + 2 * rows;
-    for (int64_t s = 0; s < g->capacity; ++s) g->slots[s].key = -1;
+    if (!of) return 1;
     const int64_t f0 = fine->dims[0], f1 = fine->dims[1];
     for (int64_t c = 0; c < nf; ++c) {
         int64_t key = fine->cell_key[c];
         int64_t cx = key % f0, cy = (key / f0) % f1, cz = key / (f0 * f1); /* fine's coordinates, >= 1 */
         key = ((cx - 1) / 4 + 1) + g->dims[0] * (((cy - 1) / 4 + 1) + g->dims[1] * ((cz - 1) / 4 + 1));
-        uint64_t mask = (uint64_t)g->capacity - 1;
-        uint64_t s = mix64((uint64_t)key) & mask;
-        while (g->slots[s].key >= 0 && g->slots[s].key != key) s = (s + 1) & mask;
-        if (g->slots[s].key < 0) {
-            g->slots[s].key = key;
-            g->slots[s].cell = g->n_cells;
-            g->cell_key[g->n_cells] = key;
-            of[c] = g->n_cells++;
-            if (2 * g->n_cells > g->capacity && grid_grow(g)) { free(of); return 1; }
-        } else {
-            of[c] = g->slots[s].cell;
-        }
+        of[c] = grid_cell_of(g, key);
+        if (of[c] < 0) { free(of); return 1; }
     }
     g->cell_start = (int64_t *)calloc((size_t)g->n_cells + 1, sizeof(int64_t));
     int64_t *fill = (int64_t *)malloc(sizeof(int64_t) * (size_t)(g->n_cells ? g->n_cells : 1));
