@@ -131,8 +131,8 @@ typedef struct {
     Slot *slots;
     int64_t *cell_start; /* (n_cells + 1) start of each cell's points in `order` */
     int64_t *cell_key;   /* (n_cells) */
-    int64_t *order;      /* (n) point indices, grouped by cell, ascending within a cell */
-    int64_t *point_cell; /* (n) cell id of each point */
+    int64_t *order;      /* (n) point indices, grouped by cell, ascending within one (grid_coarsen: fine cells') */
+    int64_t *point_cell; /* (n) cell id of each point (not filled by grid_coarsen) */
     int64_t dims[3];
     double lo[3];
     double h, inv_h;
