@@ -199,11 +199,11 @@ def test_a_rock_without_a_seatable_spot_is_struck_before_the_next_rock_is_tried(
     planner = SamplingPlanner(arm)
     seatable = planner._rank_seatable
 
-    def none_on_the_near_rock(pts, up):
+    def none_on_the_near_rock(pts, up, support=None):
         if len(pts) == len(near):
             return Candidates(index=np.zeros(0, np.int64), kappa=np.zeros(0), centroid=pts.mean(axis=0),
                               threshold=float("nan"))
-        return seatable(pts, up)
+        return seatable(pts, up, support)
 
     planner._rank_seatable = none_on_the_near_rock
     plan = planner.plan(xyz, ids, T_base_cam=T_BASE_CAM)

@@ -45,7 +45,7 @@ from rocksight.geometry.neighbors import radius_graph
 from rocksight.sampling.surface import _frame
 
 __all__ = ["Candidates", "SupportPlane", "curvature", "voxel_centroids", "rank_candidates", "rank_seatable",
-           "support_floor", "support_plane", "upper_floor"]
+           "support_envelope", "support_floor", "support_plane", "upper_floor"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -285,6 +285,72 @@ def support_plane(pts: np.ndarray, ground: np.ndarray, up: np.ndarray, *, margin
     return SupportPlane(origin=origin, up=up, a=a, b=b, coef=coef)
 
 
+ENVELOPE_CELL = 0.04  # m: the horizontal cells of the support envelope (a few grains of gravel, under a rock's face)
+ENVELOPE_MIN_CELLS = 12
+
+
+def support_envelope(pts: np.ndarray, scene: np.ndarray, up: np.ndarray, *, margin: float = SUPPORT_MARGIN,
+                     cell: float = ENVELOPE_CELL, min_cells: int = ENVELOPE_MIN_CELLS,
+                     rounds: int = 4) -> SupportPlane | None:
+    """The support surface under a cluster from the lower envelope of the whole scene round it, or None.
+
+    ``pts`` (N, 3) are the cluster's points, ``scene`` (S, 3) every finite point of the cloud (the cluster's
+    included), ``up`` gravity's up. The scene within ``margin`` of the cluster's horizontal extent is cut into
+    ``cell``-wide horizontal cells; each cell's lowest point is the ground there or the foot of what stands
+    on it, and a plane in height over the horizontal frame is fitted to the cells' lowest points, refitted
+    ``rounds`` times without the cells more than 2.5 robust sigmas above it or 4 below (the cells on a
+    rock's top, the odd hole). Unlike ``support_plane`` it needs no points outside the cluster: when growth
+    has taken the soil and gravel round the rock into its cluster (most of the view), the ground is still
+    the lower envelope, and the rock is what stands out of it.
+
+    Physical property: a rock rests on the ground and covers a minority of the ground's area round it; the
+    ground is the lowest surface over most cells. Fooled by a rock that covers most of the cells within the
+    margin (a view filled by one rock: the plane then follows the rock's lower flanks, and heights above it
+    count from there), by ground that bends by more than the rock's height within the margin (a hump, a
+    gully), and by steps in the ground (a ledge: the lower level is taken for the ground).
+    """
+    pts = np.asarray(pts, dtype=np.float64)
+    scene = np.asarray(scene, dtype=np.float64)
+    up = np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    if len(pts) == 0 or len(scene) < min_cells:
+        return None
+    a, b = _frame(up)
+    origin = pts.mean(axis=0)
+    q = pts - origin
+    reach = float(np.percentile(np.hypot(q @ a, q @ b), 95.0)) + float(margin)
+    g = scene - origin
+    gx, gy = g @ a, g @ b
+    near = gx * gx + gy * gy <= reach * reach
+    gx, gy, gh = gx[near], gy[near], g[near] @ up
+    if len(gh) < min_cells:
+        return None
+    ij = np.floor(np.column_stack([gx, gy]) / cell).astype(np.int64)
+    ij -= ij.min(axis=0)
+    key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
+    order = np.lexsort((gh, key))  # by cell, lowest first
+    first = order[np.r_[True, key[order][1:] != key[order][:-1]]]  # each cell's lowest point
+    if len(first) < min_cells:
+        return None
+    cx, cy, ch = gx[first], gy[first], gh[first]
+    A = np.column_stack([np.ones_like(cx), cx, cy])
+    keep = np.ones(len(ch), dtype=bool)
+    coef = None
+    for _ in range(rounds + 1):
+        if keep.sum() < min_cells:
+            break
+        coef = np.linalg.lstsq(A[keep], ch[keep], rcond=None)[0]
+        r = ch - A @ coef
+        sigma = max(1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))), 1e-4)
+        new = (r <= 2.5 * sigma) & (r >= -4.0 * sigma)
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    if coef is None:
+        return None
+    return SupportPlane(origin=origin, up=up, a=a, b=b, coef=coef)
+
+
 def rank_seatable(
     xyz: np.ndarray,
     *,
@@ -295,6 +361,7 @@ def rank_seatable(
     viewpoint: np.ndarray | None = None,
     max_view_angle: float = np.radians(60.0),
     upper_share: float = 0.5,
+    support: SupportPlane | None = None,
 ) -> Candidates:
     """The cluster's seatable candidates (see the module docstring).
 
@@ -310,6 +377,10 @@ def rank_seatable(
         left out (seen too obliquely: the depth, and so the normal, is least reliable there)
     upper_share : float in [0, 1): candidates lie above this share of the cluster's height span
         (10th to 95th percentile of the heights along ``up``)
+    support : SupportPlane, optional
+        The ground the cluster rests on (``support_envelope``): the heights are then measured above it and
+        candidates lie above ``upper_share`` of the cluster's top above it (``support_floor``), so on sloping
+        ground the uphill soil grown into a cluster is not its "upper half"
 
     Returns
     -------
@@ -320,12 +391,16 @@ def rank_seatable(
     up = up / np.linalg.norm(up)
     centroid = xyz.mean(axis=0)
     centres, kappa, density, valid, normals, inverse = curvature(xyz, radius, return_density=True)
-    height = centres @ up
-    floor = upper_floor(xyz, up, upper_share)
+    upper = centres @ up >= upper_floor(xyz, up, upper_share)
     interior = valid & (density >= np.median(density))
     view = (np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=np.float64)) - centres
     cos_view = np.abs(np.einsum("ij,ij->i", normals, view)) / np.maximum(np.linalg.norm(view, axis=1), 1e-12)
-    ok = np.flatnonzero(interior & (height >= floor) & (cos_view >= np.cos(max_view_angle)))
+    seen = interior & (cos_view >= np.cos(max_view_angle))
+    if support is not None:
+        # above half the cluster's top over the ground; the upper half along gravity too where any spot is both
+        standing = support.height(centres) >= support_floor(support.height(xyz), upper_share)
+        upper = standing & upper if np.any(seen & standing & upper) else standing
+    ok = np.flatnonzero(seen & upper)
     # the flatter half of them, most frontal first (the least depth noise and incidence bias)
     ok = ok[kappa[ok] <= np.median(kappa[ok])] if len(ok) else ok
     order = ok[np.argsort(-cos_view[ok], kind="stable")]

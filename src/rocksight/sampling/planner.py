@@ -45,6 +45,13 @@ Search stages (``plan``), each only when the one before found no surface:
    violate them (the larger of normal SE / its gate and bend / its gate): the
    best-determined footprint first, not merely the first.
 
+With the seatable policy and ``upper_from_ground`` (the default), the seatable spots' and the seats'
+"upper half of the cluster" is measured from the ground the cluster rests on (a plane fitted to the
+lower envelope of the whole view round it, ``candidates.support_envelope``) as well as along gravity:
+when growth has taken the soil and gravel round the rock into its cluster (on a tunable cluttered view,
+the whole view, 70-95 % soil) and the ground slopes, the uphill soil is high along gravity but not
+above the ground; the rock is.
+
 With the seatable policy and ``standing_only`` (opt-in), a candidate of any stage that is not on
 the part of its cluster standing out of the ground (below half the cluster's top above the support
 surface fitted to the ground round it) is refused as ``low_on_cluster``.
@@ -78,7 +85,8 @@ from rocksight.errors import InputError
 from rocksight.geometry.ransac import fit_plane_lsq
 from rocksight.geometry.transforms import check_transform, invert, rotate_vectors, transform_points
 from rocksight.sampling.arm import Arm
-from rocksight.sampling.candidates import rank_candidates, rank_seatable, support_floor, support_plane, upper_floor
+from rocksight.sampling.candidates import (rank_candidates, rank_seatable, support_envelope, support_floor,
+                                           support_plane, upper_floor)
 from rocksight.sampling.frames import standoff_transform, target_transform
 from rocksight.sampling.surface import apply_gates, surface_at
 from rocksight.sampling.temporal import TemporalFilter
@@ -219,6 +227,15 @@ class SamplingPlanner:
         grown into its cluster does not. The seatable spots' own upper-half rule, along gravity, counts
         the uphill soil of a sloping sheet as the cluster's upper part; this one measures from the ground.
         No effect when fewer than ``candidates.SUPPORT_MIN_POINTS`` ground points are near the cluster.
+    upper_from_ground : bool
+        With the seatable policy, the seatable spots' (and the seats') "upper part of the cluster" is measured
+        from the ground the cluster rests on (``candidates.support_envelope``: a plane fitted to the lower
+        envelope of the whole view round the cluster, its own points included), not along gravity: the
+        candidates lie above half the cluster's top above that ground. Physical property: the rock stands
+        out of the ground it rests on; soil and gravel grown into its cluster lie on the ground, and on
+        sloping ground the uphill soil is high along gravity but not above the ground. Fooled as the
+        envelope is (a rock covering most of the view round it, ground bending by more than the rock's height
+        within 25 cm of it); falls back to gravity when the envelope cannot be fitted.
     """
 
     def __init__(
@@ -248,6 +265,7 @@ class SamplingPlanner:
         up_base=(0.0, 0.0, 1.0),
         min_relief: float = 0.04,
         standing_only: bool = False,
+        upper_from_ground: bool = True,
         seed: int = 0,
     ):
         if candidate_policy not in ("seatable", "curvature"):
@@ -289,6 +307,7 @@ class SamplingPlanner:
                          else float(np.radians(max_footprint_bend)))
         self.min_relief = float(min_relief)
         self.standing_only = bool(standing_only)
+        self.upper_from_ground = bool(upper_from_ground)
         self.seed = int(seed)
 
     @classmethod
@@ -321,6 +340,7 @@ class SamplingPlanner:
             candidate_policy=sampling.candidate_policy,
             min_relief=sampling.min_relief,
             standing_only=sampling.standing_only,
+            upper_from_ground=sampling.upper_from_ground,
             up_base=cfg.gravity.base_up if hasattr(cfg, "gravity") else (0.0, 0.0, 1.0),
             seed=sampling.seed,
         )
@@ -381,7 +401,8 @@ class SamplingPlanner:
         # gates), are computed once and shared by the search stages.
         cache = _PlanCache(xyz=xyz, finite=finite, single_view=T_world_cam is None,
                            reach=self.max_roi_growth * self.footprint_radius,
-                           ground=finite & (ids < 0) if self.standing_only else None)
+                           ground=finite & (ids < 0) if self.standing_only else None,
+                           scene=finite if self.upper_from_ground and self.candidate_policy == "seatable" else None)
         search = dict(xyz=xyz, order=order, finite=finite, camera_centre=camera_centre, T_cam_cloud=T_cam_cloud,
                       T_base_cam=T_base_cam, frames=frames, cache=cache)
         plan = None
@@ -485,7 +506,7 @@ class SamplingPlanner:
                     if self.candidate_policy == "seatable":
                         # Seats on the cluster's upper part only, as the seatable spots: on a cluster grown into
                         # the soil round the rock, a seat next to a candidate on the rock's foot is soil.
-                        seats = seats[pts[seats] @ cache.up >= cache.floor(cluster, pts)]
+                        seats = seats[cache.upper(cluster, pts, seats)]
                     trials += [(rank, int(s), kappa, pts[s], f"seat {100 * np.linalg.norm(pts[s] - centre):.1f} cm "
                                 f"from candidate {rank}") for s in seats]
                 else:
@@ -563,9 +584,9 @@ class SamplingPlanner:
                                spacing=self.candidate_spacing, max_candidates=self.max_candidates,
                                viewpoint=np.zeros(3), convex_only=self.convex_only)
 
-    def _rank_seatable(self, pts, up):
+    def _rank_seatable(self, pts, up, support=None):
         return rank_seatable(pts, radius=self.curvature_radius, spacing=self.candidate_spacing,
-                             max_candidates=self.max_candidates, up=up, viewpoint=np.zeros(3))
+                             max_candidates=self.max_candidates, up=up, viewpoint=np.zeros(3), support=support)
 
     def _violation(self, patch) -> float:
         """How far a footprint is outside the soft gates: the larger of (normal SE / its gate, bend / its gate)."""
@@ -669,9 +690,11 @@ class _PlanCache:
     """
 
     def __init__(self, *, xyz: np.ndarray, finite: np.ndarray, single_view: bool, reach: float,
-                 ground: np.ndarray | None = None):
+                 ground: np.ndarray | None = None, scene: np.ndarray | None = None):
         self.xyz, self.finite, self.single_view, self.reach = xyz, finite, single_view, float(reach)
         self.ground = None if ground is None else xyz[ground]  # (G, 3): the points in no cluster, or None
+        self.scene = None if scene is None else xyz[scene]  # (S, 3): every finite point, for the envelope, or None
+        self.envelopes: dict[int, object] = {}
         self.supports: dict[int, object] = {}
         self.standings: dict[int, tuple] = {}
         self.clusters: dict[int, tuple] = {}
@@ -710,6 +733,24 @@ class _PlanCache:
             got = self.standings[int(cluster)] = (h, support_floor(h))
         return got
 
+    def envelope(self, cluster: int, pts: np.ndarray):
+        """The ground under the cluster from the view's lower envelope (``candidates.support_envelope``), or None
+        (not asked for, or not fitted)."""
+        key = int(cluster)
+        if key not in self.envelopes:
+            self.envelopes[key] = None if self.scene is None else support_envelope(pts, self.scene, self.up)
+        return self.envelopes[key]
+
+    def upper(self, cluster: int, pts: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """Mask (K,) of the cluster's points ``index`` in its upper part: above half its top over the ground
+        (``envelope``) when there is one, else above ``floor`` along gravity."""
+        upper = pts[index] @ self.up >= self.floor(cluster, pts)
+        support = self.envelope(cluster, pts)
+        if support is None:
+            return upper
+        standing = support.height(pts[index]) >= support_floor(support.height(pts))
+        return standing & upper if np.any(standing & upper) else standing
+
     def floor(self, cluster: int, pts: np.ndarray) -> float:
         """The height along ``up`` above which a point of the cluster is in its upper part (``upper_floor``)."""
         got = self.floors.get(int(cluster))
@@ -721,7 +762,8 @@ class _PlanCache:
         """The seatable candidates of a cluster (``rank(pts, up)``), computed once."""
         got = self.seatables.get(int(cluster))
         if got is None:
-            got = self.seatables[int(cluster)] = rank(pts, self.up)
+            support = self.envelope(cluster, pts)
+            got = self.seatables[int(cluster)] = rank(pts, self.up) if support is None else rank(pts, self.up, support)
         return got
 
     def _background(self, members: np.ndarray, pts: np.ndarray) -> np.ndarray:
