@@ -328,8 +328,14 @@ def support_envelope(pts: np.ndarray, scene: np.ndarray, up: np.ndarray, *, marg
     ij = np.floor(np.column_stack([gx, gy]) / cell).astype(np.int64)
     ij -= ij.min(axis=0)
     key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
-    order = np.lexsort((gh, key))  # by cell, lowest first
-    first = order[np.r_[True, key[order][1:] != key[order][:-1]]]  # each cell's lowest point
+    order = np.argsort(key, kind="stable")  # by cell
+    sk, sh = key[order], gh[order]
+    starts = np.flatnonzero(np.r_[True, sk[1:] != sk[:-1]])
+    low = np.minimum.reduceat(sh, starts)
+    cell_of = np.cumsum(np.r_[True, sk[1:] != sk[:-1]]) - 1
+    is_low = sh == low[cell_of]
+    pick = np.flatnonzero(is_low)
+    first = order[pick[np.r_[True, cell_of[pick][1:] != cell_of[pick][:-1]]]]  # each cell's lowest point
     if len(first) < min_cells:
         return None
     cx, cy, ch = gx[first], gy[first], gh[first]
