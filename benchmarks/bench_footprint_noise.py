@@ -30,7 +30,9 @@ onto it (``truth_seat_normal``), and the truths' own spread is printed: mean nor
 and the mean normal over 0.8 against 1.2 footprint radii. Measured 2026-12-17 (defaults, stereo, HEAD
 281a1d6 + this change, shared 2-core Xeon, 58 s CPU): against the mean normal truth 1.62 / measured 2.90
 deg (as above), against the plane 2.45 / 3.44, against the disc's seat 4.44 / 4.93; the truths' spread:
-mean-plane 1.85, mean-seat 4.20, 0.8R-1.2R 3.36 deg. So the noise-free floor is the size of the truth's own
+mean-plane 1.85, mean-seat 4.20, 0.8R-1.2R 3.36 deg. RGB-D (the same run, 8 views): noise-free / measured
+1.80 / 1.98 against the mean normal, 2.84 / 3.02 against the plane, 4.81 / 4.88 against the seat; spread
+mean-plane 2.08, mean-seat 4.36, 0.8R-1.2R 3.93 deg. So the noise-free floor is the size of the truth's own
 ill-definedness on this relief (the grain relief, 4-8 mm wavelengths and up to 1.2 mm, which no smooth fit
 follows and which a mean over the ball, a plane and a rigid seat weigh differently): the 1.0 deg target is
 below what "the footprint's normal" means on such a surface, except where it is flat over the footprint.
