@@ -30,6 +30,7 @@ import numpy as np
 import trimesh
 
 from rocksight.cloud import ColoredCloud
+from rocksight.geometry.ransac import fit_plane_lsq
 from rocksight.geometry.transforms import invert, look_at, transform_points
 from rocksight.simulation.rocks import rock_mesh, spherical_noise
 
@@ -162,9 +163,7 @@ class CloseRangeView:
         point = np.asarray(point, dtype=np.float64)
         c, a, _ = self._surface_samples(point, radius)
         inside = np.linalg.norm(c - point, axis=1) <= radius
-        c, a = c[inside], a[inside]
-        q = c - (c * a[:, None]).sum(axis=0) / a.sum()
-        n = np.linalg.eigh((q * a[:, None]).T @ q)[1][:, 0]
+        n = fit_plane_lsq(c[inside], a[inside])[0]
         return n * np.sign(n @ self.truth_normal(point, radius))
 
     def truth_seat_normal(self, point: np.ndarray, radius: float) -> np.ndarray:
