@@ -694,7 +694,7 @@ class _PlanCache:
         self.xyz, self.finite, self.single_view, self.reach = xyz, finite, single_view, float(reach)
         self.ground = None if ground is None else xyz[ground]  # (G, 3): the points in no cluster, or None
         self.scene = None if scene is None else xyz[scene]  # (S, 3): every finite point, for the envelope, or None
-        self.envelopes: dict[int, object] = {}
+        self.envelopes: dict[int, tuple] = {}  # cluster -> (its envelope or None, the envelope's support_floor)
         self.supports: dict[int, object] = {}
         self.standings: dict[int, tuple] = {}
         self.clusters: dict[int, tuple] = {}
@@ -738,8 +738,10 @@ class _PlanCache:
         (not asked for, or not fitted)."""
         key = int(cluster)
         if key not in self.envelopes:
-            self.envelopes[key] = None if self.scene is None else support_envelope(pts, self.scene, self.up)
-        return self.envelopes[key]
+            support = None if self.scene is None else support_envelope(pts, self.scene, self.up)
+            # with the height above which a point of the cluster stands out of that ground (``support_floor``)
+            self.envelopes[key] = (support, None if support is None else support_floor(support.height(pts)))
+        return self.envelopes[key][0]
 
     def upper(self, cluster: int, pts: np.ndarray, index: np.ndarray) -> np.ndarray:
         """Mask (K,) of the cluster's points ``index`` in its upper part: above half its top over the ground
@@ -748,7 +750,7 @@ class _PlanCache:
         support = self.envelope(cluster, pts)
         if support is None:
             return upper
-        standing = support.height(pts[index]) >= support_floor(support.height(pts))
+        standing = support.height(pts[index]) >= self.envelopes[int(cluster)][1]
         return standing & upper if np.any(standing & upper) else standing
 
     def floor(self, cluster: int, pts: np.ndarray) -> float:
@@ -759,11 +761,11 @@ class _PlanCache:
         return got
 
     def seatable(self, cluster: int, pts: np.ndarray, rank):
-        """The seatable candidates of a cluster (``rank(pts, up)``), computed once."""
+        """The seatable candidates of a cluster (``rank(pts, up, support)``, the support its ``envelope``), computed
+        once."""
         got = self.seatables.get(int(cluster))
         if got is None:
-            support = self.envelope(cluster, pts)
-            got = self.seatables[int(cluster)] = rank(pts, self.up) if support is None else rank(pts, self.up, support)
+            got = self.seatables[int(cluster)] = rank(pts, self.up, self.envelope(cluster, pts))
         return got
 
     def _background(self, members: np.ndarray, pts: np.ndarray) -> np.ndarray:
