@@ -238,6 +238,20 @@ class SupportPlane:
         return q @ self.up - (self.coef[0] + self.coef[1] * (q @ self.a) + self.coef[2] * (q @ self.b))
 
 
+def _around(pts: np.ndarray, points: np.ndarray, up: np.ndarray, margin: float):
+    """The ``points`` (P, 3) within ``margin`` (m) of the horizontal extent of a cluster ``pts`` (N, 3) (its 95th
+    percentile radius about its centroid): (origin (3,), the cluster's centroid; the horizontal frame ``a``, ``b``
+    (3,) about the unit ``up``; their coordinates x, y along it and heights h along ``up`` from origin, (K,) each)."""
+    a, b = _frame(up)
+    origin = pts.mean(axis=0)
+    q = pts - origin
+    reach = float(np.percentile(np.hypot(q @ a, q @ b), 95.0)) + float(margin)
+    g = points - origin
+    gx, gy = g @ a, g @ b
+    near = gx * gx + gy * gy <= reach * reach
+    return origin, a, b, gx[near], gy[near], g[near] @ up
+
+
 def support_plane(pts: np.ndarray, ground: np.ndarray, up: np.ndarray, *, margin: float = SUPPORT_MARGIN,
                   min_points: int = SUPPORT_MIN_POINTS, rounds: int = 3) -> SupportPlane | None:
     """The support surface under a cluster: a plane fitted to the ground points round it, or None.
@@ -257,16 +271,9 @@ def support_plane(pts: np.ndarray, ground: np.ndarray, up: np.ndarray, *, margin
     up = up / np.linalg.norm(up)
     if len(pts) == 0 or len(ground) < min_points:
         return None
-    a, b = _frame(up)
-    origin = pts.mean(axis=0)
-    q = pts - origin
-    reach = float(np.percentile(np.hypot(q @ a, q @ b), 95.0)) + float(margin)
-    g = ground - origin
-    gx, gy = g @ a, g @ b
-    near = gx * gx + gy * gy <= reach * reach
-    if near.sum() < min_points:
+    origin, a, b, gx, gy, gh = _around(pts, ground, up, margin)
+    if len(gh) < min_points:
         return None
-    gx, gy, gh = gx[near], gy[near], g[near] @ up
     A = np.column_stack([np.ones_like(gx), gx, gy])
     keep = np.ones(len(gh), dtype=bool)
     coef = None
@@ -315,14 +322,7 @@ def support_envelope(pts: np.ndarray, scene: np.ndarray, up: np.ndarray, *, marg
     up = up / np.linalg.norm(up)
     if len(pts) == 0 or len(scene) < min_cells:
         return None
-    a, b = _frame(up)
-    origin = pts.mean(axis=0)
-    q = pts - origin
-    reach = float(np.percentile(np.hypot(q @ a, q @ b), 95.0)) + float(margin)
-    g = scene - origin
-    gx, gy = g @ a, g @ b
-    near = gx * gx + gy * gy <= reach * reach
-    gx, gy, gh = gx[near], gy[near], g[near] @ up
+    origin, a, b, gx, gy, gh = _around(pts, scene, up, margin)
     if len(gh) < min_cells:
         return None
     ij = np.floor(np.column_stack([gx, gy]) / cell).astype(np.int64)
@@ -330,9 +330,9 @@ def support_envelope(pts: np.ndarray, scene: np.ndarray, up: np.ndarray, *, marg
     key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]
     order = np.argsort(key, kind="stable")  # by cell
     sk, sh = key[order], gh[order]
-    starts = np.flatnonzero(np.r_[True, sk[1:] != sk[:-1]])
-    low = np.minimum.reduceat(sh, starts)
-    cell_of = np.cumsum(np.r_[True, sk[1:] != sk[:-1]]) - 1
+    new_cell = np.r_[True, sk[1:] != sk[:-1]]
+    low = np.minimum.reduceat(sh, np.flatnonzero(new_cell))
+    cell_of = np.cumsum(new_cell) - 1
     is_low = sh == low[cell_of]
     pick = np.flatnonzero(is_low)
     first = order[pick[np.r_[True, cell_of[pick][1:] != cell_of[pick][:-1]]]]  # each cell's lowest point
