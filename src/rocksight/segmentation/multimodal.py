@@ -788,16 +788,14 @@ class RockSegmenter:
             th["foot_hops"] = 0
             return clusters
         allowed = support & (height >= 0.0)
-        if self.foot_min_tilt > 0:
+        tilted = _tilted_beyond_ground(normals, th["up"], support)  # None without normals or support
+        if self.foot_min_tilt > 0 and tilted is not None:
             # the flank under the burial line: a rock's foot goes on below the ground's median, where range noise
             # puts half of the contact's points, and there it keeps the flank's tilt, which ground lacks
-            flank = _tilted_beyond_ground(normals, th["up"], support)
-            if flank is not None:
-                flank &= np.abs(normals @ np.asarray(th["up"], dtype=np.float64)) < math.cos(self.foot_min_tilt)
-                lower_edge = -self.support_sigmas * th.get("ground_noise", 0.0)  # set by _support
-                allowed |= support & flank & (height >= lower_edge)
+            flank = tilted & (np.abs(normals @ np.asarray(th["up"], dtype=np.float64)) < math.cos(self.foot_min_tilt))
+            lower_edge = -self.support_sigmas * th.get("ground_noise", 0.0)  # set by _support
+            allowed |= support & flank & (height >= lower_edge)
         if color is None:  # no colour: only foot points tilted beyond the ground's own normals (none if unknown)
-            tilted = _tilted_beyond_ground(normals, th["up"], support)
             if tilted is None:
                 th["foot_hops"] = 0
                 return clusters
@@ -810,7 +808,6 @@ class RockSegmenter:
         if unknown is not None and unknown.any() and len(edges):
             # a pair with an end of unknown colour passed (2.13) on geometry alone, so (2.13) cannot stop
             # the leak through it: its foot candidates must pass the colourless criterion (tilted)
-            tilted = _tilted_beyond_ground(normals, th["up"], support)
             if tilted is None:
                 tilted = np.zeros(len(unknown), bool)
             i, j = edges[:, 0], edges[:, 1]
