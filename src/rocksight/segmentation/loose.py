@@ -164,9 +164,13 @@ class LooseMaterial:
     min_points: int = 100
 
     def columns(self, labels: np.ndarray, *, xyz: np.ndarray, normals: np.ndarray, up: np.ndarray,
-                pairs: np.ndarray, height: np.ndarray) -> dict:
+                pairs: np.ndarray, height: np.ndarray, table: dict | None = None, inside_pairs=None) -> dict:
         """{name: (k,) float64} for labels 0..k-1: ``points``, ``lowpass_steep_share``, ``lowpass_slope_deg``,
-        ``convexity`` (``loose_columns``), ``turn_median_deg`` and ``h05``, ``h90`` (m, of ``height``)."""
+        ``convexity`` (``loose_columns``), ``turn_median_deg`` and ``h05``, ``h90`` (m, of ``height``).
+
+        ``table``: the decision's ``cluster_table`` of these labels, whose ``points``, ``h05``, ``h90`` and
+        ``turn_median_deg`` are these (taken, not measured again); ``inside_pairs``: as ``loose_columns``'s
+        (None = gathered here)."""
         from rocksight.segmentation.decision import (
             _median_turn,
             inside_pairs_of,
@@ -174,9 +178,13 @@ class LooseMaterial:
         )
 
         k = int(labels.max()) + 1 if (labels >= 0).any() else 0
-        inside_pairs = inside_pairs_of(labels, pairs)
+        if inside_pairs is None:
+            inside_pairs = inside_pairs_of(labels, pairs)
         t = loose_columns(labels, xyz=xyz, normals=normals, up=up, pairs=pairs, inside_pairs=inside_pairs, k=k,
                           cell=self.cell, steep_angle=self.steep_angle)
+        if table is not None:
+            t.update({name: table[name] for name in ("points", "h05", "h90", "turn_median_deg")})
+            return t
         inside = np.flatnonzero(labels >= 0)
         t["points"] = np.bincount(labels[inside], minlength=k).astype(np.float64)
         q = percentiles(height[inside], labels[inside], (0.05, 0.9), k)
@@ -197,12 +205,15 @@ class LooseMaterial:
                 & (nan_to(table["h05"], np.inf) <= self.max_base_ratio * nan_to(table["h90"], 0.0)))
 
     def reject(self, clusters: np.ndarray, keep: np.ndarray, reason: list, *, xyz: np.ndarray, normals: np.ndarray,
-               up: np.ndarray, pairs: np.ndarray, height: np.ndarray, ground_turn_deg: float) -> tuple[np.ndarray, list]:
+               up: np.ndarray, pairs: np.ndarray, height: np.ndarray, ground_turn_deg: float,
+               table: dict | None = None, inside_pairs=None) -> tuple[np.ndarray, list]:
         """The decision's ``keep`` (k,) bool and ``reason`` (k,) list with the kept clusters of ``clusters`` (N,)
-        that are loose material rejected, reason ``"loose"``. ``cell`` 0: unchanged."""
+        that are loose material rejected, reason ``"loose"``. ``cell`` 0: unchanged. ``table``, ``inside_pairs``:
+        the decision's, when the caller has them (see ``columns``)."""
         if not self.cell > 0 or not keep.any():
             return keep, reason
-        table = self.columns(clusters, xyz=xyz, normals=normals, up=up, pairs=pairs, height=height)
+        table = self.columns(clusters, xyz=xyz, normals=normals, up=up, pairs=pairs, height=height, table=table,
+                             inside_pairs=inside_pairs)
         loose = np.zeros(len(keep), dtype=bool)
         n = min(len(keep), len(table["points"]))
         loose[:n] = self.failing({name: v[:n] for name, v in table.items()}, ground_turn_deg)

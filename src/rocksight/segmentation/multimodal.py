@@ -582,7 +582,8 @@ class RockSegmenter:
             # beyond the criteria of the table: a kept cluster that is a sheet of resolved grains (loose.py)
             keep, reason = self.loose_grains.reject(clusters, keep, reason, xyz=xyz, normals=feats.normals, up=up,
                                                     pairs=pairs, height=height,
-                                                    ground_turn_deg=thresholds.ground_turn_deg)
+                                                    ground_turn_deg=thresholds.ground_turn_deg, table=table,
+                                                    inside_pairs=inside_pairs)
         else:
             keep, reason = np.ones(k, dtype=bool), [None] * k
         th["decision"] = thresholds.as_dict()
