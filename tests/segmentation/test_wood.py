@@ -119,3 +119,32 @@ def test_a_small_stump_in_a_noisy_scan_is_off_its_circle_by_the_noise_alone():
     lobed = np.column_stack([r * np.cos(theta), r * np.sin(theta), rng.uniform(0, 0.5, 1200)])
     t = _table([(lobed, np.column_stack([np.cos(theta), np.sin(theta), np.zeros(1200)]))], ground_residual=0.01)
     assert t["trimmed_circle_noise"][0] > 4.0 and not failing(t, T)["cylinder"][0]
+
+
+def test_a_log_seen_end_on_is_found_from_its_points_long_axis():
+    """A 3 m log lying along x, seen from near its sawn end: the end disc holds a quarter of the points, its normals
+    along the axis. From the normals' least direction alone the trim settles between end and side; started also
+    from the points' long axis it finds the log (kept normals perpendicular to x, 3 m long, round)."""
+    from rocksight.segmentation.decision import _normal_eigen, trimmed_cylinder
+
+    rng = np.random.default_rng(9)
+    n_side, n_end, r = 2400, 800, 0.25
+    theta = rng.uniform(0.05 * np.pi, 0.6 * np.pi, n_side)  # the top and the flank facing the sensor (low, to one side)
+    x = rng.uniform(0.0, 3.0, n_side) ** 1.5 / np.sqrt(3.0)  # denser near the sensor's end
+    side = np.column_stack([x, r * np.cos(theta), r * np.sin(theta) + r])
+    side_n = np.column_stack([np.zeros(n_side), np.cos(theta), np.sin(theta)])
+    rho, a = r * np.sqrt(rng.uniform(0, 1, n_end)), rng.uniform(0, np.pi, n_end)
+    end = np.column_stack([np.zeros(n_end), rho * np.cos(a), rho * np.sin(a) + r])
+    end_n = np.tile([-1.0, 0.0, 0.0], (n_end, 1))
+    xyz = np.vstack([side, end]) + rng.normal(0, 0.004, (n_side + n_end, 3))
+    normals = np.vstack([side_n, end_n]) + rng.normal(0, 0.03, (n_side + n_end, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    labels = np.zeros(len(xyz), int)
+    _, vecs = _normal_eigen(normals, labels, 1)
+    axial_n, vecs_n, _ = trimmed_cylinder(normals, labels, 1, vecs)
+    axial, cvecs, on = trimmed_cylinder(normals, labels, 1, vecs, xyz=xyz)
+    assert axial[0] < 0.005 < axial_n[0]
+    assert abs(cvecs[0, 0, 0]) > 0.99  # the axis is the log's (x)
+    assert on[n_side:].mean() < 0.05  # the end disc is what the trim left out
+    t = _table([(xyz, normals)])
+    assert t["trimmed_length"][0] > 3.5 * t["trimmed_width"][0] and failing(t, T)["cylinder"][0]

@@ -388,7 +388,7 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     t["axis_length"], t["cross_width"], t["cross_depth"], t["roundness"] = _cylinder_extents(pts, nrm, c, vecs, k)
     # the cylinder three quarters of the surface lie on (a log with a branch stub, a shorter log across it, a log
     # and what it touches): its axis, and its points' extents along and across it (see ``trimmed_cylinder``)
-    t["trimmed_axial"], cvecs, on = trimmed_cylinder(nrm, c, k, vecs)
+    t["trimmed_axial"], cvecs, on = trimmed_cylinder(nrm, c, k, vecs, xyz=pts)
     t["trimmed_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(cvecs[:, 0, :] @ up), 0.0, 1.0)))
     t["trimmed_length"], t["trimmed_width"], _, t["trimmed_roundness"] = _cylinder_extents(
         np.compress(on, pts, axis=0), np.compress(on, nrm, axis=0), np.compress(on, c), cvecs, k)
@@ -666,8 +666,8 @@ CYLINDER_TRIM = 0.75
 CYLINDER_TRIM_ROUNDS = 4
 
 
-def trimmed_cylinder(normals: np.ndarray, labels: np.ndarray, k: int,
-                     vecs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def trimmed_cylinder(normals: np.ndarray, labels: np.ndarray, k: int, vecs: np.ndarray,
+                     xyz: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The axis ``CYLINDER_TRIM`` of each cluster's normals are most nearly perpendicular to (a trimmed fit).
 
     A cylinder's normals are all perpendicular to its axis: the smallest eigenvalue of mean(n n^T) is ~0. A log
@@ -682,9 +682,31 @@ def trimmed_cylinder(normals: np.ndarray, labels: np.ndarray, k: int,
     axis), so the trimmed value alone does not tell a rock; the criterion's length and roundness, measured on
     the kept points, do (``failing``).
 
+    With ``xyz`` (the points, (N, 3)) the fit also starts from each cluster's long axis (the largest
+    eigenvector of its points' covariance) and keeps, per cluster, the start whose kept normals are the more
+    nearly perpendicular (the smaller mean (n . axis)^2): a log seen end-on shows its sawn end as a large share
+    of its normals, all along its axis, and the normals' least direction then lies between the end and the
+    side, a start from which the trim settles on a wrong axis (a 3 m river-bar log: 0.063 from the normals'
+    start, its side's own axis from the points' long axis). A log's axis is its points' long axis.
+
     Returns (k,) the mean (n . axis)^2 of the kept normals, (k, 3, 3) the kept normals' eigenvectors (rows,
     ascending: row 0 the axis) and (N,) bool which normals were kept (the points of the cylinder).
     """
+    axial, vecs_n, on = _trim_rounds(normals, labels, k, vecs)
+    if xyz is None:
+        return axial, vecs_n, on
+    n = np.maximum(np.bincount(labels, minlength=k), 1).astype(np.float64)
+    centred = xyz - np.stack([np.bincount(labels, weights=xyz[:, j], minlength=k) / n for j in range(3)], 1)[labels]
+    _, pvecs = _normal_eigen(centred, labels, k)  # the points' covariance (up to a factor): row 2 the long axis
+    start = pvecs[:, [2, 1, 0], :]  # row 0 = the long axis, as the rounds expect
+    axial_p, vecs_p, on_p = _trim_rounds(normals, labels, k, start)
+    better = axial_p < axial  # NaN (an empty cluster) keeps the normals' start
+    return (np.where(better, axial_p, axial), np.where(better[:, None, None], vecs_p, vecs_n),
+            np.where(np.take(better, labels), on_p, on))
+
+
+def _trim_rounds(normals, labels, k, vecs):
+    """``CYLINDER_TRIM_ROUNDS`` rounds of the trimmed fit from the axes ``vecs[:, 0]`` (see ``trimmed_cylinder``)."""
     on = np.ones(len(labels), dtype=bool)
     axial = np.full(k, np.nan)
     for _ in range(CYLINDER_TRIM_ROUNDS):
