@@ -118,21 +118,11 @@ class CloseRangeView:
         of whole faces whose centres happen to fall inside.
         """
         point = np.asarray(point, dtype=np.float64)
-        tri = self.rock.triangles
-        edge = float(np.max(np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1)))
-        near = np.flatnonzero(np.linalg.norm(self.rock.triangles_center - point, axis=1) <= radius + edge)
+        near = self._faces_near(point, radius)
         if len(near) == 0:
             near = np.array([np.argmin(np.linalg.norm(self.rock.triangles_center - point, axis=1))])
         k = int(subdivisions)
-        # Barycentric centroids of the k*k sub-triangles of a triangle (upward and downward ones).
-        i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
-        up = (i + j) <= k - 1
-        down = (i + j) <= k - 2
-        bc = np.vstack([np.column_stack([(i[up] + 1 / 3), (j[up] + 1 / 3)]),
-                        np.column_stack([(i[down] + 2 / 3), (j[down] + 2 / 3)])]) / k
-        w = np.column_stack([1 - bc.sum(axis=1), bc])  # (k*k, 3)
-        t = tri[near]
-        centres = np.einsum("sk,fkd->fsd", w, t)  # (F, k*k, 3)
+        centres = np.einsum("sk,fkd->fsd", _sub_triangles(k), self.rock.triangles[near])  # (F, k*k, 3)
         inside = np.linalg.norm(centres - point, axis=2) <= radius  # (F, k*k)
         weight = self.rock.area_faces[near] * inside.sum(axis=1) / (k * k)
         if weight.sum() <= 0:
@@ -140,28 +130,27 @@ class CloseRangeView:
         n = (self.rock.face_normals[near] * weight[:, None]).sum(axis=0)
         return n / np.linalg.norm(n)
 
-    def _surface_samples(self, point: np.ndarray, reach: float, subdivisions: int = 10):
-        """Sub-triangle centroids (S, 3), their areas (S,) and face normals (S, 3) of the rock faces within
-        ``reach`` (plus one edge) of ``point``: the true surface, densely sampled."""
+    def _faces_near(self, point: np.ndarray, reach: float) -> np.ndarray:
+        """Indices of the rock faces whose centres lie within ``reach`` (m) plus one edge of ``point``."""
         tri = self.rock.triangles
         edge = float(np.max(np.linalg.norm(tri[:, 1] - tri[:, 0], axis=1)))
-        near = np.flatnonzero(np.linalg.norm(self.rock.triangles_center - point, axis=1) <= reach + edge)
+        return np.flatnonzero(np.linalg.norm(self.rock.triangles_center - point, axis=1) <= reach + edge)
+
+    def _surface_samples(self, point: np.ndarray, reach: float, subdivisions: int = 10):
+        """Sub-triangle centroids (S, 3) and their areas (S,) of the rock faces within ``reach`` (plus one edge)
+        of ``point``: the true surface, densely sampled."""
+        near = self._faces_near(point, reach)
         k = int(subdivisions)
-        i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
-        up, down = (i + j) <= k - 1, (i + j) <= k - 2
-        bc = np.vstack([np.column_stack([(i[up] + 1 / 3), (j[up] + 1 / 3)]),
-                        np.column_stack([(i[down] + 2 / 3), (j[down] + 2 / 3)])]) / k
-        w = np.column_stack([1 - bc.sum(axis=1), bc])
-        centres = np.einsum("sk,fkd->fsd", w, tri[near]).reshape(-1, 3)
-        return (centres, np.repeat(self.rock.area_faces[near] / (k * k), len(w)),
-                np.repeat(self.rock.face_normals[near], len(w), axis=0))
+        w = _sub_triangles(k)
+        centres = np.einsum("sk,fkd->fsd", w, self.rock.triangles[near]).reshape(-1, 3)
+        return centres, np.repeat(self.rock.area_faces[near] / (k * k), len(w))
 
     def truth_plane_normal(self, point: np.ndarray, radius: float) -> np.ndarray:
         """Normal (unit, outward) of the area-weighted least-squares plane of the rock's surface inside the ball
         B(point, radius): the footprint's mean *plane*, where ``truth_normal`` is its mean *normal*. The two
         agree on a smooth patch and differ on grain relief (the plane weighs the interior by the lever arm)."""
         point = np.asarray(point, dtype=np.float64)
-        c, a, _ = self._surface_samples(point, radius)
+        c, a = self._surface_samples(point, radius)
         inside = np.linalg.norm(c - point, axis=1) <= radius
         n = fit_plane_lsq(c[inside], a[inside])[0]
         return n * np.sign(n @ self.truth_normal(point, radius))
@@ -176,7 +165,7 @@ class CloseRangeView:
 
         point = np.asarray(point, dtype=np.float64)
         mean = self.truth_normal(point, radius)
-        c, _, _ = self._surface_samples(point, 1.5 * radius)
+        c, _ = self._surface_samples(point, 1.5 * radius)
         ref = np.array([1.0, 0.0, 0.0]) if abs(mean[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
         e1 = ref - (ref @ mean) * mean
         e1 /= np.linalg.norm(e1)
@@ -200,6 +189,17 @@ class CloseRangeView:
                 n = eq[0] * e1 + eq[1] * e2 + eq[2] * mean
                 return n / np.linalg.norm(n)
         return np.full(3, np.nan)
+
+
+def _sub_triangles(k: int) -> np.ndarray:
+    """Barycentric weights (k*k, 3) of the centroids of the k*k sub-triangles of a triangle (upward and downward
+    ones), each of 1 / k**2 of its area."""
+    i, j = np.meshgrid(np.arange(k), np.arange(k), indexing="ij")
+    up = (i + j) <= k - 1
+    down = (i + j) <= k - 2
+    bc = np.vstack([np.column_stack([(i[up] + 1 / 3), (j[up] + 1 / 3)]),
+                    np.column_stack([(i[down] + 2 / 3), (j[down] + 2 / 3)])]) / k
+    return np.column_stack([1 - bc.sum(axis=1), bc])
 
 
 def _cast(mesh: trimesh.Trimesh, origin: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
