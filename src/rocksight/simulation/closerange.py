@@ -181,14 +181,20 @@ class CloseRangeView:
             if eq[2] <= 0:
                 continue  # a lower facet
             v0, v1, v2 = P[simplex, :2]
-            det = np.cross(v1 - v0, v2 - v0)
+            det = _cross2(v1 - v0, v2 - v0)
             if abs(det) < 1e-14:
                 continue
-            l1, l2 = np.cross(-v0, v2 - v0) / det, np.cross(v1 - v0, -v0) / det
+            l1, l2 = _cross2(-v0, v2 - v0) / det, _cross2(v1 - v0, -v0) / det
             if l1 >= -1e-9 and l2 >= -1e-9 and l1 + l2 <= 1 + 1e-9:
                 n = eq[0] * e1 + eq[1] * e2 + eq[2] * mean
                 return n / np.linalg.norm(n)
         return np.full(3, np.nan)
+
+
+def _cross2(u: np.ndarray, v: np.ndarray) -> float:
+    """The z component of the cross product of two vectors (2,) of the plane (``np.cross`` of 2-vectors is
+    deprecated in numpy 2)."""
+    return float(u[0] * v[1] - u[1] * v[0])
 
 
 def _sub_triangles(k: int) -> np.ndarray:
