@@ -7,7 +7,6 @@ from rocksight.geometry.features import covariance_features
 from rocksight.geometry.neighbors import radius_pairs
 from rocksight.segmentation.loose import (
     LooseMaterial,
-    ground_turn,
     lowpass_normals,
     pair_curvature,
 )
@@ -61,6 +60,16 @@ def _scene(seed=0):
     xyz = np.concatenate(parts)
     xyz[:, 2] += rng.normal(0.0, NOISE, len(xyz))
     return xyz, np.concatenate(labels), np.concatenate(base)
+
+
+def ground_turn(normals, pairs, support, sample=100_000):
+    """Radians: the median angle between the normals of the support's neighbour pairs (an even sample of at most
+    ``sample``), the noise floor of the normals' turn: RockSegmenter._thresholds' ground_turn_deg, which the
+    segmenter hands LooseMaterial."""
+    both = np.flatnonzero(support[pairs[:, 0]] & support[pairs[:, 1]])
+    both = both[::max(1, both.size // sample)]
+    cos = np.abs(np.einsum("ij,ij->i", normals[pairs[both, 0]], normals[pairs[both, 1]]))
+    return float(np.median(np.arccos(np.clip(cos, 0.0, 1.0))))
 
 
 @pytest.fixture(scope="module")

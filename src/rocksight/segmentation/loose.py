@@ -126,17 +126,6 @@ def loose_columns(clusters: np.ndarray, *, xyz: np.ndarray, normals: np.ndarray,
     return out
 
 
-def ground_turn(normals: np.ndarray, pairs: np.ndarray, support: np.ndarray, sample: int = 100_000) -> float:
-    """Radians: the median angle between the normals of the support surface's neighbour pairs (an even sample of
-    at most ``sample`` of them), the noise floor of the normals' turn; nan without support pairs."""
-    both = np.flatnonzero(support[pairs[:, 0]] & support[pairs[:, 1]])
-    both = both[::max(1, both.size // sample)]
-    if both.size == 0:
-        return float("nan")
-    cos = np.abs(np.einsum("ij,ij->i", normals[pairs[both, 0]], normals[pairs[both, 1]]))
-    return float(np.median(np.arccos(np.clip(cos, 0.0, 1.0))))
-
-
 @dataclass(frozen=True)
 class LooseMaterial:
     """The test for a sheet or heap of resolved grains, applied to labelled parts of a cloud (see the module doc).
