@@ -136,3 +136,28 @@ def test_ring_lidar_draws_rings_across_the_view_of_the_same_scene():
     assert 0.5 * info["sigma_m"] < np.median(err) < 2.0 * info["sigma_m"] + 0.003
     # points only inside the camera's image, rock on it
     assert np.all(rings.cloud.xyz[:, 2] > 0) and rings.info["n_rock_points"] > 100
+
+
+def test_footprint_truths_agree_on_a_flat_face_and_follow_a_sphere():
+    """The three truths of a footprint's normal (mean normal, least-squares plane, a rigid disc's seat) on surfaces
+    whose normal is known: a box's flat face (all three are the face's normal), its rim (the seat is the top's),
+    and a sphere (the radius)."""
+    import trimesh
+
+    from rocksight.simulation.closerange import CloseRangeView
+
+    def truths(mesh, point, radius):
+        v = CloseRangeView(None, None, mesh, mesh, None, np.eye(4), None)
+        return [v.truth_normal(point, radius), v.truth_plane_normal(point, radius), v.truth_seat_normal(point, radius)]
+
+    box = trimesh.creation.box(extents=(0.3, 0.3, 0.3)).subdivide().subdivide()
+    for n in truths(box, np.array([0.02, -0.03, 0.15]), 0.02):
+        assert np.degrees(np.arccos(min(1.0, n @ UP))) < 1e-6
+    # a ball over the box's rim (1 cm in from it): the disc rests on the flat top, the mean and the plane tilt
+    mean, plane, seat = truths(box, np.array([0.14, -0.03, 0.15]), 0.02)
+    assert np.degrees(np.arccos(min(1.0, seat @ UP))) < 1e-6
+    assert np.degrees(np.arccos(mean @ UP)) > 10.0 and np.degrees(np.arccos(plane @ UP)) > 10.0
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=0.15)
+    d = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    for n in truths(sphere, 0.15 * d, 0.02):
+        assert np.degrees(np.arccos(min(1.0, n @ d))) < 1.0  # the facets' own tilts (a 0.6 cm mesh on 15 cm)
