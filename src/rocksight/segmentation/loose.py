@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight.geometry.features import symmetric_eigen3
+from rocksight.segmentation.decision import _median_turn, inside_pairs_of, percentiles  # grouped quantiles
 
 # A cell's plane is fitted only to at least this many points (a plane through a handful is the noise's).
 CELL_MIN_POINTS = 10
@@ -107,10 +108,6 @@ def loose_columns(clusters: np.ndarray, *, xyz: np.ndarray, normals: np.ndarray,
     indices into ``pairs`` and their cluster) whose two normals are within ``flank_angle`` of up (nan without
     any such pair).
     """
-    from rocksight.segmentation.decision import (
-        percentiles,  # the grouped quantiles (compiled when built)
-    )
-
     out = {}
     lp, ok = lowpass_normals(xyz, clusters, cell)
     sel = np.flatnonzero(ok)
@@ -160,12 +157,6 @@ class LooseMaterial:
         ``table``: the decision's ``cluster_table`` of these labels, whose ``points``, ``h05``, ``h90`` and
         ``turn_median_deg`` are these (taken, not measured again); ``inside_pairs``: as ``loose_columns``'s
         (None = gathered here)."""
-        from rocksight.segmentation.decision import (
-            _median_turn,
-            inside_pairs_of,
-            percentiles,
-        )
-
         k = int(labels.max()) + 1 if (labels >= 0).any() else 0
         if inside_pairs is None:
             inside_pairs = inside_pairs_of(labels, pairs)
