@@ -8,9 +8,10 @@ Sets (TUNE: sim, confusers, holdout1; JUDGE only, never tune: holdout2, holdout3
 ``sim``        our simulator, S1-S3 seeds 0-3 (mean accuracy / rock IoU / worst), then the presets
                outcrop 0-1, blocks, slabs, low_sensor 0 (IoU each); segmented in-process with the
                config's segmenter and the known up (+z, ``cloud_frame``), as ``rocksight simulate`` maps are.
-``confusers``  our simulator's field confusers (issue 9): presets scree, talus and forest, seeds 0-3
-               (scree fans with boulders on them; blocks sunk in steeper scree; fallen logs, soil mounds,
-               dense shrubs), in-process, up +z,
+``confusers``  our simulator's field confusers (issue 9): presets scree, talus, forest, forest_sparse and
+               river_bar, seeds 0-3 (scree fans with boulders on them; blocks sunk in steeper scree; fallen
+               logs, stumps, soil mounds, dense shrubs; the same from sparse LiDAR stations; driftwood on a
+               pebble bed), in-process, up +z,
                with the points wrongly labelled rock by true class.
 ``holdout1``   benchmarks/holdout, seeds 1000-1007, in-process, up +z.
 ``holdout2``   benchmarks/holdout2, seeds 0-7, in-process, up +z (as its evaluate.py does).
@@ -33,6 +34,7 @@ import json
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +44,7 @@ ROOT = HERE.parent
 PY = str(ROOT / ".venv" / "bin" / "python")
 REAL = Path("/work/shared/data/real")
 SETS = ("sim", "confusers", "holdout1", "holdout2", "holdout3", "closerange", "pose", "real")
+CONFUSERS = ("scree", "talus", "forest", "forest_sparse", "river_bar")
 CLASS_NAMES = {0: "soil", 2: "hard_soil", 3: "vegetation", 4: "trunk", 5: "gravel"}  # simulation.Semantic, non-rock
 
 
@@ -53,7 +56,9 @@ def _scores(pred, truth) -> dict:
 
 
 def _cached(cache: Path, name: str, make) -> dict:
-    path = cache / f"{name}.npz"
+    # a simulated scene's file also carries its preset's fingerprint: a preset widened since (new objects)
+    # is simulated again instead of read stale from the cache
+    path = cache / f"{name}{getattr(make, 'key', '')}.npz"
     if not path.exists():
         d = make()
         tmp = path.with_name(path.stem + ".tmp.npz")
@@ -68,6 +73,10 @@ def _sim_scene(preset: str, seed: int):
 
         s = simulate_scene(preset, seed=seed)
         return dict(xyz=s.cloud.xyz, rgb=s.cloud.rgb, label=s.label, semantic=s.semantic)
+
+    from rocksight.simulation.spec import preset_spec
+
+    make.key = f"_{zlib.crc32(repr(preset_spec(preset)).encode()):08x}"
     return make
 
 
@@ -171,13 +180,13 @@ def main(argv=None) -> int:
         summary.append("presets      " + "  ".join(f"{r['name'][4:]} {r['iou']:.3f}" for r in prow))
     if "confusers" in a.sets:
         seeds = (0, 1) if a.quick else (0, 1, 2, 3)
-        items = [(f"sim_{p}_{s}", _sim_scene(p, s)) for p in ("scree", "talus", "forest") for s in seeds]
-        rows = _run_inprocess(items, seg, a.cache, "confusers: scree, talus, forest (tuned)")
+        items = [(f"sim_{p}_{s}", _sim_scene(p, s)) for p in CONFUSERS for s in seeds]
+        rows = _run_inprocess(items, seg, a.cache, "confusers: " + ", ".join(CONFUSERS) + " (tuned)")
         out["confusers"] = dict(rows=rows, mean=_mean(rows))
         fr = {k: sum(r["false_rock"][k] for r in rows) for k in CLASS_NAMES.values()}
         print("  false rock points: " + "  ".join(f"{k} {v}" for k, v in fr.items()))
-        for p in ("scree", "talus", "forest"):
-            sub = [r for r in rows if r["name"].startswith(f"sim_{p}_")]
+        for p in CONFUSERS:
+            sub = [r for r in rows if r["name"].rsplit("_", 1)[0] == f"sim_{p}"]
             summary.append(_line(p, _mean(sub)))
         summary.append("confusers    false rock points " + "  ".join(f"{k} {v}" for k, v in fr.items()))
     if "holdout1" in a.sets:
