@@ -390,9 +390,10 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     # and what it touches): its axis, and its points' extents along and across it (see ``trimmed_cylinder``)
     t["trimmed_axial"], cvecs, on = trimmed_cylinder(nrm, c, k, vecs, xyz=pts)
     t["trimmed_axis_up_deg"] = np.degrees(np.arccos(np.clip(np.abs(cvecs[:, 0, :] @ up), 0.0, 1.0)))
+    pts_on, c_on = np.compress(on, pts, axis=0), np.compress(on, c)  # the trimmed cylinder's points
     t["trimmed_length"], t["trimmed_width"], _, t["trimmed_roundness"] = _cylinder_extents(
-        np.compress(on, pts, axis=0), np.compress(on, nrm, axis=0), np.compress(on, c), cvecs, k)
-    t["trimmed_radius"], t["trimmed_circle_rms"] = circle_fit(np.compress(on, pts, axis=0), np.compress(on, c), cvecs, k)
+        pts_on, np.compress(on, nrm, axis=0), c_on, cvecs, k)
+    t["trimmed_radius"], t["trimmed_circle_rms"] = circle_fit(pts_on, c_on, cvecs, k)
     t["trimmed_circle_noise"] = (t["trimmed_circle_rms"] * t["trimmed_radius"] / ground_residual
                                  if ground_residual > 0 else np.full(k, np.nan))
     t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k, inside_pairs))
