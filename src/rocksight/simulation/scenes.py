@@ -128,6 +128,15 @@ def _grid_faces(ny: int, nx: int) -> np.ndarray:
     return np.concatenate([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
 
 
+def _ring_faces(k: int, m: int) -> np.ndarray:
+    """Two triangles per cell of k rings of m vertices (row-major, closed round each ring: a tube's side)."""
+    idx = np.arange(k * m).reshape(k, m)
+    a, b = idx[:-1], np.roll(idx, -1, axis=1)[:-1]
+    c, d = np.roll(idx, -1, axis=1)[1:], idx[1:]
+    return np.concatenate([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
+                           np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
+
+
 def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     tri = vertices[faces]
     fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted
@@ -682,11 +691,11 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     tilt_dir = rng.uniform(0, 2 * np.pi)
     top_rim = height + r0 * np.tan(tilt) * np.cos(theta - tilt_dir)
     if kind == "broken":
-        spikes = NoiseField.random(rng, 0.15, dim=2, octaves=3)(np.column_stack([np.cos(theta), np.sin(theta)]))
+        spikes = NoiseField.random(rng, 0.15, dim=2, octaves=3)(dirs)
         top_rim = top_rim + r0 * rng.uniform(0.2, 0.6) * np.clip(spikes + 0.3, 0.0, None)
     foot_xy = np.array([cx, cy]) + (1 + flare) * r0 * dirs
-    foot = np.minimum(ground.height(foot_xy), float(ground.height(np.array([[cx, cy]]))[0])) - 0.04
     ground_c = float(ground.height(np.array([[cx, cy]]))[0])
+    foot = np.minimum(ground.height(foot_xy), ground_c) - 0.04
     top_rim = np.maximum(ground_c + top_rim, foot + 0.05)
     k = max(int(np.max(top_rim - foot) / 0.03), 6)
     u = np.linspace(0.0, 1.0, k)[:, None]
@@ -701,11 +710,7 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     radius = r0 * (1 - relief)[None, :] * (1 + 0.02 * knots.reshape(k, m)) * (1 + flare * lobes[None, :] * np.exp(-above / decay))
     side = np.concatenate([cx + radius[..., None] * dirs[None, :, :1], cy + radius[..., None] * dirs[None, :, 1:]], axis=2)
     verts = np.concatenate([side, z[..., None]], axis=2).reshape(-1, 3)
-    idx = np.arange(k * m).reshape(k, m)
-    a, b = idx[:-1], np.roll(idx, -1, axis=1)[:-1]
-    c, d = np.roll(idx, -1, axis=1)[1:], idx[1:]
-    faces = np.concatenate([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
-                            np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
+    faces = _ring_faces(k, m)
     grey = np.array([0.38, 0.37, 0.34]) * np.exp(rng.normal(0, 0.1))
     color = (1 - weathered) * bark + weathered * grey
     shade = (0.7 + 0.3 * furrow) * (1 - weathered) + weathered * (1 - 0.5 * checks)
@@ -729,12 +734,9 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     cap_xy = np.array([cx, cy]) + (rho * rim_r)[..., None] * dirs[None, :, :]
     cap = np.vstack([np.concatenate([cap_xy, cap_z[..., None]], axis=2).reshape(-1, 3),
                      [cx, cy, float(np.mean(cap_z[-1]) if kind != "rotted" else ground_c + height - dip)]])
-    ridx = np.arange(n_ring * m).reshape(n_ring, m)
-    a, b = ridx[:-1], np.roll(ridx, -1, axis=1)[:-1]
-    c, d = np.roll(ridx, -1, axis=1)[1:], ridx[1:]
-    cap_faces = np.concatenate([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
-                                np.column_stack([a.ravel(), c.ravel(), d.ravel()]),
-                                np.column_stack([ridx[-1], np.roll(ridx[-1], -1), np.full(m, n_ring * m)])])
+    inner = np.arange((n_ring - 1) * m, n_ring * m)  # the innermost ring, fanned to the centre vertex
+    cap_faces = np.concatenate([_ring_faces(n_ring, m),
+                                np.column_stack([inner, np.roll(inner, -1), np.full(m, n_ring * m)])])
     wood = {"sawn": np.array([0.52, 0.42, 0.28]), "broken": np.array([0.45, 0.37, 0.26]),
             "rotted": np.array([0.20, 0.14, 0.09])}[kind]
     wood = (1 - weathered) * wood + weathered * grey * 1.1
@@ -955,12 +957,7 @@ def _tube(centers: np.ndarray, radii: np.ndarray):
     theta = 2 * np.pi * np.arange(m) / m
     ring = np.cos(theta)[None, :, None] * u[:, None, :] + np.sin(theta)[None, :, None] * w[:, None, :]
     verts = centers[:, None, :] + radii[:, :, None] * ring
-    idx = np.arange(k * m).reshape(k, m)
-    a, b = idx[:-1], np.roll(idx, -1, axis=1)[:-1]
-    c, d = np.roll(idx, -1, axis=1)[1:], idx[1:]
-    faces = np.concatenate([np.column_stack([a.ravel(), b.ravel(), c.ravel()]),
-                            np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
-    return verts.reshape(-1, 3), faces, theta
+    return verts.reshape(-1, 3), _ring_faces(k, m), theta
 
 
 def _tree(rng, parts, terrain, spec, x, y, bark_color, leaf_color) -> dict:
