@@ -77,7 +77,6 @@ CASES = {
                        variant(trimmed_axial=0.004, trimmed_axis_up_deg=2.0, trimmed_length=0.3, trimmed_width=0.45,
                                trimmed_roundness=0.55, trimmed_radius=0.24, trimmed_circle_rms=0.038,
                                trimmed_circle_noise=1.8)),
-    # ... and a boulder seen side-on with a standing trimmed fit round at one radius but not tight (0.023)
     # a small stump in a noisy scan: off its circle by 0.15 of its radius, but that is 1.6 x the ground's noise
     "cylinder_stumpnoisy": (variant(trimmed_axial=0.005, trimmed_axis_up_deg=2.0, trimmed_length=0.4,
                                     trimmed_width=0.3, trimmed_roundness=0.5, trimmed_radius=0.15,
@@ -85,6 +84,7 @@ CASES = {
                             variant(trimmed_axial=0.005, trimmed_axis_up_deg=2.0, trimmed_length=0.4,
                                     trimmed_width=0.3, trimmed_roundness=0.5, trimmed_radius=0.15,
                                     trimmed_circle_rms=0.15, trimmed_circle_noise=1.6)),
+    # a boulder seen side-on with a standing trimmed fit round at one radius but not tight (0.023)
     "cylinder_stumploose": (variant(trimmed_axial=0.023, trimmed_axis_up_deg=9.0, trimmed_length=0.22,
                                     trimmed_width=0.38, trimmed_roundness=0.53, trimmed_radius=0.17,
                                     trimmed_circle_rms=0.039, trimmed_circle_noise=1.3),
