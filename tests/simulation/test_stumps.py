@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from rocksight.simulation import PRESETS, Semantic, preset_spec
+from rocksight.simulation.materials import Material
 from rocksight.simulation.scenes import build_scene
 
 SPEC = preset_spec("forest").replace(extent=(8.0, 8.0), n_stumps=(4, 4), n_logs=(1, 1), n_soil_mounds=(1, 1),
@@ -60,7 +61,7 @@ def test_stumps_leave_every_other_draw_alone_and_no_blade_grows_through_one(scen
     assert len(blades) < len(without.faces_of(Semantic.VEGETATION))  # the blades under the stumps went
     for s in with_stumps.info["stumps"]:
         faces, _ = _near(with_stumps, s, Semantic.VEGETATION, pad=-0.02)
-        assert len(faces) == 0 or with_stumps.face_material[faces].min() != 3  # no grass (material 3) inside
+        assert Material.GRASS not in with_stumps.face_material[faces]  # no grass inside
 
 
 def test_river_bar_is_a_preset_of_grey_driftwood_and_cobbles():
