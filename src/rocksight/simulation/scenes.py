@@ -217,6 +217,11 @@ class _Parts:
         self.instance.append(np.broadcast_to(np.asarray(instance, np.int32), (nf,)))
         self.n_vertices += len(vertices)
 
+    def keep_faces(self, i: int, keep: np.ndarray) -> None:
+        """Keep only the faces ``keep`` ((F_i,) bool) of the ``i``-th part added; its vertices stay."""
+        for name in ("faces", "semantic", "material", "instance"):
+            getattr(self, name)[i] = getattr(self, name)[i][keep]
+
     def build(self, terrain, rocks, info) -> FieldScene:
         vertices = np.concatenate(self.vertices)
         faces = np.concatenate(self.faces)
@@ -1294,8 +1299,8 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     n_stumps = spec.n_stumps
     if n_stumps[1]:
         srng = rng.spawn(1)[0]
+        r = 0.5 * spec.stump_diameter[1]  # the largest stump's radius: every one placed clear at that
         for _ in range(rnd.integers(srng, n_stumps)):
-            r = 0.5 * spec.stump_diameter[1]
             pos = None
             for _try in range(40):
                 x, y = srng.uniform(-ex / 2 + 0.6, ex / 2 - 0.6), srng.uniform(-ey / 2 + 0.6, ey / 2 - 0.6)
@@ -1315,9 +1320,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
             gv = parts.vertices[grass_part]
             inside = ~_outside(gv[:, :2], [(s["x"], s["y"], s["radius"] * (1 + s["flare"])) for s in stumps], 1.05)
             offset = sum(len(v) for v in parts.vertices[:grass_part])
-            keep = ~inside[parts.faces[grass_part] - offset].any(axis=1)
-            for name in ("faces", "semantic", "material", "instance"):
-                getattr(parts, name)[grass_part] = getattr(parts, name)[grass_part][keep]
+            parts.keep_faces(grass_part, ~inside[parts.faces[grass_part] - offset].any(axis=1))
 
     info = {
         "lithologies": lithologies,
