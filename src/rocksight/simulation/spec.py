@@ -426,6 +426,13 @@ _WIDER = {
 
 # Issue 9: what a field team meets that is NOT rock and that the presets above never make (see the module
 # docstring): scree at its angle of repose with boulders resting on it; fallen logs, soil mounds, dense shrubs.
+# the forest floor: the "forest" preset, and the floor "forest_sparse" scans sparse and noisy
+_FOREST = _S3.replace(name="forest", n_logs=(2, 5), log_radius=(0.08, 0.4), log_length=(0.8, 4.0),
+                      n_soil_mounds=(2, 5), soil_mound_max_slope_deg=(28.0, 40.0), soil_mound_clods=(0.003, 0.03),
+                      n_shrubs=(8, 14), shrub_size=(0.5, 1.6), n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12),
+                      rock_cover=(0.04, 0.1), n_outcrops=(0, 1), grass_density=(2.0, 5.0),
+                      meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_stumps=(2, 5), n_points=100_000)
+
 _CONFUSERS = {
     "scree": _S1.replace(name="scree", extent=(11.0, 11.0), n_scree_fans=(1, 2), n_rocks=(4, 16),
                          rock_cover=(0.08, 0.16), n_outcrops=(0, 0), n_gravel_piles=(2, 4),
@@ -441,20 +448,10 @@ _CONFUSERS = {
                          scree_boulder_size=(0.3, 1.5), scree_boulder_burial=(0.1, 0.45), view_layout="along",
                          view_distance=(2.0, 3.5), view_pitch_deg=(-24.0, -8.0), view_yaw_jitter_deg=12.0,
                          n_viewpoints=(4, 6), n_points=100_000),
-    "forest": _S3.replace(name="forest", n_logs=(2, 5), log_radius=(0.08, 0.4), log_length=(0.8, 4.0),
-                          n_soil_mounds=(2, 5), soil_mound_max_slope_deg=(28.0, 40.0), soil_mound_clods=(0.003, 0.03),
-                          n_shrubs=(8, 14),
-                          shrub_size=(0.5, 1.6), n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12),
-                          rock_cover=(0.04, 0.1), n_outcrops=(0, 1), grass_density=(2.0, 5.0),
-                          meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_stumps=(2, 5), n_points=100_000),
+    "forest": _FOREST,
     # the forest's stumps and logs in a sparse, noisy scan: 2 cm range noise, 2-3 stations of a spinning LiDAR
-    "forest_sparse": _S3.replace(name="forest_sparse", n_logs=(2, 5), log_radius=(0.08, 0.4), log_length=(0.8, 4.0),
-                                 n_soil_mounds=(2, 5), soil_mound_max_slope_deg=(28.0, 40.0),
-                                 soil_mound_clods=(0.003, 0.03), n_shrubs=(8, 14), shrub_size=(0.5, 1.6),
-                                 n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12), rock_cover=(0.04, 0.1),
-                                 n_outcrops=(0, 1), grass_density=(2.0, 5.0), meadow_cover=(0.05, 0.15),
-                                 n_gravel_piles=(0, 1), n_stumps=(2, 5), range_noise=0.02, scan_pattern="spinning",
-                                 n_viewpoints=(2, 3), lidar_height=(0.4, 0.9), n_points=100_000),
+    "forest_sparse": _FOREST.replace(name="forest_sparse", range_noise=0.02, scan_pattern="spinning",
+                                     n_viewpoints=(2, 3), lidar_height=(0.4, 0.9)),
     # a river gravel bar at robot height: boulders among a cobble-and-pebble bed, grey driftwood (whole
     # trunks and broken pieces, bark gone), a stump or root plate left by the last flood, little vegetation
     "river_bar": _S1.replace(name="river_bar", extent=(11.0, 11.0), terrain_relief=(0.02, 0.08),
