@@ -141,7 +141,7 @@ def test_a_log_seen_end_on_is_found_from_its_points_long_axis():
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     labels = np.zeros(len(xyz), int)
     _, vecs = _normal_eigen(normals, labels, 1)
-    axial_n, vecs_n, _ = trimmed_cylinder(normals, labels, 1, vecs)
+    axial_n, _, _ = trimmed_cylinder(normals, labels, 1, vecs)
     axial, cvecs, on = trimmed_cylinder(normals, labels, 1, vecs, xyz=xyz)
     assert axial[0] < 0.005 < axial_n[0]
     assert abs(cvecs[0, 0, 0]) > 0.99  # the axis is the log's (x)
