@@ -78,9 +78,8 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     under 0.3 roundness (block faces, outcrop walls), or off the circle (an upright rounded block, 0.004 axial,
     0.90 roundness, circle RMS 0.126 of its radius, 6.6 x the noise). On ideal ellipsoids seen side-on the axial
     is 0.04-0.09 and the circle RMS 0.045-0.055: the axial test does most of the work, the circle the rest.
-    Fooled by a rock pillar or a
-    rounded block with upright sides of one radius (dropped), by a stump grown together with the ground or litter
-    round it, a tilted or split stump, or one seen as a few dozen points (kept).
+    Fooled by a rock pillar or a rounded block with upright sides of one radius (dropped), by a stump grown
+    together with the ground or litter round it, a tilted or split stump, or one seen as a few dozen points (kept).
 ``heap``
     Loose material (gravel heaps, scree, soil mounds) stands AT its angle of
     repose (25-40 deg) and never steeper: fewer than ``min_steep_fraction`` of
