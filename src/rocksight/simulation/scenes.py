@@ -137,6 +137,11 @@ def _ring_faces(k: int, m: int) -> np.ndarray:
                            np.column_stack([a.ravel(), c.ravel(), d.ravel()])])
 
 
+def _angle_gap(theta: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """(len(theta), len(at)) radians in [0, pi]: the angle round the circle between each ``theta`` and each ``at``."""
+    return np.abs(np.angle(np.exp(1j * (theta[:, None] - at[None, :]))))
+
+
 def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     tri = vertices[faces]
     fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area-weighted
@@ -629,7 +634,7 @@ def _log(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray) 
         np.column_stack([s, np.zeros(k)]))[:, None])) ** 0.6
     n_checks = int(rng.integers(3, 8))
     check_at = rng.uniform(0, 2 * np.pi, n_checks)
-    gap = np.min(np.abs(np.angle(np.exp(1j * (theta[:, None] - check_at[None, :])))), axis=1)
+    gap = np.min(_angle_gap(theta, check_at), axis=1)
     check = smoothstep(0.08, 0.0, gap)  # narrow lengthwise cracks of dry wood
     relief = (1 - weathered) * rng.uniform(0.03, 0.07) * (1 - furrow) + weathered * 0.04 * check[None, :]
     radii = r0 * taper[:, None] * (1 - relief) * (1 + 0.02 * knots.reshape(k, m))
@@ -688,7 +693,7 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     flare = rng.uniform(0.0, 0.7) if rng.uniform() < 0.6 else 0.0
     n_roots = int(rng.integers(3, 7))
     at = rng.uniform(0, 2 * np.pi, n_roots)
-    gap = np.abs(np.angle(np.exp(1j * (theta[:, None] - at[None, :]))))
+    gap = _angle_gap(theta, at)
     lobes = np.max(np.exp(-0.5 * (gap / rng.uniform(0.15, 0.35)) ** 2), axis=1)
     decay = rng.uniform(0.05, 0.15)
     # the top: height above the foot per angle (a tilted plane, plus splinters when broken)
@@ -709,7 +714,7 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     weathered = rng.uniform(0.0, 1.0)
     ridges = int(rng.integers(8, 17))
     furrow = np.abs(np.sin(0.5 * ridges * theta)) ** 0.6
-    checks = smoothstep(0.08, 0.0, np.min(np.abs(np.angle(np.exp(1j * (theta[:, None] - rng.uniform(0, 2 * np.pi, 5)[None, :])))), axis=1))
+    checks = smoothstep(0.08, 0.0, np.min(_angle_gap(theta, rng.uniform(0, 2 * np.pi, 5)), axis=1))
     relief = (1 - weathered) * rng.uniform(0.03, 0.06) * (1 - furrow) + weathered * 0.04 * checks
     knots = NoiseField.random(rng, 0.25, dim=2, octaves=2)(np.column_stack([np.repeat(u[:, 0], m) * height, np.tile(theta, k) * r0]))
     radius = r0 * (1 - relief)[None, :] * (1 + 0.02 * knots.reshape(k, m)) * (1 + flare * lobes[None, :] * np.exp(-above / decay))
