@@ -184,8 +184,8 @@ def test_planner_strikes_the_part_standing_out_of_the_ground():
     q = transform_points(T_BASE_CAM, old.point_cam)
     assert old.status == "ok" and np.linalg.norm(q - centre) > ROCK_R + 0.01
     assert all(c.reason != "low_on_cluster" for c in old.candidates_tried)
-    # the default: the seatable spots' upper part measured from the ground (the view's lower envelope)
-    new = SamplingPlanner(arm).plan(xyz, ids, T_base_cam=T_BASE_CAM)
+    # upper_from_ground: the seatable spots' upper part measured from the ground (the view's lower envelope)
+    new = SamplingPlanner(arm, upper_from_ground=True).plan(xyz, ids, T_base_cam=T_BASE_CAM)
     q = transform_points(T_BASE_CAM, new.point_cam)
     assert new.status == "ok" and abs(np.linalg.norm(q - centre) - ROCK_R) < 0.004
 
@@ -199,6 +199,6 @@ def test_standing_only_reaches_the_planner_from_the_config():
     assert SamplingPlanner.from_config(cfg, arm=Arm()).standing_only is False
     on = replace(cfg, sampling=replace(cfg.sampling, standing_only=True))
     assert SamplingPlanner.from_config(on, arm=Arm()).standing_only is True
-    assert SamplingPlanner.from_config(cfg, arm=Arm()).upper_from_ground is True
-    off = replace(cfg, sampling=replace(cfg.sampling, upper_from_ground=False))
-    assert SamplingPlanner.from_config(off, arm=Arm()).upper_from_ground is False
+    assert SamplingPlanner.from_config(cfg, arm=Arm()).upper_from_ground is False
+    on = replace(cfg, sampling=replace(cfg.sampling, upper_from_ground=True))
+    assert SamplingPlanner.from_config(on, arm=Arm()).upper_from_ground is True

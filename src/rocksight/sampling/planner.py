@@ -45,7 +45,7 @@ Search stages (``plan``), each only when the one before found no surface:
    violate them (the larger of normal SE / its gate and bend / its gate): the
    best-determined footprint first, not merely the first.
 
-With the seatable policy and ``upper_from_ground`` (the default), the seatable spots' and the seats'
+With the seatable policy and ``upper_from_ground`` (opt-in; on, the demo's mapped crop is struck off its rock), the seatable spots' and the seats'
 "upper half of the cluster" is measured from the ground the cluster rests on (a plane fitted to the
 lower envelope of the whole view round it, ``candidates.support_envelope``) as well as along gravity:
 when growth has taken the soil and gravel round the rock into its cluster (on a tunable cluttered view,
@@ -265,7 +265,7 @@ class SamplingPlanner:
         up_base=(0.0, 0.0, 1.0),
         min_relief: float = 0.04,
         standing_only: bool = False,
-        upper_from_ground: bool = True,
+        upper_from_ground: bool = False,
         seed: int = 0,
     ):
         if candidate_policy not in ("seatable", "curvature"):
