@@ -73,6 +73,8 @@ def test_full_chain_is_the_default_and_reports_both_paths(full_chain):
     # issue 8: the mapped crop's accuracy within 3 points of the same crop simulated directly
     # (measured 92.75 % mapped, 86.9-93.7 % direct while the segmenter's decision was being reworked)
     assert direct["accuracy_gap_points"] < 3.0 and scores["accuracy"] > 0.88
+    # the pose lands on a true rock of the scene (with the planner's opt-in upper_from_ground it did not)
+    assert summary["pose"]["status"] == "ok" and summary["pose"]["on_true_rock"]
 
 
 def mapping_points(out):
