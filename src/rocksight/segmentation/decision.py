@@ -727,8 +727,8 @@ def circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray, k: int) ->
     from the centre minus the radius, over the radius. On a round cylinder of one radius (a log or a stump
     seen from one side, bark and noise included) that is a few per cent; on a body whose radius about the axis
     changes along it (a rounded boulder) or whose section is no circle (a block's corner, a slab's edge) it is
-    larger. A flat face fits a huge circle with a small relative RMS: the radius says so (compare it with the
-    cluster's width), and so does the roundness of its normals. Fewer than 3 points: NaN.
+    larger. A flat face fits a huge circle with a small relative RMS; the decision does not compare the radius
+    with the cluster's width: the roundness of its normals is what rules a face out. Fewer than 3 points: NaN.
     """
     e1, e2 = (np.take(vecs[:, j, :], labels, axis=0) for j in (2, 1))
     n = np.bincount(labels, minlength=k).astype(np.float64)
