@@ -65,6 +65,28 @@ def test_simulate_scene_writes_cloud_and_truth(tmp_path, capsys):
     assert json.loads((out / "scene.json").read_text())["seed"] == 1
 
 
+def test_simulate_closerange_view_on_cluttered_ground(tmp_path, capsys):
+    plain, cluttered = tmp_path / "plain", tmp_path / "cluttered"
+    for out, ground in ((plain, "plain"), (cluttered, "cluttered")):
+        code, _, err = run(["simulate", "scene", "--preset", "closerange_rgbd", "--seed", "2", "--ground", ground,
+                            "-o", out], capsys)
+        assert code == 0, err
+    semantic = {k: np.load(d / "truth.npz")["semantic"] for k, d in (("plain", plain), ("cluttered", cluttered))}
+    # the cluttered ground adds a bed of gravel grains (class 5) round the same rock seen from the same pose
+    assert (semantic["cluttered"] == 5).sum() > (semantic["plain"] == 5).sum() + 100
+    # the same camera orientation (its height above the arm base follows the sunk rock and the slope)
+    np.testing.assert_array_equal(np.loadtxt(plain / "T_base_cam.txt")[:3, :3],
+                                  np.loadtxt(cluttered / "T_base_cam.txt")[:3, :3])
+
+
+def test_simulate_ground_option_errors_are_exit_2(tmp_path, capsys):
+    code, _, err = run(["simulate", "scene", "--preset", "S1", "--ground", "cluttered", "-o", tmp_path / "a"], capsys)
+    assert code == 2 and "close-range view only" in err and not (tmp_path / "a").exists()
+    code, _, err = run(["simulate", "scene", "--preset", "closerange_rgbd", "--ground", "mud", "-o", tmp_path / "b"],
+                       capsys)
+    assert code == 2 and "plain or cluttered" in err and not (tmp_path / "b").exists()
+
+
 def test_simulate_unknown_preset(tmp_path, capsys):
     code, _, err = run(["simulate", "scene", "--preset", "S9", "-o", tmp_path / "x"], capsys)
     assert code == 2 and "S9" in err and not (tmp_path / "x").exists()

@@ -14,10 +14,15 @@ from rocksight.cli import simulate_app
 def simulate_scene_command(
     output: Annotated[Path, typer.Option("--output", "-o", help="Output folder (created if missing).")],
     preset: Annotated[str, typer.Option(help="Scene preset: S1, S2, S3 (the paper's data sets), a hard condition, "
-                                             "blocks, slabs, low_sensor, outcrop, or a close-range camera-frame view: "
-                                             "closerange_rgbd, closerange_stereo, closerange_lidar.")] = "S1",
+                                             "blocks, slabs, low_sensor, outcrop, a field confuser (scree, talus, "
+                                             "forest, forest_sparse, river_bar), or a close-range camera-frame view: "
+                                             "closerange_rgbd, closerange_stereo, closerange_lidar, "
+                                             "closerange_lidar_rings.")] = "S1",
     seed: Annotated[int, typer.Option(help="Random seed: the same seed gives the same scene.")] = 0,
     points: Annotated[Optional[int], typer.Option(help="Override the preset's point count.")] = None,
+    ground: Annotated[str, typer.Option(help="Close-range views only: plain, or cluttered (the rock sunk 10-50 % in "
+                                             "a gravel bed on a 0-12 deg slope; the same rock, pose and noise as "
+                                             "plain for the same seed).")] = "plain",
 ) -> None:
     """Simulate a field scene: a coloured cloud and its ground-truth labels.
 
@@ -27,7 +32,8 @@ def simulate_scene_command(
     A closerange_* preset writes one rock among soil and pebbles seen by an arm
     camera (RGB-D, stereo or sparse LiDAR) in the camera optical frame:
     DIR/cloud.ply, DIR/truth.npz (label, semantic, true_points), DIR/T_base_cam.txt
-    (the hand-eye, arm base level) and DIR/view.json.
+    (the hand-eye, arm base level) and DIR/view.json. ``--ground cluttered`` sinks
+    its rock in a gravel bed on sloping ground.
 
     Examples:
 
@@ -53,12 +59,17 @@ def simulate_scene_command(
 
         if points is not None:
             raise InputError("--points does not apply to a close-range view (the sensor decides)")
-        view = simulate_camera_view(np.random.default_rng(seed), kind=CLOSERANGE_PRESETS[preset])
+        if ground not in ("plain", "cluttered"):
+            raise InputError(f"--ground must be plain or cluttered, got {ground!r}")
+        view = simulate_camera_view(np.random.default_rng(seed), kind=CLOSERANGE_PRESETS[preset], ground=ground)
         write_camera_view(view, output)
         info = view.info
         print(f"{preset} seed {seed}: {info['n_points']} points, {info['n_rock_points']} rock, {info['shape']} rock "
-              f"{info['rock_size_m']:.2f} m at {info['distance_m']:.2f} m, tilt {info['tilt_deg']:.0f} deg -> {output}")
+              f"{info['rock_size_m']:.2f} m at {info['distance_m']:.2f} m, tilt {info['tilt_deg']:.0f} deg"
+              f"{' on cluttered ground' if ground == 'cluttered' else ''} -> {output}")
         return
+    if ground != "plain":
+        raise InputError(f"--ground applies to a close-range view only, not to the field preset {preset!r}")
     spec = preset_spec(preset)
     if points is not None:
         if points < 100:
