@@ -274,22 +274,32 @@ def support_plane(pts: np.ndarray, ground: np.ndarray, up: np.ndarray, *, margin
     origin, a, b, gx, gy, gh = _around(pts, ground, up, margin)
     if len(gh) < min_points:
         return None
-    A = np.column_stack([np.ones_like(gx), gx, gy])
-    keep = np.ones(len(gh), dtype=bool)
+    coef = _trimmed_height_plane(gx, gy, gh, min_points=min_points, rounds=rounds, above=2.5, below=2.5,
+                                 floor_above=1e-4, floor_below=1e-4)
+    if coef is None:
+        return None
+    return SupportPlane(origin=origin, up=up, a=a, b=b, coef=coef)
+
+
+def _trimmed_height_plane(x, y, h, *, min_points: int, rounds: int, above: float, below: float,
+                          floor_above: float, floor_below: float) -> np.ndarray | None:
+    """(3,) coefficients of h = c0 + c1 x + c2 y by least squares, refitted ``rounds`` times on the points
+    whose residual lies within ``above`` robust sigmas above the plane and ``below`` under it (each limit
+    at least its floor, m); None when fewer than ``min_points`` are left to fit."""
+    A = np.column_stack([np.ones_like(x), x, y])
+    keep = np.ones(len(h), dtype=bool)
     coef = None
     for _ in range(rounds + 1):
         if keep.sum() < min_points:
             break
-        coef = np.linalg.lstsq(A[keep], gh[keep], rcond=None)[0]
-        r = gh - A @ coef
+        coef = np.linalg.lstsq(A[keep], h[keep], rcond=None)[0]
+        r = h - A @ coef
         sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
-        new = np.abs(r) <= max(2.5 * sigma, 1e-4)
+        new = (r <= max(above * sigma, floor_above)) & (r >= -max(below * sigma, floor_below))
         if np.array_equal(new, keep):
             break
         keep = new
-    if coef is None:
-        return None
-    return SupportPlane(origin=origin, up=up, a=a, b=b, coef=coef)
+    return coef
 
 
 ENVELOPE_CELL = 0.04  # m: the horizontal cells of the support envelope (a few grains of gravel, under a rock's face)
@@ -338,20 +348,9 @@ def support_envelope(pts: np.ndarray, scene: np.ndarray, up: np.ndarray, *, marg
     first = order[pick[np.r_[True, cell_of[pick][1:] != cell_of[pick][:-1]]]]  # each cell's lowest point
     if len(first) < min_cells:
         return None
-    cx, cy, ch = gx[first], gy[first], gh[first]
-    A = np.column_stack([np.ones_like(cx), cx, cy])
-    keep = np.ones(len(ch), dtype=bool)
-    coef = None
-    for _ in range(rounds + 1):
-        if keep.sum() < min_cells:
-            break
-        coef = np.linalg.lstsq(A[keep], ch[keep], rcond=None)[0]
-        r = ch - A @ coef
-        sigma = max(1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep])))), 1e-4)
-        new = (r <= 2.5 * sigma) & (r >= -4.0 * sigma)
-        if np.array_equal(new, keep):
-            break
-        keep = new
+    # the sigma floored at 0.1 mm: the limits at least 2.5 and 4 times that
+    coef = _trimmed_height_plane(gx[first], gy[first], gh[first], min_points=min_cells, rounds=rounds, above=2.5,
+                                 below=4.0, floor_above=2.5 * 1e-4, floor_below=4.0 * 1e-4)
     if coef is None:
         return None
     return SupportPlane(origin=origin, up=up, a=a, b=b, coef=coef)
