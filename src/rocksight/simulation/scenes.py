@@ -362,6 +362,14 @@ def _stones(rng, centers: np.ndarray, sizes: np.ndarray, colors: np.ndarray):
     return v.reshape(-1, 3), faces, albedo
 
 
+def _bark_color(rng, spec: SceneSpec, lithologies: list[str], tint: np.ndarray) -> np.ndarray:
+    """(3,) one tree's, log's or stump's bark albedo: a bark colour, drawn towards a lithology's colour by
+    ``spec.trunk_rock_similarity`` (wood that looks like the rock beside it)."""
+    bark = _BARK[rng.integers(len(_BARK))] * np.exp(rng.normal(0, 0.1))
+    w = rnd.uniform(rng, spec.trunk_rock_similarity)
+    return (1 - w) * bark + w * lithology_color(rng, lithologies[int(rng.integers(len(lithologies)))], tint)
+
+
 def _stone_colors(rng, n: int, lithologies: list[str], soil: np.ndarray, tint: np.ndarray) -> np.ndarray:
     names = list(LITHOLOGIES)
     local = rng.uniform(size=n) < 0.7
@@ -1123,9 +1131,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
                 break
         else:
             continue
-        bark = _BARK[rng.integers(len(_BARK))] * np.exp(rng.normal(0, 0.1))
-        w = rnd.uniform(rng, spec.trunk_rock_similarity)
-        bark = (1 - w) * bark + w * lithology_color(rng, lithologies[int(rng.integers(n_lith))], tint)
+        bark = _bark_color(rng, spec, lithologies, tint)
         leaf_color = _GREENS[rng.integers(len(_GREENS))] * np.exp(rng.normal(0, 0.1))
         info = _tree(rng, parts, terrain, spec, x, y, bark, leaf_color)
         layout.trunks.append((x, y, 2.0 * info["trunk_radius"] + 0.1))
@@ -1224,9 +1230,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         pos = _place(rng, layout, spec, 0.3 * spec.log_length[1], None, 0.0, margin=0.5)
         if pos is None:
             continue
-        bark = _BARK[rng.integers(len(_BARK))] * np.exp(rng.normal(0, 0.1))
-        w = rnd.uniform(rng, spec.trunk_rock_similarity)
-        bark = (1 - w) * bark + w * lithology_color(rng, lithologies[int(rng.integers(n_lith))], tint)
+        bark = _bark_color(rng, spec, lithologies, tint)
         info_log = _log(rng, parts, ground, spec, np.asarray(pos), bark)
         axis = np.array([np.cos(info_log["yaw"]), np.sin(info_log["yaw"])])
         for t in np.arange(-0.5, 0.51, 0.25) * info_log["length"]:
@@ -1315,9 +1319,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
                     break
             if pos is None:
                 continue
-            bark = _BARK[srng.integers(len(_BARK))] * np.exp(srng.normal(0, 0.1))
-            w = rnd.uniform(srng, spec.trunk_rock_similarity)
-            bark = (1 - w) * bark + w * lithology_color(srng, lithologies[int(srng.integers(n_lith))], tint)
+            bark = _bark_color(srng, spec, lithologies, tint)
             info_stump = _stump(srng, parts, ground, spec, np.asarray(pos), bark)
             layout.trunks.append((pos[0], pos[1], 1.7 * info_stump["radius"]))
             stumps.append(info_stump)
