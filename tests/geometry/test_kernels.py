@@ -229,17 +229,23 @@ def test_environment_variable_switches_the_kernels_off(monkeypatch):
     assert _kernels.available() == (_kernels.library_path() is not None)
 
 
-@needs_kernels
-def test_cluster_hops_are_the_numpy_paths(monkeypatch):
-    from rocksight.segmentation.multimodal import RockSegmenter
-
-    rng = np.random.default_rng(8)
+def _hop_case(seed: int, n_seeds: int, allowed_share: float):
+    """The radius pairs of 6000 scene points, ``n_seeds`` of them labelled with ids 0-6, the rest -1, and a
+    random ``allowed_share`` of the points allowed to join."""
+    rng = np.random.default_rng(seed)
     xyz, r = _clouds()["scene"]
     xyz = xyz[:6000]
     edges = neighbors.radius_pairs(xyz, r)
     clusters = np.full(len(xyz), -1, dtype=np.int32)
-    clusters[rng.choice(len(xyz), 60, replace=False)] = rng.integers(0, 7, 60)  # a few seeds of 7 ids
-    allowed = rng.random(len(xyz)) < 0.7
+    clusters[rng.choice(len(xyz), n_seeds, replace=False)] = rng.integers(0, 7, n_seeds)
+    return edges, clusters, rng.random(len(xyz)) < allowed_share
+
+
+@needs_kernels
+def test_cluster_hops_are_the_numpy_paths(monkeypatch):
+    from rocksight.segmentation.multimodal import RockSegmenter
+
+    edges, clusters, allowed = _hop_case(8, 60, 0.7)  # a few seeds of 7 ids
     got = {}
     for path in ("kernels", "numpy"):
         if path == "numpy":
@@ -255,14 +261,9 @@ def test_cluster_hops_are_the_numpy_paths(monkeypatch):
 def test_cluster_hops_with_the_share_rule_are_the_numpy_paths(monkeypatch):
     from rocksight.segmentation.multimodal import RockSegmenter
 
-    rng = np.random.default_rng(18)
-    xyz, r = _clouds()["scene"]
-    xyz = xyz[:6000]
-    edges = neighbors.radius_pairs(xyz, r)
-    degree = np.bincount(edges[:, 0], minlength=len(xyz)) + np.bincount(edges[:, 1], minlength=len(xyz))
-    clusters = np.full(len(xyz), -1, dtype=np.int32)
-    clusters[rng.choice(len(xyz), 600, replace=False)] = rng.integers(0, 7, 600)
-    allowed = rng.random(len(xyz)) < 0.8
+    edges, clusters, allowed = _hop_case(18, 600, 0.8)
+    n = len(clusters)
+    degree = np.bincount(edges[:, 0], minlength=n) + np.bincount(edges[:, 1], minlength=n)
     got = {}
     for path in ("kernels", "numpy"):
         if path == "numpy":
