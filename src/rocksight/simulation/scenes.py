@@ -411,7 +411,8 @@ def _gravel_pile(rng, parts, terrain, center, radius, height, spec, lithologies,
 def _rock(rng, parts, terrain, instance, center_xy, size, roughness, burial, tilt, lithology,
           lichen, soil, outcrop, tint, kind: str | None = None) -> dict:
     """One rock instance resting in the terrain. ``kind``: None (a loose block or, with
-    ``outcrop``, a buried bedrock exposure), "block" (tall, jointed) or "slab" (tabular)."""
+    ``outcrop``, a buried bedrock exposure), "block" (tall, jointed), "slab" (tabular) or "dome" (a rounded
+    boulder without cleavage facets or cracks, sunk past its equator)."""
     # icosphere edge ~ 1.05 r / 2**s: aim at ~4.5 cm facets (finer than the LiDAR spacing on rock)
     radius = 0.5 * float(np.mean(sorted(size)[1:]))
     subdivisions = int(np.clip(np.ceil(np.log2(1.05 * radius / 0.045)), 2, 5))
@@ -419,6 +420,8 @@ def _rock(rng, parts, terrain, instance, center_xy, size, roughness, burial, til
         mesh = jointed_block_mesh(rng, size, roughness=roughness, subdivisions=max(subdivisions, 4),
                                   taper_deg=rng.uniform(0.0, 8.0) if kind == "block" else 0.0,
                                   rounding=rng.uniform(0.01, 0.05))
+    elif kind == "dome":
+        mesh = rock_mesh(rng, size, roughness=roughness, subdivisions=max(subdivisions, 4), facets=0, cracks=0)
     else:
         facets = int(rng.integers(2, 9)) if outcrop else None
         mesh = rock_mesh(rng, size, roughness=roughness, subdivisions=subdivisions, facets=facets)
@@ -683,13 +686,30 @@ def _log(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray) 
             "yaw": float(yaw), "weathered": float(weathered)}
 
 
-def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray) -> dict:
+def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray, extra=None,
+           soil: np.ndarray | None = None) -> dict:
     """A tree stump (class trunk): a short upright cylinder standing in ``ground``, 0.2-0.9 m across.
 
     Its sides are barked (furrows) or weathered silver-grey with cracks, its foot sometimes flares into
     buttress roots that run out onto the ground, and its top is a sawn cut (flat, tilted a few degrees),
     broken (ragged splinters round the rim) or rotted (dished, dark); moss on the top and the shaded side.
+
+    ``extra`` (a generator of its own, None: none of this) draws how a stump a field team meets departs from
+    that, under the spec's stump_tilt_deg, stump_collar, stump_split and stump_flare_gain: its axis leans
+    (the whole stump turned about its foot, the foot sunk deeper so no side lifts out of the ground), its top
+    is split (one side, across a line through the axis, broken off higher), its root flare is stronger and
+    reaches higher, and litter and soil (class soil, coloured between ``soil`` and dead leaves) have grown up
+    round its foot. Every draw of ``rng`` is the same with or without ``extra``.
     """
+    if extra is not None:
+        lean = np.deg2rad(rnd.uniform(extra, spec.stump_tilt_deg))
+        lean_axis = rnd.rot_z(extra.uniform(0, 2 * np.pi)) @ np.array([1.0, 0.0, 0.0])
+        split = extra.uniform() < spec.stump_split
+        split_dir, split_step = extra.uniform(0, 2 * np.pi), extra.uniform(0.4, 1.2)
+        gain = rnd.uniform(extra, spec.stump_flare_gain)
+        collar, collar_reach = rnd.uniform(extra, spec.stump_collar), extra.uniform(0.6, 1.6)
+    else:
+        lean, lean_axis, split, split_dir, split_step, gain, collar, collar_reach = 0.0, None, False, 0.0, 0.0, 1.0, 0.0, 0.0
     r0 = 0.5 * rnd.uniform(rng, spec.stump_diameter)
     height = rnd.uniform(rng, spec.stump_height)
     kind = ("sawn", "broken", "rotted")[int(rng.integers(3))]
@@ -698,12 +718,12 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     cx, cy = float(center[0]), float(center[1])
     dirs = np.column_stack([np.cos(theta), np.sin(theta)])
     # buttress roots: a few lobes round the foot, decaying with height above it
-    flare = rng.uniform(0.0, 0.7) if rng.uniform() < 0.6 else 0.0
+    flare = (rng.uniform(0.0, 0.7) if rng.uniform() < 0.6 else 0.0) * gain
     n_roots = int(rng.integers(3, 7))
     at = rng.uniform(0, 2 * np.pi, n_roots)
     gap = _angle_gap(theta, at)
     lobes = np.max(np.exp(-0.5 * (gap / rng.uniform(0.15, 0.35)) ** 2), axis=1)
-    decay = rng.uniform(0.05, 0.15)
+    decay = rng.uniform(0.05, 0.15) * gain
     # the top: height above the foot per angle (a tilted plane, plus splinters when broken)
     tilt = np.deg2rad(rng.uniform(0.0, 8.0))
     tilt_dir = rng.uniform(0, 2 * np.pi)
@@ -711,9 +731,11 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     if kind == "broken":
         spikes = NoiseField.random(rng, 0.15, dim=2, octaves=3)(dirs)
         top_rim = top_rim + r0 * rng.uniform(0.2, 0.6) * np.clip(spikes + 0.3, 0.0, None)
+    half = lambda rho: smoothstep(-0.08, 0.08, rho * np.cos(theta - split_dir)) if split else 0.0  # noqa: E731
+    top_rim = top_rim + split_step * r0 * half(1.0)
     foot_xy = np.array([cx, cy]) + (1 + flare) * r0 * dirs
     ground_c = float(ground.height(np.array([[cx, cy]]))[0])
-    foot = np.minimum(ground.height(foot_xy), ground_c) - 0.04
+    foot = np.minimum(ground.height(foot_xy), ground_c) - 0.04 - (1 + flare) * r0 * np.sin(lean)
     top_rim = np.maximum(ground_c + top_rim, foot + 0.05)
     k = max(int(np.max(top_rim - foot) / 0.03), 6)
     u = np.linspace(0.0, 1.0, k)[:, None]
@@ -729,18 +751,20 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     side = np.concatenate([cx + radius[..., None] * dirs[None, :, :1], cy + radius[..., None] * dirs[None, :, 1:]], axis=2)
     verts = np.concatenate([side, z[..., None]], axis=2).reshape(-1, 3)
     faces = _ring_faces(k, m)
+    pivot = np.array([cx, cy, ground_c])
+    leaned = (lambda v: (v - pivot) @ rnd.rot_axis(lean_axis, lean).T + pivot) if lean > 0 else (lambda v: v)  # noqa: E731
     grey = np.array([0.38, 0.37, 0.34]) * np.exp(rng.normal(0, 0.1))
     color = (1 - weathered) * bark + weathered * grey
     shade = (0.7 + 0.3 * furrow) * (1 - weathered) + weathered * (1 - 0.5 * checks)
     moss_side = rng.uniform(0, 2 * np.pi)
     moss = smoothstep(0.3, 0.9, np.cos(theta - moss_side))[None, :] * np.exp(-above / 0.3) * rng.uniform(0.0, 0.7)
     albedo = color * shade[None, :, None] * (1 - 0.5 * moss[..., None]) + 0.5 * moss[..., None] * np.array([0.20, 0.25, 0.14])
-    parts.add(verts, faces, albedo.reshape(-1, 3), Semantic.TRUNK, Material.BARK)
+    parts.add(leaned(verts), faces, albedo.reshape(-1, 3), Semantic.TRUNK, Material.BARK)
     # the top: polar rings from the rim to the centre; sawn flat, broken splintered, rotted dished
     n_ring = max(int(r0 / 0.03), 3)
     rho = np.linspace(1.0, 0.0, n_ring + 1)[:-1, None]
     rim_r = radius[-1][None, :]
-    plane = ground_c + height + rho * r0 * np.tan(tilt) * np.cos(theta - tilt_dir)[None, :]
+    plane = ground_c + height + rho * r0 * np.tan(tilt) * np.cos(theta - tilt_dir)[None, :] + split_step * r0 * half(rho)
     rim_z = top_rim[None, :]
     if kind == "rotted":
         dip = rng.uniform(0.3, 1.0) * r0
@@ -762,9 +786,37 @@ def _stump(rng, parts: _Parts, ground, spec: SceneSpec, center, bark: np.ndarray
     cap_moss = rng.uniform(0.0, 0.8) * (kind != "sawn" or weathered > 0.5)
     cap_alb = wood * rings[:, None] * (1 - 0.5 * cap_moss) + 0.5 * cap_moss * np.array([0.20, 0.25, 0.14])
     cap_alb = np.vstack([cap_alb, wood[None, :]])
-    parts.add(cap, cap_faces, cap_alb, Semantic.TRUNK, Material.BARK)
-    return {"x": cx, "y": cy, "radius": float(r0), "height": float(height), "kind": kind, "flare": float(flare),
+    parts.add(leaned(cap), cap_faces, cap_alb, Semantic.TRUNK, Material.BARK)
+    info = {"x": cx, "y": cy, "radius": float(r0), "height": float(height), "kind": kind, "flare": float(flare),
             "weathered": float(weathered)}
+    if extra is None:
+        return info
+    if collar > 0:
+        _stump_collar(extra, parts, ground, cx, cy, 0.95 * r0, collar, (1 + flare) * r0 * collar_reach + 0.1, soil)
+    info.update(lean_deg=float(np.degrees(lean)), split=bool(split), collar=float(collar))
+    return info
+
+
+def _stump_collar(rng, parts: _Parts, ground, cx: float, cy: float, inner: float, height: float, reach: float,
+                  soil: np.ndarray | None) -> None:
+    """Litter and soil grown up round a stump's foot (class soil): a ring from ``inner`` m (inside the stump)
+    out ``reach`` m, ``height`` m high against the stump and falling to the ground (squared), with leaf-litter
+    lumps, coloured between the soil and dead leaves."""
+    m, n = 48, max(int(reach / 0.03), 4)
+    theta = 2 * np.pi * np.arange(m) / m
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    wobble = 1 + 0.25 * NoiseField.random(rng, 0.6, dim=2, octaves=2)(np.column_stack([np.cos(theta), np.sin(theta)]))
+    rr = inner + t * reach * wobble[None, :]
+    xy = np.stack([cx + rr * np.cos(theta)[None, :], cy + rr * np.sin(theta)[None, :]], axis=2).reshape(-1, 2)
+    lumps = NoiseField.random(rng, 0.08, dim=2, octaves=2)(xy).reshape(n, m)
+    rise = height * (1 - t) ** 2 * (1 + 0.3 * lumps) * wobble[None, :]
+    z = ground.height(xy).reshape(n, m) + rise - 0.01 * (t >= 1.0)
+    faces = _ring_faces(n, m)
+    leaves = np.array([0.30, 0.22, 0.13])
+    base = leaves if soil is None else np.asarray(soil)
+    mix = rng.uniform(0.3, 0.8)
+    albedo = ((1 - mix) * base + mix * leaves)[None, :] * np.exp(0.15 * lumps.reshape(-1, 1))
+    parts.add(np.column_stack([xy, z.reshape(-1)]), faces, albedo, Semantic.SOIL, Material.SOIL)
 
 
 def _cliff_band(rng, parts: _Parts, layout: _Layout, terrain: Heightfield, spec: SceneSpec, rocks: list,
@@ -1192,6 +1244,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     # rocks: outcrops then loose blocks
     cover = rnd.uniform(rng, spec.rock_cover) * np.pi * field_r**2
     n_outcrops = rnd.integers(rng, spec.n_outcrops)
+    dome_share = rnd.uniform(rng, spec.dome_share) if spec.dome_share[1] > 0 else 0.0  # no draw without domes
     covered, n_blocks, failures = 0.0, 0, 0
     k = 0
     while failures < 25:
@@ -1204,12 +1257,14 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
             size = (longest, longest * rng.uniform(0.35, 0.7), min(1.2, longest * rng.uniform(0.25, 0.45)))
             burial = rng.uniform(0.35, 0.6)
             tilt = np.deg2rad(8.0)
+            dome = False
         else:
             longest = float(rnd.loguniform(rng, spec.rock_size))
+            dome = dome_share > 0 and rng.uniform() < dome_share
             size = (longest, longest * rnd.uniform(rng, spec.rock_aspect),
-                    longest * rnd.uniform(rng, spec.rock_flatness))
-            burial = rnd.uniform(rng, spec.rock_burial)
-            tilt = np.deg2rad(spec.rock_tilt_deg)
+                    longest * rnd.uniform(rng, spec.dome_flatness if dome else spec.rock_flatness))
+            burial = rnd.uniform(rng, spec.dome_burial if dome else spec.rock_burial)
+            tilt = np.deg2rad(5.0 if dome else spec.rock_tilt_deg)
         radius = 0.5 * 0.5 * (size[0] + size[1])
         pos = _place(rng, layout, spec, radius, layout.rocks, spec.rock_clustering, margin=radius,
                      disc=field_r)
@@ -1217,9 +1272,11 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
             failures += 1
             continue
         lith = lithologies[int(rng.choice(n_lith, p=lith_weights))]
+        smooth = spec.dome_smoothness if dome else 1.0
         rocks.append(_rock(rng, parts, ground, len(rocks), np.asarray(pos), size,
-                           rnd.uniform(rng, spec.rock_roughness), burial, tilt, lith,
-                           rnd.uniform(rng, lichen_range), soil, outcrop, tint))
+                           smooth * rnd.uniform(rng, spec.rock_roughness), burial, tilt, lith,
+                           rnd.uniform(rng, lichen_range), soil, outcrop, tint,
+                           kind="dome" if dome else None))
         layout.rocks.append((pos[0], pos[1], radius))
         covered += np.pi / 4 * size[0] * size[1] * (1.0 - 0.5 * burial if outcrop else 1.0)
         n_blocks += not outcrop
@@ -1308,6 +1365,9 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
     n_stumps = spec.n_stumps
     if n_stumps[1]:
         srng = rng.spawn(1)[0]
+        widened = (spec.stump_tilt_deg[1] > 0 or spec.stump_collar[1] > 0 or spec.stump_split > 0
+                   or spec.stump_flare_gain != (1.0, 1.0))
+        xrng = srng.spawn(1)[0] if widened else None  # the widening's own stream: srng's draws as before
         r = 0.5 * spec.stump_diameter[1]  # the largest stump's radius: every one placed clear at that
         for _ in range(rnd.integers(srng, n_stumps)):
             pos = None
@@ -1320,7 +1380,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
             if pos is None:
                 continue
             bark = _bark_color(srng, spec, lithologies, tint)
-            info_stump = _stump(srng, parts, ground, spec, np.asarray(pos), bark)
+            info_stump = _stump(srng, parts, ground, spec, np.asarray(pos), bark, extra=xrng, soil=soil)
             layout.trunks.append((pos[0], pos[1], 1.7 * info_stump["radius"]))
             stumps.append(info_stump)
         if stumps and grass_part is not None:

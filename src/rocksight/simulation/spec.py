@@ -24,6 +24,13 @@ blocks
 slabs
     Low tabular slabs (0.8-1.6 m across, 0.08-0.25 m thick, flat tops, short
     flanks) with a few ordinary rocks, gravel heaps and hard-soil crusts.
+domes
+    Low rounded boulders sunk deep, as on river bars and glacial till: half to
+    four fifths of the loose blocks are domes (no cleavage facets, a third of
+    the usual weathering relief, height 0.3-0.55 x their length, 40-70 % of
+    it buried: the visible part 0.1-0.3 x as high as wide, flanks meeting the
+    ground at 35-60 deg), among gravel piles and soil mounds as high and as
+    steep (issue 9's domes lost whole).
 low_sensor
     Mixed rocks (ordinary blocks, tall blocks, slabs) seen from 0.3-0.5 m
     above the ground, nearly level.
@@ -53,7 +60,12 @@ forest
     cut cylinders 0.2-0.9 m across, 0.1-0.8 m high, sawn flat, broken ragged
     or rotted and dished, barked or weathered grey, some with buttress roots
     flaring at the foot, moss; drawn from their own stream, so the rest of the
-    forest scene is what it was before they existed).
+    forest scene is what it was before they existed). As a field team meets
+    them, the stumps lean 0-20 deg, 30 % have a split top (one side broken
+    off higher), their root flare is up to 1.6 x stronger and reaches higher,
+    and litter and soil up to 0.2 m high have grown round their foot (class
+    soil); drawn from a stream of the stumps' own, so each stump's place,
+    size, kind and bark are what they were.
 forest_sparse
     The forest preset's floor (stumps, logs, mounds, shrubs, trees) seen
     by a spinning LiDAR from only 2-3 stations 0.4-0.9 m up, with 2 cm range
@@ -177,11 +189,22 @@ class SceneSpec:
     n_stumps: IntRange = (0, 0)  # tree stumps (class trunk), drawn from their own stream after everything else
     stump_diameter: Range = (0.2, 0.9)  # m
     stump_height: Range = (0.1, 0.8)  # m above the ground, to the cut
+    # how a stump a field team meets differs from an upright sawn cylinder (all 0: the stumps as before, no draw;
+    # drawn from each stump's own stream, so its position, size, kind and bark are the same either way)
+    stump_tilt_deg: Range = (0.0, 0.0)  # deg, lean of the stump's axis from up (wind-thrown, on a slope)
+    stump_collar: Range = (0.0, 0.0)  # m, litter and soil grown up round its foot (class soil), at the stump
+    stump_split: float = 0.0  # probability its top is split: one side broken off higher than the other
+    stump_flare_gain: Range = (1.0, 1.0)  # x the buttress flare and its reach up the stump (>1: a stronger root collar)
     n_soil_mounds: IntRange = (0, 0)  # smooth soil domes (class soil): spoil heaps, ant and mole hills
     soil_mound_height: Range = (0.2, 0.6)  # m
     soil_mound_radius: Range = (0.5, 1.5)  # m, toe radius
     soil_mound_max_slope_deg: Range = (33.2, 33.2)  # deg, steepest flank (the toe widens to keep under it)
     soil_mound_clods: Range = (0.003, 0.008)  # m, relief of clods and lumps on it (a fresh spoil heap is lumpy)
+    # --- domes: low rounded boulders sunk deep (river bars, glacial till; none in the paper's presets) ---
+    dome_share: Range = (0.0, 0.0)  # share of the loose blocks that are domes (0: no draw, the blocks as before)
+    dome_flatness: Range = (0.3, 0.55)  # vertical / longest axis of the whole boulder, before burial
+    dome_burial: Range = (0.4, 0.7)  # buried fraction of its height (past its equator: flanks under 35-60 deg)
+    dome_smoothness: float = 0.3  # x rock_roughness, and no cleavage facets (a water- or ice-worn boulder)
     # --- light and camera -----------------------------------------------------
     sun_elevation_deg: Range = (45.0, 70.0)
     sun_azimuth_deg: Range = (0.0, 360.0)
@@ -260,7 +283,7 @@ class SceneSpec:
         if self.canopy_density[1] >= 1:
             raise ValueError("canopy_density must be < 1")
         for name in ("cliff_ledge_fraction", "cliff_ledge_vegetation", "cliff_moss_cover", "tall_block_depth",
-                     "log_weathering"):
+                     "log_weathering", "dome_share", "dome_burial"):
             lo, hi = getattr(self, name)
             if lo < 0 or hi > 1:
                 raise ValueError(f"{name} must lie in [0, 1], got {(lo, hi)}")
@@ -278,6 +301,12 @@ class SceneSpec:
             raise ValueError(f"scree_boulder_burial must lie in [0, 1), got {self.scree_boulder_burial}")
         if not 0 < self.soil_mound_max_slope_deg[0] <= self.soil_mound_max_slope_deg[1] < 80:
             raise ValueError(f"soil_mound_max_slope_deg must lie in (0, 80), got {self.soil_mound_max_slope_deg}")
+        if not 0 <= self.stump_split <= 1 or self.stump_collar[0] < 0 or self.stump_flare_gain[0] <= 0:
+            raise ValueError("stump_split must be a probability, stump_collar >= 0 and stump_flare_gain > 0")
+        if not 0 <= self.stump_tilt_deg[0] <= self.stump_tilt_deg[1] < 45:
+            raise ValueError(f"stump_tilt_deg must lie in [0, 45), got {self.stump_tilt_deg}")
+        if self.dome_flatness[0] <= 0 or self.dome_smoothness < 0:
+            raise ValueError("dome_flatness must be positive and dome_smoothness >= 0")
         if self.soil_mound_clods[0] < 0:
             raise ValueError("soil_mound_clods must be >= 0")
         if self.cliff:
@@ -414,6 +443,13 @@ _WIDER = {
                          n_points=90_000),
     "low_sensor": _S1.replace(name="low_sensor", n_tall_blocks=(1, 3), n_slabs=(1, 3), rock_cover=(0.2, 0.35),
                               lidar_height=(0.3, 0.5), view_pitch_deg=(-12.0, -2.0), n_points=90_000),
+    # low rounded boulders sunk past their equator (river bars, glacial till) among the heaps they must be told
+    # from: gravel piles and soil mounds of the same height and slopes
+    "domes": _S1.replace(name="domes", extent=(10.0, 10.0), dome_share=(0.5, 0.8), rock_size=(0.4, 1.5),
+                         rock_cover=(0.15, 0.28), n_rocks=(6, 30), n_outcrops=(0, 0), rock_roughness=(0.005, 0.025),
+                         n_gravel_piles=(2, 4), gravel_pile_height=(0.1, 0.35), n_soil_mounds=(1, 3),
+                         soil_mound_height=(0.15, 0.45), soil_mound_max_slope_deg=(25.0, 40.0),
+                         soil_mound_clods=(0.003, 0.02), view_pitch_deg=(-28.0, -8.0), n_points=100_000),
     "outcrop": SceneSpec(name="outcrop", extent=(24.0, 14.0), terrain_resolution=0.1, cliff=True,
                          cliff_offset=3.5, cliff_length=(14.0, 20.0), cliff_height=(3.0, 6.0), cliff_talus_height=(0.15, 0.6),
                          cliff_drystone=0.5, lithologies=("sandstone", "limestone", "granite"),
@@ -431,7 +467,8 @@ _FOREST = _S3.replace(name="forest", n_logs=(2, 5), log_radius=(0.08, 0.4), log_
                       n_soil_mounds=(2, 5), soil_mound_max_slope_deg=(28.0, 40.0), soil_mound_clods=(0.003, 0.03),
                       n_shrubs=(8, 14), shrub_size=(0.5, 1.6), n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12),
                       rock_cover=(0.04, 0.1), n_outcrops=(0, 1), grass_density=(2.0, 5.0),
-                      meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_stumps=(2, 5), n_points=100_000)
+                      meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_stumps=(2, 5), stump_tilt_deg=(0.0, 20.0),
+                      stump_collar=(0.0, 0.2), stump_split=0.3, stump_flare_gain=(1.0, 1.6), n_points=100_000)
 
 _CONFUSERS = {
     "scree": _S1.replace(name="scree", extent=(11.0, 11.0), n_scree_fans=(1, 2), n_rocks=(4, 16),
