@@ -106,7 +106,13 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     1.38, rock 1.07), but letting it raise the steep limit
     (``min_steep_fraction`` x max(residual_rel, 1)) drops rocks grown together
     with gravel (holdout1 IoU 0.600 -> 0.58, worst 0.43 -> 0.31). Fooled by a low dome-shaped rock with no flank steeper than
-    ``steep_angle`` (dropped) and by a heap with a steep cut face (kept).
+    ``steep_angle`` (dropped: on the tunable ``domes`` preset, seeds 0-3, 8 of 42 domes are dropped whole here,
+    steep share 0.02-0.11, median slope 20-30 deg) and by a heap with a steep cut face (kept). Nor does the colour
+    of a cluster against the unclustered points round its edge (its radius-graph neighbours) tell a dome from a
+    heap: measured on the clusters this test decides (S1-S3, the presets, domes, the confusers, holdout1; >= 50
+    points), the chromaticity distance over the pooled spread has AUC 0.67 and the brightness contrast 0.73, and
+    the rock clusters it drops are mostly fragments of a rock whose rest lies round them unclustered (half or more
+    of their edge neighbours are rock), so their edge shows the rock's own colour, not the ground's.
 
     The heap seen whole describes loose material whose grains the cloud does not resolve (a field map at
     1-2 cm spacing: gravel of 2 cm is under three spacings, averaged into a smooth cone). Where they are

@@ -811,7 +811,7 @@ def _stump_collar(rng, parts: _Parts, ground, cx: float, cy: float, inner: float
     lumps = NoiseField.random(rng, 0.08, dim=2, octaves=2)(xy).reshape(n, m)
     rise = height * (1 - t) ** 2 * (1 + 0.3 * lumps) * wobble[None, :]
     z = ground.height(xy).reshape(n, m) + rise - 0.01 * (t >= 1.0)
-    faces = _ring_faces(n, m)
+    faces = _ring_faces(n, m)[:, ::-1]  # wound to face up (the rings run outward, a tube's run upward)
     leaves = np.array([0.30, 0.22, 0.13])
     base = leaves if soil is None else np.asarray(soil)
     mix = rng.uniform(0.3, 0.8)

@@ -61,11 +61,12 @@ forest
     or rotted and dished, barked or weathered grey, some with buttress roots
     flaring at the foot, moss; drawn from their own stream, so the rest of the
     forest scene is what it was before they existed). As a field team meets
-    them, the stumps lean 0-20 deg, 30 % have a split top (one side broken
+    them, forest_sparse's stumps lean 0-20 deg, 30 % have a split top (one side broken
     off higher), their root flare is up to 1.6 x stronger and reaches higher,
     and litter and soil up to 0.2 m high have grown round their foot (class
     soil); drawn from a stream of the stumps' own, so each stump's place,
-    size, kind and bark are what they were.
+    size, kind and bark are what they were (in forest_sparse; the dense forest
+    keeps the upright stumps its tests describe).
 forest_sparse
     The forest preset's floor (stumps, logs, mounds, shrubs, trees) seen
     by a spinning LiDAR from only 2-3 stations 0.4-0.9 m up, with 2 cm range
@@ -467,8 +468,7 @@ _FOREST = _S3.replace(name="forest", n_logs=(2, 5), log_radius=(0.08, 0.4), log_
                       n_soil_mounds=(2, 5), soil_mound_max_slope_deg=(28.0, 40.0), soil_mound_clods=(0.003, 0.03),
                       n_shrubs=(8, 14), shrub_size=(0.5, 1.6), n_trees=(3, 6), trees_inside=0.8, n_rocks=(3, 12),
                       rock_cover=(0.04, 0.1), n_outcrops=(0, 1), grass_density=(2.0, 5.0),
-                      meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_stumps=(2, 5), stump_tilt_deg=(0.0, 20.0),
-                      stump_collar=(0.0, 0.2), stump_split=0.3, stump_flare_gain=(1.0, 1.6), n_points=100_000)
+                      meadow_cover=(0.05, 0.15), n_gravel_piles=(0, 1), n_stumps=(2, 5), n_points=100_000)
 
 _CONFUSERS = {
     "scree": _S1.replace(name="scree", extent=(11.0, 11.0), n_scree_fans=(1, 2), n_rocks=(4, 16),
@@ -486,9 +486,11 @@ _CONFUSERS = {
                          view_distance=(2.0, 3.5), view_pitch_deg=(-24.0, -8.0), view_yaw_jitter_deg=12.0,
                          n_viewpoints=(4, 6), n_points=100_000),
     "forest": _FOREST,
-    # the forest's stumps and logs in a sparse, noisy scan: 2 cm range noise, 2-3 stations of a spinning LiDAR
+    # the forest's stumps and logs in a sparse, noisy scan: 2 cm range noise, 2-3 stations of a spinning LiDAR;
+    # its stumps as a field team meets them: leaning, split, flared, grown into litter
     "forest_sparse": _FOREST.replace(name="forest_sparse", range_noise=0.02, scan_pattern="spinning",
-                                     n_viewpoints=(2, 3), lidar_height=(0.4, 0.9)),
+                                     n_viewpoints=(2, 3), lidar_height=(0.4, 0.9), stump_tilt_deg=(0.0, 20.0),
+                                     stump_collar=(0.0, 0.2), stump_split=0.3, stump_flare_gain=(1.0, 1.6)),
     # a river gravel bar at robot height: boulders among a cobble-and-pebble bed, grey driftwood (whole
     # trunks and broken pieces, bark gone), a stump or root plate left by the last flood, little vegetation
     "river_bar": _S1.replace(name="river_bar", extent=(11.0, 11.0), terrain_relief=(0.02, 0.08),
