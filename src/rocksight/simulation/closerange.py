@@ -34,7 +34,7 @@ from rocksight.geometry.ransac import fit_plane_lsq
 from rocksight.geometry.transforms import invert, look_at, transform_points
 from rocksight.simulation.rocks import rock_mesh, spherical_noise
 
-__all__ = ["CLOSERANGE_PRESETS", "CameraView", "CloseRangeView", "DepthSensor", "RingLidarModel", "SparseLidarModel", "StereoModel",
+__all__ = ["CLOSERANGE_PRESETS", "CameraView", "CloseRangeView", "DepthSensor", "RingLidarModel", "SparseLidarModel", "StereoModel", "VIEW_RANGES", "ViewRanges",
            "rig_T_base_cam", "simulate_camera_view", "simulate_closerange_view", "write_camera_view"]
 
 ROCK, SOIL = 1, 0
@@ -208,8 +208,10 @@ def _sub_triangles(k: int) -> np.ndarray:
     return np.column_stack([1 - bc.sum(axis=1), bc])
 
 
-def _cast(mesh: trimesh.Trimesh, origin: np.ndarray, directions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    origins = np.broadcast_to(origin, directions.shape)
+def _cast(mesh: trimesh.Trimesh, origin: np.ndarray, directions: np.ndarray,
+          origins: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """First hits (M, 3) (NaN: none) and hit faces (M,) (-1: none) of rays from ``origin`` (or per-ray ``origins``)."""
+    origins = np.broadcast_to(origin, directions.shape) if origins is None else origins
     locations, index_ray, index_tri = mesh.ray.intersects_location(origins, directions, multiple_hits=False)
     hits = np.full(directions.shape, np.nan)
     faces = np.full(len(directions), -1, dtype=np.int64)
@@ -445,6 +447,30 @@ class CameraView(CloseRangeView):
         return self.T_world_cam[:3, :3].T @ np.array([0.0, 0.0, 1.0])
 
 
+@dataclass(frozen=True)
+class ViewRanges:
+    """The ranges :func:`simulate_camera_view` draws a view's parameters from (lengths m, angles deg)."""
+
+    size: tuple[float, float] = (0.2, 0.6)  # rock's longest axis, log-uniform
+    distance: tuple[float, float] = (0.6, 0.8)  # camera to the rock's near surface
+    tilt_deg: tuple[float, float] = (35.0, 65.0)  # optical axis below the horizon
+    aim_off_deg: float = 8.0  # camera turned up to this far sideways off the rock
+    sun_rise: tuple[float, float] = (0.8, 2.5)  # sun's height over its horizontal distance (39-68 deg elevation)
+    ambient: float = 0.3  # sky light, share of the shade of a fully lit face (1.2)
+    shadows: bool = False  # cast shadows
+    stones: tuple[int, int] = (0, 0)  # rock-coloured stones round the rock
+    stone_sizes: tuple[float, float] = (0.03, 0.15)  # m, log-uniform
+    rings: int | None = None  # ring LiDAR beams (None: RingLidarModel.ring_choices)
+
+
+#: ``simulate_camera_view(ranges=...)``: "default" the pose experiment's ranges (paper §3.2), "wide" the harder
+#: views a field team meets (a smaller or larger rock partly out of the frame, nearer or farther, steeper or
+#: shallower, low sun with shadows, rock-coloured stones beside it, a 16-beam ring LiDAR)
+VIEW_RANGES = {"default": ViewRanges(),
+               "wide": ViewRanges(size=(0.15, 0.6), distance=(0.5, 1.0), tilt_deg=(30.0, 70.0), aim_off_deg=20.0,
+                                  sun_rise=(0.1, 2.5), ambient=0.12, shadows=True, stones=(4, 16), rings=16)}
+
+
 def _block_rock(rng: np.random.Generator, size: tuple[float, float, float], roughness: float) -> trimesh.Trimesh:
     from rocksight.simulation.rocks import jointed_block_mesh
 
@@ -519,6 +545,7 @@ def simulate_camera_view(
     base_distance: float | None = None,
     grain_roughness: float | None = None,
     ground: str = "plain",
+    ranges: str = "default",
 ) -> CameraView:
     """One rock among soil and pebbles, seen close up by an arm camera; the cloud in the optical frame.
 
@@ -560,6 +587,12 @@ def simulate_camera_view(
         150-600 gravel grains of 0.4-3 cm lie on the soil, 80 % of them 0.8-1.5 rock radii from its centre
         (touching it), on top of the plain ground's pebbles. Its draws come from a second child of the seed,
         so the rock, pose and noise are the plain view's of the same seed; ``info["clutter"]`` has them
+    ranges : "default" or "wide": the views a field team meets beyond the default ranges (:data:`WIDE_RANGES`):
+        rock 0.15-0.6 m, camera 0.5-1.0 m from it, tilt 30-70 deg, the camera turned up to 20 deg off the rock
+        (a rock partly out of the frame), the sun down to 6 deg above the horizon with cast shadows and little
+        sky light, 4-16 rock-coloured stones of 3-15 cm (class gravel: not the rock) round it, and the ring
+        LiDAR at 16 beams only. The same draws as "default" with wider bounds (so a seed's default view is
+        unchanged); the shadows and stones draw from a child of the seed; ``info["ranges"]`` names the ranges
 
     Returns
     -------
@@ -573,9 +606,12 @@ def simulate_camera_view(
 
     if kind not in SENSOR_KINDS:
         raise ValueError(f"kind must be one of {SENSOR_KINDS}, got {kind!r}")
-    size = float(np.exp(rng.uniform(np.log(0.2), np.log(0.6)))) if size is None else float(size)
-    distance = float(rng.uniform(0.6, 0.8)) if distance is None else float(distance)
-    tilt = np.radians(rng.uniform(35.0, 65.0) if tilt_deg is None else float(tilt_deg))
+    if ranges not in VIEW_RANGES:
+        raise ValueError(f"ranges must be one of {tuple(VIEW_RANGES)}, got {ranges!r}")
+    R = VIEW_RANGES[ranges]
+    size = float(np.exp(rng.uniform(*np.log(R.size)))) if size is None else float(size)
+    distance = float(rng.uniform(*R.distance)) if distance is None else float(distance)
+    tilt = np.radians(rng.uniform(*R.tilt_deg) if tilt_deg is None else float(tilt_deg))
     shape = shape or str(rng.choice(["weathered", "block", "slab"], p=[0.55, 0.25, 0.2]))
     roughness = float(rng.uniform(0.01, 0.03))
     if shape == "weathered":
@@ -629,7 +665,8 @@ def simulate_camera_view(
     eye = near + distance * back
     # the rock off the image centre by a turn about the vertical through the eye (keeps the tilt), a little roll
     T_world_cam = look_at(eye, centre)
-    T_world_cam[:3, :3] = (rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(rng.uniform(-8, 8)))
+    T_world_cam[:3, :3] = (rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(rng.uniform(-R.aim_off_deg,
+                                                                                            R.aim_off_deg)))
                            @ T_world_cam[:3, :3] @ rotation_about(np.array([0.0, 0.0, 1.0]), np.radians(rng.normal(0, 5))))
     T_cam_world = invert(T_world_cam)
     # hand-eye: a level arm base on the ground on the camera's side, x roughly at the rock
@@ -641,6 +678,15 @@ def simulate_camera_view(
     T_world_base = make_transform(rotation_about(np.array([0.0, 0.0, 1.0]), yaw), origin)
     T_base_cam = invert(T_world_base) @ T_world_cam
 
+    wrng = None
+    n_stones = 0
+    if R.stones[1] > 0:  # rock-coloured stones round the rock: a child of the seed (the view's other draws kept)
+        wrng = np.random.default_rng(seq.spawn(1)[0] if seq is not None else int(sub.integers(2**63)))
+        n_stones = int(wrng.integers(R.stones[0], R.stones[1] + 1))
+        stones, _ = _pebbles(wrng, rock, soil, n_stones, sizes=R.stone_sizes, near_share=0.7, near_span=(1.0, 2.0))
+        pebble_albedo = np.vstack([pebble_albedo, np.full((len(stones.vertices), 3), np.nan)])  # set below
+        pebbles = trimesh.Trimesh(vertices=np.vstack([pebbles.vertices, stones.vertices]),
+                                  faces=np.vstack([pebbles.faces, stones.faces + len(pebbles.vertices)]), process=False)
     meshes = [soil, rock, pebbles]
     classes = [SOIL, ROCK, GRAVEL]
     cam_meshes = []
@@ -660,12 +706,16 @@ def simulate_camera_view(
     soil_tone = soil_base * np.exp(0.12 * spherical_noise(rng, soil.triangles_center, octaves=3,
                                                           base_frequency=12.0))[:, None]
     pebble_tone = pebble_albedo[pebbles.faces[:, 0]]
+    if n_stones:  # the stones take the rock's lithology colour, each with its own brightness and hue
+        mine = np.isnan(pebble_tone[:, 0])
+        per = rock_base * np.exp(wrng.normal(0, 0.15, (n_stones, 1)) + wrng.normal(0, 0.04, (n_stones, 3)))
+        pebble_tone[mine] = np.repeat(per, 20, axis=0)  # 20 faces per stone
     face_albedo = np.vstack([soil_tone, rock_tone, pebble_tone])
 
     sensor = DepthSensor(width=424, height=240, hfov_deg=65.0)
     ring_info = None
     if kind == "lidar_rings":
-        hits, faces, directions, measured_r, ring_info = _ring_scan(rng, scene, sensor, RingLidarModel())
+        hits, faces, directions, measured_r, ring_info = _ring_scan(rng, scene, sensor, RingLidarModel(), R.rings)
         min_cos, max_range = RingLidarModel.min_cos_incidence, RingLidarModel.max_range
     elif kind == "lidar":
         model = SparseLidarModel()
@@ -726,10 +776,13 @@ def simulate_camera_view(
     cls = face_class[faces]
 
     # colour: Lambertian sun + sky on the face albedo, texture grain, sensor noise
-    sun_world = np.array([np.cos(a := rng.uniform(0, 2 * np.pi)), np.sin(a), rng.uniform(0.8, 2.5)])
+    sun_world = np.array([np.cos(a := rng.uniform(0, 2 * np.pi)), np.sin(a), rng.uniform(*R.sun_rise)])
     sun_c = T_cam_world[:3, :3] @ (sun_world / np.linalg.norm(sun_world))
     lit = np.clip(scene.face_normals[faces] @ sun_c, 0.0, 1.0)
-    shade = 0.3 + 0.9 * lit
+    if R.shadows and len(faces):  # cast shadows: a hit that sees another surface towards the sun is in shade
+        start = hits + 1e-4 * scene.face_normals[faces]
+        lit = np.where(_cast(scene, np.zeros(3), np.broadcast_to(sun_c, hits.shape), origins=start)[1] >= 0, 0.0, lit)
+    shade = R.ambient + (1.2 - R.ambient) * lit
     grain = np.exp(rng.normal(0, 0.08, (len(faces), 1)))
     rgb = _srgb(face_albedo[faces] * shade[:, None] * grain * 1.3 + rng.normal(0, 0.004, (len(faces), 3)))
 
@@ -747,7 +800,7 @@ def simulate_camera_view(
         "rock_share_of_rays": rock_share,
         "n_points": int(len(cloud)), "n_rock_points": int(label.sum()),
         "n_pebbles": int(len(pebbles.faces) // 20), "base_distance_m": base_distance, "ground": ground,
-        "clutter": clutter,
+        "clutter": clutter, "ranges": ranges, "n_rock_coloured_stones": n_stones,
         "up_cam": (T_world_cam[:3, :3].T @ np.array([0.0, 0.0, 1.0])).tolist(),
     }
     return CameraView(cloud=cloud, true_points=hits, rock=rock_c, scene=scene, face_class=face_class,
@@ -765,12 +818,13 @@ def _in_camera_view(points: np.ndarray, sensor: DepthSensor) -> np.ndarray:
     return (z > 0) & (np.abs(u) <= 0.5 * sensor.width) & (np.abs(v) <= 0.5 * sensor.height)
 
 
-def _ring_scan(rng: np.random.Generator, scene: trimesh.Trimesh, sensor: DepthSensor, model: RingLidarModel):
+def _ring_scan(rng: np.random.Generator, scene: trimesh.Trimesh, sensor: DepthSensor, model: RingLidarModel,
+               rings: int | None = None):
     """One sweep of a spinning ring LiDAR over the camera's view (camera frame, ``model``'s docstring).
 
     Returns (true hits (B, 3) in the camera frame, hit faces (B,) (-1: none), beam directions (B, 3),
     measured ranges from the LiDAR's origin (B,), info dict with the draws and ``origin``)."""
-    n_rings = int(rng.choice(model.ring_choices))
+    n_rings = int(rng.choice(model.ring_choices)) if rings is None else int(rings)
     columns = int(rng.choice(model.column_choices))
     step = np.radians((2.0 if n_rings == 16 else 1.0) * rng.uniform(0.9, 1.1))
     sigma = float(rng.uniform(*model.sigma))
