@@ -68,18 +68,35 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     upright faces meet at edges). So a standing cluster needs no slenderness when three quarters of it are such a
     cylinder: the trimmed fit's axis within ``max_trunk_axis_angle`` of up, its kept normals' mean (n . axis)^2 at
     most ``max_round_axial`` (tighter than ``max_trimmed_axial``), their roundness at least
-    ``min_cylinder_roundness`` and the kept points within ``max_circle_rms`` x the radius of one circle round the
-    axis (``circle_fit``, ``trimmed_circle_rms``) or within ``max_circle_noise`` x the ground's noise of it (a small
-    stump in a noisy scan: 2 cm of range noise on a 0.1 m radius is 0.15 of it; ``trimmed_circle_noise``), on
-    ``ROUND_MIN_POINTS`` points or more. Measured on the tunable scenes (S1-S3, the presets, holdout1, forest
-    and river_bar with stumps, the forest at 2 cm range noise from 2-3 stations; clusters of >= 80 points):
-    stumps 0.0015-0.007 axial at 1 cm noise, 0.003-0.014 at 2 cm, circle RMS 0.028-0.045 of the radius at 1 cm
-    and 1.5-1.9 x the ground's noise at 2 cm; every rock cluster standing that way at 0.023 axial and above, or
-    under 0.3 roundness (block faces, outcrop walls), or off the circle (an upright rounded block, 0.004 axial,
-    0.90 roundness, circle RMS 0.126 of its radius, 6.6 x the noise). On ideal ellipsoids seen side-on the axial
-    is 0.04-0.09 and the circle RMS 0.045-0.055: the axial test does most of the work, the circle the rest.
-    Fooled by a rock pillar or a rounded block with upright sides of one radius (dropped), by a stump grown
-    together with the ground or litter round it, a tilted or split stump, or one seen as a few dozen points (kept).
+    ``min_cylinder_roundness`` and the kept points within ``max_circle_rms`` x the radius of the circle round the
+    axis most of them lie on (``trimmed_circle_fit``, ``trimmed_circle_rms``) or within ``max_circle_noise`` x the
+    ground's noise of it (a small stump in a noisy scan: 2 cm of range noise on a 0.1 m radius is 0.15 of it;
+    ``trimmed_circle_noise``), on ``ROUND_MIN_POINTS`` points or more. Measured on the tunable scenes (S1-S3, the
+    presets, holdout1, forest and river_bar with stumps, the forest at 2 cm range noise from 2-3 stations;
+    clusters of >= 80 points): stumps 0.0015-0.007 axial at 1 cm noise, 0.003-0.014 at 2 cm, circle RMS
+    0.028-0.045 of the radius at 1 cm and 1.5-1.9 x the ground's noise at 2 cm; every rock cluster standing that
+    way at 0.023 axial and above, or under 0.3 roundness (block faces, outcrop walls), or off the circle (an
+    upright rounded block, 0.004 axial, 0.90 roundness, circle RMS 0.126 of its radius, 6.6 x the noise). On
+    ideal ellipsoids seen side-on the axial is 0.04-0.09 and the circle RMS 0.045-0.055: the axial test does
+    most of the work, the circle the rest.
+
+    The circle is the one most of the side lies on, not one through all of it: a stump's girth is one circle with
+    local departures from it -- the lobes of a flared root collar at its foot, the splinters of a split or broken
+    top, litter grown up against it -- which refits without the points beyond ``CIRCLE_TRIM_SIGMAS`` robust
+    sigmas of the circle set aside, while a rock's departure from one radius is systematic (its radius changes
+    with height and round it) and stays: the upright rounded block above (low_sensor seed 0) goes 0.126 -> 0.102
+    of its radius (8.3 -> 4.5 x the noise; the only rock cluster of the tunable sets that passes the axis, axial
+    and roundness parts). Against the circle through all the kept points (session 9, default config, the simulator with
+    forest_sparse's leaning, split, flared stumps grown into litter): trunk false rock on the confusers 29212 ->
+    25245 points (forest_sparse IoU 0.183 -> 0.204: seed 0 0.202 -> 0.234, seed 2 0.390 -> 0.444, seed 1
+    accuracy 85.3 -> 87.5 %, recall unchanged), every other scene of S1-S3, the presets, the confusers and
+    holdout1 identical; the forest with those stumps, seeds 0-5, stump points labelled rock 19.4 -> 14.7 %,
+    forest_sparse seeds 0-5 78.4 -> 70.2 %. Fooled by a rock pillar or a rounded block with upright sides of one
+    radius (dropped), and by a stump whose side is hidden behind litter or splinters over half of it or more,
+    that leans more than ``max_trunk_axis_angle``, whose trimmed normals are off one axis by more than
+    ``max_round_axial`` (forest_sparse's kept stumps read 0.013-0.05 at 2 cm noise from 2-3 stations: rocks at
+    0.023-0.028 lie round at one radius on river_bar and scree, so that limit is not raised), or one seen as a
+    few dozen points (kept).
 ``heap``
     Loose material (gravel heaps, scree, soil mounds) stands AT its angle of
     repose (25-40 deg) and never steeper: fewer than ``min_steep_fraction`` of
@@ -189,10 +206,11 @@ COLUMNS = {
     "trimmed_length": "m: the trimmed cylinder's points' extent along its axis (p95 - p05)",
     "trimmed_width": "m: their extent across it (p95 - p05 along the major axis of their cross-section)",
     "trimmed_roundness": "roundness (as ``roundness``) of the trimmed cylinder's points round its axis",
-    "trimmed_radius": "m: radius of the circle the trimmed cylinder's points lie on across its axis (an algebraic "
-                      "circle fit to their cross-section, ``circle_fit``)",
-    "trimmed_circle_rms": "RMS distance of those points from that circle over its radius (~0 on one round cylinder "
-                          "at one radius: a log, a stump; larger where the radius changes along the axis)",
+    "trimmed_radius": "m: radius of the circle most of the trimmed cylinder's points lie on across its axis (an "
+                      "algebraic circle fit to their cross-section refitted without the points beyond "
+                      "CIRCLE_TRIM_SIGMAS robust sigmas of it, ``trimmed_circle_fit``)",
+    "trimmed_circle_rms": "RMS distance of the points it kept from that circle over its radius (~0 on one round "
+                          "cylinder at one radius: a log, a stump; larger where the radius changes along the axis)",
     "trimmed_circle_noise": "the same RMS in metres over the support surface's noise (its median neighbourhood "
                             "residual, as ``residual_rel``): ~1.5 where a cylinder's points are off their circle by "
                             "the range noise alone (nan without a ground residual)",
@@ -398,9 +416,13 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     pts_on, c_on = np.compress(on, pts, axis=0), np.compress(on, c)  # the trimmed cylinder's points
     t["trimmed_length"], t["trimmed_width"], _, t["trimmed_roundness"] = _cylinder_extents(
         pts_on, np.compress(on, nrm, axis=0), c_on, cvecs, k)
-    t["trimmed_radius"], t["trimmed_circle_rms"] = circle_fit(pts_on, c_on, cvecs, k)
+    # the circle most of them lie on: a stump's flared foot, the splinters of its top or the litter grown against it
+    # are set aside, a rock's systematic departure from one radius is not (``trimmed_circle_fit``)
+    t["trimmed_radius"], t["trimmed_circle_rms"] = trimmed_circle_fit(pts_on, c_on, cvecs, k)
     t["trimmed_circle_noise"] = (t["trimmed_circle_rms"] * t["trimmed_radius"] / ground_residual
                                  if ground_residual > 0 else np.full(k, np.nan))
+    # its side: the points whose normals are within SIDE_ANGLE_DEG of perpendicular to that axis, wherever they are
+    # (not the trim's three quarters: a split top, a collar of litter or a flared foot can be more than a quarter)
     t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k, inside_pairs))
     if residual is None or not ground_residual > 0:
         t["residual_rel"] = np.full(k, np.nan)
@@ -724,6 +746,29 @@ def _trim_rounds(normals, labels, k, vecs):
     return axial, vecs, on
 
 
+# The circle most of a side lies on: refitted this many times on the points within CIRCLE_TRIM_SIGMAS robust sigmas
+# (1.4826 x the median distance) of the previous fit; a range-noise scatter loses ~1 % of its points to the trim.
+CIRCLE_TRIM_SIGMAS = 2.5
+CIRCLE_TRIM_ROUNDS = 10
+
+
+def trimmed_circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray,
+                       k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(k,) radius and (k,) relative RMS of the circle most of each cluster's points lie on: ``circle_fit``, then
+    ``CIRCLE_TRIM_ROUNDS`` refits on the points within ``CIRCLE_TRIM_SIGMAS`` robust sigmas of the previous circle
+    (the RMS over the points of the last fit). The algebraic fit is pulled by points off the circle (15 % of a
+    girth on root lobes move its centre and radius by a tenth of the radius), so one trim is not enough: the
+    rounds walk it back onto the girth. Range noise alone is kept (~99 % of a normal scatter within 2.5 sigma),
+    and so is a radius that changes steadily with height or round the axis."""
+    radius, rms, d = _circle(xyz, labels, vecs, k, None)
+    for _ in range(CIRCLE_TRIM_ROUNDS):
+        off = np.abs(d)
+        med = percentiles(np.where(np.isfinite(off), off, np.inf), labels, (0.5,), k)[0]
+        keep = off <= CIRCLE_TRIM_SIGMAS * 1.4826 * np.take(med, labels)
+        radius, rms, d = _circle(xyz, labels, vecs, k, keep.astype(np.float64))
+    return radius, rms
+
+
 def circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """(k,) radius and (k,) relative RMS of one circle fitted to each cluster's points across its axis.
 
@@ -736,14 +781,22 @@ def circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray, k: int) ->
     larger. A flat face fits a huge circle with a small relative RMS; the decision does not compare the radius
     with the cluster's width: the roundness of its normals is what rules a face out. Fewer than 3 points: NaN.
     """
+    radius, rms, _ = _circle(xyz, labels, vecs, k, None)
+    return radius, rms
+
+
+def _circle(xyz, labels, vecs, k: int, weights):
+    """``circle_fit`` on the points of weight 1 (``weights`` (N,) 0/1, None = all): (k,) radius, (k,) relative
+    RMS of the weighted points, (N,) every point's distance from its circle minus the radius (m)."""
+    wt = np.ones(len(labels)) if weights is None else weights
     e1, e2 = (np.take(vecs[:, j, :], labels, axis=0) for j in (2, 1))
-    n = np.bincount(labels, minlength=k).astype(np.float64)
+    n = np.bincount(labels, weights=wt, minlength=k)
     w = np.maximum(n, 1.0)
     x, y = np.einsum("ij,ij->i", xyz, e1), np.einsum("ij,ij->i", xyz, e2)
-    x = x - np.take(np.bincount(labels, weights=x, minlength=k) / w, labels)
-    y = y - np.take(np.bincount(labels, weights=y, minlength=k) / w, labels)
+    x = x - np.take(np.bincount(labels, weights=x * wt, minlength=k) / w, labels)
+    y = y - np.take(np.bincount(labels, weights=y * wt, minlength=k) / w, labels)
     r2 = x * x + y * y
-    s = lambda v: np.bincount(labels, weights=v, minlength=k)  # noqa: E731
+    s = lambda v: np.bincount(labels, weights=v * wt, minlength=k)  # noqa: E731
     sxx, sxy, syy, sx, sy = s(x * x), s(x * y), s(y * y), s(x), s(y)
     a = np.stack([np.stack([sxx, sxy, sx], 1), np.stack([sxy, syy, sy], 1), np.stack([sx, sy, n], 1)], 1)
     b = -np.stack([s(x * r2), s(y * r2), s(r2)], 1)
@@ -757,7 +810,7 @@ def circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray, k: int) ->
     d = np.hypot(x - np.take(cx, labels), y - np.take(cy, labels)) - np.take(radius, labels)
     with np.errstate(invalid="ignore", divide="ignore"):
         rms = np.sqrt(s(d * d) / w) / radius
-    return np.where(ok, radius, np.nan), np.where(ok, rms, np.nan)
+    return np.where(ok, radius, np.nan), np.where(ok, rms, np.nan), d
 
 
 def _horizontal_extents(plane: np.ndarray, labels: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
