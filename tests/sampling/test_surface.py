@@ -309,3 +309,19 @@ def test_a_raster_footprint_is_not_grown():
     assert on.ok and on.roi_radius == off.roi_radius == R
     np.testing.assert_array_equal(on.normal, off.normal)
     np.testing.assert_array_equal(on.point, off.point)
+
+
+def test_roi_growth_keeps_the_point_that_completes_the_needed_count():
+    """The ROI grows to the min_points-th nearest point: that point is in it (compared as squared distances;
+    sqrt(d2) ** 2 rounds below d2 for some distances and left it out: "11 points within 4.6 cm (need 12)")."""
+    rng = np.random.default_rng(0)
+    c = np.array([0.0, 0.0, 0.7])
+    for _ in range(4):  # the 4th draw is a case where the rounding bites (found by search)
+        pts = c + np.column_stack([rng.uniform(-0.04, 0.04, (40, 2)), np.zeros(40)])
+    d2 = np.einsum("ij,ij->i", pts - c, pts - c)
+    k = np.partition(d2, 11)[11]
+    assert np.sqrt(k) ** 2 < k and k > 0.015 ** 2  # the case: the 12th point is beyond the footprint, rounding bites
+    patch = surface_at(pts, c, np.zeros(3), rng=np.random.default_rng(0), footprint_radius=0.015, threshold=0.004,
+                       iterations=100, min_inlier_ratio=0.6, min_points=12, max_roi_growth=4.0)
+    assert patch.roi_points == 12 and patch.reason != "too_few_points"
+    assert patch.roi_radius == pytest.approx(np.sqrt(k), rel=1e-12)

@@ -173,9 +173,11 @@ def surface_at(
     radius = float(footprint_radius)
     roi = d2 <= radius * radius
     if roi.sum() < min_points and len(d2) >= min_points:
-        needed = float(np.sqrt(np.partition(d2, min_points - 1)[min_points - 1]))
-        radius = min(max(radius, needed), max_roi_growth * footprint_radius)
-        roi = d2 <= radius * radius
+        # compared as squared distances: sqrt(d2_k) ** 2 can round below d2_k and leave the k-th point out
+        r2 = min(max(radius * radius, float(np.partition(d2, min_points - 1)[min_points - 1])),
+                 (max_roi_growth * footprint_radius) ** 2)
+        radius = float(np.sqrt(r2))
+        roi = d2 <= r2
     if min_spread > 0:
         # One scan line under the footprint fixes no normal about itself: grow until the points spread in 2-D.
         grown = _spread_radius(xyz, d2, center, camera_centre, radius, max_roi_growth * footprint_radius, min_spread)
