@@ -104,12 +104,23 @@ def test_pairs_distances_and_sums_are_the_same_bits_on_any_number_of_threads(nam
             indptr, pairs = _kernels.radius_csr(xyz, r)
             centred = np.ascontiguousarray(xyz - xyz.mean(axis=0))
             sums = _kernels.moment_sums(centred, indptr, np.ascontiguousarray(pairs[:, 1]))
-            out[threads] = (indptr, pairs, _kernels.knn_sq_distances(xyz, xyz, min(9, len(xyz)), 0.37), sums)
+            # the per-pair kernels on the same pairs: seeded normals + chromaticities and bits
+            rng = np.random.default_rng(7)
+            table = rng.normal(size=(len(xyz), 6)).astype(np.float32)
+            table[:, :3] /= np.linalg.norm(table[:, :3], axis=1, keepdims=True)
+            active = rng.random(len(xyz)) < 0.8
+            edges = _kernels.growth_edges(pairs, table, np.float32(0.3), np.float32(3.0), active, xyz, 0.7 * r * r if name != "grid" else 1.01 * r * r)
+            bits = rng.integers(0, 4, len(xyz)).astype(np.uint8)
+            mask = _kernels.pair_mask(pairs, bits, 1, 2, edges)
+            out[threads] = (indptr, pairs, _kernels.knn_sq_distances(xyz, xyz, min(9, len(xyz)), 0.37), sums,
+                            edges, mask)
     finally:
         _kernels.set_threads(_kernels.default_threads())
     for threads in (2, 3, 8):
         for one, many in zip(out[1], out[threads]):
             np.testing.assert_array_equal(many, one)
+    if len(out[1][1]) > 100:  # the per-pair kernels' verdicts are not all one value (the test can fail)
+        assert 0 < out[1][4].sum() < len(out[1][4]) and 0 < out[1][5].sum() < len(out[1][5])
     if name == "two points":  # fewer cells than threads
         np.testing.assert_array_equal(out[1][1], [[0, 1]])
         np.testing.assert_array_equal(out[1][2], [[0.0, 0.25], [0.0, 0.25]])

@@ -25,7 +25,8 @@
  * Compiled with -ffp-contract=off (no fused multiply-add: the same roundings as numpy's).
  *
  * Threads (rs_set_threads, default 1; POSIX only): rs_radius_csr splits its cells, rs_knn_d2 and
- * rs_nearest_label their queries and rs_moment_sums its rows among up to RS_MAX_THREADS threads. Each pair's distance, each query's k
+ * rs_nearest_label their queries, rs_moment_sums its rows and rs_growth_edges and rs_pair_mask their pairs
+ * among up to RS_MAX_THREADS threads. Each pair's distance, each query's k
  * distances and each row's sums are computed by one thread exactly as by one (the pairs are put in
  * their canonical order afterwards), so the outputs are the same bits whatever the number of threads.
  */
@@ -920,10 +921,10 @@ RS_EXPORT int64_t rs_components(int64_t n, const int32_t *u, const int32_t *v, i
  * not ((|a3 - b3| + |a4 - b4|) + |a5 - b5| > eps_c) on the float32 chromaticities (2.13, NaN passes);
  * active[i] and active[j] when active is given; ((dx^2 + dy^2) + dz^2 <= d2_max) in float64 when xyz
  * is given (2.12). table (n, ncol) float32. */
-RS_EXPORT void rs_growth_edges(const int32_t *pi, const int32_t *pj, int64_t m, const float *table, int64_t ncol,
-                               float cos_min, int use_color, float eps_c, const uint8_t *active,
+static void growth_edges_range(const int32_t *pi, const int32_t *pj, int64_t e0, int64_t m, const float *table,
+                               int64_t ncol, float cos_min, int use_color, float eps_c, const uint8_t *active,
                                const double *xyz, double d2_max, uint8_t *keep) {
-    for (int64_t e = 0; e < m; ++e) {
+    for (int64_t e = e0; e < m; ++e) {
         const int64_t i = pi[e], j = pj[e];
         if (e + RS_AHEAD < m) { /* a later pair's far end (the pairs come grouped by their near end) */
             RS_PREFETCH(table + ncol * (int64_t)pj[e + RS_AHEAD]);
@@ -947,6 +948,38 @@ RS_EXPORT void rs_growth_edges(const int32_t *pi, const int32_t *pj, int64_t m, 
         }
         keep[e] = (uint8_t)ok;
     }
+}
+
+typedef struct {
+    const int32_t *pi, *pj;
+    int64_t e0, e1; /* the pairs [e0, e1) */
+    const float *table;
+    int64_t ncol;
+    float cos_min, eps_c;
+    int use_color;
+    const uint8_t *active;
+    const double *xyz;
+    double d2_max;
+    uint8_t *keep;
+} GrowthJob;
+
+static void *growth_edges_job(void *arg) {
+    GrowthJob *j = (GrowthJob *)arg;
+    growth_edges_range(j->pi, j->pj, j->e0, j->e1, j->table, j->ncol, j->cos_min, j->use_color, j->eps_c, j->active,
+                       j->xyz, j->d2_max, j->keep);
+    return NULL;
+}
+
+/* Each pair's verdict depends on that pair alone, so the pairs are split among the threads (the same bits). */
+RS_EXPORT void rs_growth_edges(const int32_t *pi, const int32_t *pj, int64_t m, const float *table, int64_t ncol,
+                               float cos_min, int use_color, float eps_c, const uint8_t *active,
+                               const double *xyz, double d2_max, uint8_t *keep) {
+    GrowthJob jobs[RS_MAX_THREADS];
+    int count = threads_for(m);
+    for (int t = 0; t < count; ++t)
+        jobs[t] = (GrowthJob){pi, pj, t * m / count, (t + 1) * m / count, table, ncol, cos_min, eps_c, use_color,
+                              active, xyz, d2_max, keep};
+    run_jobs(growth_edges_job, (char *)jobs, sizeof(GrowthJob), count);
 }
 
 /* ------------------------------------------------------------------ cluster hops */
@@ -990,15 +1023,34 @@ RS_EXPORT void rs_hop(int64_t n, const int32_t *u, const int32_t *v, int64_t m, 
 
 /* keep (m,) uint8: (bits[i] & bits[j] & both) == both, and ((bits[i] | bits[j]) & either) == either,
  * and where[e] when where is given. */
+typedef struct {
+    const int32_t *pi, *pj;
+    int64_t e0, e1; /* the pairs [e0, e1) */
+    const uint8_t *bits, *where;
+    uint8_t both, either;
+    uint8_t *keep;
+} MaskJob;
+
+static void *pair_mask_job(void *arg) {
+    const MaskJob *j = (const MaskJob *)arg;
+    const uint8_t b = j->both, a = j->either;
+    for (int64_t e = j->e0; e < j->e1; ++e) {
+        uint8_t x = j->bits[j->pi[e]], y = j->bits[j->pj[e]];
+        int ok = ((x & y & b) == b) & (((x | y) & a) == a);
+        if (j->where) ok &= j->where[e] != 0;
+        j->keep[e] = (uint8_t)ok;
+    }
+    return NULL;
+}
+
 RS_EXPORT void rs_pair_mask(const int32_t *pi, const int32_t *pj, int64_t m, const uint8_t *bits, int both,
                             int either, const uint8_t *where, uint8_t *keep) {
-    const uint8_t b = (uint8_t)both, a = (uint8_t)either;
-    for (int64_t e = 0; e < m; ++e) {
-        uint8_t x = bits[pi[e]], y = bits[pj[e]];
-        int ok = ((x & y & b) == b) & (((x | y) & a) == a);
-        if (where) ok &= where[e] != 0;
-        keep[e] = (uint8_t)ok;
-    }
+    MaskJob jobs[RS_MAX_THREADS];
+    int count = threads_for(m); /* each pair's bit depends on that pair alone: the same bits on any number */
+    for (int t = 0; t < count; ++t)
+        jobs[t] = (MaskJob){pi, pj, t * m / count, (t + 1) * m / count, bits, where, (uint8_t)both, (uint8_t)either,
+                            keep};
+    run_jobs(pair_mask_job, (char *)jobs, sizeof(MaskJob), count);
 }
 
 /* The pairs (i, j) grouped by their ends' labels (label (n,) int32, -1 for none) and flags (flag (n,) uint8):
