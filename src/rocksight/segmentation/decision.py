@@ -760,12 +760,25 @@ def trimmed_circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray,
     girth on root lobes move its centre and radius by a tenth of the radius), so one trim is not enough: the
     rounds walk it back onto the girth. Range noise alone is kept (~99 % of a normal scatter within 2.5 sigma),
     and so is a radius that changes steadily with height or round the axis."""
-    radius, rms, d = _circle(xyz, labels, vecs, k, None)
+    across = _across(xyz, labels, vecs)  # the same projections every round: made once
+    radius, rms, d = _circle(xyz, labels, vecs, k, None, across)
+    kept = np.ones(len(labels), dtype=bool)
+    live = np.arange(len(labels))  # the points of the clusters whose fit may still change
     for _ in range(CIRCLE_TRIM_ROUNDS):
-        off = np.abs(d)
-        med = percentiles(np.where(np.isfinite(off), off, np.inf), labels, (0.5,), k)[0]
-        keep = off <= CIRCLE_TRIM_SIGMAS * 1.4826 * np.take(med, labels)
-        radius, rms, d = _circle(xyz, labels, vecs, k, keep.astype(np.float64))
+        lab = labels[live]
+        off = np.abs(d[live])
+        med = percentiles(np.where(np.isfinite(off), off, np.inf), lab, (0.5,), k)[0]
+        keep = off <= CIRCLE_TRIM_SIGMAS * 1.4826 * np.take(med, lab)
+        # a cluster whose points are those of its last fit has that fit in every further round: it is done
+        moved = np.bincount(lab[keep != kept[live]], minlength=k) > 0
+        if not moved.any():
+            break
+        kept[live] = keep
+        live = live[moved[lab]]  # (each cluster's points keep their order: its sums are the same bits)
+        lab = labels[live]
+        r_m, rms_m, d[live] = _circle(xyz[live], lab, vecs, k, kept[live].astype(np.float64),
+                                      (across[0][live], across[1][live]))
+        radius[moved], rms[moved] = r_m[moved], rms_m[moved]
     return radius, rms
 
 
@@ -785,14 +798,20 @@ def circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray, k: int) ->
     return radius, rms
 
 
-def _circle(xyz, labels, vecs, k: int, weights):
-    """``circle_fit`` on the points of weight 1 (``weights`` (N,) 0/1, None = all): (k,) radius, (k,) relative
-    RMS of the weighted points, (N,) every point's distance from its circle minus the radius (m)."""
-    wt = np.ones(len(labels)) if weights is None else weights
+def _across(xyz, labels, vecs) -> tuple[np.ndarray, np.ndarray]:
+    """(N,), (N,) each point's coordinates on its cluster's two directions across the axis (``vecs[:, 2]``, ``[:, 1]``)."""
     e1, e2 = (np.take(vecs[:, j, :], labels, axis=0) for j in (2, 1))
+    return np.einsum("ij,ij->i", xyz, e1), np.einsum("ij,ij->i", xyz, e2)
+
+
+def _circle(xyz, labels, vecs, k: int, weights, across=None):
+    """``circle_fit`` on the points of weight 1 (``weights`` (N,) 0/1, None = all): (k,) radius, (k,) relative
+    RMS of the weighted points, (N,) every point's distance from its circle minus the radius (m). ``across``:
+    ``_across(xyz, labels, vecs)`` when the caller has it."""
+    wt = np.ones(len(labels)) if weights is None else weights
     n = np.bincount(labels, weights=wt, minlength=k)
     w = np.maximum(n, 1.0)
-    x, y = np.einsum("ij,ij->i", xyz, e1), np.einsum("ij,ij->i", xyz, e2)
+    x, y = _across(xyz, labels, vecs) if across is None else across
     x = x - np.take(np.bincount(labels, weights=x * wt, minlength=k) / w, labels)
     y = y - np.take(np.bincount(labels, weights=y * wt, minlength=k) / w, labels)
     r2 = x * x + y * y
