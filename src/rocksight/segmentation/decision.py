@@ -71,7 +71,9 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     ``min_cylinder_roundness`` and the kept points within ``max_circle_rms`` x the radius of the circle round the
     axis most of them lie on (``trimmed_circle_fit``, ``trimmed_circle_rms``) or within ``max_circle_noise`` x the
     ground's noise of it (a small stump in a noisy scan: 2 cm of range noise on a 0.1 m radius is 0.15 of it;
-    ``trimmed_circle_noise``), on ``ROUND_MIN_POINTS`` points or more. Measured on the tunable scenes (S1-S3, the
+    ``trimmed_circle_noise``), on ``min_round_points`` points or more (fewer: the trimmed fit and its circle are
+    noise; a 40-point fragment of a rock, S2 seed 2, passed them by chance; the stumps the test took had 236 points
+    and more). Measured on the tunable scenes (S1-S3, the
     presets, holdout1, forest and river_bar with stumps, the forest at 2 cm range noise from 2-3 stations;
     clusters of >= 80 points): stumps 0.0015-0.007 axial at 1 cm noise, 0.003-0.014 at 2 cm, circle RMS
     0.028-0.045 of the radius at 1 cm and 1.5-1.9 x the ground's noise at 2 cm; every rock cluster standing that
@@ -245,6 +247,7 @@ class DecisionThresholds:
     max_round_axial: float = 0.0  # a standing trimmed cylinder this tight and round at one radius: no slenderness; 0 = off
     max_circle_rms: float = 0.0  # ... its points' RMS off one circle round the axis, over the radius, at most this
     max_circle_noise: float = 0.0  # ... or that RMS in metres at most this x the ground's noise (a noisy scan)
+    min_round_points: float = 100.0  # ... on clusters of at least this many points (fewer: fit and circle are noise)
     heap_band_min_slope: float = 0.0  # deg; 0 = the slope band off
     heap_band_max_slope: float = 0.0  # deg
     heap_band_min_width: float = 0.0  # m: and at least this wide (a slope of loose material, not one rock facet)
@@ -254,11 +257,6 @@ class DecisionThresholds:
     def as_dict(self) -> dict:
         return {k: float(v) for k, v in self.__dict__.items()}
 
-
-# The fewest points of a cluster the standing-round test is applied to: below this its trimmed fit and circle are
-# noise (on the tunable scenes a 40-point fragment of a rock, S2 seed 2, passed them by chance; the stumps the test
-# took had 236 points and more).
-ROUND_MIN_POINTS = 100
 
 # A grain is resolved (its own faces carry their own normals, growth can tell it from its neighbours) when it spans
 # at least this many sampling steps.
@@ -303,7 +301,7 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
                  & (table["trimmed_roundness"] >= t.min_cylinder_roundness)
                  & ((table["trimmed_circle_rms"] <= t.max_circle_rms)
                     | (table["trimmed_circle_noise"] <= t.max_circle_noise))
-                 & (table["points"] >= ROUND_MIN_POINTS)
+                 & (table["points"] >= t.min_round_points)
                  & (t.max_round_axial > 0))
     # at its angle of repose: a heap seen whole (no steep flank, mostly sloping, a crown allowed), or a slope of
     # loose material seen in part (its whole extent inclined within one band: no flat part, no steep part)

@@ -209,6 +209,8 @@ class RockSegmenter:
         points' RMS off one circle round the axis at most ``max_circle_rms`` x
         its radius or ``max_circle_noise`` x the ground's noise (0 = off; see
         ``segmentation.decision``).
+    min_round_points : int
+        The standing-round test only on clusters of at least this many points.
     steep_angle : float, radians
     min_steep_fraction : float
     heap_min_slope : float, radians
@@ -255,6 +257,7 @@ class RockSegmenter:
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08, max_trimmed_axial: float = 0.02,
                  max_round_axial: float = 0.012, max_circle_rms: float = 0.06, max_circle_noise: float = 2.0,
+                 min_round_points: int = 100,
                  min_cylinder_roundness: float = 0.3, max_trunk_axis_angle: float = math.radians(25.0),
                  min_trunk_slenderness: float = 2.0, min_log_slenderness: float = 3.5, steep_angle: float = math.radians(50.0),
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
@@ -314,6 +317,7 @@ class RockSegmenter:
         self.max_trimmed_axial = float(max_trimmed_axial)
         self.max_round_axial, self.max_circle_rms = float(max_round_axial), float(max_circle_rms)
         self.max_circle_noise = float(max_circle_noise)
+        self.min_round_points = int(min_round_points)
         self.min_cylinder_roundness = float(min_cylinder_roundness)
         self.max_trunk_axis_angle = float(max_trunk_axis_angle)
         self.min_trunk_slenderness = float(min_trunk_slenderness)
@@ -616,7 +620,7 @@ class RockSegmenter:
             turn_limit_deg=math.degrees(limit), ground_turn_deg=math.degrees(floor),
             max_cylinder_axial=self.max_cylinder_axial, max_trimmed_axial=self.max_trimmed_axial,
             max_round_axial=self.max_round_axial, max_circle_rms=self.max_circle_rms,
-            max_circle_noise=self.max_circle_noise,
+            max_circle_noise=self.max_circle_noise, min_round_points=self.min_round_points,
             min_cylinder_roundness=self.min_cylinder_roundness,
             max_trunk_axis_angle=math.degrees(self.max_trunk_axis_angle),
             min_trunk_slenderness=self.min_trunk_slenderness, min_log_slenderness=self.min_log_slenderness,
