@@ -87,6 +87,19 @@ def test_simulate_ground_option_errors_are_exit_2(tmp_path, capsys):
     assert code == 2 and "plain or cluttered" in err and not (tmp_path / "b").exists()
 
 
+def test_simulate_closerange_view_in_wide_ranges(tmp_path, capsys):
+    code, out, err = run(["simulate", "scene", "--preset", "closerange_stereo", "--seed", "1", "--ranges", "wide",
+                          "-o", tmp_path / "w"], capsys)
+    assert code == 0 and "wide ranges" in out, err
+    info = json.loads((tmp_path / "w" / "view.json").read_text())
+    assert info["ranges"] == "wide" and 0.15 <= info["rock_size_m"] <= 0.6
+    code, _, err = run(["simulate", "scene", "--preset", "S1", "--ranges", "wide", "-o", tmp_path / "a"], capsys)
+    assert code == 2 and "close-range view only" in err and not (tmp_path / "a").exists()
+    code, _, err = run(["simulate", "scene", "--preset", "closerange_rgbd", "--ranges", "far", "-o", tmp_path / "b"],
+                       capsys)
+    assert code == 2 and "default or wide" in err and not (tmp_path / "b").exists()
+
+
 def test_simulate_unknown_preset(tmp_path, capsys):
     code, _, err = run(["simulate", "scene", "--preset", "S9", "-o", tmp_path / "x"], capsys)
     assert code == 2 and "S9" in err and not (tmp_path / "x").exists()

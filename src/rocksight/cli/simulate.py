@@ -23,6 +23,10 @@ def simulate_scene_command(
     ground: Annotated[str, typer.Option(help="Close-range views only: plain, or cluttered (the rock sunk 10-50 % in "
                                              "a gravel bed on a 0-12 deg slope; the same rock, pose and noise as "
                                              "plain for the same seed).")] = "plain",
+    ranges: Annotated[str, typer.Option(help="Close-range views only: default (the pose experiment's ranges), or "
+                                             "wide (rock 0.15-0.6 m, camera 0.5-1.0 m, tilt 30-70 deg, the rock "
+                                             "partly out of the frame, low sun and cast shadows, rock-coloured "
+                                             "stones, 16-beam rings).")] = "default",
 ) -> None:
     """Simulate a field scene: a coloured cloud and its ground-truth labels.
 
@@ -33,7 +37,8 @@ def simulate_scene_command(
     camera (RGB-D, stereo or sparse LiDAR) in the camera optical frame:
     DIR/cloud.ply, DIR/truth.npz (label, semantic, true_points), DIR/T_base_cam.txt
     (the hand-eye, arm base level) and DIR/view.json. ``--ground cluttered`` sinks
-    its rock in a gravel bed on sloping ground.
+    its rock in a gravel bed on sloping ground; ``--ranges wide`` draws harder views
+    (see simulation.closerange.WIDE_RANGES).
 
     Examples:
 
@@ -61,15 +66,21 @@ def simulate_scene_command(
             raise InputError("--points does not apply to a close-range view (the sensor decides)")
         if ground not in ("plain", "cluttered"):
             raise InputError(f"--ground must be plain or cluttered, got {ground!r}")
-        view = simulate_camera_view(np.random.default_rng(seed), kind=CLOSERANGE_PRESETS[preset], ground=ground)
+        if ranges not in ("default", "wide"):
+            raise InputError(f"--ranges must be default or wide, got {ranges!r}")
+        view = simulate_camera_view(np.random.default_rng(seed), kind=CLOSERANGE_PRESETS[preset], ground=ground,
+                                    ranges=ranges)
         write_camera_view(view, output)
         info = view.info
         print(f"{preset} seed {seed}: {info['n_points']} points, {info['n_rock_points']} rock, {info['shape']} rock "
               f"{info['rock_size_m']:.2f} m at {info['distance_m']:.2f} m, tilt {info['tilt_deg']:.0f} deg"
-              f"{' on cluttered ground' if ground == 'cluttered' else ''} -> {output}")
+              f"{' on cluttered ground' if ground == 'cluttered' else ''}"
+              f"{' (wide ranges)' if ranges == 'wide' else ''} -> {output}")
         return
     if ground != "plain":
         raise InputError(f"--ground applies to a close-range view only, not to the field preset {preset!r}")
+    if ranges != "default":
+        raise InputError(f"--ranges applies to a close-range view only, not to the field preset {preset!r}")
     spec = preset_spec(preset)
     if points is not None:
         if points < 100:
