@@ -217,6 +217,15 @@ def support_floor(heights: np.ndarray, upper_share: float = STANDING_SHARE) -> f
     return float(upper_share * max(0.0, float(np.percentile(np.asarray(heights, dtype=np.float64), TOP_PERCENTILE))))
 
 
+def upper_part(upper: np.ndarray, standing: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
+    """(N,) bool: a cluster's upper part, from ``upper`` (its upper share along gravity) and ``standing`` (its
+    part standing out of the ground, ``support_floor``): the points that are both, where any of them is (any
+    ``among`` the given points, e.g. those the sensor sees well enough), else those standing out of the ground
+    (on sloping ground the upper part along gravity can be all uphill soil)."""
+    both = standing & upper
+    return both if np.any(both if among is None else both & among) else standing
+
+
 SUPPORT_MARGIN = 0.25  # m: the support surface is fitted to the ground within this of the cluster's horizontal extent
 SUPPORT_MIN_POINTS = 50  # ground points needed to fit it
 
@@ -404,7 +413,7 @@ def rank_seatable(
     if support is not None:
         # above half the cluster's top over the ground; the upper half along gravity too where any spot is both
         standing = support.height(centres) >= support_floor(support.height(xyz), upper_share)
-        upper = standing & upper if np.any(seen & standing & upper) else standing
+        upper = upper_part(upper, standing, among=seen)
     ok = np.flatnonzero(seen & upper)
     # the flatter half of them, most frontal first (the least depth noise and incidence bias)
     ok = ok[kappa[ok] <= np.median(kappa[ok])] if len(ok) else ok

@@ -86,7 +86,7 @@ from rocksight.geometry.ransac import fit_plane_lsq
 from rocksight.geometry.transforms import check_transform, invert, rotate_vectors, transform_points
 from rocksight.sampling.arm import Arm
 from rocksight.sampling.candidates import (rank_candidates, rank_seatable, support_envelope, support_floor,
-                                           support_plane, upper_floor)
+                                           support_plane, upper_floor, upper_part)
 from rocksight.sampling.frames import standoff_transform, target_transform
 from rocksight.sampling.surface import apply_gates, surface_at
 from rocksight.sampling.temporal import TemporalFilter
@@ -750,8 +750,7 @@ class _PlanCache:
         support = self.envelope(cluster, pts)
         if support is None:
             return upper
-        standing = support.height(pts[index]) >= self.envelopes[int(cluster)][1]
-        return standing & upper if np.any(standing & upper) else standing
+        return upper_part(upper, support.height(pts[index]) >= self.envelopes[int(cluster)][1])
 
     def floor(self, cluster: int, pts: np.ndarray) -> float:
         """The height along ``up`` above which a point of the cluster is in its upper part (``upper_floor``)."""
