@@ -42,7 +42,7 @@ import numpy as np
 
 from rocksight.geometry.features import covariance_features
 from rocksight.geometry.neighbors import radius_graph
-from rocksight.sampling.surface import _frame
+from rocksight.sampling.surface import tangent_frame
 
 __all__ = ["Candidates", "SupportPlane", "curvature", "voxel_centroids", "rank_candidates", "rank_seatable",
            "support_envelope", "support_floor", "support_plane", "upper_floor"]
@@ -251,7 +251,7 @@ def _around(pts: np.ndarray, points: np.ndarray, up: np.ndarray, margin: float):
     """The ``points`` (P, 3) within ``margin`` (m) of the horizontal extent of a cluster ``pts`` (N, 3) (its 95th
     percentile radius about its centroid): (origin (3,), the cluster's centroid; the horizontal frame ``a``, ``b``
     (3,) about the unit ``up``; their coordinates x, y along it and heights h along ``up`` from origin, (K,) each)."""
-    a, b = _frame(up)
+    a, b = tangent_frame(up)
     origin = pts.mean(axis=0)
     q = pts - origin
     reach = float(np.percentile(np.hypot(q @ a, q @ b), 95.0)) + float(margin)

@@ -328,7 +328,7 @@ def support_spread(points: np.ndarray, view: np.ndarray) -> float:
         return 0.0
     u = np.asarray(view, dtype=np.float64)
     u = u / np.linalg.norm(u)
-    a, b = _frame(u)
+    a, b = tangent_frame(u)
     q = p - p.mean(axis=0)
     xy = np.column_stack([q @ a, q @ b])
     w = np.linalg.eigvalsh(xy.T @ xy / len(p))
@@ -390,7 +390,7 @@ def noise_scale(points: np.ndarray) -> float:
         return 0.0
     n, c = fit_plane_lsq(p)
     q = p - c
-    a, b = _frame(n)
+    a, b = tangent_frame(n)
     x, y, h = q @ a, q @ b, q @ n
     if len(p) >= 12:  # curvature out first: a quadratic height field's residuals
         A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
@@ -485,7 +485,7 @@ def _quadratic_mean_normal(points, point, normal, footprint, fit_radius):
     q = q[np.einsum("ij,ij->i", q, q) <= fit_radius * fit_radius]
     if len(q) < 20:
         return None
-    a, b = _frame(normal)
+    a, b = tangent_frame(normal)
     fit = _trimmed_quadratic(q, a, b, normal)
     if fit is None:
         return None
@@ -615,7 +615,7 @@ def _kernel_normal(xyz, point, normal, normal_se, footprint, radius, scale=None)
         sigma = min(max(sigma, need), KERNEL_SIGMA * base)
     cut = KERNEL_CUTOFF * sigma
     sel = d2 <= cut * cut
-    a, b = _frame(normal)
+    a, b = tangent_frame(normal)
     given = (normal, normal_se, float(radius if scale is None else scale))
     if sel.sum() < 12:
         return given  # too few points for the quadric
@@ -703,7 +703,9 @@ def _ray_plane(origin, u, normal, offset, fallback):
     return origin + t * u
 
 
-def _frame(normal):
+def tangent_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two (3,) unit vectors a, b with (a, b, normal) a right-handed orthonormal frame (``normal`` (3,), unit):
+    ``a`` is x (or y, where ``normal`` is near x) with its ``normal`` component removed."""
     ref = np.array([1.0, 0.0, 0.0]) if abs(normal[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     a = ref - (ref @ normal) * normal
     a /= np.linalg.norm(a)
@@ -715,7 +717,7 @@ def _height_at_centre(points, point, normal, u, radius):
     """Move ``point`` along the view ray ``u`` onto a quadratic height field fitted to ``points``."""
     if len(points) < 12:
         return point
-    a, b = _frame(normal)
+    a, b = tangent_frame(normal)
     q = points - point
     x, y, h = q @ a, q @ b, q @ normal
     A = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
@@ -749,7 +751,7 @@ def _rim_normal(points, point, normal, radius, width, harmonics=3, min_points=24
     shell points: the caller keeps the plane normal), "gap" (an azimuth gap
     wider than ``max_gap``: the footprint is not seen all round) or "degenerate".
     """
-    a, b = _frame(normal)
+    a, b = tangent_frame(normal)
     q = points - point
     d = np.linalg.norm(q, axis=1)
     shell = np.abs(d - radius) <= width
