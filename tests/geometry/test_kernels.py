@@ -470,3 +470,22 @@ def test_ground_model_cell_quantiles_are_the_numpy_paths(monkeypatch):
     np.testing.assert_array_equal(fast.rest_height, slow.rest_height)
     assert fast.noise == slow.noise
     assert fast.height[np.hypot(xy[:, 0] - 3, xy[:, 1] - 3) < 0.3].min() > 0.3  # the block stands out
+
+
+@needs_kernels
+def test_pair_cos_is_the_numpy_paths_bits(monkeypatch):
+    """decision.pair_cos by the kernel and by numpy (|(a0 b0 + a1 b1) + a2 b2|, chunked): the same bits."""
+    from rocksight.segmentation import decision
+
+    rng = np.random.default_rng(11)
+    normals = rng.normal(size=(30000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    pairs = np.asfortranarray(rng.integers(0, len(normals), (200_000, 2)).astype(np.int32))  # as radius_pairs
+    index = np.sort(rng.choice(len(pairs), 120_000, replace=False))
+    fast = decision.pair_cos(normals, pairs, index)
+    monkeypatch.setattr(decision._kernels, "pair_cos", lambda *a: None)
+    slow = decision.pair_cos(normals, pairs, index, chunk=50_000)  # several chunks
+    np.testing.assert_array_equal(fast, slow)
+    a, b = normals[pairs[index, 0]], normals[pairs[index, 1]]
+    np.testing.assert_allclose(fast, np.abs(np.sum(a * b, axis=1)), rtol=0, atol=1e-15)
+    assert 0.0 <= fast.min() and fast.max() <= 1.0 + 1e-15

@@ -95,6 +95,8 @@ def _bind(path: Path):
     lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, f64, p, p, p]
     lib.rs_hop.restype = None
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
+    lib.rs_pair_cos.argtypes = [p, p, p, p, i64, p]
+    lib.rs_pair_cos.restype = None
     lib.rs_pair_mask.restype = None
     lib.rs_label_pairs.argtypes = [p, p, i64, p, p, i64, p, p, ctypes.c_int, p, p, p]
     lib.rs_label_pairs.restype = None
@@ -313,6 +315,28 @@ def hop(clusters: np.ndarray, edges: np.ndarray, allowed: np.ndarray, hops: int,
     deg = None if degree is None else np.ascontiguousarray(degree, dtype=np.int64)
     lib.rs_hop(n, _ptr(u), _ptr(v), len(u), _ptr(ok), max(int(hops), 0), _ptr(src), None if deg is None else _ptr(deg),
                float(min_share), _ptr(out), _ptr(scratch), None if reached is None else _ptr(reached))
+    return out
+
+
+def pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray) -> np.ndarray | None:
+    """(K,) float64: ``segmentation.decision.pair_cos`` (|cos| between the normals of the pairs ``pairs[index]``,
+    the same products and sums in the same order), or None.
+
+    Parameters
+    ----------
+    normals : (N, 3) float64
+    pairs : (M, 2) int32
+    index : (K,) int, into ``pairs``
+    """
+    lib = _load()
+    pairs = np.asarray(pairs)
+    if lib is None or pairs.dtype != np.int32 or len(normals) >= _INT32_MAX:
+        return None
+    nrm = np.ascontiguousarray(normals, dtype=np.float64)
+    i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+    idx = np.ascontiguousarray(index, dtype=np.int64)
+    out = np.empty(len(idx))
+    lib.rs_pair_cos(_ptr(nrm), _ptr(i), _ptr(j), _ptr(idx), len(idx), _ptr(out))
     return out
 
 

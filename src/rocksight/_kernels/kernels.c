@@ -19,6 +19,7 @@
  *                 segmentation.growing.growth_edges evaluates them.
  * rs_hop          clusters grown a few neighbour hops into allowed unlabelled points (integers only).
  * rs_pair_mask    which pairs have given bits at both ends / at either end (booleans only).
+ * rs_pair_cos     |cos| between the normals of chosen pairs, in the numpy path's order of sums.
  * rs_nearest_label the label of each query's nearest point within a bound, and its squared distance (as
  *                 cKDTree.query(k=1, distance_upper_bound) finds them; a tie between labels is reported).
  *
@@ -1016,6 +1017,24 @@ RS_EXPORT void rs_hop(int64_t n, const int32_t *u, const int32_t *v, int64_t m, 
         if (!any) break;
         for (int64_t i = 0; i < n; ++i)
             if (target[i] >= 0) out[i] = target[i];
+    }
+}
+
+/* ------------------------------------------------------------------ pair normal cosines */
+
+/* out (k,): |cos| of the angle between the unit normals (n, 3) of the pairs (pi[e], pj[e]) for e = index[t],
+ * as decision.pair_cos computes it in numpy: |(a0 b0 + a1 b1) + a2 b2|, each product rounded. */
+RS_EXPORT void rs_pair_cos(const double *normals, const int32_t *pi, const int32_t *pj, const int64_t *index,
+                           int64_t k, double *out) {
+    for (int64_t t = 0; t < k; ++t) {
+        if (t + RS_AHEAD < k) { /* a later pair's two rows */
+            RS_PREFETCH(normals + 3 * (int64_t)pi[index[t + RS_AHEAD]]);
+            RS_PREFETCH(normals + 3 * (int64_t)pj[index[t + RS_AHEAD]]);
+        }
+        const int64_t e = index[t];
+        const double *a = normals + 3 * (int64_t)pi[e], *b = normals + 3 * (int64_t)pj[e];
+        double p0 = a[0] * b[0], p1 = a[1] * b[1], p2 = a[2] * b[2];
+        out[t] = fabs((p0 + p1) + p2);
     }
 }
 

@@ -609,15 +609,21 @@ def _stands_out_locally(uv: np.ndarray, r: np.ndarray, keep: np.ndarray, sigmas:
 
 
 def pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray, chunk: int = 1 << 20) -> np.ndarray:
-    """(K,) |cos| of the angle between the (unoriented) normals of the pairs ``pairs[index]``.
+    """(K,) |cos| of the angle between the (unoriented) normals of the pairs ``pairs[index]``:
+    |(a0 b0 + a1 b1) + a2 b2|, that order of sums on both paths (einsum's own order depends on the build).
 
-    In chunks: the gathered (K, 3) normals of 20 M pairs (1.6 M points) would take 1 GB."""
+    By the compiled kernels when built (the same bits); else in chunks: the gathered (K, 3) normals of 20 M
+    pairs (1.6 M points) would take 1 GB."""
+    fast = _kernels.pair_cos(normals, pairs, index)
+    if fast is not None:
+        return fast
     out = np.empty(len(index))
     for start in range(0, len(index), chunk):
         sel = index[start:start + chunk]
         a = np.take(normals, np.take(pairs[:, 0], sel), axis=0)  # np.take: ~3x faster than fancy row indexing
         b = np.take(normals, np.take(pairs[:, 1], sel), axis=0)
-        out[start:start + chunk] = np.abs(np.einsum("ij,ij->i", a, b))
+        prod = a * b
+        out[start:start + chunk] = np.abs((prod[:, 0] + prod[:, 1]) + prod[:, 2])
     return out
 
 
