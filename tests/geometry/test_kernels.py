@@ -489,3 +489,27 @@ def test_pair_cos_is_the_numpy_paths_bits(monkeypatch):
     a, b = normals[pairs[index, 0]], normals[pairs[index, 1]]
     np.testing.assert_allclose(fast, np.abs(np.sum(a * b, axis=1)), rtol=0, atol=1e-15)
     assert 0.0 <= fast.min() and fast.max() <= 1.0 + 1e-15
+
+
+@needs_kernels
+def test_circle_fit_sums_are_the_numpy_paths_bits(monkeypatch):
+    """decision.trimmed_circle_fit by the kernels' sums and distances and by numpy's bincounts: the same bits,
+    and on a noisy cylinder the radius it was drawn with."""
+    from rocksight.segmentation import decision
+
+    rng = np.random.default_rng(12)
+    k, per = 6, 3000
+    labels = np.repeat(np.arange(k), per)
+    theta, z = rng.uniform(0, 2 * np.pi, k * per), rng.uniform(0, 0.5, k * per)
+    radius = np.repeat(rng.uniform(0.1, 0.4, k), per)
+    xyz = np.column_stack([radius * np.cos(theta), radius * np.sin(theta), z]) + rng.normal(0, 0.003, (k * per, 3))
+    xyz[labels == 5, :2] *= [1.0, 0.4]  # an ellipse: far off any one circle
+    vecs = np.tile(np.eye(3)[[2, 1, 0]][None], (k, 1, 1))  # each cluster's axis z first, across it y and x
+    fast = decision.trimmed_circle_fit(xyz, labels, vecs, k)
+    monkeypatch.setattr(decision._kernels, "circle_sums", lambda *a: None)
+    monkeypatch.setattr(decision._kernels, "circle_dist", lambda *a: None)
+    slow = decision.trimmed_circle_fit(xyz, labels, vecs, k)
+    for a, b in zip(fast, slow):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(fast[0][:5], radius[::per][:5], rtol=0.02)
+    assert np.all(fast[1][:5] < 0.05) and fast[1][5] > 0.1

@@ -97,6 +97,10 @@ def _bind(path: Path):
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
     lib.rs_pair_cos.argtypes = [p, p, p, p, i64, p]
     lib.rs_pair_cos.restype = None
+    lib.rs_circle_sums.argtypes = [p, p, p, p, i64, i64, p, p, p, p]
+    lib.rs_circle_sums.restype = None
+    lib.rs_circle_dist.argtypes = [p, p, p, p, i64, i64, p, p, p, p, p]
+    lib.rs_circle_dist.restype = None
     lib.rs_pair_mask.restype = None
     lib.rs_label_pairs.argtypes = [p, p, i64, p, p, i64, p, p, ctypes.c_int, p, p, p]
     lib.rs_label_pairs.restype = None
@@ -338,6 +342,46 @@ def pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray) -> np.nd
     out = np.empty(len(idx))
     lib.rs_pair_cos(_ptr(nrm), _ptr(i), _ptr(j), _ptr(idx), len(idx), _ptr(out))
     return out
+
+
+def circle_sums(x: np.ndarray, y: np.ndarray, labels: np.ndarray, wt: np.ndarray,
+                k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """``segmentation.decision._circle``'s per-cluster sums, the same bits: (9, k) n, sxx, sxy, syy, sx, sy,
+    s(x r2), s(y r2), s(r2) of the coordinates centred on each cluster's weighted mean, and those (M,), (M,)
+    centred coordinates; or None.
+
+    Parameters
+    ----------
+    x, y : (M,) float64, the points' coordinates across their cluster's axis
+    labels : (M,) int in [0, k)
+    wt : (M,) float64, 0 or 1
+    """
+    lib = _load()
+    if lib is None:
+        return None
+    xs, ys, w = (np.ascontiguousarray(v, dtype=np.float64) for v in (x, y, wt))
+    lab = np.ascontiguousarray(labels, dtype=np.int64)
+    sums, mean = np.empty((9, k)), np.empty((2, k))
+    xc, yc = np.empty(len(xs)), np.empty(len(xs))
+    lib.rs_circle_sums(_ptr(xs), _ptr(ys), _ptr(lab), _ptr(w), len(xs), k, _ptr(sums), _ptr(mean), _ptr(xc),
+                       _ptr(yc))
+    return sums, xc, yc
+
+
+def circle_dist(xc: np.ndarray, yc: np.ndarray, labels: np.ndarray, wt: np.ndarray, k: int, cx: np.ndarray,
+                cy: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(M,) hypot(xc - cx[label], yc - cy[label]) - radius[label] and (k,) the sums of its weighted squares per
+    label, as ``segmentation.decision._circle`` forms them (the same bits); or None."""
+    lib = _load()
+    if lib is None:
+        return None
+    xs, ys, w = (np.ascontiguousarray(v, dtype=np.float64) for v in (xc, yc, wt))
+    lab = np.ascontiguousarray(labels, dtype=np.int64)
+    c0, c1, r = (np.ascontiguousarray(v, dtype=np.float64) for v in (cx, cy, radius))
+    d, ss = np.empty(len(xs)), np.empty(k)
+    lib.rs_circle_dist(_ptr(xs), _ptr(ys), _ptr(lab), _ptr(w), len(xs), k, _ptr(c0), _ptr(c1), _ptr(r), _ptr(d),
+                       _ptr(ss))
+    return d, ss
 
 
 def pair_mask(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,

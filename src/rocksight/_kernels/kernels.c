@@ -20,6 +20,7 @@
  * rs_hop          clusters grown a few neighbour hops into allowed unlabelled points (integers only).
  * rs_pair_mask    which pairs have given bits at both ends / at either end (booleans only).
  * rs_pair_cos     |cos| between the normals of chosen pairs, in the numpy path's order of sums.
+ * rs_circle_sums, rs_circle_dist  the stump test's circle fit sums and distances (decision._circle's order).
  * rs_nearest_label the label of each query's nearest point within a bound, and its squared distance (as
  *                 cKDTree.query(k=1, distance_upper_bound) finds them; a tie between labels is reported).
  *
@@ -1035,6 +1036,57 @@ RS_EXPORT void rs_pair_cos(const double *normals, const int32_t *pi, const int32
         const double *a = normals + 3 * (int64_t)pi[e], *b = normals + 3 * (int64_t)pj[e];
         double p0 = a[0] * b[0], p1 = a[1] * b[1], p2 = a[2] * b[2];
         out[t] = fabs((p0 + p1) + p2);
+    }
+}
+
+/* ------------------------------------------------------------------ circle fits */
+
+/* decision._circle's sums, in its numpy order (each bincount a pass in point order). x, y (m,): the points'
+ * coordinates across their cluster's axis, label (m,) in [0, k), wt (m,) 0/1. Out: sums (9, k) = n, sxx, sxy,
+ * syy, sx, sy, s(x r2), s(y r2), s(r2) of the centred coordinates (x - its cluster's weighted mean), and those
+ * centred coordinates into xc, yc (m,). mean (2, k) scratch. */
+RS_EXPORT void rs_circle_sums(const double *x, const double *y, const int64_t *label, const double *wt, int64_t m,
+                              int64_t k, double *sums, double *mean, double *xc, double *yc) {
+    double *n = sums, *sxx = sums + k, *sxy = sums + 2 * k, *syy = sums + 3 * k, *sx = sums + 4 * k,
+           *sy = sums + 5 * k, *bx = sums + 6 * k, *by = sums + 7 * k, *br = sums + 8 * k;
+    double *mx = mean, *my = mean + k;
+    memset(sums, 0, sizeof(double) * 9 * (size_t)k);
+    memset(mean, 0, sizeof(double) * 2 * (size_t)k);
+    for (int64_t i = 0; i < m; ++i) n[label[i]] += wt[i];
+    for (int64_t i = 0; i < m; ++i) mx[label[i]] += x[i] * wt[i];
+    for (int64_t i = 0; i < m; ++i) my[label[i]] += y[i] * wt[i];
+    for (int64_t l = 0; l < k; ++l) {
+        double w = n[l] > 1.0 ? n[l] : 1.0; /* np.maximum(n, 1.0) */
+        mx[l] /= w;
+        my[l] /= w;
+    }
+    for (int64_t i = 0; i < m; ++i) {
+        const int64_t l = label[i];
+        const double u = x[i] - mx[l], v = y[i] - my[l], w = wt[i];
+        xc[i] = u;
+        yc[i] = v;
+        const double uu = u * u, vv = v * v, r2 = uu + vv;
+        sxx[l] += uu * w;
+        sxy[l] += (u * v) * w;
+        syy[l] += vv * w;
+        sx[l] += u * w;
+        sy[l] += v * w;
+        bx[l] += (u * r2) * w;
+        by[l] += (v * r2) * w;
+        br[l] += r2 * w;
+    }
+}
+
+/* d (m,) = hypot(xc - cx[l], yc - cy[l]) - radius[l], and ss (k,) += (d d) wt per label, in point order. */
+RS_EXPORT void rs_circle_dist(const double *xc, const double *yc, const int64_t *label, const double *wt, int64_t m,
+                              int64_t k, const double *cx, const double *cy, const double *radius, double *d,
+                              double *ss) {
+    memset(ss, 0, sizeof(double) * (size_t)k);
+    for (int64_t i = 0; i < m; ++i) {
+        const int64_t l = label[i];
+        const double e = hypot(xc[i] - cx[l], yc[i] - cy[l]) - radius[l];
+        d[i] = e;
+        ss[l] += (e * e) * wt[i];
     }
 }
 

@@ -813,16 +813,22 @@ def _circle(xyz, labels, vecs, k: int, weights, across=None):
     RMS of the weighted points, (N,) every point's distance from its circle minus the radius (m). ``across``:
     ``_across(xyz, labels, vecs)`` when the caller has it."""
     wt = np.ones(len(labels)) if weights is None else weights
-    n = np.bincount(labels, weights=wt, minlength=k)
-    w = np.maximum(n, 1.0)
     x, y = _across(xyz, labels, vecs) if across is None else across
-    x = x - np.take(np.bincount(labels, weights=x * wt, minlength=k) / w, labels)
-    y = y - np.take(np.bincount(labels, weights=y * wt, minlength=k) / w, labels)
-    r2 = x * x + y * y
     s = lambda v: np.bincount(labels, weights=v * wt, minlength=k)  # noqa: E731
-    sxx, sxy, syy, sx, sy = s(x * x), s(x * y), s(y * y), s(x), s(y)
+    fast = _kernels.circle_sums(x, y, labels, wt, k)  # the same sums in the same order, compiled when built
+    if fast is not None:
+        (n, sxx, sxy, syy, sx, sy, bx, by, br), x, y = fast
+    else:
+        n = np.bincount(labels, weights=wt, minlength=k)
+        w = np.maximum(n, 1.0)
+        x = x - np.take(np.bincount(labels, weights=x * wt, minlength=k) / w, labels)
+        y = y - np.take(np.bincount(labels, weights=y * wt, minlength=k) / w, labels)
+        r2 = x * x + y * y
+        sxx, sxy, syy, sx, sy = s(x * x), s(x * y), s(y * y), s(x), s(y)
+        bx, by, br = s(x * r2), s(y * r2), s(r2)
+    w = np.maximum(n, 1.0)
     a = np.stack([np.stack([sxx, sxy, sx], 1), np.stack([sxy, syy, sy], 1), np.stack([sx, sy, n], 1)], 1)
-    b = -np.stack([s(x * r2), s(y * r2), s(r2)], 1)
+    b = -np.stack([bx, by, br], 1)
     ok = n >= 3
     sol = np.full((k, 3), np.nan)
     if ok.any():
@@ -830,9 +836,14 @@ def _circle(xyz, labels, vecs, k: int, weights, across=None):
         sol[ok] = np.linalg.solve(a_ok, b[ok][..., None])[..., 0]
     cx, cy = -0.5 * sol[:, 0], -0.5 * sol[:, 1]
     radius = np.sqrt(np.maximum(cx**2 + cy**2 - sol[:, 2], 0.0))
-    d = np.hypot(x - np.take(cx, labels), y - np.take(cy, labels)) - np.take(radius, labels)
+    fast = _kernels.circle_dist(x, y, labels, wt, k, cx, cy, radius)
+    if fast is not None:
+        d, ss = fast
+    else:
+        d = np.hypot(x - np.take(cx, labels), y - np.take(cy, labels)) - np.take(radius, labels)
+        ss = s(d * d)
     with np.errstate(invalid="ignore", divide="ignore"):
-        rms = np.sqrt(s(d * d) / w) / radius
+        rms = np.sqrt(ss / w) / radius
     return np.where(ok, radius, np.nan), np.where(ok, rms, np.nan), d
 
 
