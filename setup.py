@@ -31,8 +31,11 @@ class _OptionalBuildExt(build_ext):
 
 
 _SOURCE = "src/rocksight/_kernels/kernels.c"
-# no fused multiply-add: the kernels round as numpy does (their results are compared bit for bit)
-_FLAGS = [] if sys.platform == "win32" else ["-O2", "-ffp-contract=off", "-fvisibility=hidden"]
+# no fused multiply-add: the kernels round as numpy does (their results are compared bit for bit); -fno-wrapv
+# undoes the -fwrapv of CPython's own CFLAGS, which setuptools passes first: with it the radius pairs, k-NN and
+# moment sums of a 113k-point cloud took ~15 ms (~13 %) longer (no kernel relies on signed wrap-around: the grid
+# keys are checked against overflow, and a UBSan run over the cached scenes was clean)
+_FLAGS = [] if sys.platform == "win32" else ["-O2", "-fno-wrapv", "-ffp-contract=off", "-fvisibility=hidden"]
 # the source's hash, built in: rocksight does not load a library built from another kernels.c (a stale
 # editable build after a pull), it takes the numpy path until `pip install -e .` builds it again
 _HASH = f"{zlib.crc32(Path(__file__).resolve().parent.joinpath(_SOURCE).read_bytes()):08x}"

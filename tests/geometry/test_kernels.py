@@ -513,3 +513,22 @@ def test_circle_fit_sums_are_the_numpy_paths_bits(monkeypatch):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_allclose(fast[0][:5], radius[::per][:5], rtol=0.02)
     assert np.all(fast[1][:5] < 0.05) and fast[1][5] > 0.1
+
+
+@needs_kernels
+def test_normal_moments_are_the_numpy_paths_bits(monkeypatch):
+    """decision._normal_eigen by the kernel's one-pass sums and by numpy's six bincounts: the same bits."""
+    from rocksight.segmentation import decision
+
+    rng = np.random.default_rng(13)
+    normals = rng.normal(size=(40000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    labels = rng.integers(0, 17, len(normals))
+    weights = (rng.random(len(normals)) < 0.75).astype(np.float64)
+    fast = [decision._normal_eigen(normals, labels, 19, w) for w in (None, weights)]  # labels 17, 18 empty
+    monkeypatch.setattr(decision._kernels, "normal_moments", lambda *a: None)
+    slow = [decision._normal_eigen(normals, labels, 19, w) for w in (None, weights)]
+    for f, s in zip(fast, slow):
+        for a, b in zip(f, s):
+            np.testing.assert_array_equal(a, b)
+    assert np.allclose(fast[0][0][:17].sum(axis=1), 1.0)  # unit normals: the eigenvalues of mean(n n^T) sum to 1

@@ -97,6 +97,8 @@ def _bind(path: Path):
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
     lib.rs_pair_cos.argtypes = [p, p, p, p, i64, p]
     lib.rs_pair_cos.restype = None
+    lib.rs_normal_moments.argtypes = [p, p, p, i64, i64, p, p]
+    lib.rs_normal_moments.restype = None
     lib.rs_circle_sums.argtypes = [p, p, p, p, i64, i64, p, p, p, p]
     lib.rs_circle_sums.restype = None
     lib.rs_circle_dist.argtypes = [p, p, p, p, i64, i64, p, p, p, p, p]
@@ -342,6 +344,29 @@ def pair_cos(normals: np.ndarray, pairs: np.ndarray, index: np.ndarray) -> np.nd
     out = np.empty(len(idx))
     lib.rs_pair_cos(_ptr(nrm), _ptr(i), _ptr(j), _ptr(idx), len(idx), _ptr(out))
     return out
+
+
+def normal_moments(normals: np.ndarray, labels: np.ndarray, k: int,
+                   weights: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(k, 6) per-label sums of n_i n_j ((0,0) (0,1) (0,2) (1,1) (1,2) (2,2), times ``weights`` when given) and
+    (k,) the labels' counts (summed weights), as ``segmentation.decision._normal_eigen``'s bincounts form them
+    (the same bits); or None.
+
+    Parameters
+    ----------
+    normals : (M, 3) float64
+    labels : (M,) int in [0, k)
+    weights : (M,) float64 or None
+    """
+    lib = _load()
+    if lib is None:
+        return None
+    nrm = np.ascontiguousarray(normals, dtype=np.float64)
+    lab = np.ascontiguousarray(labels, dtype=np.int64)
+    w = None if weights is None else np.ascontiguousarray(weights, dtype=np.float64)
+    out, count = np.empty((k, 6)), np.empty(k)
+    lib.rs_normal_moments(_ptr(nrm), _ptr(lab), None if w is None else _ptr(w), len(nrm), k, _ptr(out), _ptr(count))
+    return out, count
 
 
 def circle_sums(x: np.ndarray, y: np.ndarray, labels: np.ndarray, wt: np.ndarray,

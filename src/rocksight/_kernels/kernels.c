@@ -21,6 +21,7 @@
  * rs_pair_mask    which pairs have given bits at both ends / at either end (booleans only).
  * rs_pair_cos     |cos| between the normals of chosen pairs, in the numpy path's order of sums.
  * rs_circle_sums, rs_circle_dist  the stump test's circle fit sums and distances (decision._circle's order).
+ * rs_normal_moments the per-label sums of n n^T (decision._normal_eigen's bincounts).
  * rs_nearest_label the label of each query's nearest point within a bound, and its squared distance (as
  *                 cKDTree.query(k=1, distance_upper_bound) finds them; a tie between labels is reported).
  *
@@ -1036,6 +1037,30 @@ RS_EXPORT void rs_pair_cos(const double *normals, const int32_t *pi, const int32
         const double *a = normals + 3 * (int64_t)pi[e], *b = normals + 3 * (int64_t)pj[e];
         double p0 = a[0] * b[0], p1 = a[1] * b[1], p2 = a[2] * b[2];
         out[t] = fabs((p0 + p1) + p2);
+    }
+}
+
+/* ------------------------------------------------------------------ per-label normal moments */
+
+/* decision._normal_eigen's sums: out (k, 6) the per-label sums of n_i n_j for (i, j) = (0,0) (0,1) (0,2) (1,1)
+ * (1,2) (2,2), each product times wt when wt is given ((n_i n_j) wt, as numpy forms prod * w), count (k,) the
+ * labels' point counts (or their summed weights), all in point order (numpy's bincount). */
+RS_EXPORT void rs_normal_moments(const double *normals, const int64_t *label, const double *wt, int64_t m, int64_t k,
+                                 double *out, double *count) {
+    memset(out, 0, sizeof(double) * 6 * (size_t)k);
+    memset(count, 0, sizeof(double) * (size_t)k);
+    for (int64_t i = 0; i < m; ++i) {
+        const double *n = normals + 3 * i;
+        double *o = out + 6 * label[i];
+        double p[6] = {n[0] * n[0], n[0] * n[1], n[0] * n[2], n[1] * n[1], n[1] * n[2], n[2] * n[2]};
+        if (wt) {
+            const double w = wt[i];
+            for (int c = 0; c < 6; ++c) o[c] += p[c] * w;
+            count[label[i]] += w;
+        } else {
+            for (int c = 0; c < 6; ++c) o[c] += p[c];
+            count[label[i]] += 1.0;
+        }
     }
 }
 

@@ -684,10 +684,17 @@ def _normal_eigen(normals: np.ndarray, labels: np.ndarray, k: int,
     """(k, 3) ascending eigenvalues and (k, 3, 3) eigenvectors (rows) of mean(n n^T) per label (``weights``: 0/1)."""
     w = None if weights is None else np.asarray(weights, dtype=np.float64)
     m = np.empty((k, 3, 3))
-    for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):  # symmetric: n_i n_j == n_j n_i exactly
-        prod = normals[:, i] * normals[:, j]
-        m[:, i, j] = m[:, j, i] = np.bincount(labels, weights=prod if w is None else prod * w, minlength=k)
-    count = np.bincount(labels, minlength=k) if w is None else np.bincount(labels, weights=w, minlength=k)
+    pairs = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  # symmetric: n_i n_j == n_j n_i exactly
+    fast = _kernels.normal_moments(normals, labels, k, w)  # the same sums, one pass (compiled when built)
+    if fast is not None:
+        sums, count = fast
+        for c, (i, j) in enumerate(pairs):
+            m[:, i, j] = m[:, j, i] = sums[:, c]
+    else:
+        for i, j in pairs:
+            prod = normals[:, i] * normals[:, j]
+            m[:, i, j] = m[:, j, i] = np.bincount(labels, weights=prod if w is None else prod * w, minlength=k)
+        count = np.bincount(labels, minlength=k) if w is None else np.bincount(labels, weights=w, minlength=k)
     m /= np.maximum(count, 1)[:, None, None]
     vals, vecs = np.linalg.eigh(m)
     return vals, np.transpose(vecs, (0, 2, 1))  # vecs[:, j] = eigenvector j (as a row)
