@@ -532,3 +532,20 @@ def test_normal_moments_are_the_numpy_paths_bits(monkeypatch):
         for a, b in zip(f, s):
             np.testing.assert_array_equal(a, b)
     assert np.allclose(fast[0][0][:17].sum(axis=1), 1.0)  # unit normals: the eigenvalues of mean(n n^T) sum to 1
+
+
+@needs_kernels
+def test_axis_sq_is_the_numpy_paths_bits(monkeypatch):
+    """decision._axis_sq by the kernel and by numpy (((n0 a0 + n1 a1) + n2 a2)^2): the same bits."""
+    from rocksight.segmentation import decision
+
+    rng = np.random.default_rng(14)
+    normals = rng.normal(size=(50000, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    axes = rng.normal(size=(9, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    labels = rng.integers(0, 9, len(normals))
+    fast = decision._axis_sq(normals, labels, axes)
+    monkeypatch.setattr(decision._kernels, "axis_sq", lambda *a: None)
+    np.testing.assert_array_equal(fast, decision._axis_sq(normals, labels, axes))
+    np.testing.assert_allclose(fast, np.sum(normals * axes[labels], axis=1) ** 2, rtol=0, atol=1e-15)

@@ -99,6 +99,8 @@ def _bind(path: Path):
     lib.rs_pair_cos.restype = None
     lib.rs_normal_moments.argtypes = [p, p, p, i64, i64, p, p]
     lib.rs_normal_moments.restype = None
+    lib.rs_axis_sq.argtypes = [p, p, p, i64, p]
+    lib.rs_axis_sq.restype = None
     lib.rs_circle_sums.argtypes = [p, p, p, p, i64, i64, p, p, p, p]
     lib.rs_circle_sums.restype = None
     lib.rs_circle_dist.argtypes = [p, p, p, p, i64, i64, p, p, p, p, p]
@@ -367,6 +369,20 @@ def normal_moments(normals: np.ndarray, labels: np.ndarray, k: int,
     out, count = np.empty((k, 6)), np.empty(k)
     lib.rs_normal_moments(_ptr(nrm), _ptr(lab), None if w is None else _ptr(w), len(nrm), k, _ptr(out), _ptr(count))
     return out, count
+
+
+def axis_sq(normals: np.ndarray, labels: np.ndarray, axes: np.ndarray) -> np.ndarray | None:
+    """(M,) ((n0 a0 + n1 a1) + n2 a2)^2 of each normal (M, 3) against its label's axis ``axes`` (k, 3), as
+    ``segmentation.decision._trim_rounds`` forms it in numpy (the same bits); or None."""
+    lib = _load()
+    if lib is None:
+        return None
+    nrm = np.ascontiguousarray(normals, dtype=np.float64)
+    lab = np.ascontiguousarray(labels, dtype=np.int64)
+    ax = np.ascontiguousarray(axes, dtype=np.float64)
+    out = np.empty(len(nrm))
+    lib.rs_axis_sq(_ptr(nrm), _ptr(lab), _ptr(ax), len(nrm), _ptr(out))
+    return out
 
 
 def circle_sums(x: np.ndarray, y: np.ndarray, labels: np.ndarray, wt: np.ndarray,

@@ -22,6 +22,7 @@
  * rs_pair_cos     |cos| between the normals of chosen pairs, in the numpy path's order of sums.
  * rs_circle_sums, rs_circle_dist  the stump test's circle fit sums and distances (decision._circle's order).
  * rs_normal_moments the per-label sums of n n^T (decision._normal_eigen's bincounts).
+ * rs_axis_sq      (n . axis)^2 of each normal against its label's axis (decision._trim_rounds).
  * rs_nearest_label the label of each query's nearest point within a bound, and its squared distance (as
  *                 cKDTree.query(k=1, distance_upper_bound) finds them; a tie between labels is reported).
  *
@@ -1061,6 +1062,17 @@ RS_EXPORT void rs_normal_moments(const double *normals, const int64_t *label, co
             for (int c = 0; c < 6; ++c) o[c] += p[c];
             count[label[i]] += 1.0;
         }
+    }
+}
+
+/* out (m,): ((n0 a0 + n1 a1) + n2 a2)^2, each point's normal n against its label's axis a (axes (k, 3)), the order
+ * decision._trim_rounds writes in numpy. */
+RS_EXPORT void rs_axis_sq(const double *normals, const int64_t *label, const double *axes, int64_t m, double *out) {
+    for (int64_t i = 0; i < m; ++i) {
+        const double *n = normals + 3 * i, *a = axes + 3 * label[i];
+        const double p0 = n[0] * a[0], p1 = n[1] * a[1], p2 = n[2] * a[2];
+        const double c = (p0 + p1) + p2;
+        out[i] = c * c;
     }
 }
 

@@ -744,12 +744,22 @@ def trimmed_cylinder(normals: np.ndarray, labels: np.ndarray, k: int, vecs: np.n
             np.where(np.take(better, labels), on_p, on))
 
 
+def _axis_sq(normals: np.ndarray, labels: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """(N,) (n . axis)^2 of each normal against its cluster's axis (``axes`` (k, 3)): ((n0 a0 + n1 a1) + n2 a2)^2,
+    that order of sums on both paths (compiled when built)."""
+    fast = _kernels.axis_sq(normals, labels, axes)
+    if fast is not None:
+        return fast
+    prod = normals * np.take(axes, labels, axis=0)
+    return ((prod[:, 0] + prod[:, 1]) + prod[:, 2]) ** 2
+
+
 def _trim_rounds(normals, labels, k, vecs):
     """``CYLINDER_TRIM_ROUNDS`` rounds of the trimmed fit from the axes ``vecs[:, 0]`` (see ``trimmed_cylinder``)."""
     on = np.ones(len(labels), dtype=bool)
     axial = np.full(k, np.nan)
     for _ in range(CYLINDER_TRIM_ROUNDS):
-        d = np.einsum("ij,ij->i", normals, np.take(vecs[:, 0, :], labels, axis=0)) ** 2
+        d = _axis_sq(normals, labels, vecs[:, 0, :])
         cut = percentiles(d, labels, (CYLINDER_TRIM,), k)[0]
         on = d <= np.take(cut, labels)
         vals, vecs = _normal_eigen(normals, labels, k, weights=on.astype(np.float64))
