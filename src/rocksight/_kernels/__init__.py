@@ -13,8 +13,8 @@ Each function here returns None when the kernels are not available or the
 kernel declined (out of memory, a grid too large for its keys): the caller then
 takes its own path. Inputs are checked by the callers (``geometry.neighbors``).
 
-The radius pairs, the k-NN distances and the moment sums can run on several
-threads on clouds of 20 000 points or more (``ROCKSIGHT_THREADS=N``, or
+The radius pairs, the k-NN distances, the nearest labels, the moment sums, the
+growth criteria and the pair masks can run on several threads on inputs of 20 000 or more (``ROCKSIGHT_THREADS=N``, or
 :func:`set_threads`); the results are the same bits on any number
 (tests/geometry/test_kernels.py compares 1, 2, 3 and 8). The default is one: on
 this project's shared 2-core machine two gave no reliable gain in a whole
