@@ -14,8 +14,9 @@ kernel declined (out of memory, a grid too large for its keys): the caller then
 takes its own path. Inputs are checked by the callers (``geometry.neighbors``).
 
 The radius pairs, the k-NN distances, the nearest labels, the moment sums, the
-growth criteria and the pair masks can run on several threads on inputs of 20 000 or more (``ROCKSIGHT_THREADS=N``, or
-:func:`set_threads`); the results are the same bits on any number
+growth criteria and the pair masks can run on several threads on inputs of
+20 000 or more (``ROCKSIGHT_THREADS=N``, or :func:`set_threads`); the results
+are the same bits on any number
 (tests/geometry/test_kernels.py compares 1, 2, 3 and 8). The default is one: on
 this project's shared 2-core machine two gave no reliable gain in a whole
 ``rocksight segment`` (S1 113k points, paired runs: wall -33 ms at load 1, +35 ms at load 2; later
