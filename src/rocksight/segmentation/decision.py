@@ -820,7 +820,8 @@ def circle_fit(xyz: np.ndarray, labels: np.ndarray, vecs: np.ndarray, k: int) ->
 
 
 def _across(xyz, labels, vecs) -> tuple[np.ndarray, np.ndarray]:
-    """(N,), (N,) each point's coordinates on its cluster's two directions across the axis (``vecs[:, 2]``, ``[:, 1]``)."""
+    """(N,), (N,) each point's coordinates on its cluster's two directions across the axis (``vecs[:, 2]``,
+    ``vecs[:, 1]``)."""
     e1, e2 = (np.take(vecs[:, j, :], labels, axis=0) for j in (2, 1))
     return np.einsum("ij,ij->i", xyz, e1), np.einsum("ij,ij->i", xyz, e2)
 
