@@ -1,6 +1,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from rocksight.cli import main
 from rocksight.config import RocksightConfig, load_config, to_toml
@@ -79,12 +80,14 @@ def test_simulate_closerange_view_on_cluttered_ground(tmp_path, capsys):
                                   np.loadtxt(cluttered / "T_base_cam.txt")[:3, :3])
 
 
-def test_simulate_ground_option_errors_are_exit_2(tmp_path, capsys):
-    code, _, err = run(["simulate", "scene", "--preset", "S1", "--ground", "cluttered", "-o", tmp_path / "a"], capsys)
+@pytest.mark.parametrize("option, good, bad, allowed", [("--ground", "cluttered", "mud", "plain or cluttered"),
+                                                         ("--ranges", "wide", "far", "default or wide")])
+def test_simulate_view_option_errors_are_exit_2(tmp_path, capsys, option, good, bad, allowed):
+    # a close-range view's option on a field preset, and a value it does not take
+    code, _, err = run(["simulate", "scene", "--preset", "S1", option, good, "-o", tmp_path / "a"], capsys)
     assert code == 2 and "close-range view only" in err and not (tmp_path / "a").exists()
-    code, _, err = run(["simulate", "scene", "--preset", "closerange_rgbd", "--ground", "mud", "-o", tmp_path / "b"],
-                       capsys)
-    assert code == 2 and "plain or cluttered" in err and not (tmp_path / "b").exists()
+    code, _, err = run(["simulate", "scene", "--preset", "closerange_rgbd", option, bad, "-o", tmp_path / "b"], capsys)
+    assert code == 2 and allowed in err and not (tmp_path / "b").exists()
 
 
 def test_simulate_closerange_view_in_wide_ranges(tmp_path, capsys):
@@ -93,11 +96,6 @@ def test_simulate_closerange_view_in_wide_ranges(tmp_path, capsys):
     assert code == 0 and "wide ranges" in out, err
     info = json.loads((tmp_path / "w" / "view.json").read_text())
     assert info["ranges"] == "wide" and 0.15 <= info["rock_size_m"] <= 0.6
-    code, _, err = run(["simulate", "scene", "--preset", "S1", "--ranges", "wide", "-o", tmp_path / "a"], capsys)
-    assert code == 2 and "close-range view only" in err and not (tmp_path / "a").exists()
-    code, _, err = run(["simulate", "scene", "--preset", "closerange_rgbd", "--ranges", "far", "-o", tmp_path / "b"],
-                       capsys)
-    assert code == 2 and "default or wide" in err and not (tmp_path / "b").exists()
 
 
 def test_simulate_unknown_preset(tmp_path, capsys):

@@ -57,6 +57,8 @@ def simulate_scene_command(
         raise InputError(f"unknown preset {preset!r}: choose one of {', '.join([*PRESETS, *CLOSERANGE_PRESETS])}")
     if output.exists() and not output.is_dir():
         raise InputError("output exists and is not a folder", output)
+    # the close-range views' own options: their values, the first one the default
+    view_options = {"--ground": (ground, ("plain", "cluttered")), "--ranges": (ranges, ("default", "wide"))}
     if preset in CLOSERANGE_PRESETS:
         import numpy as np
 
@@ -64,10 +66,9 @@ def simulate_scene_command(
 
         if points is not None:
             raise InputError("--points does not apply to a close-range view (the sensor decides)")
-        if ground not in ("plain", "cluttered"):
-            raise InputError(f"--ground must be plain or cluttered, got {ground!r}")
-        if ranges not in ("default", "wide"):
-            raise InputError(f"--ranges must be default or wide, got {ranges!r}")
+        for name, (value, allowed) in view_options.items():
+            if value not in allowed:
+                raise InputError(f"{name} must be {' or '.join(allowed)}, got {value!r}")
         view = simulate_camera_view(np.random.default_rng(seed), kind=CLOSERANGE_PRESETS[preset], ground=ground,
                                     ranges=ranges)
         write_camera_view(view, output)
@@ -77,10 +78,9 @@ def simulate_scene_command(
               f"{' on cluttered ground' if ground == 'cluttered' else ''}"
               f"{' (wide ranges)' if ranges == 'wide' else ''} -> {output}")
         return
-    if ground != "plain":
-        raise InputError(f"--ground applies to a close-range view only, not to the field preset {preset!r}")
-    if ranges != "default":
-        raise InputError(f"--ranges applies to a close-range view only, not to the field preset {preset!r}")
+    for name, (value, allowed) in view_options.items():
+        if value != allowed[0]:
+            raise InputError(f"{name} applies to a close-range view only, not to the field preset {preset!r}")
     spec = preset_spec(preset)
     if points is not None:
         if points < 100:

@@ -247,10 +247,17 @@ class SupportPlane:
         return q @ self.up - (self.coef[0] + self.coef[1] * (q @ self.a) + self.coef[2] * (q @ self.b))
 
 
-def _around(pts: np.ndarray, points: np.ndarray, up: np.ndarray, margin: float):
+def _around(pts, points, up, margin: float, min_count: int):
     """The ``points`` (P, 3) within ``margin`` (m) of the horizontal extent of a cluster ``pts`` (N, 3) (its 95th
-    percentile radius about its centroid): (origin (3,), the cluster's centroid; the horizontal frame ``a``, ``b``
-    (3,) about the unit ``up``; their coordinates x, y along it and heights h along ``up`` from origin, (K,) each)."""
+    percentile radius about its centroid): (unit ``up``; origin (3,), the cluster's centroid; the horizontal frame
+    ``a``, ``b`` (3,) about ``up``; their coordinates x, y along it and heights h along ``up`` from origin, (K,)
+    each), or None when the cluster is empty or fewer than ``min_count`` points are given or within the margin."""
+    pts = np.asarray(pts, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
+    up = np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    if len(pts) == 0 or len(points) < min_count:
+        return None
     a, b = tangent_frame(up)
     origin = pts.mean(axis=0)
     q = pts - origin
@@ -258,7 +265,9 @@ def _around(pts: np.ndarray, points: np.ndarray, up: np.ndarray, margin: float):
     g = points - origin
     gx, gy = g @ a, g @ b
     near = gx * gx + gy * gy <= reach * reach
-    return origin, a, b, gx[near], gy[near], g[near] @ up
+    if np.count_nonzero(near) < min_count:
+        return None
+    return up, origin, a, b, gx[near], gy[near], g[near] @ up
 
 
 def support_plane(pts: np.ndarray, ground: np.ndarray, up: np.ndarray, *, margin: float = SUPPORT_MARGIN,
@@ -274,15 +283,10 @@ def support_plane(pts: np.ndarray, ground: np.ndarray, up: np.ndarray, *, margin
     Fooled by ground that bends by more than the cluster's relief within the margin (a rock on a hump or
     in a gully), and by a cluster standing on other clusters' points only (a rock pile).
     """
-    pts = np.asarray(pts, dtype=np.float64)
-    ground = np.asarray(ground, dtype=np.float64)
-    up = np.asarray(up, dtype=np.float64)
-    up = up / np.linalg.norm(up)
-    if len(pts) == 0 or len(ground) < min_points:
+    near = _around(pts, ground, up, margin, min_points)
+    if near is None:
         return None
-    origin, a, b, gx, gy, gh = _around(pts, ground, up, margin)
-    if len(gh) < min_points:
-        return None
+    up, origin, a, b, gx, gy, gh = near
     coef = _trimmed_height_plane(gx, gy, gh, min_points=min_points, rounds=rounds, above=2.5, below=2.5,
                                  floor_above=1e-4, floor_below=1e-4)
     if coef is None:
@@ -335,15 +339,10 @@ def support_envelope(pts: np.ndarray, scene: np.ndarray, up: np.ndarray, *, marg
     count from there), by ground that bends by more than the rock's height within the margin (a hump, a
     gully), and by steps in the ground (a ledge: the lower level is taken for the ground).
     """
-    pts = np.asarray(pts, dtype=np.float64)
-    scene = np.asarray(scene, dtype=np.float64)
-    up = np.asarray(up, dtype=np.float64)
-    up = up / np.linalg.norm(up)
-    if len(pts) == 0 or len(scene) < min_cells:
+    near = _around(pts, scene, up, margin, min_cells)
+    if near is None:
         return None
-    origin, a, b, gx, gy, gh = _around(pts, scene, up, margin)
-    if len(gh) < min_cells:
-        return None
+    up, origin, a, b, gx, gy, gh = near
     ij = np.floor(np.column_stack([gx, gy]) / cell).astype(np.int64)
     ij -= ij.min(axis=0)
     key = ij[:, 0] * (int(ij[:, 1].max()) + 1) + ij[:, 1]

@@ -419,8 +419,6 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     t["trimmed_radius"], t["trimmed_circle_rms"] = trimmed_circle_fit(pts_on, c_on, cvecs, k)
     t["trimmed_circle_noise"] = (t["trimmed_circle_rms"] * t["trimmed_radius"] / ground_residual
                                  if ground_residual > 0 else np.full(k, np.nan))
-    # its side: the points whose normals are within SIDE_ANGLE_DEG of perpendicular to that axis, wherever they are
-    # (not the trim's three quarters: a split top, a collar of litter or a flared foot can be more than a quarter)
     t["turn_median_deg"] = np.degrees(_median_turn(clusters, normals, pairs, k, inside_pairs))
     if residual is None or not ground_residual > 0:
         t["residual_rel"] = np.full(k, np.nan)
@@ -838,13 +836,13 @@ def _circle(xyz, labels, vecs, k: int, weights, across=None):
         (n, sxx, sxy, syy, sx, sy, bx, by, br), x, y = fast
     else:
         n = np.bincount(labels, weights=wt, minlength=k)
-        w = np.maximum(n, 1.0)
+    w = np.maximum(n, 1.0)
+    if fast is None:
         x = x - np.take(np.bincount(labels, weights=x * wt, minlength=k) / w, labels)
         y = y - np.take(np.bincount(labels, weights=y * wt, minlength=k) / w, labels)
         r2 = x * x + y * y
         sxx, sxy, syy, sx, sy = s(x * x), s(x * y), s(y * y), s(x), s(y)
         bx, by, br = s(x * r2), s(y * r2), s(r2)
-    w = np.maximum(n, 1.0)
     a = np.stack([np.stack([sxx, sxy, sx], 1), np.stack([sxy, syy, sy], 1), np.stack([sx, sy, n], 1)], 1)
     b = -np.stack([bx, by, br], 1)
     ok = n >= 3
