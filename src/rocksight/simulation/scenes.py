@@ -1305,6 +1305,17 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         v, f, alb = _stones(rng, np.column_stack([xy, z]), sizes, _stone_colors(rng, len(xy), lithologies, soil, tint))
         parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
 
+    # a cobble bed (none in the paper's presets: no draw then): cobbles paving the ground, over the swells and
+    # bars too, lapping bed_cobble_reach of the way in onto every footprint so the boulders' rims are buried
+    n_cobbles = int(rnd.uniform(rng, spec.bed_cobbles) * area) if spec.bed_cobbles[1] > 0 else 0
+    if n_cobbles:
+        xy = np.column_stack([rng.uniform(-ex / 2, ex / 2, n_cobbles), rng.uniform(-ey / 2, ey / 2, n_cobbles)])
+        xy = xy[_outside(xy, layout.rocks, spec.bed_cobble_reach)]
+        sizes = rnd.loguniform(rng, spec.bed_cobble_size, len(xy))
+        z = ground.height(xy) - rng.uniform(0.05, 0.25, len(xy)) * sizes  # standing 1-5 cm proud: a rough bed
+        v, f, alb = _stones(rng, np.column_stack([xy, z]), sizes, _stone_colors(rng, len(xy), lithologies, soil, tint))
+        parts.add(v, f, alb, Semantic.GRAVEL, Material.STONE)
+
     # grass tufts: scattered, crowded along rock bases, and dense meadow patches
     n_tufts = int(rnd.uniform(rng, spec.grass_density) * area)
     xy = np.column_stack([rng.uniform(-ex / 2, ex / 2, n_tufts), rng.uniform(-ey / 2, ey / 2, n_tufts)])
@@ -1406,6 +1417,7 @@ def build_scene(rng: np.random.Generator, spec: SceneSpec, keep_clear_xy: np.nda
         "grass_tufts": int(len(tufts)),
         "meadows": meadows,
         "scattered_stones": n_scatter,
+        **({"bed_cobbles": n_cobbles} if n_cobbles else {}),
         "scree_fans": fans,
         "soil_mounds": mounds,
         "logs": logs,

@@ -31,6 +31,15 @@ domes
     it buried: the visible part 0.1-0.3 x as high as wide, flanks meeting the
     ground at 35-60 deg), among gravel piles and soil mounds as high and as
     steep (issue 9's domes lost whole).
+river_bed
+    Wide low boulders on a rough cobble bed (a river bar's big grains):
+    seven to nine in ten of the loose blocks (0.5-2 m long) are domes
+    0.2-0.35 x as high as long, half to 0.7 of it buried (0.1-0.3 m showing
+    on the wide ones), their rims buried in a bed of cobbles 5-20 cm
+    (120-200 per m2, class gravel, lapping 0.8 of the way in to the boulder),
+    among low cobble bars and gentle swells of the bed paved with the same
+    cobbles (issue 9's real river bar: its big boulders ridden over by the
+    support surface).
 low_sensor
     Mixed rocks (ordinary blocks, tall blocks, slabs) seen from 0.3-0.5 m
     above the ground, nearly level.
@@ -206,6 +215,10 @@ class SceneSpec:
     dome_flatness: Range = (0.3, 0.55)  # vertical / longest axis of the whole boulder, before burial
     dome_burial: Range = (0.4, 0.7)  # buried fraction of its height (past its equator: flanks under 35-60 deg)
     dome_smoothness: float = 0.3  # x rock_roughness, and no cleavage facets (a water- or ice-worn boulder)
+    # --- a cobble bed (river bars, till; none in the paper's presets): rough at the cobble scale ---
+    bed_cobbles: Range = (0.0, 0.0)  # per m2, cobbles (class gravel) paving the bed (0: no draw, the scene as before)
+    bed_cobble_size: Range = (0.04, 0.16)  # m, longest axis, log-uniform
+    bed_cobble_reach: float = 0.8  # x a rock's footprint radius: the cobbles lap this far in, burying its rim
     # --- light and camera -----------------------------------------------------
     sun_elevation_deg: Range = (45.0, 70.0)
     sun_azimuth_deg: Range = (0.0, 360.0)
@@ -306,6 +319,8 @@ class SceneSpec:
             raise ValueError("stump_split must be a probability, stump_collar >= 0 and stump_flare_gain > 0")
         if not 0 <= self.stump_tilt_deg[0] <= self.stump_tilt_deg[1] < 45:
             raise ValueError(f"stump_tilt_deg must lie in [0, 45), got {self.stump_tilt_deg}")
+        if self.bed_cobbles[0] < 0 or self.bed_cobble_size[0] <= 0 or not 0 < self.bed_cobble_reach <= 1.5:
+            raise ValueError("bed_cobbles must be >= 0, bed_cobble_size > 0 and bed_cobble_reach in (0, 1.5]")
         if self.dome_flatness[0] <= 0 or self.dome_smoothness < 0:
             raise ValueError("dome_flatness must be positive and dome_smoothness >= 0")
         if self.soil_mound_clods[0] < 0:
@@ -451,6 +466,18 @@ _WIDER = {
                          n_gravel_piles=(2, 4), gravel_pile_height=(0.1, 0.35), n_soil_mounds=(1, 3),
                          soil_mound_height=(0.15, 0.45), soil_mound_max_slope_deg=(25.0, 40.0),
                          soil_mound_clods=(0.003, 0.02), view_pitch_deg=(-28.0, -8.0), n_points=100_000),
+    # wide low boulders on a rough cobble bed (a river bar's big grains, till): 1-2 m wide, 0.1-0.3 m showing, their
+    # rims buried in cobbles, among low cobble bars (gravel piles) and sandy swells paved with the same cobbles
+    "river_bed": _S1.replace(name="river_bed", extent=(10.0, 10.0), terrain_relief=(0.02, 0.06),
+                             dome_share=(0.7, 0.9), dome_flatness=(0.2, 0.35), dome_burial=(0.5, 0.7),
+                             rock_size=(0.5, 2.0), rock_cover=(0.12, 0.22), n_rocks=(5, 16), n_outcrops=(0, 0),
+                             rock_roughness=(0.005, 0.02), n_gravel_piles=(1, 3), gravel_pile_radius=(0.6, 1.5),
+                             gravel_pile_height=(0.08, 0.25), scattered_gravel=(20.0, 40.0), n_hard_soil=(0, 0),
+                             n_soil_mounds=(1, 3), soil_mound_height=(0.1, 0.3), soil_mound_radius=(0.8, 1.6),
+                             soil_mound_max_slope_deg=(12.0, 25.0), n_shrubs=(0, 2), n_trees=(0, 0),
+                             grass_density=(0.2, 1.0), meadow_cover=(0.0, 0.0), soil_rock_similarity=(0.5, 0.9),
+                             bed_cobbles=(120.0, 200.0), bed_cobble_size=(0.05, 0.2), lidar_height=(0.5, 0.8),
+                             scan_pattern="spinning", view_pitch_deg=(-22.0, -8.0), n_points=100_000),
     "outcrop": SceneSpec(name="outcrop", extent=(24.0, 14.0), terrain_resolution=0.1, cliff=True,
                          cliff_offset=3.5, cliff_length=(14.0, 20.0), cliff_height=(3.0, 6.0), cliff_talus_height=(0.15, 0.6),
                          cliff_drystone=0.5, lithologies=("sandstone", "limestone", "granite"),
