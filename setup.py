@@ -31,11 +31,14 @@ class _OptionalBuildExt(build_ext):
 
 
 _SOURCE = "src/rocksight/_kernels/kernels.c"
+# -O3: the same roundings as -O2 (no fast-math: a reduction is never reordered; only independent lanes, such as the
+# 10 moment sums of one pair, become vector operations), ~3 % fewer instructions in a whole `rocksight segment`
+# (callgrind: the moment sums 220 -> 162 M, nearest labels 195 -> 167 M) and the same labels on 38 cached scenes;
 # no fused multiply-add: the kernels round as numpy does (their results are compared bit for bit); -fno-wrapv
 # undoes the -fwrapv of CPython's own CFLAGS, which setuptools passes first: with it the radius pairs, k-NN and
 # moment sums of a 113k-point cloud took ~15 ms (~13 %) longer (no kernel relies on signed wrap-around: the grid
 # keys are checked against overflow, and a UBSan run over the cached scenes was clean)
-_FLAGS = [] if sys.platform == "win32" else ["-O2", "-fno-wrapv", "-ffp-contract=off", "-fvisibility=hidden"]
+_FLAGS = [] if sys.platform == "win32" else ["-O3", "-fno-wrapv", "-ffp-contract=off", "-fvisibility=hidden"]
 # the source's hash, built in: rocksight does not load a library built from another kernels.c (a stale
 # editable build after a pull), it takes the numpy path until `pip install -e .` builds it again
 _HASH = f"{zlib.crc32(Path(__file__).resolve().parent.joinpath(_SOURCE).read_bytes()):08x}"
