@@ -66,6 +66,23 @@ def test_knn_distances_are_the_trees(name):
 
 
 @needs_kernels
+@pytest.mark.parametrize("name", list(_clouds()))
+def test_knn_head_is_those_columns_of_the_full_answer(name):
+    """head: the head nearest ascending and the k-th, the same bits as those columns of all k sorted."""
+    xyz, _ = _clouds()[name]
+    xyz = np.ascontiguousarray(xyz)
+    query = xyz[:: max(1, len(xyz) // 500)].copy()
+    for k, head in ((31, 4), (5, 4), (9, 1)):
+        full = _kernels.knn_sq_distances(xyz, query, k, 0.37)
+        part = _kernels.knn_sq_distances(xyz, query, k, 0.37, head=head)
+        assert part.shape == (len(query), head + 1)
+        np.testing.assert_array_equal(part[:, :head], full[:, :head])
+        np.testing.assert_array_equal(part[:, head], full[:, k - 1])
+    # head >= k: the full answer
+    assert _kernels.knn_sq_distances(xyz, query, 4, 0.37, head=4).shape == (len(query), 4)
+
+
+@needs_kernels
 def test_knn_distances_in_sparse_parts_are_the_trees():
     """A dense patch in a halo thinning outwards (a scan's far range): most queries search the coarser grids."""
     rng = np.random.default_rng(5)

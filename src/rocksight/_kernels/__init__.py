@@ -82,7 +82,7 @@ def _bind(path: Path):
     lib.rs_free.restype = None
     lib.rs_csr_rows.argtypes = [p, i64, p, p, p]
     lib.rs_csr_rows.restype = None
-    lib.rs_knn_d2.argtypes = [p, i64, p, i64, i64, f64, p]
+    lib.rs_knn_d2.argtypes = [p, i64, p, i64, i64, f64, i64, p]
     lib.rs_knn_d2.restype = ctypes.c_int
     lib.rs_moment_sums.argtypes = [p, i64, p, p, p]
     lib.rs_moment_sums.restype = None
@@ -186,7 +186,7 @@ def radius_csr(xyz: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray] 
     return (indptr.astype(np.int32) if m <= _INT32_MAX else indptr), ij.T
 
 
-def knn_sq_distances(xyz: np.ndarray, query: np.ndarray, k: int, cell: float) -> np.ndarray | None:
+def knn_sq_distances(xyz: np.ndarray, query: np.ndarray, k: int, cell: float, *, head: int = 0) -> np.ndarray | None:
     """(Q, k) float64: the ``k`` smallest squared distances from each query point to ``xyz``, ascending.
 
     The squared distance is summed x, y, z in that order, as scipy's cKDTree
@@ -198,12 +198,16 @@ def knn_sq_distances(xyz: np.ndarray, query: np.ndarray, k: int, cell: float) ->
     query : (Q, 3) float64, C-contiguous, finite
     k : int, 1 <= k <= N
     cell : float, > 0, the search grid's cell (any gives the same answer; about the k-th distance is fastest)
+    head : int
+        0 < head < k: only the ``head`` smallest, ascending, then the ``k``-th smallest, (Q, head + 1) -- the
+        same values as those columns of the full answer, without sorting the others.
     """
     lib = _load()
     if lib is None:
         return None
-    d2 = np.empty((len(query), k))
-    if lib.rs_knn_d2(_ptr(xyz), len(xyz), _ptr(query), len(query), int(k), float(cell), _ptr(d2)) != 0:
+    head = int(head) if 0 < head < k else 0
+    d2 = np.empty((len(query), head + 1 if head else k))
+    if lib.rs_knn_d2(_ptr(xyz), len(xyz), _ptr(query), len(query), int(k), float(cell), head, _ptr(d2)) != 0:
         return None
     return d2
 

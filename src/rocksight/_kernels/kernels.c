@@ -695,17 +695,18 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
 typedef struct {
     Grid *g;           /* RS_LEVELS grids: [0] shared (read only), the coarser ones this job's own */
     const double *xyz, *query;
-    int64_t n, k, a0, a1; /* the queries [a0, a1) */
+    int64_t n, k, head, a0, a1; /* the queries [a0, a1); head: see rs_knn_d2 */
     const double *bounds;
     double *d2;
     int rc;
 } KnnJob;
 
-/* The k smallest squared distances of the queries [a0, a1), ascending, into d2. */
+/* The k smallest squared distances of the queries [a0, a1) into d2: all k ascending, or (0 < head < k) the head
+ * smallest ascending and then the k-th. */
 static void *knn_queries(void *arg) {
     KnnJob *job = (KnnJob *)arg;
     Grid *g = job->g;
-    const int64_t k = job->k;
+    const int64_t k = job->k, head = job->head;
     int rc = 0, levels = 1;
     double *best = (double *)malloc(sizeof(double) * (size_t)k);
     if (!best) rc = 1;
@@ -723,6 +724,19 @@ static void *knn_queries(void *arg) {
             if (!top && 4 * grid_population(G, p) < k) continue;
             if (knn_in_grid(G, job->xyz, p, k, top ? -1 : 2, best)) break;
         }
+        if (head > 0 && head < k) { /* the head smallest, ascending, then the k-th: the max-heap's top */
+            double *row = job->d2 + (head + 1) * a;
+            int64_t filled = 0;
+            for (int64_t u = 0; u < k; ++u) { /* insertion into row[0, head) of each value smaller than its last */
+                double v = best[u];
+                if (filled == head && !(v < row[head - 1])) continue;
+                int64_t w = filled < head ? filled++ : head - 1;
+                while (w > 0 && row[w - 1] > v) { row[w] = row[w - 1]; --w; }
+                row[w] = v;
+            }
+            row[head] = best[0];
+            continue;
+        }
         for (int64_t u = 1; u < k; ++u) { /* ascending (insertion sort: k is small) */
             double v = best[u];
             int64_t w = u;
@@ -737,13 +751,14 @@ static void *knn_queries(void *arg) {
 }
 
 /* For each of the q query points, the k smallest squared distances to the n points (ascending) into
- * d2 (q, k). k <= n. h: a first guess of the cell size (the answer does not depend on it: the grid is
+ * d2 (q, k); with 0 < head < k only the head smallest (ascending) and then the k-th, (q, head + 1): the same
+ * values, without sorting the rest (the scale estimates read no other column). k <= n. h: a first guess of the cell size (the answer does not depend on it: the grid is
  * rebuilt once so that a query's cell holds about k points). Grids of 4x, 16x, ... coarser cells are
  * built when first needed: a query starts in the finest grid whose cell around it holds k / 4 points,
  * and one not done within 2 shells there (an isolated point) is searched again in the next coarser one.
  * Returns 0, -1 out of memory, -2 grid overflow. */
 RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64_t q, int64_t k, double h,
-                        double *d2) {
+                        int64_t head, double *d2) {
     if (k <= 0 || q <= 0) return 0;
     Grid g[RS_LEVELS];
     memset(g, 0, sizeof(g));
@@ -779,7 +794,8 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
     memset(own, 0, sizeof(own));
     for (int t = 0; t < count; ++t) {
         own[t][0] = g[0];
-        jobs[t] = (KnnJob){own[t], xyz, query, n, k, t * q / count, (t + 1) * q / count, bounds, d2, 0};
+        jobs[t] = (KnnJob){own[t], xyz, query, n, k, head > 0 && head < k ? head : 0, t * q / count,
+                           (t + 1) * q / count, bounds, d2, 0};
     }
     if (count) run_jobs(knn_queries, (char *)jobs, sizeof(KnnJob), count);
     for (int t = 0; t < count; ++t) {

@@ -767,13 +767,14 @@ def spacing_and_kth_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generato
     k = int(min(max(k, 1), len(xyz) - 1))
     query = _sample(xyz, rng, sample)
     kq = max(k + 1, min(4, len(xyz)))
-    d2 = _kernels.knn_sq_distances(xyz, np.ascontiguousarray(query), kq, _knn_cell(xyz, kq))
+    head = 4 if kq > 4 else 0  # the kernel then answers the 4 nearest (_spacing_from's columns) and the kq-th
+    d2 = _kernels.knn_sq_distances(xyz, np.ascontiguousarray(query), kq, _knn_cell(xyz, kq), head=head)
     if d2 is not None:  # the same distances as the tree's (its squared sum, then sqrt)
         dist = np.sqrt(d2)
-    else:
-        tree = kd_tree(xyz) if tree is None else tree
-        dist, _ = tree.query(query, k=kq)
-        dist = np.asarray(dist).reshape(len(query), -1)
+        return _spacing_from(dist), float(np.median(dist[:, -1] if head else dist[:, k]))
+    tree = kd_tree(xyz) if tree is None else tree
+    dist, _ = tree.query(query, k=kq)
+    dist = np.asarray(dist).reshape(len(query), -1)
     return _spacing_from(dist), float(np.median(dist[:, k]))
 
 
