@@ -348,6 +348,25 @@ def test_pair_masks_are_the_numpy_paths(monkeypatch):
     np.testing.assert_array_equal(fast[5], (bi == 1) & (bj == 1))
 
 
+@needs_kernels
+def test_pairs_where_are_the_masked_pairs_in_order_on_both_paths(monkeypatch):
+    rng = np.random.default_rng(9)
+    pairs = neighbors.radius_pairs(_clouds()["scene"][0][:6000], 0.08)
+    bits = rng.integers(0, 4, 6000).astype(np.uint8)
+    where = rng.random(len(pairs)) < 0.5
+    cases = [{"both": 1}, {"both": 1, "either": 2}, {"both": 2, "either": 1, "where": where}, {"either": 3}]
+    fast = [neighbors.pairs_where(pairs, bits, **case) for case in cases]
+    fast.append(neighbors.pairs_where(pairs, bits == 1, both=1))  # a bool mask is bit 1
+    monkeypatch.setattr(_kernels, "_LIB", False)
+    slow = [neighbors.pairs_where(pairs, bits, **case) for case in cases]
+    for case, a, b in zip(cases, fast, slow):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, pairs[neighbors.pair_mask(pairs, bits, **case)])
+        assert 0 < len(a) < len(pairs) and a.dtype == np.int32
+        assert a[:, 0].flags["C_CONTIGUOUS"] and a[:, 1].flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(fast[4], pairs[(bits[pairs[:, 0]] == 1) & (bits[pairs[:, 1]] == 1)])
+
+
 def _tree_nearest_labels(targets, labels, query, bound):
     """What the segmenter asked before nearest_labels: cKDTree on the query points near_target_mask keeps."""
     keep = np.flatnonzero(neighbors.near_target_mask(query, targets, bound))

@@ -96,6 +96,8 @@ def _bind(path: Path):
     lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, f64, p, p, p]
     lib.rs_hop.restype = None
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
+    lib.rs_pair_select.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p, p]
+    lib.rs_pair_select.restype = i64
     lib.rs_pair_cos.argtypes = [p, p, p, p, i64, p]
     lib.rs_pair_cos.restype = None
     lib.rs_normal_moments.argtypes = [p, p, p, i64, i64, p, p]
@@ -444,6 +446,22 @@ def pair_mask(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
     lib.rs_pair_mask(_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
                      None if mask is None else _ptr(mask), _ptr(keep))
     return keep
+
+
+def pair_select(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
+                where: np.ndarray | None) -> np.ndarray | None:
+    """(K, 2) int32, each column contiguous: the pairs :func:`pair_mask` keeps, in their order (one pass), or None."""
+    lib = _load()
+    pairs = np.asarray(pairs)
+    if lib is None or pairs.dtype != np.int32 or bits.dtype != np.uint8 or not (0 <= both < 256 and 0 <= either < 256):
+        return None
+    i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
+    table = np.ascontiguousarray(bits)
+    mask = None if where is None else np.ascontiguousarray(where, dtype=bool)
+    out = np.empty((2, len(i)), dtype=np.int32)  # pages never written cost nothing
+    k = lib.rs_pair_select(_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
+                           None if mask is None else _ptr(mask), _ptr(out[0]), _ptr(out[1]))
+    return out[:, :k].T
 
 
 def label_pairs(pairs: np.ndarray, labels: np.ndarray,

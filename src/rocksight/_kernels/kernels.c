@@ -18,7 +18,8 @@
  * rs_growth_edges the region-growth criteria (2.12-2.14) on each pair, in float32 as
  *                 segmentation.growing.growth_edges evaluates them.
  * rs_hop          clusters grown a few neighbour hops into allowed unlabelled points (integers only).
- * rs_pair_mask    which pairs have given bits at both ends / at either end (booleans only).
+ * rs_pair_mask    which pairs have given bits at both ends / at either end (booleans only);
+ *                 rs_pair_select those pairs themselves, in their order.
  * rs_pair_cos     |cos| between the normals of chosen pairs, in the numpy path's order of sums.
  * rs_circle_sums, rs_circle_dist  the stump test's circle fit sums and distances (decision._circle's order).
  * rs_normal_moments the per-label sums of n n^T (decision._normal_eigen's bincounts).
@@ -1175,6 +1176,28 @@ RS_EXPORT void rs_pair_mask(const int32_t *pi, const int32_t *pj, int64_t m, con
         jobs[t] = (MaskJob){pi, pj, t * m / count, (t + 1) * m / count, bits, where, (uint8_t)both, (uint8_t)either,
                             keep};
     run_jobs(pair_mask_job, (char *)jobs, sizeof(MaskJob), count);
+}
+
+/* The pairs that rs_pair_mask keeps, compacted in their order into out_i, out_j (room for m each): one pass,
+ * no mask. Returns how many. */
+RS_EXPORT int64_t rs_pair_select(const int32_t *pi, const int32_t *pj, int64_t m, const uint8_t *bits, int both,
+                                 int either, const uint8_t *where, int32_t *out_i, int32_t *out_j) {
+    const uint8_t b = (uint8_t)both, a = (uint8_t)either;
+    int64_t k = 0;
+    for (int64_t e = 0; e < m; ++e) {
+        if (e + RS_AHEAD < m) {
+            RS_PREFETCH(bits + pi[e + RS_AHEAD]);
+            RS_PREFETCH(bits + pj[e + RS_AHEAD]);
+        }
+        const int32_t i = pi[e], j = pj[e];
+        uint8_t x = bits[i], y = bits[j];
+        int ok = ((x & y & b) == b) & (((x | y) & a) == a);
+        if (where) ok &= where[e] != 0;
+        out_i[k] = i; /* written without a branch, kept when ok */
+        out_j[k] = j;
+        k += ok;
+    }
+    return k;
 }
 
 /* The pairs (i, j) grouped by their ends' labels (label (n,) int32, -1 for none) and flags (flag (n,) uint8):

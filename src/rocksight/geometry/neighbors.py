@@ -585,6 +585,22 @@ def pair_mask(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: int
     return keep & where if where is not None else keep
 
 
+def pairs_where(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: int = 0,
+                where: np.ndarray | None = None) -> np.ndarray:
+    """(K, 2): ``select_pairs(pairs, pair_mask(pairs, bits, both=both, either=either, where=where))``.
+
+    The same pairs in the same order, each column contiguous; compiled, one pass with no mask, when the
+    kernels are built. Parameters as :func:`pair_mask`.
+    """
+    bits = np.asarray(bits)
+    if bits.dtype == bool:
+        bits = bits.view(np.uint8)
+    found = _kernels.pair_select(pairs, bits, both, either, where)
+    if found is not None:
+        return found
+    return select_pairs(pairs, pair_mask(pairs, bits, both=both, either=either, where=where))
+
+
 def label_pairs(pairs: np.ndarray, labels: np.ndarray, flag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The pairs whose two ends share a label, and those whose two ends are both flagged, in one gather per end.
 

@@ -12,7 +12,7 @@ from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
 from rocksight import _kernels
 from rocksight.geometry.neighbors import (cKDTree, label_pairs, near_target_mask, nearest_labels, pair_mask,
-                                          pair_sums, radius_graph, search_tree, select_pairs,
+                                          pair_sums, pairs_where, radius_graph, search_tree, select_pairs,
                                           spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
 from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
@@ -504,8 +504,11 @@ class RockSegmenter:
         th["eps_d"] = eps_d
         th["eps_c"] = self.max_color_difference if color is not None else None
         th["eps_theta"] = self.max_normal_angle
-        keep = pair_mask(pairs, active, both=1, where=passing) if self.support_surface else passing
-        return connected_regions(len(xyz), pairs, keep), passing
+        if self.support_surface:
+            edges = pairs_where(pairs, active, both=1, where=passing)
+        else:
+            edges = select_pairs(pairs, passing)
+        return connected_regions(len(xyz), edges), passing
 
     def _seed_rounds(self, xyz, feats: PointFeatures, candidate, components, spacing, th: dict):
         # Beyond the paper (DESIGN §6.2.6): rounds of K seeds on what is left.
@@ -700,7 +703,7 @@ class RockSegmenter:
             allowed &= np.bincount(components)[components] < self.min_cluster_points
         reach = (clusters >= 0) | allowed
         bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
-        edges = select_pairs(pairs, pair_mask(pairs, bits, both=1, either=2))
+        edges = pairs_where(pairs, bits, both=1, either=2)
         eps_d = self.max_distance if self.max_distance > 0 else th["radius"]
         if eps_d < th["radius"]:
             near = np.einsum("ij,ij->i", xyz[edges[:, 0]] - xyz[edges[:, 1]], xyz[edges[:, 0]] - xyz[edges[:, 1]])
@@ -808,7 +811,7 @@ class RockSegmenter:
         reach = (clusters >= 0) | allowed
         # only passing pairs between rock/foot candidates with at least one foot candidate can matter
         bits = reach.view(np.uint8) | (allowed.view(np.uint8) << 1)  # one gather per endpoint
-        edges = select_pairs(pairs, pair_mask(pairs, bits, both=1, either=2, where=passing))
+        edges = pairs_where(pairs, bits, both=1, either=2, where=passing)
         unknown = None if color is None else np.isnan(color[:, 0])
         if unknown is not None and unknown.any() and len(edges):
             # a pair with an end of unknown colour passed (2.13) on geometry alone, so (2.13) cannot stop
@@ -916,7 +919,7 @@ class RockSegmenter:
         cand[ci[(llr <= _LLR_MIN) | (maha > _CHI2_2DOF_99)]] = False
         # flood from each cluster through candidates of that cluster only
         bits = cand.view(np.uint8) | ((cand | rock).view(np.uint8) << 1)
-        e = select_pairs(pairs, pair_mask(pairs, bits, both=2, either=1))
+        e = pairs_where(pairs, bits, both=2, either=1)
         src = np.concatenate([e[:, 0], e[:, 1]])
         dst = np.concatenate([e[:, 1], e[:, 0]])
         into = cand[dst]
@@ -986,7 +989,7 @@ class RockSegmenter:
         # a shadowed or weathered patch of the rock's flank is smaller)
         shed = np.zeros(len(xyz), dtype=bool)
         shed[low[llr > _LLR_MIN]] = True
-        comp = connected_regions(len(xyz), pairs, pair_mask(pairs, shed, both=1))
+        comp = connected_regions(len(xyz), pairs_where(pairs, shed, both=1))
         size = np.bincount(comp[shed])
         step = th["resolution"] if np.isfinite(th["resolution"]) else th["spacing"]
         shed[shed] = size[comp[shed]] * step**2 >= self.min_cluster_area
