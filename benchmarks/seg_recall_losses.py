@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/seg_recall_losses.py [--scenes S1_0 S2_2 hold_1004 blocks_0 ...] [--cache /tmp/s4_seg_cache]
 
 A scene is ``<preset>_<seed>`` (our simulator, any preset) or ``hold_<seed>`` (benchmarks/holdout, seeds 1000-1007);
-the default is S1-S3 seeds 0-3, holdout1, blocks, slabs, outcrop 0-1, low_sensor and domes 0-1. Judged sets are not offered.
+the default is S1-S3 seeds 0-3, holdout1, blocks, slabs, outcrop 0-1, low_sensor, domes 0-1 and river_bed 0-3.
+Judged sets are not offered.
 Each missed rock point (true rock, labelled non-rock) is counted
 - by its height above the support surface (``segmentation.ground``), in cm;
 - by whether its rock is kept at all: "whole" when under 20 % of its rock instance is labelled rock (instances: the
@@ -33,7 +34,8 @@ HEIGHT_NAMES = ("<0", "0-2", "2-4", "4-8", "8-16", "16-32", ">32")
 STEPS = ("_features", "_support", "_components", "_seed_rounds", "_refine", "_decide", "_reclaim_by_color",
          "_shed_soil")
 DEFAULT = ([f"{p}_{s}" for s in range(4) for p in ("S1", "S2", "S3")] + [f"hold_{s}" for s in range(1000, 1008)]
-           + ["blocks_0", "slabs_0", "outcrop_0", "outcrop_1", "low_sensor_0", "domes_0", "domes_1"])
+           + ["blocks_0", "slabs_0", "outcrop_0", "outcrop_1", "low_sensor_0", "domes_0", "domes_1"]
+           + [f"river_bed_{s}" for s in range(4)])
 
 
 def _record(segmenter_cls, store: dict) -> None:

@@ -15,7 +15,10 @@ cells that stick out of the current fit by more than 3 noise sigmas: rocks,
 shrubs and trunks are peeled off from their rims inwards until nothing
 changes (an iterative robust lower-surface fit, in the family of
 progressive-morphology and cloth filters). Cells far below the fit (stray
-returns under the ground) are left out as well.
+returns under the ground) are left out as well. On a rough bed (cobbles, pebbles) the
+surface is then made to pass under the smooth tops standing out of it (``_pass_under_smooth_tops``): a wide low
+boulder whose rim is buried in the cobbles rises too gently for the peel to strip it, but its top is smooth at the
+cobble scale where the bed is not.
 "Up" is given by the caller whenever the frame is known (DESIGN §6.2 item 7:
 a mapped cloud's +z, the arm base's +z through the hand-eye, the world's +z
 through a camera pose); only otherwise is it guessed from the data
@@ -48,6 +51,8 @@ class GroundModel:
     rest_height : (N,) float64, metres, optional: height above the surface things rest on, raised
         islands (object tops the support surface passes under, see ``_drop_raised_islands``) included: what
         rests on a ledge or a slab rests (``height`` itself when there is none)
+    smooth_top : (N,) bool, optional: points on a smooth object top the surface passes under (a wide low boulder on a
+        rough bed, see ``_pass_under_smooth_tops``); None when there is none
     """
 
     up: np.ndarray
@@ -55,6 +60,7 @@ class GroundModel:
     noise: float
     cell: float
     rest_height: np.ndarray | None = None
+    smooth_top: np.ndarray | None = None
 
 
 def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
@@ -241,6 +247,85 @@ def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, 
     return valid & ~raised[labels]
 
 
+# Smooth tops on a rough bed (see _pass_under_smooth_tops): a cell is "smooth" when its points lie closer to their
+# own plane than SMOOTH_TOP_RATIO x the bed's median (the ground cells'); a patch of at least SMOOTH_TOP_MIN_WIDTH^2
+# (metres^2) of such cells standing more than the peel tolerance above the bed continued under it is an object's top
+SMOOTH_TOP_RATIO = 0.5
+SMOOTH_TOP_MIN_WIDTH = 0.5  # m
+SMOOTH_TOP_MIN_POINTS = 8  # points in a cell for its plane residual to count
+
+
+def _cell_plane_residual(u: np.ndarray, v: np.ndarray, z: np.ndarray, flat: np.ndarray, n_cells: int,
+                         min_points: int) -> np.ndarray:
+    """(n_cells,) float64, metres: RMS distance of each cell's points from their own best-fit plane (the smallest
+    eigenvalue of the cell's 3 x 3 covariance, square-rooted); NaN where a cell has fewer than ``min_points``.
+
+    Sums by ``np.bincount`` (one pass per moment), the coordinates taken about each cell's first point so the
+    moments do not lose precision to the scene's offset.
+    """
+    count = np.bincount(flat, minlength=n_cells).astype(np.float64)
+    first = np.full(n_cells, -1, dtype=np.int64)
+    first[flat[::-1]] = np.arange(len(flat) - 1, -1, -1)  # the first point of each cell (the last write wins)
+    ref = np.maximum(first, 0)
+    c = np.column_stack([u - u[ref[flat]], v - v[ref[flat]], z - z[ref[flat]]])
+    safe = np.maximum(count, 1.0)
+    mean = np.column_stack([np.bincount(flat, c[:, i], minlength=n_cells) for i in range(3)]) / safe[:, None]
+    cov = np.empty((n_cells, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            cov[:, i, j] = cov[:, j, i] = (np.bincount(flat, c[:, i] * c[:, j], minlength=n_cells) / safe
+                                           - mean[:, i] * mean[:, j])
+    out = np.full(n_cells, np.nan)
+    enough = count >= min_points
+    out[enough] = np.sqrt(np.maximum(np.linalg.eigvalsh(cov[enough])[:, 0], 0.0))
+    return out
+
+
+def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: np.ndarray, residual: np.ndarray,
+                            sigma: float, tol: float, ratio: float, min_cells: int) -> np.ndarray:
+    """(nv, nu) bool: the smooth object tops on a rough bed, which the support surface must pass under.
+
+    The physical property: a bed of cobbles or pebbles is rough at the cobble scale -- within one cell its points
+    scatter about their own plane by the cobbles' relief -- while a boulder's top is smooth at that scale (one
+    rigid, water-worn surface: its points lie on their plane to the range noise), however gently it rises. A wide
+    low boulder whose rim is buried in the bed rises slowly enough for the smooth fit (``window``) to follow its top,
+    and the peel (3 in-cell noise sigmas, the bed's own relief) never strips it: the rock is then "in the band".
+    Here a cell is smooth when its plane residual is under ``ratio`` x the ground cells' median; a connected
+    (8-neighbour) patch of at least ``min_cells`` smooth cells whose median low stands more than ``tol`` above the
+    ground continued under it (the ground cells off the patches, smoothed at 3 windows) is an object top, not
+    ground. On a smooth bed (soil, sand, a crust: its residual is the range noise) next to nothing is twice as
+    smooth as the bed and nothing changes, so a soil swell on smooth ground stays ground.
+    What fools it: a smooth raised patch that is no rock on a rough bed -- a sand or silt lens draped over a
+    cobble bar, a hard crust or a smooth swell of bare soil among rough clods or stubble (taken for a rock's top:
+    the band then passes under it and it may grow into a rock); and a boulder whose top is as rough as the bed
+    (a cobble-sized weathering relief, lichen crusts, moss): still ridden over. The rim's crease is not tested.
+    """
+    ground_res = residual[valid & np.isfinite(residual)]
+    if ground_res.size < 10:
+        return np.zeros_like(valid)
+    smooth = occupied & (np.nan_to_num(residual, nan=np.inf) < ratio * float(np.median(ground_res)))
+    labels, n = _filters.label(smooth, structure=np.ones((3, 3), dtype=int))
+    if n == 0:
+        return np.zeros_like(valid)
+    size = np.bincount(labels.ravel(), minlength=n + 1)
+    size[0] = 0
+    big = size >= min_cells
+    if not big.any():
+        return np.zeros_like(valid)
+    patches = big[labels]
+    below = _smooth(grid_low, valid & ~patches, 3.0 * sigma)  # the ground continued under the patches
+    lab = labels[patches]
+    dev = (grid_low - below)[patches]
+    order = np.lexsort((dev, lab))
+    lab, dev = lab[order], dev[order]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+    counts = np.diff(np.r_[starts, len(lab)])
+    med = 0.5 * (dev[starts + (counts - 1) // 2] + dev[starts + counts // 2])
+    raised = np.zeros(n + 1, dtype=bool)
+    raised[lab[starts]] = med > tol
+    return raised[labels]
+
+
 def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, iterations: int) -> np.ndarray:
     """(nv, nu) bool: the ground cells, peeling off cells whose low sticks out of the fit by more than ``tol``."""
     valid = occupied.copy()
@@ -267,7 +352,9 @@ def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, 
 
 def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: float, up: np.ndarray | None = None,
                  iterations: int = 200, max_cells: int = 4_000_000, relief_sigmas: float = 0.0,
-                 max_relief_tolerance: float | None = None, island_height: float = 0.0) -> GroundModel:
+                 max_relief_tolerance: float | None = None, island_height: float = 0.0,
+                 smooth_top_ratio: float = SMOOTH_TOP_RATIO, smooth_top_min_width: float = SMOOTH_TOP_MIN_WIDTH
+                 ) -> GroundModel:
     """Height of every point above a robust estimate of the support surface.
 
     Parameters
@@ -299,6 +386,13 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
         Islands of ground cells cut off from the main ground and standing
         more than this above it are object tops, not ground (see
         :func:`_drop_raised_islands`); 0 = off.
+    smooth_top_ratio : float
+        A patch of cells whose points lie closer to their own plane than
+        this x the ground cells' median, at least ``smooth_top_min_width``
+        squared in area and standing above the ground round it, is an object's
+        top (a wide low boulder on a rough cobble bed) the surface passes
+        under (see :func:`_pass_under_smooth_tops`); 0 = off.
+    smooth_top_min_width : float, metres
     """
     if up is None:
         up = up_direction(normals, centroid=xyz.mean(axis=0), points=xyz)
@@ -345,6 +439,15 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
         grid_low, _smooth(grid_low, valid, sigma, fill=False), valid, tol, relief_sigmas, cap)
     if relief_tol > tol:
         valid = _peel(grid_low, occupied, sigma, relief_tol, iterations)
+    tops = None
+    if smooth_top_ratio > 0:
+        # smooth object tops on a rough bed (see _pass_under_smooth_tops): out of the ground, then peel again
+        # from the fit that now passes under them (their rims, buried in the bed, stick out of it)
+        residual = _cell_plane_residual(u, v, z, flat, nu * nv, SMOOTH_TOP_MIN_POINTS).reshape(nv, nu)
+        tops = _pass_under_smooth_tops(grid_low, occupied, valid, residual, sigma, tol, smooth_top_ratio,
+                                       max(int(np.ceil((smooth_top_min_width / cell) ** 2)), 1))
+        if tops.any():
+            valid = _peel(grid_low, occupied & ~tops, sigma, max(relief_tol, tol), iterations)
     resting = valid  # the ground things rest on: raised islands included (see GroundModel.rest_height)
     if island_height > 0:
         valid = _drop_raised_islands(grid_low, valid, sigma, island_height)
@@ -384,5 +487,6 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     rest = height
     if resting is not valid and np.count_nonzero(resting != valid):
         rest = z - at_points(_smooth(grid_low, resting, sigma)) - 1.28 * spread
-    return GroundModel(up=up, height=height, noise=noise, cell=float(cell), rest_height=rest)
+    on_top = np.take(tops.ravel(), flat) if tops is not None and tops.any() else None
+    return GroundModel(up=up, height=height, noise=noise, cell=float(cell), rest_height=rest, smooth_top=on_top)
 
