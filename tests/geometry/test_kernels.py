@@ -367,6 +367,24 @@ def test_pairs_where_are_the_masked_pairs_in_order_on_both_paths(monkeypatch):
     np.testing.assert_array_equal(fast[4], pairs[(bits[pairs[:, 0]] == 1) & (bits[pairs[:, 1]] == 1)])
 
 
+@needs_kernels
+@pytest.mark.parametrize("radius", [0.02, 0.05, 0.3])
+def test_label_contacts_are_the_radius_pairs_labels(radius):
+    rng = np.random.default_rng(3)
+    xyz = rng.uniform(0, 2, (4000, 3)) * [1, 1, 0.2]
+    labels = rng.integers(0, 60, 4000).astype(np.int32)
+    labels[xyz[:, 0] > 1.5] = 7  # one wide label: many of its pairs are with itself
+    found = _kernels.label_contacts(xyz, labels, 60, radius)
+    pairs = neighbors.radius_pairs(xyz, radius)
+    a, b = labels[pairs[:, 0]], labels[pairs[:, 1]]
+    cross = a != b
+    want = {(min(x, y), max(x, y)) for x, y in zip(a[cross].tolist(), b[cross].tolist())}
+    got = list(map(tuple, found.tolist()))
+    assert len(got) == len(set(got)) == len(want) > 0 and set(got) == want
+    assert all(x < y for x, y in got)
+    assert _kernels.label_contacts(xyz, labels, 5, radius) is None  # a label beyond k: declined
+
+
 def _tree_nearest_labels(targets, labels, query, bound):
     """What the segmenter asked before nearest_labels: cKDTree on the query points near_target_mask keeps."""
     keep = np.flatnonzero(neighbors.near_target_mask(query, targets, bound))

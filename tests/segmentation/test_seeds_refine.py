@@ -95,3 +95,23 @@ def test_merge_keeps_a_rougher_neighbour_apart():
     assert split[0] == split[30] and split[60] != split[0]
     loose = merge_close_clusters(xyz, cluster, 0.10, spacing=0.01, texture=texture, max_texture_ratio=3.0)
     assert len(set(loose)) == 1
+
+
+def test_merge_is_the_same_on_the_numpy_path(monkeypatch):
+    """The compiled path lists the clusters in contact, the numpy path the point pairs: the same merges."""
+    from rocksight import _kernels
+    rng = np.random.default_rng(11)
+    centres = rng.uniform(0, 3, (40, 3)) * [1, 1, 0.1]
+    xyz = np.concatenate([c + 0.04 * rng.standard_normal((150, 3)) for c in centres])
+    cluster = np.repeat(np.arange(40, dtype=np.int32), 150)
+    cluster[::17] = -1
+    texture = rng.uniform(0.002, 0.02, 40)
+    fast = [merge_close_clusters(xyz, cluster, 0.10, spacing=0.01),
+            merge_close_clusters(xyz, cluster, 0.10, spacing=0.01, texture=texture, max_texture_ratio=2.0)]
+    monkeypatch.setattr(_kernels, "_LIB", False)
+    slow = [merge_close_clusters(xyz, cluster, 0.10, spacing=0.01),
+            merge_close_clusters(xyz, cluster, 0.10, spacing=0.01, texture=texture, max_texture_ratio=2.0)]
+    for f, s in zip(fast, slow):
+        np.testing.assert_array_equal(f, s)
+    assert len(np.unique(fast[0][fast[0] >= 0])) < 40  # some merged
+    assert len(np.unique(fast[1][fast[1] >= 0])) > len(np.unique(fast[0][fast[0] >= 0]))  # texture splits some

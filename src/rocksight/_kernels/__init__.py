@@ -96,6 +96,8 @@ def _bind(path: Path):
     lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, f64, p, p, p]
     lib.rs_hop.restype = None
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
+    lib.rs_label_contacts.argtypes = [p, i64, p, i64, f64, p, i64]
+    lib.rs_label_contacts.restype = i64
     lib.rs_pair_select.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p, p]
     lib.rs_pair_select.restype = i64
     lib.rs_pair_cos.argtypes = [p, p, p, p, i64, p]
@@ -462,6 +464,27 @@ def pair_select(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
     k = lib.rs_pair_select(_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
                            None if mask is None else _ptr(mask), _ptr(out[0]), _ptr(out[1]))
     return out[:, :k].T
+
+
+def label_contacts(xyz: np.ndarray, labels: np.ndarray, k: int, radius: float) -> np.ndarray | None:
+    """(P, 2) int32: the distinct label pairs ``a < b`` with a point of ``a`` within ``radius`` of one of ``b``.
+
+    The label pairs of ``radius_csr``'s point pairs (the same squared distances and bound), in no particular
+    order, without listing the point pairs. None without the kernels, or where it declines (labels not in
+    ``[0, k)``, ``k`` over 4096: its k x k bit table, the grid would overflow).
+    """
+    lib = _load()
+    labels = np.asarray(labels)
+    if lib is None or not 0 <= k <= 4096 or len(xyz) >= _INT32_MAX or not radius > 0:
+        return None
+    if len(labels) and (labels.min() < 0 or labels.max() >= k):
+        return None
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64)
+    lab = np.ascontiguousarray(labels, dtype=np.int32)
+    cap = max(k * (k - 1) // 2, 1)  # every pair of labels at most (pages never written cost nothing)
+    out = np.empty((cap, 2), dtype=np.int32)
+    found = lib.rs_label_contacts(_ptr(xyz), len(xyz), _ptr(lab), int(k), float(radius), _ptr(out), cap)
+    return out[:found] if found >= 0 else None
 
 
 def label_pairs(pairs: np.ndarray, labels: np.ndarray,

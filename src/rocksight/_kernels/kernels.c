@@ -15,6 +15,8 @@
  *                 scipy's csr_matvecs (U @ v), then csc_matvecs (U^T @ v), then + v compute it.
  * rs_pair_sums    bincount(i, v[j]) + bincount(j, v[i]) over the pairs, each bincount in pair order.
  * rs_components   connected components numbered by their smallest point (union-find).
+ * rs_label_contacts the distinct pairs of labels with points within r of each other (integers and the
+ *                 radius pairs' squared distance only).
  * rs_growth_edges the region-growth criteria (2.12-2.14) on each pair, in float32 as
  *                 segmentation.growing.growth_edges evaluates them.
  * rs_hop          clusters grown a few neighbour hops into allowed unlabelled points (integers only).
@@ -608,6 +610,64 @@ RS_EXPORT void rs_csr_rows(const int64_t *indptr, int64_t n, const int32_t *indi
     for (int64_t r = 0; r < n; ++r)
         for (int64_t s = indptr[r]; s < indptr[r + 1]; ++s) i[s] = (int32_t)r;
     memcpy(j, indices, sizeof(int32_t) * (size_t)indptr[n]);
+}
+
+/* ------------------------------------------------------------------ labels in contact */
+
+/* The distinct label pairs (a, b), a < b, with a point of label a and one of label b within r (labels (n,)
+ * int32 in [0, k); |p - q|^2 <= r^2 summed x, y, z as rs_radius_csr sums it): into out (room for cap pairs,
+ * a at 2 e, b at 2 e + 1), in no particular order. A grid of cell r, each pair of neighbouring cells searched
+ * once; a pair of labels already found is not measured again (a k x k bit table). Returns the number of
+ * pairs, -1 out of memory, -2 grid overflow, -3 more than cap. */
+RS_EXPORT int64_t rs_label_contacts(const double *xyz, int64_t n, const int32_t *labels, int64_t k, double r,
+                                    int32_t *out, int64_t cap) {
+    if (n <= 0 || k <= 1) return 0;
+    uint8_t *seen = (uint8_t *)calloc((size_t)((k * k + 7) / 8), 1);
+    if (!seen) return -1;
+    Grid g;
+    double bounds[6];
+    point_bounds(xyz, n, bounds);
+    int rc = grid_build(&g, xyz, n, r * (1.0 + 1e-6), bounds); /* a pair within r is at most one cell apart */
+    if (rc) {
+        grid_free(&g);
+        free(seen);
+        return rc == 1 ? -1 : -2;
+    }
+    const double r2 = r * r;
+    const int64_t d0 = g.dims[0], d01 = g.dims[0] * g.dims[1];
+    int64_t found = 0;
+    for (int64_t c = 0; c < g.n_cells && found >= 0; ++c) {
+        const int64_t key = g.cell_key[c];
+        for (int64_t o = 0; o < 14 && found >= 0; ++o) { /* itself and the 13 neighbours at a positive offset */
+            int64_t other = c;
+            if (o > 0) {
+                int64_t t = o - 1 + 14; /* 14..26: the offsets (dz, dy, dx) after (0, 0, 0) in raster order */
+                int64_t dz = t / 9 - 1, dy = (t / 3) % 3 - 1, dx = t % 3 - 1;
+                other = grid_find(&g, key + dx + d0 * dy + d01 * dz);
+                if (other < 0) continue;
+            }
+            for (int64_t a = g.cell_start[c]; a < g.cell_start[c + 1] && found >= 0; ++a) {
+                const int64_t ia = g.order[a];
+                const int32_t la = labels[ia];
+                for (int64_t b = o == 0 ? a + 1 : g.cell_start[other]; b < g.cell_start[other + 1]; ++b) {
+                    const int64_t ib = g.order[b];
+                    const int32_t lb = labels[ib];
+                    if (la == lb) continue;
+                    const int64_t lo = la < lb ? la : lb, hi = la < lb ? lb : la, bit = lo * k + hi;
+                    if (seen[bit >> 3] & (1u << (bit & 7))) continue;
+                    if (!(sq_dist(xyz + 3 * ia, xyz + 3 * ib) <= r2)) continue;
+                    seen[bit >> 3] |= (uint8_t)(1u << (bit & 7));
+                    if (found == cap) { found = -3; break; }
+                    out[2 * found] = (int32_t)lo;
+                    out[2 * found + 1] = (int32_t)hi;
+                    ++found;
+                }
+            }
+        }
+    }
+    grid_free(&g);
+    free(seen);
+    return found;
 }
 
 /* ------------------------------------------------------------------ k nearest (distances only) */

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rocksight import _kernels
 from rocksight.geometry.neighbors import connected_components, radius_pairs
 
 
@@ -82,9 +83,15 @@ def merge_close_clusters(xyz: np.ndarray, cluster: np.ndarray, distance: float, 
     key = ((cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]) * k + cluster[inside]
     _, first = np.unique(key, return_index=True)
     reps = inside[first]
-    pairs = radius_pairs(xyz[reps], distance + h)  # (compiled when built; only the set of pairs matters here)
-    a = cluster[reps[pairs[:, 0]]]
-    b = cluster[reps[pairs[:, 1]]]
+    # only which clusters touch matters: the compiled kernel lists the distinct cluster pairs in contact (the
+    # same as the point pairs' clusters), the numpy path the point pairs
+    touching = _kernels.label_contacts(xyz[reps], cluster[reps], k, distance + h)
+    if touching is not None:
+        a, b = touching[:, 0], touching[:, 1]
+    else:
+        pairs = radius_pairs(xyz[reps], distance + h)
+        a = cluster[reps[pairs[:, 0]]]
+        b = cluster[reps[pairs[:, 1]]]
     cross = a != b
     if texture is not None and max_texture_ratio > 0:
         ta, tb = texture[a], texture[b]
