@@ -115,3 +115,22 @@ def test_merge_is_the_same_on_the_numpy_path(monkeypatch):
         np.testing.assert_array_equal(f, s)
     assert len(np.unique(fast[0][fast[0] >= 0])) < 40  # some merged
     assert len(np.unique(fast[1][fast[1] >= 0])) > len(np.unique(fast[0][fast[0] >= 0]))  # texture splits some
+
+
+def test_seed_rounds_are_the_same_on_the_numpy_path(monkeypatch):
+    """The compiled rounds take the same seeds in the same order, and run the same number of rounds."""
+    from rocksight import _kernels
+    rng = np.random.default_rng(12)
+    xyz = rng.uniform(0, 4, (5000, 3)) * [1, 1, 0.1]
+    score = rng.integers(0, 50, 5000).astype(float)  # ties: broken by index
+    candidate = rng.random(5000) < 0.4
+    components = rng.integers(0, 300, 5000)
+    cases = [dict(k=10, separation=0.3, rounds=0), dict(k=3, separation=0.05, rounds=4),
+             dict(k=50, separation=1.0, rounds=1)]
+    fast = [seed_rounds(xyz, score, candidate, components, **c) for c in cases]
+    monkeypatch.setattr(_kernels, "_LIB", False)
+    slow = [seed_rounds(xyz, score, candidate, components, **c) for c in cases]
+    for (fs, fd), (ss, sd) in zip(fast, slow):
+        np.testing.assert_array_equal(fs, ss)
+        assert fd == sd and len(fs) > 0
+    assert fast[1][1] == 4 and fast[2][1] == 1

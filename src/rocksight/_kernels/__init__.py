@@ -96,6 +96,8 @@ def _bind(path: Path):
     lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, f64, p, p, p]
     lib.rs_hop.restype = None
     lib.rs_pair_mask.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p]
+    lib.rs_seed_rounds.argtypes = [p, p, p, i64, i64, i64, f64, i64, p, p]
+    lib.rs_seed_rounds.restype = i64
     lib.rs_label_contacts.argtypes = [p, i64, p, i64, f64, p, i64]
     lib.rs_label_contacts.restype = i64
     lib.rs_pair_select.argtypes = [p, p, i64, p, ctypes.c_int, ctypes.c_int, p, p, p]
@@ -485,6 +487,24 @@ def label_contacts(xyz: np.ndarray, labels: np.ndarray, k: int, radius: float) -
     out = np.empty((cap, 2), dtype=np.int32)
     found = lib.rs_label_contacts(_ptr(xyz), len(xyz), _ptr(lab), int(k), float(radius), _ptr(out), cap)
     return out[:found] if found >= 0 else None
+
+
+def seed_rounds(xyz: np.ndarray, cand: np.ndarray, comp: np.ndarray, k: int, sep2: float,
+                rounds: int) -> tuple[np.ndarray, int] | None:
+    """``segmentation.seeds.seed_rounds``' rounds over the ordered candidates ``cand`` and their components
+    ``comp`` (>= 0): (seeds, rounds run), the same seeds in the same order, or None without the kernels."""
+    lib = _load()
+    if lib is None:
+        return None
+    xyz = np.ascontiguousarray(xyz, dtype=np.float64)
+    cand = np.ascontiguousarray(cand, dtype=np.int64)
+    comp = np.ascontiguousarray(comp, dtype=np.int64)
+    seeds = np.empty(len(cand), dtype=np.int64)
+    done = np.zeros(1, dtype=np.int64)
+    n_comp = int(comp.max()) + 1 if len(comp) else 0
+    found = lib.rs_seed_rounds(_ptr(xyz), _ptr(cand), _ptr(comp), len(cand), n_comp, int(k), float(sep2),
+                               int(rounds), _ptr(seeds), _ptr(done))
+    return None if found < 0 else (seeds[:found].copy(), int(done[0]))
 
 
 def label_pairs(pairs: np.ndarray, labels: np.ndarray,

@@ -15,6 +15,7 @@
  *                 scipy's csr_matvecs (U @ v), then csc_matvecs (U^T @ v), then + v compute it.
  * rs_pair_sums    bincount(i, v[j]) + bincount(j, v[i]) over the pairs, each bincount in pair order.
  * rs_components   connected components numbered by their smallest point (union-find).
+ * rs_seed_rounds  segmentation.seeds.seed_rounds' greedy rounds (its squared distances in its order).
  * rs_label_contacts the distinct pairs of labels with points within r of each other (integers and the
  *                 radius pairs' squared distance only).
  * rs_growth_edges the region-growth criteria (2.12-2.14) on each pair, in float32 as
@@ -668,6 +669,62 @@ RS_EXPORT int64_t rs_label_contacts(const double *xyz, int64_t n, const int32_t 
     grid_free(&g);
     free(seen);
     return found;
+}
+
+/* ------------------------------------------------------------------ seed rounds */
+
+/* segmentation.seeds.seed_rounds over the candidates cand (m,) (point indices, best first) and their growth
+ * components comp (m,) in [0, n_comp): each round scans the candidates left, in order, and takes each one at
+ * least sep2 (squared) from the round's seeds taken so far (((dx^2 + dy^2) + dz^2), the numpy path's order)
+ * and in a component none of them is in, up to k; then every candidate of their components is used up.
+ * rounds 0: until none is left. seeds (m,) receives the seeds in the order taken; returns their number and
+ * the rounds run in *done, or -1 out of memory. */
+RS_EXPORT int64_t rs_seed_rounds(const double *xyz, const int64_t *cand, const int64_t *comp, int64_t m,
+                                 int64_t n_comp, int64_t k, double sep2, int64_t rounds, int64_t *seeds,
+                                 int64_t *done) {
+    *done = 0;
+    if (m <= 0 || k <= 0) return 0;
+    uint8_t *alive = (uint8_t *)malloc((size_t)m);
+    int64_t *start = (int64_t *)calloc((size_t)n_comp + 1, sizeof(int64_t));
+    int64_t *member = (int64_t *)malloc(sizeof(int64_t) * (size_t)m); /* the candidates by component */
+    int64_t *chosen = (int64_t *)malloc(sizeof(int64_t) * (size_t)(k > 0 ? k : 1));
+    if (!alive || !start || !member || !chosen) {
+        free(alive); free(start); free(member); free(chosen);
+        return -1;
+    }
+    memset(alive, 1, (size_t)m);
+    for (int64_t u = 0; u < m; ++u) start[comp[u] + 1]++;
+    for (int64_t c = 0; c < n_comp; ++c) start[c + 1] += start[c];
+    for (int64_t u = 0; u < m; ++u) member[start[comp[u]]++] = u; /* start[c] now the end of c's run */
+    int64_t n_seeds = 0, head = 0, run = 0;
+    while (rounds == 0 || run < rounds) {
+        while (head < m && !alive[head]) ++head;
+        if (head >= m) break;
+        int64_t n_chosen = 0;
+        for (int64_t u = head; u < m && n_chosen < k; ++u) {
+            if (!alive[u]) continue;
+            const double *p = xyz + 3 * cand[u];
+            int ok = 1;
+            for (int64_t c = 0; c < n_chosen && ok; ++c) {
+                const int64_t w = chosen[c];
+                const double *q = xyz + 3 * cand[w];
+                double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+                double d2 = dx * dx + dy * dy;
+                d2 += dz * dz;
+                ok = d2 >= sep2 && comp[u] != comp[w];
+            }
+            if (ok) chosen[n_chosen++] = u;
+        }
+        for (int64_t c = 0; c < n_chosen; ++c) seeds[n_seeds++] = cand[chosen[c]];
+        for (int64_t c = 0; c < n_chosen; ++c) { /* the seeds' components used up */
+            const int64_t g = comp[chosen[c]], end = start[g], begin = g ? start[g - 1] : 0;
+            for (int64_t e = begin; e < end; ++e) alive[member[e]] = 0;
+        }
+        ++run;
+    }
+    *done = run;
+    free(alive); free(start); free(member); free(chosen);
+    return n_seeds;
 }
 
 /* ------------------------------------------------------------------ k nearest (distances only) */

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rocksight import _kernels
+
 
 def statistical_threshold(values: np.ndarray, percentile: float, fixed: float = 0.0) -> float:
     """``fixed`` if > 0, else the ``percentile`` of the finite ``values`` (0.0 for no values)."""
@@ -155,11 +157,16 @@ def seed_rounds(xyz: np.ndarray, score: np.ndarray, candidate: np.ndarray, compo
         return np.zeros(0, dtype=np.int64), 0
     cand = cand[np.lexsort((cand, -np.asarray(score)[cand]))]  # best first, ties by index
     comp = np.asarray(components)[cand]
+    sep2 = float(separation) ** 2
+    if k <= 0:
+        return np.zeros(0, dtype=np.int64), 0
+    found = _kernels.seed_rounds(xyz, cand, comp, k, sep2, rounds)  # compiled when built: the same seeds
+    if found is not None:
+        return found
     # Candidates grouped by component, so a grown region is used up in O(its size).
     by_comp = np.argsort(comp, kind="stable")
     comp_sorted = comp[by_comp]
     alive = np.ones(cand.size, dtype=bool)
-    sep2 = float(separation) ** 2
     seeds: list[int] = []
     done = 0
     head = 0  # every candidate before head is used up
@@ -179,7 +186,9 @@ def seed_rounds(xyz: np.ndarray, score: np.ndarray, candidate: np.ndarray, compo
             if chosen:
                 # spread: far from this round's seeds, and not in a region one of them already grows
                 d = xyz[cand[window]][:, None, :] - xyz[cand[chosen]][None, :, :]
-                far = (np.einsum("ijk,ijk->ij", d, d) >= sep2).all(axis=1)
+                d2 = d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]  # ((dx^2 + dy^2) + dz^2), as the kernel sums
+                d2 += d[..., 2] * d[..., 2]
+                far = (d2 >= sep2).all(axis=1)
                 far &= ~np.isin(comp[window], comp[chosen])
                 window = window[far]
                 if window.size == 0:
