@@ -60,7 +60,7 @@ def losses(d: dict, seg, store: dict) -> dict:
     r = seg.segment(ColoredCloud(d["xyz"], d["rgb"]), up=(0.0, 0.0, 1.0), up_source="cloud_frame")
     pred = np.asarray(r.label) != 0
     pairs = store["_features"][1]
-    height, support, _ = store["_support"]
+    height, support = store["_support"][:2]  # (height, support, rest height[, smooth tops])
     comps, _ = store["_components"]
     regions, seeds = store["_seed_rounds"]
     refined = store["_refine"]

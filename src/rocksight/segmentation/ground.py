@@ -296,9 +296,13 @@ def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: n
     ground. On a smooth bed (soil, sand, a crust: its residual is the range noise) next to nothing is twice as
     smooth as the bed and nothing changes, so a soil swell on smooth ground stays ground.
     What fools it: a smooth raised patch that is no rock on a rough bed -- a sand or silt lens draped over a
-    cobble bar, a hard crust or a smooth swell of bare soil among rough clods or stubble (taken for a rock's top:
-    the band then passes under it and it may grow into a rock); and a boulder whose top is as rough as the bed
-    (a cobble-sized weathering relief, lichen crusts, moss): still ridden over. The rim's crease is not tested.
+    cobble bar, a hard crust or a smooth swell of bare soil among rough clods or stubble, a barkless log or
+    driftwood lying on gravel (taken for a rock's top: the band then passes under it and it may grow into a
+    rock); and a boulder whose top is as rough as the bed (a cobble-sized weathering relief, lichen crusts, moss)
+    or that shows under 0.25 m2 of smooth top: still ridden over. The rim's crease is not tested (measured on the
+    tunable sets as the step from a patch's edge cells down to the ground within two cells: 1.4-1.9 cm on the false
+    patches of soil and gravel, 1.5-7.5 cm on rock tops outside river_bed, so no threshold parts them; the crust
+    and the soil mound that do cost precision step down 4-9 cm like a rock's rim).
     """
     ground_res = residual[valid & np.isfinite(residual)]
     if ground_res.size < 10:
