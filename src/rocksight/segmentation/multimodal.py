@@ -858,18 +858,14 @@ class RockSegmenter:
         k = int(clusters.max()) + 1
         rock = clusters >= 0
         # The nearest rock point of an unlabelled point within reach is the only cluster it may join; it is
-        # asked only for the points whose owner matters (the annulus soil, then the candidates near a rock
-        # whose colour models separate), in one tree of every rock point.
+        # asked only for the points whose owner matters (the annulus soil, then the candidates).
         free = ~rock
         rock_idx = np.flatnonzero(rock)
-        tree = cKDTree(xyz[rock_idx], balanced_tree=False, compact_nodes=False)
+        rock_xyz, rock_of = xyz[rock_idx], clusters[rock_idx]
         owner = np.full(len(xyz), -1, dtype=np.int32)
 
-        def find_owners(idx, targets):  # owner[idx]: the cluster of the nearest rock point within reach
-            idx = idx[near_target_mask(xyz[idx], targets, reach)]  # the others have none in reach
-            dist, near = tree.query(xyz[idx], k=1, distance_upper_bound=reach)
-            hit = np.isfinite(dist)
-            owner[idx[hit]] = clusters[rock_idx[near[hit]]]
+        def find_owners(idx):  # owner[idx]: the cluster of the nearest rock point within reach (-1: none)
+            owner[idx] = nearest_labels(rock_xyz, rock_of, xyz[idx], reach)[1]
 
         a, b = horizontal_axes(up)  # horizontal coordinates in the ground frame
         plane = np.stack([xyz @ a, xyz @ b], axis=1)
@@ -889,7 +885,7 @@ class RockSegmenter:
         dc, nc = _nearest_centre(centre[live], plane[soil_idx])
         nc = live[nc]
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
-        find_owners(soil_idx[ring], xyz[rock_idx])
+        find_owners(soil_idx[ring])
         asked = np.zeros(len(xyz), dtype=bool)
         asked[soil_idx[ring]] = True
         ring &= owner[soil_idx] < 0
@@ -907,8 +903,7 @@ class RockSegmenter:
         # (fragments the smoothness criterion cut off)
         floor = -self.support_sigmas * th["ground_noise"]
         cand = free & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
-        # a point owned by a cluster has that cluster's points within reach: only those near a separating one
-        find_owners(np.flatnonzero(cand & ~asked), xyz[rock_idx[ok[clusters[rock_idx]]]])
+        find_owners(np.flatnonzero(cand & ~asked))  # an owner whose colour models overlap takes none (below)
         cand &= owner >= 0
         cand[cand] = ok[owner[cand]]
         ci = np.flatnonzero(cand)
