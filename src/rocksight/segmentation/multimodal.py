@@ -135,6 +135,12 @@ class RockSegmenter:
         than one neighbourhood radius and a quarter of the ground window, are
         not ground (``segmentation.ground._drop_raised_islands``); the
         decision's floating test still counts them as surfaces to rest on.
+    smooth_tops : float
+        Beyond the paper: on a rough bed the support surface passes under
+        smooth object tops (``segmentation.ground._pass_under_smooth_tops``:
+        cells whose plane residual is under this x the ground cells' median);
+        0 = off.
+    smooth_top_min_width : float, metres
     support_sigmas : float
         Points less than this many ground-noise sigmas above the surface are
         the support.
@@ -252,7 +258,8 @@ class RockSegmenter:
                  max_normal_angle: float = math.radians(20.0), min_cluster_size: int = 100,
                  merge_distance: float = 0.10, merge_texture_ratio: float = 0.0, support_surface: bool = True,
                  min_protrusion: float = 0.0,
-                 ground_window: float = 0.15, raised_islands: bool = True,
+                 ground_window: float = 0.15, raised_islands: bool = True, smooth_tops: float = 0.5,
+                 smooth_top_min_width: float = 0.5,
                  support_sigmas: float = 2.5, flank_hops: int = 2, flank_normal_angle: float = math.radians(40.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08, max_trimmed_axial: float = 0.02,
@@ -299,6 +306,8 @@ class RockSegmenter:
         self.min_protrusion = float(min_protrusion)
         self.ground_window = float(ground_window)
         self.raised_islands = bool(raised_islands)
+        self.smooth_tops = float(smooth_tops)
+        self.smooth_top_min_width = float(smooth_top_min_width)
         self.support_sigmas = float(support_sigmas)
         self.flank_hops = int(flank_hops)
         self.flank_normal_angle = float(flank_normal_angle)
@@ -396,9 +405,9 @@ class RockSegmenter:
                 feats.normals, centroid=xyz.mean(axis=0), points=xyz)
             th["up"] = [float(x) for x in up_vec]
             # beyond the paper: ground + height (and the height above what things rest on, for the decision)
-            height, support, rest_height = self._support(xyz, pairs, feats, up_vec, th)
+            height, support, rest_height, smooth_top = self._support(xyz, pairs, feats, up_vec, th)
         with clock("seeds"):
-            candidate = self._candidates(feats, ref, color, height, support, th)  # S_rock (2.11), colour in range
+            candidate = self._candidates(feats, ref, color, height, support, th, smooth_top)  # S_rock (2.11)
         with clock("growth"):
             components, passing = self._components(xyz, pairs, color, feats, ~support, th)  # criteria (2.12-2.14)
         with clock("rounds"):
@@ -477,11 +486,17 @@ class RockSegmenter:
         th["density_window"] = window
         return local_reference_density(xyz, feats.density, window)
 
-    def _candidates(self, feats: PointFeatures, ref, color, height, support, th: dict) -> np.ndarray:
+    def _candidates(self, feats: PointFeatures, ref, color, height, support, th: dict,
+                    smooth_top=None) -> np.ndarray:
         rho = feats.density if ref is None else feats.density / ref
         t_rho = statistical_threshold(rho, self.density_percentile, self.density_threshold)
         t_sigma = statistical_threshold(feats.roughness, self.roughness_percentile, self.roughness_threshold)
         candidate = (rho >= t_rho) & (feats.roughness >= t_sigma) & feats.valid
+        if smooth_top is not None:
+            # beyond the paper: the paper's S_rock asks a rock to be rougher than the scene, but on a rough bed (a
+            # cobble bar) a water-worn boulder's top is the smoothest thing in it; where the support surface passes
+            # under such a top (segmentation.ground.GroundModel.smooth_top) roughness is no test of rock
+            candidate |= smooth_top & (rho >= t_rho) & feats.valid
         if self.support_surface:  # seeds stand out of the ground (beyond the paper)
             candidate &= ~support & (height >= 0.5 * th["min_protrusion"])
         if color is not None:  # unknown colour (NaN): no evidence against, as on a colourless cloud
@@ -533,11 +548,12 @@ class RockSegmenter:
         n = len(xyz)
         if not self.support_surface:
             th["min_protrusion"] = 0.0
-            return np.zeros(n), np.zeros(n, dtype=bool), None
+            return np.zeros(n), np.zeros(n, dtype=bool), None, None
         window = max(self.ground_window, 2.0 * th["radius"])  # floor: follows the cloud's scale
         model = ground_model(xyz, feats.normals, up=up, cell=2.0 * th["radius"], window=window,
                              island_height=(max(th["radius"], _ISLAND_RISE_WINDOWS * window)
-                                            if self.raised_islands else 0.0))
+                                            if self.raised_islands else 0.0),
+                             smooth_top_ratio=self.smooth_tops, smooth_top_min_width=self.smooth_top_min_width)
         noise = max(model.noise, 1e-3 * th["radius"])
         # the band test on the neighbourhood mean height (the point and its radius-graph neighbours): single
         # points scattered above the band by range noise, or a slightly raised crust, do not form bridges
@@ -551,7 +567,7 @@ class RockSegmenter:
         th["ground_window"] = window
         th["support_points"] = int(support.sum())
         th["min_protrusion"] = protrusion
-        return model.height, support, model.rest_height
+        return model.height, support, model.rest_height, model.smooth_top
 
     def _decide(self, xyz, clusters, height, feats: PointFeatures, pairs, support, color, ref, spacing, up,
                 th: dict, rest_height=None, residual=None):
