@@ -89,15 +89,18 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
         # the view axis (a rock filling a close-range frame faces the camera), so "up" is taken from the
         # normals near -y alone: the ground's (and rock tops') normal, tilted by the camera's pitch.
         p = np.asarray(points, dtype=np.float64)
-        dist = np.linalg.norm(p, axis=1)
-        in_front = np.mean(p[:, 2] >= np.cos(np.radians(60.0)) * dist) >= 0.99
+        # (z >= 0 is needed for z >= cos 60 |p|: a world-frame scene, its ground below the origin, is decided
+        # without the norms)
+        if np.mean(p[:, 2] >= 0.0) >= 0.99:
+            dist = np.linalg.norm(p, axis=1)
+            in_front = np.mean(p[:, 2] >= np.cos(np.radians(60.0)) * dist) >= 0.99
         vertical = np.abs(normals[:, 1]) >= np.cos(np.radians(60.0))
         if in_front and np.mean(vertical) >= 0.2:
             wv = w * vertical
-            mv = np.einsum("n,ni,nj->ij", wv, normals, normals) / max(wv.sum(), 1e-12)
+            mv = _scatter(wv, normals) / max(wv.sum(), 1e-12)
             axis = np.linalg.eigh(mv)[1][:, -1]
             return axis if axis[1] <= 0 else -axis
-    m = np.einsum("n,ni,nj->ij", w, normals, normals) / max(w.sum(), 1e-12)
+    m = _scatter(None if weights is None else w, normals) / max(w.sum(), 1e-12)
     _, vectors = np.linalg.eigh(m)
     axis = vectors[:, -1]
     # +z also when a horizontal surface shows, though something else dominates (a rock face filling most of a
@@ -109,6 +112,17 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
         return np.array([0.0, 0.0, 1.0])
     towards = -np.asarray(centroid, dtype=np.float64) if centroid is not None else np.array([0.0, 0.0, 1.0])
     return axis if axis @ towards >= 0 else -axis
+
+
+def _scatter(w: np.ndarray | None, normals: np.ndarray) -> np.ndarray:
+    """(3, 3) sum of w n n^T over the rows (w None: all 1), entry by entry (numpy's pairwise sums of the column
+    products; einsum over all three at once was ~5x slower)."""
+    m = np.empty((3, 3))
+    for a in range(3):
+        na = normals[:, a] if w is None else w * normals[:, a]
+        for b in range(a, 3):
+            m[a, b] = m[b, a] = np.sum(na * normals[:, b])
+    return m
 
 
 def _lies_flat_on_z(points: np.ndarray, max_ratio: float = 0.5) -> bool:
