@@ -16,7 +16,7 @@ T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=
 # a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
 BOULDER = dict(points=2000.0, area=0.8, h05=0.02, rest_h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
                tilt2_mean=0.45, top_share=0.4, steep_share=0.45, slope_median_deg=48.0, slope_p10_deg=15.0,
-               slope_p90_deg=80.0, normal_eig1=0.5,
+               slope_p90_deg=80.0, slope_flank_deg=40.0, slope_crown_deg=30.0, normal_eig1=0.5,
                normal_eig2=0.3, normal_eig3=0.2, normal_axis_up_deg=30.0, cylinder_axis_up_deg=60.0,
                facing=0.6, axis_length=0.8, cross_width=1.0, cross_depth=0.4, roundness=0.45, residual_rel=1.0,
                turn_median_deg=8.0, chroma_r=0.34, chroma_g=0.33, chroma_spread=0.01,
@@ -94,6 +94,11 @@ CASES = {
     # a gravel heap at its angle of repose: no steep flank, mostly flank (median slope 30 deg) ...
     "heap": (variant(steep_share=0.03, slope_median_deg=6.0, tilt2_mean=0.97),  # ... a slab: flat top, short flanks
              variant(steep_share=0.03, slope_median_deg=30.0, tilt2_mean=0.75)),
+    # ... with straight flanks (its lower flank no steeper than its crown by more than heap_max_steepening): a
+    # rounded rock seen from above, its slope steepening from 20 deg at its crown to 45 deg down its flank, is not
+    # loose material; a cone whose flank is 33 deg and whose crown is 28 deg is
+    "heap_convex": (variant(steep_share=0.03, slope_median_deg=30.0, slope_flank_deg=45.0, slope_crown_deg=20.0),
+                    variant(steep_share=0.03, slope_median_deg=30.0, slope_flank_deg=33.0, slope_crown_deg=28.0)),
     # ... and a rock's top seen above flanks cut off clear of the ground is not loose material
     "heap_base": (variant(steep_share=0.03, slope_median_deg=30.0, h05=0.3),
                   variant(steep_share=0.03, slope_median_deg=30.0, h05=0.1)),
