@@ -603,3 +603,22 @@ def test_axis_sq_is_the_numpy_paths_bits(monkeypatch):
     monkeypatch.setattr(decision._kernels, "axis_sq", lambda *a: None)
     np.testing.assert_array_equal(fast, decision._axis_sq(normals, labels, axes))
     np.testing.assert_allclose(fast, np.sum(normals * axes[labels], axis=1) ** 2, rtol=0, atol=1e-15)
+
+
+def test_order_stats_are_numpys_values():
+    """median and percentile: numpy's values bit for bit (ties, integers, tiny and large scales, NaN)."""
+    from rocksight.geometry.order_stats import median, percentile
+    rng = np.random.default_rng(0)
+    for trial in range(400):
+        n = int(rng.integers(1, 200))
+        a = rng.normal(size=n) * 10 ** rng.uniform(-6, 6)
+        if trial % 3 == 1:
+            a = np.round(a, 1)
+        if trial % 3 == 2:
+            a = rng.integers(-5, 5, n)
+        assert median(a) == float(np.median(a))
+        for q in (0.0, 5.0, 10.0, 12.5, 50.0, 90.0, 100.0, float(rng.uniform(0, 100))):
+            assert percentile(a, q) == float(np.percentile(a, q))
+    with_nan = np.array([1.0, np.nan, 3.0])
+    assert np.isnan(median(with_nan)) and np.isnan(percentile(with_nan, 50.0))
+    assert np.isnan(median(np.zeros(0)))

@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rocksight import _kernels
+from rocksight.geometry.order_stats import median
 
 if TYPE_CHECKING:
     from scipy import sparse
@@ -347,6 +348,12 @@ def select_pairs(pairs: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return out
 
 
+def _unique(values: np.ndarray) -> np.ndarray:
+    """``np.unique(values)`` of a 1-D integer array (sorted, distinct) without its masked-array check."""
+    s = np.sort(values)
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
+
+
 def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) -> np.ndarray:
     """(Q,) bool: False only where no target can be within ``distance`` of the query point (a grid test).
 
@@ -377,7 +384,7 @@ def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) ->
     if np.prod(dims.astype(np.float64)) >= 2**62:  # keys would overflow: keep everything
         return np.ones(len(query), dtype=bool)
     strides = np.cumprod(np.r_[1, dims[:-1]])
-    occupied = np.unique(ct @ strides)
+    occupied = _unique(ct @ strides)
     offsets = np.stack(np.meshgrid(*[[-1, 0, 1]] * query.shape[1], indexing="ij"), -1).reshape(-1, query.shape[1])
     near = (occupied[:, None] + (offsets @ strides)[None, :]).ravel()
     cells = int(np.prod(dims))
@@ -385,7 +392,7 @@ def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) ->
         grid = np.zeros(cells, dtype=bool)
         grid[near] = True
         return grid[cq @ strides]
-    return np.isin(cq @ strides, np.unique(near))
+    return np.isin(cq @ strides, _unique(near))
 
 
 def nearest_labels(targets: np.ndarray, labels: np.ndarray, query: np.ndarray,
@@ -739,7 +746,7 @@ def _spacing_from(dist: np.ndarray) -> float:
     # First neighbour at a non-zero distance (duplicates skipped, up to 3 deep).
     positive = np.where(dist > 0, dist, np.inf).min(axis=1)
     positive = positive[np.isfinite(positive)]
-    return float(np.median(positive)) if len(positive) else 0.0
+    return median(positive) if len(positive) else 0.0
 
 
 def kth_neighbor_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator | None = None, sample: int = 5000,
@@ -787,11 +794,11 @@ def spacing_and_kth_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generato
     d2 = _kernels.knn_sq_distances(xyz, np.ascontiguousarray(query), kq, _knn_cell(xyz, kq), head=head)
     if d2 is not None:  # the same distances as the tree's (its squared sum, then sqrt)
         dist = np.sqrt(d2)
-        return _spacing_from(dist), float(np.median(dist[:, -1] if head else dist[:, k]))
+        return _spacing_from(dist), median(dist[:, -1] if head else dist[:, k])
     tree = kd_tree(xyz) if tree is None else tree
     dist, _ = tree.query(query, k=kq)
     dist = np.asarray(dist).reshape(len(query), -1)
-    return _spacing_from(dist), float(np.median(dist[:, k]))
+    return _spacing_from(dist), median(dist[:, k])
 
 
 def _knn_cell(xyz: np.ndarray, k: int) -> float:

@@ -36,6 +36,7 @@ from rocksight import _kernels
 # scipy.ndimage's filters through their compiled kernels, without scipy._lib's imports (same results; any other
 # scipy.ndimage name is scipy's own): see geometry.image_filters
 from rocksight.geometry import image_filters as _filters
+from rocksight.geometry.order_stats import median
 
 
 @dataclass(frozen=True, eq=False)
@@ -212,7 +213,7 @@ def _relief_tolerance(grid_low: np.ndarray, surface: np.ndarray, valid: np.ndarr
     dev = dev[dev > 0]
     if dev.size < 10:
         return noise_tol
-    return max(noise_tol, min(relief_sigmas * float(np.median(dev)) / 0.6745, cap))
+    return max(noise_tol, min(relief_sigmas * float(median(dev)) / 0.6745, cap))
 
 
 def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, rise: float) -> np.ndarray:
@@ -321,7 +322,7 @@ def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: n
     ground_res = residual[valid & np.isfinite(residual)]
     if ground_res.size < 10:
         return np.zeros_like(valid)
-    smooth = occupied & (np.nan_to_num(residual, nan=np.inf) < ratio * float(np.median(ground_res)))
+    smooth = occupied & (np.nan_to_num(residual, nan=np.inf) < ratio * float(median(ground_res)))
     labels, n = _filters.label(smooth, structure=np.ones((3, 3), dtype=int))
     if n == 0:
         return np.zeros_like(valid)
@@ -445,7 +446,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     occupied = np.isfinite(grid_low)
     # noise scale: spread of heights inside a cell (median over cells, mostly ground ones)
     enough = counts >= 5
-    spread = float(np.median((mid - low)[enough])) / 1.28 if enough.any() else 0.0
+    spread = float(median((mid - low)[enough])) / 1.28 if enough.any() else 0.0
     tol = max(3.0 * spread, 1e-6 * cell)
     # robust smooth lower surface: smooth the cell lows, leave out cells sticking out of the fit
     # (rocks, shrubs, trunks are peeled off from their edges inwards), repeat
@@ -493,14 +494,14 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # noise: the ground's spread below the surface, robustly (half-normal: median |h| = 0.674 sigma), so
     # points far under the surface (under canopies, behind trunks, multipath) do not inflate it
     below = -height[height < 0]
-    noise = float(np.median(below) / 0.6745) if below.size else spread
+    noise = float(median(below) / 0.6745) if below.size else spread
     if relief_tol > tol:
         # the band holds the ground's relief too: the robust scatter of the ground cells' points about the
         # surface (pebbles, clods, a collar) when it exceeds the noise, within the same cap
         ground_pts = np.take(valid.ravel(), flat)
         r = height[ground_pts]
         if r.size:
-            relief = 1.4826 * float(np.median(np.abs(r - np.median(r))))
+            relief = 1.4826 * median(np.abs(r - median(r)))
             noise = max(noise, min(relief, cap))
     rest = height
     if resting is not valid and np.count_nonzero(resting != valid):

@@ -10,6 +10,7 @@ import numpy as np
 
 from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
+from rocksight.geometry.order_stats import median, percentile
 from rocksight import _kernels
 from rocksight.geometry.neighbors import (cKDTree, label_pairs, near_target_mask, nearest_labels, pair_mask,
                                           pair_sums, pairs_where, radius_graph, search_tree, select_pairs,
@@ -587,10 +588,10 @@ class RockSegmenter:
             clusters, th["loose_sheets"] = split_loose_sheets(
                 clusters, xyz=xyz, up=up, plane=plane, slope_band=self.loose_sheet_slope,
                 min_width=self.loose_sheet_width, min_body_points=th.get("min_cluster_size", self.min_cluster_size))
-        weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
+        weights = None if ref is None else np.clip(median(ref) / ref, 0.0, 10.0)
         if residual is None:  # sqrt of the smallest covariance eigenvalue, when the caller has not taken it
             residual = np.sqrt(feats.eigenvalues[:, 2])
-        ground_residual = float(np.median(residual[support])) if support.any() else float("nan")
+        ground_residual = median(residual[support]) if support.any() else float("nan")
         # one gather per pair end for both the pairs inside a cluster (the table's turn) and the ground's pairs
         # (the turn limit's noise floor)
         same, same_cluster, ground = label_pairs(pairs, clusters, support)
@@ -630,7 +631,7 @@ class RockSegmenter:
         if ground is None:
             ground = np.flatnonzero(pair_mask(pairs, support, both=1))
         ground = ground[::max(1, ground.size // _TURN_SAMPLE)]
-        floor = float(np.median(np.arccos(np.clip(pair_cos(normals, pairs, ground), 0, 1)))) if ground.size else 0.0
+        floor = median(np.arccos(np.clip(pair_cos(normals, pairs, ground), 0, 1))) if ground.size else 0.0
         limit = max(self.max_normal_angle, self.turn_noise_factor * floor)
         th["max_cluster_turn"] = limit
         return DecisionThresholds(
@@ -1022,7 +1023,7 @@ class RockSegmenter:
         th["merge_texture_ratio"] = self.merge_texture_ratio
         # beyond the paper: with relative density, a cluster's size is counted at the local sampling
         # density (weight = median reference rho / local reference rho), so a far rock is judged by its area
-        weights = None if ref is None else np.clip(np.median(ref) / ref, 0.0, 10.0)
+        weights = None if ref is None else np.clip(median(ref) / ref, 0.0, 10.0)
         # beyond the paper: the size floor is an area, so a sparse map (a 4-5 cm voxel grid) keeps a 0.2 m rock
         # a dense one would; at most min_cluster_size points, at least min_cluster_points
         min_size = float(self.min_cluster_size)
@@ -1063,7 +1064,7 @@ def _tilted_beyond_ground(normals, up, support: np.ndarray) -> np.ndarray | None
     if normals is None or not support.any():
         return None
     tilt = np.abs(normals @ np.asarray(up, dtype=np.float64))  # |cos| of the tilt from up
-    return tilt < np.percentile(tilt[support], 10.0)
+    return tilt < percentile(tilt[support], 10.0)
 
 
 def _nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 16):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from rocksight import _kernels
+from rocksight.geometry.order_stats import percentile as percentile_of
 
 
 def statistical_threshold(values: np.ndarray, percentile: float, fixed: float = 0.0) -> float:
@@ -21,7 +22,7 @@ def statistical_threshold(values: np.ndarray, percentile: float, fixed: float = 
     values = values[np.isfinite(values)]
     if values.size == 0:
         return 0.0
-    return float(np.percentile(values, percentile))
+    return percentile_of(values, percentile)
 
 
 def local_reference_density(xyz: np.ndarray, density: np.ndarray, window: float) -> np.ndarray:
