@@ -902,9 +902,14 @@ class RockSegmenter:
         dc, nc = _nearest_centre(centre[live], plane[soil_idx])
         nc = live[nc]
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
-        find_owners(soil_idx[ring])
+        # candidates: unlabelled points of seed colour within reach -- in the support band down to its lower
+        # edge (the foot at the burial line: noise puts half of it below the ground's median) and above it
+        # (fragments the smoothness criterion cut off); their owners are asked with the annulus soil's (one query)
+        floor = -self.support_sigmas * th["ground_noise"]
+        cand = free & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
         asked = np.zeros(len(xyz), dtype=bool)
         asked[soil_idx[ring]] = True
+        find_owners(np.concatenate([soil_idx[ring], np.flatnonzero(cand & ~asked)]))
         ring &= owner[soil_idx] < 0
         soil_idx, soil_of = soil_idx[ring], nc[ring]
         top = rock & ~support & known
@@ -915,12 +920,7 @@ class RockSegmenter:
         th["reclaim_clusters"] = int(ok.sum())
         if not ok.any():  # every rock's soil has its colour (or too few points): nothing to reclaim
             return clusters
-        # candidates: unlabelled points of seed colour within reach -- in the support band down to its lower
-        # edge (the foot at the burial line: noise puts half of it below the ground's median) and above it
-        # (fragments the smoothness criterion cut off)
-        floor = -self.support_sigmas * th["ground_noise"]
-        cand = free & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
-        find_owners(np.flatnonzero(cand & ~asked))  # an owner whose colour models overlap takes none (below)
+        # (an owner whose colour models overlap takes none)
         cand &= owner >= 0
         cand[cand] = ok[owner[cand]]
         ci = np.flatnonzero(cand)
