@@ -6,7 +6,7 @@
 Sets (TUNE: sim, confusers, holdout1; JUDGE only, never tune: holdout2, holdout3, closerange, pose, real):
 
 ``sim``        our simulator, S1-S3 seeds 0-3 (mean accuracy / rock IoU / worst), then the presets
-               outcrop 0-1, blocks, slabs, low_sensor 0, domes 0-1 (IoU each); segmented in-process with the
+               outcrop 0-1, blocks, slabs, low_sensor 0, domes 0-1, river_bed 0-1 (IoU each); segmented in-process with the
                config's segmenter and the known up (+z, ``cloud_frame``), as ``rocksight simulate`` maps are.
 ``confusers``  our simulator's field confusers (issue 9): presets scree, talus, forest, forest_sparse and
                river_bar, seeds 0-3 (scree fans with boulders on them; blocks sunk in steeper scree; fallen
@@ -174,7 +174,8 @@ def main(argv=None) -> int:
         rows = _run_inprocess(items, seg, a.cache, "sim S1-S3 (tuned)")
         out["sim"] = dict(rows=rows, mean=_mean(rows))
         summary.append(_line("S1-S3", out["sim"]["mean"]))
-        presets = [("outcrop", 0), ("outcrop", 1), ("blocks", 0), ("slabs", 0), ("low_sensor", 0), ("domes", 0), ("domes", 1)]
+        presets = [("outcrop", 0), ("outcrop", 1), ("blocks", 0), ("slabs", 0), ("low_sensor", 0), ("domes", 0), ("domes", 1),
+                   ("river_bed", 0), ("river_bed", 1)]
         prow = _run_inprocess([(f"sim_{p}_{s}", _sim_scene(p, s)) for p, s in presets], seg, a.cache, "presets")
         out["presets"] = prow
         summary.append("presets      " + "  ".join(f"{r['name'][4:]} {r['iou']:.3f}" for r in prow))
