@@ -6,8 +6,8 @@
 Sets (TUNE: sim, confusers, holdout1; JUDGE only, never tune: holdout2, holdout3, closerange, pose, real):
 
 ``sim``        our simulator, S1-S3 seeds 0-3 (mean accuracy / rock IoU / worst), then the presets
-               outcrop 0-1, blocks, slabs, low_sensor 0, domes 0-1, river_bed 0-1 (IoU each); segmented in-process with the
-               config's segmenter and the known up (+z, ``cloud_frame``), as ``rocksight simulate`` maps are.
+               outcrop 0-1, blocks, slabs, low_sensor 0, domes 0-1, river_bed 0-1 (IoU each); segmented in-process
+               with the config's segmenter and the known up (+z, ``cloud_frame``), as ``rocksight simulate`` maps are.
 ``confusers``  our simulator's field confusers (issue 9): presets scree, talus, forest, forest_sparse and
                river_bar, seeds 0-3 (scree fans with boulders on them; blocks sunk in steeper scree; fallen
                logs, stumps, soil mounds, dense shrubs; the same from sparse LiDAR stations; driftwood on a
