@@ -509,7 +509,7 @@ def seed_rounds(xyz: np.ndarray, cand: np.ndarray, comp: np.ndarray, k: int, sep
 
 def label_pairs(pairs: np.ndarray, labels: np.ndarray,
                 flag: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """``neighbors.label_pairs`` by one pass over the pairs to count and one to fill (the same indices), or None.
+    """``neighbors.label_pairs`` by one pass over the pairs (the same indices), or None.
 
     Parameters
     ----------
@@ -527,12 +527,12 @@ def label_pairs(pairs: np.ndarray, labels: np.ndarray,
     ok = np.ascontiguousarray(flag, dtype=bool)
     code = np.empty(n, dtype=np.int64)
     counts = np.zeros(2, dtype=np.int64)
-    args = (_ptr(i), _ptr(j), len(i), _ptr(lab), _ptr(ok), n, _ptr(code), _ptr(counts))
-    lib.rs_label_pairs(*args, 0, None, None, None)
-    same, same_label = np.empty(counts[0], dtype=np.int64), np.empty(counts[0], dtype=np.int32)
-    both = np.empty(counts[1], dtype=np.int64)
-    lib.rs_label_pairs(*args, 1, _ptr(same), _ptr(same_label), _ptr(both))
-    return same, same_label, both
+    # room for every pair in each output (pages never written cost nothing), filled while counting
+    same, same_label = np.empty(len(i), dtype=np.int64), np.empty(len(i), dtype=np.int32)
+    both = np.empty(len(i), dtype=np.int64)
+    lib.rs_label_pairs(_ptr(i), _ptr(j), len(i), _ptr(lab), _ptr(ok), n, _ptr(code), _ptr(counts), 1, _ptr(same),
+                       _ptr(same_label), _ptr(both))
+    return same[:counts[0]], same_label[:counts[0]], both[:counts[1]]
 
 
 def nearest_label(xyz: np.ndarray, labels: np.ndarray, query: np.ndarray,
