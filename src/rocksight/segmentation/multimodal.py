@@ -233,6 +233,10 @@ class RockSegmenter:
         The heap seen whole is tested only where the sampling resolution (sqrt of
         the surface area per point) exceeds a third of this (its grains are not
         resolved); 0 = always.
+    heap_max_steepening : float, degrees
+        The heap seen whole also has straight flanks: its lower flank (20-40 % of
+        its height span) at most this steeper than its crown (its top 40 %); a
+        convex rock steepens more (``segmentation.decision``); 0 = off.
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
@@ -271,6 +275,7 @@ class RockSegmenter:
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
                  heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = math.radians(25.0),
                  heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
+                 heap_max_steepening: float = 18.0,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
                  loose_grain_cell: float = 0.0, loose_grain_max_steep: float = 0.15,
@@ -339,6 +344,7 @@ class RockSegmenter:
         self.heap_band_min_slope = float(heap_band_min_slope)  # radians (degrees in the config)
         self.heap_band_max_slope = float(heap_band_max_slope)
         self.heap_grain_size = float(heap_grain_size)  # metres
+        self.heap_max_steepening = float(heap_max_steepening)  # degrees (compared with the table's degrees)
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
         self.loose_grain_cell = float(loose_grain_cell)  # metres
@@ -647,7 +653,8 @@ class RockSegmenter:
             min_steep_fraction=self.min_steep_fraction, heap_min_slope=math.degrees(self.heap_min_slope),
             heap_max_base_ratio=self.heap_max_base_ratio, heap_band_min_slope=math.degrees(self.heap_band_min_slope),
             heap_band_max_slope=math.degrees(self.heap_band_max_slope), heap_band_min_width=self.loose_sheet_width,
-            heap_grain_size=self.heap_grain_size, resolution=th["resolution"],
+            heap_grain_size=self.heap_grain_size, heap_max_steepening=self.heap_max_steepening,
+            resolution=th["resolution"],
         )
 
     def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict, components=None,
