@@ -193,6 +193,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight import _kernels
+from rocksight.geometry.order_stats import median, percentile
 
 # The decision's criteria in the order a reason is reported (the first failing one is the reason).
 CRITERIA = ("not_protruding", "floating", "incoherent", "cylinder", "heap")
@@ -559,7 +560,7 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
             ak = a[keep]
             coef = np.linalg.solve(ak.T @ ak, ak.T @ w[keep])  # normal equations: well posed on centred metres
             r = w - a @ coef
-            sigma = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
+            sigma = 1.4826 * median(np.abs(r[keep] - median(r[keep])))
             if not sigma > 0:
                 break
             again = np.abs(r) <= 2.5 * sigma
@@ -575,7 +576,7 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
         gu = coef[1] + 2.0 * coef[3] * u[sheet] + coef[4] * v[sheet]
         gv = coef[2] + coef[4] * u[sheet] + 2.0 * coef[5] * v[sheet]
         slope = np.degrees(np.arctan(np.hypot(gu, gv)))
-        p10, p90 = np.percentile(slope, (10.0, 90.0))
+        p10, p90 = percentile(slope, 10.0), percentile(slope, 90.0)
         if p10 < lo or p90 > hi:
             continue
         width = _horizontal_extents(uv[sheet], np.zeros(int(sheet.sum()), dtype=np.int64), 1)[0][0]
@@ -631,7 +632,7 @@ def _stands_out_locally(uv: np.ndarray, r: np.ndarray, keep: np.ndarray, sigmas:
         ref = res[inl & has]
         if ref.size == 0:
             return out, out
-        sigma = 1.4826 * float(np.median(np.abs(ref - np.median(ref))))
+        sigma = 1.4826 * median(np.abs(ref - median(ref)))
         if not sigma > 0:
             return out, out
         again = has & (np.abs(res) <= 2.5 * sigma)
