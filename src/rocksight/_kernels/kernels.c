@@ -1694,6 +1694,7 @@ RS_EXPORT int rs_grouped_quantiles(const double *values, const void *labels, int
     uint64_t *keys = (uint64_t *)big_alloc(sizeof(uint64_t) * (size_t)(n ? n : 1));
     const int32_t *l32 = (const int32_t *)labels;
     const int64_t *l64 = (const int64_t *)labels;
+    int64_t *by_rank = NULL;
     int rc = 0;
     if (!start || !fill || !keys) {
         rc = -1;
@@ -1711,15 +1712,31 @@ RS_EXPORT int rs_grouped_quantiles(const double *values, const void *labels, int
     memcpy(fill, start, sizeof(int64_t) * (size_t)k);
     for (int64_t i = 0; i < n; ++i) keys[fill[wide ? l64[i] : l32[i]]++] = order_key(values[i]);
     const uint64_t neg_zero = order_key(-0.0), pos_zero = order_key(0.0);
+    /* the ranks asked in ascending order (by insertion: a handful): each selection then searches only above
+     * the last one (a[0, r) <= a[r] <= a[r + 1, m) once a[r] is selected) */
+    by_rank = (int64_t *)malloc(sizeof(int64_t) * (size_t)(nq ? nq : 1));
+    if (!by_rank) {
+        rc = -1;
+        goto done;
+    }
+    for (int64_t j = 0; j < nq; ++j) {
+        int64_t w = j;
+        while (w > 0 && qs[by_rank[w - 1]] > qs[j]) { by_rank[w] = by_rank[w - 1]; --w; }
+        by_rank[w] = j;
+    }
     for (int64_t g = 0; g < k && !rc; ++g) {
-        int64_t m = start[g + 1] - start[g];
+        int64_t m = start[g + 1] - start[g], above = 0;
         if (m == 0) continue;
         uint64_t *a = keys + start[g];
-        for (int64_t j = 0; j < nq && !rc; ++j) {
+        for (int64_t jj = 0; jj < nq && !rc; ++jj) {
+            const int64_t j = by_rank[jj];
             double fr = floor(qs[j] * (double)(m - 1)); /* numpy: floor(q * (counts - 1)) */
             int64_t r = (int64_t)fr;
             if (!(fr >= 0.0) || r >= m) { rc = 1; break; }
-            select_u64(a, m, r);
+            if (r >= above) { /* (a rank already selected is in place) */
+                select_u64(a + above, m - above, r - above);
+                above = r + 1;
+            }
             uint64_t key = a[r];
             if (key == UINT64_MAX) { rc = 1; break; } /* a NaN: which one numpy keeps depends on its sort */
             if (key == neg_zero || key == pos_zero) { /* the other zero there too: likewise */
@@ -1735,5 +1752,6 @@ done:
     free(start);
     free(fill);
     free(keys);
+    free(by_rank);
     return rc;
 }
