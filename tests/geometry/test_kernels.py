@@ -56,28 +56,19 @@ def test_radius_pairs_are_the_trees_pairs_in_canonical_order(name, request):
 @needs_kernels
 @pytest.mark.parametrize("name", list(_clouds()))
 def test_knn_distances_are_the_trees(name):
+    """All k, and (head) only the head nearest ascending and the k-th: the tree's distances, the same bits."""
     xyz, _ = _clouds()[name]
     xyz = np.ascontiguousarray(xyz)
     query = xyz[:: max(1, len(xyz) // 500)].copy()
-    for k in (1, 4, 31):
-        d2 = _kernels.knn_sq_distances(xyz, query, k, 0.37)
+    for k, head in ((1, 0), (4, 0), (31, 4), (5, 4), (9, 1)):
         dist, _ = cKDTree(xyz).query(query, k=k)
-        np.testing.assert_array_equal(np.sqrt(d2), np.asarray(dist).reshape(len(query), k))
-
-
-@needs_kernels
-@pytest.mark.parametrize("name", list(_clouds()))
-def test_knn_head_is_those_columns_of_the_full_answer(name):
-    """head: the head nearest ascending and the k-th, the same bits as those columns of all k sorted."""
-    xyz, _ = _clouds()[name]
-    xyz = np.ascontiguousarray(xyz)
-    query = xyz[:: max(1, len(xyz) // 500)].copy()
-    for k, head in ((31, 4), (5, 4), (9, 1)):
-        full = _kernels.knn_sq_distances(xyz, query, k, 0.37)
-        part = _kernels.knn_sq_distances(xyz, query, k, 0.37, head=head)
-        assert part.shape == (len(query), head + 1)
-        np.testing.assert_array_equal(part[:, :head], full[:, :head])
-        np.testing.assert_array_equal(part[:, head], full[:, k - 1])
+        dist = np.asarray(dist).reshape(len(query), k)
+        np.testing.assert_array_equal(np.sqrt(_kernels.knn_sq_distances(xyz, query, k, 0.37)), dist)
+        if head:
+            part = np.sqrt(_kernels.knn_sq_distances(xyz, query, k, 0.37, head=head))
+            assert part.shape == (len(query), head + 1)
+            np.testing.assert_array_equal(part[:, :head], dist[:, :head])
+            np.testing.assert_array_equal(part[:, head], dist[:, k - 1])
     # head >= k: the full answer
     assert _kernels.knn_sq_distances(xyz, query, 4, 0.37, head=4).shape == (len(query), 4)
 
@@ -606,8 +597,8 @@ def test_axis_sq_is_the_numpy_paths_bits(monkeypatch):
 
 
 def test_order_stats_are_numpys_values():
-    """median and percentile: numpy's values bit for bit (ties, integers, tiny and large scales, NaN)."""
-    from rocksight.geometry.order_stats import median, percentile
+    """median, percentile and unique: numpy's values bit for bit (ties, integers, tiny and large scales, NaN)."""
+    from rocksight.geometry.order_stats import median, percentile, unique
     rng = np.random.default_rng(0)
     for trial in range(400):
         n = int(rng.integers(1, 200))
@@ -619,6 +610,7 @@ def test_order_stats_are_numpys_values():
         assert median(a) == float(np.median(a))
         for q in (0.0, 5.0, 10.0, 12.5, 50.0, 90.0, 100.0, float(rng.uniform(0, 100))):
             assert percentile(a, q) == float(np.percentile(a, q))
+        np.testing.assert_array_equal(unique(a), np.unique(a))
     with_nan = np.array([1.0, np.nan, 3.0])
     assert np.isnan(median(with_nan)) and np.isnan(percentile(with_nan, 50.0))
     assert np.isnan(median(np.zeros(0)))

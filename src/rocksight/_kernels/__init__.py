@@ -113,7 +113,7 @@ def _bind(path: Path):
     lib.rs_circle_dist.argtypes = [p, p, p, p, i64, i64, p, p, p, p, p]
     lib.rs_circle_dist.restype = None
     lib.rs_pair_mask.restype = None
-    lib.rs_label_pairs.argtypes = [p, p, i64, p, p, i64, p, p, ctypes.c_int, p, p, p]
+    lib.rs_label_pairs.argtypes = [p, p, i64, p, p, i64, p, p, p, p, p]
     lib.rs_label_pairs.restype = None
     lib.rs_nearest_label.argtypes = [p, i64, p, p, i64, f64, p, p]
     lib.rs_nearest_label.restype = ctypes.c_int
@@ -436,35 +436,42 @@ def circle_dist(xc: np.ndarray, yc: np.ndarray, labels: np.ndarray, wt: np.ndarr
     return d, ss
 
 
-def pair_mask(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
-              where: np.ndarray | None) -> np.ndarray | None:
-    """(M,) bool: ``neighbors.pair_mask`` (the bits of ``both`` at both ends, of ``either`` at one end at least)."""
-    lib = _load()
+def _mask_args(pairs: np.ndarray, bits: np.ndarray, both: int, either: int, where: np.ndarray | None):
+    """(the arrays the pair-mask kernels read, their leading arguments: the pairs' two columns, their count, the
+    bit table, both, either, the where mask) -- the arrays kept by the caller while the kernel runs -- or None
+    where the kernels decline (none built, pairs not int32, bits not uint8, masks outside 0..255)."""
     pairs = np.asarray(pairs)
-    if lib is None or pairs.dtype != np.int32 or bits.dtype != np.uint8 or not (0 <= both < 256 and 0 <= either < 256):
+    if _load() is None or pairs.dtype != np.int32 or bits.dtype != np.uint8 or not (0 <= both < 256 and
+                                                                                     0 <= either < 256):
         return None
     i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
     table = np.ascontiguousarray(bits)
     mask = None if where is None else np.ascontiguousarray(where, dtype=bool)
-    keep = np.empty(len(i), dtype=bool)
-    lib.rs_pair_mask(_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
-                     None if mask is None else _ptr(mask), _ptr(keep))
+    return (i, j, table, mask), (_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
+                                 None if mask is None else _ptr(mask))
+
+
+def pair_mask(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
+              where: np.ndarray | None) -> np.ndarray | None:
+    """(M,) bool: ``neighbors.pair_mask`` (the bits of ``both`` at both ends, of ``either`` at one end at least)."""
+    found = _mask_args(pairs, bits, both, either, where)
+    if found is None:
+        return None
+    arrays, args = found
+    keep = np.empty(len(arrays[0]), dtype=bool)
+    _load().rs_pair_mask(*args, _ptr(keep))
     return keep
 
 
 def pair_select(pairs: np.ndarray, bits: np.ndarray, both: int, either: int,
                 where: np.ndarray | None) -> np.ndarray | None:
     """(K, 2) int32, each column contiguous: the pairs :func:`pair_mask` keeps, in their order (one pass), or None."""
-    lib = _load()
-    pairs = np.asarray(pairs)
-    if lib is None or pairs.dtype != np.int32 or bits.dtype != np.uint8 or not (0 <= both < 256 and 0 <= either < 256):
+    found = _mask_args(pairs, bits, both, either, where)
+    if found is None:
         return None
-    i, j = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
-    table = np.ascontiguousarray(bits)
-    mask = None if where is None else np.ascontiguousarray(where, dtype=bool)
-    out = np.empty((2, len(i)), dtype=np.int32)  # pages never written cost nothing
-    k = lib.rs_pair_select(_ptr(i), _ptr(j), len(i), _ptr(table), int(both), int(either),
-                           None if mask is None else _ptr(mask), _ptr(out[0]), _ptr(out[1]))
+    arrays, args = found
+    out = np.empty((2, len(arrays[0])), dtype=np.int32)  # pages never written cost nothing
+    k = _load().rs_pair_select(*args, _ptr(out[0]), _ptr(out[1]))
     return out[:, :k].T
 
 
@@ -530,7 +537,7 @@ def label_pairs(pairs: np.ndarray, labels: np.ndarray,
     # room for every pair in each output (pages never written cost nothing), filled while counting
     same, same_label = np.empty(len(i), dtype=np.int64), np.empty(len(i), dtype=np.int32)
     both = np.empty(len(i), dtype=np.int64)
-    lib.rs_label_pairs(_ptr(i), _ptr(j), len(i), _ptr(lab), _ptr(ok), n, _ptr(code), _ptr(counts), 1, _ptr(same),
+    lib.rs_label_pairs(_ptr(i), _ptr(j), len(i), _ptr(lab), _ptr(ok), n, _ptr(code), _ptr(counts), _ptr(same),
                        _ptr(same_label), _ptr(both))
     return same[:counts[0]], same_label[:counts[0]], both[:counts[1]]
 

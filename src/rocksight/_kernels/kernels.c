@@ -687,7 +687,7 @@ RS_EXPORT int64_t rs_seed_rounds(const double *xyz, const int64_t *cand, const i
     uint8_t *alive = (uint8_t *)malloc((size_t)m);
     int64_t *start = (int64_t *)calloc((size_t)n_comp + 1, sizeof(int64_t));
     int64_t *member = (int64_t *)malloc(sizeof(int64_t) * (size_t)m); /* the candidates by component */
-    int64_t *chosen = (int64_t *)malloc(sizeof(int64_t) * (size_t)(k > 0 ? k : 1));
+    int64_t *chosen = (int64_t *)malloc(sizeof(int64_t) * (size_t)k);
     if (!alive || !start || !member || !chosen) {
         free(alive); free(start); free(member); free(chosen);
         return -1;
@@ -813,7 +813,7 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
 typedef struct {
     Grid *g;           /* RS_LEVELS grids: [0] shared (read only), the coarser ones this job's own */
     const double *xyz, *query;
-    int64_t n, k, head, a0, a1; /* the queries [a0, a1); head: see rs_knn_d2 */
+    int64_t n, k, head, a0, a1; /* the queries [a0, a1); head: see rs_knn_d2 (0, or 0 < head < k) */
     const double *bounds;
     double *d2;
     int rc;
@@ -842,7 +842,7 @@ static void *knn_queries(void *arg) {
             if (!top && 4 * grid_population(G, p) < k) continue;
             if (knn_in_grid(G, job->xyz, p, k, top ? -1 : 2, best)) break;
         }
-        if (head > 0 && head < k) { /* the head smallest, ascending, then the k-th: the max-heap's top */
+        if (head) { /* the head smallest, ascending, then the k-th: the max-heap's top */
             double *row = job->d2 + (head + 1) * a;
             int64_t filled = 0;
             for (int64_t u = 0; u < k; ++u) { /* insertion into row[0, head) of each value smaller than its last */
@@ -1318,11 +1318,11 @@ RS_EXPORT int64_t rs_pair_select(const int32_t *pi, const int32_t *pj, int64_t m
 }
 
 /* The pairs (i, j) grouped by their ends' labels (label (n,) int32, -1 for none) and flags (flag (n,) uint8):
- * counts[0] the pairs whose two ends hold the same label >= 0, counts[1] those whose two ends are both
- * flagged; with fill, also their indices (ascending) into same and both (sized by a first call without)
- * and the label into same_label. `code` (n,) int64 scratch: 2 (label + 1) + flag, one gather a pair end. */
+ * the indices (ascending) of the pairs whose two ends hold the same label >= 0 into same, that label into
+ * same_label, and those of the pairs whose two ends are both flagged into both (each with room for m);
+ * counts[0] and counts[1] how many. `code` (n,) int64 scratch: 2 (label + 1) + flag, one gather a pair end. */
 RS_EXPORT void rs_label_pairs(const int32_t *pi, const int32_t *pj, int64_t m, const int32_t *label,
-                              const uint8_t *flag, int64_t n, int64_t *code, int64_t *counts, int fill, int64_t *same,
+                              const uint8_t *flag, int64_t n, int64_t *code, int64_t *counts, int64_t *same,
                               int32_t *same_label, int64_t *both) {
     for (int64_t p = 0; p < n; ++p) code[p] = 2 * ((int64_t)label[p] + 1) + (flag[p] != 0);
     int64_t ns = 0, nb = 0;
@@ -1330,10 +1330,8 @@ RS_EXPORT void rs_label_pairs(const int32_t *pi, const int32_t *pj, int64_t m, c
         if (e + RS_AHEAD < m) RS_PREFETCH(code + pj[e + RS_AHEAD]);
         const int64_t x = code[pi[e]], y = code[pj[e]];
         const int in_same = ((x | 1) == (y | 1)) & (x >= 2), in_both = (int)(x & y & 1);
-        if (fill) {
-            if (in_same) { same[ns] = e; same_label[ns] = (int32_t)((x >> 1) - 1); }
-            if (in_both) both[nb] = e;
-        }
+        if (in_same) { same[ns] = e; same_label[ns] = (int32_t)((x >> 1) - 1); }
+        if (in_both) both[nb] = e;
         ns += in_same;
         nb += in_both;
     }

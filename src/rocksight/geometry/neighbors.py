@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rocksight import _kernels
-from rocksight.geometry.order_stats import median
+from rocksight.geometry.order_stats import median, unique
 
 if TYPE_CHECKING:
     from scipy import sparse
@@ -348,12 +348,6 @@ def select_pairs(pairs: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return out
 
 
-def _unique(values: np.ndarray) -> np.ndarray:
-    """``np.unique(values)`` of a 1-D integer array (sorted, distinct) without its masked-array check."""
-    s = np.sort(values)
-    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
-
-
 def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) -> np.ndarray:
     """(Q,) bool: False only where no target can be within ``distance`` of the query point (a grid test).
 
@@ -384,7 +378,7 @@ def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) ->
     if np.prod(dims.astype(np.float64)) >= 2**62:  # keys would overflow: keep everything
         return np.ones(len(query), dtype=bool)
     strides = np.cumprod(np.r_[1, dims[:-1]])
-    occupied = _unique(ct @ strides)
+    occupied = unique(ct @ strides)
     offsets = np.stack(np.meshgrid(*[[-1, 0, 1]] * query.shape[1], indexing="ij"), -1).reshape(-1, query.shape[1])
     near = (occupied[:, None] + (offsets @ strides)[None, :]).ravel()
     cells = int(np.prod(dims))
@@ -392,7 +386,7 @@ def near_target_mask(query: np.ndarray, targets: np.ndarray, distance: float) ->
         grid = np.zeros(cells, dtype=bool)
         grid[near] = True
         return grid[cq @ strides]
-    return np.isin(cq @ strides, _unique(near))
+    return np.isin(cq @ strides, unique(near))
 
 
 def nearest_labels(targets: np.ndarray, labels: np.ndarray, query: np.ndarray,
@@ -581,15 +575,19 @@ def pair_mask(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: int
     both, either : int, bit masks in 0..255
     where : (M,) bool, optional, and-ed in (e.g. the pairs passing the growth criteria)
     """
-    bits = np.asarray(bits)
-    if bits.dtype == bool:
-        bits = bits.view(np.uint8)
+    bits = _bit_table(bits)
     found = _kernels.pair_mask(pairs, bits, both, either, where)
     if found is not None:
         return found
     bi, bj = np.take(bits, pairs[:, 0]), np.take(bits, pairs[:, 1])
     keep = ((bi & bj & both) == both) & (((bi | bj) & either) == either)
     return keep & where if where is not None else keep
+
+
+def _bit_table(bits: np.ndarray) -> np.ndarray:
+    """(N,) uint8: the per-point bit field of :func:`pair_mask` (a bool mask is bit 1)."""
+    bits = np.asarray(bits)
+    return bits.view(np.uint8) if bits.dtype == bool else bits
 
 
 def pairs_where(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: int = 0,
@@ -599,9 +597,7 @@ def pairs_where(pairs: np.ndarray, bits: np.ndarray, *, both: int = 0, either: i
     The same pairs in the same order, each column contiguous; compiled, one pass with no mask, when the
     kernels are built. Parameters as :func:`pair_mask`.
     """
-    bits = np.asarray(bits)
-    if bits.dtype == bool:
-        bits = bits.view(np.uint8)
+    bits = _bit_table(bits)
     found = _kernels.pair_select(pairs, bits, both, either, where)
     if found is not None:
         return found

@@ -1,4 +1,4 @@
-"""Medians and percentiles of 1-D arrays: numpy's values, without numpy's masked-array module.
+"""Medians, percentiles and distinct values of 1-D arrays: numpy's values, without numpy's masked-array module.
 
 ``np.median``, ``np.percentile`` and a plain ``np.unique`` ask ``np.ma`` whether
 their input is masked, and the first such call in a process imports
@@ -52,3 +52,9 @@ def percentile(a, q: float) -> float:
     x, y = float(part[lo]), float(part[hi])
     diff = y - x  # numpy's _lerp
     return y - diff * (1.0 - gamma) if gamma >= 0.5 else x + diff * gamma
+
+
+def unique(values) -> np.ndarray:
+    """``np.unique(values)`` of a 1-D array with no NaN: its distinct values, sorted."""
+    s = np.sort(np.asarray(values).ravel())
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s

@@ -866,19 +866,7 @@ def _circle(xyz, labels, vecs, k: int, weights, across=None):
     ``_across(xyz, labels, vecs)`` when the caller has it."""
     wt = np.ones(len(labels)) if weights is None else weights
     x, y = _across(xyz, labels, vecs) if across is None else across
-    s = lambda v: np.bincount(labels, weights=v * wt, minlength=k)  # noqa: E731
-    fast = _kernels.circle_sums(x, y, labels, wt, k)  # the same sums in the same order, compiled when built
-    if fast is not None:
-        (n, sxx, sxy, syy, sx, sy, bx, by, br), x, y = fast
-    else:
-        n = np.bincount(labels, weights=wt, minlength=k)
-    w = np.maximum(n, 1.0)
-    if fast is None:
-        x = x - np.take(np.bincount(labels, weights=x * wt, minlength=k) / w, labels)
-        y = y - np.take(np.bincount(labels, weights=y * wt, minlength=k) / w, labels)
-        r2 = x * x + y * y
-        sxx, sxy, syy, sx, sy = s(x * x), s(x * y), s(y * y), s(x), s(y)
-        bx, by, br = s(x * r2), s(y * r2), s(r2)
+    (n, sxx, sxy, syy, sx, sy, bx, by, br), x, y = _circle_sums(x, y, labels, wt, k)
     a = np.stack([np.stack([sxx, sxy, sx], 1), np.stack([sxy, syy, sy], 1), np.stack([sx, sy, n], 1)], 1)
     b = -np.stack([bx, by, br], 1)
     ok = n >= 3
@@ -888,15 +876,36 @@ def _circle(xyz, labels, vecs, k: int, weights, across=None):
         sol[ok] = np.linalg.solve(a_ok, b[ok][..., None])[..., 0]
     cx, cy = -0.5 * sol[:, 0], -0.5 * sol[:, 1]
     radius = np.sqrt(np.maximum(cx**2 + cy**2 - sol[:, 2], 0.0))
+    d, ss = _circle_dist(x, y, labels, wt, k, cx, cy, radius)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.sqrt(ss / np.maximum(n, 1.0)) / radius
+    return np.where(ok, radius, np.nan), np.where(ok, rms, np.nan), d
+
+
+def _circle_sums(x, y, labels, wt, k: int):
+    """(9, k) the weighted n, sxx, sxy, syy, sx, sy, s(x r2), s(y r2), s(r2) of the coordinates centred on each
+    cluster's weighted mean, and those (N,), (N,) centred coordinates: by the compiled kernel when built (the
+    same sums in the same order)."""
+    fast = _kernels.circle_sums(x, y, labels, wt, k)
+    if fast is not None:
+        return fast
+    s = lambda v: np.bincount(labels, weights=v * wt, minlength=k)  # noqa: E731
+    n = np.bincount(labels, weights=wt, minlength=k)
+    w = np.maximum(n, 1.0)
+    x = x - np.take(np.bincount(labels, weights=x * wt, minlength=k) / w, labels)
+    y = y - np.take(np.bincount(labels, weights=y * wt, minlength=k) / w, labels)
+    r2 = x * x + y * y
+    return np.stack([n, s(x * x), s(x * y), s(y * y), s(x), s(y), s(x * r2), s(y * r2), s(r2)]), x, y
+
+
+def _circle_dist(x, y, labels, wt, k: int, cx, cy, radius):
+    """(N,) each point's distance from its cluster's circle minus the radius, and (k,) the weighted sums of its
+    squares: by the compiled kernel when built (the same bits)."""
     fast = _kernels.circle_dist(x, y, labels, wt, k, cx, cy, radius)
     if fast is not None:
-        d, ss = fast
-    else:
-        d = np.hypot(x - np.take(cx, labels), y - np.take(cy, labels)) - np.take(radius, labels)
-        ss = s(d * d)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rms = np.sqrt(ss / w) / radius
-    return np.where(ok, radius, np.nan), np.where(ok, rms, np.nan), d
+        return fast
+    d = np.hypot(x - np.take(cx, labels), y - np.take(cy, labels)) - np.take(radius, labels)
+    return d, np.bincount(labels, weights=(d * d) * wt, minlength=k)
 
 
 def _horizontal_extents(plane: np.ndarray, labels: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -213,7 +213,19 @@ def _relief_tolerance(grid_low: np.ndarray, surface: np.ndarray, valid: np.ndarr
     dev = dev[dev > 0]
     if dev.size < 10:
         return noise_tol
-    return max(noise_tol, min(relief_sigmas * float(median(dev)) / 0.6745, cap))
+    return max(noise_tol, min(relief_sigmas * median(dev) / 0.6745, cap))
+
+
+def _label_medians(lab: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """(n + 1,) the median of ``values`` over each label 1..n in ``lab`` (NaN where a label has none): one sort by
+    (label, value), then each run's middle element (the mean of the middle two for an even run)."""
+    order = np.lexsort((values, lab))
+    lab, values = lab[order], values[order]
+    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]]) if lab.size else np.zeros(0, dtype=np.int64)
+    counts = np.diff(np.r_[starts, len(lab)])
+    out = np.full(n + 1, np.nan)
+    out[lab[starts]] = 0.5 * (values[starts + (counts - 1) // 2] + values[starts + counts // 2])
+    return out
 
 
 def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, rise: float) -> np.ndarray:
@@ -244,19 +256,11 @@ def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, 
     main = int(np.argmax(size))
     ground = labels == main
     below = _smooth(grid_low, ground, 3.0 * sigma)  # the main ground continued under the islands
-    dev = (grid_low - below)[valid & ~ground]
-    lab = labels[valid & ~ground]
-    # per-island median deviation: sort by (island, deviation), take each island's middle element
-    order = np.lexsort((dev, lab))
-    lab, dev = lab[order], dev[order]
-    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
-    counts = np.diff(np.r_[starts, len(lab)])
-    med = 0.5 * (dev[starts + (counts - 1) // 2] + dev[starts + counts // 2])
+    island = valid & ~ground
     border = np.zeros(n + 1, dtype=bool)
     for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
         border[edge] = True
-    raised = np.zeros(n + 1, dtype=bool)
-    raised[lab[starts]] = med > rise
+    raised = _label_medians(labels[island], (grid_low - below)[island], n) > rise  # (NaN: no cell, not raised)
     raised &= ~border
     raised[0] = False
     return valid & ~raised[labels]
@@ -322,7 +326,7 @@ def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: n
     ground_res = residual[valid & np.isfinite(residual)]
     if ground_res.size < 10:
         return np.zeros_like(valid)
-    smooth = occupied & (np.nan_to_num(residual, nan=np.inf) < ratio * float(median(ground_res)))
+    smooth = occupied & (np.nan_to_num(residual, nan=np.inf) < ratio * median(ground_res))
     labels, n = _filters.label(smooth, structure=np.ones((3, 3), dtype=int))
     if n == 0:
         return np.zeros_like(valid)
@@ -333,15 +337,7 @@ def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: n
         return np.zeros_like(valid)
     patches = big[labels]
     below = _smooth(grid_low, valid & ~patches, 3.0 * sigma)  # the ground continued under the patches
-    lab = labels[patches]
-    dev = (grid_low - below)[patches]
-    order = np.lexsort((dev, lab))
-    lab, dev = lab[order], dev[order]
-    starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
-    counts = np.diff(np.r_[starts, len(lab)])
-    med = 0.5 * (dev[starts + (counts - 1) // 2] + dev[starts + counts // 2])
-    raised = np.zeros(n + 1, dtype=bool)
-    raised[lab[starts]] = med > tol
+    raised = _label_medians(labels[patches], (grid_low - below)[patches], n) > tol
     return raised[labels]
 
 
@@ -446,7 +442,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     occupied = np.isfinite(grid_low)
     # noise scale: spread of heights inside a cell (median over cells, mostly ground ones)
     enough = counts >= 5
-    spread = float(median((mid - low)[enough])) / 1.28 if enough.any() else 0.0
+    spread = median((mid - low)[enough]) / 1.28 if enough.any() else 0.0
     tol = max(3.0 * spread, 1e-6 * cell)
     # robust smooth lower surface: smooth the cell lows, leave out cells sticking out of the fit
     # (rocks, shrubs, trunks are peeled off from their edges inwards), repeat
@@ -494,7 +490,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # noise: the ground's spread below the surface, robustly (half-normal: median |h| = 0.674 sigma), so
     # points far under the surface (under canopies, behind trunks, multipath) do not inflate it
     below = -height[height < 0]
-    noise = float(median(below) / 0.6745) if below.size else spread
+    noise = median(below) / 0.6745 if below.size else spread
     if relief_tol > tol:
         # the band holds the ground's relief too: the robust scatter of the ground cells' points about the
         # surface (pebbles, clods, a collar) when it exceeds the noise, within the same cap

@@ -881,16 +881,8 @@ class RockSegmenter:
         th["reclaim_distance"] = reach
         k = int(clusters.max()) + 1
         rock = clusters >= 0
-        # The nearest rock point of an unlabelled point within reach is the only cluster it may join; it is
-        # asked only for the points whose owner matters (the annulus soil, then the candidates).
         free = ~rock
         rock_idx = np.flatnonzero(rock)
-        rock_xyz, rock_of = xyz[rock_idx], clusters[rock_idx]
-        owner = np.full(len(xyz), -1, dtype=np.int32)
-
-        def find_owners(idx):  # owner[idx]: the cluster of the nearest rock point within reach (-1: none)
-            owner[idx] = nearest_labels(rock_xyz, rock_of, xyz[idx], reach)[1]
-
         a, b = horizontal_axes(up)  # horizontal coordinates in the ground frame
         plane = np.stack([xyz @ a, xyz @ b], axis=1)
         chroma = color[:, :2]
@@ -911,12 +903,16 @@ class RockSegmenter:
         ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
         # candidates: unlabelled points of seed colour within reach -- in the support band down to its lower
         # edge (the foot at the burial line: noise puts half of it below the ground's median) and above it
-        # (fragments the smoothness criterion cut off); their owners are asked with the annulus soil's (one query)
+        # (fragments the smoothness criterion cut off)
         floor = -self.support_sigmas * th["ground_noise"]
         cand = free & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
         asked = np.zeros(len(xyz), dtype=bool)
         asked[soil_idx[ring]] = True
-        find_owners(np.concatenate([soil_idx[ring], np.flatnonzero(cand & ~asked)]))
+        # the nearest rock point of an unlabelled point within reach is the only cluster it may join (-1: none);
+        # asked only for the points whose owner matters, the annulus soil and the candidates, in one query
+        owner = np.full(len(xyz), -1, dtype=np.int32)
+        idx = np.concatenate([soil_idx[ring], np.flatnonzero(cand & ~asked)])
+        owner[idx] = nearest_labels(xyz[rock_idx], clusters[rock_idx], xyz[idx], reach)[1]
         ring &= owner[soil_idx] < 0
         soil_idx, soil_of = soil_idx[ring], nc[ring]
         top = rock & ~support & known
@@ -927,7 +923,7 @@ class RockSegmenter:
         th["reclaim_clusters"] = int(ok.sum())
         if not ok.any():  # every rock's soil has its colour (or too few points): nothing to reclaim
             return clusters
-        # (an owner whose colour models overlap takes none)
+        # a candidate joins only an owner whose colour models separate
         cand &= owner >= 0
         cand[cand] = ok[owner[cand]]
         ci = np.flatnonzero(cand)
