@@ -38,6 +38,19 @@ def test_convolve_is_scipys(seed):
 
 
 @pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("size", [1, 4, 9, 71])
+def test_uniform_filter1d_is_scipys(seed, size):
+    values, valid = _grid(seed)
+    stack = np.stack([values, valid.astype(np.float64)])
+    for axis in (1, 2, -1):
+        for mode in ("constant", "nearest"):
+            ours = f.uniform_filter1d(stack, size, axis=axis, mode=mode)
+            theirs = ndi.uniform_filter1d(stack, size, axis=axis, mode=mode)
+            assert ours.dtype == theirs.dtype
+            np.testing.assert_array_equal(ours, theirs)
+
+
+@pytest.mark.parametrize("seed", range(4))
 def test_distance_transform_indices_and_label_are_scipys(seed):
     _, valid = _grid(seed)
     hole = ~valid

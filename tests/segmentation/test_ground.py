@@ -1,8 +1,10 @@
 """Support-surface estimate (the protrusion prior) on shapes with known heights."""
 
 import numpy as np
+import pytest
 
-from rocksight.segmentation.ground import ground_model, up_direction
+from rocksight.segmentation import ground
+from rocksight.segmentation.ground import _local_plane, _smooth, ground_model, up_direction
 
 
 def _sloped_ground_with_block(rng, slope=0.05, noise=0.005):
@@ -147,3 +149,53 @@ def test_a_terrace_reaching_the_border_stays_ground():
     m = ground_model(xyz, normals, cell=0.1, window=0.15, island_height=0.05)
     away = np.abs(xy[:, 0] - 0.5) > 0.4
     assert np.percentile(np.abs(m.height[away]), 95) < 0.03
+
+
+@pytest.mark.parametrize("scale", [3.0, 7.5, 27.0])
+def test_the_local_plane_is_exact_on_a_plane_with_gaps(scale):
+    rows, cols = np.mgrid[0:40, 0:61]
+    plane = 0.13 * cols - 0.05 * rows + 3.0
+    valid = np.ones(plane.shape, dtype=bool)
+    valid[10:20, 20:35] = False  # a peeled rock
+    valid[:, 50:] = False  # beyond the scan
+    scanned = cols < 50  # where there are points: the ground and the rock's gap, up to the scan's edge
+    fit = _local_plane(np.where(valid, plane, np.nan), valid, scale)
+    np.testing.assert_allclose(fit[scanned], plane[scanned], atol=1e-9)
+    # the surface (plane + the smoothed departures from it) too, at the edges and across the gap
+    surface = _smooth(np.where(valid, plane, np.nan), valid, scale / 3.0)
+    np.testing.assert_allclose(surface[scanned], plane[scanned], atol=1e-9)
+
+
+def test_sloping_ground_stays_ground_up_to_the_edges():
+    # a close-range view of a bed sloping 8 deg (1 cm cells, 15 cm window): a weighted mean at the upslope edge
+    # sits under the ground by ~ tan(8 deg) x 0.8 window = 1.7 cm, ten times the noise, and the peel would strip
+    # the slope from the top down; the local plane keeps all of it, the rock out
+    rng = np.random.default_rng(3)
+    xy = rng.uniform(-0.5, 0.5, (80000, 2))
+    z = np.tan(np.radians(8.0)) * xy[:, 0] + rng.normal(0.0, 0.001, len(xy))
+    rock = np.hypot(xy[:, 0] - 0.3, xy[:, 1]) < 0.1
+    z[rock] += 0.08 * np.sqrt(1.0 - (np.hypot(xy[rock, 0] - 0.3, xy[rock, 1]) / 0.1) ** 2)
+    normals = np.tile([0.0, 0.0, 1.0], (len(xy), 1))
+    model = ground_model(np.column_stack([xy, z]), normals, up=np.array([0.0, 0.0, 1.0]), cell=0.01, window=0.15)
+    ground = ~rock
+    assert np.mean(np.abs(model.height[ground]) < 3.0 * model.noise) > 0.97
+    assert model.noise < 0.002
+    top = rock & (np.hypot(xy[:, 0] - 0.3, xy[:, 1]) < 0.03)
+    assert abs(np.median(model.height[top]) - 0.08) < 0.01
+
+
+def test_the_local_plane_does_not_carry_a_steep_rise_beyond_its_cells():
+    # ground cells rising at 60 deg (ledges up a cliff, soil patches on a face) and, beyond them, cells with
+    # no ground (the face): the plane fitted to the ground cells is carried out to them at most at
+    # MAX_GROUND_SLOPE_DEG, loose ground's angle of repose, not at the cells' own 60 deg
+    rows, cols = np.mgrid[0:40, 0:30]
+    cell = 0.1
+    steep = np.tan(np.radians(60.0)) * cell * rows
+    valid = rows < 20
+    rise = np.tan(np.radians(ground.MAX_GROUND_SLOPE_DEG)) * cell
+    held = _local_plane(np.where(valid, steep, np.nan), valid, 9.0, rise)
+    free = _local_plane(np.where(valid, steep, np.nan), valid, 9.0)
+    beyond = (rows >= 25) & (rows < 30)
+    np.testing.assert_allclose(free[beyond], steep[beyond], atol=1e-9)  # unheld: the cells' own rise
+    assert np.all(held[beyond] < steep[beyond] - 0.5)  # held: the rise not carried on (1 m below, 0.5-1 m out)
+    assert np.all(np.diff(held[:, 15]) / cell < np.tan(np.radians(60.0)) - 0.3)

@@ -335,8 +335,10 @@ def _wide_slab(rng, centre=(1.0, 1.0), half=0.9, height=0.25, run=0.35, spacing=
 
 
 def test_a_wide_flat_rock_top_is_rock_not_ground():
-    # A flat top many ground windows wide holds the support surface's fit up: without the raised-island test
-    # (raised_islands=False) the whole top is "ground" and only the sides are rock; with it the top is rock.
+    # A flat top many ground windows wide held a weighted-mean support surface up (the whole top "ground", only
+    # the sides rock) until the raised-island test took such tops out. Beyond the mean's reach the surface is now
+    # the local plane through the ground round the slab (ground._smooth), which passes under the top as well:
+    # with the island test and without it, the top is rock.
     rng = np.random.default_rng(11)
     cloud, truth, _ = field_scene(rng, size=4.0, n_rocks=2, grass_tufts=0, trunk=False)
     slab = _wide_slab(rng)
@@ -347,8 +349,8 @@ def test_a_wide_flat_rock_top_is_rock_not_ground():
     top = is_slab & (scene.xyz[:, 2] > 0.24) & np.all(np.abs(scene.xyz[:, :2] - [1.0, 1.0]) < 0.8, axis=1)
     on = RockSegmenter().segment(scene, up=(0, 0, 1))
     off = RockSegmenter(raised_islands=False).segment(scene, up=(0, 0, 1))
-    assert off.label[top].mean() < 0.3  # the failure this is for
     assert on.label[top].mean() > 0.9
+    assert off.label[top].mean() > 0.9
     assert segmentation_scores(on.label[~is_slab], truth[~under]).recall >= 0.9  # the other rocks stay
 
 

@@ -72,6 +72,18 @@ def gaussian_filter(input, sigma, order=0, output=None, mode="reflect", cval=0.0
     return output
 
 
+def uniform_filter1d(input, size, axis=-1, output=None, mode="reflect", cval=0.0, origin=0):
+    """``scipy.ndimage.uniform_filter1d`` (a real input, a new output; otherwise scipy's)."""
+    input = np.asarray(input)
+    if (_nd_image is None or output is not None or not isinstance(mode, str) or mode not in _MODE_CODES
+            or input.dtype.kind not in _REAL or np.iscomplexobj(cval) or origin != 0 or int(size) < 1):
+        return _scipy("uniform_filter1d")(input, size, axis, output, mode, cval, origin)
+    axis = int(axis) % input.ndim
+    output = np.zeros(input.shape, dtype=input.dtype.name)
+    _nd_image.uniform_filter1d(input, int(size), axis, output, _MODE_CODES[mode], cval, 0)
+    return output
+
+
 def convolve(input, weights, output=None, mode="reflect", cval=0.0, origin=0, *, axes=None):
     """``scipy.ndimage.convolve`` (odd-sized weights of the input's rank, origin 0, a new output; else scipy's)."""
     input = np.asarray(input)

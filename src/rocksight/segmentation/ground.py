@@ -10,8 +10,10 @@ stands out of the ground surface. We estimate that surface robustly and use
 the height above it (``h``) to cut the growth graph at the ground line.
 
 The surface is fitted to the per-cell low (10th percentile) heights on a
-regular grid by normalised Gaussian convolution, repeatedly leaving out the
-cells that stick out of the current fit by more than 3 noise sigmas: rocks,
+regular grid -- a local plane three smoothing windows wide, so that sloping
+ground is followed to the data's edges and across gaps, plus the normalised
+Gaussian convolution of the departures from it (``_smooth``) -- repeatedly
+leaving out the cells that stick out of the current fit by more than 3 noise sigmas: rocks,
 shrubs and trunks are peeled off from their rims inwards until nothing
 changes (an iterative robust lower-surface fit, in the family of
 progressive-morphology and cloth filters). Cells far below the fit (stray
@@ -155,18 +157,117 @@ def horizontal_axes(up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(up, e1)
 
 
-def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float, fill: bool = True) -> np.ndarray:
-    """Normalised Gaussian convolution of ``values`` over the ``valid`` cells (fills the others).
+# The support surface's slope is followed at TREND_SCALE smoothing windows (see _smooth): a local plane that wide
+TREND_SCALE = 3.0
+# and its slope at most this: loose ground stands at most at its angle of repose (30-40 deg); where the ground cells
+# rise more steeply (ledges stepping up a cliff), the rise is not carried on beyond them (see _local_plane)
+MAX_GROUND_SLOPE_DEG = 40.0
 
-    Cells too far from any valid cell get the nearest value when ``fill``, NaN otherwise.
+
+def _smooth(values: np.ndarray, valid: np.ndarray, sigma_cells: float, fill: bool = True,
+            max_rise: float = np.inf) -> np.ndarray:
+    """The ground surface through the ``valid`` cells' ``values``: a local plane ``TREND_SCALE`` windows wide
+    (:func:`_local_plane`) plus the normalised Gaussian convolution (sigma ``sigma_cells``) of what departs from it.
+
+    The physical property: ground slopes -- a hillside, a talus apron, a close-range view of a sloping bed --
+    and a plain normalised convolution (a weighted mean) gives the surface's value only where the valid cells lie
+    symmetrically round a cell. At the edge of the data, beside a gap (a rock peeled out of the ground, its scan
+    shadow) it is the mean of the cells to one side: on ground sloping by s, biased by about s x the offset of
+    their centroid (0.8 sigma at an edge). The peel then strips sloping ground from its upslope edge down (a
+    close-range view on a 7.6 deg slope kept 4 % of its soil as ground) and the soil left above the surface grows
+    into the rock. The local plane follows the slope exactly, the mean only the relief about it; being three
+    windows wide it does not follow a rock's flank the way a plane at the window's own scale would (that lost
+    a dome: domes_0 IoU 0.80 -> 0.49).
+    Cells beyond the mean's reach take the local plane's value; cells beyond the plane's as well (no valid cell
+    within about 7 windows) get the nearest value when ``fill``, NaN otherwise.
     """
+    trend = _local_plane(values, valid, TREND_SCALE * sigma_cells, max_rise)
     w = _filters.gaussian_filter(valid.astype(np.float64), sigma_cells, mode="nearest")
-    v = _filters.gaussian_filter(np.where(valid, values, 0.0), sigma_cells, mode="nearest")
-    out = np.divide(v, w, out=np.full(values.shape, np.nan), where=w > 1e-6)
+    v = _filters.gaussian_filter(np.where(valid, values - trend, 0.0), sigma_cells, mode="nearest")
+    # beyond the mean's reach (under an object wider than a few windows) the local plane alone
+    out = np.divide(v, w, out=np.zeros(values.shape), where=w > 1e-6) + trend
     if fill and np.isnan(out).any():  # far from any valid cell: nearest valid value
         idx = _filters.distance_transform_edt(np.isnan(out), return_distances=False, return_indices=True)
         out = out[tuple(idx)]
     return out
+
+
+def _local_plane(values: np.ndarray, valid: np.ndarray, scale_cells: float, max_rise: float = np.inf) -> np.ndarray:
+    """(nv, nu): at every cell the value of the plane fitted by least squares to the ``valid`` cells' values round
+    it, weighted by a tent (two box windows) of standard deviation ``scale_cells``; NaN where no valid cell is in
+    reach, the weighted mean where the cells in reach do not span a plane (their spread under a cell across).
+
+    The sums are taken over blocks of about a third of the scale (a cell's weight is its block's): the moments of
+    c, c u, c v, c u^2, c v^2, c u v and of f, f u, f v (c the valid mask, f the values on it, u and v the cell's
+    column and row) summed per block, then box sums over the blocks, so a plane is still fitted exactly. Each
+    cell takes the planes of the four blocks round it, evaluated at the cell and blended bilinearly.
+    A plane's slope is held to ``max_rise`` (metres per cell) about its cells' weighted centroid: ground cells
+    rising more steeply than loose ground can stand (soil ledges stepping up a cliff face, 1-3 m apart in height)
+    would carry the plane up through the face beside them, and the face's foot would become "ground" (the
+    outcrop preset: IoU 0.85 held at 90 deg, 0.87 at 40 deg). The mean of the departures (``_smooth``) still
+    follows such cells where they are.
+    """
+    nv, nu = values.shape
+    b = max(int(round(scale_cells / 3.0)), 1)  # block side, cells
+    nbv, nbu = -(-nv // b), -(-nu // b)
+    u = np.arange(nu) - 0.5 * (nu - 1)
+    v = (np.arange(nv) - 0.5 * (nv - 1))[:, None]
+    c = valid.astype(np.float64)
+    f = np.where(valid, values, 0.0)
+    cu, cv, fu, fv = c * u, c * v, f * u, f * v
+    stack = np.zeros((9, nbv * b, nbu * b))
+    for k, m in enumerate((c, cu, cv, cu * u, cv * v, cu * v, f, fu, fv)):
+        stack[k, :nv, :nu] = m
+    if b > 1:  # the sums per block: b rows, then b columns added in turn
+        rows = stack.reshape(9, nbv, b, nbu * b)
+        stack = rows[:, :, 0]
+        for k in range(1, b):
+            stack = stack + rows[:, :, k]
+        cols = stack.reshape(9, nbv, nbu, b)
+        stack = cols[..., 0]
+        for k in range(1, b):
+            stack = stack + cols[..., k]
+    half = max(int(round(scale_cells / b * np.sqrt(1.5))), 1)  # two boxes of 2 half + 1: variance 2 half^2 / 3
+    for axis in (1, 2):  # two box windows along each axis (means: the normalisation cancels below)
+        for _ in range(2):
+            stack = _filters.uniform_filter1d(stack, 2 * half + 1, axis=axis, mode="constant")
+    s0, su, sv, suu, svv, suv, f0, fu, fv = stack
+    near = s0 > 0.5 / (2 * half + 1) ** 4  # a valid cell in reach (the window means of c)
+    s0 = np.where(near, s0, 1.0)
+    mu, mv, mf = su / s0, sv / s0, f0 / s0
+    cuu, cvv, cuv = suu / s0 - mu * mu, svv / s0 - mv * mv, suv / s0 - mu * mv
+    cfu, cfv = fu / s0 - mf * mu, fv / s0 - mf * mv
+    det = cuu * cvv - cuv * cuv
+    trace = cuu + cvv
+    planar = near & (0.5 * (trace - np.sqrt(np.maximum(trace * trace - 4.0 * det, 0.0))) >= 1.0)
+    det = np.where(planar, det, 1.0)
+    bu = np.where(planar, (cfu * cvv - cfv * cuv) / det, 0.0)
+    bv = np.where(planar, (cfv * cuu - cfu * cuv) / det, 0.0)
+    steep = np.hypot(bu, bv) / max_rise  # no support surface slopes more than MAX_GROUND_SLOPE_DEG
+    over = steep > 1.0
+    bu[over] /= steep[over]
+    bv[over] /= steep[over]
+    a0 = np.where(near, mf - bu * mu - bv * mv, 0.0)  # each block's plane: a0 + bu u + bv v
+    if b > 1:  # blended bilinearly between the four blocks round each cell (block centres at (k + 0.5) b - 0.5),
+        # over those in reach
+        (j0, j1, av), (i0, i1, au) = _block_blend(nv, b), _block_blend(nu, b)
+        coef = np.stack([near.astype(np.float64), a0, bu, bv])
+        coef[1:] *= coef[0]
+        coef = coef[:, j0] * (1.0 - av)[:, None] + coef[:, j1] * av[:, None]
+        reach, a0, bu, bv = coef[:, :, i0] * (1.0 - au) + coef[:, :, i1] * au
+        near = reach > 1e-9
+        reach = np.where(near, reach, 1.0)
+        a0, bu, bv = a0 / reach, bu / reach, bv / reach
+    return np.where(near, a0 + bu * u + bv * v, np.nan)
+
+
+def _block_blend(n: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each of ``n`` cells in blocks of ``b``: the two blocks whose centres bracket it and the second one's
+    linear weight (clamped at the ends)."""
+    nb = -(-n // b)
+    x = np.clip((np.arange(n) + 0.5) / b - 0.5, 0.0, nb - 1.0)
+    k0 = np.minimum(np.floor(x).astype(np.int64), max(nb - 2, 0))
+    return k0, np.minimum(k0 + 1, nb - 1), x - k0
 
 
 def _cell_major_order(cell: np.ndarray, z: np.ndarray, n_cells: int) -> np.ndarray:
@@ -228,7 +329,8 @@ def _label_medians(lab: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, rise: float) -> np.ndarray:
+def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, rise: float,
+                         max_rise: float = np.inf) -> np.ndarray:
     """``valid`` without the raised islands: the flat tops of objects wider than the smoothing window.
 
     The physical property: the support surface is the lowest surface under
@@ -255,7 +357,7 @@ def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, 
     size[0] = 0
     main = int(np.argmax(size))
     ground = labels == main
-    below = _smooth(grid_low, ground, 3.0 * sigma)  # the main ground continued under the islands
+    below = _smooth(grid_low, ground, 3.0 * sigma, max_rise=max_rise)  # the main ground continued under the islands
     island = valid & ~ground
     border = np.zeros(n + 1, dtype=bool)
     for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
@@ -301,7 +403,7 @@ def _cell_plane_residual(u: np.ndarray, v: np.ndarray, z: np.ndarray, flat: np.n
 
 
 def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: np.ndarray, residual: np.ndarray,
-                            sigma: float, tol: float, ratio: float, min_cells: int) -> np.ndarray:
+                            sigma: float, tol: float, ratio: float, min_cells: int, max_rise: float = np.inf) -> np.ndarray:
     """(nv, nu) bool: the smooth object tops on a rough bed, which the support surface must pass under.
 
     The physical property: a bed of cobbles or pebbles is rough at the cobble scale -- within one cell its points
@@ -336,15 +438,16 @@ def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: n
     if not big.any():
         return np.zeros_like(valid)
     patches = big[labels]
-    below = _smooth(grid_low, valid & ~patches, 3.0 * sigma)  # the ground continued under the patches
+    below = _smooth(grid_low, valid & ~patches, 3.0 * sigma, max_rise=max_rise)  # the ground continued under them
     raised = _label_medians(labels[patches], (grid_low - below)[patches], n) > tol
     return raised[labels]
 
 
-def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, iterations: int) -> np.ndarray:
+def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, iterations: int,
+          max_rise: float = np.inf) -> np.ndarray:
     """(nv, nu) bool: the ground cells, peeling off cells whose low sticks out of the fit by more than ``tol``."""
     valid = occupied.copy()
-    surface = _smooth(grid_low, valid, sigma, fill=False)
+    surface = _smooth(grid_low, valid, sigma, fill=False, max_rise=max_rise)
     n_occupied, stalled = int(occupied.sum()), 0
     for _ in range(iterations):
         # NaN (far from any ground) compares False; isolated cells far *below* the fit (a few returns
@@ -361,7 +464,7 @@ def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, 
         stalled = stalled + 1 if changed <= 0.02 * n_occupied else 0
         if stalled >= 10:
             break
-        surface = _smooth(grid_low, valid, sigma, fill=False)
+        surface = _smooth(grid_low, valid, sigma, fill=False, max_rise=max_rise)
     return valid
 
 
@@ -417,6 +520,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     u, v, z = centred @ e1, centred @ e2, centred @ up
     span = max(np.ptp(u), np.ptp(v), cell)
     cell = max(cell, span / np.sqrt(max_cells))
+    rise = np.tan(np.radians(MAX_GROUND_SLOPE_DEG)) * cell  # metres per cell: the steepest support surface
     iu = np.floor((u - u.min()) / cell).astype(np.int64)
     iv = np.floor((v - v.min()) / cell).astype(np.int64)
     nu, nv = int(iu.max()) + 1, int(iv.max()) + 1
@@ -447,26 +551,26 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # robust smooth lower surface: smooth the cell lows, leave out cells sticking out of the fit
     # (rocks, shrubs, trunks are peeled off from their edges inwards), repeat
     sigma = max(window / cell, 1.0)
-    valid = _peel(grid_low, occupied, sigma, tol, iterations)
+    valid = _peel(grid_low, occupied, sigma, tol, iterations, rise)
     # the ground's own relief finer than the window (see _relief_tolerance): peel again at that tolerance
     cap = 0.5 * cell if max_relief_tolerance is None else float(max_relief_tolerance)
     relief_tol = tol if relief_sigmas <= 0 else _relief_tolerance(  # off (the default): no second fit to smooth
-        grid_low, _smooth(grid_low, valid, sigma, fill=False), valid, tol, relief_sigmas, cap)
+        grid_low, _smooth(grid_low, valid, sigma, fill=False, max_rise=rise), valid, tol, relief_sigmas, cap)
     if relief_tol > tol:
-        valid = _peel(grid_low, occupied, sigma, relief_tol, iterations)
+        valid = _peel(grid_low, occupied, sigma, relief_tol, iterations, rise)
     tops = None
     if smooth_top_ratio > 0:
         # smooth object tops on a rough bed (see _pass_under_smooth_tops): out of the ground, then peel again
         # from the fit that now passes under them (their rims, buried in the bed, stick out of it)
         residual = _cell_plane_residual(u, v, z, flat, nu * nv, SMOOTH_TOP_MIN_POINTS).reshape(nv, nu)
         tops = _pass_under_smooth_tops(grid_low, occupied, valid, residual, sigma, tol, smooth_top_ratio,
-                                       max(int(np.ceil((smooth_top_min_width / cell) ** 2)), 1))
+                                       max(int(np.ceil((smooth_top_min_width / cell) ** 2)), 1), rise)
         if tops.any():
-            valid = _peel(grid_low, occupied & ~tops, sigma, max(relief_tol, tol), iterations)
+            valid = _peel(grid_low, occupied & ~tops, sigma, max(relief_tol, tol), iterations, rise)
     resting = valid  # the ground things rest on: raised islands included (see GroundModel.rest_height)
     if island_height > 0:
-        valid = _drop_raised_islands(grid_low, valid, sigma, island_height)
-    surface = _smooth(grid_low, valid, sigma)
+        valid = _drop_raised_islands(grid_low, valid, sigma, island_height, rise)
+    surface = _smooth(grid_low, valid, sigma, max_rise=rise)
     # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
     fu = (u - u.min()) / cell - 0.5
     fv = (v - v.min()) / cell - 0.5
@@ -501,7 +605,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
             noise = max(noise, min(relief, cap))
     rest = height
     if resting is not valid and np.count_nonzero(resting != valid):
-        rest = z - at_points(_smooth(grid_low, resting, sigma)) - 1.28 * spread
+        rest = z - at_points(_smooth(grid_low, resting, sigma, max_rise=rise)) - 1.28 * spread
     on_top = np.take(tops.ravel(), flat) if tops is not None and tops.any() else None
     return GroundModel(up=up, height=height, noise=noise, cell=float(cell), rest_height=rest, smooth_top=on_top)
 
