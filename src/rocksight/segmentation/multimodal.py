@@ -142,6 +142,9 @@ class RockSegmenter:
         cells whose plane residual is under this x the ground cells' median);
         0 = off.
     smooth_top_min_width : float, metres
+    ground_relief_sigmas : float
+        The ground band also holds the ground's relief finer than the window
+        (``segmentation.ground.ground_model``'s ``relief_sigmas``); 0 = off.
     support_sigmas : float
         Points less than this many ground-noise sigmas above the surface are
         the support.
@@ -264,7 +267,7 @@ class RockSegmenter:
                  merge_distance: float = 0.10, merge_texture_ratio: float = 0.0, support_surface: bool = True,
                  min_protrusion: float = 0.0,
                  ground_window: float = 0.15, raised_islands: bool = True, smooth_tops: float = 0.5,
-                 smooth_top_min_width: float = 0.5,
+                 smooth_top_min_width: float = 0.5, ground_relief_sigmas: float = 0.0,
                  support_sigmas: float = 2.5, flank_hops: int = 2, flank_normal_angle: float = math.radians(40.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08, max_trimmed_axial: float = 0.02,
@@ -314,6 +317,9 @@ class RockSegmenter:
         self.raised_islands = bool(raised_islands)
         self.smooth_tops = float(smooth_tops)
         self.smooth_top_min_width = float(smooth_top_min_width)
+        if not ground_relief_sigmas >= 0:
+            raise ValueError(f"ground_relief_sigmas must be >= 0, got {ground_relief_sigmas!r}")
+        self.ground_relief_sigmas = float(ground_relief_sigmas)
         self.support_sigmas = float(support_sigmas)
         self.flank_hops = int(flank_hops)
         self.flank_normal_angle = float(flank_normal_angle)
@@ -560,7 +566,8 @@ class RockSegmenter:
         model = ground_model(xyz, feats.normals, up=up, cell=2.0 * th["radius"], window=window,
                              island_height=(max(th["radius"], _ISLAND_RISE_WINDOWS * window)
                                             if self.raised_islands else 0.0),
-                             smooth_top_ratio=self.smooth_tops, smooth_top_min_width=self.smooth_top_min_width)
+                             smooth_top_ratio=self.smooth_tops, smooth_top_min_width=self.smooth_top_min_width,
+                             relief_sigmas=self.ground_relief_sigmas)
         noise = max(model.noise, 1e-3 * th["radius"])
         # the band test on the neighbourhood mean height (the point and its radius-graph neighbours): single
         # points scattered above the band by range noise, or a slightly raised crust, do not form bridges
