@@ -318,14 +318,21 @@ def test_label_pairs_are_the_numpy_paths(monkeypatch):
         assert fast[0].size > 0 and fast[2].size > 0
 
 
-@needs_kernels
-def test_pair_masks_are_the_numpy_paths(monkeypatch):
+def _mask_inputs():
+    """The pair-mask tests' inputs: a field scene's radius pairs, a random 2-bit table per point, a random
+    ``where`` per pair, and the both / either / where cases."""
     rng = np.random.default_rng(9)
     pairs = neighbors.radius_pairs(_clouds()["scene"][0][:6000], 0.08)
     bits = rng.integers(0, 4, 6000).astype(np.uint8)
     where = rng.random(len(pairs)) < 0.5
-    cases = [{"both": 1}, {"both": 1, "either": 2}, {"both": 2, "either": 1, "where": where}, {"either": 3},
-             {"both": 1, "where": where}]
+    cases = [{"both": 1}, {"both": 1, "either": 2}, {"both": 2, "either": 1, "where": where}, {"either": 3}]
+    return pairs, bits, where, cases
+
+
+@needs_kernels
+def test_pair_masks_are_the_numpy_paths(monkeypatch):
+    pairs, bits, where, cases = _mask_inputs()
+    cases.append({"both": 1, "where": where})
     fast = [neighbors.pair_mask(pairs, bits, **case) for case in cases]
     fast.append(neighbors.pair_mask(pairs, bits == 1, both=1))  # a bool mask is bit 1
     monkeypatch.setattr(_kernels, "_LIB", False)
@@ -341,11 +348,7 @@ def test_pair_masks_are_the_numpy_paths(monkeypatch):
 
 @needs_kernels
 def test_pairs_where_are_the_masked_pairs_in_order_on_both_paths(monkeypatch):
-    rng = np.random.default_rng(9)
-    pairs = neighbors.radius_pairs(_clouds()["scene"][0][:6000], 0.08)
-    bits = rng.integers(0, 4, 6000).astype(np.uint8)
-    where = rng.random(len(pairs)) < 0.5
-    cases = [{"both": 1}, {"both": 1, "either": 2}, {"both": 2, "either": 1, "where": where}, {"either": 3}]
+    pairs, bits, _, cases = _mask_inputs()
     fast = [neighbors.pairs_where(pairs, bits, **case) for case in cases]
     fast.append(neighbors.pairs_where(pairs, bits == 1, both=1))  # a bool mask is bit 1
     monkeypatch.setattr(_kernels, "_LIB", False)

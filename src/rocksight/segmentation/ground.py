@@ -329,8 +329,8 @@ def _label_medians(lab: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, rise: float,
-                         max_rise: float = np.inf) -> np.ndarray:
+def _drop_raised_islands(grid_low: np.ndarray, valid: np.ndarray, sigma: float, rise: float, *,
+                         max_rise: float) -> np.ndarray:
     """``valid`` without the raised islands: the flat tops of objects wider than the smoothing window.
 
     The physical property: the support surface is the lowest surface under
@@ -403,7 +403,7 @@ def _cell_plane_residual(u: np.ndarray, v: np.ndarray, z: np.ndarray, flat: np.n
 
 
 def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: np.ndarray, residual: np.ndarray,
-                            sigma: float, tol: float, ratio: float, min_cells: int, max_rise: float = np.inf) -> np.ndarray:
+                            sigma: float, tol: float, ratio: float, min_cells: int, *, max_rise: float) -> np.ndarray:
     """(nv, nu) bool: the smooth object tops on a rough bed, which the support surface must pass under.
 
     The physical property: a bed of cobbles or pebbles is rough at the cobble scale -- within one cell its points
@@ -443,8 +443,8 @@ def _pass_under_smooth_tops(grid_low: np.ndarray, occupied: np.ndarray, valid: n
     return raised[labels]
 
 
-def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, iterations: int,
-          max_rise: float = np.inf) -> np.ndarray:
+def _peel(grid_low: np.ndarray, occupied: np.ndarray, sigma: float, tol: float, iterations: int, *,
+          max_rise: float) -> np.ndarray:
     """(nv, nu) bool: the ground cells, peeling off cells whose low sticks out of the fit by more than ``tol``."""
     valid = occupied.copy()
     surface = _smooth(grid_low, valid, sigma, fill=False, max_rise=max_rise)
@@ -520,7 +520,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     u, v, z = centred @ e1, centred @ e2, centred @ up
     span = max(np.ptp(u), np.ptp(v), cell)
     cell = max(cell, span / np.sqrt(max_cells))
-    rise = np.tan(np.radians(MAX_GROUND_SLOPE_DEG)) * cell  # metres per cell: the steepest support surface
+    max_rise = np.tan(np.radians(MAX_GROUND_SLOPE_DEG)) * cell  # metres per cell: the steepest support surface
     iu = np.floor((u - u.min()) / cell).astype(np.int64)
     iv = np.floor((v - v.min()) / cell).astype(np.int64)
     nu, nv = int(iu.max()) + 1, int(iv.max()) + 1
@@ -551,26 +551,26 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
     # robust smooth lower surface: smooth the cell lows, leave out cells sticking out of the fit
     # (rocks, shrubs, trunks are peeled off from their edges inwards), repeat
     sigma = max(window / cell, 1.0)
-    valid = _peel(grid_low, occupied, sigma, tol, iterations, rise)
+    valid = _peel(grid_low, occupied, sigma, tol, iterations, max_rise=max_rise)
     # the ground's own relief finer than the window (see _relief_tolerance): peel again at that tolerance
     cap = 0.5 * cell if max_relief_tolerance is None else float(max_relief_tolerance)
     relief_tol = tol if relief_sigmas <= 0 else _relief_tolerance(  # off (the default): no second fit to smooth
-        grid_low, _smooth(grid_low, valid, sigma, fill=False, max_rise=rise), valid, tol, relief_sigmas, cap)
+        grid_low, _smooth(grid_low, valid, sigma, fill=False, max_rise=max_rise), valid, tol, relief_sigmas, cap)
     if relief_tol > tol:
-        valid = _peel(grid_low, occupied, sigma, relief_tol, iterations, rise)
+        valid = _peel(grid_low, occupied, sigma, relief_tol, iterations, max_rise=max_rise)
     tops = None
     if smooth_top_ratio > 0:
         # smooth object tops on a rough bed (see _pass_under_smooth_tops): out of the ground, then peel again
         # from the fit that now passes under them (their rims, buried in the bed, stick out of it)
         residual = _cell_plane_residual(u, v, z, flat, nu * nv, SMOOTH_TOP_MIN_POINTS).reshape(nv, nu)
         tops = _pass_under_smooth_tops(grid_low, occupied, valid, residual, sigma, tol, smooth_top_ratio,
-                                       max(int(np.ceil((smooth_top_min_width / cell) ** 2)), 1), rise)
+                                       max(int(np.ceil((smooth_top_min_width / cell) ** 2)), 1), max_rise=max_rise)
         if tops.any():
-            valid = _peel(grid_low, occupied & ~tops, sigma, max(relief_tol, tol), iterations, rise)
+            valid = _peel(grid_low, occupied & ~tops, sigma, max(relief_tol, tol), iterations, max_rise=max_rise)
     resting = valid  # the ground things rest on: raised islands included (see GroundModel.rest_height)
     if island_height > 0:
-        valid = _drop_raised_islands(grid_low, valid, sigma, island_height, rise)
-    surface = _smooth(grid_low, valid, sigma, max_rise=rise)
+        valid = _drop_raised_islands(grid_low, valid, sigma, island_height, max_rise=max_rise)
+    surface = _smooth(grid_low, valid, sigma, max_rise=max_rise)
     # bilinear interpolation of the surface at the points (cell centres at (i + 0.5) * cell)
     fu = (u - u.min()) / cell - 0.5
     fv = (v - v.min()) / cell - 0.5
@@ -605,7 +605,7 @@ def ground_model(xyz: np.ndarray, normals: np.ndarray, *, cell: float, window: f
             noise = max(noise, min(relief, cap))
     rest = height
     if resting is not valid and np.count_nonzero(resting != valid):
-        rest = z - at_points(_smooth(grid_low, resting, sigma, max_rise=rise)) - 1.28 * spread
+        rest = z - at_points(_smooth(grid_low, resting, sigma, max_rise=max_rise)) - 1.28 * spread
     on_top = np.take(tops.ravel(), flat) if tops is not None and tops.any() else None
     return GroundModel(up=up, height=height, noise=noise, cell=float(cell), rest_height=rest, smooth_top=on_top)
 
