@@ -233,3 +233,20 @@ def test_segment_as_a_process_keeps_its_exit_codes_and_output(tmp_path, boulders
                           str(tmp_path / "bad_out.ply")], capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "bad.ply" in bad.stderr
     assert not (tmp_path / "bad_out.ply").exists()
+
+
+def test_segment_process_imports_no_numpy_random(tmp_path, boulders):
+    """The scale estimate's sample is an even spread, not a draw: ``rocksight segment`` leaves numpy.random
+    (a tenth of its imports) unloaded, on a cloud larger than the sample."""
+    import subprocess
+    import sys
+
+    cloud, _ = boulders
+    assert len(cloud) > 5000
+    src = tmp_path / "in.ply"
+    write_cloud(src, cloud)
+    script = ("import sys; from rocksight.cli import main\n"
+              f"code = main(['segment', {str(src)!r}, '-o', {str(tmp_path / 'out.ply')!r}])\n"
+              "print(code, 'numpy.random' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert done.stdout.split()[-2:] == ["0", "False"]

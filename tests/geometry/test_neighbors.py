@@ -85,6 +85,25 @@ def test_spacing_and_kth_distance_against_brute_force():
     assert spacing_and_kth_distance(xyz[:1], 5) == (0.0, 0.0)
 
 
+def test_the_scale_sample_is_spread_evenly_over_the_index_order():
+    from rocksight.geometry.neighbors import _sample, _spread_indices
+
+    for n in (5001, 6000, 15_000, 113_000, 10**7):
+        idx = _spread_indices(n, 5000)
+        assert idx[0] == 0 and idx[-1] < n and (np.diff(idx) > 0).all()  # distinct, ascending, in range
+        # three-gap theorem: at most three gap lengths, the largest under phi^2 times the mean
+        assert np.diff(idx).max() <= np.ceil(2.62 * n / 5000)
+        if n >= 3 * 5000:
+            assert len(idx) == 5000
+        else:
+            assert len(idx) >= 0.85 * min(n, 5000)
+    # every tenth of a scan-ordered cloud is asked in proportion (a random draw of 5000 misses by ~4 %)
+    counts = np.bincount(_spread_indices(113_000, 5000) * 10 // 113_000, minlength=10)
+    assert np.abs(counts - 500).max() <= 2
+    xyz = np.arange(30.0).reshape(10, 3)
+    assert _sample(xyz, None, 20) is xyz  # fewer points than the sample: all of them
+
+
 def test_pairs_grouped_by_first_index_and_selection_keeps_order():
     xyz = np.random.default_rng(5).uniform(0, 1, (3000, 3))
     pairs = radius_pairs(xyz, 0.08)

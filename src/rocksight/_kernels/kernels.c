@@ -761,8 +761,8 @@ static inline void keep_smallest(double *best, int64_t *found, int64_t k, double
  * in shells of growing Chebyshev distance up to max_shell (-1: no limit). A cell whose box is farther
  * than the k-th distance found so far is skipped; the search stops when the next shell is farther than
  * it. Returns 1 when done, 0 when max_shell was reached first. */
-static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_t k, int64_t max_shell,
-                       double *best) {
+static int knn_in_grid(const Grid *g, const double *xyz, const double *sx, const double *p, int64_t k,
+                       int64_t max_shell, double *best) {
     /* box distances are compared with a margin, (h / 1000)^2, far above their rounding (the cell
      * fractions' relative error, ~1e-16, times coordinates up to ~1e9 cells from the grid's corner) */
     const double h = g->h, margin = 1e-6 * h * h;
@@ -796,8 +796,12 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
                     }
                     int64_t cell = grid_find(g, x + g->dims[0] * (y + g->dims[1] * z));
                     if (cell < 0) continue;
-                    for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s)
-                        keep_smallest(best, &found, k, sq_dist(p, xyz + 3 * g->order[s]));
+                    if (sx) /* the coordinates copied in the grid's order: read in sequence */
+                        for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s)
+                            keep_smallest(best, &found, k, sq_dist(p, sx + 3 * s));
+                    else
+                        for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s)
+                            keep_smallest(best, &found, k, sq_dist(p, xyz + 3 * g->order[s]));
                 }
             }
         }
@@ -813,6 +817,7 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *p, int64_
 typedef struct {
     Grid *g;           /* RS_LEVELS grids: [0] shared (read only), the coarser ones this job's own */
     const double *xyz, *query;
+    const double *sx;           /* the points' coordinates in the order of grid [0] */
     int64_t n, k, head, a0, a1; /* the queries [a0, a1); head: see rs_knn_d2 (0, or 0 < head < k) */
     const double *bounds;
     double *d2;
@@ -840,7 +845,7 @@ static void *knn_queries(void *arg) {
             const Grid *G = &g[level];
             int top = level == RS_LEVELS - 1 || G->n_cells == 1;
             if (!top && 4 * grid_population(G, p) < k) continue;
-            if (knn_in_grid(G, job->xyz, p, k, top ? -1 : 2, best)) break;
+            if (knn_in_grid(G, job->xyz, level ? NULL : job->sx, p, k, top ? -1 : 2, best)) break;
         }
         if (head) { /* the head smallest, ascending, then the k-th: the max-heap's top */
             double *row = job->d2 + (head + 1) * a;
@@ -908,11 +913,15 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
     /* the queries split among the threads; each its own coarser grids (built when it needs them) */
     Grid own[RS_MAX_THREADS][RS_LEVELS];
     KnnJob jobs[RS_MAX_THREADS];
+    double *sx = rc ? NULL : (double *)malloc(sizeof(double) * 3 * (size_t)(n ? n : 1));
+    if (!rc && !sx) rc = 1;
+    if (sx)
+        for (int64_t s = 0; s < n; ++s) memcpy(sx + 3 * s, xyz + 3 * g[0].order[s], sizeof(double) * 3);
     int count = rc ? 0 : threads_for(q);
     memset(own, 0, sizeof(own));
     for (int t = 0; t < count; ++t) {
         own[t][0] = g[0];
-        jobs[t] = (KnnJob){own[t], xyz, query, n, k, head > 0 && head < k ? head : 0, t * q / count,
+        jobs[t] = (KnnJob){own[t], xyz, query, sx, n, k, head > 0 && head < k ? head : 0, t * q / count,
                            (t + 1) * q / count, bounds, d2, 0};
     }
     if (count) run_jobs(knn_queries, (char *)jobs, sizeof(KnnJob), count);
@@ -920,6 +929,7 @@ RS_EXPORT int rs_knn_d2(const double *xyz, int64_t n, const double *query, int64
         if (jobs[t].rc && !rc) rc = jobs[t].rc;
         for (int level = 1; level < RS_LEVELS; ++level) grid_free(&own[t][level]);
     }
+    free(sx);
     grid_free(&g[0]);
     return rc == 0 ? 0 : rc == 1 ? -1 : -2;
 }
@@ -1354,23 +1364,31 @@ typedef struct {
     int64_t n_nodes;
     double *sx;   /* (n, 3) coordinates in tree order */
     int32_t *sl;  /* (n,) labels in tree order */
-    int32_t *perm;
 } KdTree;
 
-/* Puts the k-th smallest (by coordinate d) of perm[a0, a1) at k, smaller ones before, larger after. */
-static void kd_select(int32_t *perm, const double *xyz, int d, int64_t a0, int64_t a1, int64_t k) {
+/* Puts the k-th smallest (by coordinate d) of the rows [a0, a1) of the tree's sx (with their labels) at k,
+ * smaller ones before, larger after: the rows themselves are moved (read in sequence, not through a
+ * permutation). */
+static void kd_select(KdTree *t, int d, int64_t a0, int64_t a1, int64_t k) {
+    double *sx = t->sx;
+    int32_t *sl = t->sl;
     while (a1 - a0 > 1) {
         int64_t mid = a0 + (a1 - a0) / 2;
-        double x0 = xyz[3 * perm[a0] + d], x1 = xyz[3 * perm[mid] + d], x2 = xyz[3 * perm[a1 - 1] + d];
+        double x0 = sx[3 * a0 + d], x1 = sx[3 * mid + d], x2 = sx[3 * (a1 - 1) + d];
         double pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
         int64_t i = a0, j = a1 - 1;
         while (i <= j) { /* Hoare partition around the pivot's value */
-            while (xyz[3 * perm[i] + d] < pivot) ++i;
-            while (xyz[3 * perm[j] + d] > pivot) --j;
+            while (sx[3 * i + d] < pivot) ++i;
+            while (sx[3 * j + d] > pivot) --j;
             if (i <= j) {
-                int32_t t = perm[i];
-                perm[i] = perm[j];
-                perm[j] = t;
+                for (int e = 0; e < 3; ++e) {
+                    double v = sx[3 * i + e];
+                    sx[3 * i + e] = sx[3 * j + e];
+                    sx[3 * j + e] = v;
+                }
+                int32_t l = sl[i];
+                sl[i] = sl[j];
+                sl[j] = l;
                 ++i;
                 --j;
             }
@@ -1381,14 +1399,15 @@ static void kd_select(int32_t *perm, const double *xyz, int d, int64_t a0, int64
     }
 }
 
-/* Builds the node over perm[a0, a1) and its subtree; returns its index. */
-static int32_t kd_build_node(KdTree *t, const double *xyz, int64_t a0, int64_t a1) {
+/* Builds the node over the rows [a0, a1) of the tree's sx and its subtree; returns its index. */
+static int32_t kd_build_node(KdTree *t, int64_t a0, int64_t a1) {
     int32_t id = (int32_t)t->n_nodes++;
     KdNode *node = &t->nodes[id];
-    for (int d = 0; d < 3; ++d) node->lo[d] = node->hi[d] = xyz[3 * t->perm[a0] + d];
+    const double *sx = t->sx;
+    for (int d = 0; d < 3; ++d) node->lo[d] = node->hi[d] = sx[3 * a0 + d];
     for (int64_t a = a0 + 1; a < a1; ++a)
         for (int d = 0; d < 3; ++d) {
-            double v = xyz[3 * t->perm[a] + d];
+            double v = sx[3 * a + d];
             if (v < node->lo[d]) node->lo[d] = v;
             if (v > node->hi[d]) node->hi[d] = v;
         }
@@ -1400,9 +1419,9 @@ static int32_t kd_build_node(KdTree *t, const double *xyz, int64_t a0, int64_t a
         if (node->hi[e] - node->lo[e] > node->hi[d] - node->lo[d]) d = e;
     if (a1 - a0 <= RS_LEAF || !(node->hi[d] > node->lo[d])) return id; /* few points, or all in one place */
     int64_t mid = a0 + (a1 - a0) / 2;
-    kd_select(t->perm, xyz, d, a0, a1, mid);
-    int32_t left = kd_build_node(t, xyz, a0, mid);
-    int32_t right = kd_build_node(t, xyz, mid, a1);
+    kd_select(t, d, a0, a1, mid);
+    int32_t left = kd_build_node(t, a0, mid);
+    int32_t right = kd_build_node(t, mid, a1);
     t->nodes[id].left = left;
     t->nodes[id].right = right;
     return id;
@@ -1539,18 +1558,14 @@ RS_EXPORT int rs_nearest_label(const double *xyz, int64_t n, const int32_t *labe
     KdTree t;
     memset(&t, 0, sizeof(t));
     t.nodes = (KdNode *)malloc(sizeof(KdNode) * (size_t)(2 * (n / (RS_LEAF / 2) + 2)));
-    t.perm = (int32_t *)malloc(sizeof(int32_t) * (size_t)n);
     t.sx = (double *)malloc(sizeof(double) * 3 * (size_t)n);
     t.sl = (int32_t *)malloc(sizeof(int32_t) * (size_t)n);
     int rc = 0;
-    if (!t.nodes || !t.perm || !t.sx || !t.sl) rc = -1;
+    if (!t.nodes || !t.sx || !t.sl) rc = -1;
     else {
-        for (int64_t i = 0; i < n; ++i) t.perm[i] = (int32_t)i;
-        kd_build_node(&t, xyz, 0, n);
-        for (int64_t s = 0; s < n; ++s) {
-            memcpy(t.sx + 3 * s, xyz + 3 * (int64_t)t.perm[s], sizeof(double) * 3);
-            t.sl[s] = labels[t.perm[s]];
-        }
+        memcpy(t.sx, xyz, sizeof(double) * 3 * (size_t)n);
+        memcpy(t.sl, labels, sizeof(int32_t) * (size_t)n);
+        kd_build_node(&t, 0, n);
         int64_t *order = (int64_t *)malloc(sizeof(int64_t) * (size_t)q);
         if (!order || query_order(query, q, 0.25 * bound, order)) {
             free(order);
@@ -1567,7 +1582,6 @@ RS_EXPORT int rs_nearest_label(const double *xyz, int64_t n, const int32_t *labe
         }
     }
     free(t.nodes);
-    free(t.perm);
     free(t.sx);
     free(t.sl);
     return rc;

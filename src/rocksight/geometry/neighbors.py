@@ -720,20 +720,43 @@ def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, s
     ----------
     xyz : (N, 3) float64, finite
     rng : numpy.random.Generator, optional
-        Picks the ``sample`` query points when N is larger (default seed 0, so
-        the result is deterministic).
+        Draws the ``sample`` query points when N is larger (default: an even
+        spread over the index order, deterministic; see ``_sample``).
     """
     return spacing_and_kth_distance(xyz, 1, rng=rng, sample=sample, tree=tree)[0]
 
 
 def _sample(xyz: np.ndarray, rng: np.random.Generator | None, sample: int) -> np.ndarray:
-    """The query points of the scale estimates: all of ``xyz``, or ``sample`` of them drawn by ``rng``.
+    """The query points of the scale estimates: all of ``xyz``, or about ``sample`` of them.
 
-    The drawn points are taken in index order (the estimates are medians, which the order does not change):
-    scan-ordered clouds then query the tree along its memory, about 1.5x faster than in random order.
+    Without ``rng``, the indices ``floor(N frac(i / phi))`` for ``i < sample`` (a golden-ratio Weyl
+    sequence, distinct ones, ascending): spread evenly over the cloud's index order, which in a scan or
+    a map is its order in space and time, so every part of the cloud is asked in proportion, with no
+    period for a scan pattern to alias with. Deterministic, and with no ``numpy.random`` to import (a
+    tenth of a ``rocksight segment`` process's import time). With ``rng``, ``sample`` drawn by it.
+    The points are taken in index order (the estimates are medians, which the order does not change):
+    scan-ordered clouds then query along their memory, about 1.5x faster than in random order.
     """
-    rng = np.random.default_rng(0) if rng is None else rng
-    return xyz if len(xyz) <= sample else xyz[np.sort(rng.choice(len(xyz), sample, replace=False))]
+    n = len(xyz)
+    if n <= sample:
+        return xyz
+    if rng is None:
+        return xyz[_spread_indices(n, sample)]
+    return xyz[np.sort(rng.choice(n, sample, replace=False))]
+
+
+_INV_PHI = (5.0 ** 0.5 - 1.0) / 2.0
+
+
+def _spread_indices(n: int, sample: int) -> np.ndarray:
+    """Distinct indices in [0, n), ascending: ``floor(n frac(i / phi))`` for ``i < sample`` (at most ``sample``).
+
+    By the three-gap theorem the fractions ``frac(i / phi)`` split [0, 1) into gaps of at most three
+    lengths, the smallest about ``1 / (phi^2 sample)``: for ``n >= 3 sample`` the indices are all distinct;
+    closer to ``sample`` some coincide and are taken once.
+    """
+    frac = np.mod(np.arange(sample, dtype=np.float64) * _INV_PHI, 1.0)
+    return np.unique(np.minimum((frac * n).astype(np.int64), n - 1))
 
 
 def _spacing_from(dist: np.ndarray) -> float:
@@ -758,7 +781,7 @@ def kth_neighbor_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator |
     ----------
     xyz : (N, 3) float64, finite
     k : int, >= 1 (clipped to N - 1)
-    rng : numpy.random.Generator, optional (default seed 0: deterministic)
+    rng : numpy.random.Generator, optional (default: an even deterministic spread, see ``_sample``)
     sample : int, query points used when N is larger
     """
     return spacing_and_kth_distance(xyz, k, rng=rng, sample=sample, tree=tree)[1]
@@ -772,7 +795,7 @@ def spacing_and_kth_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generato
     ----------
     xyz : (N, 3) float64, finite
     k : int, >= 1 (clipped to N - 1)
-    rng : numpy.random.Generator, optional (default seed 0: deterministic)
+    rng : numpy.random.Generator, optional (default: an even deterministic spread, see ``_sample``)
     sample : int, query points used when N is larger
     tree : cKDTree of ``xyz``, optional
 
