@@ -250,3 +250,18 @@ def test_segment_process_imports_no_numpy_random(tmp_path, boulders):
               "print(code, 'numpy.random' in sys.modules)")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
     assert done.stdout.split()[-2:] == ["0", "False"]
+
+
+def test_segment_labels_do_not_depend_on_the_point_order(tmp_path, boulders, capsys):
+    """The same cloud stored in another order (another tool's export, a re-saved map) gets the same labels:
+    the scale estimate samples points by their coordinates, and every later step is order-free."""
+    cloud, _ = boulders
+    perm = np.random.default_rng(11).permutation(len(cloud))
+    shuffled = ColoredCloud(cloud.xyz[perm], cloud.rgb[perm])
+    for name, c in (("a", cloud), ("b", shuffled)):
+        write_cloud(tmp_path / f"{name}.ply", c)
+        code, _, err = run(["segment", tmp_path / f"{name}.ply", "-o", tmp_path / f"{name}_out.ply"], capsys)
+        assert code == 0, err
+    a, b = read_cloud(tmp_path / "a_out.ply"), read_cloud(tmp_path / "b_out.ply")
+    assert a.attributes["label"].sum() > 0.05 * len(a)  # rock was found
+    np.testing.assert_array_equal(b.attributes["label"], a.attributes["label"][perm])

@@ -85,23 +85,29 @@ def test_spacing_and_kth_distance_against_brute_force():
     assert spacing_and_kth_distance(xyz[:1], 5) == (0.0, 0.0)
 
 
-def test_the_scale_sample_is_spread_evenly_over_the_index_order():
-    from rocksight.geometry.neighbors import _sample, _spread_indices
+def test_the_scale_sample_is_chosen_by_place_not_by_order():
+    from rocksight.geometry.neighbors import _sample, spatial_sample
 
-    for n in (5001, 6000, 15_000, 113_000, 10**7):
-        idx = _spread_indices(n, 5000)
-        assert idx[0] == 0 and idx[-1] < n and (np.diff(idx) > 0).all()  # distinct, ascending, in range
-        # three-gap theorem: at most three gap lengths, the largest under phi^2 times the mean
-        assert np.diff(idx).max() <= np.ceil(2.62 * n / 5000)
-        if n >= 3 * 5000:
-            assert len(idx) == 5000
-        else:
-            assert len(idx) >= 0.85 * min(n, 5000)
-    # every tenth of a scan-ordered cloud is asked in proportion (a random draw of 5000 misses by ~4 %)
-    counts = np.bincount(_spread_indices(113_000, 5000) * 10 // 113_000, minlength=10)
-    assert np.abs(counts - 500).max() <= 2
-    xyz = np.arange(30.0).reshape(10, 3)
-    assert _sample(xyz, None, 20) is xyz  # fewer points than the sample: all of them
+    xyz = np.random.default_rng(7).normal(size=(20_000, 3)) * [3.0, 3.0, 0.2]
+    idx = spatial_sample(xyz, 5000)
+    assert len(idx) == 5000 and (np.diff(idx) > 0).all() and idx[-1] < len(xyz)
+    perm = np.random.default_rng(8).permutation(len(xyz))
+    moved = spatial_sample(xyz[perm], 5000)
+    np.testing.assert_array_equal(np.sort(perm[moved]), idx)  # the same points, whatever the order
+    # spread at random in space: every tenth of the index order and every x-decile asked in proportion
+    for key in (idx * 10 // len(xyz), np.searchsorted(np.quantile(xyz[:, 0], np.linspace(0.1, 0.9, 9)), xyz[idx, 0])):
+        counts = np.bincount(key, minlength=10)
+        assert np.abs(counts - 500).max() < 5 * np.sqrt(500)
+    # unit-free and overflow-free: huge coordinates, a sign-of-zero change, millimetres
+    np.testing.assert_array_equal(spatial_sample(xyz + 5e6, 100), spatial_sample(xyz + 5e6, 100))
+    zero = np.zeros((8000, 3))
+    zero[:, 0] = np.arange(8000.0)
+    signed = zero.copy()
+    signed[:, 1] = -0.0
+    np.testing.assert_array_equal(spatial_sample(zero, 50), spatial_sample(signed, 50))
+    assert len(spatial_sample(xyz * 1000.0, 5000)) == 5000
+    small = xyz[:10]
+    assert _sample(small, None, 20) is small  # fewer points than the sample: all of them
 
 
 def test_pairs_grouped_by_first_index_and_selection_keeps_order():

@@ -720,19 +720,19 @@ def median_spacing(xyz: np.ndarray, *, rng: np.random.Generator | None = None, s
     ----------
     xyz : (N, 3) float64, finite
     rng : numpy.random.Generator, optional
-        Draws the ``sample`` query points when N is larger (default: an even
-        spread over the index order, deterministic; see ``_sample``).
+        Draws the ``sample`` query points when N is larger (default: the points
+        whose coordinates hash lowest, the same whatever the cloud's order; see ``_sample``).
     """
     return spacing_and_kth_distance(xyz, 1, rng=rng, sample=sample, tree=tree)[0]
 
 
 def _sample(xyz: np.ndarray, rng: np.random.Generator | None, sample: int) -> np.ndarray:
-    """The query points of the scale estimates: all of ``xyz``, or about ``sample`` of them.
+    """The query points of the scale estimates: all of ``xyz``, or ``sample`` of them.
 
-    Without ``rng``, the indices ``floor(N frac(i / phi))`` for ``i < sample`` (a golden-ratio Weyl
-    sequence, distinct ones, ascending): spread evenly over the cloud's index order, which in a scan or
-    a map is its order in space and time, so every part of the cloud is asked in proportion, with no
-    period for a scan pattern to alias with. Deterministic, and with no ``numpy.random`` to import (a
+    Without ``rng``, the ``sample`` points whose coordinates hash lowest (:func:`spatial_sample`): a
+    choice made by where the points are, not by their place in the file, so the same cloud stored in any
+    order (another tool's export, a re-saved map, a crop) gives the same scale, and with it the same
+    labels; spread at random over the cloud, deterministic, and with no ``numpy.random`` to import (a
     tenth of a ``rocksight segment`` process's import time). With ``rng``, ``sample`` drawn by it.
     The points are taken in index order (the estimates are medians, which the order does not change):
     scan-ordered clouds then query along their memory, about 1.5x faster than in random order.
@@ -741,22 +741,36 @@ def _sample(xyz: np.ndarray, rng: np.random.Generator | None, sample: int) -> np
     if n <= sample:
         return xyz
     if rng is None:
-        return xyz[_spread_indices(n, sample)]
+        return xyz[spatial_sample(xyz, sample)]
     return xyz[np.sort(rng.choice(n, sample, replace=False))]
 
 
-_INV_PHI = (5.0 ** 0.5 - 1.0) / 2.0
+def _mix64(h: np.ndarray) -> np.ndarray:
+    """splitmix64's finaliser on (N,) uint64, in place (numpy's uint64 arithmetic wraps)."""
+    h ^= h >> np.uint64(30)
+    h *= np.uint64(0xBF58476D1CE4E5B9)
+    h ^= h >> np.uint64(27)
+    h *= np.uint64(0x94D049BB133111EB)
+    h ^= h >> np.uint64(31)
+    return h
 
 
-def _spread_indices(n: int, sample: int) -> np.ndarray:
-    """Distinct indices in [0, n), ascending: ``floor(n frac(i / phi))`` for ``i < sample`` (at most ``sample``).
+def spatial_sample(xyz: np.ndarray, sample: int) -> np.ndarray:
+    """(min(N, sample),) int64 ascending: the indices of the points whose coordinates hash lowest.
 
-    By the three-gap theorem the fractions ``frac(i / phi)`` split [0, 1) into gaps of at most three
-    lengths, the smallest about ``1 / (phi^2 sample)``: for ``n >= 3 sample`` the indices are all distinct;
-    closer to ``sample`` some coincide and are taken once.
+    The hash mixes the bits of each point's three float64 coordinates (-0.0 taken as 0.0), so it is a
+    function of the point alone: reordering the cloud moves the indices but picks the same points
+    (coincident points hash alike: which of them is picked may change, not what is measured). A
+    pseudo-random sample in space, of any units and coordinates (no quantisation to overflow).
     """
-    frac = np.mod(np.arange(sample, dtype=np.float64) * _INV_PHI, 1.0)
-    return np.unique(np.minimum((frac * n).astype(np.int64), n - 1))
+    n = len(xyz)
+    if n <= sample:
+        return np.arange(n, dtype=np.int64)
+    bits = (np.asarray(xyz, dtype=np.float64) + 0.0).view(np.uint64)  # + 0.0: -0.0 -> 0.0
+    h = _mix64(bits[:, 0] ^ np.uint64(0x9E3779B97F4A7C15))
+    h = _mix64(h ^ bits[:, 1])
+    h = _mix64(h ^ bits[:, 2])
+    return np.sort(np.argpartition(h, sample - 1)[:sample])
 
 
 def _spacing_from(dist: np.ndarray) -> float:
@@ -781,7 +795,7 @@ def kth_neighbor_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generator |
     ----------
     xyz : (N, 3) float64, finite
     k : int, >= 1 (clipped to N - 1)
-    rng : numpy.random.Generator, optional (default: an even deterministic spread, see ``_sample``)
+    rng : numpy.random.Generator, optional (default: a sample by the points' coordinates, see ``_sample``)
     sample : int, query points used when N is larger
     """
     return spacing_and_kth_distance(xyz, k, rng=rng, sample=sample, tree=tree)[1]
@@ -795,7 +809,7 @@ def spacing_and_kth_distance(xyz: np.ndarray, k: int, *, rng: np.random.Generato
     ----------
     xyz : (N, 3) float64, finite
     k : int, >= 1 (clipped to N - 1)
-    rng : numpy.random.Generator, optional (default: an even deterministic spread, see ``_sample``)
+    rng : numpy.random.Generator, optional (default: a sample by the points' coordinates, see ``_sample``)
     sample : int, query points used when N is larger
     tree : cKDTree of ``xyz``, optional
 
