@@ -11,7 +11,7 @@ T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=
                        max_cylinder_axial=0.08, min_cylinder_roundness=0.3, max_trunk_axis_angle=25.0,
                        min_trunk_slenderness=2.0, min_log_slenderness=3.5, min_steep_fraction=0.12, heap_min_slope=15.0,
                        heap_max_base_ratio=0.5, max_round_axial=0.012, max_circle_rms=0.06,
-                       max_circle_noise=2.0)
+                       max_circle_noise=2.0, heap_max_color_overlap=0.5)
 
 # a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
 BOULDER = dict(points=2000.0, area=0.8, h05=0.02, rest_h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
@@ -22,7 +22,7 @@ BOULDER = dict(points=2000.0, area=0.8, h05=0.02, rest_h05=0.02, h50=0.2, h90=0.
                turn_median_deg=8.0, chroma_r=0.34, chroma_g=0.33, chroma_spread=0.01,
                trimmed_axial=0.04, trimmed_axis_up_deg=60.0, trimmed_length=0.7, trimmed_width=0.9,
                trimmed_roundness=0.45, trimmed_radius=0.5, trimmed_circle_rms=0.12,
-               trimmed_circle_noise=10.0)
+               trimmed_circle_noise=10.0, ground_color_overlap=0.9)
 
 
 def table(*rows):
@@ -99,6 +99,10 @@ CASES = {
     # loose material; a cone whose flank is 33 deg and whose crown is 28 deg is
     "heap_convex": (variant(steep_share=0.03, slope_median_deg=30.0, slope_flank_deg=45.0, slope_crown_deg=20.0),
                     variant(steep_share=0.03, slope_median_deg=30.0, slope_flank_deg=33.0, slope_crown_deg=28.0)),
+    # ... of its ground's colour (a soil mound, the bed's own gravel): a low rounded rock of another colour than the
+    # ground round it is not that ground's loose material
+    "heap_colour": (variant(steep_share=0.03, slope_median_deg=30.0, ground_color_overlap=0.2),
+                    variant(steep_share=0.03, slope_median_deg=30.0, ground_color_overlap=0.85)),
     # ... and a rock's top seen above flanks cut off clear of the ground is not loose material
     "heap_base": (variant(steep_share=0.03, slope_median_deg=30.0, h05=0.3),
                   variant(steep_share=0.03, slope_median_deg=30.0, h05=0.1)),

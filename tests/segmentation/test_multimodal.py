@@ -202,22 +202,28 @@ def _gravel_heap(rng, center, radius=0.6, height=0.2, spacing=0.012, albedo=(125
     return np.column_stack([x, y, z]), rgb.astype(np.uint8)
 
 
-def test_heaps_below_the_angle_of_repose_are_not_rock():
+@pytest.mark.parametrize("albedo, colour_test", [((140, 100, 60), 0.5), ((125, 120, 112), 0.0)])
+def test_heaps_below_the_angle_of_repose_are_not_rock(albedo, colour_test):
+    """A heap of the ground's own colour (soil, with the pebble relief) is dropped by the heap test; so is a
+    rock-coloured one with the colour test off (the shape alone). With it on (the default), a heap of rock
+    colour on brown soil is kept: a body of another colour than its ground is not taken for that ground's
+    loose material (``heap_max_color_overlap``; loose material brought from elsewhere is what fools it)."""
     rng = np.random.default_rng(3)
     cloud, truth, _ = field_scene(rng, size=4.0, n_rocks=3, grass_tufts=0, trunk=False)
     # a heap where no rock stands (the rocks sit > 1.1 m apart inside the field; pick the emptiest corner)
     corners = np.array([[-1.3, -1.3], [-1.3, 1.3], [1.3, -1.3], [1.3, 1.3]])
     rock_xy = cloud.xyz[truth == 1, :2]
     far = corners[np.argmax([np.min(np.linalg.norm(rock_xy - c, axis=1)) for c in corners])]
-    heap_xyz, heap_rgb = _gravel_heap(rng, far)
+    heap_xyz, heap_rgb = _gravel_heap(rng, far, albedo=albedo)
     keep = np.linalg.norm(cloud.xyz[:, :2] - far, axis=1) > 0.6  # the heap replaces the ground under it
     xyz = np.vstack([cloud.xyz[keep], heap_xyz])
     rgb = np.vstack([cloud.rgb[keep], heap_rgb])
     truth = np.r_[truth[keep], np.zeros(len(heap_xyz), np.uint8)]
     heap = np.r_[np.zeros(keep.sum(), bool), np.ones(len(heap_xyz), bool)]
     scene = ColoredCloud(xyz, rgb)
-    on = RockSegmenter().segment(scene)
-    off = RockSegmenter(min_steep_fraction=0.0).segment(scene)
+    on = RockSegmenter(heap_max_color_overlap=colour_test).segment(scene)
+    off = RockSegmenter(min_steep_fraction=0.0, color_min=(0.0, 0.0, 0.0),
+                        color_max=(1.0, 1.0, 1.0)).segment(scene)  # any colour may seed: the soil heap too
     _check_contract(on, len(scene))
     s = segmentation_scores(on.label, truth)
     assert off.label[heap].mean() > 0.5  # without the test the heap is taken for a rock (measured 0.99)

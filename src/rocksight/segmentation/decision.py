@@ -169,6 +169,25 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     a ridge or a peak as steep as its flank, or with soil grown into its lower part (its lower flank is
     then the soil's: dropped, as before).
 
+    And loose material is its ground's own stuff: a soil mound is the soil round it, a gravel heap or a scree
+    slope lies on the same gravel or scree, while a rock is its own lithology. So a cluster whose colour
+    overlaps that of the ground round it by at most ``heap_max_color_overlap`` is not a heap of that ground:
+    ``ground_color_overlap``, the Bhattacharyya coefficient of two chromaticity Gaussians, the cluster's points
+    above the support band against the support band's unclustered points in its ``ground_annulus`` (1.5-3 x
+    its footprint radius from its centre: beyond the unclustered rest of a rock the cluster is a fragment of,
+    which is what made the colour at the cluster's edge, above, uninformative). The limit is 0.5, the value
+    the colour reclaim takes for models that separate (``max_color_overlap``), not fitted here. Measured on the
+    clusters the heap test dropped (S1-S3 seeds 0-3, the presets, the confusers, holdout1; >= 100 points, at
+    9d83a03): the rock ones 0.03-0.91 (median 0.59, 9 of 24 at 0.5 or under), gravel 0.69-0.96 (16), soil
+    mounds 0.77-0.98 (6), vegetation mats 0.60-0.96 (9). Against off (session 12, at 9d83a03): S1-S3 0.821 -> 0.830, presets
+    0.821 -> 0.824, confusers 0.560 -> 0.564, holdout1 0.616 -> 0.620, no scene lower, 12 more points of false
+    rock over the 20 confuser scenes; a limit of 0.35 gives the same labels but on one scene, 0.65 takes
+    holdout1's vegetation heaps (0.620 -> 0.600). Fooled by loose material brought from elsewhere (a gravel
+    pile on a soil path, spoil of another colour: kept), by a rock of its ground's colour (a boulder of the
+    bedrock it lies on, a cobble on a bed of its own cobbles: dropped, as before), and by light: chromaticity
+    does not change with shading, but a shadow lit by the sky is bluer than the sunlit ground round it. Without
+    colour the shape decides, as before.
+
     A scree slope or a lumpy soil heap seen in part fails the "no steep normal" half: its stones or clods
     are resolved at the neighbourhood scale, and seen from below their faces turn towards the sensor, so
     15-60 % of its normals are beyond ``steep_angle`` while its surface lies at 30-40 deg. A
@@ -193,6 +212,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight import _kernels
+from rocksight.geometry.neighbors import cKDTree, near_target_mask
 from rocksight.geometry.order_stats import median, percentile
 
 # The decision's criteria in the order a reason is reported (the first failing one is the reason).
@@ -251,6 +271,11 @@ COLUMNS = {
     "chroma_r": "mean chromaticity r/(r+g+b) (nan without colour)",
     "chroma_g": "mean chromaticity g/(r+g+b)",
     "chroma_spread": "RMS chromaticity distance to the cluster mean",
+    "ground_color_overlap": "Bhattacharyya coefficient of two Gaussians in chromaticity (r, g): the cluster's "
+                            "points above the support band against the support-band points round it (in the "
+                            "annulus 1.5-3 x its 90th-percentile horizontal radius from its centre, nearest "
+                            "centre deciding, ``ground_annulus``); 1 = the ground's own colour, ~0 another colour "
+                            "(nan without colour or with fewer than 20 known points in either)",
 }
 
 
@@ -280,6 +305,7 @@ class DecisionThresholds:
     heap_band_min_width: float = 0.0  # m: and at least this wide (a slope of loose material, not one rock facet)
     heap_grain_size: float = 0.0  # m: the heap seen whole only where resolution > this / GRAIN_RESOLVED_SPACINGS; 0 = always
     heap_max_steepening: float = 18.0  # deg: heap seen whole only if its flank is at most this steeper than its crown
+    heap_max_color_overlap: float = 0.0  # a heap only if its colour overlaps its ground's more than this; 0 = off
     resolution: float = float("nan")  # m: the cloud's sampling resolution, sqrt of the surface area per point
 
     def as_dict(self) -> dict:
@@ -340,6 +366,8 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
     band = ((table["slope_p10_deg"] >= t.heap_band_min_slope) & (table["slope_p90_deg"] <= t.heap_band_max_slope)
             & (table["width"] >= t.heap_band_min_width) if t.heap_band_min_slope > 0 else np.zeros(len(whole), bool))
     heap = (whole | band) & (table["h05"] <= t.heap_max_base_ratio * table["h90"])
+    if t.heap_max_color_overlap > 0:  # loose material is the ground's own stuff: a body of another colour is none
+        heap &= ~(table["ground_color_overlap"] <= t.heap_max_color_overlap)  # (nan: unknown, the test stands)
     return {
         "not_protruding": ~(table["h90"] >= t.min_protrusion),
         "floating": nan_false(table["rest_h05"]) > t.max_base_height,
@@ -382,7 +410,8 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
                   plane: np.ndarray, pairs: np.ndarray, color: np.ndarray | None, weights: np.ndarray | None,
                   spacing: float, steep_angle: float, residual: np.ndarray | None = None,
                   ground_residual: float = float("nan"), rest_height: np.ndarray | None = None,
-                  inside_pairs: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+                  inside_pairs: tuple[np.ndarray, np.ndarray] | None = None, support: np.ndarray | None = None,
+                  min_radius: float = 0.0) -> dict:
     """The per-cluster feature table of ``COLUMNS``, for cluster ids 0..k-1 (k = clusters.max() + 1).
 
     Parameters
@@ -405,6 +434,9 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     inside_pairs : ((K,) int, (K,) int), optional: the indices into ``pairs`` of the pairs whose two ends are in
         the same cluster, ascending, and that cluster's id (a caller that gathered ``clusters`` over the pairs
         for another purpose passes them; None = gathered here)
+    support : (N,) bool, optional: the support band (points within its noise band of the support surface); None =
+        ``ground_color_overlap`` unknown (nan)
+    min_radius : float, metres: the least radius of a cluster's ground annulus (``ground_annulus``)
     """
     k = int(clusters.max()) + 1 if (clusters >= 0).any() else 0
     inside = np.flatnonzero(clusters >= 0)  # the clustered points (np.take: faster than a boolean mask)
@@ -480,11 +512,119 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
                 spread2 = kmean(np.nan_to_num(d2))
         t["chroma_r"], t["chroma_g"] = r, g
         t["chroma_spread"] = np.sqrt(spread2)
+    t["ground_color_overlap"] = ground_color_overlap(clusters, k, plane=plane, color=color, support=support,
+                                                     min_radius=min_radius)
     empty = n == 0
     for name, value in t.items():
         if name not in ("points", "area"):
             t[name] = np.where(empty, np.nan, value)
     return t
+
+
+def nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 16):
+    """(Q,) distance and (Q,) index of the nearest of ``centres`` (C, 2) to each of ``points`` (Q, 2).
+
+    Up to ``brute_max`` centres by direct comparison (the squared distances summed
+    as cKDTree sums them, the first centre kept on a tie), more through a cKDTree.
+    """
+    if len(centres) > brute_max or len(points) == 0:
+        return cKDTree(centres).query(points, k=1)
+    px, py = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
+    best = np.full(len(points), np.inf)
+    arg = np.zeros(len(points), dtype=np.intp)
+    d2, dy = np.empty(len(points)), np.empty(len(points))
+    for j, (cx, cy) in enumerate(centres):  # a few centres: one pass over the points each
+        np.subtract(px, cx, out=d2)
+        np.multiply(d2, d2, out=d2)
+        np.subtract(py, cy, out=dy)
+        np.multiply(dy, dy, out=dy)
+        np.add(d2, dy, out=d2)
+        closer = d2 < best
+        np.copyto(best, d2, where=closer)
+        arg[closer] = j
+    return np.sqrt(best), arg
+
+
+def gaussians(values: np.ndarray, labels: np.ndarray, k: int):
+    """Per label 0..k-1: (k,2) means, (k,2,2) covariances (regularised), (k,) counts of 2-D ``values``."""
+    n = np.bincount(labels, minlength=k).astype(np.float64)
+    w = np.maximum(n, 1.0)
+    mean = np.stack([np.bincount(labels, weights=values[:, d], minlength=k) for d in range(2)], 1) / w[:, None]
+    dv = values - mean[labels]
+    cov = np.empty((k, 2, 2))
+    for p in range(2):
+        for q in range(2):
+            cov[:, p, q] = np.bincount(labels, weights=dv[:, p] * dv[:, q], minlength=k) / w
+    cov += np.eye(2) * 1e-5  # floor: 8-bit quantisation of chromaticity ~ 1/(3 x 255)
+    return mean, cov, n
+
+
+def bhattacharyya(m1, c1, m2, c2) -> np.ndarray:
+    """(k,) Bhattacharyya coefficient exp(-D_B) of pairs of 2-D Gaussians (1 = identical, 0 = disjoint)."""
+    c = 0.5 * (c1 + c2)
+    det = lambda m: m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]  # noqa: E731
+    dc = det(c)
+    d = m1 - m2
+    maha = (c[:, 1, 1] * d[:, 0] ** 2 - 2.0 * c[:, 0, 1] * d[:, 0] * d[:, 1] + c[:, 0, 0] * d[:, 1] ** 2) / dc
+    db = maha / 8.0 + 0.5 * np.log(dc / np.sqrt(det(c1) * det(c2)))
+    return np.exp(-db)
+
+
+def ground_annulus(plane: np.ndarray, clusters: np.ndarray, k: int, candidates: np.ndarray,
+                   min_radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The ground round each cluster: (indices ascending, (G,) cluster id) of the ``candidates`` points in its annulus.
+
+    The annulus of a cluster spans 1.5-3 x its footprint's radius (the 90th percentile of its points'
+    horizontal distance from their centroid, at least ``min_radius``) from its centroid; a point belongs to
+    the annulus of the nearest centre only (so the ground between two rocks is counted once). Near enough to
+    be the ground the body stands on, far enough to be clear of its foot.
+
+    Parameters
+    ----------
+    plane : (N, 2) float64, horizontal coordinates
+    clusters : (N,) int, cluster id per point (-1 none), ids < k
+    candidates : (N,) bool, the points that may be ground (e.g. unclustered support-band points of known colour)
+    min_radius : float, same units
+    """
+    rock = clusters >= 0
+    c = clusters[rock]
+    count = np.bincount(c, minlength=k).astype(np.float64)
+    centre = np.stack([np.bincount(c, weights=plane[rock, d], minlength=k) for d in range(2)], 1)
+    centre /= np.maximum(count, 1)[:, None]
+    radial = np.linalg.norm(plane[rock] - centre[c], axis=1)
+    radius = np.maximum(percentiles(radial, c, (0.9,), k)[0], min_radius)
+    idx = np.flatnonzero(candidates)
+    live = np.flatnonzero(count > 0)  # ids emptied by earlier steps have no centre
+    if not live.size or not idx.size:
+        return idx[:0], np.zeros(0, dtype=np.intp)
+    # a point farther than every annulus's outer edge from every centre is in none (its nearest is not asked)
+    idx = idx[near_target_mask(plane[idx], centre[live], 3.0 * float(radius[live].max()))]
+    dc, nc = nearest_centre(centre[live], plane[idx])
+    nc = live[nc]
+    ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
+    return idx[ring], nc[ring]
+
+
+def ground_color_overlap(clusters: np.ndarray, k: int, *, plane: np.ndarray, color: np.ndarray | None,
+                         support: np.ndarray | None, min_radius: float) -> np.ndarray:
+    """(k,) the table's ``ground_color_overlap``: how much a cluster has the colour of the ground round it.
+
+    Two Gaussians in chromaticity (r, g) per cluster -- its points above the support band, and the unclustered
+    support-band points in its ``ground_annulus`` -- and their Bhattacharyya coefficient; nan without colour or
+    support, or where either has fewer than 20 points of known colour.
+    """
+    out = np.full(k, np.nan)
+    if color is None or support is None or k == 0:
+        return out
+    chroma = color[:, :2]
+    known = ~np.isnan(chroma[:, 0])
+    ground_idx, ground_of = ground_annulus(plane, clusters, k, (clusters < 0) & support & known, min_radius)
+    top = (clusters >= 0) & ~support & known
+    m_body, c_body, n_body = gaussians(chroma[top], clusters[top], k)
+    m_ground, c_ground, n_ground = gaussians(chroma[ground_idx], ground_of, k)
+    ok = (n_body >= 20) & (n_ground >= 20)
+    out[ok] = bhattacharyya(m_body[ok], c_body[ok], m_ground[ok], c_ground[ok])
+    return out
 
 
 def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray, plane: np.ndarray,

@@ -12,11 +12,12 @@ from rocksight.cloud import ColoredCloud
 from rocksight.geometry.features import PointFeatures, chromaticity, covariance_features
 from rocksight.geometry.order_stats import median, percentile
 from rocksight import _kernels
-from rocksight.geometry.neighbors import (cKDTree, label_pairs, near_target_mask, nearest_labels, pair_mask,
+from rocksight.geometry.neighbors import (label_pairs, nearest_labels, pair_mask,
                                           pair_sums, pairs_where, radius_graph, search_tree, select_pairs,
                                           spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
-from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, decide, pair_cos,
+from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, bhattacharyya, cluster_table, decide,
+                                             gaussians, ground_annulus, pair_cos,
                                              split_loose_sheets,
                                              percentiles, table_rows)
 from rocksight.segmentation.ground import ground_model, horizontal_axes, up_direction
@@ -240,6 +241,11 @@ class RockSegmenter:
         The heap seen whole also has straight flanks: its lower flank (20-40 % of
         its height span) at most this steeper than its crown (its top 40 %); a
         convex rock steepens more (``segmentation.decision``); 0 = off.
+    heap_max_color_overlap : float
+        And a heap has its ground's colour: a cluster whose colour overlaps that
+        of the support band round it by at most this (Bhattacharyya coefficient,
+        the table's ``ground_color_overlap``) is not taken for loose material of
+        that ground; 0 = off.
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
@@ -278,7 +284,7 @@ class RockSegmenter:
                  min_steep_fraction: float = 0.12, heap_min_slope: float = math.radians(15.0),
                  heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = math.radians(25.0),
                  heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
-                 heap_max_steepening: float = 18.0,
+                 heap_max_steepening: float = 18.0, heap_max_color_overlap: float = 0.5,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
                  loose_grain_cell: float = 0.0, loose_grain_max_steep: float = 0.15,
@@ -351,6 +357,7 @@ class RockSegmenter:
         self.heap_band_max_slope = float(heap_band_max_slope)
         self.heap_grain_size = float(heap_grain_size)  # metres
         self.heap_max_steepening = float(heap_max_steepening)  # degrees (compared with the table's degrees)
+        self.heap_max_color_overlap = float(heap_max_color_overlap)
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
         self.loose_grain_cell = float(loose_grain_cell)  # metres
@@ -612,7 +619,8 @@ class RockSegmenter:
         table = cluster_table(clusters, xyz=xyz, height=height, normals=feats.normals, up=up, plane=plane, pairs=pairs,
                               color=color, weights=weights, spacing=spacing, steep_angle=self.steep_angle,
                               residual=residual, ground_residual=ground_residual, rest_height=rest_height,
-                              inside_pairs=inside_pairs)
+                              inside_pairs=inside_pairs, support=support if self.support_surface else None,
+                              min_radius=th["radius"])
         thresholds = self._thresholds(feats.normals, pairs, support, th, ground=ground)
         if self.support_surface:
             keep, reason = decide(table, thresholds)
@@ -661,6 +669,7 @@ class RockSegmenter:
             heap_max_base_ratio=self.heap_max_base_ratio, heap_band_min_slope=math.degrees(self.heap_band_min_slope),
             heap_band_max_slope=math.degrees(self.heap_band_max_slope), heap_band_min_width=self.loose_sheet_width,
             heap_grain_size=self.heap_grain_size, heap_max_steepening=self.heap_max_steepening,
+            heap_max_color_overlap=self.heap_max_color_overlap,
             resolution=th["resolution"],
         )
 
@@ -893,40 +902,28 @@ class RockSegmenter:
         a, b = horizontal_axes(up)  # horizontal coordinates in the ground frame
         plane = np.stack([xyz @ a, xyz @ b], axis=1)
         chroma = color[:, :2]
-        c = clusters[rock]
-        count = np.bincount(c, minlength=k).astype(np.float64)
-        centre = np.stack([np.bincount(c, weights=plane[rock, d], minlength=k) for d in range(2)], 1)
-        centre /= np.maximum(count, 1)[:, None]
-        radial = np.linalg.norm(plane[rock] - centre[c], axis=1)
-        radius = np.maximum(_component_percentile(radial, c, 0.9, k), th["radius"])
         # soil of each rock: support points in its annulus, not near any rock (nearest centre decides)
         known = ~np.isnan(chroma[:, 0])  # the colour models use the points of known colour only
-        soil_idx = np.flatnonzero(free & support & known)
-        live = np.flatnonzero(count > 0)  # ids emptied by the earlier steps have no centre
-        # a point farther than every annulus's outer edge from every centre is in none (its nearest is not asked)
-        soil_idx = soil_idx[near_target_mask(plane[soil_idx], centre[live], 3.0 * float(radius[live].max()))]
-        dc, nc = _nearest_centre(centre[live], plane[soil_idx])
-        nc = live[nc]
-        ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
+        soil_idx, soil_of = ground_annulus(plane, clusters, k, free & support & known, th["radius"])
         # candidates: unlabelled points of seed colour within reach -- in the support band down to its lower
         # edge (the foot at the burial line: noise puts half of it below the ground's median) and above it
         # (fragments the smoothness criterion cut off)
         floor = -self.support_sigmas * th["ground_noise"]
         cand = free & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
         asked = np.zeros(len(xyz), dtype=bool)
-        asked[soil_idx[ring]] = True
+        asked[soil_idx] = True
         # the nearest rock point of an unlabelled point within reach is the only cluster it may join (-1: none);
         # asked only for the points whose owner matters, the annulus soil and the candidates, in one query
         owner = np.full(len(xyz), -1, dtype=np.int32)
-        idx = np.concatenate([soil_idx[ring], np.flatnonzero(cand & ~asked)])
+        idx = np.concatenate([soil_idx, np.flatnonzero(cand & ~asked)])
         owner[idx] = nearest_labels(xyz[rock_idx], clusters[rock_idx], xyz[idx], reach)[1]
-        ring &= owner[soil_idx] < 0
-        soil_idx, soil_of = soil_idx[ring], nc[ring]
+        away = owner[soil_idx] < 0
+        soil_idx, soil_of = soil_idx[away], soil_of[away]
         top = rock & ~support & known
-        m_rock, c_rock, n_rock = _gaussians(chroma[top], clusters[top], k)
-        m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
+        m_rock, c_rock, n_rock = gaussians(chroma[top], clusters[top], k)
+        m_soil, c_soil, n_soil = gaussians(chroma[soil_idx], soil_of, k)
         ok = (n_rock >= 20) & (n_soil >= 20)
-        ok &= _bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
+        ok &= bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
         th["reclaim_clusters"] = int(ok.sum())
         if not ok.any():  # every rock's soil has its colour (or too few points): nothing to reclaim
             return clusters
@@ -998,10 +995,10 @@ class RockSegmenter:
         dist, near_c = nearest_labels(xyz[rock_idx], c, xyz[soil_idx], 3.0 * reach)  # its nearest cluster
         band = np.isfinite(dist) & (dist > reach)
         soil_idx, soil_of = soil_idx[band], near_c[band]
-        m_rock, c_rock, n_rock = _gaussians(chroma[top], clusters[top], k)
-        m_soil, c_soil, n_soil = _gaussians(chroma[soil_idx], soil_of, k)
+        m_rock, c_rock, n_rock = gaussians(chroma[top], clusters[top], k)
+        m_soil, c_soil, n_soil = gaussians(chroma[soil_idx], soil_of, k)
         ok = (n_rock >= 20) & (n_soil >= 20)
-        ok &= _bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
+        ok &= bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
         if not ok.any():
             return clusters
         low = rock_idx[ok[c] & ~top[rock_idx] & known[rock_idx]]
@@ -1077,44 +1074,6 @@ def _tilted_beyond_ground(normals, up, support: np.ndarray) -> np.ndarray | None
     return tilt < percentile(tilt[support], 10.0)
 
 
-def _nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 16):
-    """(Q,) distance and (Q,) index of the nearest of ``centres`` (C, 2) to each of ``points`` (Q, 2).
-
-    Up to ``brute_max`` centres by direct comparison (the squared distances summed
-    as cKDTree sums them, the first centre kept on a tie), more through a cKDTree.
-    """
-    if len(centres) > brute_max or len(points) == 0:
-        return cKDTree(centres).query(points, k=1)
-    px, py = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
-    best = np.full(len(points), np.inf)
-    arg = np.zeros(len(points), dtype=np.intp)
-    d2, dy = np.empty(len(points)), np.empty(len(points))
-    for j, (cx, cy) in enumerate(centres):  # a few centres: one pass over the points each
-        np.subtract(px, cx, out=d2)
-        np.multiply(d2, d2, out=d2)
-        np.subtract(py, cy, out=dy)
-        np.multiply(dy, dy, out=dy)
-        np.add(d2, dy, out=d2)
-        closer = d2 < best
-        np.copyto(best, d2, where=closer)
-        arg[closer] = j
-    return np.sqrt(best), arg
-
-
-def _gaussians(values: np.ndarray, labels: np.ndarray, k: int):
-    """Per label 0..k-1: (k,2) means, (k,2,2) covariances (regularised), (k,) counts of 2-D ``values``."""
-    n = np.bincount(labels, minlength=k).astype(np.float64)
-    w = np.maximum(n, 1.0)
-    mean = np.stack([np.bincount(labels, weights=values[:, d], minlength=k) for d in range(2)], 1) / w[:, None]
-    dv = values - mean[labels]
-    cov = np.empty((k, 2, 2))
-    for p in range(2):
-        for q in range(2):
-            cov[:, p, q] = np.bincount(labels, weights=dv[:, p] * dv[:, q], minlength=k) / w
-    cov += np.eye(2) * 1e-5  # floor: 8-bit quantisation of chromaticity ~ 1/(3 x 255)
-    return mean, cov, n
-
-
 def _log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
     """(N,) log density (up to a constant) of x (N,2) under per-row Gaussians mean (N,2), cov (N,2,2),
     and (N,) the squared Mahalanobis distance."""
@@ -1122,17 +1081,6 @@ def _log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
     d = x - mean
     maha = (cov[:, 1, 1] * d[:, 0] ** 2 - 2.0 * cov[:, 0, 1] * d[:, 0] * d[:, 1] + cov[:, 0, 0] * d[:, 1] ** 2) / det
     return -0.5 * (maha + np.log(det)), maha
-
-
-def _bhattacharyya(m1, c1, m2, c2) -> np.ndarray:
-    """(k,) Bhattacharyya coefficient exp(-D_B) of pairs of 2-D Gaussians (1 = identical, 0 = disjoint)."""
-    c = 0.5 * (c1 + c2)
-    det = lambda m: m[:, 0, 0] * m[:, 1, 1] - m[:, 0, 1] * m[:, 1, 0]  # noqa: E731
-    dc = det(c)
-    d = m1 - m2
-    maha = (c[:, 1, 1] * d[:, 0] ** 2 - 2.0 * c[:, 0, 1] * d[:, 0] * d[:, 1] + c[:, 0, 0] * d[:, 1] ** 2) / dc
-    db = maha / 8.0 + 0.5 * np.log(dc / np.sqrt(det(c1) * det(c2)))
-    return np.exp(-db)
 
 
 def _component_percentile(values: np.ndarray, labels: np.ndarray, q: float, k: int) -> np.ndarray:
