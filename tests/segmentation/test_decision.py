@@ -103,6 +103,9 @@ CASES = {
     # ground round it is not that ground's loose material
     "heap_colour": (variant(steep_share=0.03, slope_median_deg=30.0, ground_color_overlap=0.2),
                     variant(steep_share=0.03, slope_median_deg=30.0, ground_color_overlap=0.85)),
+    # ... or of another colour but no rigid body: a mat of vegetation, far rougher than the ground
+    "heap_colourmat": (variant(steep_share=0.03, slope_median_deg=30.0, ground_color_overlap=0.2, residual_rel=1.4),
+                       variant(steep_share=0.03, slope_median_deg=30.0, ground_color_overlap=0.2, residual_rel=2.8)),
     # ... and a rock's top seen above flanks cut off clear of the ground is not loose material
     "heap_base": (variant(steep_share=0.03, slope_median_deg=30.0, h05=0.3),
                   variant(steep_share=0.03, slope_median_deg=30.0, h05=0.1)),

@@ -245,7 +245,8 @@ class RockSegmenter:
         And a heap has its ground's colour: a cluster whose colour overlaps that
         of the support band round it by at most this (Bhattacharyya coefficient,
         the table's ``ground_color_overlap``) is not taken for loose material of
-        that ground; 0 = off.
+        that ground, unless it is rougher than ``heap_color_max_roughness`` x the
+        ground (``residual_rel``: a mat of vegetation, not a rigid body); 0 = off.
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
@@ -285,6 +286,7 @@ class RockSegmenter:
                  heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = math.radians(25.0),
                  heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
                  heap_max_steepening: float = 18.0, heap_max_color_overlap: float = 0.5,
+                 heap_color_max_roughness: float = 2.0,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
                  loose_grain_cell: float = 0.0, loose_grain_max_steep: float = 0.15,
@@ -358,6 +360,7 @@ class RockSegmenter:
         self.heap_grain_size = float(heap_grain_size)  # metres
         self.heap_max_steepening = float(heap_max_steepening)  # degrees (compared with the table's degrees)
         self.heap_max_color_overlap = float(heap_max_color_overlap)
+        self.heap_color_max_roughness = float(heap_color_max_roughness)
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
         self.loose_grain_cell = float(loose_grain_cell)  # metres
@@ -669,7 +672,7 @@ class RockSegmenter:
             heap_max_base_ratio=self.heap_max_base_ratio, heap_band_min_slope=math.degrees(self.heap_band_min_slope),
             heap_band_max_slope=math.degrees(self.heap_band_max_slope), heap_band_min_width=self.loose_sheet_width,
             heap_grain_size=self.heap_grain_size, heap_max_steepening=self.heap_max_steepening,
-            heap_max_color_overlap=self.heap_max_color_overlap,
+            heap_max_color_overlap=self.heap_max_color_overlap, heap_color_max_roughness=self.heap_color_max_roughness,
             resolution=th["resolution"],
         )
 
