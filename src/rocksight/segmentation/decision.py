@@ -169,30 +169,32 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     a ridge or a peak as steep as its flank, or with soil grown into its lower part (its lower flank is
     then the soil's: dropped, as before).
 
-    And loose material is its ground's own stuff: a soil mound is the soil round it, a gravel heap or a scree
-    slope lies on the same gravel or scree, while a rock is its own lithology. So a cluster whose colour
-    overlaps that of the ground round it by at most ``heap_max_color_overlap`` is not a heap of that ground:
-    ``ground_color_overlap``, the Bhattacharyya coefficient of two chromaticity Gaussians, the cluster's points
-    above the support band against the support band's unclustered points in its ``ground_annulus`` (1.5-3 x
-    its footprint radius from its centre: beyond the unclustered rest of a rock the cluster is a fragment of,
-    which is what made the colour at the cluster's edge, above, uninformative). The limit is 0.5, the value
-    the colour reclaim takes for models that separate (``max_color_overlap``), not fitted here. The body must
-    also be rigid, no rougher than ``heap_color_max_roughness`` (2) x the ground (``residual_rel``): a mat of
-    vegetation is of another colour than the soil too, and the heap test is what drops the low ones (holdout1's
-    at 2.4-2.9, against 0.4-1.5 for the rock clusters the colour part passes). Measured on the
-    clusters the heap test dropped (S1-S3 seeds 0-3, the presets, the confusers, holdout1; >= 100 points, at
-    9d83a03): the rock ones 0.03-0.91 (median 0.59, 9 of 24 at 0.5 or under), gravel 0.69-0.96 (16), soil
-    mounds 0.77-0.98 (6), vegetation mats 0.60-0.96 (9). Against off (session 12, at 9d83a03): S1-S3 0.821 -> 0.830, presets
-    0.821 -> 0.824, confusers 0.560 -> 0.564, holdout1 0.616 -> 0.620, no scene lower, 12 more points of false
-    rock over the 20 confuser scenes; a limit of 0.35 gives the same labels but on one scene, 0.65 takes
-    holdout1's vegetation heaps (0.620 -> 0.600). Over four other draws of the scale sample
-    (``benchmarks/seg_draw_spread.py``) no scene of those sets is lower in any draw (without the roughness part a
-    vegetation mat of holdout1 seed 1006 came back in two of them, 0.431 -> 0.338), and S1-S3 gains 0.007-0.013
-    in every draw. Fooled by loose material brought from elsewhere (a gravel
-    pile on a soil path, spoil of another colour: kept), by a rock of its ground's colour (a boulder of the
-    bedrock it lies on, a cobble on a bed of its own cobbles: dropped, as before), and by light: chromaticity
-    does not change with shading, but a shadow lit by the sky is bluer than the sunlit ground round it. Without
-    colour the shape decides, as before.
+    What the shape cannot tell, the material can. Everything the heap test stands for -- a gravel heap, a scree
+    slope, a soil mound, a mat of litter or low vegetation -- is either its ground's own stuff (a soil mound is
+    the soil round it, a gravel heap or scree lies on the same gravel or scree) or no rigid surface (a mat); a
+    rock is both a material of its own (its lithology) and rigid. So the heap test takes only a cluster that is
+    not a distinct rigid body, one property measured by two columns: its colour against the ground round it,
+    ``ground_color_overlap`` (the Bhattacharyya coefficient of two chromaticity Gaussians, the cluster's points
+    above the support band against the support band's unclustered points in its ``ground_annulus``, 1.5-3 x its
+    footprint radius from its centre: beyond the unclustered rest of a rock the cluster is a fragment of, which
+    is what made the colour at the cluster's edge, above, uninformative), at most ``heap_max_color_overlap``
+    (0.5, the value the colour reclaim takes for models that separate, ``max_color_overlap``; not fitted here),
+    and its roughness against the ground's, ``residual_rel``, at most ``heap_color_max_roughness`` (2: read off
+    the tunable data, rock clusters the colour part passes at 0.4-1.5, holdout1's vegetation mats of another
+    colour than the soil at 2.4-2.9). Unknown colour (nan): no evidence, the shape decides, as before.
+    Measured on the clusters the heap test dropped (S1-S3 seeds 0-3, the presets, the confusers, holdout1;
+    >= 100 points, at 9d83a03): ``ground_color_overlap`` of the rock ones 0.03-0.91 (median 0.59, 9 of 24 at
+    0.5 or under), gravel 0.69-0.96 (16), soil mounds 0.77-0.98 (6), vegetation mats 0.60-0.96 (9). Against
+    the shape alone (session 12, at 9d83a03): S1-S3 0.821 -> 0.830, presets 0.821 -> 0.824, confusers 0.560 ->
+    0.564, holdout1 0.616 -> 0.620, no scene lower, 12 more points of false rock over the 20 confuser scenes;
+    a colour limit of 0.35 gives the same labels but on one scene, 0.65 takes holdout1's vegetation heaps
+    (0.620 -> 0.600). Over four other draws of the scale sample (``benchmarks/seg_draw_spread.py``) no scene
+    of those sets is lower in any draw (with the colour alone a vegetation mat of holdout1 seed 1006 came back
+    in two of them, 0.431 -> 0.338), and S1-S3 gains 0.007-0.013 in every draw. Fooled by rigid-looking loose
+    material brought from elsewhere (a pile of rock-coloured gravel on a soil path, spoil of another colour:
+    kept), by a rock of its ground's colour (a boulder of the bedrock it lies on, a cobble on a bed of its own
+    cobbles: dropped, as before), and by light: chromaticity does not change with shading, but a shadow lit by
+    the sky is bluer than the sunlit ground round it.
 
     A scree slope or a lumpy soil heap seen in part fails the "no steep normal" half: its stones or clods
     are resolved at the neighbourhood scale, and seen from below their faces turn towards the sensor, so
@@ -311,8 +313,8 @@ class DecisionThresholds:
     heap_band_min_width: float = 0.0  # m: and at least this wide (a slope of loose material, not one rock facet)
     heap_grain_size: float = 0.0  # m: the heap seen whole only where resolution > this / GRAIN_RESOLVED_SPACINGS; 0 = always
     heap_max_steepening: float = 18.0  # deg: heap seen whole only if its flank is at most this steeper than its crown
-    heap_max_color_overlap: float = 0.0  # a heap only if its colour overlaps its ground's more than this; 0 = off
-    heap_color_max_roughness: float = 2.0  # ... unless it is rougher than this x the ground (residual_rel): a mat
+    heap_max_color_overlap: float = 0.0  # not a heap: a distinct rigid body, its colour overlapping its ground's at
+    heap_color_max_roughness: float = 2.0  # most this, its residual_rel at most this; colour limit 0 = off
     resolution: float = float("nan")  # m: the cloud's sampling resolution, sqrt of the surface area per point
 
     def as_dict(self) -> dict:
@@ -373,9 +375,10 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
     band = ((table["slope_p10_deg"] >= t.heap_band_min_slope) & (table["slope_p90_deg"] <= t.heap_band_max_slope)
             & (table["width"] >= t.heap_band_min_width) if t.heap_band_min_slope > 0 else np.zeros(len(whole), bool))
     heap = (whole | band) & (table["h05"] <= t.heap_max_base_ratio * table["h90"])
-    if t.heap_max_color_overlap > 0:  # loose material is the ground's own stuff: a rigid body of another colour is none
-        other = table["ground_color_overlap"] <= t.heap_max_color_overlap  # (nan: unknown, the test stands)
-        heap &= ~(other & ~(table["residual_rel"] > t.heap_color_max_roughness))  # a rough mat is no rigid body
+    if t.heap_max_color_overlap > 0:  # loose material is its ground's stuff or no rigid surface: a rock is neither
+        own_material = table["ground_color_overlap"] <= t.heap_max_color_overlap  # (nan, colour unknown: False)
+        rigid = ~(table["residual_rel"] > t.heap_color_max_roughness)  # (nan, roughness unknown: True)
+        heap &= ~(own_material & rigid)
     return {
         "not_protruding": ~(table["h90"] >= t.min_protrusion),
         "floating": nan_false(table["rest_h05"]) > t.max_base_height,
