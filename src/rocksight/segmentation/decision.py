@@ -220,7 +220,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight import _kernels
-from rocksight.geometry.neighbors import cKDTree, near_target_mask
+from rocksight.geometry.neighbors import nearest_labels
 from rocksight.geometry.order_stats import median, percentile
 
 # The decision's criteria in the order a reason is reported (the first failing one is the reason).
@@ -532,30 +532,6 @@ def cluster_table(clusters: np.ndarray, *, xyz: np.ndarray, height: np.ndarray, 
     return t
 
 
-def nearest_centre(centres: np.ndarray, points: np.ndarray, brute_max: int = 16):
-    """(Q,) distance and (Q,) index of the nearest of ``centres`` (C, 2) to each of ``points`` (Q, 2).
-
-    Up to ``brute_max`` centres by direct comparison (the squared distances summed
-    as cKDTree sums them, the first centre kept on a tie), more through a cKDTree.
-    """
-    if len(centres) > brute_max or len(points) == 0:
-        return cKDTree(centres).query(points, k=1)
-    px, py = np.ascontiguousarray(points[:, 0]), np.ascontiguousarray(points[:, 1])
-    best = np.full(len(points), np.inf)
-    arg = np.zeros(len(points), dtype=np.intp)
-    d2, dy = np.empty(len(points)), np.empty(len(points))
-    for j, (cx, cy) in enumerate(centres):  # a few centres: one pass over the points each
-        np.subtract(px, cx, out=d2)
-        np.multiply(d2, d2, out=d2)
-        np.subtract(py, cy, out=dy)
-        np.multiply(dy, dy, out=dy)
-        np.add(d2, dy, out=d2)
-        closer = d2 < best
-        np.copyto(best, d2, where=closer)
-        arg[closer] = j
-    return np.sqrt(best), arg
-
-
 def gaussians(values: np.ndarray, labels: np.ndarray, k: int):
     """Per label 0..k-1: (k,2) means, (k,2,2) covariances (regularised), (k,) counts of 2-D ``values``."""
     n = np.bincount(labels, minlength=k).astype(np.float64)
@@ -608,10 +584,13 @@ def ground_annulus(plane: np.ndarray, clusters: np.ndarray, k: int, candidates: 
     live = np.flatnonzero(count > 0)  # ids emptied by earlier steps have no centre
     if not live.size or not idx.size:
         return idx[:0], np.zeros(0, dtype=np.intp)
-    # a point farther than every annulus's outer edge from every centre is in none (its nearest is not asked)
-    idx = idx[near_target_mask(plane[idx], centre[live], 3.0 * float(radius[live].max()))]
-    dc, nc = nearest_centre(centre[live], plane[idx])
-    nc = live[nc]
+    # the nearest centre within every annulus's outer edge (a point farther from every centre is in none), by
+    # the nearest-label search on the plane's coordinates (z = 0: the same sums as a 2-D search)
+    flat = lambda xy: np.column_stack([xy, np.zeros(len(xy))])  # noqa: E731
+    reach = float(np.nextafter(3.0 * float(radius[live].max()), np.inf))
+    dc, nc = nearest_labels(flat(centre[live]), np.arange(len(live)), flat(plane[idx]), reach)
+    found = nc >= 0
+    idx, dc, nc = idx[found], dc[found], live[nc[found]]
     ring = (dc >= 1.5 * radius[nc]) & (dc <= 3.0 * radius[nc])
     return idx[ring], nc[ring]
 
