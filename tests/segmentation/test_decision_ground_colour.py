@@ -44,6 +44,12 @@ def test_the_ground_annulus_and_the_colour_overlap():
         bc = ground_color_overlap(clusters, 1, plane=xyz[:, :2], color=chromaticity(rgb.astype(float)),
                                   support=support, min_radius=0.05)[0]
         assert (bc < 0.1) if expect == "apart" else (bc > 0.9)
+        # brightness alone is no other colour (chromaticity is shading-free): a dark grey body on light grey ground
+        if expect == "alike":
+            dark = np.where(body[:, None], 0.5 * rgb, rgb).astype(float)
+            shade = ground_color_overlap(clusters, 1, plane=xyz[:, :2], color=chromaticity(dark), support=support,
+                                         min_radius=0.05)[0]
+            assert shade > 0.9
         # unknown without colour or without a support band
         assert np.isnan(ground_color_overlap(clusters, 1, plane=xyz[:, :2], color=None, support=support,
                                              min_radius=0.05)[0])
