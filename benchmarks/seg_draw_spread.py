@@ -1,7 +1,7 @@
 """How much of a segmentation figure is luck: the same scenes under other draws of the scale estimate's sample.
 
     .venv/bin/python benchmarks/seg_draw_spread.py [--draws 4] [--sets sim confusers holdout1]
-        [--cache /tmp/s4_seg_cache] [--json OUT.json]
+        [--config C.toml] [--cache /tmp/s4_seg_cache] [--json OUT.json]
 
 The segmenter's neighbourhood radius comes from the median k-th neighbour distance over a sample of 5000
 points (``geometry.neighbors._sample``: by default the points whose coordinates hash lowest, so the same
@@ -35,6 +35,7 @@ def main(argv=None) -> int:
     ap.add_argument("--draws", type=int, default=4)
     ap.add_argument("--sets", nargs="+", default=["sim", "confusers", "holdout1"],
                     choices=["sim", "presets", "confusers", "holdout1"])
+    ap.add_argument("--config", type=Path, default=None, help="the segmenter's config (default: the defaults)")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/s4_seg_cache"))
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
@@ -57,7 +58,7 @@ def main(argv=None) -> int:
     if "holdout1" in a.sets:
         items["holdout1"] = [(f"hold_{s}", sb._hold1_scene(s)) for s in range(1000, 1008)]
 
-    seg = make_segmenter(load_config(None))
+    seg = make_segmenter(load_config(a.config))
     default_sample = neighbors._sample
     runs = ["default"] + [f"draw {d}" for d in range(1, a.draws + 1)]
     print(describe_machine())
