@@ -8,7 +8,8 @@ points (``geometry.neighbors._sample``: by default the points whose coordinates 
 cloud in any order gives the same answer). Any other sample of 5000 points is as good a choice; the radius
 then moves by about 1 %, and every threshold that scales with it moves too. This script reruns the
 scoreboard's tunable sets (``seg_scoreboard.py``'s scenes and cache) with the default sample and with
-``--draws`` seeded random samples (``numpy.random.default_rng(1..D)``), and prints per scene the rock IoU
+``--draws`` seeded random samples (the config key ``segmentation.scale_sample_seed`` = 1..D, which any other
+evaluation script takes through ``--config`` too), and prints per scene the rock IoU
 of each run and its spread, and per set the mean IoU of each run: the spread is the part of a figure, or of
 a before / after difference, that a change of the radius by a hair decides (a cluster on a decision's
 threshold flips whole). A change whose gain is inside that spread has not been shown to help.
@@ -40,9 +41,10 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, default=None)
     a = ap.parse_args(argv)
 
+    import dataclasses
+
     from rocksight.cloud import ColoredCloud
     from rocksight.config import load_config
-    from rocksight.geometry import neighbors
     from rocksight.segmentation.factory import make_segmenter
 
     a.cache.mkdir(parents=True, exist_ok=True)
@@ -58,9 +60,11 @@ def main(argv=None) -> int:
     if "holdout1" in a.sets:
         items["holdout1"] = [(f"hold_{s}", sb._hold1_scene(s)) for s in range(1000, 1008)]
 
-    seg = make_segmenter(load_config(a.config))
-    default_sample = neighbors._sample
+    config = load_config(a.config)
     runs = ["default"] + [f"draw {d}" for d in range(1, a.draws + 1)]
+    segmenters = [make_segmenter(dataclasses.replace(
+        config, segmentation=dataclasses.replace(config.segmentation, scale_sample_seed=run if run else -1)))
+        for run in range(len(runs))]
     print(describe_machine())
     print("scene               " + "  ".join(f"{r:>8s}" for r in runs) + "    spread")
     out: dict = {}
@@ -70,15 +74,8 @@ def main(argv=None) -> int:
             d = sb._cached(a.cache, name, make)
             cloud = ColoredCloud(d["xyz"], d["rgb"])
             ious = []
-            for run in range(len(runs)):
-                if run:
-                    def drawn(xyz, rng, sample, _seed=run):
-                        return default_sample(xyz, np.random.default_rng(_seed) if rng is None else rng, sample)
-                    neighbors._sample = drawn
-                try:
-                    r = seg.segment(cloud, up=(0.0, 0.0, 1.0), up_source="cloud_frame")
-                finally:
-                    neighbors._sample = default_sample
+            for seg in segmenters:
+                r = seg.segment(cloud, up=(0.0, 0.0, 1.0), up_source="cloud_frame")
                 ious.append(sb._scores(r.label, d["label"])["iou"])
             table.append(ious)
             print(f"  {name:<18}" + "  ".join(f"{v:8.3f}" for v in ious) + f"    {max(ious) - min(ious):.3f}",

@@ -33,6 +33,7 @@ class SegmentationConfig:
 
     radius: float = param(0.0, "m", "neighbourhood radius r for features and growth; 0 = auto from point spacing")
     radius_neighbours: int = param(30, "points", "auto radius = median distance to this-th nearest neighbour")
+    scale_sample_seed: int = param(-1, "", "the auto radius's 5000-point sample: -1 = the points whose coordinates hash lowest (the same labels whatever the cloud's point order); N >= 0 = a random sample seeded N, for measuring how much of a figure is the sample's luck (benchmarks/seg_draw_spread.py)")
     density_percentile: float = param(50.0, "%", "seed density threshold T_rho as a percentile of the cloud's densities")
     roughness_percentile: float = param(50.0, "%", "seed roughness threshold T_sigma as a percentile of the cloud's roughness")
     density_threshold: float = param(0.0, "points", "fixed T_rho; 0 = statistical (percentile)")

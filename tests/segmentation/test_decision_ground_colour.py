@@ -97,3 +97,4 @@ def test_a_low_rounded_body_is_rock_unless_it_has_its_grounds_colour(ground_rgb,
     else:
         assert found.sum() < 0.05 * body.sum()
         assert any(row["reason"] == "heap" for row in r.decisions)
+

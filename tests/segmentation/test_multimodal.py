@@ -440,3 +440,14 @@ def test_soil_of_the_rocks_colour_sheds_nothing(stereo_view_7):
     on = RockSegmenter(shed_soil=True).segment(cloud, up=up)
     off = RockSegmenter(shed_soil=False).segment(cloud, up=up)
     assert on.thresholds["shed_points"] == 0 and np.array_equal(on.label, off.label)
+
+
+def test_a_seeded_scale_sample_is_a_draw_of_the_same_method():
+    """``scale_sample_seed`` N measures the radius on a random sample seeded N (for measuring luck); -1, the
+    default, on the points whose coordinates hash lowest. Both are deterministic and give nearly one radius."""
+    cloud, truth, _ = field_scene(np.random.default_rng(9), size=4.0, n_rocks=3, grass_tufts=0, trunk=False)
+    assert len(cloud) > 5000  # more points than the sample
+    radii = {seed: RockSegmenter(scale_sample_seed=seed).segment(cloud).thresholds["radius"] for seed in (-1, 1, 2)}
+    assert RockSegmenter(scale_sample_seed=1).segment(cloud).thresholds["radius"] == radii[1]
+    assert len(set(radii.values())) == 3  # three samples, three radii
+    assert max(radii.values()) / min(radii.values()) < 1.03  # within a few per cent of each other

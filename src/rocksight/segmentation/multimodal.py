@@ -73,6 +73,11 @@ class RockSegmenter:
         Beyond the paper: the auto radius follows the cloud's own sampling, so
         a cloud in millimetres, a sparse far-range scan and a dense close-up
         all get neighbourhoods of about this many points.
+    scale_sample_seed : int
+        The auto radius is measured on 5000 points: -1 the points whose
+        coordinates hash lowest (``geometry.neighbors.spatial_sample``: the same
+        labels in any point order); N >= 0 a random sample seeded N, to measure
+        how much of a figure is that sample's luck.
     density_percentile, roughness_percentile : float, percent
         Statistical T_rho and T_sigma (2.11) as percentiles of the cloud's own
         density and roughness distributions.
@@ -263,7 +268,7 @@ class RockSegmenter:
         judged sets lose rocks with 0.3 on).
     """
 
-    def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30,
+    def __init__(self, *, radius: float = 0.0, radius_neighbours: int = 30, scale_sample_seed: int = -1,
                  density_percentile: float = 50.0, roughness_percentile: float = 50.0,
                  density_threshold: float = 0.0, roughness_threshold: float = 0.0,
                  color_min=DEFAULT_COLOR_MIN, color_max=DEFAULT_COLOR_MAX,
@@ -302,6 +307,7 @@ class RockSegmenter:
             raise ValueError("seeds_per_round must be >= 1 and rounds >= 0")
         self.radius = float(radius)
         self.radius_neighbours = int(radius_neighbours)
+        self.scale_sample_seed = int(scale_sample_seed)
         self.density_percentile = float(density_percentile)
         self.roughness_percentile = float(roughness_percentile)
         self.density_threshold = float(density_threshold)
@@ -467,7 +473,8 @@ class RockSegmenter:
 
     def _features(self, xyz: np.ndarray, th: dict, warnings: list) -> tuple[PointFeatures, np.ndarray, float]:
         tree = search_tree(xyz)  # None with the compiled kernels (they need no tree)
-        spacing, kth = spacing_and_kth_distance(xyz, self.radius_neighbours, tree=tree)
+        rng = None if self.scale_sample_seed < 0 else np.random.default_rng(self.scale_sample_seed)
+        spacing, kth = spacing_and_kth_distance(xyz, self.radius_neighbours, rng=rng, tree=tree)
         r = self.radius if self.radius > 0 else kth
         if not r > 0:
             r = 1.0  # all points coincide: any radius gives the same (empty) answer
