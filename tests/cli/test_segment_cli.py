@@ -236,8 +236,8 @@ def test_segment_as_a_process_keeps_its_exit_codes_and_output(tmp_path, boulders
 
 
 def test_segment_process_imports_no_numpy_random(tmp_path, boulders):
-    """The scale estimate's sample is an even spread, not a draw: ``rocksight segment`` leaves numpy.random
-    (a tenth of its imports) unloaded, on a cloud larger than the sample."""
+    """The scale estimate's sample is chosen by the points' coordinates, not drawn: ``rocksight segment`` leaves
+    numpy.random (a tenth of its imports) unloaded, on a cloud larger than the sample."""
     import subprocess
     import sys
 

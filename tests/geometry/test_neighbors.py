@@ -99,7 +99,9 @@ def test_the_scale_sample_is_chosen_by_place_not_by_order():
         counts = np.bincount(key, minlength=10)
         assert np.abs(counts - 500).max() < 5 * np.sqrt(500)
     # unit-free and overflow-free: huge coordinates, a sign-of-zero change, millimetres
-    np.testing.assert_array_equal(spatial_sample(xyz + 5e6, 100), spatial_sample(xyz + 5e6, 100))
+    far = spatial_sample(xyz + 5e6, 100)  # UTM-sized coordinates: no overflow, and still by place
+    assert len(np.unique(far)) == 100
+    np.testing.assert_array_equal(np.sort(perm[spatial_sample((xyz + 5e6)[perm], 100)]), far)
     zero = np.zeros((8000, 3))
     zero[:, 0] = np.arange(8000.0)
     signed = zero.copy()

@@ -17,7 +17,7 @@ GREY, BROWN = (128.0, 122.0, 115.0), (150.0, 100.0, 60.0)
 
 def _cone_scene(rng, body_rgb, ground_rgb, *, spacing=0.012, size=3.0, height=0.15, slope_deg=33.0):
     """Flat noisy ground of ``ground_rgb`` with a cone at its angle of repose (``height``, ``slope_deg``) of
-    ``body_rgb`` at the origin, sampled by area at ``spacing``; (xyz, rgb, is_body)."""
+    ``body_rgb`` at the origin, sampled uniformly in plan at ``spacing``; (xyz, rgb, is_body)."""
     n = int(size * size / spacing**2)
     xy = rng.uniform(-size / 2, size / 2, (n, 2))
     rho = np.linalg.norm(xy, axis=1)

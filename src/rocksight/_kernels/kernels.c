@@ -796,12 +796,11 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *sx, const
                     }
                     int64_t cell = grid_find(g, x + g->dims[0] * (y + g->dims[1] * z));
                     if (cell < 0) continue;
-                    if (sx) /* the coordinates copied in the grid's order: read in sequence */
-                        for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s)
-                            keep_smallest(best, &found, k, sq_dist(p, sx + 3 * s));
-                    else
-                        for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s)
-                            keep_smallest(best, &found, k, sq_dist(p, xyz + 3 * g->order[s]));
+                    for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s) {
+                        /* the coordinates copied in the grid's order (read in sequence) where there is a copy */
+                        const double *q = sx ? sx + 3 * s : xyz + 3 * g->order[s];
+                        keep_smallest(best, &found, k, sq_dist(p, q));
+                    }
                 }
             }
         }

@@ -557,6 +557,28 @@ def bhattacharyya(m1, c1, m2, c2) -> np.ndarray:
     return np.exp(-db)
 
 
+# fewer points of known colour than this on either side: the two colour models are not compared
+MIN_COLOR_POINTS = 20
+
+
+def color_models(body: np.ndarray, body_of: np.ndarray, ground: np.ndarray, ground_of: np.ndarray, k: int):
+    """Per cluster 0..k-1 a chromaticity Gaussian of its body and one of its ground, and how much they overlap.
+
+    Returns ((k,2) mean, (k,2,2) cov) of the body, the same of the ground, and (k,) their Bhattacharyya
+    coefficient, nan where either side has fewer than ``MIN_COLOR_POINTS`` points.
+
+    Parameters
+    ----------
+    body, ground : (B, 2), (G, 2) float64 chromaticity (r, g) of known colour
+    body_of, ground_of : (B,), (G,) int, the cluster each belongs to, < k
+    """
+    m_body, c_body, n_body = gaussians(body, body_of, k)
+    m_ground, c_ground, n_ground = gaussians(ground, ground_of, k)
+    overlap = bhattacharyya(m_body, c_body, m_ground, c_ground)
+    overlap[(n_body < MIN_COLOR_POINTS) | (n_ground < MIN_COLOR_POINTS)] = np.nan
+    return (m_body, c_body), (m_ground, c_ground), overlap
+
+
 def ground_annulus(plane: np.ndarray, clusters: np.ndarray, k: int, candidates: np.ndarray,
                    min_radius: float) -> tuple[np.ndarray, np.ndarray]:
     """The ground round each cluster: (indices ascending, (G,) cluster id) of the ``candidates`` points in its annulus.
@@ -601,20 +623,15 @@ def ground_color_overlap(clusters: np.ndarray, k: int, *, plane: np.ndarray, col
 
     Two Gaussians in chromaticity (r, g) per cluster -- its points above the support band, and the unclustered
     support-band points in its ``ground_annulus`` -- and their Bhattacharyya coefficient; nan without colour or
-    support, or where either has fewer than 20 points of known colour.
+    support, or where either has fewer than ``MIN_COLOR_POINTS`` points of known colour.
     """
-    out = np.full(k, np.nan)
     if color is None or support is None or k == 0:
-        return out
+        return np.full(k, np.nan)
     chroma = color[:, :2]
     known = ~np.isnan(chroma[:, 0])
     ground_idx, ground_of = ground_annulus(plane, clusters, k, (clusters < 0) & support & known, min_radius)
     top = (clusters >= 0) & ~support & known
-    m_body, c_body, n_body = gaussians(chroma[top], clusters[top], k)
-    m_ground, c_ground, n_ground = gaussians(chroma[ground_idx], ground_of, k)
-    ok = (n_body >= 20) & (n_ground >= 20)
-    out[ok] = bhattacharyya(m_body[ok], c_body[ok], m_ground[ok], c_ground[ok])
-    return out
+    return color_models(chroma[top], clusters[top], chroma[ground_idx], ground_of, k)[2]
 
 
 def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray, plane: np.ndarray,

@@ -16,8 +16,8 @@ from rocksight.geometry.neighbors import (label_pairs, nearest_labels, pair_mask
                                           pair_sums, pairs_where, radius_graph, search_tree, select_pairs,
                                           spacing_and_kth_distance)
 from rocksight.segmentation.crop import work_mask
-from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, bhattacharyya, cluster_table, decide,
-                                             gaussians, ground_annulus, pair_cos,
+from rocksight.segmentation.decision import (CRITERIA, DecisionThresholds, cluster_table, color_models, decide,
+                                             ground_annulus, pair_cos,
                                              split_loose_sheets,
                                              percentiles, table_rows)
 from rocksight.segmentation.ground import ground_model, horizontal_axes, up_direction
@@ -246,12 +246,13 @@ class RockSegmenter:
         The heap seen whole also has straight flanks: its lower flank (20-40 % of
         its height span) at most this steeper than its crown (its top 40 %); a
         convex rock steepens more (``segmentation.decision``); 0 = off.
-    heap_max_color_overlap : float
-        And a heap has its ground's colour: a cluster whose colour overlaps that
-        of the support band round it by at most this (Bhattacharyya coefficient,
-        the table's ``ground_color_overlap``) is not taken for loose material of
-        that ground, unless it is rougher than ``heap_color_max_roughness`` x the
-        ground (``residual_rel``: a mat of vegetation, not a rigid body); 0 = off.
+    heap_max_color_overlap, heap_color_max_roughness : float
+        And a heap is no distinct rigid body: loose material is its ground's
+        own stuff or no rigid surface. A cluster whose colour overlaps that of
+        the support band round it by at most ``heap_max_color_overlap``
+        (Bhattacharyya coefficient, the table's ``ground_color_overlap``) and
+        that is no rougher than ``heap_color_max_roughness`` x the ground
+        (``residual_rel``) is not taken for a heap; colour limit 0 = off.
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
@@ -930,10 +931,9 @@ class RockSegmenter:
         away = owner[soil_idx] < 0
         soil_idx, soil_of = soil_idx[away], soil_of[away]
         top = rock & ~support & known
-        m_rock, c_rock, n_rock = gaussians(chroma[top], clusters[top], k)
-        m_soil, c_soil, n_soil = gaussians(chroma[soil_idx], soil_of, k)
-        ok = (n_rock >= 20) & (n_soil >= 20)
-        ok &= bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
+        (m_rock, c_rock), (m_soil, c_soil), overlap = color_models(chroma[top], clusters[top], chroma[soil_idx],
+                                                                    soil_of, k)
+        ok = overlap <= self.max_color_overlap  # (nan, too few points: False)
         th["reclaim_clusters"] = int(ok.sum())
         if not ok.any():  # every rock's soil has its colour (or too few points): nothing to reclaim
             return clusters
@@ -1005,10 +1005,9 @@ class RockSegmenter:
         dist, near_c = nearest_labels(xyz[rock_idx], c, xyz[soil_idx], 3.0 * reach)  # its nearest cluster
         band = np.isfinite(dist) & (dist > reach)
         soil_idx, soil_of = soil_idx[band], near_c[band]
-        m_rock, c_rock, n_rock = gaussians(chroma[top], clusters[top], k)
-        m_soil, c_soil, n_soil = gaussians(chroma[soil_idx], soil_of, k)
-        ok = (n_rock >= 20) & (n_soil >= 20)
-        ok &= bhattacharyya(m_rock, c_rock, m_soil, c_soil) <= self.max_color_overlap
+        (m_rock, c_rock), (m_soil, c_soil), overlap = color_models(chroma[top], clusters[top], chroma[soil_idx],
+                                                                    soil_of, k)
+        ok = overlap <= self.max_color_overlap  # (nan, too few points: False)
         if not ok.any():
             return clusters
         low = rock_idx[ok[c] & ~top[rock_idx] & known[rock_idx]]
