@@ -729,44 +729,85 @@ RS_EXPORT int64_t rs_seed_rounds(const double *xyz, const int64_t *cand, const i
 
 /* ------------------------------------------------------------------ k nearest (distances only) */
 
-/* Keeps best[0..*found) the (at most k) smallest values seen, as a max-heap (best[0] the largest). */
-static inline void keep_smallest(double *best, int64_t *found, int64_t k, double v) {
-    int64_t w;
-    if (*found < k) { /* sift up */
-        w = (*found)++;
-        while (w > 0) {
-            int64_t up = (w - 1) >> 1;
-            if (best[up] >= v) break;
-            best[w] = best[up];
-            w = up;
+/* knn_in_grid's buffer of candidates: room for RS_CAP x k, cut to its k smallest when asked for a bound once it
+ * holds RS_CUT x k (measured: 2-6 x k between cuts, 4-16 x k room, alike within 10 %) */
+#define RS_CAP 8
+#define RS_CUT 2
+
+/* Puts the k-th smallest of a[0, n) at k (smaller or equal before, larger or equal after). */
+static void select_d(double *a, int64_t n, int64_t k) {
+    int64_t lo = 0, hi = n;
+    while (hi - lo > 1) {
+        int64_t mid = lo + (hi - lo) / 2;
+        double x0 = a[lo], x1 = a[mid], x2 = a[hi - 1];
+        double pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
+        int64_t i = lo, j = hi - 1;
+        while (i <= j) {
+            while (a[i] < pivot) ++i;
+            while (a[j] > pivot) --j;
+            if (i <= j) {
+                double t = a[i];
+                a[i] = a[j];
+                a[j] = t;
+                ++i;
+                --j;
+            }
         }
-        best[w] = v;
-        return;
+        if (k <= j) hi = j + 1;
+        else if (k >= i) lo = i;
+        else return;
     }
-    if (!(v < best[0])) return;
-    w = 0; /* replace the largest, sift down */
-    for (;;) {
-        int64_t a = 2 * w + 1, b = a + 1, big = w;
-        double top = v;
-        if (a < k && best[a] > top) { big = a; top = best[a]; }
-        if (b < k && best[b] > top) { big = b; }
-        if (big == w) break;
-        best[w] = best[big];
-        w = big;
-    }
-    best[w] = v;
 }
 
-/* The k smallest squared distances from p to the points of grid g (into best, a max-heap), searched
- * in shells of growing Chebyshev distance up to max_shell (-1: no limit). A cell whose box is farther
- * than the k-th distance found so far is skipped; the search stops when the next shell is farther than
- * it. Returns 1 when done, 0 when max_shell was reached first. */
+/* The k smallest of a stream of values: a buffer (room for cap >= 2k) that takes every value below thr and,
+ * when cut, keeps its k smallest (by selection) with thr their largest. thr is inf until the first cut, and
+ * above the k-th smallest seen between cuts (never below it): a bound to skip by, exact after a cut. The same
+ * k values (a multiset) whatever the order they come in. */
+typedef struct {
+    double *v;
+    int64_t n, k, cap;
+    double thr;
+} Smallest;
+
+static inline void smallest_cut(Smallest *s) {
+    if (s->n < s->k) return;
+    if (s->n > s->k) select_d(s->v, s->n, s->k - 1); /* v[k - 1] the k-th, v[0, k - 1) not above it */
+    else { /* n == k: their largest to v[k - 1] */
+        int64_t m = 0;
+        for (int64_t u = 1; u < s->k; ++u)
+            if (s->v[u] > s->v[m]) m = u;
+        double t = s->v[m];
+        s->v[m] = s->v[s->k - 1];
+        s->v[s->k - 1] = t;
+    }
+    s->n = s->k;
+    s->thr = s->v[s->k - 1];
+}
+
+static inline void smallest_push(Smallest *s, double x) {
+    if (!(x < s->thr)) return;
+    s->v[s->n++] = x;
+    if (s->n == s->cap) smallest_cut(s);
+}
+
+/* A bound on the k-th smallest value seen, made exact (a cut) once k are held and first asked, and again
+ * whenever the buffer has filled past 2k since: inf while fewer than k are held. */
+static inline double smallest_bound(Smallest *s) {
+    if (s->n >= s->k && (s->thr == INFINITY || s->n >= RS_CUT * s->k)) smallest_cut(s);
+    return s->thr;
+}
+
+/* The k smallest squared distances from p to the points of grid g (into best[0, k), best[0] the largest;
+ * best has room for 3k), searched in shells of growing Chebyshev distance up to max_shell (-1: no limit). A
+ * cell whose box is farther than a bound on the k-th distance found so far is skipped; the search stops
+ * when the next shell is farther than the k-th. Returns 1 when done, 0 when max_shell was reached first. */
 static int knn_in_grid(const Grid *g, const double *xyz, const double *sx, const double *p, int64_t k,
                        int64_t max_shell, double *best) {
     /* box distances are compared with a margin, (h / 1000)^2, far above their rounding (the cell
      * fractions' relative error, ~1e-16, times coordinates up to ~1e9 cells from the grid's corner) */
     const double h = g->h, margin = 1e-6 * h * h;
-    int64_t c[3], found = 0;
+    Smallest top = {best, 0, k, RS_CAP * k, INFINITY};
+    int64_t c[3];
     double off[3]; /* the query's place in its cell, in cells: [0, 1) */
     for (int d = 0; d < 3; ++d) {
         double f = grid_fraction(g, d, p[d]), fl = floor(f);
@@ -778,37 +819,76 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *sx, const
         int64_t e = c[d] > g->dims[d] - 1 - c[d] ? c[d] : g->dims[d] - 1 - c[d];
         if (e > span) span = e;
     }
+    int done = 0;
     for (int64_t L = 0;; ++L) {
         if (max_shell >= 0 && L > max_shell) return 0;
-        for (int64_t z = c[2] - L; z <= c[2] + L; ++z) {
-            if (z < 0 || z >= g->dims[2]) continue;
-            double gz = z < c[2] ? (double)(c[2] - z - 1) + off[2] : z > c[2] ? (double)(z - c[2]) - off[2] : 0.0;
-            for (int64_t y = c[1] - L; y <= c[1] + L; ++y) {
-                if (y < 0 || y >= g->dims[1]) continue;
-                double gy = y < c[1] ? (double)(c[1] - y - 1) + off[1] : y > c[1] ? (double)(y - c[1]) - off[1] : 0.0;
-                int edge = (z == c[2] - L || z == c[2] + L || y == c[1] - L || y == c[1] + L);
-                int64_t step = edge ? 1 : 2 * L; /* inside the shell's faces: only its two x ends */
-                for (int64_t x = c[0] - L; x <= c[0] + L; x += step) {
-                    if (x < 0 || x >= g->dims[0]) continue;
-                    if (found == k) { /* the cell's box farther than the k-th found: skip it */
-                        double gx = x < c[0] ? (double)(c[0] - x - 1) + off[0] : x > c[0] ? (double)(x - c[0]) - off[0] : 0.0;
-                        if ((gx * gx + gy * gy + gz * gz) * h * h > best[0] + margin) continue;
+        if (L == 1) {
+            /* the first shell's 26 cells nearest box first: the bound shrinks soonest, and once a box is
+             * farther than it so are all after it */
+            double gd[26];
+            int64_t key[26];
+            int m = 0;
+            for (int64_t dz = -1; dz <= 1; ++dz)
+                for (int64_t dy = -1; dy <= 1; ++dy)
+                    for (int64_t dx = -1; dx <= 1; ++dx) {
+                        int64_t x = c[0] + dx, y = c[1] + dy, z = c[2] + dz;
+                        if ((dx | dy | dz) == 0 || x < 0 || x >= g->dims[0] || y < 0 || y >= g->dims[1] || z < 0 ||
+                            z >= g->dims[2])
+                            continue;
+                        double gx = dx < 0 ? off[0] : dx > 0 ? 1.0 - off[0] : 0.0;
+                        double gy = dy < 0 ? off[1] : dy > 0 ? 1.0 - off[1] : 0.0;
+                        double gz = dz < 0 ? off[2] : dz > 0 ? 1.0 - off[2] : 0.0;
+                        double v = gx * gx + gy * gy + gz * gz;
+                        int w = m++;
+                        while (w > 0 && gd[w - 1] > v) { gd[w] = gd[w - 1]; key[w] = key[w - 1]; --w; }
+                        gd[w] = v;
+                        key[w] = x + g->dims[0] * (y + g->dims[1] * z);
                     }
-                    int64_t cell = grid_find(g, x + g->dims[0] * (y + g->dims[1] * z));
-                    if (cell < 0) continue;
-                    for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s) {
-                        /* the coordinates copied in the grid's order (read in sequence) where there is a copy */
-                        const double *q = sx ? sx + 3 * s : xyz + 3 * g->order[s];
-                        keep_smallest(best, &found, k, sq_dist(p, q));
+            for (int u = 0; u < m; ++u) {
+                if (gd[u] * h * h > smallest_bound(&top) + margin) break;
+                int64_t cell = grid_find(g, key[u]);
+                if (cell < 0) continue;
+                for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s) {
+                    const double *q = sx ? sx + 3 * s : xyz + 3 * g->order[s];
+                    smallest_push(&top, sq_dist(p, q));
+                }
+            }
+        } else
+            for (int64_t z = c[2] - L; z <= c[2] + L; ++z) {
+                if (z < 0 || z >= g->dims[2]) continue;
+                double gz = z < c[2] ? (double)(c[2] - z - 1) + off[2] : z > c[2] ? (double)(z - c[2]) - off[2] : 0.0;
+                for (int64_t y = c[1] - L; y <= c[1] + L; ++y) {
+                    if (y < 0 || y >= g->dims[1]) continue;
+                    double gy = y < c[1] ? (double)(c[1] - y - 1) + off[1] : y > c[1] ? (double)(y - c[1]) - off[1] : 0.0;
+                    int edge = (z == c[2] - L || z == c[2] + L || y == c[1] - L || y == c[1] + L);
+                    int64_t step = edge ? 1 : 2 * L; /* inside the shell's faces: only its two x ends */
+                    for (int64_t x = c[0] - L; x <= c[0] + L; x += step) {
+                        if (x < 0 || x >= g->dims[0]) continue;
+                        /* the cell's box farther than the bound: skip it */
+                        double gx = x < c[0] ? (double)(c[0] - x - 1) + off[0] : x > c[0] ? (double)(x - c[0]) - off[0] : 0.0;
+                        if ((gx * gx + gy * gy + gz * gz) * h * h > smallest_bound(&top) + margin) continue;
+                        int64_t cell = grid_find(g, x + g->dims[0] * (y + g->dims[1] * z));
+                        if (cell < 0) continue;
+                        for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s) {
+                            /* the coordinates copied in the grid's order (read in sequence) where there is a copy */
+                            const double *q = sx ? sx + 3 * s : xyz + 3 * g->order[s];
+                            smallest_push(&top, sq_dist(p, q));
+                        }
                     }
                 }
             }
-        }
         /* anything outside the searched block is farther than L cells (less a rounding margin) */
         double reach = ((double)L - 1e-3) * h;
-        if (found == k && reach > 0 && best[0] <= reach * reach) return 1;
-        if (L >= span) return 1; /* searched every cell (all the points: found == k) */
+        smallest_cut(&top); /* the k-th exactly (once k are held) */
+        if (top.n == k && reach > 0 && top.thr <= reach * reach) done = 1;
+        if (L >= span) done = 1; /* searched every cell (all the points: k held) */
+        if (done) break;
     }
+    /* the k-th (the largest kept) first, as a max-heap has it */
+    double t = best[0];
+    best[0] = best[k - 1];
+    best[k - 1] = t;
+    return 1;
 }
 
 #define RS_LEVELS 8
@@ -830,7 +910,7 @@ static void *knn_queries(void *arg) {
     Grid *g = job->g;
     const int64_t k = job->k, head = job->head;
     int rc = 0, levels = 1;
-    double *best = (double *)malloc(sizeof(double) * (size_t)k);
+    double *best = (double *)malloc(sizeof(double) * RS_CAP * (size_t)k); /* knn_in_grid's buffer */
     if (!best) rc = 1;
     for (int64_t a = job->a0; a < job->a1 && !rc; ++a) {
         const double *p = job->query + 3 * a;
@@ -1445,7 +1525,61 @@ typedef struct {
     int64_t a0, a1;       /* order[a0, a1) */
     double *out_d2;
     int32_t *out_label;
+    const uint8_t *near;  /* NULL, or a dense grid of cells: 0 where no point lies within the bound */
+    double near_lo[3], near_inv;
+    int64_t near_dims[3];
 } NearestJob;
+
+/* A dense grid over the points' box grown by a cell on every side, cell h a little over the bound: 1 in the
+ * cells within one cell (Chebyshev) of a point's, so that a query whose cell holds 0 has no point within the
+ * bound (each coordinate difference under the bound moves the cell by at most one, rounding included). NULL
+ * where the grid would be large beside the work (then every query is searched). */
+static uint8_t *near_cells(const double *xyz, int64_t n, int64_t q, double bound, double *lo, double *inv,
+                           int64_t *dims) {
+    double b[6], big = 0.0, total = 1.0;
+    point_bounds(xyz, n, b);
+    for (int d = 0; d < 6; ++d) big = fabs(b[d]) > big ? fabs(b[d]) : big;
+    double h = bound * (1.0 + 1e-6) + 1e-12 * big; /* above the bound by far more than the rounding */
+    if (!(h > 0) || !isfinite(h)) return NULL;
+    for (int d = 0; d < 3; ++d) {
+        lo[d] = b[d] - h;
+        double cells = floor((b[3 + d] - b[d]) / h) + 3.0;
+        if (!(cells < 1e7)) return NULL;
+        dims[d] = (int64_t)cells;
+        total *= cells;
+    }
+    if (!(total <= 4.0 * (double)(n + q) + 65536.0)) return NULL;
+    uint8_t *near = (uint8_t *)calloc((size_t)total, 1);
+    if (!near) return NULL;
+    *inv = 1.0 / h;
+    const int64_t sx = 1, sy = dims[0], sz = dims[0] * dims[1];
+    for (int64_t i = 0; i < n; ++i) {
+        int64_t c[3];
+        for (int d = 0; d < 3; ++d) {
+            int64_t v = (int64_t)floor((xyz[3 * i + d] - lo[d]) * *inv);
+            c[d] = v < 1 ? 1 : v > dims[d] - 2 ? dims[d] - 2 : v;
+        }
+        int64_t base = c[0] * sx + c[1] * sy + c[2] * sz;
+        if (near[base] & 2) continue; /* this cell's neighbours already marked */
+        for (int64_t dz = -1; dz <= 1; ++dz)
+            for (int64_t dy = -1; dy <= 1; ++dy)
+                for (int64_t dx = -1; dx <= 1; ++dx) near[base + dx * sx + dy * sy + dz * sz] |= 1;
+        near[base] |= 2;
+    }
+    return near;
+}
+
+/* 1 where the query p may have a point within the bound (see near_cells). */
+static inline int near_cell(const NearestJob *job, const double *p) {
+    int64_t idx = 0, stride = 1;
+    for (int d = 0; d < 3; ++d) {
+        double f = floor((p[d] - job->near_lo[d]) * job->near_inv);
+        if (!(f >= 0.0 && f < (double)job->near_dims[d])) return 0; /* outside the grown box: none near */
+        idx += (int64_t)f * stride;
+        stride *= job->near_dims[d];
+    }
+    return job->near[idx] != 0;
+}
 
 /* order (q,): the queries sorted by the cell of a grid of cell h they lie in (cells in raster order; an LSD
  * radix sort, stable), so that queries answered one after the other are near each other whatever the
@@ -1488,6 +1622,11 @@ static void *nearest_queries(void *arg) {
     for (int64_t u = job->a0; u < job->a1; ++u) {
         const int64_t a = job->order[u];
         const double *p = job->query + 3 * a;
+        if (job->near && !near_cell(job, p)) { /* no point within the bound: what the search would find */
+            job->out_d2[a] = INFINITY;
+            job->out_label[a] = -1;
+            continue;
+        }
         double lim = job->bound2; /* accepted: d2 < lim (the bound, then the best found) */
         int found = 0, tie = 0;
         int32_t label = -1, best = -1;
@@ -1566,15 +1705,21 @@ RS_EXPORT int rs_nearest_label(const double *xyz, int64_t n, const int32_t *labe
         memcpy(t.sl, labels, sizeof(int32_t) * (size_t)n);
         kd_build_node(&t, 0, n);
         int64_t *order = (int64_t *)malloc(sizeof(int64_t) * (size_t)q);
-        if (!order || query_order(query, q, 0.25 * bound, order)) {
+        /* (one leaf: every query reads all its points, in any order) */
+        if (!order || query_order(query, q, n <= RS_LEAF ? 0.0 : 0.25 * bound, order)) {
             free(order);
             rc = -1;
         } else {
             NearestJob jobs[RS_MAX_THREADS];
+            double lo[3] = {0, 0, 0}, inv = 0.0;
+            int64_t dims[3] = {0, 0, 0};
+            uint8_t *near = n > RS_LEAF ? near_cells(xyz, n, q, bound, lo, &inv, dims) : NULL;
             int count = threads_for(q);
             for (int k = 0; k < count; ++k)
-                jobs[k] = (NearestJob){&t, query, order, bound2, k * q / count, (k + 1) * q / count, out_d2, out_label};
+                jobs[k] = (NearestJob){&t, query, order, bound2, k * q / count, (k + 1) * q / count, out_d2, out_label,
+                                       near, {lo[0], lo[1], lo[2]}, inv, {dims[0], dims[1], dims[2]}};
             run_jobs(nearest_queries, (char *)jobs, sizeof(NearestJob), count);
+            free(near);
             free(order);
             for (int64_t a = 0; a < q && !rc; ++a)
                 if (out_label[a] == -3) rc = -1;
