@@ -637,7 +637,9 @@ def ground_color_overlap(clusters: np.ndarray, k: int, *, plane: np.ndarray, col
 def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray, plane: np.ndarray,
                        slope_band: tuple[float, float], min_width: float, min_body_points: float,
                        body_sigmas: float = 3.0, min_sheet_share: float = 0.6,
-                       sheet_tile: float = 1.0) -> tuple[np.ndarray, int]:
+                       sheet_tile: float = 1.0, height: np.ndarray | None = None,
+                       low_sheet_ratio: float = 0.0, normals: np.ndarray | None = None,
+                       pairs: np.ndarray | None = None, max_sheet_convexity: float = 0.5) -> tuple[np.ndarray, int]:
     """Clusters with the sheet of loose material they were grown over taken out: the rocks standing on it stay.
 
     Scree (and a talus apron or a gravel bank) is a sheet of loose stones lying at its angle of repose over
@@ -679,9 +681,30 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
     block covering most of a tile (its plane follows the block, which goes with the sheet: talus seed 0 lost
     10 flank points so) and a sheet stone standing out more than its grains' scatter (a body, as before).
 
+    A sheet also lies on the ground at any slope up to ``hi`` and whatever its width (with ``height``, (N,) m
+    above the support surface, ``low_sheet_ratio`` > 0 and ``normals``, ``pairs``: the radius graph's): its
+    points' 90th-percentile height is at most ``low_sheet_ratio`` x that of the bodies standing out of it, and it
+    is no convex body (the median ``loose.pair_curvature`` of its inside pairs, normals within 70 deg of up, at
+    most ``max_sheet_convexity`` 1/m). Physical property: a bed of gravel or soil lies on the ground and
+    follows it, a layer a few grains thick; a rock resting in it stands out of it by its own size; a rock's own
+    surface curves away from its inside (~2 / its size). At close range a stereo camera's block matching
+    smooths a gravel bed whose 1-3 cm grains stand above the ground band into one coherent surface, and
+    growth joins it to the rock: on the tunable close-range views two such clusters (0.74 m across, median
+    slope 12 deg, 56-64k points of which 4.4k rock) were kept whole as if flat slabs, the strike planned on
+    the bed. Measured: their beds 2.4 and 3.0 cm high (90th percentile) against 5.5 and 12.3 cm for the rock,
+    convexity 0.08 and 0.13. On the tunable sets the clusters that reach the curvature test: in the 49 field
+    scenes a 2 m dome with a shrub standing on it (domes seed 1: 0.19 m against 0.54 m, convexity 1.07, kept:
+    without the curvature test it was lost, IoU 0.715 -> 0.275), a scree sheet (0.86, kept) and two talus
+    sheets (0.45, 0.33: split, as the slope band splits them anyway), labels identical on all 49; in our 160
+    close-range views only stereo ones, 21 of 40, the beds at 0.00-0.39 (split) and 0.69-1.20 (kept). What
+    fools it: a thin slab or a pavement with a stone on it at least twice its height (the slab leaves, with the
+    sheet), a bed higher than half the rock in it (stays: view 11's bed is at 0.44 of its rock), a rounded
+    bed (stays), a sheet whose rock the quadric absorbs (nothing split).
+
     Returns the cluster ids with the sheets' points set to -1, and how many clusters were split.
     """
     lo, hi = slope_band
+    may_lie_low = height is not None and normals is not None and pairs is not None and low_sheet_ratio > 0
     if min_width <= 0 or not (clusters >= 0).any():
         return clusters, 0
     k = int(clusters.max()) + 1
@@ -698,7 +721,7 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
     for c in candidates:
         idx = order[starts[c]:starts[c] + counts[c]]
         uv = plane[idx] - plane[idx].mean(axis=0)
-        if float(np.hypot(*np.ptp(uv, axis=0))) < min_width:
+        if float(np.hypot(*np.ptp(uv, axis=0))) < min_width and not may_lie_low:
             continue  # a sheet's width (p95 - p05 along an axis) cannot exceed the cluster's horizontal span
         u, v, w = uv[:, 0], uv[:, 1], w_all[idx]
         a = np.column_stack([np.ones_like(u), u, v, u * u, u * v, v * v])
@@ -724,11 +747,24 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
         gv = coef[2] + coef[4] * u[sheet] + 2.0 * coef[5] * v[sheet]
         slope = np.degrees(np.arctan(np.hypot(gu, gv)))
         p10, p90 = percentile(slope, 10.0), percentile(slope, 90.0)
-        if p10 < lo or p90 > hi:
-            continue
-        width = _horizontal_extents(uv[sheet], np.zeros(int(sheet.sum()), dtype=np.int64), 1)[0][0]
-        if width < min_width:
-            continue
+        low = False  # the sheet lies on the ground (see above)
+        if may_lie_low and p90 <= hi:
+            h_sheet = percentile(height[idx[sheet]], 90.0)
+            h_body = percentile(height[idx[~sheet]], 90.0)
+            low = bool(h_sheet <= low_sheet_ratio * h_body)
+            if low:
+                from rocksight.segmentation.loose import pair_curvature  # (loose.py builds on this module)
+                on = np.zeros(len(xyz), dtype=bool)
+                on[idx[sheet]] = True
+                sub = pairs[on[pairs[:, 0]] & on[pairs[:, 1]]]
+                kap, kok = pair_curvature(xyz, normals, up, sub, np.cos(np.radians(70.0)))
+                low = bool(kok.any() and median(kap[kok]) <= max_sheet_convexity)
+        if not low:
+            if p10 < lo or p90 > hi:
+                continue
+            width = _horizontal_extents(uv[sheet], np.zeros(int(sheet.sum()), dtype=np.int64), 1)[0][0]
+            if width < min_width:
+                continue
         if sheet_tile > 0:
             has, up_ = _stands_out_locally(uv, r, keep, body_sigmas, sheet_tile)
             sheet = np.where(has, ~up_, sheet)

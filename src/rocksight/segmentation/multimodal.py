@@ -256,6 +256,12 @@ class RockSegmenter:
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
+    loose_sheet_low_ratio : float
+        And a sheet lying on the ground at any slope up to the band's top (a
+        flat bed of gravel or soil grown together with the rock resting in it)
+        when its 90th-percentile height is at most this x the bodies' standing
+        out of it and it is no convex body (median pair curvature at most
+        ``loose_grain_max_convexity``), whatever its width; 0 = off.
     loose_grain_cell : float, metres
         Beyond the paper: a cluster kept by the decision that is a sheet or heap
         of resolved grains is dropped (reason ``loose``,
@@ -294,7 +300,8 @@ class RockSegmenter:
                  heap_max_steepening: float = 18.0, heap_max_color_overlap: float = 0.5,
                  heap_color_max_roughness: float = 2.0,
                  loose_sheet_slope=(25.0, 42.0),
-                 loose_sheet_width: float = 1.0, flank_fragments_only: bool = True,
+                 loose_sheet_width: float = 1.0, loose_sheet_low_ratio: float = 0.5,
+                 flank_fragments_only: bool = True,
                  loose_grain_cell: float = 0.0, loose_grain_max_steep: float = 0.15,
                  loose_grain_max_convexity: float = 0.5, loose_grain_min_slope: float = 12.0,
                  loose_grain_min_turn_ratio: float = 1.2, loose_grain_min_points: int = 100,
@@ -370,6 +377,7 @@ class RockSegmenter:
         self.heap_color_max_roughness = float(heap_color_max_roughness)
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
+        self.loose_sheet_low_ratio = float(loose_sheet_low_ratio)
         self.loose_grain_cell = float(loose_grain_cell)  # metres
         self.loose_grain_max_steep = float(loose_grain_max_steep)
         self.loose_grain_max_convexity = float(loose_grain_max_convexity)  # 1/m
@@ -618,7 +626,9 @@ class RockSegmenter:
         if self.support_surface:  # a sheet of loose material at its angle of repose leaves the rocks standing on it
             clusters, th["loose_sheets"] = split_loose_sheets(
                 clusters, xyz=xyz, up=up, plane=plane, slope_band=self.loose_sheet_slope,
-                min_width=self.loose_sheet_width, min_body_points=th.get("min_cluster_size", self.min_cluster_size))
+                min_width=self.loose_sheet_width, min_body_points=th.get("min_cluster_size", self.min_cluster_size),
+                height=height, low_sheet_ratio=self.loose_sheet_low_ratio, normals=feats.normals, pairs=pairs,
+                max_sheet_convexity=self.loose_grain_max_convexity)
         weights = None if ref is None else np.clip(median(ref) / ref, 0.0, 10.0)
         if residual is None:  # sqrt of the smallest covariance eigenvalue, when the caller has not taken it
             residual = np.sqrt(feats.eigenvalues[:, 2])
