@@ -72,6 +72,10 @@ def test_plan_gives_a_reachable_consistent_pose(scene, arm):
                 "joints", "cluster", "candidates_tried", "config"):
         assert key in d
     assert d["candidates_tried"][-1]["accepted"] is True
+    # the struck footprint's support and its normal's standard error (the bumpy cap's 1 mm noise: a fraction of a
+    # degree, and no more than the planner's own 1 deg gate)
+    assert d["roi_radius"] >= planner.footprint_radius - 1e-12
+    assert 0.0 < d["normal_se_deg"] <= 1.0
 
 
 def test_same_answer_for_a_cloud_in_a_map_frame(scene, arm):

@@ -147,6 +147,10 @@ class SamplingPlan:
     found but no candidate passed the kinematic check: the geometry of the
     best one is reported, ``reachable`` is False), "no_surface" (clusters, but
     no candidate with a usable plane) or "no_rock" (no rock cluster).
+    ``normal_se_deg`` is the footprint normal's standard error from its fit's
+    own residuals: it assumes independent noise, so it understates the error
+    where the noise is correlated over the footprint (block-matching stereo)
+    or the points lie on two scan lines (a ring LiDAR).
     """
 
     status: str
@@ -167,6 +171,8 @@ class SamplingPlan:
     joint_names: tuple[str, ...] = ()
     inlier_ratio: float | None = None
     roi_points: int | None = None
+    roi_radius: float | None = None
+    normal_se_deg: float | None = None
     candidates_tried: tuple[CandidateReport, ...] = field(default_factory=tuple)
     T_base_cam: np.ndarray = field(default_factory=lambda: np.eye(4))
     T_world_cam: np.ndarray | None = None
@@ -192,6 +198,8 @@ class SamplingPlan:
             "point_index": self.index,
             "inlier_ratio": self.inlier_ratio,
             "roi_points": self.roi_points,
+            "roi_radius": self.roi_radius,
+            "normal_se_deg": self.normal_se_deg,
             "candidates_tried": [c.as_dict() for c in self.candidates_tried],
             "T_base_cam": _mat(self.T_base_cam),
             "T_world_cam": _mat(self.T_world_cam),
@@ -199,6 +207,14 @@ class SamplingPlan:
         if config is not None:
             out["config"] = config
         return out
+
+
+def _patch_quality(patch) -> dict:
+    """The plan's ``roi_radius`` (m: the footprint's support, grown on a sparse scan) and ``normal_se_deg`` (the
+    footprint normal's standard error from its fit's residuals; None where the RANSAC plane's normal was kept)."""
+    se = float(patch.normal_se)
+    return {"roi_radius": float(patch.roi_radius),
+            "normal_se_deg": float(np.degrees(se)) if np.isfinite(se) else None}
 
 
 class SamplingPlanner:
@@ -487,7 +503,7 @@ class SamplingPlanner:
                                 cluster=int(cluster), index=int(members[j]), joints=q_strike,
                                 joints_standoff=q_standoff, inlier_ratio=patch.inlier_ratio,
                                 roi_points=patch.roi_points, candidates_tried=tuple(reports),
-                                **geometry, **frames)
+                                **_patch_quality(patch), **geometry, **frames)
 
         for k, (cluster, members) in enumerate(order):
             pts, background, cands, pts_range, background_range = cache.cluster(cluster, members, self._rank)
@@ -577,7 +593,8 @@ class SamplingPlanner:
         return SamplingPlan("unreachable", "rock found, but no candidate is reachable by the arm; "
                             "the first candidate with a usable surface is reported", False,
                             cluster=int(cluster), index=index, inlier_ratio=patch.inlier_ratio,
-                            roi_points=patch.roi_points, candidates_tried=tuple(reports), **geometry, **frames)
+                            roi_points=patch.roi_points, candidates_tried=tuple(reports), **_patch_quality(patch),
+                            **geometry, **frames)
 
     def _rank(self, pts):
         return rank_candidates(pts, radius=self.curvature_radius, top_fraction=self.top_fraction,
