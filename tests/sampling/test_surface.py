@@ -8,7 +8,7 @@ import pytest
 from rocksight.geometry.transforms import look_at
 from rocksight.sampling import SamplingPlanner
 from rocksight.sampling.arm import Arm
-from rocksight.sampling.surface import _quadratic_mean_normal, _select_scale, surface_at
+from rocksight.sampling.surface import SurfacePatch, _quadratic_mean_normal, _select_scale, apply_gates, surface_at
 
 R = 0.015
 
@@ -325,3 +325,16 @@ def test_roi_growth_keeps_the_point_that_completes_the_needed_count():
                        iterations=100, min_inlier_ratio=0.6, min_points=12, max_roi_growth=4.0)
     assert patch.roi_points == 12 and patch.reason != "too_few_points"
     assert patch.roi_radius == pytest.approx(np.sqrt(k), rel=1e-12)
+
+
+def test_a_footprint_normal_without_a_standard_error_is_not_known_to_pass_the_gate():
+    # a sparse footprint whose rim held too few points for the mean normal keeps the RANSAC plane's, with no
+    # standard error (NaN): the uncertainty gate rejects it as unknown (the relaxed search then tries it last); on
+    # our 16/32-ring close-range views the two footprints struck so were 48 deg off the true normal
+    point, normal = np.zeros(3), np.array([0.0, 0.0, 1.0])
+    unknown = SurfacePatch(True, "", point, normal, 0.015, 12, 1.0, 0.001, "", float("nan"), bend=0.0)
+    known = SurfacePatch(True, "", point, normal, 0.015, 12, 1.0, 0.001, "", np.radians(0.5), bend=0.0)
+    gate = np.radians(1.0)
+    assert apply_gates(unknown, max_normal_se=gate, max_bend=None).reason == "normal_uncertain"
+    assert apply_gates(known, max_normal_se=gate, max_bend=None).ok
+    assert apply_gates(unknown, max_normal_se=None, max_bend=None).ok  # no gate: nothing to fail

@@ -296,11 +296,12 @@ def apply_gates(patch: SurfacePatch, *, max_normal_se: float | None, max_bend: f
                             f"the footprint's plane and mean normal differ by {np.degrees(bend):.1f} deg "
                             f"(max {np.degrees(max_bend):.1f}): an edge or a strong bend under the sampler", normal_se,
                             bend=bend, fit_scale=patch.fit_scale)
-    if max_normal_se is not None and normal_se > max_normal_se:
+    if max_normal_se is not None and not normal_se <= max_normal_se:  # (no standard error: not known to pass)
+        detail = (f"footprint normal standard error {np.degrees(normal_se):.2f} deg > {np.degrees(max_normal_se):.2f} "
+                  "deg" if np.isfinite(normal_se) else "the footprint normal has no standard error (too few points "
+                  "round its rim for the mean normal: the RANSAC plane's was kept)")
         return SurfacePatch(False, "normal_uncertain", nan3, nan3, patch.roi_radius, patch.roi_points,
-                            patch.inlier_ratio, patch.rms,
-                            f"footprint normal standard error {np.degrees(normal_se):.2f} deg > "
-                            f"{np.degrees(max_normal_se):.2f} deg", normal_se, bend=bend, fit_scale=patch.fit_scale)
+                            patch.inlier_ratio, patch.rms, detail, normal_se, bend=bend, fit_scale=patch.fit_scale)
     return patch
 
 
