@@ -734,30 +734,35 @@ RS_EXPORT int64_t rs_seed_rounds(const double *xyz, const int64_t *cand, const i
 #define RS_CAP 8
 #define RS_CUT 2
 
-/* Puts the k-th smallest of a[0, n) at k (smaller or equal before, larger or equal after). */
-static void select_d(double *a, int64_t n, int64_t k) {
-    int64_t lo = 0, hi = n;
-    while (hi - lo > 1) {
-        int64_t mid = lo + (hi - lo) / 2;
-        double x0 = a[lo], x1 = a[mid], x2 = a[hi - 1];
-        double pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
-        int64_t i = lo, j = hi - 1;
-        while (i <= j) {
-            while (a[i] < pivot) ++i;
-            while (a[j] > pivot) --j;
-            if (i <= j) {
-                double t = a[i];
-                a[i] = a[j];
-                a[j] = t;
-                ++i;
-                --j;
-            }
-        }
-        if (k <= j) hi = j + 1;
-        else if (k >= i) lo = i;
-        else return;
+/* NAME(a, n, k): puts the k-th smallest of a[0, n) (of TYPE) at k, smaller or equal before, larger or equal after
+ * (Hoare partitions round a median of three). One body for the k-NN's distances and the quantiles' keys. */
+#define RS_DEFINE_SELECT(NAME, TYPE)                                                                              \
+    static void NAME(TYPE *a, int64_t n, int64_t k) {                                                            \
+        int64_t lo = 0, hi = n;                                                                                  \
+        while (hi - lo > 1) {                                                                                    \
+            int64_t mid = lo + (hi - lo) / 2;                                                                    \
+            TYPE x0 = a[lo], x1 = a[mid], x2 = a[hi - 1];                                                        \
+            TYPE pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));  \
+            int64_t i = lo, j = hi - 1;                                                                          \
+            while (i <= j) {                                                                                     \
+                while (a[i] < pivot) ++i;                                                                        \
+                while (a[j] > pivot) --j;                                                                        \
+                if (i <= j) {                                                                                    \
+                    TYPE t = a[i];                                                                               \
+                    a[i] = a[j];                                                                                 \
+                    a[j] = t;                                                                                    \
+                    ++i;                                                                                         \
+                    --j;                                                                                         \
+                }                                                                                                \
+            }                                                                                                    \
+            if (k <= j) hi = j + 1;                                                                              \
+            else if (k >= i) lo = i;                                                                             \
+            else return;                                                                                         \
+        }                                                                                                        \
     }
-}
+
+RS_DEFINE_SELECT(select_d, double)
+RS_DEFINE_SELECT(select_u64, uint64_t)
 
 /* The k smallest of a stream of values: a buffer (room for cap >= 2k) that takes every value below thr and,
  * when cut, keeps its k smallest (by selection) with thr their largest. thr is inf until the first cut, and
@@ -797,8 +802,18 @@ static inline double smallest_bound(Smallest *s) {
     return s->thr;
 }
 
+/* Every point of the grid's cell with key `key` (none where the grid holds no such cell) into s, by its squared
+ * distance from p; the coordinates copied in the grid's order (read in sequence) where there is a copy (sx). */
+static inline void smallest_push_cell(Smallest *s, const Grid *g, const double *xyz, const double *sx,
+                                      const double *p, int64_t key) {
+    int64_t cell = grid_find(g, key);
+    if (cell < 0) return;
+    for (int64_t e = g->cell_start[cell]; e < g->cell_start[cell + 1]; ++e)
+        smallest_push(s, sq_dist(p, sx ? sx + 3 * e : xyz + 3 * g->order[e]));
+}
+
 /* The k smallest squared distances from p to the points of grid g (into best[0, k), best[0] the largest;
- * best has room for 3k), searched in shells of growing Chebyshev distance up to max_shell (-1: no limit). A
+ * best has room for RS_CAP x k), searched in shells of growing Chebyshev distance up to max_shell (-1: no limit). A
  * cell whose box is farther than a bound on the k-th distance found so far is skipped; the search stops
  * when the next shell is farther than the k-th. Returns 1 when done, 0 when max_shell was reached first. */
 static int knn_in_grid(const Grid *g, const double *xyz, const double *sx, const double *p, int64_t k,
@@ -819,7 +834,6 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *sx, const
         int64_t e = c[d] > g->dims[d] - 1 - c[d] ? c[d] : g->dims[d] - 1 - c[d];
         if (e > span) span = e;
     }
-    int done = 0;
     for (int64_t L = 0;; ++L) {
         if (max_shell >= 0 && L > max_shell) return 0;
         if (L == 1) {
@@ -844,15 +858,8 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *sx, const
                         gd[w] = v;
                         key[w] = x + g->dims[0] * (y + g->dims[1] * z);
                     }
-            for (int u = 0; u < m; ++u) {
-                if (gd[u] * h * h > smallest_bound(&top) + margin) break;
-                int64_t cell = grid_find(g, key[u]);
-                if (cell < 0) continue;
-                for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s) {
-                    const double *q = sx ? sx + 3 * s : xyz + 3 * g->order[s];
-                    smallest_push(&top, sq_dist(p, q));
-                }
-            }
+            for (int u = 0; u < m && gd[u] * h * h <= smallest_bound(&top) + margin; ++u)
+                smallest_push_cell(&top, g, xyz, sx, p, key[u]);
         } else
             for (int64_t z = c[2] - L; z <= c[2] + L; ++z) {
                 if (z < 0 || z >= g->dims[2]) continue;
@@ -867,22 +874,15 @@ static int knn_in_grid(const Grid *g, const double *xyz, const double *sx, const
                         /* the cell's box farther than the bound: skip it */
                         double gx = x < c[0] ? (double)(c[0] - x - 1) + off[0] : x > c[0] ? (double)(x - c[0]) - off[0] : 0.0;
                         if ((gx * gx + gy * gy + gz * gz) * h * h > smallest_bound(&top) + margin) continue;
-                        int64_t cell = grid_find(g, x + g->dims[0] * (y + g->dims[1] * z));
-                        if (cell < 0) continue;
-                        for (int64_t s = g->cell_start[cell]; s < g->cell_start[cell + 1]; ++s) {
-                            /* the coordinates copied in the grid's order (read in sequence) where there is a copy */
-                            const double *q = sx ? sx + 3 * s : xyz + 3 * g->order[s];
-                            smallest_push(&top, sq_dist(p, q));
-                        }
+                        smallest_push_cell(&top, g, xyz, sx, p, x + g->dims[0] * (y + g->dims[1] * z));
                     }
                 }
             }
         /* anything outside the searched block is farther than L cells (less a rounding margin) */
         double reach = ((double)L - 1e-3) * h;
         smallest_cut(&top); /* the k-th exactly (once k are held) */
-        if (top.n == k && reach > 0 && top.thr <= reach * reach) done = 1;
-        if (L >= span) done = 1; /* searched every cell (all the points: k held) */
-        if (done) break;
+        if (top.n == k && reach > 0 && top.thr <= reach * reach) break;
+        if (L >= span) break; /* searched every cell (all the points: k held) */
     }
     /* the k-th (the largest kept) first, as a max-heap has it */
     double t = best[0];
@@ -1810,31 +1810,6 @@ static inline double from_key(uint64_t key) {
     double v;
     memcpy(&v, &b, sizeof(v));
     return v;
-}
-
-/* Puts the k-th smallest of a[0, n) at k (smaller before, larger after). */
-static void select_u64(uint64_t *a, int64_t n, int64_t k) {
-    int64_t lo = 0, hi = n;
-    while (hi - lo > 1) {
-        int64_t mid = lo + (hi - lo) / 2;
-        uint64_t x0 = a[lo], x1 = a[mid], x2 = a[hi - 1];
-        uint64_t pivot = x0 < x1 ? (x1 < x2 ? x1 : (x0 < x2 ? x2 : x0)) : (x0 < x2 ? x0 : (x1 < x2 ? x2 : x1));
-        int64_t i = lo, j = hi - 1;
-        while (i <= j) {
-            while (a[i] < pivot) ++i;
-            while (a[j] > pivot) --j;
-            if (i <= j) {
-                uint64_t t = a[i];
-                a[i] = a[j];
-                a[j] = t;
-                ++i;
-                --j;
-            }
-        }
-        if (k <= j) hi = j + 1;
-        else if (k >= i) lo = i;
-        else return;
-    }
 }
 
 /* out (nq, k) row-major: for each label g < k holding values, the element of rank floor(qs[j] (m - 1)) of

@@ -220,7 +220,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight import _kernels
-from rocksight.geometry.neighbors import nearest_labels
+from rocksight.geometry.neighbors import nearest_labels, pairs_where
 from rocksight.geometry.order_stats import median, percentile
 
 # The decision's criteria in the order a reason is reported (the first failing one is the reason).
@@ -634,6 +634,28 @@ def ground_color_overlap(clusters: np.ndarray, k: int, *, plane: np.ndarray, col
     return color_models(chroma[top], clusters[top], chroma[ground_idx], ground_of, k)[2]
 
 
+# Pair curvature is read only where both normals are within this of up: which side a steeper normal faces is a guess.
+CURVATURE_MAX_TILT = float(np.radians(70.0))
+
+
+def pair_curvature(xyz: np.ndarray, normals: np.ndarray, up: np.ndarray, pairs: np.ndarray,
+                   max_slope_cos: float) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) 1/m: the normal's change along each pair over its length, (n_b - n_a) . (p_b - p_a) / |p_b - p_a|^2,
+    with both normals turned to the upper hemisphere of ``up`` (> 0 convex: the surface bends away from its
+    inside, a dome; < 0 concave: a crease); (M,) bool: the pairs where both normals have |n . up| >=
+    ``max_slope_cos`` (which side a near-horizontal normal faces is a guess).
+    """
+    a, b = pairs[:, 0], pairs[:, 1]
+    cu = normals @ up
+    sign = np.where(cu < 0, -1.0, 1.0)
+    na, nb = normals[a] * sign[a, None], normals[b] * sign[b, None]
+    d = xyz[b] - xyz[a]
+    dd = np.einsum("ij,ij->i", d, d)
+    kap = np.einsum("ij,ij->i", d, nb - na) / np.where(dd > 0, dd, 1.0)
+    ok = (np.abs(cu[a]) >= max_slope_cos) & (np.abs(cu[b]) >= max_slope_cos) & (dd > 0)
+    return kap, ok
+
+
 def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray, plane: np.ndarray,
                        slope_band: tuple[float, float], min_width: float, min_body_points: float,
                        body_sigmas: float = 3.0, min_sheet_share: float = 0.6,
@@ -684,8 +706,8 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
     A sheet also lies on the ground at any slope up to ``hi`` and whatever its width (with ``height``, (N,) m
     above the support surface, ``low_sheet_ratio`` > 0 and ``normals``, ``pairs``: the radius graph's): its
     points' 90th-percentile height is at most ``low_sheet_ratio`` x that of the bodies standing out of it, and it
-    is no convex body (the median ``loose.pair_curvature`` of its inside pairs, normals within 70 deg of up, at
-    most ``max_sheet_convexity`` 1/m). Physical property: a bed of gravel or soil lies on the ground and
+    is no convex body (the median ``pair_curvature`` of its inside pairs, normals within ``CURVATURE_MAX_TILT``
+    of up, at most ``max_sheet_convexity`` 1/m). Physical property: a bed of gravel or soil lies on the ground and
     follows it, a layer a few grains thick; a rock resting in it stands out of it by its own size; a rock's own
     surface curves away from its inside (~2 / its size). At close range a stereo camera's block matching
     smooths a gravel bed whose 1-3 cm grains stand above the ground band into one coherent surface, and
@@ -752,12 +774,10 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
             h_sheet = percentile(height[idx[sheet]], 90.0)
             h_body = percentile(height[idx[~sheet]], 90.0)
             low = bool(h_sheet <= low_sheet_ratio * h_body)
-            if low:
-                from rocksight.segmentation.loose import pair_curvature  # (loose.py builds on this module)
+            if low:  # and no convex body: the median curvature of the sheet's inside pairs
                 on = np.zeros(len(xyz), dtype=bool)
                 on[idx[sheet]] = True
-                sub = pairs[on[pairs[:, 0]] & on[pairs[:, 1]]]
-                kap, kok = pair_curvature(xyz, normals, up, sub, np.cos(np.radians(70.0)))
+                kap, kok = pair_curvature(xyz, normals, up, pairs_where(pairs, on, both=1), np.cos(CURVATURE_MAX_TILT))
                 low = bool(kok.any() and median(kap[kok]) <= max_sheet_convexity)
         if not low:
             if p10 < lo or p90 > hi:

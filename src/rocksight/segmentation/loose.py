@@ -41,7 +41,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rocksight.geometry.features import symmetric_eigen3
-from rocksight.segmentation.decision import _median_turn, inside_pairs_of, percentiles  # grouped quantiles
+from rocksight.segmentation.decision import (CURVATURE_MAX_TILT, _median_turn, inside_pairs_of, pair_curvature,
+                                             percentiles)
 
 # A cell's plane is fitted only to at least this many points (a plane through a handful is the noise's).
 CELL_MIN_POINTS = 10
@@ -79,27 +80,9 @@ def lowpass_normals(xyz: np.ndarray, clusters: np.ndarray, cell: float) -> tuple
     return out, valid
 
 
-def pair_curvature(xyz: np.ndarray, normals: np.ndarray, up: np.ndarray, pairs: np.ndarray,
-                   max_slope_cos: float) -> tuple[np.ndarray, np.ndarray]:
-    """(M,) 1/m: the normal's change along each pair over its length, (n_b - n_a) . (p_b - p_a) / |p_b - p_a|^2,
-    with both normals turned to the upper hemisphere of ``up`` (> 0 convex: the surface bends away from its
-    inside, a dome; < 0 concave: a crease); (M,) bool: the pairs where both normals have |n . up| >=
-    ``max_slope_cos`` (which side a near-horizontal normal faces is a guess).
-    """
-    a, b = pairs[:, 0], pairs[:, 1]
-    cu = normals @ up
-    sign = np.where(cu < 0, -1.0, 1.0)
-    na, nb = normals[a] * sign[a, None], normals[b] * sign[b, None]
-    d = xyz[b] - xyz[a]
-    dd = np.einsum("ij,ij->i", d, d)
-    kap = np.einsum("ij,ij->i", d, nb - na) / np.where(dd > 0, dd, 1.0)
-    ok = (np.abs(cu[a]) >= max_slope_cos) & (np.abs(cu[b]) >= max_slope_cos) & (dd > 0)
-    return kap, ok
-
-
 def loose_columns(clusters: np.ndarray, *, xyz: np.ndarray, normals: np.ndarray, up: np.ndarray,
                   pairs: np.ndarray, inside_pairs: tuple[np.ndarray, np.ndarray], k: int, cell: float,
-                  steep_angle: float, flank_angle: float = np.radians(70.0)) -> dict:
+                  steep_angle: float, flank_angle: float = CURVATURE_MAX_TILT) -> dict:
     """The loose-material columns of clusters 0..k-1 (see the module docstring), each (k,) float64.
 
     ``lowpass_steep_share``: the share of a cluster's points (in cells with a plane) whose cell plane is more
