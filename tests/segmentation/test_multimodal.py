@@ -175,8 +175,9 @@ def test_colour_reclaim_takes_back_rock_feet_only_when_colour_separates(soil_alb
     # range noise 2 cm: a ~5 cm ground band swallows the lower flanks of the rocks
     cloud, truth, _ = field_scene(np.random.default_rng(7), size=4.0, spacing=0.02, n_rocks=4, grass_tufts=8,
                                   soil_albedo=soil_albedo, range_noise=0.02)
-    off = RockSegmenter(max_color_overlap=0.0).segment(cloud)
-    on = RockSegmenter(shed_soil=False).segment(cloud)  # the reclaim alone (the shedding takes points away)
+    # the reclaim alone (the shedding takes points away; the surface fill works from the clusters either leaves)
+    off = RockSegmenter(max_color_overlap=0.0, surface_fill_sigmas=0.0).segment(cloud)
+    on = RockSegmenter(shed_soil=False, surface_fill_sigmas=0.0).segment(cloud)
     _check_contract(on, len(cloud))
     assert off.thresholds["reclaimed_points"] == 0 and off.thresholds["reclaim_distance"] is None
     s_off, s_on = segmentation_scores(off.label, truth), segmentation_scores(on.label, truth)
@@ -414,8 +415,8 @@ def test_soil_sheet_grown_off_a_close_range_rocks_foot_is_shed(stereo_view_7):  
     or normal test at the contact); the rock sheds its low points of its soil's colour, not its own."""
     view, up = stereo_view_7
     cloud, truth = ColoredCloud(view.cloud.xyz, view.cloud.rgb), view.cloud.attributes["label"]
-    off = RockSegmenter(shed_soil=False).segment(cloud, up=up)
-    on = RockSegmenter(shed_soil=True).segment(cloud, up=up)
+    off = RockSegmenter(shed_soil=False, surface_fill_sigmas=0.0).segment(cloud, up=up)
+    on = RockSegmenter(shed_soil=True, surface_fill_sigmas=0.0).segment(cloud, up=up)
     s_off, s_on = segmentation_scores(off.label, truth), segmentation_scores(on.label, truth)
     assert off.thresholds["shed_points"] == 0
     assert s_off.precision < 0.3  # measured 0.221: 52k soil points grown with the rock
@@ -437,8 +438,8 @@ def test_soil_of_the_rocks_colour_sheds_nothing(stereo_view_7):
     soil = np.flatnonzero(truth != 1)
     rgb[soil] = rgb[np.random.default_rng(0).choice(rock, soil.size)]  # the soil painted with the rock's colours
     cloud = ColoredCloud(view.cloud.xyz, rgb)
-    on = RockSegmenter(shed_soil=True).segment(cloud, up=up)
-    off = RockSegmenter(shed_soil=False).segment(cloud, up=up)
+    on = RockSegmenter(shed_soil=True, surface_fill_sigmas=0.0).segment(cloud, up=up)
+    off = RockSegmenter(shed_soil=False, surface_fill_sigmas=0.0).segment(cloud, up=up)
     assert on.thresholds["shed_points"] == 0 and np.array_equal(on.label, off.label)
 
 

@@ -43,6 +43,11 @@ DEFAULT_COLOR_MAX = (0.6, 0.38, 0.45)
 # Fewer finite points than this and there is no neighbourhood to speak of.
 _MIN_POINTS = 4
 
+# Surface fill (RockSegmenter._fill_surface): a hole's point has at least this many rock neighbours, and the mean
+# of the unit vectors towards them is at most this long (0: rock all round; 0.64: a straight rim, rock on half its
+# sides; 0.41: rock on two thirds of a circle round it).
+_FILL_MIN_NEIGHBOURS = 3
+_FILL_MAX_RESULTANT = 0.4
 # Colour reclaim (RockSegmenter._reclaim_by_color). chi^2 quantile, 2 degrees of freedom, 99 %:
 # a colour farther than this (squared Mahalanobis) from a rock's colour model is not that rock's
 # colour. And the log-likelihood ratio rock : soil a reclaimed point needs (2.3 = 10 : 1), so that a
@@ -198,6 +203,12 @@ class RockSegmenter:
         the planner then picks other footprints on 3 of the 30 held-out
         close-range views, normals +0.1 deg per sensor, within the sets'
         standard errors (see the config field's help).
+    surface_fill_sigmas : float
+        Beyond the paper: an accepted rock takes the unlabelled points above
+        the support band, of seed colour, in the holes of its surface: rock
+        neighbours on about two thirds of their sides or more, and within
+        this many ground-noise sigmas of their tangent planes on average
+        (``_fill_surface``); 0 = off.
     max_base_height : float, metres
         Rocks rest on the ground: a cluster whose 5th-percentile height above
         the surface it rests on (the support surface, raised islands included:
@@ -306,7 +317,8 @@ class RockSegmenter:
                  loose_grain_max_convexity: float = 0.5, loose_grain_min_slope: float = 12.0,
                  loose_grain_min_turn_ratio: float = 1.2, loose_grain_min_points: int = 100,
                  flank_min_share: float = 0.4, flank_min_resolution: float = 0.007,
-                 shed_soil: bool = True, foot_min_tilt: float = math.radians(40.0)) -> None:
+                 shed_soil: bool = True, foot_min_tilt: float = math.radians(40.0),
+                 surface_fill_sigmas: float = 1.0) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -352,6 +364,9 @@ class RockSegmenter:
         self.reclaim_distance = float(reclaim_distance)
         self.max_color_overlap = float(max_color_overlap)
         self.shed_soil = bool(shed_soil)
+        if not surface_fill_sigmas >= 0:
+            raise ValueError(f"surface_fill_sigmas must be >= 0, got {surface_fill_sigmas!r}")
+        self.surface_fill_sigmas = float(surface_fill_sigmas)
         self.max_base_height = float(max_base_height)
         self.min_cluster_area = float(min_cluster_area)
         self.min_cluster_points = int(min_cluster_points)
@@ -464,6 +479,7 @@ class RockSegmenter:
                                           normals=feats.normals)
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
             clusters = self._shed_soil(xyz, clusters, pairs, color, height, support, th)
+            clusters = self._fill_surface(xyz, clusters, color, feats.normals, support, pairs, th)
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         _final_ids(decisions, clusters)
@@ -1034,6 +1050,71 @@ class RockSegmenter:
         out = clusters.copy()
         out[shed] = -1
         th["shed_points"] = int(shed.sum())
+        return out
+
+    def _fill_surface(self, xyz, clusters, color, normals, support, pairs, th: dict) -> np.ndarray:
+        """Each accepted rock takes the unlabelled points in the holes of its own surface (beyond the paper).
+
+        Physical property: a rock is one solid body, and what the scan saw of
+        it lies on its surface. Growth follows neighbour pairs whose normals
+        and colours agree, so it leaves holes where noise or colour breaks
+        them: lichen or weathering speckle, the two layers of a face scanned
+        twice (an accumulated map's misregistration), a noisy patch. Those
+        points still lie on the rock's surface, with the rock round them. An
+        unlabelled point above the support band, of seed colour
+        (``color_min..color_max``; any where its colour is unknown), joins the
+        rock when its radius neighbours (the radius graph) include at least
+        ``_FILL_MIN_NEIGHBOURS`` rock points that enclose it -- the mean of the
+        unit vectors towards them is at most ``_FILL_MAX_RESULTANT`` long (0 with
+        rock all round, 0.64 at a straight rim: rock on about two thirds of its
+        sides or more) -- and lies within ``surface_fill_sigmas`` x the ground
+        noise of their tangent planes on average (on a scan much finer than
+        its rock's curvature the planes' own bend, distance^2 / 2 x the
+        curvature, uses up that margin: such a scan fills less). It joins its
+        nearest rock neighbour's cluster. One pass, the rock's own points alone vouching: a
+        hole up to about 0.4 radius round is filled (measured: passes
+        that let filled points vouch gain nothing in the field and creep
+        from contaminated close-range clusters into their soil; the offset
+        from the nearest neighbour's plane alone, instead of the mean, changed
+        a ring-LiDAR view's footprint to one 56 deg off), and nothing
+        beyond a rock's rim is taken: the soil a stereo matcher smears on from
+        the rock's edge lies on its tangent plane too, but has rock on one
+        side only.
+        What fools it: something flat lying in a hollow of a rock (a leaf, a
+        board); a stone wedged flush between two rocks of one cluster.
+        """
+        th["filled_points"] = 0
+        if self.surface_fill_sigmas <= 0 or not self.support_surface or not (clusters >= 0).any():
+            return clusters
+        tol = self.surface_fill_sigmas * th["ground_noise"]
+        if not tol > 0:
+            return clusters
+        cand = (clusters < 0) & ~support
+        if color is not None:  # (a point of unknown colour: geometry alone, as for seeds)
+            cand &= in_color_range(color, self.color_min, self.color_max) | np.isnan(color[:, 0])
+        rock = clusters >= 0
+        e = pairs_where(pairs, cand.view(np.uint8) | (rock.view(np.uint8) << 1), either=3)  # candidate - rock
+        if len(e) == 0:
+            return clusters
+        q = np.where(cand[e[:, 0]], e[:, 0], e[:, 1])
+        p = e[:, 0] + e[:, 1] - q
+        v = xyz[p] - xyz[q]
+        dist = np.linalg.norm(v, axis=1)
+        n = len(xyz)
+        count = np.bincount(q, minlength=n)
+        unit = v / np.maximum(dist, 1e-12)[:, None]
+        resultant = np.sqrt(sum(np.bincount(q, unit[:, k], minlength=n) ** 2 for k in range(3)))
+        resultant /= np.maximum(count, 1)
+        offset = np.bincount(q, np.abs(np.einsum("ij,ij->i", normals[p], v)), minlength=n)  # from their tangent
+        offset /= np.maximum(count, 1)  # planes, on average
+        order = np.lexsort((dist, q))  # each candidate's nearest rock neighbour first
+        first = order[np.r_[True, q[order][1:] != q[order][:-1]]]
+        owner = np.full(n, -1, dtype=np.int64)
+        owner[q[first]] = clusters[p[first]]
+        take = cand & (count >= _FILL_MIN_NEIGHBOURS) & (resultant <= _FILL_MAX_RESULTANT) & (offset <= tol)
+        out = clusters.copy()
+        out[take] = owner[take]
+        th["filled_points"] = int(take.sum())
         return out
 
     def _refine(self, xyz, regions, ref, spacing, th: dict, residual=None) -> np.ndarray:

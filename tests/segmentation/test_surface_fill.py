@@ -1,0 +1,88 @@
+"""An accepted rock takes the unlabelled points that lie on its own surface (RockSegmenter._fill_surface)."""
+
+import numpy as np
+
+from rocksight.cloud import ColoredCloud
+from rocksight.evaluation.metrics import segmentation_scores
+from rocksight.geometry.neighbors import radius_graph
+from rocksight.segmentation import RockSegmenter
+
+from .synthetic import field_scene
+
+_GREY = (0.35, 0.335, 0.315)  # chromaticity of a grey rock (inside the seed colour range)
+_GREEN = (0.25, 0.5, 0.25)  # vegetation: outside it
+
+
+def _dome(step=0.01, reach=0.3, radius=0.5):
+    """A rock's cap: points on a sphere of ``radius`` over a disc of ``reach`` (grid ``step``), outward normals."""
+    g = np.arange(-reach, reach + step / 2, step)
+    x, y = (a.ravel() for a in np.meshgrid(g, g))
+    keep = x**2 + y**2 <= reach**2
+    x, y = x[keep], y[keep]
+    z = np.sqrt(radius**2 - x**2 - y**2) - radius + 0.3  # its top 0.3 m above the ground
+    xyz = np.column_stack([x, y, z])
+    normals = (xyz - [0.0, 0.0, 0.3 - radius]) / radius
+    return xyz, normals
+
+
+def test_the_holes_of_a_rocks_surface_are_filled_and_nothing_beyond_its_rim():
+    xyz, normals = _dome()
+    rho = np.hypot(xyz[:, 0], xyz[:, 1])
+    hole = np.linalg.norm(xyz[:, :2] - [0.1, 0.05], axis=1) < 0.012  # growth left a hole here (a radius of 0.4 x the graph's)
+    rim = rho > 0.25  # and stopped short of the cap's edge
+    green = np.linalg.norm(xyz[:, :2] - [-0.1, -0.1], axis=1) < 0.02  # a moss patch: a hole of another colour
+    band = np.linalg.norm(xyz[:, :2] - [0.0, -0.15], axis=1) < 0.02  # a hole in the support band (for the test)
+    noise = 0.004
+    shrub = xyz[hole][::3] + normals[hole][::3] * 0.02  # twigs 2 cm above the hole (5 x the noise)
+    xyz = np.vstack([xyz, shrub])
+    normals = np.vstack([normals, np.tile([0.0, 0.0, 1.0], (len(shrub), 1))])
+    m, n = len(rho), len(xyz)
+    pad = np.zeros(n - m, bool)
+    hole, rim, green, band = (np.concatenate([a, pad]) for a in (hole, rim, green, band))
+    clusters = np.where(hole | rim | green | band, -1, 0).astype(np.int32)
+    clusters[m:] = -1
+    color = np.tile(_GREY, (n, 1))
+    color[green] = _GREEN
+    color[np.flatnonzero(hole)[::7]] = np.nan  # colour unknown: geometry alone
+    support = band.copy()
+    pairs = radius_graph(xyz, 0.03).pairs
+    th = {"ground_noise": noise, "radius": 0.03}
+    out = RockSegmenter()._fill_surface(xyz, clusters, color, normals, support, pairs, th)
+    assert np.all(out[hole] == 0)  # the hole fills, unknown colours too
+    assert np.all(out[m:] == -1)  # the twigs above it do not (off the tangent planes)
+    assert np.all(out[rim] == -1)  # nothing beyond the rim (rock on one side only)
+    assert np.all(out[green] == -1) and np.all(out[band] == -1)
+    assert th["filled_points"] == int(hole.sum())
+    np.testing.assert_array_equal(out[clusters == 0], 0)
+    # off: nothing joins
+    th = {"ground_noise": noise, "radius": 0.03}
+    off = RockSegmenter(surface_fill_sigmas=0.0)._fill_surface(xyz, clusters, color, normals, support, pairs, th)
+    assert th["filled_points"] == 0 and np.array_equal(off, clusters)
+
+
+def test_speckled_patches_that_growth_leaves_holes_in_are_filled():
+    """Weathering speckle on the rocks (each point's colour jittered by ~30 %: most neighbour pairs fail growth's
+    colour criterion, so growth leaves the patches riddled with holes), 4 mm range noise. The holes lie on the
+    rocks' surfaces with rock all round them: the fill takes them; the soil, grass and trunk stay out."""
+    rng = np.random.default_rng(11)
+    cloud, truth, semantic = field_scene(rng, size=4.0, spacing=0.015, n_rocks=4, grass_tufts=10, range_noise=0.004)
+    xyz, rgb = cloud.xyz, cloud.rgb.astype(np.float64)
+    rock = np.flatnonzero(truth == 1)
+    top = rock[xyz[rock, 2] > np.percentile(xyz[rock, 2], 40)]
+    patched = np.zeros(len(xyz), bool)
+    for c in rng.choice(top, 6, replace=False):  # patches of 15-25 cm radius
+        patched[rock[np.linalg.norm(xyz[rock] - xyz[c], axis=1) < rng.uniform(0.15, 0.25)]] = True
+    rgb[patched] *= rng.lognormal(0.0, 0.3, (patched.sum(), 3))
+    cloud = ColoredCloud(xyz, np.clip(rgb, 0, 255).astype(np.uint8))
+    off = RockSegmenter(surface_fill_sigmas=0.0).segment(cloud)
+    on = RockSegmenter().segment(cloud)
+    s_off, s_on = segmentation_scores(off.label, truth), segmentation_scores(on.label, truth)
+    assert off.thresholds["filled_points"] == 0
+    assert np.all(on.label >= off.label)  # the fill only adds
+    gained = (on.label == 1) & (off.label == 0)
+    assert on.thresholds["filled_points"] == gained.sum() >= 120  # measured 174
+    assert truth[gained].mean() >= 0.97  # what it adds is rock (measured: all of it)
+    assert patched[gained].mean() >= 0.9  # in the speckled patches
+    assert s_off.recall < 0.9 and s_on.recall >= s_off.recall + 0.01  # measured 0.882 -> 0.897
+    assert s_on.precision >= s_off.precision - 0.002
+    assert np.mean(on.label[semantic == 2]) < 0.05 and np.mean(on.label[semantic == 3]) < 0.10
