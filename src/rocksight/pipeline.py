@@ -135,7 +135,9 @@ class _CloudSteps:
 
         start = time.perf_counter()
         self.planner = SamplingPlanner.from_config(self.config)
-        clusters = self.clusters if getattr(self, "clusters", None) is not None else self.result.cluster
+        # the segmenter's clusters without the points only its surface fill took (no seat there), or a labels file's
+        result = getattr(self, "result", None)
+        clusters = result.strike_cluster if result is not None else self.clusters
         self.plan = self.planner.plan(self.cloud, clusters, T_base_cam=self.T_base_cam, T_world_cam=self.T_world_cam)
         self.timings["plan_pose"] = time.perf_counter() - start
 
@@ -261,7 +263,8 @@ class DemoPipeline:
             robot = np.asarray(self.scene.meta["viewpoints"][0]["position"], dtype=float)
             T_world_cam, T_world_base = demo_rig(cloud.xyz, cluster, robot)
             self.plan = SamplingPlanner.from_config(self.config).plan(
-                cloud, cluster, T_base_cam=invert(T_world_base) @ T_world_cam, T_world_cam=T_world_cam)
+                cloud, self.result.strike_cluster, T_base_cam=invert(T_world_base) @ T_world_cam,
+                T_world_cam=T_world_cam)
             self.pose = pose_record(self.plan, self.config)
         self.timings["plan_pose"] = time.perf_counter() - start
 
@@ -630,7 +633,8 @@ class MappedDemoPipeline:
         if np.any(cluster >= 0):
             T_world_cam, T_world_base = demo_rig(self.cloud.xyz, cluster, self.robot)
             self.plan = SamplingPlanner.from_config(self.config).plan(
-                self.cloud, cluster, T_base_cam=invert(T_world_base) @ T_world_cam, T_world_cam=T_world_cam)
+                self.cloud, self.result.strike_cluster, T_base_cam=invert(T_world_base) @ T_world_cam,
+                T_world_cam=T_world_cam)
             self.pose = pose_record(self.plan, self.config)
         self.timings["plan_pose"] = time.perf_counter() - start
 

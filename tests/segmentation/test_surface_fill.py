@@ -9,10 +9,6 @@ from rocksight.segmentation import RockSegmenter
 
 from .synthetic import field_scene
 
-_GREY = (0.35, 0.335, 0.315)  # chromaticity of a grey rock (inside the seed colour range)
-_GREEN = (0.25, 0.5, 0.25)  # vegetation: outside it
-
-
 def _dome(step=0.01, reach=0.3, radius=0.5):
     """A rock's cap: points on a sphere of ``radius`` over a disc of ``reach`` (grid ``step``), outward normals."""
     g = np.arange(-reach, reach + step / 2, step)
@@ -30,7 +26,7 @@ def test_the_holes_of_a_rocks_surface_are_filled_and_nothing_beyond_its_rim():
     rho = np.hypot(xyz[:, 0], xyz[:, 1])
     hole = np.linalg.norm(xyz[:, :2] - [0.1, 0.05], axis=1) < 0.012  # growth left a hole here (a radius of 0.4 x the graph's)
     rim = rho > 0.25  # and stopped short of the cap's edge
-    green = np.linalg.norm(xyz[:, :2] - [-0.1, -0.1], axis=1) < 0.02  # a moss patch: a hole of another colour
+    moss = np.linalg.norm(xyz[:, :2] - [-0.1, -0.1], axis=1) < 0.012  # a hole of another colour: moss on the rock
     band = np.linalg.norm(xyz[:, :2] - [0.0, -0.15], axis=1) < 0.02  # a hole in the support band (for the test)
     noise = 0.004
     shrub = xyz[hole][::3] + normals[hole][::3] * 0.02  # twigs 2 cm above the hole (5 x the noise)
@@ -38,32 +34,30 @@ def test_the_holes_of_a_rocks_surface_are_filled_and_nothing_beyond_its_rim():
     normals = np.vstack([normals, np.tile([0.0, 0.0, 1.0], (len(shrub), 1))])
     m, n = len(rho), len(xyz)
     pad = np.zeros(n - m, bool)
-    hole, rim, green, band = (np.concatenate([a, pad]) for a in (hole, rim, green, band))
-    clusters = np.where(hole | rim | green | band, -1, 0).astype(np.int32)
+    hole, rim, moss, band = (np.concatenate([a, pad]) for a in (hole, rim, moss, band))
+    clusters = np.where(hole | rim | moss | band, -1, 0).astype(np.int32)
     clusters[m:] = -1
-    color = np.tile(_GREY, (n, 1))
-    color[green] = _GREEN
-    color[np.flatnonzero(hole)[::7]] = np.nan  # colour unknown: geometry alone
     support = band.copy()
     pairs = radius_graph(xyz, 0.03).pairs
     th = {"ground_noise": noise, "radius": 0.03}
-    out = RockSegmenter()._fill_surface(xyz, clusters, color, normals, support, pairs, th)
-    assert np.all(out[hole] == 0)  # the hole fills, unknown colours too
+    out = RockSegmenter()._fill_surface(xyz, clusters, normals, support, pairs, th)
+    assert np.all(out[hole] == 0) and np.all(out[moss] == 0)  # the holes fill, whatever their colour
     assert np.all(out[m:] == -1)  # the twigs above it do not (off the tangent planes)
     assert np.all(out[rim] == -1)  # nothing beyond the rim (rock on one side only)
-    assert np.all(out[green] == -1) and np.all(out[band] == -1)
-    assert th["filled_points"] == int(hole.sum())
+    assert np.all(out[band] == -1)  # (the support band is the ground's)
+    assert th["filled_points"] == int(hole.sum() + moss.sum())
     np.testing.assert_array_equal(out[clusters == 0], 0)
     # off: nothing joins
     th = {"ground_noise": noise, "radius": 0.03}
-    off = RockSegmenter(surface_fill_sigmas=0.0)._fill_surface(xyz, clusters, color, normals, support, pairs, th)
+    off = RockSegmenter(surface_fill_sigmas=0.0)._fill_surface(xyz, clusters, normals, support, pairs, th)
     assert th["filled_points"] == 0 and np.array_equal(off, clusters)
 
 
 def test_speckled_patches_that_growth_leaves_holes_in_are_filled():
     """Weathering speckle on the rocks (each point's colour jittered by ~30 %: most neighbour pairs fail growth's
     colour criterion, so growth leaves the patches riddled with holes), 4 mm range noise. The holes lie on the
-    rocks' surfaces with rock all round them: the fill takes them; the soil, grass and trunk stay out."""
+    rocks' surfaces with rock all round them: the fill takes them, the speckle pushed out of the seed colour range
+    too; the soil, grass and trunk stay out."""
     rng = np.random.default_rng(11)
     cloud, truth, semantic = field_scene(rng, size=4.0, spacing=0.015, n_rocks=4, grass_tufts=10, range_noise=0.004)
     xyz, rgb = cloud.xyz, cloud.rgb.astype(np.float64)
@@ -80,9 +74,13 @@ def test_speckled_patches_that_growth_leaves_holes_in_are_filled():
     assert off.thresholds["filled_points"] == 0
     assert np.all(on.label >= off.label)  # the fill only adds
     gained = (on.label == 1) & (off.label == 0)
-    assert on.thresholds["filled_points"] == gained.sum() >= 120  # measured 174
+    assert on.thresholds["filled_points"] == gained.sum() >= 300  # measured 465
     assert truth[gained].mean() >= 0.97  # what it adds is rock (measured: all of it)
     assert patched[gained].mean() >= 0.9  # in the speckled patches
-    assert s_off.recall < 0.9 and s_on.recall >= s_off.recall + 0.01  # measured 0.882 -> 0.897
+    assert s_off.recall < 0.9 and s_on.recall >= s_off.recall + 0.025  # measured 0.882 -> 0.922
     assert s_on.precision >= s_off.precision - 0.002
     assert np.mean(on.label[semantic == 2]) < 0.05 and np.mean(on.label[semantic == 3]) < 0.10
+    # the sampler is seated only where growth found the surface coherent: the planner's clusters are the unfilled ones
+    np.testing.assert_array_equal(on.filled, gained)
+    np.testing.assert_array_equal(on.strike_cluster, off.cluster)
+    assert off.filled.size == 0 and off.strike_cluster is off.cluster

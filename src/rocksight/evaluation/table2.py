@@ -107,7 +107,7 @@ def run_table2(cases: int = 8, seed: int = 0, *, config=None, segment: bool = Fa
 
             # the view is in the camera frame and the hand-eye is known: "up" is the arm base's
             up, source = GravityFrame.from_config(config.gravity).resolve(T_base_cam=rig_T_base_cam(view))
-            clusters = make_segmenter(config).segment(view.cloud, up=up, up_source=source).cluster
+            clusters = make_segmenter(config).segment(view.cloud, up=up, up_source=source).strike_cluster
         else:
             clusters = view.cloud.attributes["cluster"]
         plan = planner.plan(view.cloud, clusters, T_base_cam=rig_T_base_cam(view))

@@ -205,7 +205,7 @@ class RockSegmenter:
         standard errors (see the config field's help).
     surface_fill_sigmas : float
         Beyond the paper: an accepted rock takes the unlabelled points above
-        the support band, of seed colour, in the holes of its surface: rock
+        the support band, of any colour, in the holes of its surface: rock
         neighbours on about two thirds of their sides or more, and within
         this many ground-noise sigmas of their tangent planes on average
         (``_fill_surface``); 0 = off.
@@ -479,13 +479,15 @@ class RockSegmenter:
                                           normals=feats.normals)
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
             clusters = self._shed_soil(xyz, clusters, pairs, color, height, support, th)
-            clusters = self._fill_surface(xyz, clusters, color, feats.normals, support, pairs, th)
+            grown = clusters
+            clusters = self._fill_surface(xyz, clusters, feats.normals, support, pairs, th)
+            filled = (clusters >= 0) & (grown < 0)  # rock, but no seat for the sampler (result.strike_cluster)
         if not (clusters >= 0).any():
             warnings.append("no rock found")
         _final_ids(decisions, clusters)
         return result_from_clusters(len(cloud), index, xyz, clusters, thresholds=th, timings=timings,
                                     warnings=warnings, seeds_work=seeds, up=up_vec, up_source=source,
-                                    decisions=decisions)
+                                    decisions=decisions, filled_work=filled)
 
     # ------------------------------------------------------------------ steps
     def _work_points(self, cloud: ColoredCloud, center, radius, th: dict) -> np.ndarray:
@@ -1052,7 +1054,7 @@ class RockSegmenter:
         th["shed_points"] = int(shed.sum())
         return out
 
-    def _fill_surface(self, xyz, clusters, color, normals, support, pairs, th: dict) -> np.ndarray:
+    def _fill_surface(self, xyz, clusters, normals, support, pairs, th: dict) -> np.ndarray:
         """Each accepted rock takes the unlabelled points in the holes of its own surface (beyond the paper).
 
         Physical property: a rock is one solid body, and what the scan saw of
@@ -1061,9 +1063,10 @@ class RockSegmenter:
         them: lichen or weathering speckle, the two layers of a face scanned
         twice (an accumulated map's misregistration), a noisy patch. Those
         points still lie on the rock's surface, with the rock round them. An
-        unlabelled point above the support band, of seed colour
-        (``color_min..color_max``; any where its colour is unknown), joins the
-        rock when its radius neighbours (the radius graph) include at least
+        unlabelled point above the support band, whatever its colour (lichen,
+        moss, a stain or a wet streak on a rock is on the rock: the seed
+        colour range, measured, added nothing at close range and lost
+        holdout1 0.010 of IoU), joins the rock when its radius neighbours (the radius graph) include at least
         ``_FILL_MIN_NEIGHBOURS`` rock points that enclose it -- the mean of the
         unit vectors towards them is at most ``_FILL_MAX_RESULTANT`` long (0 with
         rock all round, 0.64 at a straight rim: rock on about two thirds of its
@@ -1081,7 +1084,8 @@ class RockSegmenter:
         the rock's edge lies on its tangent plane too, but has rock on one
         side only.
         What fools it: something flat lying in a hollow of a rock (a leaf, a
-        board); a stone wedged flush between two rocks of one cluster.
+        board, a mat of moss: it becomes the rock's); a stone wedged flush
+        between two rocks of one cluster.
         """
         th["filled_points"] = 0
         if self.surface_fill_sigmas <= 0 or not self.support_surface or not (clusters >= 0).any():
@@ -1089,9 +1093,7 @@ class RockSegmenter:
         tol = self.surface_fill_sigmas * th["ground_noise"]
         if not tol > 0:
             return clusters
-        cand = (clusters < 0) & ~support
-        if color is not None:  # (a point of unknown colour: geometry alone, as for seeds)
-            cand &= in_color_range(color, self.color_min, self.color_max) | np.isnan(color[:, 0])
+        cand = (clusters < 0) & ~support  # whatever its colour: inside a rock, its shape decides
         rock = clusters >= 0
         e = pairs_where(pairs, cand.view(np.uint8) | (rock.view(np.uint8) << 1), either=3)  # candidate - rock
         if len(e) == 0:

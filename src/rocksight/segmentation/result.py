@@ -35,6 +35,11 @@ class SegmentationResult:
     up_source : str or None
         Where ``up`` came from: "cloud_frame" | "hand_eye" | "camera_pose" |
         "estimated" (or "given" by a caller that did not say).
+    filled : (N,) bool, or (0,) for none
+        The rock points only the surface fill took (``RockSegmenter._fill_surface``:
+        holes where growth found the surface's normals or colours incoherent).
+        They are rock, but no sampler should be seated on them:
+        :attr:`strike_cluster` leaves them out.
     decisions : list of dict
         The per-cluster feature table of the grown clusters
         (``segmentation.decision``): one row per cluster with its features,
@@ -52,6 +57,17 @@ class SegmentationResult:
     up: np.ndarray | None = None
     up_source: str | None = None
     decisions: list = field(default_factory=list)
+    filled: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+
+    @property
+    def strike_cluster(self) -> np.ndarray:
+        """(N,) int32: ``cluster`` without the points the surface fill alone took (-1 there): what the sampling
+        planner is given, so a footprint is seated only where growth found the surface coherent."""
+        if not self.filled.any():
+            return self.cluster
+        out = self.cluster.copy()
+        out[self.filled] = -1
+        return out
 
     @property
     def n_clusters(self) -> int:
@@ -144,7 +160,7 @@ def empty_result(n: int, *, thresholds: dict | None = None, timings: dict | None
 def result_from_clusters(n_input: int, index: np.ndarray, xyz_work: np.ndarray, cluster_work: np.ndarray, *,
                          thresholds: dict, timings: dict, warnings: list,
                          seeds_work: np.ndarray | None = None, up=None, up_source: str | None = None,
-                         decisions: list | None = None) -> SegmentationResult:
+                         decisions: list | None = None, filled_work: np.ndarray | None = None) -> SegmentationResult:
     """Scatter per-work-point clusters back to every input point, in input order.
 
     Parameters
@@ -154,12 +170,17 @@ def result_from_clusters(n_input: int, index: np.ndarray, xyz_work: np.ndarray, 
     xyz_work : (W, 3) float64
     cluster_work : (W,) int, cluster id per work point, -1 for none (any ids)
     seeds_work : (S,) int, seeds as work-point indices
+    filled_work : (W,) bool, the work points only the surface fill took (None: none)
     """
     compact = compact_cluster_ids(cluster_work)
     cluster = np.full(n_input, -1, dtype=np.int32)
     cluster[index] = compact
     label = (cluster >= 0).astype(np.uint8)
     seeds = np.zeros(0, np.int64) if seeds_work is None else np.asarray(index)[np.asarray(seeds_work, dtype=np.int64)]
+    filled = np.zeros(0, bool)
+    if filled_work is not None and np.any(filled_work):
+        filled = np.zeros(n_input, bool)
+        filled[index] = filled_work
     return SegmentationResult(
         label=label,
         cluster=cluster,
@@ -171,4 +192,5 @@ def result_from_clusters(n_input: int, index: np.ndarray, xyz_work: np.ndarray, 
         up=None if up is None else np.asarray(up, dtype=np.float64),
         up_source=up_source,
         decisions=list(decisions or []),
+        filled=filled,
     )
