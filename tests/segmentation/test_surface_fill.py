@@ -9,6 +9,7 @@ from rocksight.segmentation import RockSegmenter
 
 from .synthetic import field_scene
 
+
 def _dome(step=0.01, reach=0.3, radius=0.5):
     """A rock's cap: points on a sphere of ``radius`` over a disc of ``reach`` (grid ``step``), outward normals."""
     g = np.arange(-reach, reach + step / 2, step)
@@ -24,7 +25,7 @@ def _dome(step=0.01, reach=0.3, radius=0.5):
 def test_the_holes_of_a_rocks_surface_are_filled_and_nothing_beyond_its_rim():
     xyz, normals = _dome()
     rho = np.hypot(xyz[:, 0], xyz[:, 1])
-    hole = np.linalg.norm(xyz[:, :2] - [0.1, 0.05], axis=1) < 0.012  # growth left a hole here (a radius of 0.4 x the graph's)
+    hole = np.linalg.norm(xyz[:, :2] - [0.1, 0.05], axis=1) < 0.012  # growth left a hole here (0.4 x the radius)
     rim = rho > 0.25  # and stopped short of the cap's edge
     moss = np.linalg.norm(xyz[:, :2] - [-0.1, -0.1], axis=1) < 0.012  # a hole of another colour: moss on the rock
     band = np.linalg.norm(xyz[:, :2] - [0.0, -0.15], axis=1) < 0.02  # a hole in the support band (for the test)
@@ -39,7 +40,7 @@ def test_the_holes_of_a_rocks_surface_are_filled_and_nothing_beyond_its_rim():
     clusters[m:] = -1
     support = band.copy()
     pairs = radius_graph(xyz, 0.03).pairs
-    th = {"ground_noise": noise, "radius": 0.03}
+    th = {"ground_noise": noise}
     out = RockSegmenter()._fill_surface(xyz, clusters, normals, support, pairs, th)
     assert np.all(out[hole] == 0) and np.all(out[moss] == 0)  # the holes fill, whatever their colour
     assert np.all(out[m:] == -1)  # the twigs above it do not (off the tangent planes)
@@ -48,7 +49,7 @@ def test_the_holes_of_a_rocks_surface_are_filled_and_nothing_beyond_its_rim():
     assert th["filled_points"] == int(hole.sum() + moss.sum())
     np.testing.assert_array_equal(out[clusters == 0], 0)
     # off: nothing joins
-    th = {"ground_noise": noise, "radius": 0.03}
+    th = {"ground_noise": noise}
     off = RockSegmenter(surface_fill_sigmas=0.0)._fill_surface(xyz, clusters, normals, support, pairs, th)
     assert th["filled_points"] == 0 and np.array_equal(off, clusters)
 

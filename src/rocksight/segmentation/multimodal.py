@@ -1062,30 +1062,33 @@ class RockSegmenter:
         and colours agree, so it leaves holes where noise or colour breaks
         them: lichen or weathering speckle, the two layers of a face scanned
         twice (an accumulated map's misregistration), a noisy patch. Those
-        points still lie on the rock's surface, with the rock round them. An
-        unlabelled point above the support band, whatever its colour (lichen,
-        moss, a stain or a wet streak on a rock is on the rock: the seed
-        colour range, measured, added nothing at close range and lost
-        holdout1 0.010 of IoU), joins the rock when its radius neighbours (the radius graph) include at least
-        ``_FILL_MIN_NEIGHBOURS`` rock points that enclose it -- the mean of the
-        unit vectors towards them is at most ``_FILL_MAX_RESULTANT`` long (0 with
-        rock all round, 0.64 at a straight rim: rock on about two thirds of its
-        sides or more) -- and lies within ``surface_fill_sigmas`` x the ground
-        noise of their tangent planes on average (on a scan much finer than
-        its rock's curvature the planes' own bend, distance^2 / 2 x the
-        curvature, uses up that margin: such a scan fills less). It joins its
-        nearest rock neighbour's cluster. One pass, the rock's own points alone vouching: a
-        hole up to about 0.4 radius round is filled (measured: passes
-        that let filled points vouch gain nothing in the field and creep
-        from contaminated close-range clusters into their soil; the offset
-        from the nearest neighbour's plane alone, instead of the mean, changed
-        a ring-LiDAR view's footprint to one 56 deg off), and nothing
-        beyond a rock's rim is taken: the soil a stereo matcher smears on from
-        the rock's edge lies on its tangent plane too, but has rock on one
-        side only.
+        points still lie on the rock's surface, with the rock round them.
+
+        An unlabelled point above the support band, whatever its colour
+        (lichen, moss, a stain on a rock is on the rock), joins the rock when
+        its radius neighbours include at least ``_FILL_MIN_NEIGHBOURS`` rock
+        points that enclose it -- the mean of the unit vectors towards them
+        at most ``_FILL_MAX_RESULTANT`` long: 0 with rock all round, 0.64 at a
+        straight rim, 0.41 with rock on two thirds of its sides -- and it lies
+        within ``surface_fill_sigmas`` x the ground noise of their tangent
+        planes, on average. It joins its nearest rock neighbour's cluster.
+        One pass, the rock's own points alone vouching: holes up to about 0.4
+        radius round are filled, and nothing beyond a rim (the soil a stereo
+        matcher smears on from a rock's edge lies on its tangent plane too,
+        but has rock on one side only).
+
+        Measured on the tunable sets and our close-range views: the seed
+        colour range required as well lost holdout1 0.010 of IoU and changed
+        nothing at close range; further passes letting filled points vouch
+        gained 0.001 on holdout1 and crept from contaminated close-range
+        clusters into their soil (rosette LiDAR rock IoU 0.936 -> 0.922); the
+        nearest neighbour's plane alone instead of the mean gave the same
+        field figures (0.633 against 0.632).
         What fools it: something flat lying in a hollow of a rock (a leaf, a
         board, a mat of moss: it becomes the rock's); a stone wedged flush
-        between two rocks of one cluster.
+        between two rocks of one cluster; a scan much finer than its rock's
+        curvature (the planes' own bend, distance^2 / 2 x the curvature, uses
+        up the margin: such a scan fills less).
         """
         th["filled_points"] = 0
         if self.surface_fill_sigmas <= 0 or not self.support_surface or not (clusters >= 0).any():
