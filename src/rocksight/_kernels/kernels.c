@@ -1517,12 +1517,16 @@ static inline double kd_box_d2(const KdNode *node, const double *p) {
     return s;
 }
 
+#define RS_NEAR_BLOCK 1024 /* queries answered one after the other by one thread */
+
 typedef struct {
     const KdTree *t;
     const double *query;
     const int64_t *order; /* the queries in the order answered (near ones together) */
     double bound2;
-    int64_t a0, a1;       /* order[a0, a1) */
+    int64_t a0, a1;       /* order[a0, a1) in blocks of RS_NEAR_BLOCK: this job's are the blocks a0 / RS_NEAR_BLOCK,
+                           * + stride, + 2 stride, ... (interleaved: the near and far parts of the scene shared) */
+    int64_t stride;
     double *out_d2;
     int32_t *out_label;
     const uint8_t *near;  /* NULL, or a dense grid of cells: 0 where no point lies within the bound */
@@ -1620,6 +1624,10 @@ static void *nearest_queries(void *arg) {
     double stack_d2[256];
     int32_t last = -1; /* the previous query's nearest point (tree order): the queries come sorted by place */
     for (int64_t u = job->a0; u < job->a1; ++u) {
+        if (u > job->a0 && u % RS_NEAR_BLOCK == 0) { /* this block done: on to this job's next one */
+            u += (job->stride - 1) * RS_NEAR_BLOCK;
+            if (u >= job->a1) break;
+        }
         const int64_t a = job->order[u];
         const double *p = job->query + 3 * a;
         if (job->near && !near_cell(job, p)) { /* no point within the bound: what the search would find */
@@ -1716,8 +1724,8 @@ RS_EXPORT int rs_nearest_label(const double *xyz, int64_t n, const int32_t *labe
             uint8_t *near = n > RS_LEAF ? near_cells(xyz, n, q, bound, lo, &inv, dims) : NULL;
             int count = threads_for(q);
             for (int k = 0; k < count; ++k)
-                jobs[k] = (NearestJob){&t, query, order, bound2, k * q / count, (k + 1) * q / count, out_d2, out_label,
-                                       near, {lo[0], lo[1], lo[2]}, inv, {dims[0], dims[1], dims[2]}};
+                jobs[k] = (NearestJob){&t, query, order, bound2, (int64_t)k * RS_NEAR_BLOCK, q, count, out_d2,
+                                       out_label, near, {lo[0], lo[1], lo[2]}, inv, {dims[0], dims[1], dims[2]}};
             run_jobs(nearest_queries, (char *)jobs, sizeof(NearestJob), count);
             free(near);
             free(order);
