@@ -58,7 +58,9 @@ def run(seeds, shapes, sensors, segment, verbose=True):
                 cloud = ColoredCloud(view.xyz, view.rgb)
                 if segmenter is not None:
                     up = np.asarray(base_transform(view))[:3, :3].T @ [0.0, 0.0, 1.0]  # base +z through the hand-eye
-                    clusters = segmenter.segment(cloud, up=up, up_source="hand_eye").cluster
+                    # the planner's clusters, as `rocksight pose` gives them: without the points the surface
+                    # fill added (rock, but no seat for the sampler: SegmentationResult.strike_cluster)
+                    clusters = segmenter.segment(cloud, up=up, up_source="hand_eye").strike_cluster
                 else:
                     clusters = np.where(view.label == 1, 0, -1)
                 t = time.perf_counter()

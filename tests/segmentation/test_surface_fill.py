@@ -41,7 +41,9 @@ def test_the_holes_of_a_rocks_surface_are_filled_and_nothing_beyond_its_rim():
     support = band.copy()
     pairs = radius_graph(xyz, 0.03).pairs
     th = {"ground_noise": noise}
-    out = RockSegmenter()._fill_surface(xyz, clusters, normals, support, pairs, th)
+    # the enclosed holes alone (the loose fragments' fill off: here nothing round the cap is ground, so its rim,
+    # of rock colour on its tangent planes, would be one: test_a_rock_takes_the_loose_fragments_...)
+    out = RockSegmenter(fragment_fill_passes=0)._fill_surface(xyz, clusters, normals, support, pairs, th)
     assert np.all(out[hole] == 0) and np.all(out[moss] == 0)  # the holes fill, whatever their colour
     assert np.all(out[m:] == -1)  # the twigs above it do not (off the tangent planes)
     assert np.all(out[rim] == -1)  # nothing beyond the rim (rock on one side only)
@@ -85,3 +87,72 @@ def test_speckled_patches_that_growth_leaves_holes_in_are_filled():
     np.testing.assert_array_equal(on.filled, gained)
     np.testing.assert_array_equal(on.strike_cluster, off.cluster)
     assert off.filled.size == 0 and off.strike_cluster is off.cluster
+
+
+def _half_dome(step=0.01, radius=0.3):
+    """The seen half of a boulder: a hemisphere of ``radius`` on the ground (z = 0), azimuth 0-180 deg, from 2 cm up,
+    sampled about every ``step`` over its surface, and the ground round it (z = 0, out to 0.5 m, a ``step`` grid).
+    Returns the points, their normals and the ground mask."""
+    rock = []
+    for elevation in np.arange(np.arcsin(0.02 / radius), np.pi / 2, step / radius):
+        ring = radius * np.cos(elevation)
+        azimuth = np.arange(0.0, np.pi, step / max(ring, step)) + 0.5 * step / max(ring, step)
+        rock.append(np.column_stack([ring * np.cos(azimuth), ring * np.sin(azimuth),
+                                     np.full(len(azimuth), radius * np.sin(elevation))]))
+    rock = np.vstack(rock)
+    g = np.arange(-0.5, 0.5 + step / 2, step)
+    x, y = (a.ravel() for a in np.meshgrid(g, g))
+    rho = np.hypot(x, y)
+    keep = (rho > radius) & (rho <= 0.5)
+    ground = np.column_stack([x[keep], y[keep], np.zeros(keep.sum())])
+    xyz = np.vstack([rock, ground])
+    normals = np.vstack([rock / radius, np.tile([0.0, 0.0, 1.0], (len(ground), 1))])
+    return xyz, normals, np.r_[np.zeros(len(rock), bool), np.ones(len(ground), bool)]
+
+
+def test_a_rock_takes_the_loose_fragments_of_its_surface_and_nothing_that_reaches_the_ground():
+    xyz, normals, ground = _half_dome()
+    azimuth = np.degrees(np.arctan2(xyz[:, 1], xyz[:, 0]))
+    edge = ~ground & (azimuth > 160)  # a strip at the edge of the seen half: rock on one side only, never enclosed
+    loose = edge & (xyz[:, 2] > 0.17) & (xyz[:, 2] < 0.27)  # growth's fragment on its upper flank: rock above and below
+    foot = edge & (xyz[:, 2] >= 0.04) & (xyz[:, 2] < 0.1)  # its lower part: reaches the band, as soil at a foot does
+    green = loose & (xyz[:, 2] < 0.21)  # part of the fragment of vegetation green (outside the seed colours)
+    noise = 0.004
+    shrub = xyz[loose & ~green][::4] + normals[loose & ~green][::4] * 0.02  # twigs 5 noise sigmas off its surface
+    xyz = np.vstack([xyz, shrub])
+    normals = np.vstack([normals, np.tile([0.0, 0.0, 1.0], (len(shrub), 1))])
+    m, n = len(edge), len(xyz)
+    pad = np.zeros(n - m, bool)
+    edge, loose, foot, green, ground = (np.concatenate([a, pad]) for a in (edge, loose, foot, green, ground))
+    color = np.tile([0.36, 0.33, 0.31], (n, 1))  # grey-brown rock and soil
+    color[green] = [0.30, 0.46, 0.24]
+    support = ground | (xyz[:, 2] < 0.04)  # the support band: the ground, and the rock's base within its height
+    clusters = np.where(loose | foot | support, -1, 0).astype(np.int32)  # growth took the strip's middle
+    clusters[m:] = -1
+    pairs = radius_graph(xyz, 0.03).pairs
+    kw = dict(color=color)
+    off = RockSegmenter(fragment_fill_passes=0)._fill_surface(xyz, clusters, normals, support, pairs,
+                                                              {"ground_noise": noise}, **kw)  # the enclosed holes
+    th = {"ground_noise": noise}
+    out = RockSegmenter()._fill_surface(xyz, clusters, normals, support, pairs, th, **kw)
+    added = out != off
+    assert np.all(out[loose & ~green] == 0)  # the fragment joins, over its width (passes)
+    assert not added[green].any()  # not what is not of rock colour (a corner of it enclosed by rock: any colour)
+    assert np.all(out[foot] == -1)  # nor what reaches the band (not enclosed either)
+    assert np.all(out[m:] == -1)  # nor what stands off the surface
+    assert np.all(out[support] == -1)
+    assert th["filled_points"] == int(((out == 0) & (clusters < 0)).sum()) and added.sum() >= 30
+    assert not np.any(added & ~(loose & ~green))
+    # one pass reaches only the points next to the rock
+    one = RockSegmenter(fragment_fill_passes=1)._fill_surface(xyz, clusters, normals, support, pairs,
+                                                              {"ground_noise": noise}, **kw)
+    assert (off[loose] == 0).sum() < (one[loose] == 0).sum() < (out[loose] == 0).sum()
+    # the same fragment reaching the band (growth left the whole strip, down to its foot): the fragment fill takes
+    # none of it below the top (where rock surrounds the strip's end, the enclosed fill takes points and leaves a
+    # few cut off from the rest: a loose fragment)
+    strip = np.where(edge, -1, clusters)
+    alone = RockSegmenter(fragment_fill_passes=0)._fill_surface(xyz, strip, normals, support, pairs,
+                                                                {"ground_noise": noise}, **kw)
+    grounded = RockSegmenter()._fill_surface(xyz, strip, normals, support, pairs, {"ground_noise": noise}, **kw)
+    assert not np.any((grounded != alone) & edge & (xyz[:, 2] < 0.27))
+    assert (grounded[loose] == -1).sum() > 0.8 * loose.sum()

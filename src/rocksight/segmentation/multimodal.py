@@ -208,7 +208,13 @@ class RockSegmenter:
         the support band, of any colour, in the holes of its surface: rock
         neighbours on about two thirds of their sides or more, and within
         this many ground-noise sigmas of their tangent planes on average
-        (``_fill_surface``); 0 = off.
+        (``_fill_surface``); 0 = off (the fragment fill too).
+    fragment_fill_passes : int
+        Beyond the paper: the same fill, without the enclosure, for the points
+        of the seed colour range in loose fragments (connected sets of
+        unlabelled points above the band that reach no support point); this
+        many passes, each letting the points taken vouch (``_fill_surface``);
+        0 = off.
     max_base_height : float, metres
         Rocks rest on the ground: a cluster whose 5th-percentile height above
         the surface it rests on (the support surface, raised islands included:
@@ -318,7 +324,7 @@ class RockSegmenter:
                  loose_grain_min_turn_ratio: float = 1.2, loose_grain_min_points: int = 100,
                  flank_min_share: float = 0.4, flank_min_resolution: float = 0.007,
                  shed_soil: bool = True, foot_min_tilt: float = math.radians(40.0),
-                 surface_fill_sigmas: float = 1.0) -> None:
+                 surface_fill_sigmas: float = 1.0, fragment_fill_passes: int = 3) -> None:
         if radius < 0 or radius_neighbours < 3:
             raise ValueError("radius must be >= 0 and radius_neighbours >= 3")
         if len(color_min) != 3 or len(color_max) != 3:
@@ -367,6 +373,9 @@ class RockSegmenter:
         if not surface_fill_sigmas >= 0:
             raise ValueError(f"surface_fill_sigmas must be >= 0, got {surface_fill_sigmas!r}")
         self.surface_fill_sigmas = float(surface_fill_sigmas)
+        if int(fragment_fill_passes) != fragment_fill_passes or fragment_fill_passes < 0:
+            raise ValueError(f"fragment_fill_passes must be an integer >= 0, got {fragment_fill_passes!r}")
+        self.fragment_fill_passes = int(fragment_fill_passes)
         self.max_base_height = float(max_base_height)
         self.min_cluster_area = float(min_cluster_area)
         self.min_cluster_points = int(min_cluster_points)
@@ -480,7 +489,7 @@ class RockSegmenter:
             clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
             clusters = self._shed_soil(xyz, clusters, pairs, color, height, support, th)
             grown = clusters
-            clusters = self._fill_surface(xyz, clusters, feats.normals, support, pairs, th)
+            clusters = self._fill_surface(xyz, clusters, feats.normals, support, pairs, th, color=color)
             filled = (clusters >= 0) & (grown < 0)  # rock, but no seat for the sampler (result.strike_cluster)
         if not (clusters >= 0).any():
             warnings.append("no rock found")
@@ -1054,7 +1063,7 @@ class RockSegmenter:
         th["shed_points"] = int(shed.sum())
         return out
 
-    def _fill_surface(self, xyz, clusters, normals, support, pairs, th: dict) -> np.ndarray:
+    def _fill_surface(self, xyz, clusters, normals, support, pairs, th: dict, color=None) -> np.ndarray:
         """Each accepted rock takes the unlabelled points in the holes of its own surface (beyond the paper).
 
         Physical property: a rock is one solid body, and what the scan saw of
@@ -1089,6 +1098,38 @@ class RockSegmenter:
         between two rocks of one cluster; a scan much finer than its rock's
         curvature (the planes' own bend, distance^2 / 2 x the curvature, uses
         up the margin: such a scan fills less).
+
+        Its loose fragments too (``fragment_fill_passes``). Growth also leaves
+        fragments of a rock's surface that the rock does not enclose: a strip
+        of speckle or doubled layer at the rim of what was seen of it, points
+        whose normals noise turned, next to each other. They lie on the rock
+        and reach nothing else: a set of unlabelled points above the band
+        that is connected to the support band (through unlabelled points
+        above it) is not such a fragment -- soil or a gravel bed rising to a
+        rock's foot, grass and shrubs standing against it, a log lying beside
+        it, all continue to the ground round the rock. So an unlabelled point
+        of the seed colour range (unknown colour: no evidence against) whose
+        connected set of unlabelled points above the band touches no support
+        point joins, without the enclosure, when it has a rock neighbour and
+        lies within the same tolerance of their tangent planes. Up to
+        ``fragment_fill_passes`` passes, the points taken vouching in the
+        next (fragments up to that many radii across). Measured on the
+        tunable sets: S1-S3 0.833 -> 0.840, holdout1 0.642 -> 0.653, each
+        confuser preset level or up (vegetation taken for rock 4977 -> 5114
+        points), the presets level or up; our 160 close-range views: see the
+        README. Tried instead of the grounding: the rock's upper part (at
+        least half its 90th-percentile height) -- the same field figures but
+        the confusers' vegetation 5769 points, and at close range a rock
+        grown together with the gravel bed round it has a low 90th
+        percentile (a stereo view: the 732 points it added were all bed); at
+        a quarter of the height it took the soil heaped against close-range
+        rocks (rock IoU 0.017-0.025 lower on three sensors); any colour, one
+        pass, took the shrubs against a rock (vegetation 6996 points). What
+        fools it: something of rock colour resting on a rock, touching the
+        ground only through it, on its tangent plane (a board, a second rock:
+        which is rock), a false rock cluster (a log) taking its own
+        fragments, and a fragment that reaches the ground through a gap in
+        the band (a rock's lower flank: not taken).
         """
         th["filled_points"] = 0
         if self.surface_fill_sigmas <= 0 or not self.support_surface or not (clusters >= 0).any():
@@ -1096,30 +1137,34 @@ class RockSegmenter:
         tol = self.surface_fill_sigmas * th["ground_noise"]
         if not tol > 0:
             return clusters
-        cand = (clusters < 0) & ~support  # whatever its colour: inside a rock, its shape decides
-        rock = clusters >= 0
-        e = pairs_where(pairs, cand.view(np.uint8) | (rock.view(np.uint8) << 1), either=3)  # candidate - rock
-        if len(e) == 0:
-            return clusters
-        q = np.where(cand[e[:, 0]], e[:, 0], e[:, 1])
-        p = e[:, 0] + e[:, 1] - q
-        v = xyz[p] - xyz[q]
-        dist = np.linalg.norm(v, axis=1)
         n = len(xyz)
-        count = np.bincount(q, minlength=n)
-        unit = v / np.maximum(dist, 1e-12)[:, None]
-        resultant = np.sqrt(sum(np.bincount(q, unit[:, k], minlength=n) ** 2 for k in range(3)))
-        resultant /= np.maximum(count, 1)
-        offset = np.bincount(q, np.abs(np.einsum("ij,ij->i", normals[p], v)), minlength=n)  # from their tangent
-        offset /= np.maximum(count, 1)  # planes, on average
-        order = np.lexsort((dist, q))  # each candidate's nearest rock neighbour first
-        first = order[np.r_[True, q[order][1:] != q[order][:-1]]]
-        owner = np.full(n, -1, dtype=np.int64)
-        owner[q[first]] = clusters[p[first]]
-        take = cand & (count >= _FILL_MIN_NEIGHBOURS) & (resultant <= _FILL_MAX_RESULTANT) & (offset <= tol)
+        free = (clusters < 0) & ~support  # whatever its colour: inside a rock, its shape decides
+        # every pair the fill looks at has an unlabelled end above the band: gathered once
+        near = pairs_where(pairs, free, either=1)
+        count, resultant, offset, owner = _surface_contacts(xyz, clusters, normals, free, near)
+        take = free & (count >= _FILL_MIN_NEIGHBOURS) & (resultant <= _FILL_MAX_RESULTANT) & (offset <= tol)
         out = clusters.copy()
         out[take] = owner[take]
-        th["filled_points"] = int(take.sum())
+        if self.fragment_fill_passes > 0:
+            # the loose fragments: connected sets of unlabelled points above the band that reach no support point
+            free &= ~take
+            i, j = near[:, 0], near[:, 1]
+            comp = connected_regions(n, near[free[i] & free[j]])
+            to_band = np.concatenate([i[free[i] & support[j]], j[free[j] & support[i]]])
+            grounded = np.zeros(int(comp.max()) + 1 if n else 0, dtype=bool)
+            grounded[comp[to_band]] = True
+            loose = free & ~grounded[comp]
+            if color is not None:
+                loose &= in_color_range(color, self.color_min, self.color_max) | np.isnan(color[:, 0])
+            near = near[loose[i] | loose[j]]
+            for _ in range(self.fragment_fill_passes):
+                cand = loose & (out < 0)
+                count, _, offset, owner = _surface_contacts(xyz, out, normals, cand, near)
+                take = cand & (count >= 1) & (offset <= tol)
+                if not take.any():
+                    break
+                out[take] = owner[take]
+        th["filled_points"] = int(((out >= 0) & (clusters < 0)).sum())
         return out
 
     def _refine(self, xyz, regions, ref, spacing, th: dict, residual=None) -> np.ndarray:
@@ -1186,6 +1231,33 @@ def _log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
     d = x - mean
     maha = (cov[:, 1, 1] * d[:, 0] ** 2 - 2.0 * cov[:, 0, 1] * d[:, 0] * d[:, 1] + cov[:, 0, 0] * d[:, 1] ** 2) / det
     return -0.5 * (maha + np.log(det)), maha
+
+
+def _surface_contacts(xyz, clusters, normals, cand, pairs):
+    """Each candidate's rock neighbours among ``pairs`` (those with a candidate end will do): (N,) their count, the
+    length of the mean unit vector towards them, the mean distance from their tangent planes, and the cluster of
+    the nearest (-1: none)."""
+    n = len(xyz)
+    rock = clusters >= 0
+    i, j = pairs[:, 0], pairs[:, 1]
+    forward, backward = cand[i] & rock[j], cand[j] & rock[i]
+    q = np.concatenate([i[forward], j[backward]])  # the candidate end
+    p = np.concatenate([j[forward], i[backward]])  # the rock end
+    owner = np.full(n, -1, dtype=np.int64)
+    if len(q) == 0:
+        return np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n), owner
+    v = xyz[p] - xyz[q]
+    dist = np.linalg.norm(v, axis=1)
+    count = np.bincount(q, minlength=n)
+    unit = v / np.maximum(dist, 1e-12)[:, None]
+    resultant = np.sqrt(sum(np.bincount(q, unit[:, k], minlength=n) ** 2 for k in range(3)))
+    resultant /= np.maximum(count, 1)
+    offset = np.bincount(q, np.abs(np.einsum("ij,ij->i", normals[p], v)), minlength=n)  # from their tangent
+    offset /= np.maximum(count, 1)  # planes, on average
+    order = np.lexsort((p, dist, q))  # each candidate's nearest rock neighbour first (ties: the lower index)
+    first = order[np.r_[True, q[order][1:] != q[order][:-1]]]
+    owner[q[first]] = clusters[p[first]]
+    return count, resultant, offset, owner
 
 
 def _component_percentile(values: np.ndarray, labels: np.ndarray, q: float, k: int) -> np.ndarray:
