@@ -142,6 +142,7 @@ def test_a_rock_takes_the_loose_fragments_of_its_surface_and_nothing_that_reache
     assert np.all(out[m:] == -1)  # nor what stands off the surface
     assert np.all(out[support] == -1)
     assert th["filled_points"] == int(((out == 0) & (clusters < 0)).sum()) and added.sum() >= 30
+    assert th["fragment_points"] == added.sum()
     assert not np.any(added & ~(loose & ~green))
     # one pass reaches only the points next to the rock
     one = RockSegmenter(fragment_fill_passes=1)._fill_surface(xyz, clusters, normals, support, pairs,

@@ -1116,8 +1116,9 @@ class RockSegmenter:
         next (fragments up to that many radii across). Measured on the
         tunable sets: S1-S3 0.833 -> 0.840, holdout1 0.642 -> 0.653, each
         confuser preset level or up (vegetation taken for rock 4977 -> 5114
-        points), the presets level or up; our 160 close-range views: see the
-        README. Tried instead of the grounding: the rock's upper part (at
+        points), the presets level or up; our 160 close-range views all still
+        struck on the rock with the same poses (the planner never sees filled
+        points), stereo rock IoU 0.707 -> 0.704. Tried instead of the grounding: the rock's upper part (at
         least half its 90th-percentile height) -- the same field figures but
         the confusers' vegetation 5769 points, and at close range a rock
         grown together with the gravel bed round it has a low 90th
@@ -1128,10 +1129,10 @@ class RockSegmenter:
         fools it: something of rock colour resting on a rock, touching the
         ground only through it, on its tangent plane (a board, a second rock:
         which is rock), a false rock cluster (a log) taking its own
-        fragments, and a fragment that reaches the ground through a gap in
-        the band (a rock's lower flank: not taken).
+        fragments; and a fragment of a rock's lower flank that touches the
+        band is not taken (grounded as soil is).
         """
-        th["filled_points"] = 0
+        th["filled_points"] = th["fragment_points"] = 0
         if self.surface_fill_sigmas <= 0 or not self.support_surface or not (clusters >= 0).any():
             return clusters
         tol = self.surface_fill_sigmas * th["ground_noise"]
@@ -1157,6 +1158,7 @@ class RockSegmenter:
             if color is not None:
                 loose &= in_color_range(color, self.color_min, self.color_max) | np.isnan(color[:, 0])
             near = near[loose[i] | loose[j]]
+            enclosed = out.copy()
             for _ in range(self.fragment_fill_passes):
                 cand = loose & (out < 0)
                 count, _, offset, owner = _surface_contacts(xyz, out, normals, cand, near)
@@ -1164,7 +1166,8 @@ class RockSegmenter:
                 if not take.any():
                     break
                 out[take] = owner[take]
-        th["filled_points"] = int(((out >= 0) & (clusters < 0)).sum())
+            th["fragment_points"] = int(((out >= 0) & (enclosed < 0)).sum())
+        th["filled_points"] = int(((out >= 0) & (clusters < 0)).sum())  # both fills
         return out
 
     def _refine(self, xyz, regions, ref, spacing, th: dict, residual=None) -> np.ndarray:
