@@ -1118,7 +1118,11 @@ class RockSegmenter:
         confuser preset level or up (vegetation taken for rock 4977 -> 5114
         points), the presets level or up; our 160 close-range views all still
         struck on the rock with the same poses (the planner never sees filled
-        points), stereo rock IoU 0.707 -> 0.704. Tried instead of the grounding: the rock's upper part (at
+        points), stereo rock IoU 0.707 -> 0.704. Judged once, after: holdout2
+        0.602 -> 0.606, holdout3 0.613 -> 0.615, holdout4 0.576 -> 0.580, the
+        close-range holdouts and pose_holdout unchanged; holdout1's generator
+        on seeds 2000-2007, never looked at, 0.610 -> 0.620 (all eight up).
+        Tried instead of the grounding: the rock's upper part (at
         least half its 90th-percentile height) -- the same field figures but
         the confusers' vegetation 5769 points, and at close range a rock
         grown together with the gravel bed round it has a low 90th
@@ -1158,15 +1162,14 @@ class RockSegmenter:
             if color is not None:
                 loose &= in_color_range(color, self.color_min, self.color_max) | np.isnan(color[:, 0])
             near = near[loose[i] | loose[j]]
-            enclosed = out.copy()
             for _ in range(self.fragment_fill_passes):
                 cand = loose & (out < 0)
-                count, _, offset, owner = _surface_contacts(xyz, out, normals, cand, near)
+                count, _, offset, owner = _surface_contacts(xyz, out, normals, cand, near, enclosure=False)
                 take = cand & (count >= 1) & (offset <= tol)
                 if not take.any():
                     break
                 out[take] = owner[take]
-            th["fragment_points"] = int(((out >= 0) & (enclosed < 0)).sum())
+                th["fragment_points"] += int(take.sum())
         th["filled_points"] = int(((out >= 0) & (clusters < 0)).sum())  # both fills
         return out
 
@@ -1236,10 +1239,10 @@ def _log_gauss(x: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
     return -0.5 * (maha + np.log(det)), maha
 
 
-def _surface_contacts(xyz, clusters, normals, cand, pairs):
+def _surface_contacts(xyz, clusters, normals, cand, pairs, *, enclosure: bool = True):
     """Each candidate's rock neighbours among ``pairs`` (those with a candidate end will do): (N,) their count, the
-    length of the mean unit vector towards them, the mean distance from their tangent planes, and the cluster of
-    the nearest (-1: none)."""
+    length of the mean unit vector towards them (None with ``enclosure`` False), the mean distance from their
+    tangent planes, and the cluster of the nearest (-1: none)."""
     n = len(xyz)
     rock = clusters >= 0
     i, j = pairs[:, 0], pairs[:, 1]
@@ -1248,13 +1251,15 @@ def _surface_contacts(xyz, clusters, normals, cand, pairs):
     p = np.concatenate([j[forward], i[backward]])  # the rock end
     owner = np.full(n, -1, dtype=np.int64)
     if len(q) == 0:
-        return np.zeros(n, dtype=np.int64), np.zeros(n), np.zeros(n), owner
+        return np.zeros(n, dtype=np.int64), np.zeros(n) if enclosure else None, np.zeros(n), owner
     v = xyz[p] - xyz[q]
     dist = np.linalg.norm(v, axis=1)
     count = np.bincount(q, minlength=n)
-    unit = v / np.maximum(dist, 1e-12)[:, None]
-    resultant = np.sqrt(sum(np.bincount(q, unit[:, k], minlength=n) ** 2 for k in range(3)))
-    resultant /= np.maximum(count, 1)
+    resultant = None
+    if enclosure:
+        unit = v / np.maximum(dist, 1e-12)[:, None]
+        resultant = np.sqrt(sum(np.bincount(q, unit[:, k], minlength=n) ** 2 for k in range(3)))
+        resultant /= np.maximum(count, 1)
     offset = np.bincount(q, np.abs(np.einsum("ij,ij->i", normals[p], v)), minlength=n)  # from their tangent
     offset /= np.maximum(count, 1)  # planes, on average
     order = np.lexsort((p, dist, q))  # each candidate's nearest rock neighbour first (ties: the lower index)
