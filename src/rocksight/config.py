@@ -47,6 +47,7 @@ class SegmentationConfig:
     rounds: int = param(0, "", "seeding rounds; 1 = the paper, 0 = until no seed candidate remains")
     max_distance: float = param(0.0, "m", "epsilon_d: growth distance; 0 = the neighbourhood radius")
     max_color_difference: float = param(0.06, "chromaticity L1", "epsilon_c: L1 chromaticity difference between neighbours")
+    color_test_in_range: bool = param(False, "", "beyond the paper: hold a pair whose two points are both in the rock colour range (color_min..color_max) to epsilon_c too, as the paper does every pair; false: such a pair passes (2.13) whatever its difference (within rock colours a neighbour's difference is the rock's own texture as often as a boundary, and soil, bark and rock share them), and epsilon_c guards the boundary to colours outside the range (vegetation green)")
     max_normal_angle: float = param(20.0, "deg", "epsilon_theta: normal angle between neighbours")
     min_cluster_size: int = param(100, "points", "clusters smaller than this are dropped")
     min_cluster_area: float = param(0.012, "m^2", "beyond the paper: the size floor as an area at the median point spacing s (a cluster needs min(min_cluster_size, area / s^2) points, at least 20); 0 = min_cluster_size alone")

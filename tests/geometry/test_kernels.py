@@ -198,11 +198,15 @@ def test_components_and_growth_edges_are_the_numpy_paths(monkeypatch):
     color = features.chromaticity(100 + rng.integers(0, 20, (len(xyz), 3)))
     color[rng.random(len(xyz)) < 0.05] = np.nan  # unknown colour passes (2.13)
     active = rng.random(len(xyz)) < 0.9
+    in_range = rng.random(len(xyz)) < 0.7
     cases = [{"color": color, "max_distance": 0.9 * r, "active": active},
-             {"color": None, "max_distance": np.inf, "active": None}]
+             {"color": None, "max_distance": np.inf, "active": None},
+             {"color": color, "max_distance": np.inf, "active": active, "in_range": in_range, "eps_in": np.inf},
+             {"color": color, "max_distance": 0.9 * r, "active": None, "in_range": in_range, "eps_in": 0.12}]
     for case in cases:
         kw = {"max_color_difference": 0.08, "max_normal_angle": np.radians(12.0),
-              "max_distance": case["max_distance"], "active": case["active"]}
+              "max_distance": case["max_distance"], "active": case["active"],
+              "in_range": case.get("in_range"), "max_color_difference_in_range": case.get("eps_in")}
         with_kernels = growing.growth_edges(pairs, xyz, case["color"], normals, **kw)
         labels_kernels = neighbors.connected_components(len(xyz), neighbors.select_pairs(pairs, with_kernels))
         with monkeypatch.context() as m:

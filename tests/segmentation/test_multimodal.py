@@ -283,8 +283,8 @@ def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_ho
     th = {"radius": 0.06, "resolution": 0.015}  # a field map's sampling: the edges are blurred
     normals = np.tile([0.0, 0.0, 1.0], (n, 1))
 
-    def grown(hops, color=grey, support=support, normals=normals, angle=90.0):
-        seg = RockSegmenter(flank_hops=hops, flank_normal_angle=math.radians(angle))
+    def grown(hops, color=grey, support=support, normals=normals, angle=90.0, strict=False):
+        seg = RockSegmenter(flank_hops=hops, flank_normal_angle=math.radians(angle), color_test_in_range=strict)
         return np.flatnonzero(seg._extend_flanks(xyz, clusters, pairs, color, normals, support, dict(th)) == 0)
 
     assert grown(3).tolist() == [0, 1, 2, 3, 4]  # three hops
@@ -294,8 +294,9 @@ def test_flank_extension_takes_rock_coloured_points_above_the_band_within_its_ho
     green[6] = (0.30, 0.45, 0.25)  # vegetation: outside the seed colour range (and far in colour)
     assert grown(20, green).tolist() == [0, 1, 2, 3, 4, 5]
     shade = grey.copy()
-    shade[4:] = (0.37, 0.33, 0.30)  # another colour: 0.08 L1 from grey > eps_c 0.06
-    assert grown(20, shade).tolist() == [0, 1, 2, 3]
+    shade[4:] = (0.37, 0.33, 0.30)  # another colour: 0.08 L1 from grey > eps_c 0.06, both in the rock colour range
+    assert grown(20, shade).tolist() == list(range(n))  # as in growth: within the range colour does not cut
+    assert grown(20, shade, strict=True).tolist() == [0, 1, 2, 3]  # the paper's eps_c on every pair
     band = support.copy()
     band[3] = True  # the ground band is the foot recovery's, not the flank's
     assert grown(20, grey, band).tolist() == [0, 1, 2]

@@ -57,10 +57,11 @@ def test_the_holes_of_a_rocks_surface_are_filled_and_nothing_beyond_its_rim():
 
 
 def test_speckled_patches_that_growth_leaves_holes_in_are_filled():
-    """Weathering speckle on the rocks (each point's colour jittered by ~30 %: most neighbour pairs fail growth's
-    colour criterion, so growth leaves the patches riddled with holes), 4 mm range noise. The holes lie on the
-    rocks' surfaces with rock all round them: the fill takes them, the speckle pushed out of the seed colour range
-    too; the soil, grass and trunk stay out."""
+    """Weathering speckle on the rocks (each point's colour jittered by ~30 %: most neighbour pairs fail the paper's
+    colour criterion on every pair, ``color_test_in_range``, so growth leaves the patches riddled with holes), 4 mm
+    range noise. The holes lie on the rocks' surfaces with rock all round them: the fill takes them, the speckle
+    pushed out of the seed colour range too; the soil, grass and trunk stay out. By default growth does not test
+    colour inside the rock colour range and crosses the speckle itself."""
     rng = np.random.default_rng(11)
     cloud, truth, semantic = field_scene(rng, size=4.0, spacing=0.015, n_rocks=4, grass_tufts=10, range_noise=0.004)
     xyz, rgb = cloud.xyz, cloud.rgb.astype(np.float64)
@@ -71,8 +72,9 @@ def test_speckled_patches_that_growth_leaves_holes_in_are_filled():
         patched[rock[np.linalg.norm(xyz[rock] - xyz[c], axis=1) < rng.uniform(0.15, 0.25)]] = True
     rgb[patched] *= rng.lognormal(0.0, 0.3, (patched.sum(), 3))
     cloud = ColoredCloud(xyz, np.clip(rgb, 0, 255).astype(np.uint8))
-    off = RockSegmenter(surface_fill_sigmas=0.0).segment(cloud)
-    on = RockSegmenter().segment(cloud)
+    # growth with the paper's colour test on every pair: the speckle cuts it
+    off = RockSegmenter(surface_fill_sigmas=0.0, color_test_in_range=True).segment(cloud)
+    on = RockSegmenter(color_test_in_range=True).segment(cloud)
     s_off, s_on = segmentation_scores(off.label, truth), segmentation_scores(on.label, truth)
     assert off.thresholds["filled_points"] == 0
     assert np.all(on.label >= off.label)  # the fill only adds
@@ -87,6 +89,12 @@ def test_speckled_patches_that_growth_leaves_holes_in_are_filled():
     np.testing.assert_array_equal(on.filled, gained)
     np.testing.assert_array_equal(on.strike_cluster, off.cluster)
     assert off.filled.size == 0 and off.strike_cluster is off.cluster
+    # by default growth does not test colour between two points of rock colour: it crosses the speckle itself
+    default = RockSegmenter().segment(cloud)
+    s_default = segmentation_scores(default.label, truth)
+    assert s_default.recall >= s_on.recall + 0.02  # measured 0.922 -> 0.951
+    assert s_default.precision >= 0.98  # measured 0.987: 148 soil points of rock colour grew on
+    assert np.mean(default.label[semantic == 2]) < 0.05 and np.mean(default.label[semantic == 3]) < 0.10
 
 
 def _half_dome(step=0.01, radius=0.3):

@@ -91,7 +91,7 @@ def _bind(path: Path):
     lib.rs_components.argtypes = [i64, p, p, i64, p]
     lib.rs_components.restype = i64
     f32 = ctypes.c_float
-    lib.rs_growth_edges.argtypes = [p, p, i64, p, i64, f32, ctypes.c_int, f32, p, p, f64, p]
+    lib.rs_growth_edges.argtypes = [p, p, i64, p, i64, f32, ctypes.c_int, f32, p, f32, p, p, f64, p]
     lib.rs_growth_edges.restype = None
     lib.rs_hop.argtypes = [i64, p, p, i64, p, i64, p, p, f64, p, p, p]
     lib.rs_hop.restype = None
@@ -272,7 +272,8 @@ def components(n_points: int, u: np.ndarray, v: np.ndarray) -> np.ndarray | None
 
 
 def growth_edges(pairs: np.ndarray, table: np.ndarray, cos_min: np.float32, eps_c: np.float32 | None,
-                 active: np.ndarray | None, xyz: np.ndarray | None, d2_max: float) -> np.ndarray | None:
+                 active: np.ndarray | None, xyz: np.ndarray | None, d2_max: float,
+                 in_range: np.ndarray | None = None, eps_in: np.float32 | None = None) -> np.ndarray | None:
     """(M,) bool: ``segmentation.growing.growth_edges``' three criteria, the same float32 / float64 expressions.
 
     Parameters
@@ -281,6 +282,7 @@ def growth_edges(pairs: np.ndarray, table: np.ndarray, cos_min: np.float32, eps_
     table : (N, 3) or (N, 6) float32, the unit normals, then the chromaticities when ``eps_c`` is given
     cos_min : float32, cos(eps_theta)
     eps_c : float32 or None (no colour test)
+    in_range : (N,) bool or None; with ``eps_in`` (float32), the colour tolerance of a pair whose two ends are in it
     active : (N,) bool or None
     xyz : (N, 3) float64 or None (no distance test)
     d2_max : float, eps_d^2
@@ -293,10 +295,12 @@ def growth_edges(pairs: np.ndarray, table: np.ndarray, cos_min: np.float32, eps_
     j = np.ascontiguousarray(pairs[:, 1], dtype=np.int32)
     table = np.ascontiguousarray(table)
     act = None if active is None else np.ascontiguousarray(active, dtype=bool)
+    inr = None if in_range is None or eps_in is None else np.ascontiguousarray(in_range, dtype=bool)
     pts = None if xyz is None else np.ascontiguousarray(xyz, dtype=np.float64)
     keep = np.empty(len(i), dtype=bool)
     lib.rs_growth_edges(_ptr(i), _ptr(j), len(i), _ptr(table), table.shape[1], float(cos_min), eps_c is not None,
-                        float(eps_c if eps_c is not None else 0.0), None if act is None else _ptr(act),
+                        float(eps_c if eps_c is not None else 0.0), None if inr is None else _ptr(inr),
+                        float(eps_in if inr is not None else 0.0), None if act is None else _ptr(act),
                         None if pts is None else _ptr(pts), float(d2_max), _ptr(keep))
     return keep
 

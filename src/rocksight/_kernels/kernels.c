@@ -1145,12 +1145,14 @@ RS_EXPORT int64_t rs_components(int64_t n, const int32_t *u, const int32_t *v, i
 
 /* keep (m,) uint8: which pairs pass the growth criteria, each evaluated as growth_edges' numpy:
  * |(a0 b0 + a1 b1) + a2 b2| >= cos_min on the float32 normals (2.14); with colour (ncol 6),
- * not ((|a3 - b3| + |a4 - b4|) + |a5 - b5| > eps_c) on the float32 chromaticities (2.13, NaN passes);
+ * not ((|a3 - b3| + |a4 - b4|) + |a5 - b5| > eps) on the float32 chromaticities (2.13, NaN passes), eps being
+ * eps_in where in_range is given and set at both ends, else eps_c;
  * active[i] and active[j] when active is given; ((dx^2 + dy^2) + dz^2 <= d2_max) in float64 when xyz
  * is given (2.12). table (n, ncol) float32. */
 static void growth_edges_range(const int32_t *pi, const int32_t *pj, int64_t e0, int64_t m, const float *table,
-                               int64_t ncol, float cos_min, int use_color, float eps_c, const uint8_t *active,
-                               const double *xyz, double d2_max, uint8_t *keep) {
+                               int64_t ncol, float cos_min, int use_color, float eps_c, const uint8_t *in_range,
+                               float eps_in, const uint8_t *active, const double *xyz, double d2_max,
+                               uint8_t *keep) {
     for (int64_t e = e0; e < m; ++e) {
         const int64_t i = pi[e], j = pj[e];
         if (e + RS_AHEAD < m) { /* a later pair's far end (the pairs come grouped by their near end) */
@@ -1163,7 +1165,8 @@ static void growth_edges_range(const int32_t *pi, const int32_t *pj, int64_t e0,
         int ok = fabsf(dot) >= cos_min;
         if (use_color) {
             float dc = (fabsf(a[3] - b[3]) + fabsf(a[4] - b[4])) + fabsf(a[5] - b[5]);
-            ok &= !(dc > eps_c);
+            float eps = (in_range && in_range[i] && in_range[j]) ? eps_in : eps_c;
+            ok &= !(dc > eps);
         }
         if (active) ok &= (active[i] != 0) & (active[j] != 0);
         if (xyz) {
@@ -1184,6 +1187,8 @@ typedef struct {
     int64_t ncol;
     float cos_min, eps_c;
     int use_color;
+    const uint8_t *in_range;
+    float eps_in;
     const uint8_t *active;
     const double *xyz;
     double d2_max;
@@ -1192,20 +1197,20 @@ typedef struct {
 
 static void *growth_edges_job(void *arg) {
     GrowthJob *j = (GrowthJob *)arg;
-    growth_edges_range(j->pi, j->pj, j->e0, j->e1, j->table, j->ncol, j->cos_min, j->use_color, j->eps_c, j->active,
-                       j->xyz, j->d2_max, j->keep);
+    growth_edges_range(j->pi, j->pj, j->e0, j->e1, j->table, j->ncol, j->cos_min, j->use_color, j->eps_c,
+                       j->in_range, j->eps_in, j->active, j->xyz, j->d2_max, j->keep);
     return NULL;
 }
 
 /* Each pair's verdict depends on that pair alone, so the pairs are split among the threads (the same bits). */
 RS_EXPORT void rs_growth_edges(const int32_t *pi, const int32_t *pj, int64_t m, const float *table, int64_t ncol,
-                               float cos_min, int use_color, float eps_c, const uint8_t *active,
-                               const double *xyz, double d2_max, uint8_t *keep) {
+                               float cos_min, int use_color, float eps_c, const uint8_t *in_range, float eps_in,
+                               const uint8_t *active, const double *xyz, double d2_max, uint8_t *keep) {
     GrowthJob jobs[RS_MAX_THREADS];
     int count = threads_for(m);
     for (int t = 0; t < count; ++t)
         jobs[t] = (GrowthJob){pi, pj, t * m / count, (t + 1) * m / count, table, ncol, cos_min, eps_c, use_color,
-                              active, xyz, d2_max, keep};
+                              in_range, eps_in, active, xyz, d2_max, keep};
     run_jobs(growth_edges_job, (char *)jobs, sizeof(GrowthJob), count);
 }
 

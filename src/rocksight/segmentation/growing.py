@@ -15,6 +15,11 @@ plain breadth-first reference the tests compare it against.
 
 PCA normals have no sign, so the angle of (2.14) is taken between the
 unoriented directions: ``|n_s . n_t| >= cos(eps_theta)``.
+
+Beyond the paper, ``growth_edges`` can hold a pair whose two ends are both
+in a given set (``in_range``: the rock colour range) to a tolerance of its
+own; ``RockSegmenter`` gives those pairs no colour test at all (see its
+``_components``).
 """
 
 from __future__ import annotations
@@ -33,7 +38,8 @@ from rocksight.geometry.neighbors import (
 
 def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, *,
                  max_distance: float, max_color_difference: float, max_normal_angle: float,
-                 active: np.ndarray | None = None, chunk: int = 32_768) -> np.ndarray:
+                 active: np.ndarray | None = None, in_range: np.ndarray | None = None,
+                 max_color_difference_in_range: float | None = None, chunk: int = 32_768) -> np.ndarray:
     """(M,) bool: which neighbour pairs pass the three growth criteria (2.12-2.14).
 
     Parameters
@@ -49,6 +55,11 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     active : (N,) bool, optional
         Only points marked True take part in the growth (e.g. everything but
         the support surface); pairs touching another point never pass.
+    in_range : (N,) bool, optional
+        With ``max_color_difference_in_range``: the points whose colour is in
+        the rock colour range; a pair with both ends in it is held to that
+        tolerance (``inf``: no colour test) instead of eps_c.
+    max_color_difference_in_range : float, optional, L1 chromaticity
     chunk : int
         Pairs processed at a time (bounds the temporary memory; a chunk's
         gathered rows fit in the CPU cache).
@@ -57,17 +68,23 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     keep = np.zeros(m, dtype=bool)
     cos_min, eps_c = _thresholds32(max_normal_angle, max_color_difference)
     d2_max = float(max_distance) ** 2
+    use_color = color is not None and np.isfinite(max_color_difference)
+    if not use_color or in_range is None or max_color_difference_in_range is None:
+        in_range = None
+    else:
+        eps_in = _thresholds32(max_normal_angle, max_color_difference_in_range)[1]
+        in_range = np.asarray(in_range, dtype=bool)
     # One gather per endpoint instead of one per quantity, in float32 (the cost is memory traffic; unit
     # normals and chromaticities need no more than float32's 7 digits, and the BFS reference uses the same)
     per_point = [np.asarray(normals, dtype=np.float32)]
-    use_color = color is not None and np.isfinite(max_color_difference)
     if use_color:
         per_point.append(np.asarray(color, dtype=np.float32))
     table = np.ascontiguousarray(np.hstack(per_point))
     if np.isfinite(d2_max):
         xyz = np.ascontiguousarray(xyz, dtype=np.float64)
     found = _kernels.growth_edges(pairs, table, cos_min, eps_c if use_color else None, active,
-                                  xyz if np.isfinite(d2_max) else None, d2_max)  # compiled: the same expressions
+                                  xyz if np.isfinite(d2_max) else None, d2_max,
+                                  in_range, eps_in if in_range is not None else None)  # compiled: the same expressions
     if found is not None:
         return found
     # Chunks small enough for the gathered rows to stay in cache; np.take, several times faster than
@@ -79,8 +96,11 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
         # explicit sums (not einsum) so the BFS reference evaluates the very same float expression
         ok = np.abs(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]) >= cos_min  # (2.14)
         if use_color:
+            eps = eps_c
+            if in_range is not None:
+                eps = np.where(np.take(in_range, i) & np.take(in_range, j), eps_in, eps_c)
             ok &= ~((np.abs(a[:, 3] - b[:, 3]) + np.abs(a[:, 4] - b[:, 4])
-                     + np.abs(a[:, 5] - b[:, 5])) > eps_c)  # (2.13); an unknown (NaN) end passes
+                     + np.abs(a[:, 5] - b[:, 5])) > eps)  # (2.13); an unknown (NaN) end passes
         if active is not None:
             ok &= np.take(active, i) & np.take(active, j)
         if np.isfinite(d2_max):
@@ -122,7 +142,8 @@ def regions_from_seeds(components: np.ndarray, seeds: np.ndarray) -> np.ndarray:
 
 def grow_regions(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray,
                  seeds: np.ndarray, *, max_distance: float, max_color_difference: float,
-                 max_normal_angle: float, active: np.ndarray | None = None) -> np.ndarray:
+                 max_normal_angle: float, active: np.ndarray | None = None, in_range: np.ndarray | None = None,
+                 max_color_difference_in_range: float | None = None) -> np.ndarray:
     """(N,) int32: the regions grown from ``seeds`` (see module doc), -1 where not reached.
 
     Parameters
@@ -133,7 +154,7 @@ def grow_regions(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     """
     keep = growth_edges(pairs, xyz, color, normals, max_distance=max_distance,
                         max_color_difference=max_color_difference, max_normal_angle=max_normal_angle,
-                        active=active)
+                        active=active, in_range=in_range, max_color_difference_in_range=max_color_difference_in_range)
     seeds = np.asarray(seeds, dtype=np.int64)
     if active is not None:
         seeds = seeds[active[seeds]]
@@ -142,7 +163,8 @@ def grow_regions(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
 
 def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndarray, seeds: np.ndarray, *,
                      radius: float, max_distance: float, max_color_difference: float,
-                     max_normal_angle: float, active: np.ndarray | None = None) -> np.ndarray:
+                     max_normal_angle: float, active: np.ndarray | None = None, in_range: np.ndarray | None = None,
+                     max_color_difference_in_range: float | None = None) -> np.ndarray:
     """Reference: the paper's seeded region growth as a plain breadth-first search.
 
     Slow (a Python loop over points); for tests only. Neighbours are all
@@ -157,6 +179,8 @@ def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndar
     tree = cKDTree(xyz)
     region = np.full(n, -1, dtype=np.int32)
     cos_min, eps_c = _thresholds32(max_normal_angle, max_color_difference)
+    eps_in = (None if in_range is None or max_color_difference_in_range is None
+              else _thresholds32(max_normal_angle, max_color_difference_in_range)[1])
     normals = np.asarray(normals, dtype=np.float32)  # the precision of growth_edges
     color = None if color is None else np.asarray(color, dtype=np.float32)
     next_id = 0
@@ -176,7 +200,8 @@ def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndar
                         continue
                 if color is not None and np.isfinite(max_color_difference):
                     cp, cq = color[p], color[q]
-                    if (abs(cp[0] - cq[0]) + abs(cp[1] - cq[1]) + abs(cp[2] - cq[2])) > eps_c:  # (2.13)
+                    eps = eps_in if eps_in is not None and in_range[p] and in_range[q] else eps_c
+                    if (abs(cp[0] - cq[0]) + abs(cp[1] - cq[1]) + abs(cp[2] - cq[2])) > eps:  # (2.13)
                         continue
                 n_p, n_q = normals[p], normals[q]
                 if abs(n_p[0] * n_q[0] + n_p[1] * n_q[1] + n_p[2] * n_q[2]) < cos_min:  # (2.14)
