@@ -90,3 +90,31 @@ def test_estimated_up_stays_z_on_a_slope_of_blocks_seen_side_on():
     R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     up = up_direction(normals @ R.T, centroid=(points @ R.T).mean(axis=0), points=points @ R.T)
     assert abs(up[2]) < 0.5
+
+
+def test_an_inverted_sensor_frame_is_seen_from_below_and_a_world_frame_under_its_terrain_is_not():
+    """A LiDAR mounted upside down 1 m above a field (its frame: the ground at z = +1 m, the rocks hanging below
+    it): "up" is -z and the rocks are found as in the upright frame; the same field in a world frame whose origin
+    lies 0.5 m under the terrain keeps +z (its rocks stand up)."""
+    from rocksight.cloud import ColoredCloud
+    from rocksight.evaluation.metrics import segmentation_scores
+
+    rng = np.random.default_rng(8)
+    cloud, truth, _ = field_scene(rng, size=4.0, n_rocks=4, grass_tufts=3, trunk=False)
+    upright = RockSegmenter().segment(ColoredCloud(cloud.xyz - [0.0, 0.0, 1.0], cloud.rgb))
+    flip = np.diag([1.0, -1.0, -1.0])  # 180 deg about x
+    inverted = RockSegmenter().segment(ColoredCloud((cloud.xyz - [0.0, 0.0, 1.0]) @ flip.T, cloud.rgb))
+    assert upright.up.tolist() == [0.0, 0.0, 1.0] and inverted.up.tolist() == [0.0, 0.0, -1.0]
+    iou_up = segmentation_scores(upright.label, truth).rock_iou
+    iou_inv = segmentation_scores(inverted.label, truth).rock_iou
+    assert iou_up > 0.7 and abs(iou_inv - iou_up) < 0.02  # measured 0.999 both
+    under = RockSegmenter().segment(ColoredCloud(cloud.xyz + [0.0, 0.0, 0.5], cloud.rgb))
+    assert under.up.tolist() == [0.0, 0.0, 1.0]
+    # there the level surfaces alone would pass for an inverted scan's: its rocks standing up decide
+    from rocksight.geometry.features import covariance_features
+    from rocksight.segmentation.ground import _seen_from_below
+
+    xyz = cloud.xyz + [0.0, 0.0, 0.5]
+    normals = covariance_features(xyz, 0.05).normals
+    assert _seen_from_below(xyz, normals, np.array([0.0, 0.0, 1.0]), min_hanging_ratio=0.0)
+    assert not _seen_from_below(xyz, normals, np.array([0.0, 0.0, 1.0]))

@@ -80,7 +80,10 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
     origin -- takes "up" from the normals near the image vertical (see the
     code), oriented towards -y. A cloud that is no camera frame and whose points
     lie as a thin sheet on z (``_lies_flat_on_z``: a terrain patch, its steep
-    block faces outnumbering its level ones) keeps +z.
+    block faces outnumbering its level ones) keeps +z. Where +z would be
+    taken, a cloud seen from below (``_seen_from_below``: the origin under the
+    level surfaces round it and the bodies on them hanging down, a LiDAR
+    mounted inverted) takes -z.
     """
     if len(normals) == 0:
         return np.array([0.0, 0.0, 1.0])
@@ -110,6 +113,8 @@ def up_direction(normals: np.ndarray, weights: np.ndarray | None = None, *,
     # scene): normals within 30 deg of z at least 1.5 x as common as in an isotropic scatter (1 - cos 30 = 0.134)
     z_share = float(np.sum(w * (np.abs(normals[:, 2]) >= np.cos(np.radians(30.0)))) / max(w.sum(), 1e-12))
     if abs(axis[2]) >= np.cos(np.radians(45.0)) or z_share >= 1.5 * (1.0 - np.cos(np.radians(30.0))):
+        if points is not None and len(points) == len(normals) and _seen_from_below(points, normals, axis):
+            return np.array([0.0, 0.0, -1.0])  # a sensor frame upside down (a LiDAR mounted inverted)
         return np.array([0.0, 0.0, 1.0])
     if points is not None and len(points) == len(normals) and not in_front and _lies_flat_on_z(points):
         return np.array([0.0, 0.0, 1.0])
@@ -126,6 +131,69 @@ def _scatter(w: np.ndarray | None, normals: np.ndarray) -> np.ndarray:
         for b in range(a, 3):
             m[a, b] = m[b, a] = np.sum(na * normals[:, b])
     return m
+
+
+def _seen_from_below(points: np.ndarray, normals: np.ndarray, axis: np.ndarray, *, min_above: float = 0.9,
+                     clearance: float = 2.0, margin: float = 0.05, min_hanging_ratio: float = 1.0,
+                     cells: int = 16, sample: int = 20_000) -> bool:
+    """True when a z-up-looking cloud is a sensor frame upside down: the origin, where the sensor sits, lies
+    below the level surfaces it sees, and what stands on them hangs down.
+
+    A sensor sits on the same side of the ground as what stands on it: above it. Heights are taken along
+    ``axis`` (the dominant normal axis, turned towards +z; +z itself where the axis is more than 45 deg from
+    z). The origin must lie inside the cloud's footprint (within its 5th-95th percentiles across that
+    direction, less ``margin`` of that extent: a sensor's own scan surrounds it); at least ``min_above`` of
+    the points on level surfaces (normals within 30 deg of that direction) round it (the fifth of them
+    nearest to it across) must lie above it, their median height at least ``clearance`` x their
+    interquartile spread (a mount height: the origin is not on the ground itself, as a world frame's often
+    is). And bodies stand up out of the ground (rocks, trunks, shrubs; pits and overhangs are rarer): in
+    columns of the cloud the points reach further above the column's mean than below it, so an inverted
+    frame shows the downward reach, summed over ``cells`` x ``cells`` columns, at least
+    ``min_hanging_ratio`` x the upward one. Both cues are needed to override the z-up convention: a world
+    frame whose origin lies under its terrain (a slope's mid-height above the origin: 8 of our 215 cached
+    field scenes) has its bodies standing up. Then the sensor is under the ground in this frame -- a LiDAR
+    mounted inverted -- and up is -z. Fooled by an inverted scan of bare or sloping ground with few bodies
+    on it, or from a low mount over rough ground (kept z-up, as before), and by a z-up scan from under an
+    overhang whose ceiling outnumbers the ground round it (taken as inverted). All on an even subsample of at
+    most about ``sample`` points.
+    """
+    step = max(1, len(points) // sample)  # an even subsample: these are statistics of the whole scene
+    p = np.asarray(points[::step], dtype=np.float64)
+    ref = axis if abs(axis[2]) >= np.cos(np.radians(45.0)) else np.array([0.0, 0.0, 1.0])
+    ref = ref if ref[2] >= 0 else -ref
+    fin = np.all(np.isfinite(p), axis=1)
+    level = fin & (np.abs(normals[::step] @ ref) >= np.cos(np.radians(30.0)))
+    if level.sum() < 50:
+        return False
+    a, b = horizontal_axes(ref)
+    for e in (a, b):  # the origin inside the footprint
+        lo, hi = np.percentile(p[fin] @ e, [5.0, 95.0])
+        pad = margin * (hi - lo)
+        if not (lo + pad < 0.0 < hi - pad):
+            return False
+    # the level surfaces round the sensor: the nearest fifth across (farther, a slope or a valley moves them)
+    lv = p[level]
+    across = np.hypot(lv @ a, lv @ b)
+    h = (lv @ ref)[across <= np.percentile(across, 20.0)]
+    q25, q50, q75 = np.percentile(h, [25.0, 50.0, 75.0])
+    # most of the level surfaces above the origin, and clear of it: a mount height several times their own
+    # spread (a scene whose frame has its origin on the ground has litter and rock tops just above it)
+    if not (np.mean(h > 0.0) >= min_above and q50 > clearance * (q75 - q25)):
+        return False
+    # and what stands on the ground hangs down from it: in columns across (a cells x cells grid over the
+    # footprint) the points reach further below the column's mean than above it
+    u, v, w = p[fin] @ a, p[fin] @ b, p[fin] @ ref
+    width = max(float(max(np.ptp(u), np.ptp(v))) / cells, 1e-12)
+    col = (np.minimum(((u - u.min()) / width).astype(np.int64), cells - 1) * cells
+           + np.minimum(((v - v.min()) / width).astype(np.int64), cells - 1))
+    count = np.bincount(col, minlength=cells * cells)
+    mean = np.bincount(col, w, minlength=cells * cells) / np.maximum(count, 1)
+    top = np.full(cells * cells, -np.inf)
+    bottom = np.full(cells * cells, np.inf)
+    np.maximum.at(top, col, w)
+    np.minimum.at(bottom, col, w)
+    used = count >= 10
+    return bool(np.sum((mean - bottom)[used]) >= min_hanging_ratio * np.sum((top - mean)[used]))
 
 
 def _lies_flat_on_z(points: np.ndarray, max_ratio: float = 0.5) -> bool:
