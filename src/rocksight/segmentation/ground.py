@@ -143,8 +143,8 @@ def _seen_from_below(points: np.ndarray, normals: np.ndarray, axis: np.ndarray, 
     ``axis`` (the dominant normal axis, turned towards +z; +z itself where the axis is more than 45 deg from
     z). The origin must lie inside the cloud's footprint (within its 5th-95th percentiles across that
     direction, less ``margin`` of that extent: a sensor's own scan surrounds it); at least ``min_above`` of
-    the points on level surfaces (normals within 30 deg of that direction) round it (the fifth of them
-    nearest to it across) must lie above it, their median height at least ``clearance`` x their
+    the points on level surfaces (normals within 30 deg of that direction) round it (the second-nearest
+    fifth of them across: the nearest can be the robot's own body) must lie above it, their median height at least ``clearance`` x their
     interquartile spread (a mount height: the origin is not on the ground itself, as a world frame's often
     is). And bodies stand up out of the ground (rocks, trunks, shrubs; pits and overhangs are rarer): in
     columns of the cloud the points reach further above the column's mean than below it, so an inverted
@@ -171,10 +171,12 @@ def _seen_from_below(points: np.ndarray, normals: np.ndarray, axis: np.ndarray, 
         pad = margin * (hi - lo)
         if not (lo + pad < 0.0 < hi - pad):
             return False
-    # the level surfaces round the sensor: the nearest fifth across (farther, a slope or a valley moves them)
+    # the level surfaces round the sensor: the second-nearest fifth across (the nearest can be the robot's own
+    # body, under a sensor mounted on it; farther, a slope or a valley moves them)
     lv = p[level]
     across = np.hypot(lv @ a, lv @ b)
-    h = (lv @ ref)[across <= np.percentile(across, 20.0)]
+    lo_r, hi_r = np.percentile(across, [20.0, 40.0])
+    h = (lv @ ref)[(across >= lo_r) & (across <= hi_r)]
     q25, q50, q75 = np.percentile(h, [25.0, 50.0, 75.0])
     # most of the level surfaces above the origin, and clear of it: a mount height several times their own
     # spread (a scene whose frame has its origin on the ground has litter and rock tops just above it)
