@@ -142,20 +142,22 @@ def _seen_from_below(points: np.ndarray, normals: np.ndarray, axis: np.ndarray, 
     A sensor sits on the same side of the ground as what stands on it: above it. Heights are taken along
     ``axis`` (the dominant normal axis, turned towards +z; +z itself where the axis is more than 45 deg from
     z). The origin must lie inside the cloud's footprint (within its 5th-95th percentiles across that
-    direction, less ``margin`` of that extent: a sensor's own scan surrounds it); at least ``min_above`` of
-    the points on level surfaces (normals within 30 deg of that direction) round it (the second-nearest
-    fifth of them across: the nearest can be the robot's own body) must lie above it, their median height at least ``clearance`` x their
-    interquartile spread (a mount height: the origin is not on the ground itself, as a world frame's often
-    is). And bodies stand up out of the ground (rocks, trunks, shrubs; pits and overhangs are rarer): in
-    columns of the cloud the points reach further above the column's mean than below it, so an inverted
-    frame shows the downward reach, summed over ``cells`` x ``cells`` columns, at least
-    ``min_hanging_ratio`` x the upward one. Both cues are needed to override the z-up convention: a world
-    frame whose origin lies under its terrain (a slope's mid-height above the origin: 8 of our 215 cached
-    field scenes) has its bodies standing up. Then the sensor is under the ground in this frame -- a LiDAR
-    mounted inverted -- and up is -z. Fooled by an inverted scan of bare or sloping ground with few bodies
-    on it, or from a low mount over rough ground (kept z-up, as before), and by a z-up scan from under an
-    overhang whose ceiling outnumbers the ground round it (taken as inverted). All on an even subsample of at
-    most about ``sample`` points.
+    direction, less ``margin`` of that extent: a sensor's own scan surrounds it). At least ``min_above`` of
+    the points on level surfaces (normals within 30 deg of that direction) round it -- the second-nearest
+    fifth of them across: the nearest can be the robot's own body -- must lie above it, at a median height of
+    at least ``clearance`` x their interquartile spread (a mount height: the origin is not on the ground
+    itself, as a world frame's often is). And bodies stand up out of the ground (rocks, trunks, shrubs; pits
+    and overhangs are rarer): in columns of the cloud the points reach further above the column's mean than
+    below it, so an inverted frame shows the downward reach, summed over ``cells`` x ``cells`` columns, at
+    least ``min_hanging_ratio`` x the upward one. Both cues are needed to override the z-up convention: a
+    world frame whose origin lies under its terrain (a slope's mid-height above the origin: 8 of our 215
+    cached field scenes pass the first cue) has its bodies standing up. Then the sensor is under the ground
+    in this frame -- a LiDAR mounted inverted -- and up is -z.
+
+    Fooled by an inverted scan of bare or sloping ground with few bodies on it, or from a low mount (kept
+    z-up, as before: the real Ouster forest-path scan turned over keeps +z, its level surfaces round the
+    sensor 2-10 cm from it), and by a z-up scan from under an overhang whose ceiling outnumbers the ground
+    round it (taken as inverted). All on an even subsample of at most about ``sample`` points.
     """
     step = max(1, len(points) // sample)  # an even subsample: these are statistics of the whole scene
     p = np.asarray(points[::step], dtype=np.float64)
