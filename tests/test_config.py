@@ -105,7 +105,7 @@ def test_every_key_reaches_its_component(section, component, degrees):
         want = math.radians(value) if key in degrees else value
         if isinstance(want, list):
             want = np.asarray(want, dtype=float)
-            if key == "base_up":
+            if key in ("base_up", "cloud_up"):
                 want = want / np.linalg.norm(want)
             np.testing.assert_allclose(np.asarray(got, dtype=float), want, err_msg=key)
         else:

@@ -113,6 +113,7 @@ class GravityConfig:
 
     cloud_frame: str = param("auto", "", "the frame of clouds given to segment/run without a pose: world (gravity-aligned, z up: a map) or auto (estimate up from the data)")
     base_up: list = param([0.0, 0.0, 1.0], "", "gravity's up in the arm base frame (+z for a base level on the body); with --hand-eye, up in the camera frame is R_base_cam^T base_up")
+    cloud_up: list = param([0.0, 0.0, 0.0], "", "gravity's up in the frame of clouds given to segment/run/pose without a pose or hand-eye, when it is known (a tilted or inverted sensor's own frame, e.g. from its IMU); [0, 0, 0] = not known (then cloud_frame decides)")
 
 
 @dataclass

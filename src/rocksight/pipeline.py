@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,6 +15,22 @@ from rocksight.cloud import ColoredCloud
 from rocksight.config import RocksightConfig, config_to_dict, load_config
 from rocksight.errors import InputError
 from rocksight.segmentation.factory import METHODS, make_segmenter  # noqa: F401  (re-exported for old callers)
+
+
+@contextmanager
+def config_values(config_path: Path | None):
+    """Around building a component from the config: the ValueError it raises on a value of the user's config
+    file (a negative radius, a colour range of two values, an unknown cloud frame) becomes that file's
+    InputError -- one line naming the file, exit 2 -- instead of an internal error. With no config file the
+    values are the defaults, and an error is rocksight's own: it is left as it is."""
+    try:
+        yield
+    except InputError:
+        raise
+    except ValueError as exc:
+        if config_path is None:
+            raise
+        raise InputError(f"bad config value: {exc}", config_path) from None
 
 
 def warn(message: str) -> None:
@@ -126,15 +143,17 @@ class _CloudSteps:
             raise InputError("--center and --radius go together")
         self.T_base_cam = hand_eye(self.hand_eye_path, self.config)
         self.T_world_cam = read_transform(self.camera_pose_path) if self.camera_pose_path else None
-        self.up, self.up_source = gravity_up(
-            self.config, T_base_cam=known_hand_eye(self.hand_eye_path, self.config, self.T_base_cam),
-            T_world_cam=self.T_world_cam)
+        with config_values(self.config_path):
+            self.up, self.up_source = gravity_up(
+                self.config, T_base_cam=known_hand_eye(self.hand_eye_path, self.config, self.T_base_cam),
+                T_world_cam=self.T_world_cam)
 
     def _plan_pose(self) -> None:
         from rocksight.sampling import SamplingPlanner
 
         start = time.perf_counter()
-        self.planner = SamplingPlanner.from_config(self.config)
+        with config_values(self.config_path):
+            self.planner = SamplingPlanner.from_config(self.config)
         # the segmenter's clusters without the points only its surface fill took (no seat there), or a labels file's
         result = getattr(self, "result", None)
         clusters = result.strike_cluster if result is not None else self.clusters
@@ -142,7 +161,8 @@ class _CloudSteps:
         self.timings["plan_pose"] = time.perf_counter() - start
 
     def _segment(self) -> None:
-        segmenter = make_segmenter(self.config, self.method)
+        with config_values(self.config_path):
+            segmenter = make_segmenter(self.config, self.method)
         start = time.perf_counter()
         self.result = segmenter.segment(self.cloud, center=self.center, radius=self.radius, up=self.up,
                                         up_source=self.up_source)
@@ -162,7 +182,8 @@ class SegmentPipeline(_CloudSteps):
     def run(self) -> dict:
         self._check_arguments()
         self.config = load_config(self.config_path)
-        self.up, self.up_source = gravity_up(self.config)
+        with config_values(self.config_path):
+            self.up, self.up_source = gravity_up(self.config)
         self._read()
         self._segment()
         self._write()
@@ -242,8 +263,10 @@ class DemoPipeline:
     def _segment(self) -> None:
         start = time.perf_counter()
         # a simulated scene is in the gravity-aligned world frame
-        up, source = gravity_up(self.config, world=True)
-        self.result = make_segmenter(self.config).segment(self.scene.cloud, up=up, up_source=source)
+        with config_values(self.config_path):
+            up, source = gravity_up(self.config, world=True)
+            segmenter = make_segmenter(self.config)
+        self.result = segmenter.segment(self.scene.cloud, up=up, up_source=source)
         self.timings["segment"] = time.perf_counter() - start
 
     def _evaluate(self) -> None:
@@ -262,7 +285,9 @@ class DemoPipeline:
         if np.any(cluster >= 0):
             robot = np.asarray(self.scene.meta["viewpoints"][0]["position"], dtype=float)
             T_world_cam, T_world_base = demo_rig(cloud.xyz, cluster, robot)
-            self.plan = SamplingPlanner.from_config(self.config).plan(
+            with config_values(self.config_path):
+                planner = SamplingPlanner.from_config(self.config)
+            self.plan = planner.plan(
                 cloud, self.result.strike_cluster, T_base_cam=invert(T_world_base) @ T_world_cam,
                 T_world_cam=T_world_cam)
             self.pose = pose_record(self.plan, self.config)
@@ -595,8 +620,10 @@ class MappedDemoPipeline:
         from rocksight.evaluation.metrics import segmentation_scores
 
         start = time.perf_counter()
-        up, source = gravity_up(self.config, world=True)      # the LIO's world is gravity-aligned (z up)
-        self.result = make_segmenter(self.config).segment(self.cloud, up=up, up_source=source)
+        with config_values(self.config_path):
+            up, source = gravity_up(self.config, world=True)  # the LIO's world is gravity-aligned (z up)
+            segmenter = make_segmenter(self.config)
+        self.result = segmenter.segment(self.cloud, up=up, up_source=source)
         self.timings["segment"] = time.perf_counter() - start
         self.scores = segmentation_scores(self.result.label, self.truth)
 
@@ -632,7 +659,9 @@ class MappedDemoPipeline:
         cluster = self.result.cluster
         if np.any(cluster >= 0):
             T_world_cam, T_world_base = demo_rig(self.cloud.xyz, cluster, self.robot)
-            self.plan = SamplingPlanner.from_config(self.config).plan(
+            with config_values(self.config_path):
+                planner = SamplingPlanner.from_config(self.config)
+            self.plan = planner.plan(
                 self.cloud, self.result.strike_cluster, T_base_cam=invert(T_world_base) @ T_world_cam,
                 T_world_cam=T_world_cam)
             self.pose = pose_record(self.plan, self.config)

@@ -32,6 +32,23 @@ def test_bad_config_is_exit_2(tmp_path, capsys):
     assert code == 2 and "not_a_key" in err and "u.toml" in err
 
 
+@pytest.mark.parametrize("text, problem", [
+    ("[segmentation]\nradius = -1.0\n", "radius must be >= 0"),
+    ("[segmentation]\ncolor_min = [0.0, 0.0]\n", "color_min and color_max must have 3 values"),
+    ('[gravity]\ncloud_frame = "camera"\n', "cloud_frame must be one of"),
+    ("[gravity]\nbase_up = [0.0, 0.0, 0.0]\n", "base_up must be 3 finite numbers"),
+])
+def test_a_config_value_a_component_rejects_is_the_config_files_error(tmp_path, boulders, capsys, text, problem):
+    """Well-typed but invalid: the component's own check names the config file (exit 2), no output is written."""
+    cloud, _ = boulders
+    write_cloud(tmp_path / "in.ply", cloud)
+    user = tmp_path / "u.toml"
+    user.write_text(text)
+    code, _, err = run(["segment", tmp_path / "in.ply", "-o", tmp_path / "out.ply", "--config", user], capsys)
+    assert code == 2 and problem in err and "u.toml" in err and "internal error" not in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out.ply").exists()
+
+
 def test_evaluate_segmentation_scores_a_prediction(tmp_path, boulders, capsys):
     cloud, truth = boulders
     pred = truth.copy()

@@ -118,3 +118,41 @@ def test_an_inverted_sensor_frame_is_seen_from_below_and_a_world_frame_under_its
     normals = covariance_features(xyz, 0.05).normals
     assert _seen_from_below(xyz, normals, np.array([0.0, 0.0, 1.0]), min_hanging_ratio=0.0)
     assert not _seen_from_below(xyz, normals, np.array([0.0, 0.0, 1.0]))
+
+
+def test_a_known_up_in_the_clouds_own_frame_is_used(tmp_path):
+    """gravity.cloud_up: a pitched sensor's frame, its up given (from its IMU); it ranks under the camera pose, the
+    hand-eye and a caller's gravity-aligned world, above the config's cloud_frame and the estimate."""
+    from rocksight.cli import main
+    from rocksight.cloud import ColoredCloud
+    from rocksight.io import write_cloud
+
+    pitch = np.radians(30.0)
+    R = np.array([[np.cos(pitch), 0.0, np.sin(pitch)], [0.0, 1.0, 0.0], [-np.sin(pitch), 0.0, np.cos(pitch)]])
+    up = R @ [0.0, 0.0, 1.0]
+    g = GravityFrame(cloud_up=2.0 * up, cloud_frame="world")
+    np.testing.assert_allclose(g.resolve()[0], up)
+    assert g.resolve()[1] == "cloud_up" and g.resolve(world=True)[1] == "cloud_frame"
+    assert g.resolve(T_base_cam=np.eye(4))[1] == "hand_eye" and g.resolve(T_world_cam=np.eye(4))[1] == "camera_pose"
+    assert GravityFrame().cloud_up is None and GravityFrame().resolve()[1] == "estimated"
+    with pytest.raises(ValueError):
+        GravityFrame(cloud_up=[0.0, 1.0])
+    # through the CLI: the pitched frame segmented with its up given labels what the level frame labels
+    rng = np.random.default_rng(6)
+    cloud, truth, _ = field_scene(rng, size=3.0, n_rocks=3, grass_tufts=0, trunk=False)
+    level = RockSegmenter().segment(cloud, up=(0, 0, 1.0))
+    write_cloud(tmp_path / "pitched.ply", ColoredCloud(cloud.xyz @ R.T, cloud.rgb))
+    cfg = tmp_path / "up.toml"
+    cfg.write_text("[gravity]\ncloud_up = [%r, %r, %r]\n" % tuple(float(v) for v in up))
+    out, summary = tmp_path / "out.ply", tmp_path / "out.json"
+    assert main(["segment", str(tmp_path / "pitched.ply"), "-o", str(out), "--config", str(cfg),
+                 "--summary", str(summary)]) == 0
+    import json
+
+    from rocksight.io import read_cloud
+
+    s = json.loads(summary.read_text())
+    assert s["up_source"] == "cloud_up"
+    np.testing.assert_allclose(s["up"], up, atol=1e-9)
+    label = np.asarray(read_cloud(out).attributes["label"])
+    assert np.mean(label == level.label) >= 0.99

@@ -10,8 +10,14 @@ In order of precedence:
     the arm base's up (``gravity.base_up``, +z for a base level on the body)
     expressed in the camera frame, ``R_base_cam^T base_up``.
 ``cloud_frame``
-    A cloud known to be gravity-aligned (a map, a simulated or world-frame
-    scene; ``gravity.cloud_frame = "world"``): +z.
+    A cloud the caller knows to be gravity-aligned (a map rocksight built, a
+    simulated scene): +z.
+``cloud_up``
+    Gravity's up given in the cloud's own frame (``gravity.cloud_up``: a
+    tilted or inverted sensor's frame, its up from the IMU).
+``cloud_frame``
+    A cloud the config says is gravity-aligned (``gravity.cloud_frame =
+    "world"``: a map): +z.
 ``estimated``
     Nothing says it: the segmenter guesses from the data
     (``segmentation.ground.up_direction``).
@@ -21,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-UP_SOURCES = ("camera_pose", "hand_eye", "cloud_frame", "estimated")
+UP_SOURCES = ("camera_pose", "hand_eye", "cloud_frame", "cloud_up", "estimated")
 CLOUD_FRAMES = ("auto", "world")
 
 
@@ -35,16 +41,23 @@ class GravityFrame:
         z up; "auto" = unknown (up is estimated from the data).
     base_up : 3 floats
         Gravity's up in the arm base frame.
+    cloud_up : 3 floats
+        Gravity's up in the frame of a cloud given with no pose, when known;
+        all zero = not known.
     """
 
-    def __init__(self, *, cloud_frame: str = "auto", base_up=(0.0, 0.0, 1.0)) -> None:
+    def __init__(self, *, cloud_frame: str = "auto", base_up=(0.0, 0.0, 1.0), cloud_up=(0.0, 0.0, 0.0)) -> None:
         if cloud_frame not in CLOUD_FRAMES:
             raise ValueError(f"cloud_frame must be one of {', '.join(CLOUD_FRAMES)}, got {cloud_frame!r}")
         b = np.asarray(base_up, dtype=np.float64).reshape(-1)
         if b.size != 3 or not np.all(np.isfinite(b)) or np.linalg.norm(b) == 0:
             raise ValueError(f"base_up must be 3 finite numbers, not all zero; got {base_up!r}")
+        c = np.asarray(cloud_up, dtype=np.float64).reshape(-1)
+        if c.size != 3 or not np.all(np.isfinite(c)):
+            raise ValueError(f"cloud_up must be 3 finite numbers (all zero: not known); got {cloud_up!r}")
         self.cloud_frame = cloud_frame
         self.base_up = b / np.linalg.norm(b)
+        self.cloud_up = c / np.linalg.norm(c) if np.linalg.norm(c) > 0 else None
 
     @classmethod
     def from_config(cls, cfg) -> GravityFrame:
@@ -69,6 +82,10 @@ class GravityFrame:
             R = np.asarray(T_base_cam, dtype=np.float64)[:3, :3]
             up = R.T @ self.base_up
             return up / np.linalg.norm(up), "hand_eye"
-        if world or self.cloud_frame == "world":
+        if world:
+            return z, "cloud_frame"
+        if self.cloud_up is not None:
+            return self.cloud_up.copy(), "cloud_up"
+        if self.cloud_frame == "world":
             return z, "cloud_frame"
         return None, "estimated"
