@@ -91,8 +91,12 @@ def test_bad_input_is_one_line_exit_2(short, tmp_path, capsys):
     assert main(["map", str(short["seq"]), "-o", str(out), "--mode", "bogus"]) == 2
     assert main(["map", str(short["seq"]), "-o", str(out), "--mode", "lio", "--no-imu"]) == 2
     assert main(["map", str(short["seq"]), "-o", str(out), "--lidar-topic", "/nope"]) == 2
+    bad = tmp_path / "bad.toml"  # well typed, but no voxel size: the output map's own check names the file
+    bad.write_text("[mapping]\noutput_voxel = -1.0\n")
+    assert main(["map", str(short["seq"]), "-o", str(out), "--config", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 6 and all(line.startswith("rocksight: error:") for line in err), err
+    assert len(err) == 7 and all(line.startswith("rocksight: error:") for line in err), err
+    assert "bad.toml" in err[-1] and "voxel must be positive" in err[-1]
     assert not out.exists()
 
 

@@ -49,6 +49,7 @@ def map_command(
     from rocksight.io.clouds import supported_extensions
     from rocksight.io.sequences import open_sequence
     from rocksight.mapping.pipeline import MappingPipeline
+    from rocksight.pipeline import config_values
 
     if max_frames < 0:
         raise InputError(f"--max-frames must be 0 (all) or positive, got {max_frames}")
@@ -69,8 +70,9 @@ def map_command(
     topics = {k: v for k, v in (("lidar_topic", lidar_topic), ("imu_topic", imu_topic),
                                 ("camera_topic", camera_topic)) if v}
     seq = open_sequence(sequence, calibration=calibration, **topics)
-    pipeline = MappingPipeline(seq, cfg, mode=mode, map_path=output, trajectory_path=trajectory,
-                               summary_path=summary, max_frames=max_frames)
+    with config_values(config):  # a value the odometry or the output map rejects is the config file's error
+        pipeline = MappingPipeline(seq, cfg, mode=mode, map_path=output, trajectory_path=trajectory,
+                                   summary_path=summary, max_frames=max_frames)
     total = _scan_count(seq)
     console = Console(stderr=True)
     with Progress(TextColumn("mapping ({task.fields[mode]})"), BarColumn(), MofNCompleteColumn(),
