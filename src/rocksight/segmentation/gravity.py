@@ -9,13 +9,13 @@ In order of precedence:
     A camera-frame cloud with the hand-eye ``T_base_cam`` (``--hand-eye``):
     the arm base's up (``gravity.base_up``, +z for a base level on the body)
     expressed in the camera frame, ``R_base_cam^T base_up``.
-``cloud_frame``
+``cloud_frame`` (the caller's)
     A cloud the caller knows to be gravity-aligned (a map rocksight built, a
-    simulated scene): +z.
+    simulated scene; ``resolve(world=True)``): +z.
 ``cloud_up``
     Gravity's up given in the cloud's own frame (``gravity.cloud_up``: a
     tilted or inverted sensor's frame, its up from the IMU).
-``cloud_frame``
+``cloud_frame`` (the config's)
     A cloud the config says is gravity-aligned (``gravity.cloud_frame =
     "world"``: a map): +z.
 ``estimated``

@@ -161,24 +161,26 @@ def _seen_from_below(points: np.ndarray, normals: np.ndarray, axis: np.ndarray, 
     """
     step = max(1, len(points) // sample)  # an even subsample: these are statistics of the whole scene
     p = np.asarray(points[::step], dtype=np.float64)
+    n = np.asarray(normals[::step], dtype=np.float64)
+    fin = np.all(np.isfinite(p), axis=1)
+    p, n = p[fin], n[fin]
     ref = axis if abs(axis[2]) >= np.cos(np.radians(45.0)) else np.array([0.0, 0.0, 1.0])
     ref = ref if ref[2] >= 0 else -ref
-    fin = np.all(np.isfinite(p), axis=1)
-    level = fin & (np.abs(normals[::step] @ ref) >= np.cos(np.radians(30.0)))
+    level = np.abs(n @ ref) >= np.cos(np.radians(30.0))
     if level.sum() < 50:
         return False
     a, b = horizontal_axes(ref)
-    for e in (a, b):  # the origin inside the footprint
-        lo, hi = np.percentile(p[fin] @ e, [5.0, 95.0])
+    u, v, w = p @ a, p @ b, p @ ref  # across (two axes) and along the reference direction
+    for c in (u, v):  # the origin inside the footprint
+        lo, hi = np.percentile(c, [5.0, 95.0])
         pad = margin * (hi - lo)
         if not (lo + pad < 0.0 < hi - pad):
             return False
     # the level surfaces round the sensor: the second-nearest fifth across (the nearest can be the robot's own
     # body, under a sensor mounted on it; farther, a slope or a valley moves them)
-    lv = p[level]
-    across = np.hypot(lv @ a, lv @ b)
+    across = np.hypot(u[level], v[level])
     lo_r, hi_r = np.percentile(across, [20.0, 40.0])
-    h = (lv @ ref)[(across >= lo_r) & (across <= hi_r)]
+    h = w[level][(across >= lo_r) & (across <= hi_r)]
     q25, q50, q75 = np.percentile(h, [25.0, 50.0, 75.0])
     # most of the level surfaces above the origin, and clear of it: a mount height several times their own
     # spread (a scene whose frame has its origin on the ground has litter and rock tops just above it)
@@ -186,7 +188,6 @@ def _seen_from_below(points: np.ndarray, normals: np.ndarray, axis: np.ndarray, 
         return False
     # and what stands on the ground hangs down from it: in columns across (a cells x cells grid over the
     # footprint) the points reach further below the column's mean than above it
-    u, v, w = p[fin] @ a, p[fin] @ b, p[fin] @ ref
     width = max(float(max(np.ptp(u), np.ptp(v))) / cells, 1e-12)
     col = (np.minimum(((u - u.min()) / width).astype(np.int64), cells - 1) * cells
            + np.minimum(((v - v.min()) / width).astype(np.int64), cells - 1))

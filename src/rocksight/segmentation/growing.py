@@ -72,7 +72,7 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
     if not use_color or in_range is None or max_color_difference_in_range is None:
         in_range = None
     else:
-        eps_in = _thresholds32(max_normal_angle, max_color_difference_in_range)[1]
+        eps_in = _eps32(max_color_difference_in_range)
         in_range = np.asarray(in_range, dtype=bool)
     # One gather per endpoint instead of one per quantity, in float32 (the cost is memory traffic; unit
     # normals and chromaticities need no more than float32's 7 digits, and the BFS reference uses the same)
@@ -112,8 +112,12 @@ def growth_edges(pairs: np.ndarray, xyz: np.ndarray, color: np.ndarray | None, n
 
 def _thresholds32(max_normal_angle: float, max_color_difference: float) -> tuple[np.float32, np.float32]:
     """cos(eps_theta) and eps_c as float32, the precision both growth implementations compare in."""
-    eps_c = np.float32(max_color_difference) if np.isfinite(max_color_difference) else np.float32(np.inf)
-    return np.float32(np.cos(max_normal_angle)), eps_c
+    return np.float32(np.cos(max_normal_angle)), _eps32(max_color_difference)
+
+
+def _eps32(max_color_difference: float) -> np.float32:
+    """A colour tolerance as float32 (``inf`` kept: no colour test)."""
+    return np.float32(max_color_difference) if np.isfinite(max_color_difference) else np.float32(np.inf)
 
 
 def connected_regions(n_points: int, pairs: np.ndarray, keep: np.ndarray | None = None) -> np.ndarray:
@@ -179,8 +183,9 @@ def grow_regions_bfs(xyz: np.ndarray, color: np.ndarray | None, normals: np.ndar
     tree = cKDTree(xyz)
     region = np.full(n, -1, dtype=np.int32)
     cos_min, eps_c = _thresholds32(max_normal_angle, max_color_difference)
-    eps_in = (None if in_range is None or max_color_difference_in_range is None
-              else _thresholds32(max_normal_angle, max_color_difference_in_range)[1])
+    eps_in = None
+    if in_range is not None and max_color_difference_in_range is not None:
+        eps_in = _eps32(max_color_difference_in_range)
     normals = np.asarray(normals, dtype=np.float32)  # the precision of growth_edges
     color = None if color is None else np.asarray(color, dtype=np.float32)
     next_id = 0

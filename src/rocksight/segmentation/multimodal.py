@@ -467,6 +467,7 @@ class RockSegmenter:
             feats, pairs, spacing = self._features(xyz, th, warnings)  # rho, n, sigma^2 (2.8-2.10)
             ref = self._reference_density(xyz, feats, th)  # beyond the paper: local reference rho
             color = self._color(cloud, index, pairs, warnings)  # chromaticity C (normalised RGB)
+            rock_colour = self._rock_colour(color)  # its points in the seed colour range (None: no colour)
         with clock("support"):
             up_vec = given_up if given_up is not None else up_direction(
                 feats.normals, centroid=xyz.mean(axis=0), points=xyz)
@@ -474,9 +475,11 @@ class RockSegmenter:
             # beyond the paper: ground + height (and the height above what things rest on, for the decision)
             height, support, rest_height, smooth_top = self._support(xyz, pairs, feats, up_vec, th)
         with clock("seeds"):
-            candidate = self._candidates(feats, ref, color, height, support, th, smooth_top)  # S_rock (2.11)
+            candidate = self._candidates(feats, ref, color, height, support, th, smooth_top,
+                                         rock_colour=rock_colour)  # S_rock (2.11)
         with clock("growth"):
-            components, passing = self._components(xyz, pairs, color, feats, ~support, th)  # criteria (2.12-2.14)
+            components, passing = self._components(xyz, pairs, color, feats, ~support, th,
+                                                   rock_colour=rock_colour)  # criteria (2.12-2.14)
         with clock("rounds"):
             regions, seeds = self._seed_rounds(xyz, feats, candidate, components, spacing, th)  # K densest x rounds
         with clock("refinement"):
@@ -488,13 +491,15 @@ class RockSegmenter:
                                                up_vec, th, rest_height=rest_height, residual=residual)
         with clock("extension"):  # beyond the paper: the accepted rocks' creases, feet and lower flanks
             clusters = self._extend_flanks(xyz, clusters, pairs, color, feats.normals, support, th,
-                                           components=components, density=feats.density)
+                                           components=components, density=feats.density, rock_colour=rock_colour)
             clusters = self._recover_feet(clusters, pairs, passing, color, height, support, th,
                                           normals=feats.normals)
-            clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th)
+            clusters = self._reclaim_by_color(xyz, clusters, pairs, color, height, support, th,
+                                              rock_colour=rock_colour)
             clusters = self._shed_soil(xyz, clusters, pairs, color, height, support, th)
             grown = clusters
-            clusters = self._fill_surface(xyz, clusters, feats.normals, support, pairs, th, color=color)
+            clusters = self._fill_surface(xyz, clusters, feats.normals, support, pairs, th, color=color,
+                                          rock_colour=rock_colour)
             filled = (clusters >= 0) & (grown < 0)  # rock, but no seat for the sampler (result.strike_cluster)
         if not (clusters >= 0).any():
             warnings.append("no rock found")
@@ -557,8 +562,15 @@ class RockSegmenter:
         th["density_window"] = window
         return local_reference_density(xyz, feats.density, window)
 
+    def _rock_colour(self, color, given=None):
+        """(N,) bool: the points whose chromaticity is in the seed colour range (``color_min..color_max``; False
+        where unknown), or None without colour; ``given`` when the caller has it already (one per segment)."""
+        if color is None:
+            return None
+        return given if given is not None else in_color_range(color, self.color_min, self.color_max)
+
     def _candidates(self, feats: PointFeatures, ref, color, height, support, th: dict,
-                    smooth_top=None) -> np.ndarray:
+                    smooth_top=None, rock_colour=None) -> np.ndarray:
         rho = feats.density if ref is None else feats.density / ref
         t_rho = statistical_threshold(rho, self.density_percentile, self.density_threshold)
         t_sigma = statistical_threshold(feats.roughness, self.roughness_percentile, self.roughness_threshold)
@@ -571,7 +583,7 @@ class RockSegmenter:
         if self.support_surface:  # seeds stand out of the ground (beyond the paper)
             candidate &= ~support & (height >= 0.5 * th["min_protrusion"])
         if color is not None:  # unknown colour (NaN): no evidence against, as on a colourless cloud
-            candidate &= in_color_range(color, self.color_min, self.color_max) | np.isnan(color[:, 0])
+            candidate &= self._rock_colour(color, rock_colour) | np.isnan(color[:, 0])
         th["T_rho"] = t_rho
         th["T_rho_relative"] = ref is not None
         th["T_sigma"] = t_sigma
@@ -580,7 +592,7 @@ class RockSegmenter:
         th["seed_candidates"] = int(candidate.sum())
         return candidate
 
-    def _components(self, xyz, pairs, color, feats: PointFeatures, active, th: dict):
+    def _components(self, xyz, pairs, color, feats: PointFeatures, active, th: dict, rock_colour=None):
         """Growth components over the active points, and the (M,) mask of pairs passing (2.12-2.14).
 
         Beyond the paper (``color_test_in_range`` false, the default): a pair
@@ -609,9 +621,9 @@ class RockSegmenter:
         # beyond the paper: (2.13) guards the boundary of the rock colour range, not the texture inside it
         in_range = None
         if color is not None and not self.color_test_in_range:
-            in_range = in_color_range(color, self.color_min, self.color_max)
+            in_range = self._rock_colour(color, rock_colour)
             if self.support_surface:  # into the band, where rock meets soil (the feet), colour still decides
-                in_range &= active
+                in_range = in_range & active
         passing = growth_edges(pairs, xyz, color, feats.normals,
                                max_distance=eps_d if eps_d < th["radius"] else np.inf,
                                max_color_difference=self.max_color_difference,
@@ -758,7 +770,7 @@ class RockSegmenter:
         )
 
     def _extend_flanks(self, xyz, clusters, pairs, color, normals, support, th: dict, components=None,
-                       density=None):
+                       density=None, rock_colour=None):
         """Let accepted rocks take, above the support band, the points growth could not reach.
 
         Beyond the paper. Growth (2.14) stops where normals turn faster than
@@ -822,7 +834,8 @@ class RockSegmenter:
             return clusters
         if self.flank_min_resolution > 0 and not th.get("resolution", float("nan")) > self.flank_min_resolution:
             return clusters  # the edges are resolved: growth reaches them, the fragments left are sensor artefacts
-        allowed = ~support & (clusters < 0) & in_color_range(color, self.color_min, self.color_max)
+        in_range = self._rock_colour(color, rock_colour)
+        allowed = ~support & (clusters < 0) & in_range
         if self.flank_fragments_only and components is not None:
             allowed &= np.bincount(components)[components] < self.min_cluster_points
         reach = (clusters >= 0) | allowed
@@ -835,7 +848,6 @@ class RockSegmenter:
         same = np.abs(color[edges[:, 0]] - color[edges[:, 1]]).sum(axis=1)
         tested = same > self.max_color_difference  # (2.13), L1 over r, g, b as in growth; NaN passes
         if not self.color_test_in_range:  # as in growth: a pair inside the rock colour range passes
-            in_range = in_color_range(color, self.color_min, self.color_max)
             tested &= ~(in_range[edges[:, 0]] & in_range[edges[:, 1]])
         edges = edges[~tested]
         if self.flank_normal_angle < math.pi / 2:
@@ -954,7 +966,8 @@ class RockSegmenter:
         th["foot_points"] = int(((out >= 0) & (clusters < 0)).sum())
         return out
 
-    def _reclaim_by_color(self, xyz, clusters, pairs, color, height, support, th: dict) -> np.ndarray:
+    def _reclaim_by_color(self, xyz, clusters, pairs, color, height, support, th: dict,
+                          rock_colour=None) -> np.ndarray:
         """Reclaim the unlabelled points next to each rock whose colour is the rock's, not its soil's.
 
         Beyond the paper. Per accepted cluster a local two-class colour model:
@@ -997,7 +1010,7 @@ class RockSegmenter:
         # edge (the foot at the burial line: noise puts half of it below the ground's median) and above it
         # (fragments the smoothness criterion cut off)
         floor = -self.support_sigmas * th["ground_noise"]
-        cand = free & (height >= floor) & in_color_range(color, self.color_min, self.color_max)
+        cand = free & (height >= floor) & self._rock_colour(color, rock_colour)
         asked = np.zeros(len(xyz), dtype=bool)
         asked[soil_idx] = True
         # the nearest rock point of an unlabelled point within reach is the only cluster it may join (-1: none);
@@ -1103,7 +1116,8 @@ class RockSegmenter:
         th["shed_points"] = int(shed.sum())
         return out
 
-    def _fill_surface(self, xyz, clusters, normals, support, pairs, th: dict, color=None) -> np.ndarray:
+    def _fill_surface(self, xyz, clusters, normals, support, pairs, th: dict, color=None,
+                      rock_colour=None) -> np.ndarray:
         """Each accepted rock takes the unlabelled points in the holes of its own surface (beyond the paper).
 
         Physical property: a rock is one solid body, and what the scan saw of
@@ -1200,7 +1214,7 @@ class RockSegmenter:
             grounded[comp[to_band]] = True
             loose = free & ~grounded[comp]
             if color is not None:
-                loose &= in_color_range(color, self.color_min, self.color_max) | np.isnan(color[:, 0])
+                loose &= self._rock_colour(color, rock_colour) | np.isnan(color[:, 0])
             near = near[loose[i] | loose[j]]
             for _ in range(self.fragment_fill_passes):
                 cand = loose & (out < 0)
