@@ -81,8 +81,10 @@ def test_a_rock_in_a_stereo_gravel_bed_is_found_without_its_bed(seed):
     results = {}
     for ratio in (0.5, 0.0):
         config = RocksightConfig()
-        config = dataclasses.replace(config, segmentation=dataclasses.replace(config.segmentation,
-                                                                              loose_sheet_low_ratio=ratio))
+        # (without the split, the ground_swell test is off too: the merged cluster, 94 % bed of the ground's
+        # colour, would go as a swell of the ground, and the rock with it)
+        config = dataclasses.replace(config, segmentation=dataclasses.replace(
+            config.segmentation, loose_sheet_low_ratio=ratio, swell_min_color_overlap=0.9 if ratio else 1.0))
         results[ratio] = make_segmenter(config).segment(view.cloud, up=up, up_source="hand_eye").label == 1
     found = results[0.5]
     assert np.mean(found[rock]) > 0.95

@@ -11,7 +11,8 @@ T = DecisionThresholds(min_protrusion=0.06, max_base_height=0.5, turn_limit_deg=
                        max_cylinder_axial=0.08, min_cylinder_roundness=0.3, max_trunk_axis_angle=25.0,
                        min_trunk_slenderness=2.0, min_log_slenderness=3.5, min_steep_fraction=0.12, heap_min_slope=15.0,
                        heap_max_base_ratio=0.5, max_round_axial=0.012, max_circle_rms=0.06,
-                       max_circle_noise=2.0, heap_max_color_overlap=0.5)
+                       max_circle_noise=2.0, heap_max_color_overlap=0.5, swell_min_color_overlap=0.9,
+                       swell_max_flank_slope=20.0)
 
 # a boulder: 0.4 m high, 1 m wide, faces at every slope, a coherent surface
 BOULDER = dict(points=2000.0, area=0.8, h05=0.02, rest_h05=0.02, h50=0.2, h90=0.38, height_extent=0.4, width=1.0, depth=0.8,
@@ -40,6 +41,9 @@ def cylinder(axial, roundness, axis_up_deg, *, width, length):
     return variant(normal_eig3=axial, roundness=roundness, cylinder_axis_up_deg=axis_up_deg, cross_width=width,
                    axis_length=length)
 
+
+# a gently sloping cluster with no steep part (a soil swell, a low slab's top): the boulder's slopes are steeper
+GENTLE = dict(steep_share=0.02, slope_median_deg=10.0)
 
 # criterion -> (a row that passes it, a row that fails it); each differs from the boulder only where it matters
 CASES = {
@@ -109,12 +113,24 @@ CASES = {
     # ... and a rock's top seen above flanks cut off clear of the ground is not loose material
     "heap_base": (variant(steep_share=0.03, slope_median_deg=30.0, h05=0.3),
                   variant(steep_share=0.03, slope_median_deg=30.0, h05=0.1)),
+    # a swell of the ground: its colour (overlap 0.97) and no edge, its lower flank at 9 deg, nothing steep (soil
+    # relief a stereo view's ground fit went under); a rock of the soil's colour has a foot steeper than that
+    "ground_swell": (variant(**GENTLE, ground_color_overlap=0.97, slope_flank_deg=35.0),
+                     variant(**GENTLE, ground_color_overlap=0.97, slope_flank_deg=9.0)),
+    # ... and a low slab without an edge is kept when its colour is its own
+    "ground_swell_colour": (variant(**GENTLE, ground_color_overlap=0.6, slope_flank_deg=9.0),
+                            variant(**GENTLE, ground_color_overlap=0.95, slope_flank_deg=9.0)),
+    # ... and so is a tilted slab of the soil's colour: its lower flank (on its top) is gentle, but its rim stands
+    # steep (29 % of its normals beyond steep_angle); a swell has no steep part
+    "ground_swell_rim": (variant(**{**GENTLE, "steep_share": 0.29}, ground_color_overlap=0.93, slope_flank_deg=5.5),
+                         variant(**GENTLE, ground_color_overlap=0.93, slope_flank_deg=5.5)),
 }
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_each_criterion_passes_one_row_and_fails_the_other(case):
-    criterion = case.split("_")[0] if case.startswith(("heap", "cylinder", "floating")) else case
+    criterion = ("ground_swell" if case.startswith("ground_swell")
+                 else case.split("_")[0] if case.startswith(("heap", "cylinder", "floating")) else case)
     good, bad = CASES[case]
     t = table(BOULDER, good, bad)
     fails = failing(t, T)
@@ -149,6 +165,14 @@ def test_heap_test_off_and_unmeasured_turn_never_fails():
     heap = CASES["heap"][1]
     assert decide(table(heap), off)[0].tolist() == [True]
     assert decide(table(variant(turn_median_deg=np.nan)), T)[0].tolist() == [True]
+
+
+def test_a_swell_of_unknown_colour_or_flank_is_kept_and_the_swell_test_can_be_off():
+    swell = CASES["ground_swell"][1]
+    unknown = [{**swell, "ground_color_overlap": np.nan}, {**swell, "slope_flank_deg": np.nan}]
+    assert decide(table(*unknown), T)[0].tolist() == [True, True]  # no colour (or no ground round it): no evidence
+    off = DecisionThresholds(**{**T.as_dict(), "swell_min_color_overlap": 1.0})
+    assert decide(table(swell), off)[0].tolist() == [True]
 
 
 def test_the_whole_heap_test_applies_only_where_the_grains_are_not_resolved():

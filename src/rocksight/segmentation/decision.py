@@ -208,6 +208,23 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     scree goes 0.650 -> 0.697 and forest 0.389 -> 0.419: on by default. Fooled by a rock seen on one
     facet inclined 25-60 deg over a metre (dropped) and by a heap with a flat crown seen in part (kept).
 
+``ground_swell``
+    A swell of the ground is the ground: a cluster of the ground's own colour (``ground_color_overlap`` above
+    ``swell_min_color_overlap``) that rises out of it without an edge -- its lower flank (``slope_flank_deg``)
+    gentler than ``swell_max_flank_slope`` and, like loose material, fewer than ``min_steep_fraction`` of its
+    normals steeper than ``steep_angle`` -- is soil relief or a soil mound, not rock. A rock is a body of its
+    own: where its colour is the soil's, its foot, its rim or its girth still stands steep out of the ground.
+    The case it was written for: close-range stereo views, whose in-cell noise is a tenth of the soil's relief
+    (a matcher's noise is correlated over a cell); the ground fit runs under the soil (45 % of the soil above
+    the band on our stereo views) and its swells, 1-4 cm high and up to 0.8 m wide, grow into clusters no other
+    criterion rejects (they protrude, rest on the ground, are coherent and flat). On our close-range views
+    (20 seeds x 4 sensors x plain / cluttered ground x standard / wide ranges) it rejects 76 clusters of 206k
+    points, none of them rock (64 on stereo views); on the tunable field scenes (S1-S3, the presets, the
+    confusers, holdout1) none. Fooled by a rock of the soil's colour
+    flush with it or rising out of it at under 20 deg with no steep side (a pavement, a buried dome, a
+    gently tilted slab with a buried rim: dropped), and by a swell of another colour than the soil round it
+    (kept). Unknown colour (nan), or no ground round the cluster to compare: kept.
+
 Before the table, ``split_loose_sheets`` takes the sheet of loose material out of a cluster that growth
 joined to the boulders resting on it (scree with boulders): the sheet lies on a smooth surface at its
 angle of repose, the boulders stand out of it (see its docstring for what it tests and what fools it).
@@ -224,7 +241,7 @@ from rocksight.geometry.neighbors import nearest_labels, pairs_where
 from rocksight.geometry.order_stats import median, percentile
 
 # The decision's criteria in the order a reason is reported (the first failing one is the reason).
-CRITERIA = ("not_protruding", "floating", "incoherent", "cylinder", "heap")
+CRITERIA = ("not_protruding", "floating", "incoherent", "cylinder", "heap", "ground_swell")
 
 # The table's columns (all (k,) float64 arrays), with their units.
 COLUMNS = {
@@ -315,6 +332,8 @@ class DecisionThresholds:
     heap_max_steepening: float = 18.0  # deg: heap seen whole only if its flank is at most this steeper than its crown
     heap_max_color_overlap: float = 0.0  # not a heap: a distinct rigid body, its colour overlapping its ground's at
     heap_color_max_roughness: float = 2.0  # most this, its residual_rel at most this; colour limit 0 = off
+    swell_min_color_overlap: float = 1.0  # ground_swell: the ground's colour (overlap above this; >= 1 = off) and
+    swell_max_flank_slope: float = 0.0  # deg: no edge (its lower flank less steep than this)
     resolution: float = float("nan")  # m: the cloud's sampling resolution, sqrt of the surface area per point
 
     def as_dict(self) -> dict:
@@ -385,6 +404,11 @@ def failing(table: dict, t: DecisionThresholds) -> dict:
         "incoherent": nan_false(table["turn_median_deg"]) > t.turn_limit_deg,
         "cylinder": cylinder,
         "heap": heap if t.min_steep_fraction > 0 else np.zeros(len(heap), bool),
+        # of the ground's own colour and rising out of it without an edge: a gentle lower flank and, as loose
+        # material, no steep part anywhere (nan, colour or flank unknown: kept)
+        "ground_swell": ((np.nan_to_num(table["ground_color_overlap"], nan=0.0) > t.swell_min_color_overlap)
+                         & (np.nan_to_num(table["slope_flank_deg"], nan=90.0) < t.swell_max_flank_slope)
+                         & (np.nan_to_num(table["steep_share"], nan=1.0) < t.min_steep_fraction)),
     }
 
 

@@ -159,7 +159,9 @@ class RockSegmenter:
     smooth_top_min_width : float, metres
     ground_relief_sigmas : float
         The ground band also holds the ground's relief finer than the window
-        (``segmentation.ground.ground_model``'s ``relief_sigmas``); 0 = off.
+        (``segmentation.ground.ground_model``'s ``relief_sigmas``: the peel
+        tolerance at least this many sigmas of the ground cells' lows about the
+        fit, where the in-cell noise under-reads it); 0 = off.
     support_sigmas : float
         Points less than this many ground-noise sigmas above the surface are
         the support.
@@ -274,6 +276,12 @@ class RockSegmenter:
         (Bhattacharyya coefficient, the table's ``ground_color_overlap``) and
         that is no rougher than ``heap_color_max_roughness`` x the ground
         (``residual_rel``) is not taken for a heap; colour limit 0 = off.
+    swell_min_color_overlap, swell_max_flank_slope : float, -, degrees
+        A swell of the ground is no rock (the ``ground_swell`` criterion of
+        ``segmentation.decision``): a cluster whose colour overlaps the support
+        band's round it by more than ``swell_min_color_overlap`` and whose
+        lower flank slopes less than ``swell_max_flank_slope`` (it rises out of
+        the ground without an edge); overlap 1 or more = off.
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
@@ -319,7 +327,8 @@ class RockSegmenter:
                  heap_max_base_ratio: float = 0.5, heap_band_min_slope: float = math.radians(25.0),
                  heap_band_max_slope: float = math.radians(62.0), heap_grain_size: float = 0.02,
                  heap_max_steepening: float = 18.0, heap_max_color_overlap: float = 0.5,
-                 heap_color_max_roughness: float = 2.0,
+                 heap_color_max_roughness: float = 2.0, swell_min_color_overlap: float = 0.9,
+                 swell_max_flank_slope: float = 20.0,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, loose_sheet_low_ratio: float = 0.5,
                  flank_fragments_only: bool = True,
@@ -404,6 +413,8 @@ class RockSegmenter:
         self.heap_max_steepening = float(heap_max_steepening)  # degrees (compared with the table's degrees)
         self.heap_max_color_overlap = float(heap_max_color_overlap)
         self.heap_color_max_roughness = float(heap_color_max_roughness)
+        self.swell_min_color_overlap = float(swell_min_color_overlap)
+        self.swell_max_flank_slope = float(swell_max_flank_slope)  # degrees (compared with the table's degrees)
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
         self.loose_sheet_low_ratio = float(loose_sheet_low_ratio)
@@ -766,6 +777,7 @@ class RockSegmenter:
             heap_band_max_slope=math.degrees(self.heap_band_max_slope), heap_band_min_width=self.loose_sheet_width,
             heap_grain_size=self.heap_grain_size, heap_max_steepening=self.heap_max_steepening,
             heap_max_color_overlap=self.heap_max_color_overlap, heap_color_max_roughness=self.heap_color_max_roughness,
+            swell_min_color_overlap=self.swell_min_color_overlap, swell_max_flank_slope=self.swell_max_flank_slope,
             resolution=th["resolution"],
         )
 
