@@ -11,7 +11,7 @@ from rocksight.geometry.features import covariance_features
 from rocksight.geometry.neighbors import radius_graph
 from rocksight.segmentation.decision import split_loose_sheets
 from rocksight.segmentation.factory import make_segmenter
-from rocksight.simulation.closerange import simulate_camera_view
+from rocksight.simulation.closerange import SOIL, simulate_camera_view
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -91,3 +91,21 @@ def test_a_rock_in_a_stereo_gravel_bed_is_found_without_its_bed(seed):
     precision = np.mean(rock[found])
     assert precision > 0.4  # 0.43 and 0.85 on these two views
     assert np.mean(rock[results[0.0]]) < 0.1  # the bed kept with the rock: 6 % of the cluster is rock
+
+
+@pytest.mark.parametrize("seed, ground, ranges", [(11, "plain", "wide"), (34, "cluttered", "default")])
+def test_a_soil_bed_of_clods_leaves_the_rock_in_a_stereo_view(seed, ground, ranges):
+    # a stereo view whose soil stands above the ground band as clods: the bed grown together with the rock is
+    # convex at the pair scale (all of it above the band is clod tops), so the curvature part of the low-sheet
+    # test kept it (two thirds of the soil labelled rock); it has its ground's colour, and leaves
+    view = simulate_camera_view(np.random.default_rng(seed), kind="stereo", ground=ground, ranges=ranges)
+    up = np.linalg.inv(view.T_base_cam)[:3, :3] @ UP
+    rock, soil = view.semantic == 1, view.semantic == SOIL
+    config = RocksightConfig()
+    off = dataclasses.replace(config, segmentation=dataclasses.replace(config.segmentation,
+                                                                       loose_sheet_color_overlap=1.0))
+    found = make_segmenter(config).segment(view.cloud, up=up, up_source="hand_eye").label == 1
+    before = make_segmenter(off).segment(view.cloud, up=up, up_source="hand_eye").label == 1
+    assert np.mean(found[rock]) > 0.99
+    assert np.mean(found[soil]) < 0.05  # 2.9 and 1.6 %
+    assert np.mean(before[soil]) > 0.5  # 66 and 69 % with the curvature alone

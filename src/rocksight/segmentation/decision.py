@@ -685,7 +685,9 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
                        body_sigmas: float = 3.0, min_sheet_share: float = 0.6,
                        sheet_tile: float = 1.0, height: np.ndarray | None = None,
                        low_sheet_ratio: float = 0.0, normals: np.ndarray | None = None,
-                       pairs: np.ndarray | None = None, max_sheet_convexity: float = 0.5) -> tuple[np.ndarray, int]:
+                       pairs: np.ndarray | None = None, max_sheet_convexity: float = 0.5,
+                       color: np.ndarray | None = None, support: np.ndarray | None = None,
+                       contact_distance: float = 0.0, sheet_min_color_overlap: float = 1.0) -> tuple[np.ndarray, int]:
     """Clusters with the sheet of loose material they were grown over taken out: the rocks standing on it stay.
 
     Scree (and a talus apron or a gravel bank) is a sheet of loose stones lying at its angle of repose over
@@ -747,6 +749,15 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
     sheet), a bed higher than half the rock in it (stays: view 11's bed is at 0.44 of its rock), a rounded
     bed (stays), a sheet whose rock the quadric absorbs (nothing split).
 
+    A bed of soil whose clods stand above the ground band is convex at the pair scale: all of it above the band
+    is clod tops (a close-range stereo view's soil: median pair curvature 1.0 1/m, as the 2 m dome's 1.07). With
+    ``color``, ``support`` and ``sheet_min_color_overlap`` < 1 such a sheet still leaves when it has the colour of
+    the support band it lies on (the band's unclustered points within ``contact_distance`` of it; Bhattacharyya
+    overlap above the limit): the ground's own cover, where a rock's dome is its own colour. On the tunable field
+    scenes no label changes (the dome's colour is not its ground's); on our close-range stereo views rock IoU
+    0.768 -> 0.786 (wide ranges 0.590 -> 0.654). What fools it: a dome of the soil's own colour with something
+    standing on it (its dome leaves with the sheet).
+
     Returns the cluster ids with the sheets' points set to -1, and how many clusters were split.
     """
     lo, hi = slope_band
@@ -803,6 +814,9 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
                 on[idx[sheet]] = True
                 kap, kok = pair_curvature(xyz, normals, up, pairs_where(pairs, on, both=1), np.cos(CURVATURE_MAX_TILT))
                 low = bool(kok.any() and median(kap[kok]) <= max_sheet_convexity)
+                if not low and sheet_min_color_overlap < 1.0:  # a convex sheet of the ground's own colour
+                    low = _sheet_of_ground_colour(xyz, idx[sheet], color, support, clusters, contact_distance,
+                                                  sheet_min_color_overlap)
         if not low:
             if p10 < lo or p90 > hi:
                 continue
@@ -817,6 +831,24 @@ def split_loose_sheets(clusters: np.ndarray, *, xyz: np.ndarray, up: np.ndarray,
         out[idx[sheet]] = -1
         split += 1
     return out, split
+
+
+def _sheet_of_ground_colour(xyz, sheet_idx, color, support, clusters, contact_distance, min_overlap) -> bool:
+    """True when a sheet's colour is that of the support-band points it lies on (within ``contact_distance`` of
+    it, in no cluster): their chromaticity Gaussians overlap by more than ``min_overlap`` (Bhattacharyya)."""
+    if color is None or support is None or not contact_distance > 0:
+        return False
+    chroma = color[:, :2]
+    known = ~np.isnan(chroma[:, 0])
+    body = sheet_idx[known[sheet_idx]]
+    ground = np.flatnonzero(support & (clusters < 0) & known)
+    if body.size < MIN_COLOR_POINTS or ground.size < MIN_COLOR_POINTS:
+        return False
+    dist, _ = nearest_labels(xyz[body], np.zeros(len(body), dtype=np.int64), xyz[ground], contact_distance)
+    ground = ground[np.isfinite(dist)]
+    overlap = color_models(chroma[body], np.zeros(len(body), dtype=np.int64), chroma[ground],
+                           np.zeros(len(ground), dtype=np.int64), 1)[2][0]
+    return bool(overlap > min_overlap)  # (nan: too few points of known colour: False)
 
 
 # A tile's plane is fitted only where it holds at least this many of the sheet's points (three unknowns).

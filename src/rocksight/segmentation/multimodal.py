@@ -291,6 +291,11 @@ class RockSegmenter:
         when its 90th-percentile height is at most this x the bodies' standing
         out of it and it is no convex body (median pair curvature at most
         ``loose_grain_max_convexity``), whatever its width; 0 = off.
+    loose_sheet_color_overlap : float
+        Such a low sheet also leaves when it is convex at the pair scale but
+        of the colour of the support band it lies on (Bhattacharyya overlap
+        above this, the band's unclustered points within two radii of it):
+        the ground's own cover, its clods' tops are what makes it convex; 1 = off.
     loose_grain_cell : float, metres
         Beyond the paper: a cluster kept by the decision that is a sheet or heap
         of resolved grains is dropped (reason ``loose``,
@@ -331,6 +336,7 @@ class RockSegmenter:
                  swell_max_flank_slope: float = 20.0,
                  loose_sheet_slope=(25.0, 42.0),
                  loose_sheet_width: float = 1.0, loose_sheet_low_ratio: float = 0.5,
+                 loose_sheet_color_overlap: float = 0.9,
                  flank_fragments_only: bool = True,
                  loose_grain_cell: float = 0.0, loose_grain_max_steep: float = 0.15,
                  loose_grain_max_convexity: float = 0.5, loose_grain_min_slope: float = 12.0,
@@ -418,6 +424,7 @@ class RockSegmenter:
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
         self.loose_sheet_low_ratio = float(loose_sheet_low_ratio)
+        self.loose_sheet_color_overlap = float(loose_sheet_color_overlap)
         self.loose_grain_cell = float(loose_grain_cell)  # metres
         self.loose_grain_max_steep = float(loose_grain_max_steep)
         self.loose_grain_max_convexity = float(loose_grain_max_convexity)  # 1/m
@@ -714,7 +721,9 @@ class RockSegmenter:
                 clusters, xyz=xyz, up=up, plane=plane, slope_band=self.loose_sheet_slope,
                 min_width=self.loose_sheet_width, min_body_points=th.get("min_cluster_size", self.min_cluster_size),
                 height=height, low_sheet_ratio=self.loose_sheet_low_ratio, normals=feats.normals, pairs=pairs,
-                max_sheet_convexity=self.loose_grain_max_convexity)
+                max_sheet_convexity=self.loose_grain_max_convexity, color=color, support=support,
+                contact_distance=2.0 * th["radius"],
+                sheet_min_color_overlap=self.loose_sheet_color_overlap)
         weights = None if ref is None else np.clip(median(ref) / ref, 0.0, 10.0)
         if residual is None:  # sqrt of the smallest covariance eigenvalue, when the caller has not taken it
             residual = np.sqrt(feats.eigenvalues[:, 2])
