@@ -37,6 +37,9 @@ def test_bad_config_is_exit_2(tmp_path, capsys):
     ("[segmentation]\ncolor_min = [0.0, 0.0]\n", "color_min and color_max must have 3 values"),
     ('[gravity]\ncloud_frame = "camera"\n', "cloud_frame must be one of"),
     ("[gravity]\nbase_up = [0.0, 0.0, 0.0]\n", "base_up must be 3 finite numbers"),
+    ("[segmentation]\nswell_max_flank_slope = -5.0\n", "swell_max_flank_slope in 0..90 deg"),
+    ("[segmentation]\nswell_min_color_overlap = -1.0\n", "swell_min_color_overlap must be >= 0"),
+    ("[segmentation]\nloose_sheet_color_overlap = -0.1\n", "loose_sheet_color_overlap must be >= 0"),
 ])
 def test_a_config_value_a_component_rejects_is_the_config_files_error(tmp_path, boulders, capsys, text, problem):
     """Well-typed but invalid: the component's own check names the config file (exit 2), no output is written."""

@@ -421,10 +421,15 @@ class RockSegmenter:
         self.heap_color_max_roughness = float(heap_color_max_roughness)
         self.swell_min_color_overlap = float(swell_min_color_overlap)
         self.swell_max_flank_slope = float(swell_max_flank_slope)  # degrees (compared with the table's degrees)
+        if not (0.0 <= self.swell_min_color_overlap and 0.0 <= self.swell_max_flank_slope <= 90.0):
+            raise ValueError(f"swell_min_color_overlap must be >= 0 (1 = off) and swell_max_flank_slope in 0..90 deg, "
+                             f"got {swell_min_color_overlap!r} and {swell_max_flank_slope!r}")
         self.loose_sheet_slope = (float(loose_sheet_slope[0]), float(loose_sheet_slope[1]))  # degrees
         self.loose_sheet_width = float(loose_sheet_width)
         self.loose_sheet_low_ratio = float(loose_sheet_low_ratio)
         self.loose_sheet_color_overlap = float(loose_sheet_color_overlap)
+        if not self.loose_sheet_color_overlap >= 0.0:
+            raise ValueError(f"loose_sheet_color_overlap must be >= 0 (1 = off), got {loose_sheet_color_overlap!r}")
         self.loose_grain_cell = float(loose_grain_cell)  # metres
         self.loose_grain_max_steep = float(loose_grain_max_steep)
         self.loose_grain_max_convexity = float(loose_grain_max_convexity)  # 1/m
