@@ -71,6 +71,31 @@ def gravity_up(config: RocksightConfig, *, T_base_cam=None, T_world_cam=None, wo
                                                             world=world)
 
 
+def segment_world(cloud: ColoredCloud, config: RocksightConfig, config_path: Path | None):
+    """The segmentation of a cloud in a gravity-aligned world frame (a simulated scene, a map rocksight built)."""
+    with config_values(config_path):
+        up, source = gravity_up(config, world=True)
+        segmenter = make_segmenter(config)
+    return segmenter.segment(cloud, up=up, up_source=source)
+
+
+def plan_demo_pose(cloud: ColoredCloud, result, robot: np.ndarray, config: RocksightConfig,
+                   config_path: Path | None) -> tuple:
+    """(plan, POSE.json record) of a demo: the robot walks from ``robot`` to the segmentation's rock
+    (``demo_rig``) and plans a strike on its strike clusters; (None, None) when no rock was found."""
+    from rocksight.geometry.transforms import invert
+    from rocksight.sampling import SamplingPlanner
+
+    if not np.any(result.cluster >= 0):
+        return None, None
+    T_world_cam, T_world_base = demo_rig(cloud.xyz, result.cluster, robot)
+    with config_values(config_path):
+        planner = SamplingPlanner.from_config(config)
+    plan = planner.plan(cloud, result.strike_cluster, T_base_cam=invert(T_world_base) @ T_world_cam,
+                        T_world_cam=T_world_cam)
+    return plan, pose_record(plan, config)
+
+
 def pose_record(plan, config: RocksightConfig) -> dict:
     """The POSE.json fields of a plan, with the sampling and arm config used."""
     return plan.as_dict(config={"sampling": config_to_dict(config.sampling), "arm": config_to_dict(config.arm)})
@@ -262,11 +287,7 @@ class DemoPipeline:
 
     def _segment(self) -> None:
         start = time.perf_counter()
-        # a simulated scene is in the gravity-aligned world frame
-        with config_values(self.config_path):
-            up, source = gravity_up(self.config, world=True)
-            segmenter = make_segmenter(self.config)
-        self.result = segmenter.segment(self.scene.cloud, up=up, up_source=source)
+        self.result = segment_world(self.scene.cloud, self.config, self.config_path)  # a simulated scene: z up
         self.timings["segment"] = time.perf_counter() - start
 
     def _evaluate(self) -> None:
@@ -275,22 +296,9 @@ class DemoPipeline:
         self.scores = segmentation_scores(self.result.label, self.scene.label)
 
     def _plan_pose(self) -> None:
-        from rocksight.geometry.transforms import invert
-        from rocksight.sampling import SamplingPlanner
-
         start = time.perf_counter()
-        self.plan = None
-        self.pose = None
-        cloud, cluster = self.scene.cloud, self.result.cluster
-        if np.any(cluster >= 0):
-            robot = np.asarray(self.scene.meta["viewpoints"][0]["position"], dtype=float)
-            T_world_cam, T_world_base = demo_rig(cloud.xyz, cluster, robot)
-            with config_values(self.config_path):
-                planner = SamplingPlanner.from_config(self.config)
-            self.plan = planner.plan(
-                cloud, self.result.strike_cluster, T_base_cam=invert(T_world_base) @ T_world_cam,
-                T_world_cam=T_world_cam)
-            self.pose = pose_record(self.plan, self.config)
+        robot = np.asarray(self.scene.meta["viewpoints"][0]["position"], dtype=float)
+        self.plan, self.pose = plan_demo_pose(self.scene.cloud, self.result, robot, self.config, self.config_path)
         self.timings["plan_pose"] = time.perf_counter() - start
 
     def _write(self) -> None:
@@ -620,10 +628,7 @@ class MappedDemoPipeline:
         from rocksight.evaluation.metrics import segmentation_scores
 
         start = time.perf_counter()
-        with config_values(self.config_path):
-            up, source = gravity_up(self.config, world=True)  # the LIO's world is gravity-aligned (z up)
-            segmenter = make_segmenter(self.config)
-        self.result = segmenter.segment(self.cloud, up=up, up_source=source)
+        self.result = segment_world(self.cloud, self.config, self.config_path)  # the LIO's world: z up
         self.timings["segment"] = time.perf_counter() - start
         self.scores = segmentation_scores(self.result.label, self.truth)
 
@@ -651,20 +656,8 @@ class MappedDemoPipeline:
         self.timings["direct"] = time.perf_counter() - start
 
     def _plan_pose(self) -> None:
-        from rocksight.geometry.transforms import invert
-        from rocksight.sampling import SamplingPlanner
-
         start = time.perf_counter()
-        self.plan, self.pose = None, None
-        cluster = self.result.cluster
-        if np.any(cluster >= 0):
-            T_world_cam, T_world_base = demo_rig(self.cloud.xyz, cluster, self.robot)
-            with config_values(self.config_path):
-                planner = SamplingPlanner.from_config(self.config)
-            self.plan = planner.plan(
-                self.cloud, self.result.strike_cluster, T_base_cam=invert(T_world_base) @ T_world_cam,
-                T_world_cam=T_world_cam)
-            self.pose = pose_record(self.plan, self.config)
+        self.plan, self.pose = plan_demo_pose(self.cloud, self.result, self.robot, self.config, self.config_path)
         self.timings["plan_pose"] = time.perf_counter() - start
 
     def _write(self) -> None:

@@ -223,7 +223,8 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     confusers, holdout1) none. Fooled by a rock of the soil's colour
     flush with it or rising out of it at under 20 deg with no steep side (a pavement, a buried dome, a
     gently tilted slab with a buried rim: dropped), and by a swell of another colour than the soil round it
-    (kept). Unknown colour (nan), or no ground round the cluster to compare: kept.
+    (kept). Unknown colour (nan), or no ground round the cluster to compare: kept. The steep part shares the
+    heap test's limit, so ``min_steep_fraction`` 0 (the heap test off) turns this test off too.
 
 Before the table, ``split_loose_sheets`` takes the sheet of loose material out of a cluster that growth
 joined to the boulders resting on it (scree with boulders): the sheet lies on a smooth surface at its

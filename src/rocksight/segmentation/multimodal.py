@@ -279,9 +279,11 @@ class RockSegmenter:
     swell_min_color_overlap, swell_max_flank_slope : float, -, degrees
         A swell of the ground is no rock (the ``ground_swell`` criterion of
         ``segmentation.decision``): a cluster whose colour overlaps the support
-        band's round it by more than ``swell_min_color_overlap`` and whose
-        lower flank slopes less than ``swell_max_flank_slope`` (it rises out of
-        the ground without an edge); overlap 1 or more = off.
+        band's round it by more than ``swell_min_color_overlap``, whose lower
+        flank slopes less than ``swell_max_flank_slope`` and with fewer than
+        ``min_steep_fraction`` of its normals steeper than ``steep_angle`` (it
+        rises out of the ground without an edge); overlap 1 or more = off, and
+        so is it with the heap test off (``min_steep_fraction`` 0).
     loose_sheet_slope : (2,) degrees, loose_sheet_width : float, metres
         A cluster grown over a sheet of loose material (scree) and the rocks on
         it loses the sheet (``segmentation.decision.split_loose_sheets``); 0 = off.
