@@ -237,7 +237,8 @@ def test_segment_as_a_process_keeps_its_exit_codes_and_output(tmp_path, boulders
 
 def test_segment_process_imports_no_numpy_random(tmp_path, boulders):
     """The scale estimate's sample is chosen by the points' coordinates, not drawn: ``rocksight segment`` leaves
-    numpy.random (a tenth of its imports) unloaded, on a cloud larger than the sample."""
+    numpy.random (a tenth of its imports) unloaded, on a cloud larger than the sample; and numpy.ma too (~11 ms:
+    ``np.percentile`` and a plain ``np.unique`` load it, ``geometry.order_stats`` gives their values without)."""
     import subprocess
     import sys
 
@@ -247,9 +248,9 @@ def test_segment_process_imports_no_numpy_random(tmp_path, boulders):
     write_cloud(src, cloud)
     script = ("import sys; from rocksight.cli import main\n"
               f"code = main(['segment', {str(src)!r}, '-o', {str(tmp_path / 'out.ply')!r}])\n"
-              "print(code, 'numpy.random' in sys.modules)")
+              "print(code, 'numpy.random' in sys.modules, 'numpy.ma' in sys.modules)")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
-    assert done.stdout.split()[-2:] == ["0", "False"]
+    assert done.stdout.split()[-3:] == ["0", "False", "False"]
 
 
 def test_segment_labels_do_not_depend_on_the_point_order(tmp_path, boulders, capsys):

@@ -38,7 +38,7 @@ from rocksight import _kernels
 # scipy.ndimage's filters through their compiled kernels, without scipy._lib's imports (same results; any other
 # scipy.ndimage name is scipy's own): see geometry.image_filters
 from rocksight.geometry import image_filters as _filters
-from rocksight.geometry.order_stats import median
+from rocksight.geometry.order_stats import median, percentile
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,16 +172,16 @@ def _seen_from_below(points: np.ndarray, normals: np.ndarray, axis: np.ndarray, 
     a, b = horizontal_axes(ref)
     u, v, w = p @ a, p @ b, p @ ref  # across (two axes) and along the reference direction
     for c in (u, v):  # the origin inside the footprint
-        lo, hi = np.percentile(c, [5.0, 95.0])
+        lo, hi = percentile(c, 5.0), percentile(c, 95.0)
         pad = margin * (hi - lo)
         if not (lo + pad < 0.0 < hi - pad):
             return False
     # the level surfaces round the sensor: the second-nearest fifth across (the nearest can be the robot's own
     # body, under a sensor mounted on it; farther, a slope or a valley moves them)
     across = np.hypot(u[level], v[level])
-    lo_r, hi_r = np.percentile(across, [20.0, 40.0])
+    lo_r, hi_r = percentile(across, 20.0), percentile(across, 40.0)
     h = w[level][(across >= lo_r) & (across <= hi_r)]
-    q25, q50, q75 = np.percentile(h, [25.0, 50.0, 75.0])
+    q25, q50, q75 = (percentile(h, q) for q in (25.0, 50.0, 75.0))
     # most of the level surfaces above the origin, and clear of it: a mount height several times their own
     # spread (a scene whose frame has its origin on the ground has litter and rock tops just above it)
     if not (np.mean(h > 0.0) >= min_above and q50 > clearance * (q75 - q25)):
