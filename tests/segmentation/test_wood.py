@@ -148,3 +148,24 @@ def test_a_log_seen_end_on_is_found_from_its_points_long_axis():
     assert on[n_side:].mean() < 0.05  # the end disc is what the trim left out
     t = _table([(xyz, normals)])
     assert t["trimmed_length"][0] > 3.5 * t["trimmed_width"][0] and failing(t, T)["cylinder"][0]
+
+
+def test_a_stump_with_noisy_normals_is_still_round_at_the_default_limit():
+    """At 2 cm of range noise from a few stations a stump's normals scatter: its trimmed fit reads 0.013-0.022 (the
+    sparse forest's stumps), above the 0.012 the limit had. The default (0.02) takes such a stump; the rounded
+    boulders beside it stay far above it (their sides are upright only round their widest girth)."""
+    from rocksight.config import SegmentationConfig
+
+    limit = SegmentationConfig().max_round_axial
+    default = DecisionThresholds(**{**T.as_dict(), "max_round_axial": limit})
+    for seed in (0, 1, 2):
+        rng = np.random.default_rng(seed)
+        xyz, normals = _stump(rng, 900, radius=0.2, height=0.35, noise=0.005)
+        normals = normals + rng.normal(0, 0.14, normals.shape)  # about 11 deg of scatter per normal
+        normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+        boulders = [_boulder(rng, 1500, radii, centre=(3.0 * (i + 1), 0.0)) for i, radii in
+                    enumerate([(0.6, 0.5, 0.35), (0.3, 0.3, 0.5), (0.4, 0.38, 0.37)])]
+        t = _table([(xyz, normals)] + boulders)
+        assert T.max_round_axial < t["trimmed_axial"][0] < limit  # the old limit kept it as rock
+        assert not failing(t, T)["cylinder"][0]
+        assert failing(t, default)["cylinder"].tolist() == [True, False, False, False]

@@ -97,9 +97,15 @@ The criteria (``CRITERIA``), each a physical property, and what would fool it:
     forest_sparse seeds 0-5 78.4 -> 70.2 %. Fooled by a rock pillar or a rounded block with upright sides of one
     radius (dropped), and by a stump whose side is hidden behind litter or splinters over half of it or more,
     that leans more than ``max_trunk_axis_angle``, whose trimmed normals are off one axis by more than
-    ``max_round_axial`` (forest_sparse's kept stumps read 0.013-0.05 at 2 cm noise from 2-3 stations: rocks at
-    0.023-0.028 lie round at one radius on river_bar and scree, so that limit is not raised), or one seen as a
-    few dozen points (kept).
+    ``max_round_axial`` (forest_sparse's kept stumps read 0.013-0.05 at 2 cm noise from 2-3 stations), or one
+    seen as a few dozen points (kept). The limit was 0.012 (the 1 cm stumps with a margin) until session 18; it is
+    0.02 since: of the clusters kept on the tunable sets (S1-S3, the presets, the confusers, holdout1) and on our
+    320 close-range views, those that pass this test's axis, roundness, circle and size parts and read 0.012-0.025
+    axial are 4 stumps (3265 points) and no rock; the first rock comes at 0.0257 (river_bar seed 3, a 263-point
+    cobble lying round at one radius). Fresh seeds 4-9 of forest, forest_sparse and river_bar: trunk false rock
+    37.7k -> 33.8k points, forest_sparse seed 8 0.198 -> 0.295, no scene lower; fresh S1-S3 seeds 4-8 and the
+    other presets' seeds 2-4 identical. Most of the stumps still kept read 0.035-0.08 with their circle 0.1-0.2
+    of the radius off (litter and collars against the side): as round as a rock's girth.
 ``heap``
     Loose material (gravel heaps, scree, soil mounds) stands AT its angle of
     repose (25-40 deg) and never steeper: fewer than ``min_steep_fraction`` of

@@ -326,7 +326,7 @@ class RockSegmenter:
                  support_sigmas: float = 2.5, flank_hops: int = 2, flank_normal_angle: float = math.radians(40.0), foot_hops: int = 3, reclaim_distance: float = 0.0,
                  max_color_overlap: float = 0.5, max_base_height: float = 0.5, min_cluster_area: float = 0.012,
                  min_cluster_points: int = 20, turn_noise_factor: float = 1.5, max_cylinder_axial: float = 0.08, max_trimmed_axial: float = 0.02,
-                 max_round_axial: float = 0.012, max_circle_rms: float = 0.06, max_circle_noise: float = 2.0,
+                 max_round_axial: float = 0.02, max_circle_rms: float = 0.06, max_circle_noise: float = 2.0,
                  min_round_points: int = 100,
                  min_cylinder_roundness: float = 0.3, max_trunk_axis_angle: float = math.radians(25.0),
                  min_trunk_slenderness: float = 2.0, min_log_slenderness: float = 3.5, steep_angle: float = math.radians(50.0),
