@@ -50,7 +50,7 @@ def test_scale_selection_averages_noise_on_a_smooth_surface_and_keeps_the_footpr
     for k in range(8):
         sub = pts[rng.random(len(pts)) < 0.5]
         n1, se1 = _quadratic_mean_normal(sub, point, truth, R, R)
-        n, se, scale = _select_scale(sub, point, truth, float("nan"), R, R)
+        n, se, scale, _ = _select_scale(sub, point, truth, float("nan"), R, R)
         errs_small.append(_angle(n1, truth))
         errs_sel.append(_angle(n, truth))
         assert se <= se1 + 1e-12 and scale >= R
@@ -61,7 +61,7 @@ def test_scale_selection_averages_noise_on_a_smooth_surface_and_keeps_the_footpr
     h = np.where(uv[:, 0] > 0.004, (uv[:, 0] - 0.004) * np.tan(tilt), 0.0)
     pts = np.column_stack([uv[:, 0], uv[:, 1], 0.8 - h + rng.normal(0, 0.0003, len(h))])
     point = np.array([0.0, 0.0, 0.8])
-    n, se, scale = _select_scale(pts, point, np.array([0.0, 0.0, -1.0]), float("nan"), R, R)
+    n, se, scale, _ = _select_scale(pts, point, np.array([0.0, 0.0, -1.0]), float("nan"), R, R)
     assert scale < 2.0 * R  # the 2R fit disagrees with the footprint-scale one: rejected
 
 
@@ -338,3 +338,27 @@ def test_a_footprint_normal_without_a_standard_error_is_not_known_to_pass_the_ga
     assert apply_gates(unknown, max_normal_se=gate, max_bend=None).reason == "normal_uncertain"
     assert apply_gates(known, max_normal_se=gate, max_bend=None).ok
     assert apply_gates(unknown, max_normal_se=None, max_bend=None).ok  # no gate: nothing to fail
+
+
+def test_the_normal_uncertainty_covers_the_error_the_standard_error_understates():
+    """Simulated close-range stereo views (true rock labels): the struck footprint's standard error counts the
+    matcher's noise as independent and comes from the candidate that read lowest, so the true error is several
+    times it; the uncertainty (standard error, bend and the scale chain's spread together) holds the error within
+    2.45 x itself (a 2-D Gaussian's 95 %) in every view, and is never below the standard error."""
+    from rocksight.config import RocksightConfig
+    from rocksight.evaluation.metrics import normal_error_deg
+    from rocksight.simulation.closerange import simulate_camera_view
+
+    planner = SamplingPlanner.from_config(RocksightConfig().sampling)
+    beyond_se = 0
+    for seed in range(6):
+        view = simulate_camera_view(np.random.default_rng(seed), kind="stereo")
+        ids = np.where(view.cloud.attributes["label"] == 1, 0, -1)
+        plan = planner.plan(view.cloud, ids, T_base_cam=view.T_base_cam)
+        assert plan.status == "ok"
+        err = normal_error_deg(plan.normal_cam, view.truth_normal(plan.point_cam, planner.footprint_radius))
+        assert plan.normal_uncertainty_deg >= plan.normal_se_deg
+        assert err <= 2.45 * plan.normal_uncertainty_deg
+        beyond_se += err > 2.45 * plan.normal_se_deg
+        assert plan.as_dict()["normal_uncertainty_deg"] == plan.normal_uncertainty_deg
+    assert beyond_se >= 4

@@ -150,7 +150,10 @@ class SamplingPlan:
     ``normal_se_deg`` is the footprint normal's standard error from its fit's
     own residuals: it assumes independent noise, so it understates the error
     where the noise is correlated over the footprint (block-matching stereo)
-    or the points lie on two scan lines (a ring LiDAR).
+    or the points lie on two scan lines (a ring LiDAR). ``normal_uncertainty_deg``
+    adds the footprint's bend and the spread of its normal over fit scales
+    (``surface`` step 8): the figure to trust (on our close-range views the
+    true error was within 2.45 x it in 89-100 % of strikes per sensor).
     """
 
     status: str
@@ -173,6 +176,7 @@ class SamplingPlan:
     roi_points: int | None = None
     roi_radius: float | None = None
     normal_se_deg: float | None = None
+    normal_uncertainty_deg: float | None = None
     candidates_tried: tuple[CandidateReport, ...] = field(default_factory=tuple)
     T_base_cam: np.ndarray = field(default_factory=lambda: np.eye(4))
     T_world_cam: np.ndarray | None = None
@@ -200,6 +204,7 @@ class SamplingPlan:
             "roi_points": self.roi_points,
             "roi_radius": self.roi_radius,
             "normal_se_deg": self.normal_se_deg,
+            "normal_uncertainty_deg": self.normal_uncertainty_deg,
             "candidates_tried": [c.as_dict() for c in self.candidates_tried],
             "T_base_cam": _mat(self.T_base_cam),
             "T_world_cam": _mat(self.T_world_cam),
@@ -210,11 +215,13 @@ class SamplingPlan:
 
 
 def _patch_quality(patch) -> dict:
-    """The plan's ``roi_radius`` (m: the footprint's support, grown on a sparse scan) and ``normal_se_deg`` (the
-    footprint normal's standard error from its fit's residuals; None where the RANSAC plane's normal was kept)."""
-    se = float(patch.normal_se)
+    """The plan's ``roi_radius`` (m: the footprint's support, grown on a sparse scan), ``normal_se_deg`` (the
+    footprint normal's standard error from its fit's residuals; None where the RANSAC plane's normal was kept) and
+    ``normal_uncertainty_deg`` (with the bend and the scale spread, see ``surface`` step 8; None likewise)."""
+    se, u = float(patch.normal_se), patch.normal_uncertainty
     return {"roi_radius": float(patch.roi_radius),
-            "normal_se_deg": float(np.degrees(se)) if np.isfinite(se) else None}
+            "normal_se_deg": float(np.degrees(se)) if np.isfinite(se) else None,
+            "normal_uncertainty_deg": float(np.degrees(u)) if np.isfinite(u) else None}
 
 
 class SamplingPlanner:

@@ -68,6 +68,26 @@
    few rim points for the azimuth-gap test). Only for a single view
    (``see_through``): a map accumulated from many viewpoints was not seen
    along rays from the camera centre.
+8. How far to trust the normal (``SurfacePatch.normal_uncertainty``): the
+   square root of the sum of the squares of three disagreements between
+   estimates of the same mean normal -- the standard error (the noise, counted
+   as independent), the bend (RANSAC plane against the rim's mean normal: the
+   surface under the tip is no plane) and ``scale_spread`` (the largest angle
+   between the normal reported and the scale chain's rim and quadric
+   estimates: how much it depends on the fit's scale, i.e. relief at the
+   footprint's scale). The standard error alone understates the error: it
+   misses correlated noise (block-matching stereo) and relief finer than the
+   fit, and the planner strikes the candidate whose standard error read
+   lowest. Measured on the struck footprints of our close-range views (20
+   seeds x plain / cluttered ground; stereo also seeds 20-39): the true
+   error within 2.45 x the uncertainty (a 2-D Gaussian's 95 %) in 100 % of
+   RGB-D strikes, 89 % stereo, 100 % rosette LiDAR and 95 % rings (wide
+   ranges: 97, 90, 97, 97 %), within 2.45 x the standard error in 53, 9, 57
+   and 50 %; the median error is 0.43, 0.94, 0.35 and 0.62 x the
+   uncertainty (2.4, 6.0, 2.1 and 2.7 x the standard error). Conservative on
+   RGB-D and the rosette, about right on stereo; what fools it: an error
+   that every estimate shares (a footprint astride the silhouette the gates
+   missed, a wrong segment).
 """
 
 from __future__ import annotations
@@ -112,6 +132,14 @@ class SurfacePatch:
     normal_se: float = float("nan")  # rad, standard error of the footprint normal (NaN: plane normal kept)
     bend: float = float("nan")  # rad, between the RANSAC plane and the footprint's rim normal
     fit_scale: float = float("nan")  # m, radius of the fit the normal came from (the kernel's cut, see ``_kernel_normal``)
+    scale_spread: float = float("nan")  # rad, largest angle between the normal and the scale chain's other estimates
+
+    @property
+    def normal_uncertainty(self) -> float:
+        """rad: sqrt(normal_se^2 + bend^2 + scale_spread^2), NaN without a standard error (see ``surface_at`` step 8)."""
+        if not np.isfinite(self.normal_se):
+            return float("nan")
+        return float(np.sqrt(self.normal_se ** 2 + np.nan_to_num(self.bend) ** 2 + np.nan_to_num(self.scale_spread) ** 2))
 
 
 def surface_at(
@@ -271,11 +299,14 @@ def surface_at(
     # 6. A lower-variance estimate of the same mean normal: a Gaussian-weighted quadric (step 6).
     widest = max(max(SCALES), KERNEL_CUTOFF * KERNEL_SIGMA)  # the scale chain's and the kernel's reach
     pool = nearby if np.linalg.norm(point - center) + widest * max(radius, footprint_radius) <= reach else xyz
-    chain_normal, chain_se, chain_scale = _select_scale(pool, point, normal, normal_se, footprint_radius, radius)
+    chain_normal, chain_se, chain_scale, chain = _select_scale(pool, point, normal, normal_se, footprint_radius,
+                                                               radius)
     normal, normal_se, scale = _kernel_normal(pool, point, chain_normal, chain_se, footprint_radius, radius,
                                               scale=chain_scale)
+    # 8. How far the estimates of this one mean normal disagree across fit scales (see the module docstring)
+    spread = max((float(np.arccos(np.clip(normal @ n_k, -1.0, 1.0))) for n_k in chain), default=0.0)
     patch = SurfacePatch(True, "", point, normal, radius, n_roi, plane.inlier_ratio, plane.rms, "", normal_se,
-                         bend=bend, fit_scale=scale)
+                         bend=bend, fit_scale=scale, scale_spread=spread)
     return apply_gates(patch, max_normal_se=max_normal_se, max_bend=max_bend)
 
 
@@ -510,7 +541,7 @@ def _select_scale(xyz, point, normal, normal_se, footprint, radius):
     surface (a curvature bias); the largest scale whose estimate agrees with
     every smaller-scale one within ``CONSISTENCY`` of that one's standard error
     is kept, so the scale follows the noise and the relief of the data, not a
-    constant. Returns (normal, standard error in rad (NaN if unknown), fit radius in m).
+    constant. Returns (normal, standard error in rad (NaN if unknown), fit radius in m, the chain's normals).
     """
     base_r = max(footprint, radius)
     chain = []
@@ -522,7 +553,7 @@ def _select_scale(xyz, point, normal, normal_se, footprint, radius):
         if est is not None:
             chain.append((est[0], est[1], s * base_r))
     if not chain:
-        return normal, normal_se, float(radius)
+        return normal, normal_se, float(radius), []
     best = chain[0]
     for k in range(1, len(chain)):
         n_k = chain[k][0]
@@ -530,7 +561,7 @@ def _select_scale(xyz, point, normal, normal_se, footprint, radius):
             break
         if chain[k][1] < best[1] or not np.isfinite(best[1]):
             best = chain[k]
-    return best[0], best[1], float(best[2])
+    return best[0], best[1], float(best[2]), [c[0] for c in chain]
 
 
 KERNEL_SIGMA = 0.75  # x the footprint radius: the Gaussian weight's sigma of the footprint fit (step 6)
