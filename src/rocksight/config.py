@@ -146,7 +146,7 @@ class SamplingConfig:
     min_inlier_ratio: float = param(0.6, "", "below this share of ROI inliers the surface is too rough for the sampler")
     max_view_angle: float = param(75.0, "deg", "candidates seen more obliquely than this (normal vs view ray) are rejected")
     min_on_rock: float = param(0.9, "", "least share of the cloud's points in the footprint that must belong to the rock")
-    max_normal_uncertainty: float = param(1.0, "deg", "reject a footprint whose mean normal's standard error exceeds this (0 = off; relaxed when no candidate passes)")
+    max_normal_uncertainty: float = param(1.0, "deg", "reject a footprint whose mean normal's standard error (POSE.json normal_se_deg; not normal_uncertainty_deg, which adds the bend and the scale spread and is reported only) exceeds this (0 = off; relaxed when no candidate passes)")
     max_footprint_bend: float = param(8.0, "deg", "reject a footprint whose plane and mean normal differ by more (an edge under the sampler; 0 = off; relaxed when no candidate passes)")
     standoff: float = param(0.10, "m", "stand-off pose distance back along the normal")
     candidate_spacing: float = param(0.03, "m", "candidates tried after the first are at least this far apart")
