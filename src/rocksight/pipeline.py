@@ -495,7 +495,9 @@ class PosePipeline(_CloudSteps):
         self.record = out
         if plan.point_base is not None:
             p = plan.point_base
-            print(f"{plan.status}: cluster {plan.cluster}, point_base ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m, "
+            u = plan.normal_uncertainty_deg
+            normal = f", normal uncertainty {u:.1f} deg" if u is not None else ""
+            print(f"{plan.status}: cluster {plan.cluster}, point_base ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m{normal}, "
                   f"reachable={plan.reachable}, {len(plan.candidates_tried)} candidate(s) tried -> {self.output_path}")
         else:
             print(f"{plan.status}: {plan.message} -> {self.output_path}")
