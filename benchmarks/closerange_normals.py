@@ -39,15 +39,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import describe_machine  # noqa: E402
 
+from rocksight.config import load_config  # noqa: E402
+from rocksight.evaluation.metrics import normal_error_deg  # noqa: E402
+from rocksight.pipeline import PosePipeline  # noqa: E402
+from rocksight.simulation.closerange import simulate_camera_view, write_camera_view  # noqa: E402
+
 SCALES = (0.5, 2.0 / 3.0, 1.0, 4.0 / 3.0, 2.0)  # x the footprint radius
 
 
-def _one(kind: str, ground: str, seed: int, ranges: str, config: Path | None, folder: Path) -> dict:
-    from rocksight.config import load_config
-    from rocksight.evaluation.metrics import normal_error_deg
-    from rocksight.pipeline import PosePipeline
-    from rocksight.simulation.closerange import simulate_camera_view, write_camera_view
-
+def _one(kind: str, ground: str, seed: int, ranges: str, config: Path | None, radius: float, folder: Path) -> dict:
     view = simulate_camera_view(np.random.default_rng(seed), kind=kind, ground=ground, ranges=ranges)
     out = folder / f"{kind}_{ground}_{seed}"
     write_camera_view(view, out)
@@ -60,7 +60,6 @@ def _one(kind: str, ground: str, seed: int, ranges: str, config: Path | None, fo
         return row
     point, normal = np.asarray(rec["point_cam"], float), np.asarray(rec["normal_cam"], float)
     _, on_rock = view.truth_along_ray(point)
-    radius = load_config(config).sampling.footprint_radius
     errors = [normal_error_deg(normal, view.truth_normal(point, s * radius)) for s in SCALES]
     row.update(hit=bool(on_rock), errors=errors, se=rec.get("normal_se_deg"),
                uncertainty=rec.get("normal_uncertainty_deg"))
@@ -98,10 +97,11 @@ def main(argv=None) -> int:
     print(describe_machine())
     print(f"views: {args.kinds} x {args.grounds} x seeds {args.seeds[0]}-{args.seeds[1] - 1}, ranges {args.ranges}; "
           f"config {args.config or 'default'}")
+    radius = load_config(args.config).sampling.footprint_radius  # the truth's footprint: the sampler's own
     rows, t0 = [], time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         for kind in args.kinds:
-            mine = [_one(kind, g, s, args.ranges, args.config, Path(tmp)) for g in args.grounds
+            mine = [_one(kind, g, s, args.ranges, args.config, radius, Path(tmp)) for g in args.grounds
                     for s in range(*args.seeds)]
             rows += mine
             print(f"{kind:12s} {_summary(mine)}", flush=True)
